@@ -1,0 +1,74 @@
+#version 460
+// variants: build=MODE_BUILD classify=MODE_CLASSIFY
+//
+// Macro-cell grid for empty-space skipping (after Open VKL): cells of 16^3 voxels.
+// build:    per cell, the min and max voxel value over the cell plus a one-voxel border on every
+//           side, so every trilinear sample whose position lies in the cell (or within rounding of
+//           it) is covered. Runs once per volume.
+// classify: per cell, 1 if the opacity-corrected transfer function is zero over the cell's value
+//           range (widened by the table entries a sample's lookup can touch), else 0. Runs per
+//           frame, so a new transfer function needs no rebuild.
+
+layout(local_size_x = 64) in;
+
+const uint CELL = 16u;
+
+layout(push_constant) uniform Push {
+    uvec4 dims;   // xyz voxel count, w = slices per chunk
+    uvec4 cells;  // xyz cell count, w = transfer-function table length
+    float tf_scale; // table position per u16 value: (len - 1) / 65535
+} pc;
+
+#ifdef MODE_BUILD
+#include "volume.glsl"
+layout(std430, set = 0, binding = 4) writeonly buffer Ranges { uvec2 ranges[]; };
+
+void main() {
+    uint c = gl_GlobalInvocationID.x;
+    uint ncell = pc.cells.x * pc.cells.y * pc.cells.z;
+    if (c >= ncell) return;
+    uvec3 cell = uvec3(c % pc.cells.x, (c / pc.cells.x) % pc.cells.y, c / (pc.cells.x * pc.cells.y));
+    uvec3 lo = uvec3(max(ivec3(cell * CELL) - 1, ivec3(0)));
+    uvec3 hi = min(cell * CELL + CELL + 1u, pc.dims.xyz - 1u);
+    uint vmin = 0xffffu;
+    uint vmax = 0u;
+    for (uint z = lo.z; z <= hi.z; ++z) {
+        uint chunk = volume_chunk(z, pc.dims.w);
+        uint zl = z - chunk * pc.dims.w;
+        for (uint y = lo.y; y <= hi.y; ++y) {
+            for (uint x = lo.x; x <= hi.x; ++x) {
+                uint v = volume_voxel(chunk, pc.dims.xyz, x, y, zl);
+                vmin = min(vmin, v);
+                vmax = max(vmax, v);
+            }
+        }
+    }
+    ranges[c] = uvec2(vmin, vmax);
+}
+#endif
+
+#ifdef MODE_CLASSIFY
+layout(std430, set = 0, binding = 0) readonly buffer Ranges { uvec2 ranges[]; };
+layout(std430, set = 0, binding = 1) readonly buffer Tf { vec4 tf[]; };
+layout(std430, set = 0, binding = 2) writeonly buffer Empty { uint empty[]; };
+
+void main() {
+    uint c = gl_GlobalInvocationID.x;
+    uint ncell = pc.cells.x * pc.cells.y * pc.cells.z;
+    if (c >= ncell) return;
+    uvec2 r = ranges[c];
+    int last = int(pc.cells.w) - 1;
+    // A sample in [min, max] looks up entries floor(v * scale) and the one after; one entry of
+    // margin on each side absorbs rounding of the interpolated sample value.
+    int lo = clamp(int(floor(float(r.x) * pc.tf_scale)) - 1, 0, last);
+    int hi = clamp(int(floor(float(r.y) * pc.tf_scale)) + 2, 0, last);
+    uint is_empty = 1u;
+    for (int i = lo; i <= hi; ++i) {
+        if (tf[i].a > 0.0) {
+            is_empty = 0u;
+            break;
+        }
+    }
+    empty[c] = is_empty;
+}
+#endif

@@ -1,0 +1,238 @@
+#version 460
+// variants: skip=SKIP:1 noskip=SKIP:0
+//
+// Front-to-back ray caster for the views of a light-field rig, with empty-space skipping over the
+// macro-cell grid (SKIP=1) or plain marching (SKIP=0).
+//
+// Arithmetic contract with the Rust reference (src/render/raycast_ref.rs): every float result is
+// `precise` (no contraction into FMA, no reassociation) and computed in the order written here.
+// Sample i of a ray lies at t_i = (i + jitter) * dt from the camera; skipping only changes which
+// samples are visited, and a skipped sample has alpha exactly 0, so SKIP=1 and SKIP=0 give
+// bit-identical images. The only operations the Vulkan spec does not fix exactly are the
+// ray-direction normalisation (sqrt, division) and the slab test (division).
+//
+// A ray may need more iterations than the driver allows one loop (lavapipe: 65,534); the loop runs at
+// most BUDGET iterations per dispatch and keeps its state in `next_sample`, and the host dispatches
+// again until every ray is done.
+
+#include "volume.glsl"
+
+layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z = 1) in;
+
+const uint CELL = 16u;
+const uint DONE = 0xffffffffu;
+const float BIG = 3.0e38;
+
+struct ViewParams {
+    vec4 origin;   // camera position, world (mm, volume centre at 0)
+    vec4 shift;    // xy: image-plane shift (convergence plane), z: grid index
+};
+
+layout(std430, set = 0, binding = 4) readonly buffer Empty { uint cell_empty[]; };
+layout(std430, set = 0, binding = 5) readonly buffer Tf { vec4 tf[]; };
+layout(std430, set = 0, binding = 6) readonly buffer Params {
+    uvec4 dims;        // xyz voxels, w = slices per chunk
+    uvec4 cells;       // xyz macro cells, w = transfer-function table length
+    uvec4 image;       // width, height, views in this dispatch, jitter seed
+    uvec4 control;     // x: iteration budget per dispatch, y: jitter on
+    vec4 inv_spacing;  // voxels per mm
+    vec4 center;       // voxel coordinates of the world origin
+    vec4 forward;      // camera basis, world
+    vec4 right;
+    vec4 up;
+    vec4 lens;         // x: tan(fov_x/2), y: tan(fov_y/2), z: 2/width, w: 2/height
+    vec4 march;        // x: dt (mm), y: 1/dt, z: early-termination alpha, w: table scale
+    ViewParams views[36];
+} P;
+layout(std430, set = 0, binding = 7) buffer Out { vec4 out_rgba[]; };
+layout(std430, set = 0, binding = 8) buffer State { uint next_sample[]; };
+
+layout(push_constant) uniform Push { uint first_pass; } pc;
+
+uint hash(uint x) {
+    x ^= x >> 16u; x *= 0x7feb352du;
+    x ^= x >> 15u; x *= 0x846ca68bu;
+    x ^= x >> 16u;
+    return x;
+}
+
+// Trilinear sample (u16 units) at voxel position p, clamped to the edge voxels.
+float sample_volume(vec3 p) {
+    precise vec3 pc_ = clamp(p, vec3(0.0), vec3(P.dims.xyz - 1u));
+    precise vec3 p0 = floor(pc_);
+    precise vec3 f = pc_ - p0;
+    uvec3 i0 = uvec3(p0);
+    uvec3 i1 = min(i0 + 1u, P.dims.xyz - 1u);
+    uint chunk = volume_chunk(i0.z, P.dims.w);
+    uint z0 = i0.z - chunk * P.dims.w;
+    uint z1 = i1.z - chunk * P.dims.w;
+    float v000 = float(volume_voxel(chunk, P.dims.xyz, i0.x, i0.y, z0));
+    float v100 = float(volume_voxel(chunk, P.dims.xyz, i1.x, i0.y, z0));
+    float v010 = float(volume_voxel(chunk, P.dims.xyz, i0.x, i1.y, z0));
+    float v110 = float(volume_voxel(chunk, P.dims.xyz, i1.x, i1.y, z0));
+    float v001 = float(volume_voxel(chunk, P.dims.xyz, i0.x, i0.y, z1));
+    float v101 = float(volume_voxel(chunk, P.dims.xyz, i1.x, i0.y, z1));
+    float v011 = float(volume_voxel(chunk, P.dims.xyz, i0.x, i1.y, z1));
+    float v111 = float(volume_voxel(chunk, P.dims.xyz, i1.x, i1.y, z1));
+    precise float c00 = v000 + f.x * (v100 - v000);
+    precise float c10 = v010 + f.x * (v110 - v010);
+    precise float c01 = v001 + f.x * (v101 - v001);
+    precise float c11 = v011 + f.x * (v111 - v011);
+    precise float c0 = c00 + f.y * (c10 - c00);
+    precise float c1 = c01 + f.y * (c11 - c01);
+    precise float c = c0 + f.z * (c1 - c0);
+    return c;
+}
+
+// Opacity-corrected RGBA of a sample value, linear between table entries.
+vec4 classify(float s) {
+    precise float x = s * P.march.w;
+    uint i = min(uint(x), P.cells.w - 2u);
+    precise float f = x - float(i);
+    vec4 a = tf[i];
+    vec4 b = tf[i + 1u];
+    precise vec4 r = a + f * (b - a);
+    return r;
+}
+
+float sample_t(uint i, float jitter) {
+    precise float t = (float(i) + jitter) * P.march.x;
+    return t;
+}
+
+vec3 sample_pos(vec3 o, vec3 d, float t) {
+    precise vec3 p = o + t * d;
+    return p;
+}
+
+// The first sample index whose t is at least t_min.
+uint first_sample_at(float t_min, float jitter) {
+    precise float g = t_min * P.march.y - jitter;
+    uint i = uint(max(ceil(g), 0.0));
+    if (i > 0u && sample_t(i - 1u, jitter) >= t_min) i -= 1u;
+    if (sample_t(i, jitter) < t_min) i += 1u;
+    return i;
+}
+
+ivec3 cell_of(vec3 p) {
+    return clamp(ivec3(floor(p / float(CELL))), ivec3(0), ivec3(P.cells.xyz) - 1);
+}
+
+// Ray parameter where the ray leaves cell c along each axis (BIG where it never does).
+vec3 cell_exits(ivec3 c, vec3 o, vec3 inv_d, bvec3 moving, ivec3 stp) {
+    vec3 r;
+    for (int a = 0; a < 3; ++a) {
+        int plane = stp[a] > 0 ? c[a] + 1 : c[a];
+        bool inside = stp[a] > 0 ? c[a] + 1 < int(P.cells[a]) : c[a] > 0;
+        precise float t = (float(plane * int(CELL)) - o[a]) * inv_d[a];
+        r[a] = (moving[a] && inside) ? t : BIG;
+    }
+    return r;
+}
+
+void main() {
+    uvec3 gid = gl_GlobalInvocationID;
+    uint width = P.image.x;
+    uint height = P.image.y;
+    if (gid.x >= width || gid.y >= height || gid.z >= P.image.z) return;
+    uint pix = (gid.z * height + gid.y) * width + gid.x;
+    if (pc.first_pass == 0u && next_sample[pix] == DONE) return;
+
+    ViewParams view = P.views[gid.z];
+    precise float u = ((float(gid.x) + 0.5) * P.lens.z - 1.0) * P.lens.x + view.shift.x;
+    precise float v = (1.0 - (float(gid.y) + 0.5) * P.lens.w) * P.lens.y + view.shift.y;
+    precise vec3 dw = P.forward.xyz + u * P.right.xyz + v * P.up.xyz;
+    precise float len2 = dw.x * dw.x + dw.y * dw.y + dw.z * dw.z;
+    precise float len = sqrt(len2);
+    precise vec3 dn = dw / len;
+    precise vec3 d = dn * P.inv_spacing.xyz;
+    precise vec3 o = view.origin.xyz * P.inv_spacing.xyz + P.center.xyz;
+
+    // Slab test against the voxel box [-0.5, n - 0.5].
+    float t_enter = 0.0;
+    float t_exit = BIG;
+    bvec3 moving = notEqual(d, vec3(0.0));
+    vec3 inv_d = vec3(0.0);
+    for (int a = 0; a < 3; ++a) {
+        precise float lo = -0.5;
+        precise float hi = float(P.dims[a]) - 0.5;
+        if (moving[a]) {
+            inv_d[a] = 1.0 / d[a];
+            precise float t0 = (lo - o[a]) * inv_d[a];
+            precise float t1 = (hi - o[a]) * inv_d[a];
+            t_enter = max(t_enter, min(t0, t1));
+            t_exit = min(t_exit, max(t0, t1));
+        } else if (o[a] < lo || o[a] > hi) {
+            t_exit = -1.0;
+        }
+    }
+
+    float jitter = 0.0;
+    if (P.control.y != 0u) {
+        uint h = hash(hash(hash(P.image.w) ^ floatBitsToUint(view.shift.z)) ^ (gid.y * width + gid.x));
+        jitter = float(h >> 8u) * (1.0 / 16777216.0);
+    }
+
+    vec4 acc;
+    uint i;
+    if (pc.first_pass != 0u) {
+        acc = vec4(0.0);
+        i = t_exit > t_enter ? first_sample_at(t_enter, jitter) : DONE;
+    } else {
+        acc = out_rgba[pix];
+        i = next_sample[pix];
+    }
+
+    float ert = P.march.z;
+    bool done = i == DONE;
+    ivec3 stp = ivec3(sign(d));
+#if SKIP
+    ivec3 cell = ivec3(0);
+    vec3 exits = vec3(BIG);
+    if (!done) {
+        cell = cell_of(sample_pos(o, d, sample_t(i, jitter)));
+        exits = cell_exits(cell, o, inv_d, moving, stp);
+    }
+#endif
+    for (uint it = 0u; it < P.control.x && !done; ++it) {
+        float t = sample_t(i, jitter);
+        if (t >= t_exit) {
+            done = true;
+            break;
+        }
+#if SKIP
+        float t_cell = min(min(exits.x, exits.y), exits.z);
+        uint cidx = (uint(cell.z) * P.cells.y + uint(cell.y)) * P.cells.x + uint(cell.x);
+        bool empty = cell_empty[cidx] != 0u;
+        if (empty || t >= t_cell) {
+            // Leave the cell: skip its remaining samples (all of alpha 0 when it is empty).
+            if (empty) {
+                if (t_cell >= t_exit) {
+                    done = true;
+                    break;
+                }
+                i = max(i, first_sample_at(t_cell, jitter));
+            }
+            int axis = exits.x <= exits.y ? (exits.x <= exits.z ? 0 : 2) : (exits.y <= exits.z ? 1 : 2);
+            cell[axis] += stp[axis];
+            if (cell[axis] < 0 || cell[axis] >= int(P.cells[axis])) {
+                done = true;
+                break;
+            }
+            exits = cell_exits(cell, o, inv_d, moving, stp);
+            continue;
+        }
+#endif
+        vec4 s = classify(sample_volume(sample_pos(o, d, t)));
+        precise float w = (1.0 - acc.a) * s.a;
+        precise vec3 rgb = acc.rgb + w * s.rgb;
+        precise float alpha = acc.a + w;
+        acc = vec4(rgb, alpha);
+        i += 1u;
+        if (acc.a >= ert) {
+            done = true;
+        }
+    }
+    out_rgba[pix] = acc;
+    next_sample[pix] = done ? DONE : i;
+}

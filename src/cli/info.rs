@@ -1,0 +1,68 @@
+use clap::Args;
+
+use super::{open_device, print_json, CliError};
+use crate::gpu::DeviceReport;
+use crate::kernels::Kernel;
+
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: InfoArgs) -> Result<(), CliError> {
+    let device = open_device()?;
+    let report = DeviceReport::of(&device);
+    let kernels: Vec<&str> = Kernel::ALL.iter().map(|k| k.name()).collect();
+    if args.json {
+        let mut v = serde_json::to_value(&report).map_err(|e| CliError::Usage(e.to_string()))?;
+        v["kernels"] = serde_json::json!(kernels);
+        print_json(&v);
+        return Ok(());
+    }
+    let r = &report;
+    println!("device            {} ({})", r.device, r.device_type);
+    println!("driver            {} — {}", r.driver, r.driver_info);
+    println!("api               Vulkan {}", r.api_version);
+    println!(
+        "subgroup          size {} (min {}, max {}), size control {}",
+        r.subgroup_size, r.min_subgroup_size, r.max_subgroup_size, r.subgroup_size_control
+    );
+    println!("subgroup ops      {}", r.subgroup_operations.join(", "));
+    println!(
+        "f16               arithmetic {}, 16-bit storage {}{}",
+        r.shader_float16,
+        r.storage_buffer_16bit,
+        r.f16_fallback
+            .map(|f| format!(" (networks fall back to {f})"))
+            .unwrap_or_default()
+    );
+    println!("timeline sem.     {}", r.timeline_semaphores);
+    for (i, h) in r.heaps.iter().enumerate() {
+        println!(
+            "heap {i}            {:.1} GiB{}",
+            h.size_bytes as f64 / (1u64 << 30) as f64,
+            if h.device_local { " device-local" } else { "" }
+        );
+    }
+    println!("storage binding   {} bytes max", r.max_storage_buffer_range);
+    println!(
+        "workgroup         {} invocations, size {:?}, count {:?}, {} bytes shared",
+        r.max_compute_work_group_invocations,
+        r.max_compute_work_group_size,
+        r.max_compute_work_group_count,
+        r.max_compute_shared_memory_size
+    );
+    println!("timestamps        {} ns per tick", r.timestamp_period_ns);
+    println!(
+        "pipeline cache    {}",
+        if r.pipeline_cache_from_disk {
+            "loaded from disk"
+        } else {
+            "cold"
+        }
+    );
+    println!("kernels           {}", kernels.join(", "));
+    Ok(())
+}

@@ -1,0 +1,313 @@
+use std::sync::Arc;
+
+use ash::vk;
+
+use super::buffer::Buffer;
+use super::device::Device;
+use super::error::{GpuError, VkContext};
+use super::pipeline::ComputePipeline;
+use super::timeline::Timeline;
+use super::timestamps::TimestampPool;
+use super::Result;
+
+/// A command pool with one primary command buffer, recorded, submitted with a timeline-semaphore
+/// signal, and waited for. Recording methods return `&mut Self` so a pass reads as one chain.
+pub struct Commands {
+    device: Arc<Device>,
+    pool: vk::CommandPool,
+    cmd: vk::CommandBuffer,
+    recording: bool,
+    /// Timeline value of the last submission of this buffer, waited for before re-recording.
+    pending: Option<(vk::Semaphore, u64)>,
+}
+
+impl Commands {
+    pub fn new(device: &Arc<Device>) -> Result<Self> {
+        let info = vk::CommandPoolCreateInfo::default()
+            .queue_family_index(device.queue_family)
+            .flags(vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER);
+        // SAFETY: valid device and queue family.
+        let pool =
+            unsafe { device.raw.create_command_pool(&info, None) }.vk("vkCreateCommandPool")?;
+        let alloc = vk::CommandBufferAllocateInfo::default()
+            .command_pool(pool)
+            .level(vk::CommandBufferLevel::PRIMARY)
+            .command_buffer_count(1);
+        // SAFETY: `pool` was just created.
+        let cmd = match unsafe { device.raw.allocate_command_buffers(&alloc) } {
+            Ok(v) => v[0],
+            Err(e) => {
+                // SAFETY: the pool has no buffers in use.
+                unsafe { device.raw.destroy_command_pool(pool, None) };
+                return Err(GpuError::Vk {
+                    call: "vkAllocateCommandBuffers",
+                    result: e,
+                });
+            }
+        };
+        Ok(Commands {
+            device: device.clone(),
+            pool,
+            cmd,
+            recording: false,
+            pending: None,
+        })
+    }
+
+    fn wait_pending(&mut self) -> Result<()> {
+        if let Some((sem, value)) = self.pending.take() {
+            let sems = [sem];
+            let values = [value];
+            let info = vk::SemaphoreWaitInfo::default()
+                .semaphores(&sems)
+                .values(&values);
+            // SAFETY: the semaphore belongs to a Timeline that outlives its submissions.
+            unsafe { self.device.raw.wait_semaphores(&info, 600_000_000_000) }
+                .vk("vkWaitSemaphores")?;
+        }
+        Ok(())
+    }
+
+    /// Starts recording (waiting first for this buffer's previous submission).
+    pub fn begin(&mut self) -> Result<&mut Self> {
+        self.wait_pending()?;
+        let info = vk::CommandBufferBeginInfo::default()
+            .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
+        // SAFETY: the buffer is not in use (waited above) and was allocated from a resettable pool.
+        unsafe {
+            self.device
+                .raw
+                .reset_command_buffer(self.cmd, vk::CommandBufferResetFlags::empty())
+                .vk("vkResetCommandBuffer")?;
+            self.device
+                .raw
+                .begin_command_buffer(self.cmd, &info)
+                .vk("vkBeginCommandBuffer")?;
+        }
+        self.recording = true;
+        Ok(self)
+    }
+
+    /// Records a dispatch of `pipeline` over `groups` workgroups with the buffers at bindings
+    /// 0..n and the push-constant bytes.
+    pub fn dispatch(
+        &mut self,
+        pipeline: &ComputePipeline,
+        buffers: &[&Buffer],
+        push: &[u8],
+        groups: [u32; 3],
+    ) -> Result<&mut Self> {
+        if buffers.len() != pipeline.bindings as usize {
+            return Err(GpuError::Limit(format!(
+                "{} takes {} buffers, got {}",
+                pipeline.kernel().name(),
+                pipeline.bindings,
+                buffers.len()
+            )));
+        }
+        if push.len() != pipeline.push_constant_bytes as usize {
+            return Err(GpuError::Limit(format!(
+                "{} takes {} push-constant bytes, got {}",
+                pipeline.kernel().name(),
+                pipeline.push_constant_bytes,
+                push.len()
+            )));
+        }
+        let max = self.device.caps().limits.max_compute_work_group_count;
+        if groups.iter().zip(max.iter()).any(|(g, m)| g > m) {
+            return Err(GpuError::Limit(format!(
+                "{}: {groups:?} workgroups exceed the device's {max:?}",
+                pipeline.kernel().name()
+            )));
+        }
+        let infos: Vec<_> = buffers
+            .iter()
+            .map(|b| {
+                [vk::DescriptorBufferInfo {
+                    buffer: b.raw,
+                    offset: 0,
+                    range: vk::WHOLE_SIZE,
+                }]
+            })
+            .collect();
+        let writes: Vec<_> = infos
+            .iter()
+            .enumerate()
+            .map(|(i, info)| {
+                vk::WriteDescriptorSet::default()
+                    .dst_binding(i as u32)
+                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                    .buffer_info(info)
+            })
+            .collect();
+        // SAFETY: recording; the pipeline, its layout and the buffers outlive the submission
+        // (callers wait for it before dropping them).
+        unsafe {
+            let d = &self.device.raw;
+            d.cmd_bind_pipeline(self.cmd, vk::PipelineBindPoint::COMPUTE, pipeline.raw);
+            self.device.push_descriptor.cmd_push_descriptor_set(
+                self.cmd,
+                vk::PipelineBindPoint::COMPUTE,
+                pipeline.layout,
+                0,
+                &writes,
+            );
+            if !push.is_empty() {
+                d.cmd_push_constants(
+                    self.cmd,
+                    pipeline.layout,
+                    vk::ShaderStageFlags::COMPUTE,
+                    0,
+                    push,
+                );
+            }
+            if groups.iter().all(|&g| g > 0) {
+                d.cmd_dispatch(self.cmd, groups[0], groups[1], groups[2]);
+            }
+        }
+        Ok(self)
+    }
+
+    /// Makes all earlier shader and transfer writes visible to later shader and transfer work.
+    pub fn barrier(&mut self) -> &mut Self {
+        let stages = vk::PipelineStageFlags::COMPUTE_SHADER | vk::PipelineStageFlags::TRANSFER;
+        let mb = vk::MemoryBarrier::default()
+            .src_access_mask(vk::AccessFlags::SHADER_WRITE | vk::AccessFlags::TRANSFER_WRITE)
+            .dst_access_mask(
+                vk::AccessFlags::SHADER_READ
+                    | vk::AccessFlags::SHADER_WRITE
+                    | vk::AccessFlags::TRANSFER_READ
+                    | vk::AccessFlags::TRANSFER_WRITE,
+            );
+        // SAFETY: recording.
+        unsafe {
+            self.device.raw.cmd_pipeline_barrier(
+                self.cmd,
+                stages,
+                stages,
+                vk::DependencyFlags::empty(),
+                &[mb],
+                &[],
+                &[],
+            )
+        };
+        self
+    }
+
+    /// Copies `size` bytes between buffers.
+    pub fn copy(
+        &mut self,
+        src: &Buffer,
+        src_offset: u64,
+        dst: &Buffer,
+        dst_offset: u64,
+        size: u64,
+    ) -> &mut Self {
+        let region = vk::BufferCopy {
+            src_offset,
+            dst_offset,
+            size,
+        };
+        // SAFETY: recording; callers keep ranges inside both buffers.
+        unsafe {
+            self.device
+                .raw
+                .cmd_copy_buffer(self.cmd, src.raw, dst.raw, &[region])
+        };
+        self
+    }
+
+    /// Resets the whole timestamp pool (record before the first `timestamp`).
+    pub fn reset_timestamps(&mut self, pool: &TimestampPool) -> &mut Self {
+        // SAFETY: recording; the pool outlives the submission.
+        unsafe {
+            self.device
+                .raw
+                .cmd_reset_query_pool(self.cmd, pool.raw, 0, pool.count)
+        };
+        self
+    }
+
+    /// Writes timestamp `index` once all earlier commands have completed.
+    pub fn timestamp(&mut self, pool: &TimestampPool, index: u32) -> &mut Self {
+        // SAFETY: recording; index < pool.count is the caller's contract, checked by validation.
+        unsafe {
+            self.device.raw.cmd_write_timestamp(
+                self.cmd,
+                vk::PipelineStageFlags::BOTTOM_OF_PIPE,
+                pool.raw,
+                index,
+            )
+        };
+        self
+    }
+
+    /// Ends recording and submits, waiting on `(timeline, value)` pairs and signalling the
+    /// timeline's next value, which is returned. The host does not wait.
+    pub fn submit(&mut self, waits: &[(&Timeline, u64)], signal: &mut Timeline) -> Result<u64> {
+        if !self.recording {
+            return Err(GpuError::Limit("submit without begin".into()));
+        }
+        // SAFETY: recording was begun on this buffer.
+        unsafe { self.device.raw.end_command_buffer(self.cmd) }.vk("vkEndCommandBuffer")?;
+        self.recording = false;
+        let value = signal.next_value();
+        let wait_sems: Vec<_> = waits.iter().map(|(t, _)| t.raw).collect();
+        let wait_values: Vec<_> = waits.iter().map(|(_, v)| *v).collect();
+        let wait_stages = vec![vk::PipelineStageFlags::ALL_COMMANDS; waits.len()];
+        let signal_sems = [signal.raw];
+        let signal_values = [value];
+        let mut timeline_info = vk::TimelineSemaphoreSubmitInfo::default()
+            .wait_semaphore_values(&wait_values)
+            .signal_semaphore_values(&signal_values);
+        let cmds = [self.cmd];
+        let submit = vk::SubmitInfo::default()
+            .wait_semaphores(&wait_sems)
+            .wait_dst_stage_mask(&wait_stages)
+            .command_buffers(&cmds)
+            .signal_semaphores(&signal_sems)
+            .push_next(&mut timeline_info);
+        let _q = self
+            .device
+            .queue_lock
+            .lock()
+            .unwrap_or_else(|p| p.into_inner());
+        // SAFETY: the queue is externally synchronised by `queue_lock`; the command buffer is
+        // fully recorded and every object it references outlives the submission.
+        unsafe {
+            self.device
+                .raw
+                .queue_submit(self.device.queue, &[submit], vk::Fence::null())
+        }
+        .vk("vkQueueSubmit")?;
+        self.pending = Some((signal.raw, value));
+        Ok(value)
+    }
+
+    /// Submits and blocks until the work has finished.
+    pub fn submit_and_wait(&mut self, timeline: &mut Timeline) -> Result<()> {
+        let value = self.submit(&[], timeline)?;
+        timeline.wait(value)?;
+        self.pending = None;
+        Ok(())
+    }
+}
+
+impl Drop for Commands {
+    fn drop(&mut self) {
+        // SAFETY: the queue goes idle before the buffer is freed with its pool, so no submission
+        // still uses it (the timeline it signalled may already be gone).
+        unsafe {
+            {
+                let _q = self
+                    .device
+                    .queue_lock
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner());
+                let _ = self.device.raw.queue_wait_idle(self.device.queue);
+            }
+            self.device.raw.free_command_buffers(self.pool, &[self.cmd]);
+            self.device.raw.destroy_command_pool(self.pool, None);
+        }
+    }
+}

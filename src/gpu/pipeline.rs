@@ -1,0 +1,154 @@
+use std::sync::Arc;
+
+use ash::vk;
+
+use super::device::Device;
+use super::error::VkContext;
+use super::Result;
+use crate::kernels::Kernel;
+
+/// A specialization constant's value.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SpecValue {
+    U32(u32),
+    F32(f32),
+    Bool(bool),
+}
+
+impl SpecValue {
+    fn bytes(self) -> [u8; 4] {
+        match self {
+            SpecValue::U32(v) => v.to_le_bytes(),
+            SpecValue::F32(v) => v.to_le_bytes(),
+            SpecValue::Bool(v) => u32::from(v).to_le_bytes(),
+        }
+    }
+}
+
+/// How to build a compute pipeline from a kernel.
+#[derive(Debug, Clone)]
+pub struct PipelineDesc {
+    pub kernel: Kernel,
+    /// Storage buffers at bindings 0..bindings.
+    pub bindings: u32,
+    /// Bytes of push constants.
+    pub push_constant_bytes: u32,
+    /// (constant_id, value)
+    pub spec: Vec<(u32, SpecValue)>,
+}
+
+/// A compute pipeline with its push-descriptor set layout and pipeline layout.
+pub struct ComputePipeline {
+    device: Arc<Device>,
+    pub(crate) raw: vk::Pipeline,
+    pub(crate) layout: vk::PipelineLayout,
+    set_layout: vk::DescriptorSetLayout,
+    pub(crate) bindings: u32,
+    pub(crate) push_constant_bytes: u32,
+    kernel: Kernel,
+}
+
+impl ComputePipeline {
+    pub fn new(device: &Arc<Device>, desc: &PipelineDesc) -> Result<Self> {
+        let raw_dev = &device.raw;
+        let bindings: Vec<_> = (0..desc.bindings)
+            .map(|b| {
+                vk::DescriptorSetLayoutBinding::default()
+                    .binding(b)
+                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                    .descriptor_count(1)
+                    .stage_flags(vk::ShaderStageFlags::COMPUTE)
+            })
+            .collect();
+        let set_info = vk::DescriptorSetLayoutCreateInfo::default()
+            .flags(vk::DescriptorSetLayoutCreateFlags::PUSH_DESCRIPTOR_KHR)
+            .bindings(&bindings);
+        // SAFETY: valid device; push descriptors were enabled at device creation.
+        let set_layout = unsafe { raw_dev.create_descriptor_set_layout(&set_info, None) }
+            .vk("vkCreateDescriptorSetLayout")?;
+        let mut pipeline = ComputePipeline {
+            device: device.clone(),
+            raw: vk::Pipeline::null(),
+            layout: vk::PipelineLayout::null(),
+            set_layout,
+            bindings: desc.bindings,
+            push_constant_bytes: desc.push_constant_bytes,
+            kernel: desc.kernel,
+        };
+        let ranges = [vk::PushConstantRange::default()
+            .stage_flags(vk::ShaderStageFlags::COMPUTE)
+            .offset(0)
+            .size(desc.push_constant_bytes)];
+        let set_layouts = [set_layout];
+        let mut layout_info = vk::PipelineLayoutCreateInfo::default().set_layouts(&set_layouts);
+        if desc.push_constant_bytes > 0 {
+            layout_info = layout_info.push_constant_ranges(&ranges);
+        }
+        // SAFETY: valid device and layout info.
+        pipeline.layout = unsafe { raw_dev.create_pipeline_layout(&layout_info, None) }
+            .vk("vkCreatePipelineLayout")?;
+
+        let words: Vec<u32> = desc
+            .kernel
+            .spirv_bytes()
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
+            .collect();
+        let module_info = vk::ShaderModuleCreateInfo::default().code(&words);
+        // SAFETY: the SPIR-V was produced by shaderc at build time for this API version.
+        let module = unsafe { raw_dev.create_shader_module(&module_info, None) }
+            .vk("vkCreateShaderModule")?;
+
+        let mut data = Vec::new();
+        let mut entries = Vec::new();
+        for (id, value) in &desc.spec {
+            entries.push(vk::SpecializationMapEntry {
+                constant_id: *id,
+                offset: data.len() as u32,
+                size: 4,
+            });
+            data.extend_from_slice(&value.bytes());
+        }
+        let spec_info = vk::SpecializationInfo::default()
+            .map_entries(&entries)
+            .data(&data);
+        let stage = vk::PipelineShaderStageCreateInfo::default()
+            .stage(vk::ShaderStageFlags::COMPUTE)
+            .module(module)
+            .name(c"main")
+            .specialization_info(&spec_info);
+        let info = vk::ComputePipelineCreateInfo::default()
+            .stage(stage)
+            .layout(pipeline.layout);
+        // SAFETY: all referenced objects are alive; the module may go once the pipeline exists.
+        let created = unsafe {
+            let r = raw_dev.create_compute_pipelines(device.pipeline_cache.raw, &[info], None);
+            raw_dev.destroy_shader_module(module, None);
+            r
+        };
+        pipeline.raw = created.map_err(|(_, e)| e).vk("vkCreateComputePipelines")?[0];
+        Ok(pipeline)
+    }
+
+    /// The kernel it runs.
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+}
+
+impl Drop for ComputePipeline {
+    fn drop(&mut self) {
+        // SAFETY: owners wait for submitted work before dropping pipelines; reverse creation order.
+        unsafe {
+            if self.raw != vk::Pipeline::null() {
+                self.device.raw.destroy_pipeline(self.raw, None);
+            }
+            if self.layout != vk::PipelineLayout::null() {
+                self.device.raw.destroy_pipeline_layout(self.layout, None);
+            }
+            self.device
+                .raw
+                .destroy_descriptor_set_layout(self.set_layout, None);
+        }
+    }
+}

@@ -1,0 +1,14 @@
+//! lfsn: light-field synthesis of volume visualizations on Vulkan compute.
+//!
+//! Stages (one module each): [`gpu`] (the Vulkan layer), [`kernels`] (compiled SPIR-V),
+//! [`volume`] (loading, phantoms, macro cells), [`render`] (rig, transfer function, ray caster and
+//! its reference), [`lightfield`] (output files), [`cli`] (the `lfsn` command).
+
+pub mod cli;
+pub mod fsio;
+pub mod gpu;
+pub mod kernels;
+pub mod lightfield;
+pub mod parallel;
+pub mod render;
+pub mod volume;

@@ -1,0 +1,178 @@
+//! Ray-marching settings and the parameter block shared, byte for byte, by the Vulkan ray caster
+//! (`kernels/raycast.comp`, binding 6) and its Rust reference twin.
+
+use bytemuck::{Pod, Zeroable};
+use serde::Serialize;
+
+use super::rig::{Rig, VIEWS};
+use super::tf::{table_scale, TABLE_LEN};
+use crate::volume::CELL_SIZE;
+
+/// Iterations one kernel invocation runs before it saves its state and the host dispatches again.
+/// The loop has no nested loops, so this stays far below lavapipe's 65,534-iteration limit.
+pub const ITERATION_BUDGET: u32 = 16384;
+
+/// How rays are marched.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MarchSettings {
+    /// Distance between samples, in units of the smallest voxel spacing.
+    pub step_voxels: f32,
+    /// A ray stops once its accumulated alpha reaches this (1 disables early termination, except
+    /// for rays that become exactly opaque).
+    pub early_termination: f32,
+    /// Seed of the per-pixel start offset along the ray; None: no jitter.
+    pub jitter_seed: Option<u32>,
+    /// Empty-space skipping over the macro-cell grid.
+    pub skip: bool,
+}
+
+impl Default for MarchSettings {
+    fn default() -> Self {
+        MarchSettings {
+            step_voxels: 0.5,
+            early_termination: 0.99,
+            jitter_seed: None,
+            skip: true,
+        }
+    }
+}
+
+impl MarchSettings {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.step_voxels.is_finite() && (0.01..=16.0).contains(&self.step_voxels)) {
+            return Err(format!(
+                "step {} voxels must be in [0.01, 16]",
+                self.step_voxels
+            ));
+        }
+        if !(self.early_termination.is_finite()
+            && self.early_termination > 0.0
+            && self.early_termination <= 1.0)
+        {
+            return Err(format!(
+                "early-termination alpha {} must be in (0, 1]",
+                self.early_termination
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One view in a dispatch.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct ViewParams {
+    /// xyz: camera position (world mm), w unused.
+    pub origin: [f32; 4],
+    /// xy: image-plane shift, z: grid index as f32 (seeds the jitter), w unused.
+    pub shift: [f32; 4],
+}
+
+/// The std430 parameter block of the ray caster.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct RaycastParams {
+    pub dims: [u32; 4],
+    pub cells: [u32; 4],
+    pub image: [u32; 4],
+    pub control: [u32; 4],
+    pub inv_spacing: [f32; 4],
+    pub center: [f32; 4],
+    pub forward: [f32; 4],
+    pub right: [f32; 4],
+    pub up: [f32; 4],
+    pub lens: [f32; 4],
+    pub march: [f32; 4],
+    pub views: [ViewParams; VIEWS],
+}
+
+/// What the parameter block needs to know of the volume.
+#[derive(Debug, Clone, Copy)]
+pub struct VolumeShape {
+    pub dims: [usize; 3],
+    pub spacing: [f32; 3],
+    pub chunk_slices: usize,
+}
+
+impl RaycastParams {
+    /// Parameters for rendering `views` (grid indices, at most 36) of `rig`.
+    pub fn new(shape: VolumeShape, rig: &Rig, views: &[usize], march: &MarchSettings) -> Self {
+        let cells = shape.dims.map(|d| d.div_ceil(CELL_SIZE));
+        let min_spacing = shape.spacing.iter().cloned().fold(f32::INFINITY, f32::min);
+        let dt = march.step_voxels * min_spacing;
+        let basis = rig.basis();
+        let [tx, ty] = rig.tan_half();
+        let v4 = |v: glam::Vec3| [v.x, v.y, v.z, 0.0];
+        let mut view_params = [ViewParams::zeroed(); VIEWS];
+        for (slot, &index) in views.iter().enumerate() {
+            let cam = rig.camera(index);
+            view_params[slot] = ViewParams {
+                origin: v4(cam.origin),
+                shift: [cam.shift[0], cam.shift[1], index as f32, 0.0],
+            };
+        }
+        RaycastParams {
+            dims: [
+                shape.dims[0] as u32,
+                shape.dims[1] as u32,
+                shape.dims[2] as u32,
+                shape.chunk_slices as u32,
+            ],
+            cells: [
+                cells[0] as u32,
+                cells[1] as u32,
+                cells[2] as u32,
+                TABLE_LEN as u32,
+            ],
+            image: [
+                rig.width,
+                rig.height,
+                views.len() as u32,
+                march.jitter_seed.unwrap_or(0),
+            ],
+            control: [
+                ITERATION_BUDGET,
+                u32::from(march.jitter_seed.is_some()),
+                0,
+                0,
+            ],
+            inv_spacing: [
+                1.0 / shape.spacing[0],
+                1.0 / shape.spacing[1],
+                1.0 / shape.spacing[2],
+                0.0,
+            ],
+            center: [
+                (shape.dims[0] as f32 - 1.0) * 0.5,
+                (shape.dims[1] as f32 - 1.0) * 0.5,
+                (shape.dims[2] as f32 - 1.0) * 0.5,
+                0.0,
+            ],
+            forward: v4(basis.forward),
+            right: v4(basis.right),
+            up: v4(basis.up),
+            lens: [tx, ty, 2.0 / rig.width as f32, 2.0 / rig.height as f32],
+            march: [dt, 1.0 / dt, march.early_termination, table_scale()],
+            views: view_params,
+        }
+    }
+
+    /// The most loop iterations one ray can need: every sample along the box diagonal plus one
+    /// step per macro cell crossed.
+    pub fn max_iterations(&self) -> u64 {
+        let extent: f32 = (0..3)
+            .map(|a| (self.dims[a] as f32 / self.inv_spacing[a]).powi(2))
+            .sum::<f32>()
+            .sqrt();
+        let samples = (extent / self.march[0]).ceil() as u64 + 2;
+        let cells = u64::from(self.cells[0] + self.cells[1] + self.cells[2]) + 3;
+        samples + cells
+    }
+
+    /// Dispatches needed so no ray runs out of iterations.
+    pub fn passes(&self) -> u32 {
+        self.max_iterations()
+            .div_ceil(u64::from(self.control[0]))
+            .max(1) as u32
+    }
+}

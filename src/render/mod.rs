@@ -1,0 +1,27 @@
+//! Rendering: the camera rig, transfer functions, and the empty-space-skipping ray caster with
+//! its Vulkan driver and its Rust reference twin.
+
+mod march;
+mod raycast_gpu;
+mod raycast_ref;
+mod raycaster;
+mod rig;
+mod tf;
+
+pub use march::{MarchSettings, RaycastParams, ViewParams, VolumeShape, ITERATION_BUDGET};
+pub use raycast_gpu::{GpuRaycaster, GpuTimings};
+pub use raycast_ref::render_view;
+pub use raycaster::{Backend, Raycaster, RenderTimings};
+pub use rig::{Basis, Camera, Rig, CORNERS, GRID, VIEWS};
+pub use tf::{table_scale, ControlPoint, TransferFunction, PRESETS, TABLE_LEN};
+
+/// Errors of rendering.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    #[error("{0}")]
+    Invalid(String),
+    #[error(transparent)]
+    Gpu(#[from] crate::gpu::GpuError),
+    #[error(transparent)]
+    Volume(#[from] crate::volume::VolumeError),
+}

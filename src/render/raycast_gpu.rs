@@ -1,0 +1,278 @@
+//! The Vulkan ray caster: per frame, the transfer-function table and parameters are copied in,
+//! the macro cells are classified against the table, and the ray caster runs in as many
+//! dispatches as the longest ray needs (see `ITERATION_BUDGET`).
+
+use std::sync::Arc;
+
+use super::march::{MarchSettings, RaycastParams, VolumeShape};
+use super::rig::Rig;
+use super::tf::{table_scale, TransferFunction, TABLE_LEN};
+use super::RenderError;
+use crate::gpu::{
+    read_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue,
+    Timeline, TimestampPool,
+};
+use crate::kernels::Kernel;
+use crate::volume::{DeviceVolume, Volume};
+
+/// Workgroup of the ray caster: 8 x 8 pixels (x fastest, so a subgroup is a row of pixels).
+const LOCAL: [u32; 2] = [8, 8];
+
+/// Device timings of one render, ms.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct GpuTimings {
+    pub classify_ms: f64,
+    pub raycast_ms: f64,
+    pub readback_ms: f64,
+    /// Dispatches of the ray caster (more than one per batch when rays need more iterations
+    /// than one dispatch allows).
+    pub dispatches: u32,
+}
+
+/// The ray caster's device state for one volume.
+pub struct GpuRaycaster {
+    device: Arc<Device>,
+    volume: DeviceVolume,
+    classify: ComputePipeline,
+    raycast_skip: ComputePipeline,
+    raycast_noskip: ComputePipeline,
+    tf: Buffer,
+    empty: Buffer,
+    params: Buffer,
+    staging: Buffer,
+    out: Option<(Buffer, Buffer, Buffer)>,
+    commands: Commands,
+    timeline: Timeline,
+    stamps: TimestampPool,
+}
+
+const STAMPS: u32 = 4;
+
+impl GpuRaycaster {
+    /// Uploads the volume and builds its macro-cell grid; `max_binding` lowers the storage
+    /// binding limit (tests use it to exercise volume chunking on small volumes).
+    pub fn new(
+        device: &Arc<Device>,
+        volume: &Volume,
+        max_binding: Option<u64>,
+    ) -> Result<Self, RenderError> {
+        let dv = DeviceVolume::upload(device, volume, max_binding)?;
+        let chunks = SpecValue::U32(dv.layout.chunks as u32);
+        let raycast = |kernel| {
+            ComputePipeline::new(
+                device,
+                &PipelineDesc {
+                    kernel,
+                    bindings: 9,
+                    push_constant_bytes: 4,
+                    spec: vec![
+                        (0, SpecValue::U32(LOCAL[0])),
+                        (1, SpecValue::U32(LOCAL[1])),
+                        (10, chunks),
+                    ],
+                },
+            )
+        };
+        let classify = ComputePipeline::new(
+            device,
+            &PipelineDesc {
+                kernel: Kernel::MacrocellClassify,
+                bindings: 3,
+                push_constant_bytes: 36,
+                spec: vec![],
+            },
+        )?;
+        let ncell = (dv.cells[0] * dv.cells[1] * dv.cells[2]) as u64;
+        let table_bytes = (TABLE_LEN * 16) as u64;
+        let params_bytes = std::mem::size_of::<RaycastParams>() as u64;
+        Ok(GpuRaycaster {
+            device: device.clone(),
+            raycast_skip: raycast(Kernel::RaycastSkip)?,
+            raycast_noskip: raycast(Kernel::RaycastNoskip)?,
+            classify,
+            tf: Buffer::new(device, "tf table", table_bytes, BufferUsage::Storage)?,
+            empty: Buffer::new(device, "cell empty flags", ncell * 4, BufferUsage::Storage)?,
+            params: Buffer::new(device, "raycast params", params_bytes, BufferUsage::Storage)?,
+            staging: Buffer::new(
+                device,
+                "raycast staging",
+                table_bytes + params_bytes,
+                BufferUsage::Upload,
+            )?,
+            out: None,
+            commands: Commands::new(device)?,
+            timeline: Timeline::new(device)?,
+            stamps: TimestampPool::new(device, STAMPS)?,
+            volume: dv,
+        })
+    }
+
+    /// The device volume (dims, chunking, macro-cell build time).
+    pub fn volume(&self) -> &DeviceVolume {
+        &self.volume
+    }
+
+    /// Most views one dispatch may render at this size without an output binding above the
+    /// device's storage-binding limit.
+    fn batch_views(&self, rig: &Rig) -> usize {
+        let per_view = u64::from(rig.width) * u64::from(rig.height) * 16;
+        ((self.device.caps().max_binding_bytes() / per_view) as usize).clamp(1, super::rig::VIEWS)
+    }
+
+    fn ensure_out(&mut self, bytes: u64) -> Result<(), RenderError> {
+        if self.out.as_ref().is_none_or(|(o, _, _)| o.size() < bytes) {
+            self.out = None;
+            let out = Buffer::new(&self.device, "raycast out", bytes, BufferUsage::Storage)?;
+            let state = Buffer::new(
+                &self.device,
+                "raycast state",
+                bytes / 4,
+                BufferUsage::Storage,
+            )?;
+            let readback = Buffer::new(
+                &self.device,
+                "raycast readback",
+                bytes,
+                BufferUsage::Readback,
+            )?;
+            self.out = Some((out, state, readback));
+        }
+        Ok(())
+    }
+
+    /// Renders `views` (grid indices) of `rig`: premultiplied RGBA, views * height * width.
+    pub fn render(
+        &mut self,
+        rig: &Rig,
+        views: &[usize],
+        march: &MarchSettings,
+        tf: &TransferFunction,
+    ) -> Result<(Vec<[f32; 4]>, GpuTimings), RenderError> {
+        rig.validate().map_err(RenderError::Invalid)?;
+        march.validate().map_err(RenderError::Invalid)?;
+        let table = tf.table(march.step_voxels);
+        let mut pixels = Vec::with_capacity(views.len() * (rig.width * rig.height) as usize);
+        let mut timings = GpuTimings::default();
+        for batch in views.chunks(self.batch_views(rig)) {
+            let t = self.render_batch(rig, batch, march, &table, &mut pixels)?;
+            timings.classify_ms += t.classify_ms;
+            timings.raycast_ms += t.raycast_ms;
+            timings.readback_ms += t.readback_ms;
+            timings.dispatches += t.dispatches;
+        }
+        Ok((pixels, timings))
+    }
+
+    fn render_batch(
+        &mut self,
+        rig: &Rig,
+        views: &[usize],
+        march: &MarchSettings,
+        table: &[[f32; 4]],
+        pixels: &mut Vec<[f32; 4]>,
+    ) -> Result<GpuTimings, RenderError> {
+        let n_px = views.len() as u64 * u64::from(rig.width) * u64::from(rig.height);
+        self.ensure_out(n_px * 16)?;
+        let dv = &self.volume;
+        let shape = VolumeShape {
+            dims: dv.dims,
+            spacing: dv.spacing,
+            chunk_slices: dv.layout.chunk_slices,
+        };
+        let params = RaycastParams::new(shape, rig, views, march);
+
+        let table_bytes: &[u8] = bytemuck::cast_slice(table);
+        let params_bytes = bytemuck::bytes_of(&params);
+        let map = self
+            .staging
+            .mapped_mut()
+            .ok_or_else(|| RenderError::Invalid("staging memory is not host-visible".into()))?;
+        map[..table_bytes.len()].copy_from_slice(table_bytes);
+        map[table_bytes.len()..table_bytes.len() + params_bytes.len()]
+            .copy_from_slice(params_bytes);
+
+        let ncell = (dv.cells[0] * dv.cells[1] * dv.cells[2]) as u32;
+        let classify_push = crate::volume::macrocell_push(
+            dv.dims,
+            dv.layout.chunk_slices,
+            dv.cells,
+            TABLE_LEN,
+            table_scale(),
+        );
+        let (out, state, readback) = self.out.as_ref().unwrap();
+        let vol: Vec<&Buffer> = (0..4)
+            .map(|k| &dv.chunks[k.min(dv.chunks.len() - 1)])
+            .collect();
+        let pipeline = if march.skip {
+            &self.raycast_skip
+        } else {
+            &self.raycast_noskip
+        };
+        let bindings = [
+            vol[0],
+            vol[1],
+            vol[2],
+            vol[3],
+            &self.empty,
+            &self.tf,
+            &self.params,
+            out,
+            state,
+        ];
+        let groups = [
+            rig.width.div_ceil(LOCAL[0]),
+            rig.height.div_ceil(LOCAL[1]),
+            views.len() as u32,
+        ];
+        let passes = params.passes();
+
+        let cmds = self.commands.begin()?;
+        cmds.reset_timestamps(&self.stamps)
+            .copy(&self.staging, 0, &self.tf, 0, table_bytes.len() as u64)
+            .copy(
+                &self.staging,
+                table_bytes.len() as u64,
+                &self.params,
+                0,
+                params_bytes.len() as u64,
+            )
+            .barrier()
+            .timestamp(&self.stamps, 0)
+            .dispatch(
+                &self.classify,
+                &[&dv.ranges, &self.tf, &self.empty],
+                &classify_push,
+                [ncell.div_ceil(64), 1, 1],
+            )?
+            .barrier()
+            .timestamp(&self.stamps, 1);
+        for pass in 0..passes {
+            let first = u32::from(pass == 0);
+            cmds.dispatch(pipeline, &bindings, &first.to_le_bytes(), groups)?
+                .barrier();
+        }
+        cmds.timestamp(&self.stamps, 2)
+            .copy(out, 0, readback, 0, n_px * 16)
+            .timestamp(&self.stamps, 3);
+        self.commands.submit_and_wait(&mut self.timeline)?;
+
+        let t = self.stamps.read_ns(STAMPS)?;
+        let bytes = readback
+            .mapped()
+            .ok_or_else(|| RenderError::Invalid("readback memory is not host-visible".into()))?;
+        pixels.extend_from_slice(bytemuck::cast_slice(&bytes[..(n_px * 16) as usize]));
+        Ok(GpuTimings {
+            classify_ms: (t[1] - t[0]) / 1e6,
+            raycast_ms: (t[2] - t[1]) / 1e6,
+            readback_ms: (t[3] - t[2]) / 1e6,
+            dispatches: passes,
+        })
+    }
+
+    /// The per-cell empty flags of the last render (for tests against the CPU classification).
+    pub fn read_empty_flags(&self) -> Result<Vec<u32>, RenderError> {
+        let bytes = read_buffer(&self.device, &self.empty)?;
+        let n = self.volume.cells.iter().product::<usize>();
+        Ok(bytemuck::cast_slice::<u8, u32>(&bytes)[..n].to_vec())
+    }
+}

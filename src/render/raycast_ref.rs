@@ -1,0 +1,261 @@
+//! The reference ray caster: the algorithm of `kernels/raycast.comp` in Rust, operation for
+//! operation and in the same order (f32, no fused multiply-add), so its images match the kernel's
+//! bit for bit wherever the arithmetic is ours to fix. It is also the CPU backend.
+
+use super::march::RaycastParams;
+use crate::volume::{Volume, CELL_SIZE};
+
+const BIG: f32 = 3.0e38;
+const CELL: f32 = CELL_SIZE as f32;
+
+fn hash(mut x: u32) -> u32 {
+    x ^= x >> 16;
+    x = x.wrapping_mul(0x7feb_352d);
+    x ^= x >> 15;
+    x = x.wrapping_mul(0x846c_a68b);
+    x ^= x >> 16;
+    x
+}
+
+type V3 = [f32; 3];
+
+struct Ray<'a> {
+    p: &'a RaycastParams,
+    vol: &'a Volume,
+    table: &'a [[f32; 4]],
+    empty: &'a [u32],
+    o: V3,
+    d: V3,
+    inv_d: V3,
+    moving: [bool; 3],
+    stp: [i32; 3],
+    jitter: f32,
+}
+
+impl Ray<'_> {
+    fn sample_t(&self, i: u32) -> f32 {
+        (i as f32 + self.jitter) * self.p.march[0]
+    }
+
+    fn pos(&self, t: f32) -> V3 {
+        [0, 1, 2].map(|a| self.o[a] + t * self.d[a])
+    }
+
+    fn first_sample_at(&self, t_min: f32) -> u32 {
+        let g = t_min * self.p.march[1] - self.jitter;
+        let mut i = g.ceil().max(0.0) as u32;
+        if i > 0 && self.sample_t(i - 1) >= t_min {
+            i -= 1;
+        }
+        if self.sample_t(i) < t_min {
+            i += 1;
+        }
+        i
+    }
+
+    fn sample_volume(&self, p: V3) -> f32 {
+        let n = [0, 1, 2].map(|a| self.p.dims[a]);
+        let pc = [0, 1, 2].map(|a| p[a].max(0.0).min((n[a] - 1) as f32));
+        let p0 = pc.map(f32::floor);
+        let f = [0, 1, 2].map(|a| pc[a] - p0[a]);
+        let i0 = p0.map(|v| v as usize);
+        let i1 = [0, 1, 2].map(|a| (i0[a] + 1).min(n[a] as usize - 1));
+        let v = |x: usize, y: usize, z: usize| f32::from(self.vol.at(x, y, z));
+        let (v000, v100, v010, v110) = (
+            v(i0[0], i0[1], i0[2]),
+            v(i1[0], i0[1], i0[2]),
+            v(i0[0], i1[1], i0[2]),
+            v(i1[0], i1[1], i0[2]),
+        );
+        let (v001, v101, v011, v111) = (
+            v(i0[0], i0[1], i1[2]),
+            v(i1[0], i0[1], i1[2]),
+            v(i0[0], i1[1], i1[2]),
+            v(i1[0], i1[1], i1[2]),
+        );
+        let c00 = v000 + f[0] * (v100 - v000);
+        let c10 = v010 + f[0] * (v110 - v010);
+        let c01 = v001 + f[0] * (v101 - v001);
+        let c11 = v011 + f[0] * (v111 - v011);
+        let c0 = c00 + f[1] * (c10 - c00);
+        let c1 = c01 + f[1] * (c11 - c01);
+        c0 + f[2] * (c1 - c0)
+    }
+
+    fn classify(&self, s: f32) -> [f32; 4] {
+        let x = s * self.p.march[3];
+        let i = (x as u32).min(self.p.cells[3] - 2) as usize;
+        let f = x - i as f32;
+        let (a, b) = (self.table[i], self.table[i + 1]);
+        [0, 1, 2, 3].map(|c| a[c] + f * (b[c] - a[c]))
+    }
+
+    fn cell_of(&self, p: V3) -> [i32; 3] {
+        [0, 1, 2].map(|a| ((p[a] / CELL).floor() as i32).clamp(0, self.p.cells[a] as i32 - 1))
+    }
+
+    fn cell_exits(&self, c: [i32; 3]) -> V3 {
+        [0, 1, 2].map(|a| {
+            let (plane, inside) = if self.stp[a] > 0 {
+                (c[a] + 1, c[a] + 1 < self.p.cells[a] as i32)
+            } else {
+                (c[a], c[a] > 0)
+            };
+            let t = ((plane * CELL_SIZE as i32) as f32 - self.o[a]) * self.inv_d[a];
+            if self.moving[a] && inside {
+                t
+            } else {
+                BIG
+            }
+        })
+    }
+}
+
+/// Renders slot `slot` of `params` into `out` (width * height RGBA, premultiplied), with the
+/// opacity-corrected `table` and per-cell `empty` flags (used when `skip`).
+pub fn render_view(
+    params: &RaycastParams,
+    vol: &Volume,
+    table: &[[f32; 4]],
+    empty: &[u32],
+    skip: bool,
+    slot: usize,
+    out: &mut [[f32; 4]],
+) {
+    let (w, h) = (params.image[0] as usize, params.image[1] as usize);
+    crate::parallel::for_each_chunk(out, w, |y, row| {
+        for (x, px) in row.iter_mut().enumerate() {
+            *px = render_pixel(params, vol, table, empty, skip, slot, x as u32, y as u32);
+        }
+    });
+    debug_assert_eq!(out.len(), w * h);
+}
+
+#[allow(clippy::too_many_arguments)]
+fn render_pixel(
+    p: &RaycastParams,
+    vol: &Volume,
+    table: &[[f32; 4]],
+    empty: &[u32],
+    skip: bool,
+    slot: usize,
+    x: u32,
+    y: u32,
+) -> [f32; 4] {
+    let view = &p.views[slot];
+    let u = ((x as f32 + 0.5) * p.lens[2] - 1.0) * p.lens[0] + view.shift[0];
+    let v = (1.0 - (y as f32 + 0.5) * p.lens[3]) * p.lens[1] + view.shift[1];
+    let dw: V3 = [0, 1, 2].map(|a| p.forward[a] + u * p.right[a] + v * p.up[a]);
+    let len2 = dw[0] * dw[0] + dw[1] * dw[1] + dw[2] * dw[2];
+    let len = len2.sqrt();
+    let d: V3 = [0, 1, 2].map(|a| dw[a] / len * p.inv_spacing[a]);
+    let o: V3 = [0, 1, 2].map(|a| view.origin[a] * p.inv_spacing[a] + p.center[a]);
+
+    let mut t_enter = 0.0f32;
+    let mut t_exit = BIG;
+    let moving = d.map(|c| c != 0.0);
+    let mut inv_d = [0.0f32; 3];
+    for a in 0..3 {
+        let lo = -0.5f32;
+        let hi = p.dims[a] as f32 - 0.5;
+        if moving[a] {
+            inv_d[a] = 1.0 / d[a];
+            let t0 = (lo - o[a]) * inv_d[a];
+            let t1 = (hi - o[a]) * inv_d[a];
+            t_enter = t_enter.max(t0.min(t1));
+            t_exit = t_exit.min(t0.max(t1));
+        } else if o[a] < lo || o[a] > hi {
+            t_exit = -1.0;
+        }
+    }
+    let jitter = if p.control[1] != 0 {
+        let h = hash(hash(hash(p.image[3]) ^ view.shift[2].to_bits()) ^ (y * p.image[0] + x));
+        (h >> 8) as f32 * (1.0 / 16_777_216.0)
+    } else {
+        0.0
+    };
+    let stp = d.map(|c| {
+        if c > 0.0 {
+            1
+        } else if c < 0.0 {
+            -1
+        } else {
+            0
+        }
+    });
+    let ray = Ray {
+        p,
+        vol,
+        table,
+        empty,
+        o,
+        d,
+        inv_d,
+        moving,
+        stp,
+        jitter,
+    };
+    let mut acc = [0.0f32; 4];
+    if t_exit <= t_enter {
+        return acc;
+    }
+    let mut i = ray.first_sample_at(t_enter);
+    let ert = p.march[2];
+    let mut cell = [0i32; 3];
+    let mut exits = [BIG; 3];
+    if skip {
+        cell = ray.cell_of(ray.pos(ray.sample_t(i)));
+        exits = ray.cell_exits(cell);
+    }
+    loop {
+        let t = ray.sample_t(i);
+        if t >= t_exit {
+            break;
+        }
+        if skip {
+            let t_cell = exits[0].min(exits[1]).min(exits[2]);
+            let cidx = (cell[2] as usize * p.cells[1] as usize + cell[1] as usize)
+                * p.cells[0] as usize
+                + cell[0] as usize;
+            let is_empty = ray.empty[cidx] != 0;
+            if is_empty || t >= t_cell {
+                if is_empty {
+                    if t_cell >= t_exit {
+                        break;
+                    }
+                    i = i.max(ray.first_sample_at(t_cell));
+                }
+                let axis = if exits[0] <= exits[1] {
+                    if exits[0] <= exits[2] {
+                        0
+                    } else {
+                        2
+                    }
+                } else if exits[1] <= exits[2] {
+                    1
+                } else {
+                    2
+                };
+                cell[axis] += stp[axis];
+                if cell[axis] < 0 || cell[axis] >= p.cells[axis] as i32 {
+                    break;
+                }
+                exits = ray.cell_exits(cell);
+                continue;
+            }
+        }
+        let s = ray.classify(ray.sample_volume(ray.pos(t)));
+        let w = (1.0 - acc[3]) * s[3];
+        acc = [
+            acc[0] + w * s[0],
+            acc[1] + w * s[1],
+            acc[2] + w * s[2],
+            acc[3] + w,
+        ];
+        i += 1;
+        if acc[3] >= ert {
+            break;
+        }
+    }
+    acc
+}

@@ -1,0 +1,141 @@
+//! One interface over the two ray-caster backends.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::march::{MarchSettings, RaycastParams, VolumeShape};
+use super::raycast_gpu::GpuRaycaster;
+use super::raycast_ref::render_view;
+use super::rig::Rig;
+use super::tf::{table_scale, TransferFunction};
+use super::RenderError;
+use crate::gpu::Device;
+use crate::volume::{CellGrid, Volume};
+
+/// Where rendering runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    Vulkan,
+    Reference,
+}
+
+/// Timings of one render, ms.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct RenderTimings {
+    /// Building the macro-cell grid (once per volume).
+    pub macrocell_build_ms: f64,
+    /// Classifying the cells against the transfer function (per frame).
+    pub classify_ms: f64,
+    /// Ray casting all requested views.
+    pub raycast_ms: f64,
+    /// raycast_ms divided by the view count.
+    pub ms_per_view: f64,
+    /// Wall time of the whole render call on the host.
+    pub wall_ms: f64,
+    pub dispatches: u32,
+}
+
+/// A ray caster bound to one volume.
+pub enum Raycaster {
+    Vulkan(Box<GpuRaycaster>),
+    Reference {
+        volume: Arc<Volume>,
+        grid: CellGrid,
+        build_ms: f64,
+    },
+}
+
+impl Raycaster {
+    /// A Vulkan ray caster on `device`.
+    pub fn vulkan(device: &Arc<Device>, volume: &Volume) -> Result<Self, RenderError> {
+        Ok(Raycaster::Vulkan(Box::new(GpuRaycaster::new(
+            device, volume, None,
+        )?)))
+    }
+
+    /// The CPU reference ray caster.
+    pub fn reference(volume: Arc<Volume>) -> Self {
+        let start = Instant::now();
+        let grid = CellGrid::build(&volume);
+        Raycaster::Reference {
+            volume,
+            grid,
+            build_ms: start.elapsed().as_secs_f64() * 1e3,
+        }
+    }
+
+    pub fn backend(&self) -> Backend {
+        match self {
+            Raycaster::Vulkan(_) => Backend::Vulkan,
+            Raycaster::Reference { .. } => Backend::Reference,
+        }
+    }
+
+    /// Renders `views` (grid indices, row-major) of `rig`; returns premultiplied RGBA,
+    /// views * height * width, in the order of `views`.
+    pub fn render(
+        &mut self,
+        rig: &Rig,
+        views: &[usize],
+        march: &MarchSettings,
+        tf: &TransferFunction,
+    ) -> Result<(Vec<[f32; 4]>, RenderTimings), RenderError> {
+        if views.is_empty() || views.iter().any(|&v| v >= super::rig::VIEWS) {
+            return Err(RenderError::Invalid(format!(
+                "views {views:?} must be grid indices 0..36"
+            )));
+        }
+        let start = Instant::now();
+        let (pixels, mut t) = match self {
+            Raycaster::Vulkan(gpu) => {
+                let (px, g) = gpu.render(rig, views, march, tf)?;
+                let t = RenderTimings {
+                    macrocell_build_ms: gpu.volume().build_ms,
+                    classify_ms: g.classify_ms,
+                    raycast_ms: g.raycast_ms,
+                    dispatches: g.dispatches,
+                    ..Default::default()
+                };
+                (px, t)
+            }
+            Raycaster::Reference {
+                volume,
+                grid,
+                build_ms,
+            } => {
+                rig.validate().map_err(RenderError::Invalid)?;
+                march.validate().map_err(RenderError::Invalid)?;
+                let table = tf.table(march.step_voxels);
+                let c0 = Instant::now();
+                let empty = grid.classify(&table, table_scale());
+                let classify_ms = c0.elapsed().as_secs_f64() * 1e3;
+                let shape = VolumeShape {
+                    dims: volume.dims,
+                    spacing: volume.spacing,
+                    chunk_slices: volume.dims[2],
+                };
+                let params = RaycastParams::new(shape, rig, views, march);
+                let n = (rig.width * rig.height) as usize;
+                let mut px = vec![[0.0f32; 4]; n * views.len()];
+                let r0 = Instant::now();
+                for (slot, out) in px.chunks_mut(n).enumerate() {
+                    render_view(&params, volume, &table, &empty, march.skip, slot, out);
+                }
+                let t = RenderTimings {
+                    macrocell_build_ms: *build_ms,
+                    classify_ms,
+                    raycast_ms: r0.elapsed().as_secs_f64() * 1e3,
+                    dispatches: 0,
+                    ..Default::default()
+                };
+                (px, t)
+            }
+        };
+        t.ms_per_view = t.raycast_ms / views.len() as f64;
+        t.wall_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok((pixels, t))
+    }
+}

@@ -1,0 +1,177 @@
+//! The volume and its macro-cell grid on the device.
+
+use std::sync::Arc;
+
+use super::macrocell::cell_counts;
+use super::{Volume, VolumeError};
+use crate::gpu::{
+    Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, Timeline,
+    TimestampPool,
+};
+use crate::kernels::Kernel;
+
+/// Storage bindings the kernels accept for one volume (see kernels/include/volume.glsl).
+pub const MAX_CHUNKS: usize = 4;
+
+/// How a volume is split into storage bindings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ChunkLayout {
+    /// First-slice stride between chunks; chunk k holds slices k*s ..= k*s + s (clamped).
+    pub chunk_slices: usize,
+    pub chunks: usize,
+}
+
+impl ChunkLayout {
+    /// Splits `dims` so no chunk exceeds `max_binding` bytes.
+    pub fn new(dims: [usize; 3], max_binding: u64) -> Result<Self, VolumeError> {
+        let slice_bytes = (dims[0] * dims[1] * 2) as u64;
+        let chunk_bytes = |slices: usize| ((slices * dims[0] * dims[1]).div_ceil(2) * 4) as u64;
+        if chunk_bytes(dims[2]) <= max_binding {
+            return Ok(ChunkLayout {
+                chunk_slices: dims[2],
+                chunks: 1,
+            });
+        }
+        let max_slices = (max_binding.saturating_sub(4) / slice_bytes) as usize;
+        if max_slices < 2 {
+            return Err(VolumeError::Invalid(format!(
+                "one slice of {}x{} voxels ({slice_bytes} bytes) does not fit twice in a storage binding of {max_binding} bytes",
+                dims[0], dims[1]
+            )));
+        }
+        let chunk_slices = max_slices - 1;
+        let chunks = dims[2].div_ceil(chunk_slices);
+        if chunks > MAX_CHUNKS {
+            return Err(VolumeError::Invalid(format!(
+                "volume {dims:?} needs {chunks} storage bindings of at most {max_binding} bytes; the kernels take {MAX_CHUNKS}"
+            )));
+        }
+        Ok(ChunkLayout {
+            chunk_slices,
+            chunks,
+        })
+    }
+
+    /// Slices [first, end) held by chunk `k`.
+    pub fn slices(&self, k: usize, nz: usize) -> (usize, usize) {
+        let first = k * self.chunk_slices;
+        (first, (first + self.chunk_slices + 1).min(nz))
+    }
+}
+
+/// A volume uploaded to the device, split into storage bindings, with its macro-cell ranges.
+pub struct DeviceVolume {
+    pub dims: [usize; 3],
+    pub spacing: [f32; 3],
+    pub layout: ChunkLayout,
+    pub chunks: Vec<Buffer>,
+    pub cells: [usize; 3],
+    /// Per cell (min, max) as two u32.
+    pub ranges: Buffer,
+    /// GPU time of the macro-cell build, ms.
+    pub build_ms: f64,
+}
+
+impl DeviceVolume {
+    /// Uploads `volume` and builds its macro-cell grid on the device. `max_binding` overrides
+    /// the device's maxStorageBufferRange (tests use it to force chunking on small volumes).
+    pub fn upload(
+        device: &Arc<Device>,
+        volume: &Volume,
+        max_binding: Option<u64>,
+    ) -> Result<Self, VolumeError> {
+        let limit = max_binding
+            .unwrap_or(device.caps().max_binding_bytes())
+            .min(device.caps().max_binding_bytes());
+        let layout = ChunkLayout::new(volume.dims, limit)?;
+        let [nx, ny, nz] = volume.dims;
+        let slice = nx * ny;
+        let mut timeline = Timeline::new(device)?;
+        let mut cmds = Commands::new(device)?;
+        let mut chunks = Vec::with_capacity(layout.chunks);
+        for k in 0..layout.chunks {
+            let (first, end) = layout.slices(k, nz);
+            let voxels = &volume.data[first * slice..end * slice];
+            let bytes = (voxels.len().div_ceil(2) * 4) as u64;
+            let buffer = Buffer::new(device, "volume chunk", bytes, BufferUsage::Storage)?;
+            let mut staging = Buffer::new(device, "volume staging", bytes, BufferUsage::Upload)?;
+            let map = staging
+                .mapped_mut()
+                .ok_or_else(|| VolumeError::Invalid("staging memory is not host-visible".into()))?;
+            map.fill(0);
+            map[..voxels.len() * 2].copy_from_slice(bytemuck::cast_slice(voxels));
+            cmds.begin()?.copy(&staging, 0, &buffer, 0, bytes);
+            cmds.submit_and_wait(&mut timeline)?;
+            chunks.push(buffer);
+        }
+
+        let cells = cell_counts(volume.dims);
+        let ncell = cells[0] * cells[1] * cells[2];
+        let ranges = Buffer::new(
+            device,
+            "macro-cell ranges",
+            (ncell * 8) as u64,
+            BufferUsage::Storage,
+        )?;
+        let pipeline = ComputePipeline::new(
+            device,
+            &PipelineDesc {
+                kernel: Kernel::MacrocellBuild,
+                bindings: 5,
+                push_constant_bytes: 36,
+                spec: vec![(10, SpecValue::U32(layout.chunks as u32))],
+            },
+        )?;
+        let push = macrocell_push(volume.dims, layout.chunk_slices, cells, 0, 0.0);
+        let stamps = TimestampPool::new(device, 2)?;
+        let mut bind: Vec<&Buffer> = (0..MAX_CHUNKS)
+            .map(|k| &chunks[k.min(chunks.len() - 1)])
+            .collect();
+        bind.push(&ranges);
+        cmds.begin()?
+            .reset_timestamps(&stamps)
+            .timestamp(&stamps, 0)
+            .dispatch(&pipeline, &bind, &push, [(ncell as u32).div_ceil(64), 1, 1])?
+            .timestamp(&stamps, 1);
+        cmds.submit_and_wait(&mut timeline)?;
+        let t = stamps.read_ns(2)?;
+        Ok(DeviceVolume {
+            dims: volume.dims,
+            spacing: volume.spacing,
+            layout,
+            chunks,
+            cells,
+            ranges,
+            build_ms: (t[1] - t[0]) / 1e6,
+        })
+    }
+
+    /// Reads the macro-cell ranges back (for tests against the CPU grid).
+    pub fn read_ranges(&self, device: &Arc<Device>) -> Result<Vec<[u32; 2]>, VolumeError> {
+        let bytes = crate::gpu::read_buffer(device, &self.ranges)?;
+        let n = self.cells[0] * self.cells[1] * self.cells[2];
+        Ok(bytemuck::cast_slice::<u8, [u32; 2]>(&bytes[..n * 8]).to_vec())
+    }
+}
+
+/// Push constants of kernels/macrocell.comp.
+pub(crate) fn macrocell_push(
+    dims: [usize; 3],
+    chunk_slices: usize,
+    cells: [usize; 3],
+    tf_len: usize,
+    tf_scale: f32,
+) -> Vec<u8> {
+    let words: [u32; 9] = [
+        dims[0] as u32,
+        dims[1] as u32,
+        dims[2] as u32,
+        chunk_slices as u32,
+        cells[0] as u32,
+        cells[1] as u32,
+        cells[2] as u32,
+        tf_len as u32,
+        tf_scale.to_bits(),
+    ];
+    bytemuck::cast_slice(&words).to_vec()
+}
