@@ -1,1 +1,85 @@
-fn main() {}
+//! Ray-caster benchmark of issue 2: the MNI volume at 256 x 256, step 0.5 voxel, the sparse MRI
+//! transfer function; ms per view with and without empty-space skipping (and their ratio) and
+//! ms per 36-view light field, in one run, for the two framings of SPEC §8 (bounding-sphere
+//! framing ~690 voxels, and 345 voxels).
+//!
+//! `cargo bench --bench raycast` (set LFSN_BENCH_VOLUME to use another volume, LFSN_BENCH_RUNS
+//! for the number of timed runs, default 3; the first, untimed run pays the pipeline compile).
+
+use std::sync::Arc;
+
+use lfsn::render::{MarchSettings, Raycaster, Rig, TransferFunction, VIEWS};
+use lfsn::volume::{Volume, Window};
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+fn main() {
+    let path = std::env::var("LFSN_BENCH_VOLUME")
+        .unwrap_or_else(|_| "../shared/data/mni152_t1_1mm.nii.gz".into());
+    let runs: usize = std::env::var("LFSN_BENCH_RUNS")
+        .ok()
+        .and_then(|r| r.parse().ok())
+        .unwrap_or(3);
+    let volume = match Volume::open(&path, Window::Range) {
+        Ok(v) => Arc::new(v),
+        Err(e) => {
+            eprintln!("raycast bench: {e}");
+            std::process::exit(1);
+        }
+    };
+    let device = lfsn::cli::open_device().expect("a Vulkan device");
+    let mut raycaster = Raycaster::vulkan(&device, &volume).expect("upload");
+    let tf = TransferFunction::preset("mri-sparse").unwrap();
+    let views: Vec<usize> = (0..VIEWS).collect();
+    let mut rows = Vec::new();
+    let framed = Rig::framing(volume.extent_mm(), 256);
+    for (framing, distance) in [("bounding_sphere", framed.distance), ("close_345", 345.0)] {
+        let rig = Rig {
+            distance,
+            ..framed.clone()
+        };
+        let mut per_view = [0.0f64; 2];
+        for (k, skip) in [true, false].into_iter().enumerate() {
+            let march = MarchSettings {
+                skip,
+                ..MarchSettings::default()
+            };
+            raycaster
+                .render(&rig, &views, &march, &tf)
+                .expect("warm-up render");
+            let times: Vec<f64> = (0..runs)
+                .map(|_| {
+                    raycaster
+                        .render(&rig, &views, &march, &tf)
+                        .expect("render")
+                        .1
+                        .ms_per_view
+                })
+                .collect();
+            per_view[k] = median(times);
+        }
+        rows.push(serde_json::json!({
+            "framing": framing,
+            "distance_mm": distance,
+            "ms_per_view_skip": per_view[0],
+            "ms_per_view_noskip": per_view[1],
+            "skip_speedup": per_view[1] / per_view[0],
+            "ms_per_lightfield_skip": per_view[0] * VIEWS as f64,
+            "ms_per_lightfield_noskip": per_view[1] * VIEWS as f64,
+        }));
+    }
+    let report = serde_json::json!({
+        "bench": "raycast",
+        "device": device.caps().name,
+        "volume": volume.source,
+        "size": 256,
+        "step_voxels": 0.5,
+        "transfer_function": "mri-sparse",
+        "runs": runs,
+        "results": rows,
+    });
+    println!("{}", serde_json::to_string_pretty(&report).unwrap());
+}

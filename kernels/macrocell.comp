@@ -11,7 +11,7 @@
 
 layout(local_size_x = 64) in;
 
-const uint CELL = 16u;
+const uint CELL = 8u;
 
 layout(push_constant) uniform Push {
     uvec4 dims;   // xyz voxel count, w = slices per chunk
@@ -21,7 +21,7 @@ layout(push_constant) uniform Push {
 
 #ifdef MODE_BUILD
 #include "volume.glsl"
-layout(std430, set = 0, binding = 4) writeonly buffer Ranges { uvec2 ranges[]; };
+layout(std430, set = 0, binding = 8) writeonly buffer Ranges { uvec2 ranges[]; };
 
 void main() {
     uint c = gl_GlobalInvocationID.x;
@@ -37,7 +37,7 @@ void main() {
         uint zl = z - chunk * pc.dims.w;
         for (uint y = lo.y; y <= hi.y; ++y) {
             for (uint x = lo.x; x <= hi.x; ++x) {
-                uint v = volume_voxel(chunk, pc.dims.xyz, x, y, zl);
+                uint v = volume_pair(chunk, pc.dims.xyz, x, y, zl) & 0xffffu;
                 vmin = min(vmin, v);
                 vmax = max(vmax, v);
             }
@@ -49,7 +49,8 @@ void main() {
 
 #ifdef MODE_CLASSIFY
 layout(std430, set = 0, binding = 0) readonly buffer Ranges { uvec2 ranges[]; };
-layout(std430, set = 0, binding = 1) readonly buffer Tf { vec4 tf[]; };
+// Per entry: f16 (r, g, b, a) of the entry and of the next one, as in raycast.comp.
+layout(std430, set = 0, binding = 1) readonly buffer Tf { uvec4 tf[]; };
 layout(std430, set = 0, binding = 2) writeonly buffer Empty { uint empty[]; };
 
 void main() {
@@ -64,7 +65,7 @@ void main() {
     int hi = clamp(int(floor(float(r.y) * pc.tf_scale)) + 2, 0, last);
     uint is_empty = 1u;
     for (int i = lo; i <= hi; ++i) {
-        if (tf[i].a > 0.0) {
+        if (unpackHalf2x16(tf[i].y).y > 0.0) {
             is_empty = 0u;
             break;
         }

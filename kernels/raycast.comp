@@ -19,7 +19,7 @@
 
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z = 1) in;
 
-const uint CELL = 16u;
+const uint CELL = 8u;
 const uint DONE = 0xffffffffu;
 const float BIG = 3.0e38;
 
@@ -28,9 +28,10 @@ struct ViewParams {
     vec4 shift;    // xy: image-plane shift (convergence plane), z: grid index
 };
 
-layout(std430, set = 0, binding = 4) readonly buffer Empty { uint cell_empty[]; };
-layout(std430, set = 0, binding = 5) readonly buffer Tf { vec4 tf[]; };
-layout(std430, set = 0, binding = 6) readonly buffer Params {
+layout(std430, set = 0, binding = 8) readonly buffer Empty { uint cell_empty[]; };
+// Per entry: f16 (r, g, b, a) of the entry and of the next one, so a lookup is one 16-byte load.
+layout(std430, set = 0, binding = 9) readonly buffer Tf { uvec4 tf[]; };
+layout(std430, set = 0, binding = 10) readonly buffer Params {
     uvec4 dims;        // xyz voxels, w = slices per chunk
     uvec4 cells;       // xyz macro cells, w = transfer-function table length
     uvec4 image;       // width, height, views in this dispatch, jitter seed
@@ -44,10 +45,20 @@ layout(std430, set = 0, binding = 6) readonly buffer Params {
     vec4 march;        // x: dt (mm), y: 1/dt, z: early-termination alpha, w: table scale
     ViewParams views[36];
 } P;
-layout(std430, set = 0, binding = 7) buffer Out { vec4 out_rgba[]; };
-layout(std430, set = 0, binding = 8) buffer State { uint next_sample[]; };
+layout(std430, set = 0, binding = 11) buffer Out { vec4 out_rgba[]; };
+layout(std430, set = 0, binding = 12) buffer State { uint next_sample[]; };
 
 layout(push_constant) uniform Push { uint first_pass; } pc;
+
+// Parameters the march loop uses, copied out of the storage buffer once per invocation: on
+// lavapipe every storage load in the loop would otherwise be repeated per iteration.
+uvec3 g_dims;
+uint g_chunk_slices;
+ivec3 g_cells;
+uint g_tf_last;
+float g_dt;
+float g_inv_dt;
+float g_scale;
 
 uint hash(uint x) {
     x ^= x >> 16u; x *= 0x7feb352du;
@@ -58,22 +69,22 @@ uint hash(uint x) {
 
 // Trilinear sample (u16 units) at voxel position p, clamped to the edge voxels.
 float sample_volume(vec3 p) {
-    precise vec3 pc_ = clamp(p, vec3(0.0), vec3(P.dims.xyz - 1u));
+    precise vec3 pc_ = clamp(p, vec3(0.0), vec3(g_dims - 1u));
     precise vec3 p0 = floor(pc_);
     precise vec3 f = pc_ - p0;
     uvec3 i0 = uvec3(p0);
-    uvec3 i1 = min(i0 + 1u, P.dims.xyz - 1u);
-    uint chunk = volume_chunk(i0.z, P.dims.w);
-    uint z0 = i0.z - chunk * P.dims.w;
-    uint z1 = i1.z - chunk * P.dims.w;
-    float v000 = float(volume_voxel(chunk, P.dims.xyz, i0.x, i0.y, z0));
-    float v100 = float(volume_voxel(chunk, P.dims.xyz, i1.x, i0.y, z0));
-    float v010 = float(volume_voxel(chunk, P.dims.xyz, i0.x, i1.y, z0));
-    float v110 = float(volume_voxel(chunk, P.dims.xyz, i1.x, i1.y, z0));
-    float v001 = float(volume_voxel(chunk, P.dims.xyz, i0.x, i0.y, z1));
-    float v101 = float(volume_voxel(chunk, P.dims.xyz, i1.x, i0.y, z1));
-    float v011 = float(volume_voxel(chunk, P.dims.xyz, i0.x, i1.y, z1));
-    float v111 = float(volume_voxel(chunk, P.dims.xyz, i1.x, i1.y, z1));
+    uvec3 i1 = min(i0 + 1u, g_dims - 1u); // x+1 comes with the pair
+    uint chunk = volume_chunk(i0.z, g_chunk_slices);
+    uint z0 = i0.z - chunk * g_chunk_slices;
+    uint z1 = i1.z - chunk * g_chunk_slices;
+    uint w00 = volume_pair(chunk, g_dims, i0.x, i0.y, z0);
+    uint w10 = volume_pair(chunk, g_dims, i0.x, i1.y, z0);
+    uint w01 = volume_pair(chunk, g_dims, i0.x, i0.y, z1);
+    uint w11 = volume_pair(chunk, g_dims, i0.x, i1.y, z1);
+    float v000 = float(w00 & 0xffffu), v100 = float(w00 >> 16u);
+    float v010 = float(w10 & 0xffffu), v110 = float(w10 >> 16u);
+    float v001 = float(w01 & 0xffffu), v101 = float(w01 >> 16u);
+    float v011 = float(w11 & 0xffffu), v111 = float(w11 >> 16u);
     precise float c00 = v000 + f.x * (v100 - v000);
     precise float c10 = v010 + f.x * (v110 - v010);
     precise float c01 = v001 + f.x * (v101 - v001);
@@ -86,17 +97,18 @@ float sample_volume(vec3 p) {
 
 // Opacity-corrected RGBA of a sample value, linear between table entries.
 vec4 classify(float s) {
-    precise float x = s * P.march.w;
-    uint i = min(uint(x), P.cells.w - 2u);
+    precise float x = s * g_scale;
+    uint i = min(uint(x), g_tf_last);
     precise float f = x - float(i);
-    vec4 a = tf[i];
-    vec4 b = tf[i + 1u];
+    uvec4 e = tf[i];
+    vec4 a = vec4(unpackHalf2x16(e.x), unpackHalf2x16(e.y));
+    vec4 b = vec4(unpackHalf2x16(e.z), unpackHalf2x16(e.w));
     precise vec4 r = a + f * (b - a);
     return r;
 }
 
 float sample_t(uint i, float jitter) {
-    precise float t = (float(i) + jitter) * P.march.x;
+    precise float t = (float(i) + jitter) * g_dt;
     return t;
 }
 
@@ -107,27 +119,34 @@ vec3 sample_pos(vec3 o, vec3 d, float t) {
 
 // The first sample index whose t is at least t_min.
 uint first_sample_at(float t_min, float jitter) {
-    precise float g = t_min * P.march.y - jitter;
+    precise float g = t_min * g_inv_dt - jitter;
     uint i = uint(max(ceil(g), 0.0));
     if (i > 0u && sample_t(i - 1u, jitter) >= t_min) i -= 1u;
     if (sample_t(i, jitter) < t_min) i += 1u;
     return i;
 }
 
-ivec3 cell_of(vec3 p) {
-    return clamp(ivec3(floor(p / float(CELL))), ivec3(0), ivec3(P.cells.xyz) - 1);
+bool is_empty(ivec3 c) {
+    return cell_empty[(c.z * g_cells.y + c.y) * g_cells.x + c.x] != 0u;
 }
 
-// Ray parameter where the ray leaves cell c along each axis (BIG where it never does).
+ivec3 cell_of(vec3 p) {
+    return clamp(ivec3(floor(p / float(CELL))), ivec3(0), g_cells - 1);
+}
+
+// Ray parameter where the ray leaves cell c along axis a (BIG where it never does). Written
+// without a loop: lavapipe counts the iterations of nested loops against one limit.
+float axis_exit(int c, int a, float o, float inv_d, bool moving, int stp) {
+    int plane = stp > 0 ? c + 1 : c;
+    bool inside = stp > 0 ? c + 1 < g_cells[a] : c > 0;
+    precise float t = (float(plane * int(CELL)) - o) * inv_d;
+    return (moving && inside) ? t : BIG;
+}
+
 vec3 cell_exits(ivec3 c, vec3 o, vec3 inv_d, bvec3 moving, ivec3 stp) {
-    vec3 r;
-    for (int a = 0; a < 3; ++a) {
-        int plane = stp[a] > 0 ? c[a] + 1 : c[a];
-        bool inside = stp[a] > 0 ? c[a] + 1 < int(P.cells[a]) : c[a] > 0;
-        precise float t = (float(plane * int(CELL)) - o[a]) * inv_d[a];
-        r[a] = (moving[a] && inside) ? t : BIG;
-    }
-    return r;
+    return vec3(axis_exit(c.x, 0, o.x, inv_d.x, moving.x, stp.x),
+                axis_exit(c.y, 1, o.y, inv_d.y, moving.y, stp.y),
+                axis_exit(c.z, 2, o.z, inv_d.z, moving.z, stp.z));
 }
 
 void main() {
@@ -137,6 +156,13 @@ void main() {
     if (gid.x >= width || gid.y >= height || gid.z >= P.image.z) return;
     uint pix = (gid.z * height + gid.y) * width + gid.x;
     if (pc.first_pass == 0u && next_sample[pix] == DONE) return;
+    g_dims = P.dims.xyz;
+    g_chunk_slices = P.dims.w;
+    g_cells = ivec3(P.cells.xyz);
+    g_tf_last = P.cells.w - 2u;
+    g_dt = P.march.x;
+    g_inv_dt = P.march.y;
+    g_scale = P.march.w;
 
     ViewParams view = P.views[gid.z];
     precise float u = ((float(gid.x) + 0.5) * P.lens.z - 1.0) * P.lens.x + view.shift.x;
@@ -184,17 +210,20 @@ void main() {
     }
 
     float ert = P.march.z;
+    uint budget = P.control.x;
     bool done = i == DONE;
     ivec3 stp = ivec3(sign(d));
 #if SKIP
     ivec3 cell = ivec3(0);
     vec3 exits = vec3(BIG);
+    bool empty = false;
     if (!done) {
         cell = cell_of(sample_pos(o, d, sample_t(i, jitter)));
         exits = cell_exits(cell, o, inv_d, moving, stp);
+        empty = is_empty(cell);
     }
 #endif
-    for (uint it = 0u; it < P.control.x && !done; ++it) {
+    for (uint it = 0u; it < budget && !done; ++it) {
         float t = sample_t(i, jitter);
         if (t >= t_exit) {
             done = true;
@@ -202,8 +231,6 @@ void main() {
         }
 #if SKIP
         float t_cell = min(min(exits.x, exits.y), exits.z);
-        uint cidx = (uint(cell.z) * P.cells.y + uint(cell.y)) * P.cells.x + uint(cell.x);
-        bool empty = cell_empty[cidx] != 0u;
         if (empty || t >= t_cell) {
             // Leave the cell: skip its remaining samples (all of alpha 0 when it is empty).
             if (empty) {
@@ -215,11 +242,12 @@ void main() {
             }
             int axis = exits.x <= exits.y ? (exits.x <= exits.z ? 0 : 2) : (exits.y <= exits.z ? 1 : 2);
             cell[axis] += stp[axis];
-            if (cell[axis] < 0 || cell[axis] >= int(P.cells[axis])) {
+            if (cell[axis] < 0 || cell[axis] >= g_cells[axis]) {
                 done = true;
                 break;
             }
             exits = cell_exits(cell, o, inv_d, moving, stp);
+            empty = is_empty(cell);
             continue;
         }
 #endif

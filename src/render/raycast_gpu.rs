@@ -6,14 +6,14 @@ use std::sync::Arc;
 
 use super::march::{MarchSettings, RaycastParams, VolumeShape};
 use super::rig::Rig;
-use super::tf::{table_scale, TransferFunction, TABLE_LEN};
+use super::tf::{pack_table, table_scale, TransferFunction, TABLE_LEN};
 use super::RenderError;
 use crate::gpu::{
     read_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue,
     Timeline, TimestampPool,
 };
 use crate::kernels::Kernel;
-use crate::volume::{DeviceVolume, Volume};
+use crate::volume::{DeviceVolume, Volume, MAX_CHUNKS};
 
 /// Workgroup of the ray caster: 8 x 8 pixels (x fastest, so a subgroup is a row of pixels).
 const LOCAL: [u32; 2] = [8, 8];
@@ -63,7 +63,7 @@ impl GpuRaycaster {
                 device,
                 &PipelineDesc {
                     kernel,
-                    bindings: 9,
+                    bindings: MAX_CHUNKS as u32 + 5,
                     push_constant_bytes: 4,
                     spec: vec![
                         (0, SpecValue::U32(LOCAL[0])),
@@ -181,7 +181,8 @@ impl GpuRaycaster {
         };
         let params = RaycastParams::new(shape, rig, views, march);
 
-        let table_bytes: &[u8] = bytemuck::cast_slice(table);
+        let packed = pack_table(table);
+        let table_bytes: &[u8] = bytemuck::cast_slice(&packed);
         let params_bytes = bytemuck::bytes_of(&params);
         let map = self
             .staging
@@ -200,25 +201,15 @@ impl GpuRaycaster {
             table_scale(),
         );
         let (out, state, readback) = self.out.as_ref().unwrap();
-        let vol: Vec<&Buffer> = (0..4)
-            .map(|k| &dv.chunks[k.min(dv.chunks.len() - 1)])
-            .collect();
         let pipeline = if march.skip {
             &self.raycast_skip
         } else {
             &self.raycast_noskip
         };
-        let bindings = [
-            vol[0],
-            vol[1],
-            vol[2],
-            vol[3],
-            &self.empty,
-            &self.tf,
-            &self.params,
-            out,
-            state,
-        ];
+        let mut bindings: Vec<&Buffer> = (0..MAX_CHUNKS)
+            .map(|k| &dv.chunks[k.min(dv.chunks.len() - 1)])
+            .collect();
+        bindings.extend([&self.empty, &self.tf, &self.params, out, state]);
         let groups = [
             rig.width.div_ceil(LOCAL[0]),
             rig.height.div_ceil(LOCAL[1]),

@@ -163,7 +163,8 @@ impl TransferFunction {
 
     /// The lookup table for a step of `step_voxels`: entry i is the function at i/(LEN-1), with
     /// alpha corrected for the step, 1 - (1 - a)^step (computed here, in f64, so the kernels do
-    /// no transcendental).
+    /// no transcendental), each value rounded to f16 (the precision the device table holds;
+    /// relative error 2^-11, subnormal below 6.1e-5).
     pub fn table(&self, step_voxels: f32) -> Vec<[f32; 4]> {
         (0..TABLE_LEN)
             .map(|i| {
@@ -173,10 +174,30 @@ impl TransferFunction {
                 } else {
                     1.0 - (1.0 - f64::from(a)).powf(f64::from(step_voxels))
                 };
-                [r, g, b, corrected as f32]
+                [r, g, b, corrected as f32].map(|c| half::f16::from_f32(c).to_f32())
             })
             .collect()
     }
+}
+
+/// The device form of a table: per entry the f16 RGBA of the entry and of the next (the last
+/// entry repeats itself), so a lookup is one 16-byte load.
+pub fn pack_table(table: &[[f32; 4]]) -> Vec<[u32; 4]> {
+    let pack = |lo: f32, hi: f32| {
+        u32::from(half::f16::from_f32(lo).to_bits())
+            | u32::from(half::f16::from_f32(hi).to_bits()) << 16
+    };
+    (0..table.len())
+        .map(|i| {
+            let (a, b) = (table[i], table[(i + 1).min(table.len() - 1)]);
+            [
+                pack(a[0], a[1]),
+                pack(a[2], a[3]),
+                pack(b[0], b[1]),
+                pack(b[2], b[3]),
+            ]
+        })
+        .collect()
 }
 
 /// Table position per u16 voxel unit.

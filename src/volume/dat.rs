@@ -67,16 +67,20 @@ pub(super) fn load(path: &Path, window: Window) -> Result<Volume, VolumeError> {
                 spacing = three::<f32>(value)
                     .ok_or_else(|| err(format!("line {}: Spacing needs 3 numbers", n + 1)))?
             }
-            "format" => format = Some(match value.to_ascii_uppercase().as_str() {
-                "UCHAR" | "UINT8" => Format::U8,
-                "SHORT" | "INT16" => Format::I16,
-                "USHORT" | "UINT16" => Format::U16,
-                "FLOAT" | "FLOAT32" => Format::F32,
-                other => return Err(err(format!(
+            "format" => {
+                format = Some(match value.to_ascii_uppercase().as_str() {
+                    "UCHAR" | "UINT8" => Format::U8,
+                    "SHORT" | "INT16" => Format::I16,
+                    "USHORT" | "UINT16" => Format::U16,
+                    "FLOAT" | "FLOAT32" => Format::F32,
+                    other => {
+                        return Err(err(format!(
                     "line {}: Format {other} is not supported (UINT8, INT16, UINT16, FLOAT32 are)",
                     n + 1
-                ))),
-            }),
+                )))
+                    }
+                })
+            }
             "byteorder" | "endianness" => big = value.to_ascii_lowercase().starts_with("big"),
             _ => {} // Inviwo writes more keys (DataRange, ValueRange, Modality...) that we do not need.
         }

@@ -11,7 +11,10 @@ use crate::gpu::{
 use crate::kernels::Kernel;
 
 /// Storage bindings the kernels accept for one volume (see kernels/include/volume.glsl).
-pub const MAX_CHUNKS: usize = 4;
+pub const MAX_CHUNKS: usize = 8;
+
+/// Bytes per voxel on the device: each word holds the voxel and its +x neighbour.
+const VOXEL_BYTES: usize = 4;
 
 /// How a volume is split into storage bindings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -24,15 +27,15 @@ pub struct ChunkLayout {
 impl ChunkLayout {
     /// Splits `dims` so no chunk exceeds `max_binding` bytes.
     pub fn new(dims: [usize; 3], max_binding: u64) -> Result<Self, VolumeError> {
-        let slice_bytes = (dims[0] * dims[1] * 2) as u64;
-        let chunk_bytes = |slices: usize| ((slices * dims[0] * dims[1]).div_ceil(2) * 4) as u64;
+        let slice_bytes = (dims[0] * dims[1] * VOXEL_BYTES) as u64;
+        let chunk_bytes = |slices: usize| slices as u64 * slice_bytes;
         if chunk_bytes(dims[2]) <= max_binding {
             return Ok(ChunkLayout {
                 chunk_slices: dims[2],
                 chunks: 1,
             });
         }
-        let max_slices = (max_binding.saturating_sub(4) / slice_bytes) as usize;
+        let max_slices = (max_binding / slice_bytes) as usize;
         if max_slices < 2 {
             return Err(VolumeError::Invalid(format!(
                 "one slice of {}x{} voxels ({slice_bytes} bytes) does not fit twice in a storage binding of {max_binding} bytes",
@@ -117,7 +120,7 @@ impl DeviceVolume {
             device,
             &PipelineDesc {
                 kernel: Kernel::MacrocellBuild,
-                bindings: 5,
+                bindings: MAX_CHUNKS as u32 + 1,
                 push_constant_bytes: 36,
                 spec: vec![(10, SpecValue::U32(layout.chunks as u32))],
             },

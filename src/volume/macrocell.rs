@@ -5,7 +5,7 @@
 use super::Volume;
 
 /// Voxels per cell edge.
-pub const CELL_SIZE: usize = 16;
+pub const CELL_SIZE: usize = 8;
 
 /// Per-cell (min, max) of the normalised voxels, x fastest.
 #[derive(Debug, Clone, PartialEq, Eq)]

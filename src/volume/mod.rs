@@ -11,7 +11,7 @@ mod phantom;
 use std::path::{Path, PathBuf};
 
 pub(crate) use device::macrocell_push;
-pub use device::{ChunkLayout, DeviceVolume};
+pub use device::{ChunkLayout, DeviceVolume, MAX_CHUNKS};
 pub use macrocell::{CellGrid, CELL_SIZE};
 pub use normalise::Window;
 pub use phantom::Phantom;
