@@ -89,9 +89,9 @@ fn main() {
         let mut opts = shaderc::CompileOptions::new().unwrap();
         opts.set_target_env(
             shaderc::TargetEnv::Vulkan,
-            shaderc::EnvVersion::Vulkan1_3 as u32,
+            shaderc::EnvVersion::Vulkan1_2 as u32,
         );
-        opts.set_target_spirv(shaderc::SpirvVersion::V1_6);
+        opts.set_target_spirv(shaderc::SpirvVersion::V1_5);
         opts.set_optimization_level(shaderc::OptimizationLevel::Performance);
         opts.set_generate_debug_info();
         for (k, val) in &v.defines {

@@ -16,7 +16,7 @@ use crate::kernels::Kernel;
 use crate::volume::{DeviceVolume, Volume, MAX_CHUNKS};
 
 /// Workgroup of the ray caster: 8 x 8 pixels (x fastest, so a subgroup is a row of pixels).
-const LOCAL: [u32; 2] = [8, 8];
+const LOCAL: [u32; 2] = [16, 4];
 
 /// Device timings of one render, ms.
 #[derive(Debug, Clone, Copy, Default, serde::Serialize)]

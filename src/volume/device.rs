@@ -95,14 +95,19 @@ impl DeviceVolume {
         for k in 0..layout.chunks {
             let (first, end) = layout.slices(k, nz);
             let voxels = &volume.data[first * slice..end * slice];
-            let bytes = (voxels.len().div_ceil(2) * 4) as u64;
+            let bytes = (voxels.len() * VOXEL_BYTES) as u64;
             let buffer = Buffer::new(device, "volume chunk", bytes, BufferUsage::Storage)?;
             let mut staging = Buffer::new(device, "volume staging", bytes, BufferUsage::Upload)?;
             let map = staging
                 .mapped_mut()
                 .ok_or_else(|| VolumeError::Invalid("staging memory is not host-visible".into()))?;
-            map.fill(0);
-            map[..voxels.len() * 2].copy_from_slice(bytemuck::cast_slice(voxels));
+            let words: &mut [u32] =
+                bytemuck::cast_slice_mut(&mut map[..voxels.len() * VOXEL_BYTES]);
+            for (row_out, row) in words.chunks_exact_mut(nx).zip(voxels.chunks_exact(nx)) {
+                for x in 0..nx {
+                    row_out[x] = u32::from(row[x]) | (u32::from(row[(x + 1).min(nx - 1)]) << 16);
+                }
+            }
             cmds.begin()?.copy(&staging, 0, &buffer, 0, bytes);
             cmds.submit_and_wait(&mut timeline)?;
             chunks.push(buffer);

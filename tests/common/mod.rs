@@ -1,0 +1,132 @@
+//! Shared test helpers: a device with the Khronos validation layer (a test fails on any
+//! validation message, including those reported while the device is destroyed), image metrics,
+//! and the volumes and rigs the tests share.
+#![allow(dead_code)]
+
+use std::sync::{Arc, Mutex};
+
+use lfsn::gpu::{Device, DevicePreference, Instance, Validation};
+use lfsn::render::{MarchSettings, Raycaster, Rig, TransferFunction};
+use lfsn::volume::Volume;
+
+/// A validated device and the store its messages go to.
+pub struct Gpu {
+    pub device: Arc<Device>,
+    messages: Arc<Mutex<Vec<String>>>,
+}
+
+/// Opens the device with validation required (the Quick start installs the layer).
+pub fn gpu() -> Gpu {
+    let instance = Instance::new(Validation::Required)
+        .expect("Vulkan instance with VK_LAYER_KHRONOS_validation");
+    let messages = instance.validation_messages();
+    let device = Device::new(instance, &DevicePreference::from_env()).expect("a Vulkan device");
+    Gpu { device, messages }
+}
+
+impl Gpu {
+    /// Drops the device (and with it the instance) and fails on any validation message.
+    pub fn finish(self) {
+        let Gpu { device, messages } = self;
+        drop(device);
+        let msgs = messages.lock().unwrap();
+        assert!(msgs.is_empty(), "validation messages:\n{}", msgs.join("\n"));
+    }
+}
+
+/// Per-channel comparison of two RGBA float images.
+#[derive(Debug, Clone, Copy)]
+pub struct Diff {
+    /// Largest absolute difference of the float values.
+    pub max_abs: f32,
+    /// Largest difference of the RGBA8 quantisation, in 1/255 steps.
+    pub max_u8: u8,
+    /// PSNR of the RGBA8 images, dB (infinite when identical).
+    pub psnr_db: f64,
+    /// Fraction of channels that are bit-identical.
+    pub identical: f64,
+}
+
+pub fn to_u8(v: f32) -> u8 {
+    (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
+}
+
+pub fn diff(a: &[[f32; 4]], b: &[[f32; 4]]) -> Diff {
+    assert_eq!(a.len(), b.len());
+    let (mut max_abs, mut max_u8, mut se, mut same) = (0.0f32, 0u8, 0.0f64, 0usize);
+    for (p, q) in a.iter().zip(b) {
+        for c in 0..4 {
+            assert!(p[c].is_finite() && q[c].is_finite(), "non-finite output");
+            max_abs = max_abs.max((p[c] - q[c]).abs());
+            let d = to_u8(p[c]).abs_diff(to_u8(q[c]));
+            max_u8 = max_u8.max(d);
+            se += f64::from(d) * f64::from(d);
+            same += usize::from(p[c].to_bits() == q[c].to_bits());
+        }
+    }
+    let n = (a.len() * 4) as f64;
+    let mse = se / n;
+    let psnr_db = if mse == 0.0 {
+        f64::INFINITY
+    } else {
+        10.0 * (255.0f64 * 255.0 / mse).log10()
+    };
+    Diff {
+        max_abs,
+        max_u8,
+        psnr_db,
+        identical: same as f64 / n,
+    }
+}
+
+/// Renders on the device and on the reference and returns both.
+pub fn both(
+    gpu: &Gpu,
+    volume: &Arc<Volume>,
+    rig: &Rig,
+    views: &[usize],
+    march: &MarchSettings,
+    tf: &TransferFunction,
+) -> (Vec<[f32; 4]>, Vec<[f32; 4]>) {
+    let mut vk = Raycaster::vulkan(&gpu.device, volume).expect("vulkan ray caster");
+    let mut rf = Raycaster::reference(volume.clone());
+    let (a, _) = vk.render(rig, views, march, tf).expect("vulkan render");
+    let (b, _) = rf.render(rig, views, march, tf).expect("reference render");
+    (a, b)
+}
+
+/// The agreement the ray-caster tests demand of the Vulkan kernel and the reference.
+///
+/// Every operation of the march is IEEE-exact and ordered the same on both sides (`precise` in
+/// GLSL, no FMA in Rust); only the ray setup uses operations whose Vulkan precision is not exact
+/// (sqrt and division: 2.5 ULP allowed). A ray direction off by a few ULP moves a sample by at most
+/// ~1e-4 voxel over a 1000-voxel ray, which changes a trilinear value by ~1e-4 of a voxel step and
+/// an 8-bit channel almost never; where it flips an early-termination or table-entry decision
+/// the pixel may differ by a little more. So: at most 2/255 per channel, PSNR of the RGBA8 images
+/// at least 55 dB, and at least 99% of the float channels bit-identical.
+pub fn assert_close(what: &str, d: Diff) {
+    assert!(
+        d.max_u8 <= 2,
+        "{what}: RGBA8 differs by {}/255 ({d:?})",
+        d.max_u8
+    );
+    assert!(
+        d.psnr_db >= 55.0,
+        "{what}: PSNR {:.1} dB ({d:?})",
+        d.psnr_db
+    );
+    assert!(
+        d.identical >= 0.99,
+        "{what}: only {:.4} of channels identical ({d:?})",
+        d.identical
+    );
+}
+
+/// Mean alpha of an image (tests use it to check a render shows something).
+pub fn mean_alpha(img: &[[f32; 4]]) -> f64 {
+    img.iter().map(|p| f64::from(p[3])).sum::<f64>() / img.len() as f64
+}
+
+pub fn mni_path() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/mni152_t1_1mm.nii.gz")
+}
