@@ -47,6 +47,13 @@ pub struct Basis {
     pub up: Vec3,
 }
 
+/// Rounds components within 1e-6 of zero to zero, so views along an axis (azimuth 90, elevation
+/// 90, ...) have rays exactly parallel to it rather than off by sin/cos rounding.
+fn snap(v: Vec3) -> Vec3 {
+    let s = |c: f32| if c.abs() < 1e-6 { 0.0 } else { c };
+    Vec3::new(s(v.x), s(v.y), s(v.z))
+}
+
 impl Rig {
     /// The rig that frames a volume of physical `extent` (mm): the distance puts the bounding
     /// sphere just inside the vertical field of view, and cameras are 2% of the diagonal apart.
@@ -109,14 +116,14 @@ impl Rig {
         let (sa, ca) = self.azimuth_deg.to_radians().sin_cos();
         let (se, ce) = self.elevation_deg.to_radians().sin_cos();
         let back = Vec3::new(sa * ce, ca * ce, se);
-        let forward = -back;
+        let forward = snap(-back);
         let world_up = if forward.z.abs() > 0.999 {
             Vec3::Y
         } else {
             Vec3::Z
         };
-        let right = forward.cross(world_up).normalize();
-        let up = right.cross(forward);
+        let right = snap(forward.cross(world_up).normalize());
+        let up = snap(right.cross(forward));
         Basis { forward, right, up }
     }
 
