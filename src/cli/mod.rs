@@ -3,7 +3,7 @@
 mod info;
 mod render;
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use clap::{Parser, Subcommand};
 
@@ -51,11 +51,27 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     }
 }
 
+/// Validation messages of every device the command opened (kept past the device's end, so
+/// messages reported while it is destroyed are there too).
+static VALIDATION: Mutex<Vec<Arc<Mutex<Vec<String>>>>> = Mutex::new(Vec::new());
+
 /// Opens the device `LFSN_DEVICE` names (or the best one), with validation if
 /// `LFSN_VALIDATION=1`.
 pub fn open_device() -> Result<Arc<Device>, GpuError> {
     let instance = Instance::new(Validation::from_env())?;
+    if let Ok(mut v) = VALIDATION.lock() {
+        v.push(instance.validation_messages());
+    }
     Device::new(instance, &DevicePreference::from_env())
+}
+
+/// The validation messages recorded so far.
+pub fn validation_messages() -> Vec<String> {
+    let stores = VALIDATION.lock().map(|v| v.clone()).unwrap_or_default();
+    stores
+        .iter()
+        .flat_map(|s| s.lock().map(|m| m.clone()).unwrap_or_default())
+        .collect()
 }
 
 /// Prints one JSON object on stdout.

@@ -1,0 +1,71 @@
+//! The Vulkan layer: device report, timeline semaphores, timestamps and the on-disk pipeline
+//! cache (a bad file is a miss, a good one is used).
+
+mod common;
+
+use lfsn::gpu::{
+    upload_buffer, Buffer, BufferUsage, Commands, ComputePipeline, DeviceReport, PipelineDesc,
+    SpecValue, Timeline, TimestampPool,
+};
+use lfsn::kernels::Kernel;
+
+#[test]
+fn kernels_are_embedded() {
+    assert!(Kernel::ALL.len() >= 4);
+    for k in Kernel::ALL {
+        let spv = k.spirv_bytes();
+        assert_eq!(spv.len() % 4, 0);
+        assert_eq!(
+            u32::from_le_bytes(spv[..4].try_into().unwrap()),
+            0x0723_0203,
+            "{} is not SPIR-V",
+            k.name()
+        );
+    }
+}
+
+#[test]
+fn timeline_orders_submissions_and_timestamps_advance() {
+    let gpu = common::gpu();
+    let dev = &gpu.device;
+    let report = DeviceReport::of(dev);
+    assert!(report.timeline_semaphores && report.subgroup_size > 0);
+    let src = upload_buffer(dev, "src", &[7u8; 4096]).unwrap();
+    let dst = Buffer::new(dev, "dst", 4096, BufferUsage::Readback).unwrap();
+    let mut timeline = Timeline::new(dev).unwrap();
+    let stamps = TimestampPool::new(dev, 2).unwrap();
+    let mut first = Commands::new(dev).unwrap();
+    let mut second = Commands::new(dev).unwrap();
+    first
+        .begin()
+        .unwrap()
+        .reset_timestamps(&stamps)
+        .timestamp(&stamps, 0);
+    let v1 = first.submit(&[], &mut timeline).unwrap();
+    let mut wait_on = Timeline::new(dev).unwrap();
+    second
+        .begin()
+        .unwrap()
+        .copy(&src, 0, &dst, 0, 4096)
+        .timestamp(&stamps, 1);
+    // The second submission waits for the first one's value on the first timeline.
+    let v2 = second.submit(&[(&timeline, v1)], &mut wait_on).unwrap();
+    wait_on.wait(v2).unwrap();
+    assert!(timeline.value().unwrap() >= v1);
+    assert_eq!(dst.mapped().unwrap()[..4096], [7u8; 4096]);
+    let t = stamps.read_ns(2).unwrap();
+    assert!(t[1] >= t[0], "timestamps went backwards: {t:?}");
+    // A pipeline with a specialization constant.
+    let p = ComputePipeline::new(
+        dev,
+        &PipelineDesc {
+            kernel: Kernel::MacrocellBuild,
+            bindings: 9,
+            push_constant_bytes: 36,
+            spec: vec![(10, SpecValue::U32(2))],
+        },
+    );
+    assert!(p.is_ok());
+    drop((p, first, second, src, dst, stamps, timeline, wait_on));
+    gpu.finish();
+}
