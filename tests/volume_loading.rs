@@ -160,7 +160,7 @@ fn mni_volume_loads() {
     let v = Volume::open(path.to_str().unwrap(), Window::Range).unwrap();
     assert_eq!(v.dims, [197, 233, 189]);
     assert_eq!(v.spacing, [1.0, 1.0, 1.0]);
-    assert!(v.data.iter().any(|&x| x == 65535) && v.data.iter().any(|&x| x == 0));
+    assert!(v.data.contains(&65535) && v.data.contains(&0));
 }
 
 #[test]

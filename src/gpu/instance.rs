@@ -33,9 +33,8 @@ pub struct Instance {
     _entry: ash::Entry,
     pub(crate) raw: ash::Instance,
     debug: Option<(debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
+    // The messenger's user data points into this Arc, which outlives the messenger.
     messages: Arc<Mutex<Vec<String>>>,
-    // Boxed so the pointer handed to the messenger stays valid while the instance moves.
-    _callback_data: Box<Arc<Mutex<Vec<String>>>>,
 }
 
 unsafe extern "system" fn record_message(
@@ -45,7 +44,7 @@ unsafe extern "system" fn record_message(
     user: *mut c_void,
 ) -> vk::Bool32 {
     // SAFETY: the layer passes a valid callback-data pointer for the duration of the call, and
-    // `user` is the boxed Arc that lives as long as the messenger.
+    // `user` points to the instance's message store, which outlives the messenger.
     let (text, store) = unsafe {
         let msg = (*data)
             .message_as_c_str()
@@ -93,8 +92,7 @@ impl Instance {
         let raw = unsafe { entry.create_instance(&info, None) }.vk("vkCreateInstance")?;
 
         let messages = Arc::new(Mutex::new(Vec::new()));
-        let callback_data = Box::new(messages.clone());
-        let debug = if validation == Validation::Required {
+                let debug = if validation == Validation::Required {
             let loader = debug_utils::Instance::new(&entry, &raw);
             let severity = vk::DebugUtilsMessageSeverityFlagsEXT::WARNING
                 | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR;
@@ -105,7 +103,7 @@ impl Instance {
                 .message_severity(severity)
                 .message_type(types)
                 .pfn_user_callback(Some(record_message))
-                .user_data(&*callback_data as *const Arc<Mutex<Vec<String>>> as *mut c_void);
+                .user_data(Arc::as_ptr(&messages) as *mut c_void);
             // SAFETY: valid instance with debug_utils enabled; the user data outlives the messenger.
             let messenger = unsafe { loader.create_debug_utils_messenger(&ci, None) };
             match messenger {
@@ -127,7 +125,7 @@ impl Instance {
             raw,
             debug,
             messages,
-            _callback_data: callback_data,
+            
         }))
     }
 

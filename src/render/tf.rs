@@ -90,14 +90,16 @@ impl TransferFunction {
                 cp(0.8, 0.95, 0.9, 0.8, 0.2),
                 cp(1.0, 1.0, 1.0, 1.0, 0.8),
             ],
-            // Shows every compartment of the phantoms.
+            // Shows the compartments of the Shepp-Logan head: faint brain, bright lesions, thin skull.
             "phantom" => vec![
                 cp(0.0, 0.0, 0.0, 0.0, 0.0),
-                cp(0.05, 0.2, 0.3, 0.8, 0.0),
-                cp(0.15, 0.2, 0.4, 0.9, 0.02),
-                cp(0.3, 0.9, 0.6, 0.2, 0.05),
-                cp(0.6, 1.0, 0.3, 0.2, 0.15),
-                cp(1.0, 1.0, 1.0, 1.0, 0.5),
+                cp(0.12, 0.8, 0.5, 0.5, 0.0),
+                cp(0.2, 0.9, 0.6, 0.55, 0.012),
+                cp(0.26, 0.9, 0.6, 0.55, 0.012),
+                cp(0.3, 1.0, 0.55, 0.1, 0.3),
+                cp(0.5, 1.0, 0.85, 0.2, 0.3),
+                cp(0.6, 0.6, 0.7, 1.0, 0.02),
+                cp(1.0, 1.0, 1.0, 1.0, 0.08),
             ],
             _ => return None,
         };

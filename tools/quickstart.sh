@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# The README's Quick start: `tools/quickstart.sh demo` renders the demo light field,
+# `tools/quickstart.sh test` runs the test suite (with the Khronos validation layer). Each first
+# installs the Debian/Ubuntu packages that are missing: the Vulkan loader, Mesa's lavapipe CPU
+# driver, the validation layer, and what the shaderc crate needs to build glslang from source.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+packages=(mesa-vulkan-drivers libvulkan1 libvulkan-dev vulkan-validationlayers cmake ninja-build python3 g++ pkg-config)
+missing=()
+for p in "${packages[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+    sudo=""
+    [ "$(id -u)" -eq 0 ] || sudo="sudo"
+    echo "quickstart: installing ${missing[*]}" >&2
+    $sudo apt-get update
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y --no-install-recommends "${missing[@]}"
+fi
+
+case "${1:-}" in
+    demo)
+        cargo run --release -- render --volume phantom:head --azimuth 30 --elevation 20 --out demo-out
+        echo "quickstart: the light field is in demo-out/ (mosaic.png shows all 36 views)" >&2
+        ;;
+    test)
+        LFSN_VALIDATION=1 cargo test
+        ;;
+    *)
+        echo "usage: tools/quickstart.sh demo|test" >&2
+        exit 2
+        ;;
+esac
