@@ -136,8 +136,7 @@ impl Device {
             DevicePreference::Named(want) => {
                 let lower = want.to_lowercase();
                 let found = candidates.iter().find(|c| {
-                    want.parse::<usize>() == Ok(c.index)
-                        || c.name.to_lowercase().contains(&lower)
+                    want.parse::<usize>() == Ok(c.index) || c.name.to_lowercase().contains(&lower)
                 });
                 match found {
                     Some(c) => {

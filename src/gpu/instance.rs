@@ -92,7 +92,7 @@ impl Instance {
         let raw = unsafe { entry.create_instance(&info, None) }.vk("vkCreateInstance")?;
 
         let messages = Arc::new(Mutex::new(Vec::new()));
-                let debug = if validation == Validation::Required {
+        let debug = if validation == Validation::Required {
             let loader = debug_utils::Instance::new(&entry, &raw);
             let severity = vk::DebugUtilsMessageSeverityFlagsEXT::WARNING
                 | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR;
@@ -125,7 +125,6 @@ impl Instance {
             raw,
             debug,
             messages,
-            
         }))
     }
 
