@@ -58,6 +58,24 @@ fn variants_of(file: &Path, source: &str) -> Vec<Variant> {
     }
 }
 
+/// The descriptor bindings a SPIR-V module uses (OpDecorate ... Binding N), sorted.
+fn bindings_used(words: &[u32]) -> Vec<u32> {
+    const OP_DECORATE: u32 = 71;
+    const DECORATION_BINDING: u32 = 33;
+    let mut out = Vec::new();
+    let mut i = 5; // after the header
+    while i < words.len() {
+        let (len, op) = ((words[i] >> 16) as usize, words[i] & 0xffff);
+        if op == OP_DECORATE && len >= 4 && words[i + 2] == DECORATION_BINDING {
+            out.push(words[i + 3]);
+        }
+        i += len.max(1);
+    }
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
 fn main() {
     let kernel_dir = Path::new("kernels");
     println!("cargo:rerun-if-changed=kernels");
@@ -84,6 +102,7 @@ fn main() {
     let mut enum_src = String::new();
     let mut arms_name = String::new();
     let mut arms_spirv = String::new();
+    let mut arms_bindings = String::new();
     let mut all = String::new();
     for (v, source) in &variants {
         let mut opts = shaderc::CompileOptions::new().unwrap();
@@ -127,6 +146,8 @@ fn main() {
         )
         .unwrap();
         write!(all, "Kernel::{ident}, ").unwrap();
+        let used = bindings_used(artifact.as_binary());
+        writeln!(arms_bindings, "            Kernel::{ident} => &{used:?},").unwrap();
     }
     if let Ok(include_dir) = std::fs::read_dir(kernel_dir.join("include")) {
         for e in include_dir {
@@ -143,6 +164,8 @@ fn main() {
          \x20   pub const ALL: &'static [Kernel] = &[{all}];\n\n\
          \x20   /// The variant's name: the file stem, then `_variant` where the file declares variants.\n\
          \x20   pub fn name(self) -> &'static str {{\n        match self {{\n{arms_name}        }}\n    }}\n\n\
+         \x20   /// The descriptor bindings the compiled module uses (from its SPIR-V), sorted.\n\
+         \x20   pub fn bindings_used(self) -> &'static [u32] {{\n        match self {{\n{arms_bindings}        }}\n    }}\n\n\
          \x20   /// The SPIR-V module as bytes (a multiple of 4 long).\n\
          \x20   pub fn spirv_bytes(self) -> &'static [u8] {{\n        match self {{\n{arms_spirv}        }}\n    }}\n}}\n"
     );

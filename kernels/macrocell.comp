@@ -52,12 +52,18 @@ layout(std430, set = 0, binding = 0) readonly buffer Ranges { uvec2 ranges[]; };
 // Per entry: f16 (r, g, b, a) of the entry and of the next one, as in raycast.comp.
 layout(std430, set = 0, binding = 1) readonly buffer Tf { uvec4 tf[]; };
 layout(std430, set = 0, binding = 2) writeonly buffer Empty { uint empty[]; };
+// The box of cells that are not empty (reset by the host to lo = ~0, hi = 0): the ray caster
+// clips rays to it, so rays that miss every visible cell cost nothing.
+layout(std430, set = 0, binding = 3) buffer Occupied { uint occ_lo[3]; uint occ_hi[3]; };
 
 void main() {
     uint c = gl_GlobalInvocationID.x;
     uint ncell = pc.cells.x * pc.cells.y * pc.cells.z;
     if (c >= ncell) return;
     uvec2 r = ranges[c];
+    uint cell_x = c % pc.cells.x;
+    uint cell_y = (c / pc.cells.x) % pc.cells.y;
+    uint cell_z = c / (pc.cells.x * pc.cells.y);
     int last = int(pc.cells.w) - 1;
     // A sample in [min, max] looks up entries floor(v * scale) and the one after; one entry of
     // margin on each side absorbs rounding of the interpolated sample value.
@@ -71,5 +77,13 @@ void main() {
         }
     }
     empty[c] = is_empty;
+    if (is_empty == 0u) {
+        atomicMin(occ_lo[0], cell_x);
+        atomicMin(occ_lo[1], cell_y);
+        atomicMin(occ_lo[2], cell_z);
+        atomicMax(occ_hi[0], cell_x);
+        atomicMax(occ_hi[1], cell_y);
+        atomicMax(occ_hi[2], cell_z);
+    }
 }
 #endif

@@ -47,6 +47,8 @@ layout(std430, set = 0, binding = 10) readonly buffer Params {
 } P;
 layout(std430, set = 0, binding = 11) buffer Out { vec4 out_rgba[]; };
 layout(std430, set = 0, binding = 12) buffer State { uint next_sample[]; };
+// The box of cells that are not empty, from the classification (macrocell.comp).
+layout(std430, set = 0, binding = 13) readonly buffer Occupied { uint occ_lo[3]; uint occ_hi[3]; };
 
 layout(push_constant) uniform Push { uint first_pass; } pc;
 
@@ -77,10 +79,13 @@ float sample_volume(vec3 p) {
     uint chunk = volume_chunk(i0.z, g_chunk_slices);
     uint z0 = i0.z - chunk * g_chunk_slices;
     uint z1 = i1.z - chunk * g_chunk_slices;
-    uint w00 = volume_pair(chunk, g_dims, i0.x, i0.y, z0);
-    uint w10 = volume_pair(chunk, g_dims, i0.x, i1.y, z0);
-    uint w01 = volume_pair(chunk, g_dims, i0.x, i0.y, z1);
-    uint w11 = volume_pair(chunk, g_dims, i0.x, i1.y, z1);
+    uint w00_index = (z0 * g_dims.y + i0.y) * g_dims.x + i0.x;
+    uint dy = (i1.y - i0.y) * g_dims.x;
+    uint dz = (z1 - z0) * g_dims.x * g_dims.y;
+    uint w00 = volume_word(chunk, w00_index);
+    uint w10 = volume_word(chunk, w00_index + dy);
+    uint w01 = volume_word(chunk, w00_index + dz);
+    uint w11 = volume_word(chunk, w00_index + dz + dy);
     float v000 = float(w00 & 0xffffu), v100 = float(w00 >> 16u);
     float v010 = float(w10 & 0xffffu), v110 = float(w10 >> 16u);
     float v001 = float(w01 & 0xffffu), v101 = float(w01 >> 16u);
@@ -174,7 +179,8 @@ void main() {
     precise vec3 d = dn * P.inv_spacing.xyz;
     precise vec3 o = view.origin.xyz * P.inv_spacing.xyz + P.center.xyz;
 
-    // Slab test against the voxel box [-0.5, n - 0.5].
+    // Slab test against the voxel box [-0.5, n - 0.5]; with skipping, against the box of cells
+    // that are not empty (every sample outside it has alpha 0, so this is lossless too).
     float t_enter = 0.0;
     float t_exit = BIG;
     bvec3 moving = notEqual(d, vec3(0.0));
@@ -182,6 +188,17 @@ void main() {
     for (int a = 0; a < 3; ++a) {
         precise float lo = -0.5;
         precise float hi = float(P.dims[a]) - 0.5;
+#if SKIP
+        if (occ_lo[a] > occ_hi[a]) {
+            t_exit = -1.0;
+        }
+        if (occ_lo[a] > 0u && occ_lo[a] <= occ_hi[a]) {
+            lo = float(occ_lo[a] * CELL);
+        }
+        if (occ_hi[a] + 1u < P.cells[a]) {
+            hi = float((occ_hi[a] + 1u) * CELL);
+        }
+#endif
         if (moving[a]) {
             inv_d[a] = 1.0 / d[a];
             precise float t0 = (lo - o[a]) * inv_d[a];

@@ -69,3 +69,22 @@ fn timeline_orders_submissions_and_timestamps_advance() {
     drop((p, first, second, src, dst, stamps, timeline, wait_on));
     gpu.finish();
 }
+
+#[test]
+fn a_layout_missing_a_used_binding_is_refused() {
+    let gpu = common::gpu();
+    assert!(Kernel::MacrocellClassify.bindings_used().contains(&3));
+    let e = ComputePipeline::new(
+        &gpu.device,
+        &PipelineDesc {
+            kernel: Kernel::MacrocellClassify,
+            bindings: 3,
+            push_constant_bytes: 36,
+            spec: vec![],
+        },
+    )
+    .err()
+    .expect("refused");
+    assert!(e.to_string().contains("binding 3"), "{e}");
+    gpu.finish();
+}

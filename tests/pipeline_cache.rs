@@ -22,7 +22,7 @@ fn pipeline_cache_on_disk() {
                 &gpu.device,
                 &PipelineDesc {
                     kernel: Kernel::MacrocellClassify,
-                    bindings: 3,
+                    bindings: 4,
                     push_constant_bytes: 36,
                     spec: vec![],
                 },

@@ -25,7 +25,13 @@ case "${1:-}" in
         echo "quickstart: the light field is in demo-out/ (mosaic.png shows all 36 views)" >&2
         ;;
     test)
-        LFSN_VALIDATION=1 cargo test
+        log=$(mktemp)
+        status=0
+        LFSN_VALIDATION=1 cargo test 2>&1 | tee "$log" || status=$?
+        # One closing line for the whole suite (cargo prints one per test binary).
+        awk '/^test result:/ { p += $4; f += $6 } END { printf "tests: %d passed, %d failed\n", p, f }' "$log"
+        rm -f "$log"
+        exit "$status"
         ;;
     *)
         echo "usage: tools/quickstart.sh demo|test" >&2

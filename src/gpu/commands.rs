@@ -194,6 +194,17 @@ impl Commands {
         self
     }
 
+    /// Fills `size` bytes of `buffer` from `offset` with the 32-bit `value`.
+    pub fn fill(&mut self, buffer: &Buffer, offset: u64, size: u64, value: u32) -> &mut Self {
+        // SAFETY: recording; callers keep the range inside the buffer (multiples of 4).
+        unsafe {
+            self.device
+                .raw
+                .cmd_fill_buffer(self.cmd, buffer.raw, offset, size, value)
+        };
+        self
+    }
+
     /// Copies `size` bytes between buffers.
     pub fn copy(
         &mut self,

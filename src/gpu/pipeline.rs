@@ -3,7 +3,7 @@ use std::sync::Arc;
 use ash::vk;
 
 use super::device::Device;
-use super::error::VkContext;
+use super::error::{GpuError, VkContext};
 use super::Result;
 use crate::kernels::Kernel;
 
@@ -51,6 +51,19 @@ pub struct ComputePipeline {
 impl ComputePipeline {
     pub fn new(device: &Arc<Device>, desc: &PipelineDesc) -> Result<Self> {
         let raw_dev = &device.raw;
+        // A layout without a binding the shader uses crashes some drivers: refuse it here.
+        if let Some(&b) = desc
+            .kernel
+            .bindings_used()
+            .iter()
+            .find(|&&b| b >= desc.bindings)
+        {
+            return Err(GpuError::Limit(format!(
+                "{} uses binding {b} but the layout has {} bindings",
+                desc.kernel.name(),
+                desc.bindings
+            )));
+        }
         let bindings: Vec<_> = (0..desc.bindings)
             .map(|b| {
                 vk::DescriptorSetLayoutBinding::default()

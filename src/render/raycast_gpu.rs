@@ -38,6 +38,7 @@ pub struct GpuRaycaster {
     raycast_noskip: ComputePipeline,
     tf: Buffer,
     empty: Buffer,
+    occupied: Buffer,
     params: Buffer,
     staging: Buffer,
     out: Option<(Buffer, Buffer, Buffer)>,
@@ -63,7 +64,7 @@ impl GpuRaycaster {
                 device,
                 &PipelineDesc {
                     kernel,
-                    bindings: MAX_CHUNKS as u32 + 5,
+                    bindings: MAX_CHUNKS as u32 + 6,
                     push_constant_bytes: 4,
                     spec: vec![
                         (0, SpecValue::U32(LOCAL[0])),
@@ -77,7 +78,7 @@ impl GpuRaycaster {
             device,
             &PipelineDesc {
                 kernel: Kernel::MacrocellClassify,
-                bindings: 3,
+                bindings: 4,
                 push_constant_bytes: 36,
                 spec: vec![],
             },
@@ -92,6 +93,7 @@ impl GpuRaycaster {
             classify,
             tf: Buffer::new(device, "tf table", table_bytes, BufferUsage::Storage)?,
             empty: Buffer::new(device, "cell empty flags", ncell * 4, BufferUsage::Storage)?,
+            occupied: Buffer::new(device, "occupied cell box", 24, BufferUsage::Storage)?,
             params: Buffer::new(device, "raycast params", params_bytes, BufferUsage::Storage)?,
             staging: Buffer::new(
                 device,
@@ -209,7 +211,14 @@ impl GpuRaycaster {
         let mut bindings: Vec<&Buffer> = (0..MAX_CHUNKS)
             .map(|k| &dv.chunks[k.min(dv.chunks.len() - 1)])
             .collect();
-        bindings.extend([&self.empty, &self.tf, &self.params, out, state]);
+        bindings.extend([
+            &self.empty,
+            &self.tf,
+            &self.params,
+            out,
+            state,
+            &self.occupied,
+        ]);
         let groups = [
             rig.width.div_ceil(LOCAL[0]),
             rig.height.div_ceil(LOCAL[1]),
@@ -227,11 +236,13 @@ impl GpuRaycaster {
                 0,
                 params_bytes.len() as u64,
             )
+            .fill(&self.occupied, 0, 12, u32::MAX)
+            .fill(&self.occupied, 12, 12, 0)
             .barrier()
             .timestamp(&self.stamps, 0)
             .dispatch(
                 &self.classify,
-                &[&dv.ranges, &self.tf, &self.empty],
+                &[&dv.ranges, &self.tf, &self.empty, &self.occupied],
                 &classify_push,
                 [ncell.div_ceil(64), 1, 1],
             )?

@@ -123,21 +123,40 @@ pub fn render_view(
     out: &mut [[f32; 4]],
 ) {
     let (w, h) = (params.image[0] as usize, params.image[1] as usize);
+    let occupied = skip.then(|| occupied_cells(params, empty));
     crate::parallel::for_each_chunk(out, w, |y, row| {
         for (x, px) in row.iter_mut().enumerate() {
-            *px = render_pixel(params, vol, table, empty, skip, slot, x as u32, y as u32);
+            *px = render_pixel(
+                params, vol, table, empty, occupied, slot, x as u32, y as u32,
+            );
         }
     });
     debug_assert_eq!(out.len(), w * h);
 }
 
+/// The box (lo, hi) of cells that are not empty; lo > hi on an axis when every cell is empty.
+fn occupied_cells(p: &RaycastParams, empty: &[u32]) -> ([u32; 3], [u32; 3]) {
+    let (mut lo, mut hi) = ([u32::MAX; 3], [0u32; 3]);
+    let [cx, cy, _] = [p.cells[0], p.cells[1], p.cells[2]];
+    for (c, _) in empty.iter().enumerate().filter(|(_, e)| **e == 0) {
+        let c = c as u32;
+        let cell = [c % cx, (c / cx) % cy, c / (cx * cy)];
+        for a in 0..3 {
+            lo[a] = lo[a].min(cell[a]);
+            hi[a] = hi[a].max(cell[a]);
+        }
+    }
+    (lo, hi)
+}
+
+/// With `occupied` (skipping on), rays are clipped to the box of cells that are not empty.
 #[allow(clippy::too_many_arguments)]
 fn render_pixel(
     p: &RaycastParams,
     vol: &Volume,
     table: &[[f32; 4]],
     empty: &[u32],
-    skip: bool,
+    occupied: Option<([u32; 3], [u32; 3])>,
     slot: usize,
     x: u32,
     y: u32,
@@ -156,8 +175,19 @@ fn render_pixel(
     let moving = d.map(|c| c != 0.0);
     let mut inv_d = [0.0f32; 3];
     for a in 0..3 {
-        let lo = -0.5f32;
-        let hi = p.dims[a] as f32 - 0.5;
+        let mut lo = -0.5f32;
+        let mut hi = p.dims[a] as f32 - 0.5;
+        if let Some((occ_lo, occ_hi)) = occupied {
+            if occ_lo[a] > occ_hi[a] {
+                t_exit = -1.0;
+            }
+            if occ_lo[a] > 0 && occ_lo[a] <= occ_hi[a] {
+                lo = (occ_lo[a] * CELL_SIZE as u32) as f32;
+            }
+            if occ_hi[a] + 1 < p.cells[a] {
+                hi = ((occ_hi[a] + 1) * CELL_SIZE as u32) as f32;
+            }
+        }
         if moving[a] {
             inv_d[a] = 1.0 / d[a];
             let t0 = (lo - o[a]) * inv_d[a];
@@ -203,7 +233,7 @@ fn render_pixel(
     let ert = p.march[2];
     let mut cell = [0i32; 3];
     let mut exits = [BIG; 3];
-    if skip {
+    if occupied.is_some() {
         cell = ray.cell_of(ray.pos(ray.sample_t(i)));
         exits = ray.cell_exits(cell);
     }
@@ -212,7 +242,7 @@ fn render_pixel(
         if t >= t_exit {
             break;
         }
-        if skip {
+        if occupied.is_some() {
             let t_cell = exits[0].min(exits[1]).min(exits[2]);
             let cidx = (cell[2] as usize * p.cells[1] as usize + cell[1] as usize)
                 * p.cells[0] as usize
