@@ -4,7 +4,8 @@
 //! framing ~690 voxels, and 345 voxels).
 //!
 //! `cargo bench --bench raycast` (set LFSN_BENCH_VOLUME to use another volume, LFSN_BENCH_RUNS
-//! for the number of timed runs, default 3; the first, untimed run pays the pipeline compile).
+//! for the number of timed runs, default 7; the first, untimed run pays the pipeline compile).
+//! Times are GPU timestamps of the ray-casting dispatches, medians (and minima) over the runs.
 
 use std::sync::Arc;
 
@@ -22,7 +23,7 @@ fn main() {
     let runs: usize = std::env::var("LFSN_BENCH_RUNS")
         .ok()
         .and_then(|r| r.parse().ok())
-        .unwrap_or(3);
+        .unwrap_or(7);
     let volume = match Volume::open(&path, Window::Range) {
         Ok(v) => Arc::new(v),
         Err(e) => {
@@ -41,30 +42,41 @@ fn main() {
             distance,
             ..framed.clone()
         };
-        let mut per_view = [0.0f64; 2];
-        for (k, skip) in [true, false].into_iter().enumerate() {
-            let march = MarchSettings {
-                skip,
-                ..MarchSettings::default()
-            };
-            raycaster
-                .render(&rig, &views, &march, &tf)
-                .expect("warm-up render");
-            let times: Vec<f64> = (0..runs)
-                .map(|_| {
-                    raycaster
-                        .render(&rig, &views, &march, &tf)
-                        .expect("render")
-                        .1
-                        .ms_per_view
-                })
-                .collect();
-            per_view[k] = median(times);
+        // Skip and no-skip alternate within each run, so both see the same machine load.
+        let on = MarchSettings::default();
+        let off = MarchSettings { skip: false, ..on };
+        raycaster
+            .render(&rig, &views, &on, &tf)
+            .expect("warm-up render");
+        raycaster
+            .render(&rig, &views, &off, &tf)
+            .expect("warm-up render");
+        let (mut t_on, mut t_off) = (Vec::new(), Vec::new());
+        for _ in 0..runs {
+            t_on.push(
+                raycaster
+                    .render(&rig, &views, &on, &tf)
+                    .expect("render")
+                    .1
+                    .ms_per_view,
+            );
+            t_off.push(
+                raycaster
+                    .render(&rig, &views, &off, &tf)
+                    .expect("render")
+                    .1
+                    .ms_per_view,
+            );
         }
+        let min = |v: &[f64]| v.iter().cloned().fold(f64::INFINITY, f64::min);
+        let (min_on, min_off) = (min(&t_on), min(&t_off));
+        let per_view = [median(t_on), median(t_off)];
         rows.push(serde_json::json!({
             "framing": framing,
             "distance_mm": distance,
             "ms_per_view_skip": per_view[0],
+            "ms_per_view_skip_min": min_on,
+            "ms_per_view_noskip_min": min_off,
             "ms_per_view_noskip": per_view[1],
             "skip_speedup": per_view[1] / per_view[0],
             "ms_per_lightfield_skip": per_view[0] * VIEWS as f64,

@@ -88,3 +88,49 @@ fn a_layout_missing_a_used_binding_is_refused() {
     assert!(e.to_string().contains("binding 3"), "{e}");
     gpu.finish();
 }
+
+/// Images: a 3D R16 image and a 2D RGBA8 image survive a buffer -> image -> buffer round trip.
+#[test]
+fn image_round_trip() {
+    use ash::vk;
+    use lfsn::gpu::Image;
+    let gpu = common::gpu();
+    let dev = &gpu.device;
+    for (extent, format, texel) in [
+        ([9u32, 7, 5], vk::Format::R16_UINT, 2u64),
+        ([33, 17, 1], vk::Format::R8G8B8A8_UNORM, 4),
+    ] {
+        let mut image = Image::new(dev, "test image", extent, format).unwrap();
+        let n = image.bytes(texel) as usize;
+        let data: Vec<u8> = (0..n).map(|i| (i * 31 % 251) as u8).collect();
+        let src = upload_buffer(dev, "src", &data).unwrap();
+        let dst = Buffer::new(dev, "dst", n as u64, BufferUsage::Readback).unwrap();
+        let mut timeline = Timeline::new(dev).unwrap();
+        let mut cmds = Commands::new(dev).unwrap();
+        cmds.begin()
+            .unwrap()
+            .copy_to_image(&src, &mut image)
+            .barrier()
+            .copy_from_image(&mut image, &dst);
+        cmds.submit_and_wait(&mut timeline).unwrap();
+        assert_eq!(&dst.mapped().unwrap()[..n], &data[..], "{format:?}");
+    }
+    assert!(Image::new(dev, "too big", [1 << 20, 1, 1], vk::Format::R8_UNORM).is_err());
+    gpu.finish();
+}
+
+/// The validation harness itself: a copy past the end of a buffer is reported and recorded.
+#[test]
+fn validation_messages_are_caught() {
+    let gpu = common::gpu();
+    let dev = &gpu.device;
+    let a = Buffer::new(dev, "a", 64, BufferUsage::Storage).unwrap();
+    let b = Buffer::new(dev, "b", 64, BufferUsage::Storage).unwrap();
+    let mut cmds = Commands::new(dev).unwrap();
+    cmds.begin().unwrap().copy(&a, 0, &b, 0, 4096);
+    let msgs = gpu.messages();
+    assert!(
+        msgs.iter().any(|m| m.contains("vkCmdCopyBuffer")),
+        "the layer reported nothing: {msgs:?}"
+    );
+}

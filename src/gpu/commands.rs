@@ -68,6 +68,14 @@ impl Commands {
         Ok(())
     }
 
+    pub(crate) fn device(&self) -> &Arc<Device> {
+        &self.device
+    }
+
+    pub(crate) fn raw(&self) -> vk::CommandBuffer {
+        self.cmd
+    }
+
     /// Starts recording (waiting first for this buffer's previous submission).
     pub fn begin(&mut self) -> Result<&mut Self> {
         self.wait_pending()?;

@@ -51,7 +51,7 @@ unsafe extern "system" fn record_message(
             .map(|m| m.to_string_lossy().into_owned());
         (
             msg.unwrap_or_default(),
-            &*(user as *const Arc<Mutex<Vec<String>>>),
+            &*(user as *const Mutex<Vec<String>>),
         )
     };
     if let Ok(mut v) = store.lock() {

@@ -25,6 +25,11 @@ pub fn gpu() -> Gpu {
 }
 
 impl Gpu {
+    /// The messages recorded so far.
+    pub fn messages(&self) -> Vec<String> {
+        self.messages.lock().unwrap().clone()
+    }
+
     /// Drops the device (and with it the instance) and fails on any validation message.
     pub fn finish(self) {
         let Gpu { device, messages } = self;
