@@ -10,5 +10,6 @@ pub mod gpu;
 pub mod kernels;
 pub mod lightfield;
 pub mod parallel;
+pub mod rank;
 pub mod render;
 pub mod volume;
