@@ -56,7 +56,7 @@ fn orvi_and_ervi_on_the_phantom() {
             assert!(r.images.iter().all(|i| i.len() == 32 * 32));
             assert!(all_finite(&r.images), "{axis:?} {order:?}");
             assert!(
-                r.images.iter().any(|i| i.iter().any(|&x| x == 1.0)),
+                r.images.iter().any(|i| i.contains(&1.0)),
                 "min-max scaling reaches 1"
             );
             let stack = SliceStack::new(&v, axis);
