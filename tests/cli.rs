@@ -241,3 +241,71 @@ fn a_bad_run_leaves_a_good_light_field_in_place() {
         .to_string_lossy()
         .ends_with(".tmp")));
 }
+
+#[test]
+fn rank_writes_ranked_volume_images() {
+    let dir = tmp("rank");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("rvi.safetensors");
+    let png = dir.join("png");
+    let run = lfsn(&[
+        "rank",
+        "--volume",
+        "phantom:head:32",
+        "--order",
+        "entropy",
+        "--count",
+        "8",
+        "--size",
+        "24",
+        "--out",
+        out.to_str().unwrap(),
+        "--png",
+        png.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let v = json(&run);
+    assert!(v["timings"]["compute_ms"].as_f64().is_some());
+    let bytes = std::fs::read(&out).unwrap();
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    assert_eq!(st.tensor("rvi").unwrap().shape(), &[8, 24, 24]);
+    assert_eq!(std::fs::read_dir(&png).unwrap().count(), 8);
+    let exact = lfsn(&[
+        "rank",
+        "--volume",
+        "phantom:head:32",
+        "--exact",
+        "--lambda",
+        "0.01",
+        "--count",
+        "4",
+        "--size",
+        "8",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(exact.status.success());
+    let v = json(&exact);
+    assert!(v["solver"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|s| s["converged"] == true && s["duality_gap"].as_f64().unwrap() >= 0.0));
+    let bad = lfsn(&[
+        "rank",
+        "--volume",
+        "phantom:head:32",
+        "--count",
+        "33",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("33 sub-volumes"));
+}

@@ -1,6 +1,7 @@
 //! The `lfsn` command: one file per subcommand; `main.rs` only dispatches.
 
 mod info;
+mod rank;
 mod render;
 
 use std::sync::{Arc, Mutex};
@@ -41,6 +42,8 @@ enum Command {
     Info(info::InfoArgs),
     /// Ray cast the views of a light field.
     Render(render::RenderArgs),
+    /// Compute ranked volume images (ORVI/ERVI; approximate or exact rank pooling).
+    Rank(rank::RankArgs),
 }
 
 /// Parses the arguments and runs the subcommand.
@@ -48,6 +51,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Info(a) => info::run(a),
         Command::Render(a) => render::run(a),
+        Command::Rank(a) => rank::run(a),
     }
 }
 

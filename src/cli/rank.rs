@@ -1,0 +1,168 @@
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use clap::{Args, ValueEnum};
+
+use super::{print_json, CliError};
+use crate::fsio::atomic_write;
+use crate::rank::{ranked_images, Axis, Order, RviSettings, SolverSettings};
+use crate::volume::{Volume, Window};
+
+#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
+pub enum AxisArg {
+    X,
+    Y,
+    Z,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
+pub enum OrderArg {
+    /// Slices in axis order (ORVI).
+    Axis,
+    /// Slices by ascending histogram entropy (ERVI).
+    Entropy,
+}
+
+#[derive(Args, Debug)]
+pub struct RankArgs {
+    /// Volume: a .nii, .nii.gz or .dat file, or phantom:head / phantom:torso[:SIZE].
+    #[arg(long)]
+    volume: String,
+    /// Raw value window LOW,HIGH mapped to [0, 1] (default: the volume's range).
+    #[arg(long)]
+    window: Option<String>,
+    /// Axis the slices are taken along.
+    #[arg(long, value_enum, default_value_t = AxisArg::Z)]
+    axis: AxisArg,
+    /// Slice order within each sub-volume.
+    #[arg(long, value_enum, default_value_t = OrderArg::Axis)]
+    order: OrderArg,
+    /// Exact rank pooling (RankSVM) instead of approximate rank pooling.
+    #[arg(long)]
+    exact: bool,
+    /// Regularisation of the exact RankSVM.
+    #[arg(long, default_value_t = 1e-3)]
+    lambda: f64,
+    /// Relative duality-gap tolerance of the exact solver.
+    #[arg(long, default_value_t = 1e-10)]
+    tolerance: f64,
+    /// Number of sub-volumes (images).
+    #[arg(long, default_value_t = 16)]
+    count: usize,
+    /// Output width and height.
+    #[arg(long, default_value_t = 256)]
+    size: usize,
+    /// Output safetensors file (tensor `rvi` [K, N, N], f32).
+    #[arg(long)]
+    out: PathBuf,
+    /// Also write colour-mapped PNG previews into this directory.
+    #[arg(long)]
+    png: Option<PathBuf>,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Diverging blue - white - red map of [-1, 1].
+fn colour(v: f32) -> [u8; 3] {
+    let t = v.clamp(-1.0, 1.0);
+    let ch = |x: f32| (x.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
+    if t < 0.0 {
+        [ch(1.0 + t), ch(1.0 + t * 0.7), 255]
+    } else {
+        [255, ch(1.0 - t * 0.7), ch(1.0 - t)]
+    }
+}
+
+pub fn run(a: RankArgs) -> Result<(), CliError> {
+    let window = match &a.window {
+        Some(w) => Window::parse(w).map_err(CliError::Usage)?,
+        None => Window::Range,
+    };
+    let t0 = Instant::now();
+    let volume = Volume::open(&a.volume, window)?;
+    let load_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let settings = RviSettings {
+        axis: match a.axis {
+            AxisArg::X => Axis::X,
+            AxisArg::Y => Axis::Y,
+            AxisArg::Z => Axis::Z,
+        },
+        order: match a.order {
+            OrderArg::Axis => Order::Axis,
+            OrderArg::Entropy => Order::Entropy,
+        },
+        count: a.count,
+        size: a.size,
+        exact: a.exact.then_some(SolverSettings {
+            lambda: a.lambda,
+            tolerance: a.tolerance,
+            ..Default::default()
+        }),
+    };
+    let t1 = Instant::now();
+    let rvi = ranked_images(&volume, &settings).map_err(|e| CliError::Usage(e.to_string()))?;
+    let compute_ms = t1.elapsed().as_secs_f64() * 1e3;
+
+    let data: Vec<f32> = rvi.images.iter().flatten().copied().collect();
+    let shape = vec![rvi.images.len(), a.size, a.size];
+    let write_err = |e: String| CliError::Usage(format!("{}: {e}", a.out.display()));
+    let view = safetensors::tensor::TensorView::new(
+        safetensors::Dtype::F32,
+        shape,
+        bytemuck::cast_slice(&data),
+    )
+    .map_err(|e| write_err(e.to_string()))?;
+    let meta = HashMap::from([
+        (
+            "lfsn.rvi_settings".to_string(),
+            serde_json::to_string(&settings).unwrap_or_default(),
+        ),
+        (
+            "lfsn.rvi_orders".to_string(),
+            serde_json::to_string(&rvi.orders).unwrap_or_default(),
+        ),
+        ("lfsn.volume".to_string(), volume.source.clone()),
+    ]);
+    let bytes = safetensors::tensor::serialize([("rvi", view)], &Some(meta))
+        .map_err(|e| write_err(e.to_string()))?;
+    atomic_write(&a.out, &bytes).map_err(|e| write_err(e.to_string()))?;
+    if let Some(dir) = &a.png {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| CliError::Usage(format!("{}: {e}", dir.display())))?;
+        for (k, img) in rvi.images.iter().enumerate() {
+            let rgb: Vec<u8> = img.iter().flat_map(|&v| colour(v)).collect();
+            let path = dir.join(format!("rvi_{k:02}.png"));
+            let png = image::RgbImage::from_raw(a.size as u32, a.size as u32, rgb)
+                .ok_or_else(|| CliError::Usage("image size".into()))?;
+            let mut buf = Vec::new();
+            png.write_to(&mut std::io::Cursor::new(&mut buf), image::ImageFormat::Png)
+                .map_err(|e| CliError::Usage(format!("{}: {e}", path.display())))?;
+            atomic_write(&path, &buf)
+                .map_err(|e| CliError::Usage(format!("{}: {e}", path.display())))?;
+        }
+    }
+    let summary = serde_json::json!({
+        "backend": "reference",
+        "volume": { "source": volume.source, "dims": volume.dims },
+        "settings": settings,
+        "images": rvi.images.len(),
+        "orders": rvi.orders,
+        "solver": rvi.solver,
+        "timings": { "load_ms": load_ms, "compute_ms": compute_ms },
+        "out": a.out,
+    });
+    if a.json {
+        print_json(&summary);
+    } else {
+        eprintln!(
+            "{} ranked volume images of {} in {:.1} ms -> {}",
+            rvi.images.len(),
+            volume.source,
+            compute_ms,
+            a.out.display()
+        );
+    }
+    Ok(())
+}
