@@ -296,3 +296,8 @@ fn separable_slices_rank_in_order() {
         );
     }
 }
+
+#[test]
+fn inv_u16_max_matches_the_kernel_constant() {
+    assert_eq!(lfsn::rank::INV_U16_MAX.to_bits(), 0x3780_0080);
+}

@@ -4,10 +4,10 @@ use std::time::Instant;
 
 use clap::{Args, ValueEnum};
 
-use super::{print_json, CliError};
+use super::{open_device, print_json, CliError};
 use crate::fsio::atomic_write;
-use crate::rank::{ranked_images, Axis, Order, RviSettings, SolverSettings};
-use crate::volume::{Volume, Window};
+use crate::rank::{ranked_images, Axis, GpuRanker, Order, RviSettings, SolverSettings};
+use crate::volume::{DeviceVolume, Volume, Window};
 
 #[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
 pub enum AxisArg {
@@ -22,6 +22,15 @@ pub enum OrderArg {
     Axis,
     /// Slices by ascending histogram entropy (ERVI).
     Entropy,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
+pub enum RankBackend {
+    /// Vulkan for approximate pooling (else the reference path, with a note); the exact RankSVM
+    /// always runs on the CPU.
+    Auto,
+    Vulkan,
+    Reference,
 }
 
 #[derive(Args, Debug)]
@@ -59,6 +68,9 @@ pub struct RankArgs {
     /// Also write colour-mapped PNG previews into this directory.
     #[arg(long)]
     png: Option<PathBuf>,
+    /// Where approximate pooling runs.
+    #[arg(long, value_enum, default_value_t = RankBackend::Auto)]
+    backend: RankBackend,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -102,7 +114,37 @@ pub fn run(a: RankArgs) -> Result<(), CliError> {
         }),
     };
     let t1 = Instant::now();
-    let rvi = ranked_images(&volume, &settings).map_err(|e| CliError::Usage(e.to_string()))?;
+    let usage = |e: crate::rank::RankError| CliError::Usage(e.to_string());
+    let mut note = None;
+    let device = match (a.backend, a.exact) {
+        (RankBackend::Reference, _) | (_, true) => None,
+        (RankBackend::Vulkan, false) => Some(open_device()?),
+        (RankBackend::Auto, false) => match open_device() {
+            Ok(d) => Some(d),
+            Err(e) => {
+                note = Some(format!(
+                    "no Vulkan device ({e}); computing on the reference backend"
+                ));
+                None
+            }
+        },
+    };
+    if let Some(n) = &note {
+        eprintln!("lfsn: note: {n}");
+    }
+    let (rvi, backend, device_ms) = match &device {
+        Some(device) => {
+            let dv = DeviceVolume::upload(device, &volume, None)?;
+            let ranker = GpuRanker::new(device, &dv).map_err(usage)?;
+            let (rvi, t) = ranker.ranked_images(&dv, &settings).map_err(usage)?;
+            (rvi, "vulkan", Some(t))
+        }
+        None => (
+            ranked_images(&volume, &settings).map_err(usage)?,
+            "reference",
+            None,
+        ),
+    };
     let compute_ms = t1.elapsed().as_secs_f64() * 1e3;
 
     let data: Vec<f32> = rvi.images.iter().flatten().copied().collect();
@@ -144,13 +186,14 @@ pub fn run(a: RankArgs) -> Result<(), CliError> {
         }
     }
     let summary = serde_json::json!({
-        "backend": "reference",
+        "backend": backend,
+        "note": note,
         "volume": { "source": volume.source, "dims": volume.dims },
         "settings": settings,
         "images": rvi.images.len(),
         "orders": rvi.orders,
         "solver": rvi.solver,
-        "timings": { "load_ms": load_ms, "compute_ms": compute_ms },
+        "timings": { "load_ms": load_ms, "compute_ms": compute_ms, "device": device_ms },
         "out": a.out,
     });
     if a.json {

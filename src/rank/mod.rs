@@ -1,15 +1,20 @@
 //! Ranked volume images (SPEC §3): K sub-volumes along an axis, each pooled into one image by
 //! approximate rank pooling (ORVI: slices in axis order; ERVI: in ascending slice entropy) or by
 //! the exact RankSVM of the paper's eq. 1-2, min-max scaled to [-1, 1] and resampled to the light
-//! field's size. This is the Rust reference path; the Vulkan kernels follow (issue 4).
+//! field's size. `ranked_images` is the Rust reference path; [`GpuRanker`] the Vulkan one.
 
 mod exact;
+mod gpu;
 mod pooling;
 mod slices;
 
 pub use exact::{primal_objective, solve_gram, solve_rank_svm, SolverReport, SolverSettings};
+pub use gpu::{GpuRanker, RankTimings, SliceHistograms};
 pub use pooling::{approximate_weights, pool, resample_bilinear, scale_to_unit_range};
-pub use slices::{slice_entropy, subvolume_ranges, Axis, SliceStack};
+pub use slices::{
+    histogram_entropy, slice_entropy, slice_histogram, slice_voxel, subvolume_ranges, Axis,
+    SliceStack, INV_U16_MAX,
+};
 
 use serde::Serialize;
 
@@ -69,16 +74,12 @@ pub struct RankedImages {
     pub solver: Vec<SolverReport>,
 }
 
-/// Computes the ranked volume images of `volume` on the CPU.
-pub fn ranked_images(volume: &Volume, s: &RviSettings) -> Result<RankedImages, RankError> {
-    let stack = SliceStack::new(volume, s.axis);
-    if s.count == 0 || s.count > stack.len() {
+/// Checks the image count against the slice count and the output size.
+pub(crate) fn check_counts(s: &RviSettings, slices: usize) -> Result<(), RankError> {
+    if s.count == 0 || s.count > slices {
         return Err(RankError::Invalid(format!(
-            "{} sub-volumes requested but the volume has {} slices along {:?} (1..={} allowed)",
-            s.count,
-            stack.len(),
-            s.axis,
-            stack.len()
+            "{} sub-volumes requested but the volume has {slices} slices along {:?} (1..={slices} allowed)",
+            s.count, s.axis
         )));
     }
     if s.size == 0 || s.size > 8192 {
@@ -87,22 +88,35 @@ pub fn ranked_images(volume: &Volume, s: &RviSettings) -> Result<RankedImages, R
             s.size
         )));
     }
+    Ok(())
+}
+
+/// Slices start..end in pooling order: axis order, or ascending `entropy` (indexed by slice)
+/// with ties in axis order (the sort is stable).
+pub(crate) fn order_slices(start: usize, end: usize, entropy: Option<&[f64]>) -> Vec<usize> {
+    let mut order: Vec<usize> = (start..end).collect();
+    if let Some(e) = entropy {
+        order.sort_by(|&a, &b| e[a].total_cmp(&e[b]));
+    }
+    order
+}
+
+/// Computes the ranked volume images of `volume` on the CPU.
+pub fn ranked_images(volume: &Volume, s: &RviSettings) -> Result<RankedImages, RankError> {
+    let stack = SliceStack::new(volume, s.axis);
+    check_counts(s, stack.len())?;
+    let entropy = (s.order == Order::Entropy).then(|| {
+        (0..stack.len())
+            .map(|t| slice_entropy(stack.slice(t)))
+            .collect::<Vec<f64>>()
+    });
     let mut images = Vec::with_capacity(s.count);
     let mut orders = Vec::with_capacity(s.count);
     let mut solver = Vec::new();
     for (start, end) in subvolume_ranges(stack.len(), s.count) {
-        let mut order: Vec<usize> = (start..end).collect();
-        if s.order == Order::Entropy {
-            let entropy: Vec<f64> = order
-                .iter()
-                .map(|&t| slice_entropy(stack.slice(t)))
-                .collect();
-            let mut idx: Vec<usize> = (0..order.len()).collect();
-            // Stable: ties keep axis order.
-            idx.sort_by(|&a, &b| entropy[a].total_cmp(&entropy[b]));
-            order = idx.into_iter().map(|i| start + i).collect();
-        }
-        let slices: Vec<&[f32]> = order.iter().map(|&t| stack.slice(t)).collect();
+        let order = order_slices(start, end, entropy.as_deref());
+        let values: Vec<Vec<f32>> = order.iter().map(|&t| stack.slice_values(t)).collect();
+        let slices: Vec<&[f32]> = values.iter().map(|v| v.as_slice()).collect();
         let weights = match &s.exact {
             None => approximate_weights(slices.len()),
             Some(settings) => {
@@ -112,9 +126,8 @@ pub fn ranked_images(volume: &Volume, s: &RviSettings) -> Result<RankedImages, R
             }
         };
         let pooled = pool(&slices, &weights);
-        let scaled = scale_to_unit_range(&pooled);
         images.push(resample_bilinear(
-            &scaled,
+            &scale_to_unit_range(&pooled),
             stack.width,
             stack.height,
             s.size,

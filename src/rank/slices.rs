@@ -24,13 +24,26 @@ impl Axis {
     }
 }
 
-/// The slices of a volume along an axis, as f32 images of its normalised values (v / 65535).
-/// A slice along z is (x, y), along y (x, z), along x (y, z): rows are the second axis.
+/// 1/65535 as f32: slice values are `u16 * INV_U16_MAX`, one rounded product (the kernels do
+/// the same, so no division's rounding is left to the driver).
+pub const INV_U16_MAX: f32 = 1.0 / 65535.0;
+
+/// The slices of a volume along an axis, as normalised u16 images. A slice along z is (x, y),
+/// along y (x, z), along x (y, z): rows are the second axis.
 pub struct SliceStack {
     pub width: usize,
     pub height: usize,
-    data: Vec<f32>,
+    data: Vec<u16>,
     len: usize,
+}
+
+/// Voxel (x, y, z) of pixel (c, r) of slice t along `axis`.
+pub fn slice_voxel(axis: Axis, t: usize, c: usize, r: usize) -> (usize, usize, usize) {
+    match axis {
+        Axis::Z => (c, r, t),
+        Axis::Y => (c, t, r),
+        Axis::X => (t, c, r),
+    }
 }
 
 impl SliceStack {
@@ -41,16 +54,12 @@ impl SliceStack {
             Axis::Y => (nx, nz, ny),
             Axis::X => (ny, nz, nx),
         };
-        let mut data = vec![0.0f32; width * height * len];
+        let mut data = vec![0u16; width * height * len];
         for (t, slice) in data.chunks_exact_mut(width * height).enumerate() {
             for r in 0..height {
                 for c in 0..width {
-                    let (x, y, z) = match axis {
-                        Axis::Z => (c, r, t),
-                        Axis::Y => (c, t, r),
-                        Axis::X => (t, c, r),
-                    };
-                    slice[r * width + c] = f32::from(volume.at(x, y, z)) / 65535.0;
+                    let (x, y, z) = slice_voxel(axis, t, c, r);
+                    slice[r * width + c] = volume.at(x, y, z);
                 }
             }
         }
@@ -72,10 +81,18 @@ impl SliceStack {
         self.len == 0
     }
 
-    /// Slice `t`, row-major.
-    pub fn slice(&self, t: usize) -> &[f32] {
+    /// Slice `t`, row-major, normalised u16.
+    pub fn slice(&self, t: usize) -> &[u16] {
         let n = self.width * self.height;
         &self.data[t * n..(t + 1) * n]
+    }
+
+    /// Slice `t` as values in [0, 1].
+    pub fn slice_values(&self, t: usize) -> Vec<f32> {
+        self.slice(t)
+            .iter()
+            .map(|&v| f32::from(v) * INV_U16_MAX)
+            .collect()
     }
 }
 
@@ -94,19 +111,32 @@ pub fn subvolume_ranges(n: usize, count: usize) -> Vec<(usize, usize)> {
         .collect()
 }
 
-/// Shannon entropy (bits) of a slice's value histogram: 256 bins over the volume's range [0, 1].
-pub fn slice_entropy(slice: &[f32]) -> f64 {
-    let mut hist = [0u64; 256];
+/// The 256-bin histogram of a slice over the volume's range: bin = value >> 8.
+pub fn slice_histogram(slice: &[u16]) -> [u32; 256] {
+    let mut hist = [0u32; 256];
     for &v in slice {
-        hist[((v * 256.0) as usize).min(255)] += 1;
+        hist[usize::from(v >> 8)] += 1;
     }
-    let n = slice.len() as f64;
+    hist
+}
+
+/// Shannon entropy (bits) of a histogram, in f64.
+pub fn histogram_entropy(hist: &[u32; 256]) -> f64 {
+    let n: f64 = hist.iter().map(|&c| f64::from(c)).sum();
+    if n == 0.0 {
+        return 0.0;
+    }
     hist.iter()
         .filter(|&&c| c > 0)
         .map(|&c| {
-            let p = c as f64 / n;
+            let p = f64::from(c) / n;
             -p * p.log2()
         })
         .sum::<f64>()
         .max(0.0)
+}
+
+/// Shannon entropy (bits) of a slice's value histogram.
+pub fn slice_entropy(slice: &[u16]) -> f64 {
+    histogram_entropy(&slice_histogram(slice))
 }
