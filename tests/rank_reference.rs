@@ -97,6 +97,22 @@ fn hard_cases() {
         // Ties in entropy keep axis order.
         assert!(r.orders.iter().all(|o| o.windows(2).all(|w| w[0] < w[1])));
     }
+    // One slice with a single value among varying ones: entropy 0 orders it first.
+    let mut data: Vec<u16> = (0..8 * 8 * 6).map(|i| (i * 977 % 65536) as u16).collect();
+    data[2 * 64..3 * 64].iter_mut().for_each(|v| *v = 5000);
+    let one = Volume::from_u16([8, 8, 6], [1.0; 3], data, "one-valued slice").unwrap();
+    let r = ranked_images(
+        &one,
+        &RviSettings {
+            order: Order::Entropy,
+            count: 1,
+            size: 8,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(r.orders[0][0], 2);
+    assert!(all_finite(&r.images));
     // K = n: sub-volumes of one slice (weight 0: images 0, no NaN); K > n is an error.
     let v = Volume::open("phantom:torso:16", Window::Range).unwrap();
     let n = v.dims[2];

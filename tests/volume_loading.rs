@@ -405,3 +405,33 @@ fn anisotropic_spacing_keeps_shape() {
         "sphere is {width} wide and {height} tall"
     );
 }
+
+/// f32 volumes with values near 1e30 normalise without overflow, and their ranked volume images
+/// are finite.
+#[test]
+fn f32_values_near_1e30() {
+    let dir = tmpdir("huge");
+    let values: Vec<f32> = (0..8 * 8 * 8)
+        .map(|i| 1e30 * (1.0 + (i % 13) as f32 * 0.5))
+        .collect();
+    let data: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let path = write(
+        &dir,
+        "huge.nii",
+        &nifti_bytes([8, 8, 8], [1.0; 3], 16, 32, 0.0, 0.0, &data),
+    );
+    let v = Volume::open(&path, Window::Range).unwrap();
+    assert_eq!(v.data[0], 0);
+    assert_eq!(v.data[12], 65535);
+    let r = lfsn::rank::ranked_images(
+        &v,
+        &lfsn::rank::RviSettings {
+            count: 4,
+            size: 8,
+            order: lfsn::rank::Order::Entropy,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(r.images.iter().flatten().all(|x| x.is_finite()));
+}
