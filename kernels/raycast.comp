@@ -20,6 +20,7 @@
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z = 1) in;
 
 const uint CELL = 8u;
+layout(constant_id = 12) const uint CLIP_PLANES = 0u; // 0..4
 const uint DONE = 0xffffffffu;
 const float BIG = 3.0e38;
 
@@ -43,6 +44,7 @@ layout(std430, set = 0, binding = 10) readonly buffer Params {
     vec4 up;
     vec4 lens;         // x: tan(fov_x/2), y: tan(fov_y/2), z: 2/width, w: 2/height
     vec4 march;        // x: dt (mm), y: 1/dt, z: early-termination alpha, w: table scale
+    vec4 clip[4];      // voxel-space clipping planes: a sample p is kept where dot(xyz, p) <= w
     ViewParams views[36];
 } P;
 layout(std430, set = 0, binding = 11) buffer Out { vec4 out_rgba[]; };
@@ -61,6 +63,12 @@ uint g_tf_last;
 float g_dt;
 float g_inv_dt;
 float g_scale;
+
+// Whether sample p lies on the far side of a clipping plane.
+bool clipped(vec4 plane, vec3 p) {
+    precise float e = plane.x * p.x + plane.y * p.y + plane.z * p.z;
+    return e > plane.w;
+}
 
 uint hash(uint x) {
     x ^= x >> 16u; x *= 0x7feb352du;
@@ -268,7 +276,16 @@ void main() {
             continue;
         }
 #endif
-        vec4 s = classify(sample_volume(sample_pos(o, d, t)));
+        vec3 p = sample_pos(o, d, t);
+        // Clipped samples contribute nothing; planes a scene does not use are not compiled in.
+        if (CLIP_PLANES > 0u && clipped(P.clip[0], p)
+                || CLIP_PLANES > 1u && clipped(P.clip[1], p)
+                || CLIP_PLANES > 2u && clipped(P.clip[2], p)
+                || CLIP_PLANES > 3u && clipped(P.clip[3], p)) {
+            i += 1u;
+            continue;
+        }
+        vec4 s = classify(sample_volume(p));
         precise float w = (1.0 - acc.a) * s.a;
         precise vec3 rgb = acc.rgb + w * s.rgb;
         precise float alpha = acc.a + w;

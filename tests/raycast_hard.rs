@@ -526,3 +526,97 @@ fn invalid_settings_are_errors() {
     drop(vk);
     gpu.finish();
 }
+
+/// Clipping planes: matches the reference (also through voxel centres and along an axis), stays
+/// lossless with skipping, removes what it should, and a plane that removes everything leaves
+/// an empty image.
+#[test]
+fn clipping_planes() {
+    use lfsn::render::ClipPlane;
+    let gpu = gpu();
+    let volume = head(49);
+    let phantom = TransferFunction::preset("phantom").unwrap();
+    let rig = Rig {
+        azimuth_deg: 30.0,
+        elevation_deg: 15.0,
+        ..Rig::framing(volume.extent_mm(), 32)
+    };
+    let plane = |n: [f32; 3], d: f32| {
+        Some(ClipPlane {
+            normal: n,
+            offset: d,
+        })
+    };
+    let full = both(
+        &gpu,
+        &volume,
+        &rig,
+        &CORNERS,
+        &MarchSettings::default(),
+        &phantom,
+    )
+    .0;
+    let cases: Vec<(&str, [Option<ClipPlane>; 4])> = vec![
+        // Through voxel centres: the volume centre (voxel 24) is world 0, voxels are 1 mm.
+        (
+            "x <= 0 through voxel centres",
+            [plane([1.0, 0.0, 0.0], 0.0), None, None, None],
+        ),
+        ("oblique", [plane([0.3, -0.8, 0.5], 4.5), None, None, None]),
+        (
+            "four planes",
+            [
+                plane([1.0, 0.0, 0.0], 10.0),
+                plane([-1.0, 0.0, 0.0], 10.0),
+                plane([0.0, 0.0, 1.0], 12.0),
+                plane([0.0, 1.0, 1.0], 0.0),
+            ],
+        ),
+    ];
+    for (name, clip) in cases {
+        let march = MarchSettings {
+            clip,
+            ..Default::default()
+        };
+        let (a, r) = both(&gpu, &volume, &rig, &CORNERS, &march, &phantom);
+        assert_close(name, diff(&a, &r));
+        let (b, _) = both(
+            &gpu,
+            &volume,
+            &rig,
+            &CORNERS,
+            &MarchSettings {
+                skip: false,
+                ..march
+            },
+            &phantom,
+        );
+        assert_eq!(
+            diff(&a, &b).identical,
+            1.0,
+            "{name}: skipping changed a clipped image"
+        );
+        assert!(
+            mean_alpha(&a) < mean_alpha(&full) && mean_alpha(&a) > 0.001,
+            "{name}: clipping had no effect or removed everything"
+        );
+    }
+    let gone = MarchSettings {
+        clip: [plane([0.0, 0.0, 1.0], -100.0), None, None, None],
+        ..Default::default()
+    };
+    let (a, r) = both(&gpu, &volume, &rig, &all_views(), &gone, &phantom);
+    assert!(
+        a.iter().chain(&r).all(|p| *p == [0.0; 4]),
+        "a plane beyond the volume must remove everything"
+    );
+    let bad = MarchSettings {
+        clip: [plane([0.0, 0.0, 0.0], 1.0), None, None, None],
+        ..Default::default()
+    };
+    assert!(Raycaster::vulkan(&gpu.device, &volume)
+        .unwrap()
+        .render(&rig, &CORNERS, &bad, &phantom)
+        .is_err());
+    gpu.finish();
+}

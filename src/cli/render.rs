@@ -104,6 +104,7 @@ pub fn run(a: RenderArgs) -> Result<(), CliError> {
         early_termination: a.ert,
         jitter_seed: a.jitter,
         skip: !a.no_skip,
+        ..MarchSettings::default()
     };
     march.validate().map_err(CliError::Usage)?;
 

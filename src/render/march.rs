@@ -12,6 +12,17 @@ use crate::volume::CELL_SIZE;
 /// The loop has no nested loops, so this stays far below lavapipe's 65,534-iteration limit.
 pub const ITERATION_BUDGET: u32 = 16384;
 
+/// Clipping planes a scene may use.
+pub const MAX_CLIP_PLANES: usize = 4;
+
+/// A clipping plane in world coordinates (mm, volume centre at the origin): points p with
+/// normal . p <= offset are kept.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ClipPlane {
+    pub normal: [f32; 3],
+    pub offset: f32,
+}
+
 /// How rays are marched.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct MarchSettings {
@@ -24,6 +35,8 @@ pub struct MarchSettings {
     pub jitter_seed: Option<u32>,
     /// Empty-space skipping over the macro-cell grid.
     pub skip: bool,
+    /// Clipping planes (at most MAX_CLIP_PLANES).
+    pub clip: [Option<ClipPlane>; MAX_CLIP_PLANES],
 }
 
 impl Default for MarchSettings {
@@ -33,6 +46,7 @@ impl Default for MarchSettings {
             early_termination: 0.99,
             jitter_seed: None,
             skip: true,
+            clip: [None; MAX_CLIP_PLANES],
         }
     }
 }
@@ -53,6 +67,13 @@ impl MarchSettings {
                 "early-termination alpha {} must be in (0, 1]",
                 self.early_termination
             ));
+        }
+        for (k, c) in self.clip.iter().flatten().enumerate() {
+            let n = c.normal;
+            let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            if !(len.is_finite() && len > 0.0 && c.offset.is_finite()) {
+                return Err(format!("clipping plane {}: normal {n:?} must be finite and non-zero and the offset finite", k + 1));
+            }
         }
         Ok(())
     }
@@ -83,7 +104,25 @@ pub struct RaycastParams {
     pub up: [f32; 4],
     pub lens: [f32; 4],
     pub march: [f32; 4],
+    pub clip: [[f32; 4]; MAX_CLIP_PLANES],
     pub views: [ViewParams; VIEWS],
+}
+
+/// The clipping planes in voxel coordinates, compacted: world p = (v - c) * s, so
+/// n . p <= d  <=>  (n * s) . v <= d + (n * s) . c.
+fn voxel_planes(shape: VolumeShape, march: &MarchSettings) -> [[f32; 4]; MAX_CLIP_PLANES] {
+    let mut out = [[0.0f32; 4]; MAX_CLIP_PLANES];
+    for (slot, c) in march.clip.iter().flatten().enumerate() {
+        let n = [0, 1, 2].map(|a| c.normal[a] * shape.spacing[a]);
+        let centre = [0, 1, 2].map(|a| (shape.dims[a] as f32 - 1.0) * 0.5);
+        out[slot] = [
+            n[0],
+            n[1],
+            n[2],
+            c.offset + n[0] * centre[0] + n[1] * centre[1] + n[2] * centre[2],
+        ];
+    }
+    out
 }
 
 /// What the parameter block needs to know of the volume.
@@ -95,6 +134,11 @@ pub struct VolumeShape {
 }
 
 impl RaycastParams {
+    /// The number of clipping planes in use (the kernel is specialised on it).
+    pub fn clip_count(march: &MarchSettings) -> u32 {
+        march.clip.iter().flatten().count() as u32
+    }
+
     /// Parameters for rendering `views` (grid indices, at most 36) of `rig`.
     pub fn new(shape: VolumeShape, rig: &Rig, views: &[usize], march: &MarchSettings) -> Self {
         let cells = shape.dims.map(|d| d.div_ceil(CELL_SIZE));
@@ -133,7 +177,7 @@ impl RaycastParams {
             control: [
                 ITERATION_BUDGET,
                 u32::from(march.jitter_seed.is_some()),
-                0,
+                Self::clip_count(march),
                 0,
             ],
             inv_spacing: [
@@ -153,6 +197,7 @@ impl RaycastParams {
             up: v4(basis.up),
             lens: [tx, ty, 2.0 / rig.width as f32, 2.0 / rig.height as f32],
             march: [dt, 1.0 / dt, march.early_termination, table_scale()],
+            clip: voxel_planes(shape, march),
             views: view_params,
         }
     }

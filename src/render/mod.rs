@@ -8,7 +8,10 @@ mod raycaster;
 mod rig;
 mod tf;
 
-pub use march::{MarchSettings, RaycastParams, ViewParams, VolumeShape, ITERATION_BUDGET};
+pub use march::{
+    ClipPlane, MarchSettings, RaycastParams, ViewParams, VolumeShape, ITERATION_BUDGET,
+    MAX_CLIP_PLANES,
+};
 pub use raycast_gpu::{GpuRaycaster, GpuTimings};
 pub use raycast_ref::render_view;
 pub use raycaster::{Backend, Raycaster, RenderTimings};

@@ -2,6 +2,7 @@
 //! the macro cells are classified against the table, and the ray caster runs in as many
 //! dispatches as the longest ray needs (see `ITERATION_BUDGET`).
 
+use std::collections::HashMap;
 use std::sync::Arc;
 
 use super::march::{MarchSettings, RaycastParams, VolumeShape};
@@ -34,8 +35,9 @@ pub struct GpuRaycaster {
     device: Arc<Device>,
     volume: DeviceVolume,
     classify: ComputePipeline,
-    raycast_skip: ComputePipeline,
-    raycast_noskip: ComputePipeline,
+    /// Ray-caster pipelines by (skipping, clipping-plane count), made on first use: effects a
+    /// frame does not use are not compiled into the kernel it runs.
+    raycast: HashMap<(bool, u32), ComputePipeline>,
     tf: Buffer,
     empty: Buffer,
     occupied: Buffer,
@@ -58,22 +60,6 @@ impl GpuRaycaster {
         max_binding: Option<u64>,
     ) -> Result<Self, RenderError> {
         let dv = DeviceVolume::upload(device, volume, max_binding)?;
-        let chunks = SpecValue::U32(dv.layout.chunks as u32);
-        let raycast = |kernel| {
-            ComputePipeline::new(
-                device,
-                &PipelineDesc {
-                    kernel,
-                    bindings: MAX_CHUNKS as u32 + 6,
-                    push_constant_bytes: 4,
-                    spec: vec![
-                        (0, SpecValue::U32(LOCAL[0])),
-                        (1, SpecValue::U32(LOCAL[1])),
-                        (10, chunks),
-                    ],
-                },
-            )
-        };
         let classify = ComputePipeline::new(
             device,
             &PipelineDesc {
@@ -88,8 +74,7 @@ impl GpuRaycaster {
         let params_bytes = std::mem::size_of::<RaycastParams>() as u64;
         Ok(GpuRaycaster {
             device: device.clone(),
-            raycast_skip: raycast(Kernel::RaycastSkip)?,
-            raycast_noskip: raycast(Kernel::RaycastNoskip)?,
+            raycast: HashMap::new(),
             classify,
             tf: Buffer::new(device, "tf table", table_bytes, BufferUsage::Storage)?,
             empty: Buffer::new(device, "cell empty flags", ncell * 4, BufferUsage::Storage)?,
@@ -107,6 +92,31 @@ impl GpuRaycaster {
             stamps: TimestampPool::new(device, STAMPS)?,
             volume: dv,
         })
+    }
+
+    fn ensure_pipeline(&mut self, skip: bool, clips: u32) -> Result<(), RenderError> {
+        if !self.raycast.contains_key(&(skip, clips)) {
+            let kernel = if skip {
+                Kernel::RaycastSkip
+            } else {
+                Kernel::RaycastNoskip
+            };
+            let spec = vec![
+                (0, SpecValue::U32(LOCAL[0])),
+                (1, SpecValue::U32(LOCAL[1])),
+                (10, SpecValue::U32(self.volume.layout.chunks as u32)),
+                (12, SpecValue::U32(clips)),
+            ];
+            let desc = PipelineDesc {
+                kernel,
+                bindings: MAX_CHUNKS as u32 + 6,
+                push_constant_bytes: 4,
+                spec,
+            };
+            self.raycast
+                .insert((skip, clips), ComputePipeline::new(&self.device, &desc)?);
+        }
+        Ok(())
     }
 
     /// The device volume (dims, chunking, macro-cell build time).
@@ -175,6 +185,7 @@ impl GpuRaycaster {
     ) -> Result<GpuTimings, RenderError> {
         let n_px = views.len() as u64 * u64::from(rig.width) * u64::from(rig.height);
         self.ensure_out(n_px * 16)?;
+        self.ensure_pipeline(march.skip, RaycastParams::clip_count(march))?;
         let dv = &self.volume;
         let shape = VolumeShape {
             dims: dv.dims,
@@ -203,11 +214,7 @@ impl GpuRaycaster {
             table_scale(),
         );
         let (out, state, readback) = self.out.as_ref().unwrap();
-        let pipeline = if march.skip {
-            &self.raycast_skip
-        } else {
-            &self.raycast_noskip
-        };
+        let pipeline = &self.raycast[&(march.skip, RaycastParams::clip_count(march))];
         let mut bindings: Vec<&Buffer> = (0..MAX_CHUNKS)
             .map(|k| &dv.chunks[k.min(dv.chunks.len() - 1)])
             .collect();

@@ -274,7 +274,15 @@ fn render_pixel(
                 continue;
             }
         }
-        let s = ray.classify(ray.sample_volume(ray.pos(t)));
+        let pos = ray.pos(t);
+        let clipped = p.clip[..p.control[2] as usize]
+            .iter()
+            .any(|c| c[0] * pos[0] + c[1] * pos[1] + c[2] * pos[2] > c[3]);
+        if clipped {
+            i += 1;
+            continue;
+        }
+        let s = ray.classify(ray.sample_volume(pos));
         let w = (1.0 - acc[3]) * s[3];
         acc = [
             acc[0] + w * s[0],
