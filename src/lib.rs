@@ -12,4 +12,5 @@ pub mod lightfield;
 pub mod parallel;
 pub mod rank;
 pub mod render;
+pub mod scene;
 pub mod volume;

@@ -21,7 +21,7 @@ fi
 
 case "${1:-}" in
     demo)
-        cargo run --release -- render --volume phantom:head --azimuth 30 --elevation 20 --distance 260 --out demo-out
+        cargo run --release -- render --scene phantom-head --out demo-out
         echo "quickstart: the light field is in demo-out/ (mosaic.png shows all 36 views)" >&2
         ;;
     test)

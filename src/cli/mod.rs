@@ -23,6 +23,8 @@ pub enum CliError {
     Render(#[from] crate::render::RenderError),
     #[error(transparent)]
     Output(#[from] crate::lightfield::OutputError),
+    #[error(transparent)]
+    Scene(#[from] crate::scene::SceneError),
 }
 
 #[derive(Parser, Debug)]

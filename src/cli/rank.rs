@@ -7,6 +7,7 @@ use clap::{Args, ValueEnum};
 use super::{open_device, print_json, CliError};
 use crate::fsio::atomic_write;
 use crate::rank::{ranked_images, Axis, GpuRanker, Order, RviSettings, SolverSettings};
+use crate::scene::Scene;
 use crate::volume::{DeviceVolume, Volume, Window};
 
 #[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
@@ -35,18 +36,22 @@ pub enum RankBackend {
 
 #[derive(Args, Debug)]
 pub struct RankArgs {
+    /// A scene (TOML file or built-in name): its volume, window and [rank] settings. Flags given
+    /// with it override it.
+    #[arg(long, conflicts_with_all = ["volume", "window"])]
+    scene: Option<String>,
     /// Volume: a .nii, .nii.gz or .dat file, or phantom:head / phantom:torso[:SIZE].
-    #[arg(long)]
-    volume: String,
+    #[arg(long, required_unless_present = "scene")]
+    volume: Option<String>,
     /// Raw value window LOW,HIGH mapped to [0, 1] (default: the volume's range).
     #[arg(long)]
     window: Option<String>,
-    /// Axis the slices are taken along.
-    #[arg(long, value_enum, default_value_t = AxisArg::Z)]
-    axis: AxisArg,
-    /// Slice order within each sub-volume.
-    #[arg(long, value_enum, default_value_t = OrderArg::Axis)]
-    order: OrderArg,
+    /// Axis the slices are taken along [default: z].
+    #[arg(long, value_enum)]
+    axis: Option<AxisArg>,
+    /// Slice order within each sub-volume [default: axis].
+    #[arg(long, value_enum)]
+    order: Option<OrderArg>,
     /// Exact rank pooling (RankSVM) instead of approximate rank pooling.
     #[arg(long)]
     exact: bool,
@@ -56,12 +61,12 @@ pub struct RankArgs {
     /// Relative duality-gap tolerance of the exact solver.
     #[arg(long, default_value_t = 1e-10)]
     tolerance: f64,
-    /// Number of sub-volumes (images).
-    #[arg(long, default_value_t = 16)]
-    count: usize,
-    /// Output width and height.
-    #[arg(long, default_value_t = 256)]
-    size: usize,
+    /// Number of sub-volumes (images) [default: 16].
+    #[arg(long)]
+    count: Option<usize>,
+    /// Output width and height [default: 256].
+    #[arg(long)]
+    size: Option<usize>,
     /// Output safetensors file (tensor `rvi` [K, N, N], f32).
     #[arg(long)]
     out: PathBuf,
@@ -88,25 +93,38 @@ fn colour(v: f32) -> [u8; 3] {
 }
 
 pub fn run(a: RankArgs) -> Result<(), CliError> {
-    let window = match &a.window {
-        Some(w) => Window::parse(w).map_err(CliError::Usage)?,
-        None => Window::Range,
-    };
     let t0 = Instant::now();
-    let volume = Volume::open(&a.volume, window)?;
+    let (volume, base) = match &a.scene {
+        Some(spec) => {
+            let scene = Scene::open(spec)?;
+            (scene.load_volume()?, scene.rank)
+        }
+        None => {
+            let window = match &a.window {
+                Some(w) => Window::parse(w).map_err(CliError::Usage)?,
+                None => Window::Range,
+            };
+            (
+                Volume::open(a.volume.as_deref().unwrap_or_default(), window)?,
+                RviSettings::default(),
+            )
+        }
+    };
     let load_ms = t0.elapsed().as_secs_f64() * 1e3;
     let settings = RviSettings {
         axis: match a.axis {
-            AxisArg::X => Axis::X,
-            AxisArg::Y => Axis::Y,
-            AxisArg::Z => Axis::Z,
+            Some(AxisArg::X) => Axis::X,
+            Some(AxisArg::Y) => Axis::Y,
+            Some(AxisArg::Z) => Axis::Z,
+            None => base.axis,
         },
         order: match a.order {
-            OrderArg::Axis => Order::Axis,
-            OrderArg::Entropy => Order::Entropy,
+            Some(OrderArg::Axis) => Order::Axis,
+            Some(OrderArg::Entropy) => Order::Entropy,
+            None => base.order,
         },
-        count: a.count,
-        size: a.size,
+        count: a.count.unwrap_or(base.count),
+        size: a.size.unwrap_or(base.size),
         exact: a.exact.then_some(SolverSettings {
             lambda: a.lambda,
             tolerance: a.tolerance,
@@ -148,7 +166,7 @@ pub fn run(a: RankArgs) -> Result<(), CliError> {
     let compute_ms = t1.elapsed().as_secs_f64() * 1e3;
 
     let data: Vec<f32> = rvi.images.iter().flatten().copied().collect();
-    let shape = vec![rvi.images.len(), a.size, a.size];
+    let shape = vec![rvi.images.len(), settings.size, settings.size];
     let write_err = |e: String| CliError::Usage(format!("{}: {e}", a.out.display()));
     let view = safetensors::tensor::TensorView::new(
         safetensors::Dtype::F32,
@@ -176,7 +194,7 @@ pub fn run(a: RankArgs) -> Result<(), CliError> {
         for (k, img) in rvi.images.iter().enumerate() {
             let rgb: Vec<u8> = img.iter().flat_map(|&v| colour(v)).collect();
             let path = dir.join(format!("rvi_{k:02}.png"));
-            let png = image::RgbImage::from_raw(a.size as u32, a.size as u32, rgb)
+            let png = image::RgbImage::from_raw(settings.size as u32, settings.size as u32, rgb)
                 .ok_or_else(|| CliError::Usage("image size".into()))?;
             let mut buf = Vec::new();
             png.write_to(&mut std::io::Cursor::new(&mut buf), image::ImageFormat::Png)

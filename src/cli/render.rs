@@ -6,6 +6,7 @@ use clap::{Args, ValueEnum};
 use super::{open_device, print_json, CliError};
 use crate::lightfield::LightField;
 use crate::render::{MarchSettings, Raycaster, Rig, TransferFunction, CORNERS, VIEWS};
+use crate::scene::Scene;
 use crate::volume::{Volume, Window};
 
 #[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
@@ -26,9 +27,12 @@ pub enum BackendArg {
 
 #[derive(Args, Debug)]
 pub struct RenderArgs {
+    /// A scene: a TOML file or a built-in name (phantom-head). Flags given with it override it.
+    #[arg(long, conflicts_with_all = ["volume", "window", "tf"])]
+    scene: Option<String>,
     /// Volume: a .nii, .nii.gz or .dat file, or phantom:head / phantom:torso[:SIZE].
-    #[arg(long)]
-    volume: String,
+    #[arg(long, required_unless_present = "scene")]
+    volume: Option<String>,
     /// Raw value window LOW,HIGH mapped to [0, 1] (default: the volume's range).
     #[arg(long)]
     window: Option<String>,
@@ -36,25 +40,25 @@ pub struct RenderArgs {
     /// of lines "VALUE R G B A". Default: phantom for phantoms, mri-brain otherwise.
     #[arg(long)]
     tf: Option<String>,
-    /// Image width and height in pixels.
-    #[arg(long, default_value_t = 256)]
-    size: u32,
+    /// Image width and height in pixels [default: 256].
+    #[arg(long)]
+    size: Option<u32>,
     /// Which views to render.
     #[arg(long, value_enum, default_value_t = ViewSet::All)]
     views: ViewSet,
-    /// Sample distance in voxels (of the smallest spacing).
-    #[arg(long, default_value_t = 0.5)]
-    step: f32,
+    /// Sample distance in voxels (of the smallest spacing) [default: 0.5].
+    #[arg(long)]
+    step: Option<f32>,
     /// Turn empty-space skipping off.
     #[arg(long)]
     no_skip: bool,
-    /// Early ray termination at this accumulated alpha (1 turns it off).
-    #[arg(long, default_value_t = 0.99)]
-    ert: f32,
+    /// Early ray termination at this accumulated alpha (1 turns it off) [default: 0.99].
+    #[arg(long)]
+    ert: Option<f32>,
     /// Seed of the per-pixel jitter of ray start positions (off when absent).
     #[arg(long)]
     jitter: Option<u32>,
-    /// Vertical field of view, degrees.
+    /// Vertical field of view, degrees [default: 30].
     #[arg(long)]
     fov: Option<f32>,
     /// Rig distance from the volume centre, mm (default: frames the bounding sphere).
@@ -63,12 +67,12 @@ pub struct RenderArgs {
     /// Distance between neighbouring cameras, mm (default: 2% of the volume diagonal).
     #[arg(long)]
     camera_spacing: Option<f32>,
-    /// Viewing direction about the volume's z axis, degrees.
-    #[arg(long, default_value_t = 0.0)]
-    azimuth: f32,
-    /// Viewing direction above the x-y plane, degrees.
-    #[arg(long, default_value_t = 0.0)]
-    elevation: f32,
+    /// Viewing direction about the volume's z axis, degrees [default: 0].
+    #[arg(long)]
+    azimuth: Option<f32>,
+    /// Viewing direction above the x-y plane, degrees [default: 0].
+    #[arg(long)]
+    elevation: Option<f32>,
     /// Distance of the convergence plane (sheared frustums); parallel when absent.
     #[arg(long)]
     convergence: Option<f32>,
@@ -87,40 +91,54 @@ pub struct RenderArgs {
 }
 
 pub fn run(a: RenderArgs) -> Result<(), CliError> {
-    let window = match &a.window {
-        Some(w) => Window::parse(w).map_err(CliError::Usage)?,
-        None => Window::Range,
-    };
-    let tf_name = a.tf.clone().unwrap_or_else(|| {
-        if a.volume.starts_with("phantom:") {
-            "phantom".into()
-        } else {
-            "mri-brain".into()
+    let (volume, tf, mut rig, mut march, scene) = match &a.scene {
+        Some(spec) => {
+            let scene = Scene::open(spec)?;
+            let volume = scene.load_volume()?;
+            let rig = scene.rig_for(volume.extent_mm());
+            (volume, scene.tf.clone(), rig, scene.march, Some(scene.name))
         }
-    });
-    let tf = TransferFunction::open(&tf_name).map_err(CliError::Usage)?;
-    let march = MarchSettings {
-        step_voxels: a.step,
-        early_termination: a.ert,
-        jitter_seed: a.jitter,
-        skip: !a.no_skip,
-        ..MarchSettings::default()
+        None => {
+            let spec = a.volume.clone().unwrap_or_default();
+            let window = match &a.window {
+                Some(w) => Window::parse(w).map_err(CliError::Usage)?,
+                None => Window::Range,
+            };
+            let tf_name = a.tf.clone().unwrap_or_else(|| {
+                if spec.starts_with("phantom:") {
+                    "phantom".into()
+                } else {
+                    "mri-brain".into()
+                }
+            });
+            let tf = TransferFunction::open(&tf_name).map_err(CliError::Usage)?;
+            let volume = Volume::open(&spec, window)?;
+            let rig = Rig::framing(volume.extent_mm(), 256);
+            (volume, tf, rig, MarchSettings::default(), None)
+        }
     };
-    march.validate().map_err(CliError::Usage)?;
-
-    let volume = Arc::new(Volume::open(&a.volume, window)?);
-    let mut rig = Rig::framing(volume.extent_mm(), a.size);
+    let volume = Arc::new(volume);
+    if let Some(s) = a.size {
+        (rig.width, rig.height) = (s, s);
+    }
     if let Some(f) = a.fov {
-        // Keep the bounding sphere framed at the new field of view.
-        rig.distance *= (0.5 * rig.fov_y_deg.to_radians()).sin() / (0.5 * f.to_radians()).sin();
+        // Keep the framing at the new field of view.
+        if f.is_finite() && f > 0.0 && f < 170.0 {
+            rig.distance *= (0.5 * rig.fov_y_deg.to_radians()).sin() / (0.5 * f.to_radians()).sin();
+        }
         rig.fov_y_deg = f;
     }
     rig.distance = a.distance.unwrap_or(rig.distance);
     rig.spacing = a.camera_spacing.unwrap_or(rig.spacing);
-    rig.azimuth_deg = a.azimuth;
-    rig.elevation_deg = a.elevation;
-    rig.convergence = a.convergence;
+    rig.azimuth_deg = a.azimuth.unwrap_or(rig.azimuth_deg);
+    rig.elevation_deg = a.elevation.unwrap_or(rig.elevation_deg);
+    rig.convergence = a.convergence.or(rig.convergence);
     rig.validate().map_err(CliError::Usage)?;
+    march.step_voxels = a.step.unwrap_or(march.step_voxels);
+    march.early_termination = a.ert.unwrap_or(march.early_termination);
+    march.jitter_seed = a.jitter.or(march.jitter_seed);
+    march.skip &= !a.no_skip;
+    march.validate().map_err(CliError::Usage)?;
 
     let mut note = None;
     let mut raycaster = match a.backend {
@@ -147,6 +165,7 @@ pub fn run(a: RenderArgs) -> Result<(), CliError> {
     let lf = LightField::from_views(rig.width, rig.height, &views, &pixels);
     let summary = serde_json::json!({
         "backend": raycaster.backend(),
+        "scene": scene,
         "note": note,
         "volume": { "source": volume.source, "dims": volume.dims, "spacing_mm": volume.spacing, "window": [volume.window.0, volume.window.1] },
         "transfer_function": tf,

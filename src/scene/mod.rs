@@ -1,0 +1,359 @@
+//! Scenes: a TOML file (or a built-in name) that fixes the volume and window, the transfer
+//! function, the rig, the march settings, clipping planes and the ranked-volume-image settings.
+//!
+//! ```toml
+//! [volume]
+//! source = "head.nii.gz"        # relative to the scene file, or phantom:NAME
+//! window = [0.0, 255.0]          # optional
+//!
+//! [transfer_function]            # one of preset, file, points
+//! preset = "mri-brain"
+//!
+//! [rig]                          # all optional
+//! size = 256
+//! fov_deg = 30.0
+//! distance = 600.0               # mm; default frames the bounding sphere
+//! camera_spacing = 7.0           # mm; default 2% of the diagonal
+//! azimuth_deg = 0.0
+//! elevation_deg = 0.0
+//! convergence = 600.0
+//!
+//! [march]                        # all optional
+//! step = 0.5
+//! early_termination = 0.99
+//! skip = true
+//! jitter_seed = 7
+//!
+//! [[clip]]                       # up to 4; keeps points with normal . p <= offset (mm)
+//! normal = [1.0, 0.0, 0.0]
+//! offset = 0.0
+//!
+//! [rank]                         # all optional
+//! axis = "z"
+//! order = "entropy"
+//! count = 16
+//! ```
+//!
+//! Effects beyond clipping (shading, isosurfaces, global illumination) are issue 3's next part.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::rank::{Axis, Order, RviSettings};
+use crate::render::{
+    ClipPlane, ControlPoint, MarchSettings, Rig, TransferFunction, MAX_CLIP_PLANES,
+};
+use crate::volume::{Volume, VolumeError, Window};
+
+/// Errors of scene loading: they name the file (or built-in), the key and the problem.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("scene {scene}: {message}")]
+    Invalid { scene: String, message: String },
+    #[error("scene {scene}: {source}")]
+    Volume { scene: String, source: VolumeError },
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SceneFile {
+    volume: VolumeSection,
+    transfer_function: Option<TfSection>,
+    rig: Option<RigSection>,
+    march: Option<MarchSection>,
+    clip: Option<Vec<ClipSection>>,
+    rank: Option<RankSection>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct VolumeSection {
+    source: String,
+    window: Option<[f64; 2]>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TfSection {
+    preset: Option<String>,
+    file: Option<String>,
+    points: Option<Vec<[f32; 5]>>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RigSection {
+    size: Option<u32>,
+    fov_deg: Option<f32>,
+    distance: Option<f32>,
+    camera_spacing: Option<f32>,
+    azimuth_deg: Option<f32>,
+    elevation_deg: Option<f32>,
+    convergence: Option<f32>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct MarchSection {
+    step: Option<f32>,
+    early_termination: Option<f32>,
+    skip: Option<bool>,
+    jitter_seed: Option<u32>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ClipSection {
+    normal: [f32; 3],
+    offset: f32,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RankSection {
+    axis: Option<String>,
+    order: Option<String>,
+    count: Option<usize>,
+}
+
+/// A resolved scene.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    pub name: String,
+    /// A path or `phantom:NAME`.
+    pub volume: String,
+    pub window: Window,
+    pub tf: TransferFunction,
+    rig: RigOverrides,
+    pub march: MarchSettings,
+    pub rank: RviSettings,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct RigOverrides {
+    size: Option<u32>,
+    fov_deg: Option<f32>,
+    distance: Option<f32>,
+    camera_spacing: Option<f32>,
+    azimuth_deg: Option<f32>,
+    elevation_deg: Option<f32>,
+    convergence: Option<f32>,
+}
+
+/// Built-in scene names.
+pub const BUILT_IN: &[&str] = &["phantom-head"];
+
+const PHANTOM_HEAD: &str = r#"
+[volume]
+source = "phantom:head"
+
+[transfer_function]
+preset = "phantom"
+
+[rig]
+size = 256
+distance = 260.0
+azimuth_deg = 30.0
+elevation_deg = 20.0
+
+[rank]
+axis = "z"
+order = "axis"
+count = 16
+"#;
+
+impl Scene {
+    /// A built-in scene by name, or a scene file.
+    pub fn open(spec: &str) -> Result<Self, SceneError> {
+        match spec {
+            "phantom-head" => Self::parse(spec, PHANTOM_HEAD, Path::new(".")),
+            _ => {
+                let path = Path::new(spec);
+                let text = std::fs::read_to_string(path).map_err(|e| SceneError::Invalid {
+                    scene: spec.to_string(),
+                    message: format!(
+                        "cannot read ({e}); built-in scenes: {}",
+                        BUILT_IN.join(", ")
+                    ),
+                })?;
+                Self::parse(spec, &text, path.parent().unwrap_or(Path::new(".")))
+            }
+        }
+    }
+
+    /// Parses scene text; relative paths resolve against `base`.
+    pub fn parse(name: &str, text: &str, base: &Path) -> Result<Self, SceneError> {
+        let bad = |message: String| SceneError::Invalid {
+            scene: name.to_string(),
+            message,
+        };
+        let f: SceneFile =
+            toml::from_str(text).map_err(|e| bad(e.to_string().trim_end().to_string()))?;
+        let volume = if f.volume.source.starts_with("phantom:") {
+            f.volume.source.clone()
+        } else {
+            resolve(base, &f.volume.source).display().to_string()
+        };
+        if !volume.starts_with("phantom:") && !Path::new(&volume).exists() {
+            return Err(bad(format!("volume.source: {volume} does not exist")));
+        }
+        let window = match f.volume.window {
+            None => Window::Range,
+            Some([lo, hi]) if lo.is_finite() && hi.is_finite() && lo < hi => {
+                Window::Explicit(lo, hi)
+            }
+            Some(w) => {
+                return Err(bad(format!(
+                    "volume.window: {w:?} must be two finite numbers, low < high"
+                )))
+            }
+        };
+        let tf = match f.transfer_function {
+            None => TransferFunction::preset(if volume.starts_with("phantom:") {
+                "phantom"
+            } else {
+                "mri-brain"
+            })
+            .unwrap(),
+            Some(t) => match (t.preset, t.file, t.points) {
+                (Some(p), None, None) => TransferFunction::preset(&p).ok_or_else(|| {
+                    bad(format!(
+                        "transfer_function.preset: unknown preset {p:?} (known: {})",
+                        crate::render::PRESETS.join(", ")
+                    ))
+                })?,
+                (None, Some(file), None) => {
+                    TransferFunction::open(&resolve(base, &file).display().to_string())
+                        .map_err(|e| bad(format!("transfer_function.file: {e}")))?
+                }
+                (None, None, Some(points)) => TransferFunction::new(
+                    name,
+                    points
+                        .iter()
+                        .map(|p| ControlPoint {
+                            value: p[0],
+                            rgba: [p[1], p[2], p[3], p[4]],
+                        })
+                        .collect(),
+                )
+                .map_err(|e| bad(format!("transfer_function.points: {e}")))?,
+                _ => {
+                    return Err(bad(
+                        "transfer_function: give exactly one of preset, file, points".into(),
+                    ))
+                }
+            },
+        };
+        let r = f.rig.unwrap_or_default();
+        let rig = RigOverrides {
+            size: r.size,
+            fov_deg: r.fov_deg,
+            distance: r.distance,
+            camera_spacing: r.camera_spacing,
+            azimuth_deg: r.azimuth_deg,
+            elevation_deg: r.elevation_deg,
+            convergence: r.convergence,
+        };
+        if let Some(s) = rig.size {
+            if s == 0 || s > 8192 {
+                return Err(bad(format!("rig.size: {s} must be 1..8192")));
+            }
+        }
+        let m = f.march.unwrap_or_default();
+        let mut march = MarchSettings::default();
+        march.step_voxels = m.step.unwrap_or(march.step_voxels);
+        march.early_termination = m.early_termination.unwrap_or(march.early_termination);
+        march.skip = m.skip.unwrap_or(true);
+        march.jitter_seed = m.jitter_seed;
+        let clips = f.clip.unwrap_or_default();
+        if clips.len() > MAX_CLIP_PLANES {
+            return Err(bad(format!(
+                "clip: {} planes given, at most {MAX_CLIP_PLANES}",
+                clips.len()
+            )));
+        }
+        for (k, c) in clips.iter().enumerate() {
+            march.clip[k] = Some(ClipPlane {
+                normal: c.normal,
+                offset: c.offset,
+            });
+        }
+        march
+            .validate()
+            .map_err(|e| bad(format!("march / clip: {e}")))?;
+        let k = f.rank.unwrap_or_default();
+        let mut rank = RviSettings {
+            size: rig.size.unwrap_or(256) as usize,
+            ..Default::default()
+        };
+        if let Some(a) = k.axis {
+            rank.axis = Axis::parse(&a)
+                .ok_or_else(|| bad(format!("rank.axis: {a:?} must be x, y or z")))?;
+        }
+        if let Some(o) = k.order {
+            rank.order = match o.as_str() {
+                "axis" => Order::Axis,
+                "entropy" => Order::Entropy,
+                _ => return Err(bad(format!("rank.order: {o:?} must be axis or entropy"))),
+            };
+        }
+        if let Some(c) = k.count {
+            if c == 0 {
+                return Err(bad("rank.count: must be at least 1".into()));
+            }
+            rank.count = c;
+        }
+        let scene = Scene {
+            name: name.to_string(),
+            volume,
+            window,
+            tf,
+            rig,
+            march,
+            rank,
+        };
+        // Check the rig values once against a unit volume, so bad ones are reported here.
+        scene
+            .rig_for([1.0; 3])
+            .validate()
+            .map_err(|e| bad(format!("rig: {e}")))?;
+        Ok(scene)
+    }
+
+    /// Loads the scene's volume.
+    pub fn load_volume(&self) -> Result<Volume, SceneError> {
+        Volume::open(&self.volume, self.window).map_err(|source| SceneError::Volume {
+            scene: self.name.clone(),
+            source,
+        })
+    }
+
+    /// The rig for a volume of this physical extent: the framing rig with the scene's values.
+    pub fn rig_for(&self, extent: [f32; 3]) -> Rig {
+        let o = &self.rig;
+        let mut rig = Rig::framing(extent, o.size.unwrap_or(256));
+        if let Some(f) = o.fov_deg {
+            if f.is_finite() && f > 0.0 && f < 170.0 {
+                rig.distance *=
+                    (0.5 * rig.fov_y_deg.to_radians()).sin() / (0.5 * f.to_radians()).sin();
+            }
+            rig.fov_y_deg = f;
+        }
+        rig.distance = o.distance.unwrap_or(rig.distance);
+        rig.spacing = o.camera_spacing.unwrap_or(rig.spacing);
+        rig.azimuth_deg = o.azimuth_deg.unwrap_or(0.0);
+        rig.elevation_deg = o.elevation_deg.unwrap_or(0.0);
+        rig.convergence = o.convergence;
+        rig
+    }
+}
+
+fn resolve(base: &Path, p: &str) -> PathBuf {
+    let path = Path::new(p);
+    if path.is_absolute() {
+        path.to_path_buf()
+    } else {
+        base.join(path)
+    }
+}
