@@ -164,6 +164,12 @@ pub fn run(a: RankArgs) -> Result<(), CliError> {
         ),
     };
     let compute_ms = t1.elapsed().as_secs_f64() * 1e3;
+    for (k, r) in rvi.solver.iter().enumerate().filter(|(_, r)| !r.converged) {
+        eprintln!(
+            "lfsn: warning: the exact solver stopped after {} sweeps on sub-volume {k} at relative duality gap {:.2e} (tolerance {:.0e})",
+            r.sweeps, r.relative_gap, a.tolerance
+        );
+    }
 
     let data: Vec<f32> = rvi.images.iter().flatten().copied().collect();
     let shape = vec![rvi.images.len(), settings.size, settings.size];
