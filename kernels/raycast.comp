@@ -21,6 +21,7 @@ layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z = 1) in;
 
 const uint CELL = 8u;
 layout(constant_id = 12) const uint CLIP_PLANES = 0u; // 0..4
+layout(constant_id = 13) const bool SHADING = false;   // Blinn-Phong from central differences
 const uint DONE = 0xffffffffu;
 const float BIG = 3.0e38;
 
@@ -45,6 +46,8 @@ layout(std430, set = 0, binding = 10) readonly buffer Params {
     vec4 lens;         // x: tan(fov_x/2), y: tan(fov_y/2), z: 2/width, w: 2/height
     vec4 march;        // x: dt (mm), y: 1/dt, z: early-termination alpha, w: table scale
     vec4 clip[4];      // voxel-space clipping planes: a sample p is kept where dot(xyz, p) <= w
+    vec4 light;        // xyz: unit direction towards the light (world)
+    vec4 phong;        // ambient, diffuse, specular, shininess
     ViewParams views[36];
 } P;
 layout(std430, set = 0, binding = 11) buffer Out { vec4 out_rgba[]; };
@@ -162,6 +165,29 @@ vec3 cell_exits(ivec3 c, vec3 o, vec3 inv_d, bvec3 moving, ivec3 stp) {
                 axis_exit(c.z, 2, o.z, inv_d.z, moving.z, stp.z));
 }
 
+// Blinn-Phong shading of a sample's colour with the normal from central differences of the
+// volume (world units); a zero gradient (flat region) leaves the colour unshaded.
+vec3 shade(vec3 rgb, vec3 p, vec3 to_eye, vec3 half_vec) {
+    precise float gx = sample_volume(p + vec3(1.0, 0.0, 0.0)) - sample_volume(p - vec3(1.0, 0.0, 0.0));
+    precise float gy = sample_volume(p + vec3(0.0, 1.0, 0.0)) - sample_volume(p - vec3(0.0, 1.0, 0.0));
+    precise float gz = sample_volume(p + vec3(0.0, 0.0, 1.0)) - sample_volume(p - vec3(0.0, 0.0, 1.0));
+    precise vec3 g = vec3(gx, gy, gz) * P.inv_spacing.xyz;
+    precise float g2 = g.x * g.x + g.y * g.y + g.z * g.z;
+    if (g2 == 0.0) {
+        return rgb;
+    }
+    precise vec3 n = g / sqrt(g2);
+    precise float facing = n.x * to_eye.x + n.y * to_eye.y + n.z * to_eye.z;
+    if (facing < 0.0) {
+        n = -n;
+    }
+    precise float nl = max(n.x * P.light.x + n.y * P.light.y + n.z * P.light.z, 0.0);
+    precise float nh = max(n.x * half_vec.x + n.y * half_vec.y + n.z * half_vec.z, 0.0);
+    float spec = nh > 0.0 ? pow(nh, P.phong.w) : 0.0;
+    precise vec3 c = rgb * (P.phong.x + P.phong.y * nl) + P.phong.z * spec;
+    return min(c, vec3(1.0));
+}
+
 void main() {
     uvec3 gid = gl_GlobalInvocationID;
     uint width = P.image.x;
@@ -184,6 +210,15 @@ void main() {
     precise float len2 = dw.x * dw.x + dw.y * dw.y + dw.z * dw.z;
     precise float len = sqrt(len2);
     precise vec3 dn = dw / len;
+    // Shading: the direction to the eye and the Blinn-Phong half vector, per ray.
+    vec3 to_eye = vec3(0.0);
+    vec3 half_vec = vec3(0.0);
+    if (SHADING) {
+        to_eye = -dn;
+        precise vec3 hs = P.light.xyz + to_eye;
+        precise float hl = sqrt(hs.x * hs.x + hs.y * hs.y + hs.z * hs.z);
+        half_vec = hl > 0.0 ? hs / hl : vec3(0.0);
+    }
     precise vec3 d = dn * P.inv_spacing.xyz;
     precise vec3 o = view.origin.xyz * P.inv_spacing.xyz + P.center.xyz;
 
@@ -286,6 +321,9 @@ void main() {
             continue;
         }
         vec4 s = classify(sample_volume(p));
+        if (SHADING && s.a > 0.0) {
+            s.rgb = shade(s.rgb, p, to_eye, half_vec);
+        }
         precise float w = (1.0 - acc.a) * s.a;
         precise vec3 rgb = acc.rgb + w * s.rgb;
         precise float alpha = acc.a + w;

@@ -620,3 +620,77 @@ fn clipping_planes() {
         .is_err());
     gpu.finish();
 }
+
+/// Blinn-Phong shading: against the reference within the bound of `pow` (which Vulkan does not
+/// fix exactly: at most 2/255 per channel, PSNR >= 50 dB), a light exactly along an axis, and
+/// flat regions (zero gradient) left unshaded: no NaN, no black speckles.
+#[test]
+fn shading() {
+    use lfsn::render::Shading;
+    let gpu = gpu();
+    let phantom = TransferFunction::preset("phantom").unwrap();
+    let brain = TransferFunction::preset("mri-brain").unwrap();
+    let mni = Arc::new(Volume::open(common::mni_path().to_str().unwrap(), Window::Range).unwrap());
+    for (volume, tf, light) in [
+        (head(64), &phantom, None),
+        (head(64), &phantom, Some([1.0, 0.0, 0.0])),
+        (mni, &brain, Some([0.0, 0.0, -1.0])),
+    ] {
+        let rig = Rig {
+            azimuth_deg: 25.0,
+            ..Rig::framing(volume.extent_mm(), 40)
+        };
+        let shaded = MarchSettings {
+            shading: Some(Shading {
+                light,
+                ..Default::default()
+            }),
+            ..Default::default()
+        };
+        let (a, r) = both(&gpu, &volume, &rig, &CORNERS, &shaded, tf);
+        let d = diff(&a, &r);
+        assert!(
+            d.max_u8 <= 2 && d.psnr_db >= 50.0,
+            "{} light {light:?}: {d:?}",
+            volume.source
+        );
+        let (plain, _) = both(&gpu, &volume, &rig, &CORNERS, &MarchSettings::default(), tf);
+        assert!(diff(&a, &plain).max_u8 > 8, "shading changed nothing");
+    }
+    let flat = Arc::new(
+        Volume::from_u16([24, 24, 24], [1.0; 3], vec![30000; 24 * 24 * 24], "flat").unwrap(),
+    );
+    let rig = Rig::framing(flat.extent_mm(), 24);
+    let shaded = MarchSettings {
+        shading: Some(Shading::default()),
+        ..Default::default()
+    };
+    let (a, _) = both(&gpu, &flat, &rig, &CORNERS, &shaded, &phantom);
+    let (b, _) = both(
+        &gpu,
+        &flat,
+        &rig,
+        &CORNERS,
+        &MarchSettings::default(),
+        &phantom,
+    );
+    assert!(a.iter().flatten().all(|c| c.is_finite()));
+    assert_eq!(
+        diff(&a, &b).identical,
+        1.0,
+        "a flat volume must render unshaded"
+    );
+    assert!(mean_alpha(&a) > 0.01);
+    let bad = MarchSettings {
+        shading: Some(Shading {
+            light: Some([0.0, 0.0, 0.0]),
+            ..Default::default()
+        }),
+        ..Default::default()
+    };
+    assert!(Raycaster::vulkan(&gpu.device, &flat)
+        .unwrap()
+        .render(&rig, &CORNERS, &bad, &phantom)
+        .is_err());
+    gpu.finish();
+}

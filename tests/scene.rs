@@ -152,3 +152,27 @@ fn render_and_rank_take_a_scene() {
     let r = run(&["render", "--scene", &path, "--volume", "phantom:head"]);
     assert!(!r.status.success(), "--scene with --volume must be refused");
 }
+
+#[test]
+fn shading_section_and_the_mni_head() {
+    let path = write("shade.toml", "[volume]\nsource = \"phantom:head:16\"\n[shading]\nlight = [0.0, 0.0, 1.0]\nshininess = 8.0\n");
+    let s = Scene::open(&path).unwrap();
+    let sh = s.march.shading.expect("shading on");
+    assert_eq!((sh.light, sh.shininess), (Some([0.0, 0.0, 1.0]), 8.0));
+    let bad = write(
+        "shade-bad.toml",
+        "[volume]\nsource = \"phantom:head:16\"\n[shading]\nshininess = 0.0\n",
+    );
+    let e = Scene::open(&bad).unwrap_err().to_string();
+    assert!(
+        e.contains("shade-bad.toml") && e.contains("shininess"),
+        "{e}"
+    );
+    std::env::set_var(
+        "LFSN_DATA_DIR",
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
+    );
+    let mni = Scene::open("mni-head").unwrap();
+    assert!(mni.march.shading.is_some() && mni.march.clip[0].is_some());
+    assert_eq!(mni.load_volume().unwrap().dims, [197, 233, 189]);
+}

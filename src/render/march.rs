@@ -15,6 +15,29 @@ pub const ITERATION_BUDGET: u32 = 16384;
 /// Clipping planes a scene may use.
 pub const MAX_CLIP_PLANES: usize = 4;
 
+/// Blinn-Phong shading from central-difference gradients.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Shading {
+    /// Direction towards the light (world); None: a headlight along the rig's view direction.
+    pub light: Option<[f32; 3]>,
+    pub ambient: f32,
+    pub diffuse: f32,
+    pub specular: f32,
+    pub shininess: f32,
+}
+
+impl Default for Shading {
+    fn default() -> Self {
+        Shading {
+            light: None,
+            ambient: 0.3,
+            diffuse: 0.7,
+            specular: 0.25,
+            shininess: 24.0,
+        }
+    }
+}
+
 /// A clipping plane in world coordinates (mm, volume centre at the origin): points p with
 /// normal . p <= offset are kept.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -37,6 +60,8 @@ pub struct MarchSettings {
     pub skip: bool,
     /// Clipping planes (at most MAX_CLIP_PLANES).
     pub clip: [Option<ClipPlane>; MAX_CLIP_PLANES],
+    /// Shading; None: unshaded.
+    pub shading: Option<Shading>,
 }
 
 impl Default for MarchSettings {
@@ -47,6 +72,7 @@ impl Default for MarchSettings {
             jitter_seed: None,
             skip: true,
             clip: [None; MAX_CLIP_PLANES],
+            shading: None,
         }
     }
 }
@@ -67,6 +93,24 @@ impl MarchSettings {
                 "early-termination alpha {} must be in (0, 1]",
                 self.early_termination
             ));
+        }
+        if let Some(s) = self.shading {
+            let terms = [s.ambient, s.diffuse, s.specular];
+            if terms
+                .iter()
+                .any(|t| !(t.is_finite() && *t >= 0.0 && *t <= 4.0))
+                || !(s.shininess.is_finite() && s.shininess >= 1.0 && s.shininess <= 512.0)
+            {
+                return Err(format!("shading: ambient, diffuse, specular must be in [0, 4] and shininess in [1, 512], got {s:?}"));
+            }
+            if let Some(l) = s.light {
+                let len = (l[0] * l[0] + l[1] * l[1] + l[2] * l[2]).sqrt();
+                if !(len.is_finite() && len > 0.0) {
+                    return Err(format!(
+                        "shading: light direction {l:?} must be finite and non-zero"
+                    ));
+                }
+            }
         }
         for (k, c) in self.clip.iter().flatten().enumerate() {
             let n = c.normal;
@@ -105,6 +149,8 @@ pub struct RaycastParams {
     pub lens: [f32; 4],
     pub march: [f32; 4],
     pub clip: [[f32; 4]; MAX_CLIP_PLANES],
+    pub light: [f32; 4],
+    pub phong: [f32; 4],
     pub views: [ViewParams; VIEWS],
 }
 
@@ -123,6 +169,15 @@ fn voxel_planes(shape: VolumeShape, march: &MarchSettings) -> [[f32; 4]; MAX_CLI
         ];
     }
     out
+}
+
+/// The unit direction towards the light (a headlight by default).
+fn light_direction(march: &MarchSettings, forward: glam::Vec3) -> [f32; 4] {
+    let Some(s) = march.shading else {
+        return [0.0; 4];
+    };
+    let l = s.light.map_or(-forward, glam::Vec3::from).normalize();
+    [l.x, l.y, l.z, 0.0]
 }
 
 /// What the parameter block needs to know of the volume.
@@ -198,6 +253,10 @@ impl RaycastParams {
             lens: [tx, ty, 2.0 / rig.width as f32, 2.0 / rig.height as f32],
             march: [dt, 1.0 / dt, march.early_termination, table_scale()],
             clip: voxel_planes(shape, march),
+            light: light_direction(march, basis.forward),
+            phong: march.shading.map_or([0.0; 4], |s| {
+                [s.ambient, s.diffuse, s.specular, s.shininess]
+            }),
             views: view_params,
         }
     }

@@ -9,7 +9,7 @@ mod rig;
 mod tf;
 
 pub use march::{
-    ClipPlane, MarchSettings, RaycastParams, ViewParams, VolumeShape, ITERATION_BUDGET,
+    ClipPlane, MarchSettings, RaycastParams, Shading, ViewParams, VolumeShape, ITERATION_BUDGET,
     MAX_CLIP_PLANES,
 };
 pub use raycast_gpu::{GpuRaycaster, GpuTimings};

@@ -35,9 +35,9 @@ pub struct GpuRaycaster {
     device: Arc<Device>,
     volume: DeviceVolume,
     classify: ComputePipeline,
-    /// Ray-caster pipelines by (skipping, clipping-plane count), made on first use: effects a
+    /// Ray-caster pipelines by (skipping, clipping planes, shading), made on first use: effects a
     /// frame does not use are not compiled into the kernel it runs.
-    raycast: HashMap<(bool, u32), ComputePipeline>,
+    raycast: HashMap<(bool, u32, bool), ComputePipeline>,
     tf: Buffer,
     empty: Buffer,
     occupied: Buffer,
@@ -94,8 +94,13 @@ impl GpuRaycaster {
         })
     }
 
-    fn ensure_pipeline(&mut self, skip: bool, clips: u32) -> Result<(), RenderError> {
-        if !self.raycast.contains_key(&(skip, clips)) {
+    fn ensure_pipeline(
+        &mut self,
+        skip: bool,
+        clips: u32,
+        shading: bool,
+    ) -> Result<(), RenderError> {
+        if !self.raycast.contains_key(&(skip, clips, shading)) {
             let kernel = if skip {
                 Kernel::RaycastSkip
             } else {
@@ -106,6 +111,7 @@ impl GpuRaycaster {
                 (1, SpecValue::U32(LOCAL[1])),
                 (10, SpecValue::U32(self.volume.layout.chunks as u32)),
                 (12, SpecValue::U32(clips)),
+                (13, SpecValue::Bool(shading)),
             ];
             let desc = PipelineDesc {
                 kernel,
@@ -113,8 +119,10 @@ impl GpuRaycaster {
                 push_constant_bytes: 4,
                 spec,
             };
-            self.raycast
-                .insert((skip, clips), ComputePipeline::new(&self.device, &desc)?);
+            self.raycast.insert(
+                (skip, clips, shading),
+                ComputePipeline::new(&self.device, &desc)?,
+            );
         }
         Ok(())
     }
@@ -185,7 +193,11 @@ impl GpuRaycaster {
     ) -> Result<GpuTimings, RenderError> {
         let n_px = views.len() as u64 * u64::from(rig.width) * u64::from(rig.height);
         self.ensure_out(n_px * 16)?;
-        self.ensure_pipeline(march.skip, RaycastParams::clip_count(march))?;
+        self.ensure_pipeline(
+            march.skip,
+            RaycastParams::clip_count(march),
+            march.shading.is_some(),
+        )?;
         let dv = &self.volume;
         let shape = VolumeShape {
             dims: dv.dims,
@@ -214,7 +226,11 @@ impl GpuRaycaster {
             table_scale(),
         );
         let (out, state, readback) = self.out.as_ref().unwrap();
-        let pipeline = &self.raycast[&(march.skip, RaycastParams::clip_count(march))];
+        let pipeline = &self.raycast[&(
+            march.skip,
+            RaycastParams::clip_count(march),
+            march.shading.is_some(),
+        )];
         let mut bindings: Vec<&Buffer> = (0..MAX_CHUNKS)
             .map(|k| &dv.chunks[k.min(dv.chunks.len() - 1)])
             .collect();

@@ -30,6 +30,8 @@ struct Ray<'a> {
     moving: [bool; 3],
     stp: [i32; 3],
     jitter: f32,
+    to_eye: V3,
+    half_vec: V3,
 }
 
 impl Ray<'_> {
@@ -80,6 +82,32 @@ impl Ray<'_> {
         let c0 = c00 + f[1] * (c10 - c00);
         let c1 = c01 + f[1] * (c11 - c01);
         c0 + f[2] * (c1 - c0)
+    }
+
+    /// Blinn-Phong as kernels/raycast.comp's `shade`.
+    fn shade(&self, rgb: V3, pos: V3) -> V3 {
+        let at = |a: usize, off: f32| {
+            let mut q = pos;
+            q[a] += off;
+            self.sample_volume(q)
+        };
+        let g0 = [0, 1, 2].map(|a| at(a, 1.0) - at(a, -1.0));
+        let g: V3 = [0, 1, 2].map(|a| g0[a] * self.p.inv_spacing[a]);
+        let g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+        if g2 == 0.0 {
+            return rgb;
+        }
+        let glen = g2.sqrt();
+        let mut n: V3 = g.map(|c| c / glen);
+        let facing = n[0] * self.to_eye[0] + n[1] * self.to_eye[1] + n[2] * self.to_eye[2];
+        if facing < 0.0 {
+            n = n.map(|c| -c);
+        }
+        let (l, h, k) = (self.p.light, self.half_vec, self.p.phong);
+        let nl = (n[0] * l[0] + n[1] * l[1] + n[2] * l[2]).max(0.0);
+        let nh = (n[0] * h[0] + n[1] * h[1] + n[2] * h[2]).max(0.0);
+        let spec = if nh > 0.0 { nh.powf(k[3]) } else { 0.0 };
+        [0, 1, 2].map(|c| (rgb[c] * (k[0] + k[1] * nl) + k[2] * spec).min(1.0))
     }
 
     fn classify(&self, s: f32) -> [f32; 4] {
@@ -167,7 +195,19 @@ fn render_pixel(
     let dw: V3 = [0, 1, 2].map(|a| p.forward[a] + u * p.right[a] + v * p.up[a]);
     let len2 = dw[0] * dw[0] + dw[1] * dw[1] + dw[2] * dw[2];
     let len = len2.sqrt();
-    let d: V3 = [0, 1, 2].map(|a| dw[a] / len * p.inv_spacing[a]);
+    let dn: V3 = [0, 1, 2].map(|a| dw[a] / len);
+    let d: V3 = [0, 1, 2].map(|a| dn[a] * p.inv_spacing[a]);
+    let shading = p.phong != [0.0; 4] || p.light != [0.0; 4];
+    let to_eye: V3 = dn.map(|c| -c);
+    let half_vec: V3 = {
+        let hs: V3 = [0, 1, 2].map(|a| p.light[a] + to_eye[a]);
+        let hl = (hs[0] * hs[0] + hs[1] * hs[1] + hs[2] * hs[2]).sqrt();
+        if hl > 0.0 {
+            hs.map(|c| c / hl)
+        } else {
+            [0.0; 3]
+        }
+    };
     let o: V3 = [0, 1, 2].map(|a| view.origin[a] * p.inv_spacing[a] + p.center[a]);
 
     let mut t_enter = 0.0f32;
@@ -224,6 +264,8 @@ fn render_pixel(
         moving,
         stp,
         jitter,
+        to_eye,
+        half_vec,
     };
     let mut acc = [0.0f32; 4];
     if t_exit <= t_enter {
@@ -282,7 +324,11 @@ fn render_pixel(
             i += 1;
             continue;
         }
-        let s = ray.classify(ray.sample_volume(pos));
+        let mut s = ray.classify(ray.sample_volume(pos));
+        if shading && s[3] > 0.0 {
+            let rgb = ray.shade([s[0], s[1], s[2]], pos);
+            s = [rgb[0], rgb[1], rgb[2], s[3]];
+        }
         let w = (1.0 - acc[3]) * s[3];
         acc = [
             acc[0] + w * s[0],

@@ -34,7 +34,9 @@
 //! count = 16
 //! ```
 //!
-//! Effects beyond clipping (shading, isosurfaces, global illumination) are issue 3's next part.
+//! A `[shading]` section (all keys optional) turns on Blinn-Phong shading from central
+//! differences: `light = [x, y, z]` (towards the light, world; default a headlight), `ambient`,
+//! `diffuse`, `specular`, `shininess`. Isosurfaces and global illumination are issue 3's next part.
 
 use std::path::{Path, PathBuf};
 
@@ -42,7 +44,7 @@ use serde::Deserialize;
 
 use crate::rank::{Axis, Order, RviSettings};
 use crate::render::{
-    ClipPlane, ControlPoint, MarchSettings, Rig, TransferFunction, MAX_CLIP_PLANES,
+    ClipPlane, ControlPoint, MarchSettings, Rig, Shading, TransferFunction, MAX_CLIP_PLANES,
 };
 use crate::volume::{Volume, VolumeError, Window};
 
@@ -63,7 +65,18 @@ struct SceneFile {
     rig: Option<RigSection>,
     march: Option<MarchSection>,
     clip: Option<Vec<ClipSection>>,
+    shading: Option<ShadingSection>,
     rank: Option<RankSection>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ShadingSection {
+    light: Option<[f32; 3]>,
+    ambient: Option<f32>,
+    diffuse: Option<f32>,
+    specular: Option<f32>,
+    shininess: Option<f32>,
 }
 
 #[derive(Deserialize)]
@@ -142,7 +155,37 @@ struct RigOverrides {
 }
 
 /// Built-in scene names.
-pub const BUILT_IN: &[&str] = &["phantom-head"];
+pub const BUILT_IN: &[&str] = &["phantom-head", "mni-head"];
+
+/// The MNI head of the paper's MRI-Head case: gradient shading and a sagittal clipping plane.
+/// Its volume is `mni152_t1_1mm.nii.gz` in `LFSN_DATA_DIR` (default: ../shared/data).
+const MNI_HEAD: &str = r#"
+[volume]
+source = "mni152_t1_1mm.nii.gz"
+
+[transfer_function]
+preset = "mri-brain"
+
+[rig]
+size = 256
+azimuth_deg = 60.0
+elevation_deg = 15.0
+
+[[clip]]
+normal = [1.0, 0.0, 0.0]
+offset = 0.0
+
+[shading]
+ambient = 0.3
+diffuse = 0.7
+specular = 0.25
+shininess = 24.0
+
+[rank]
+axis = "z"
+order = "axis"
+count = 16
+"#;
 
 const PHANTOM_HEAD: &str = r#"
 [volume]
@@ -168,6 +211,11 @@ impl Scene {
     pub fn open(spec: &str) -> Result<Self, SceneError> {
         match spec {
             "phantom-head" => Self::parse(spec, PHANTOM_HEAD, Path::new(".")),
+            "mni-head" => {
+                let data =
+                    std::env::var("LFSN_DATA_DIR").unwrap_or_else(|_| "../shared/data".into());
+                Self::parse(spec, MNI_HEAD, Path::new(&data))
+            }
             _ => {
                 let path = Path::new(spec);
                 let text = std::fs::read_to_string(path).map_err(|e| SceneError::Invalid {
@@ -279,9 +327,19 @@ impl Scene {
                 offset: c.offset,
             });
         }
+        if let Some(sh) = f.shading {
+            let d = Shading::default();
+            march.shading = Some(Shading {
+                light: sh.light,
+                ambient: sh.ambient.unwrap_or(d.ambient),
+                diffuse: sh.diffuse.unwrap_or(d.diffuse),
+                specular: sh.specular.unwrap_or(d.specular),
+                shininess: sh.shininess.unwrap_or(d.shininess),
+            });
+        }
         march
             .validate()
-            .map_err(|e| bad(format!("march / clip: {e}")))?;
+            .map_err(|e| bad(format!("march / clip / shading: {e}")))?;
         let k = f.rank.unwrap_or_default();
         let mut rank = RviSettings {
             size: rig.size.unwrap_or(256) as usize,

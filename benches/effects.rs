@@ -1,0 +1,86 @@
+//! What each effect costs (issue 3): the MNI volume at 256 x 256, the 4 corner views, ms per view
+//! (GPU timestamps, median of LFSN_BENCH_RUNS runs, default 5) for plain DVR from a scene file,
+//! the bare ray caster with the same settings, and DVR with each effect alone and all together.
+//! Effects a scene leaves off are not compiled into the kernel it runs (specialization
+//! constants), so plain DVR from a scene must cost what the bare kernel costs.
+//! `cargo bench --bench effects`.
+
+use std::sync::Arc;
+
+use lfsn::render::{ClipPlane, MarchSettings, Raycaster, Rig, Shading, TransferFunction, CORNERS};
+use lfsn::scene::Scene;
+use lfsn::volume::{Volume, Window};
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+fn main() {
+    let runs: usize = std::env::var("LFSN_BENCH_RUNS")
+        .ok()
+        .and_then(|r| r.parse().ok())
+        .unwrap_or(5);
+    let path = "../shared/data/mni152_t1_1mm.nii.gz";
+    let dir = std::env::temp_dir().join(format!("lfsn-effects-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene_path = dir.join("plain.toml");
+    let abs = std::fs::canonicalize(path).expect("the MNI volume");
+    std::fs::write(&scene_path, format!("[volume]\nsource = {:?}\n[transfer_function]\npreset = \"mri-brain\"\n[rig]\nsize = 256\n", abs.display().to_string())).unwrap();
+    let scene = Scene::open(scene_path.to_str().unwrap()).expect("scene");
+    let volume = Arc::new(scene.load_volume().expect("volume"));
+    let bare_volume = Arc::new(Volume::open(path, Window::Range).unwrap());
+    let device = lfsn::cli::open_device().expect("a Vulkan device");
+    let mut from_scene = Raycaster::vulkan(&device, &volume).unwrap();
+    let mut bare = Raycaster::vulkan(&device, &bare_volume).unwrap();
+    let tf = TransferFunction::preset("mri-brain").unwrap();
+    let rig = Rig::framing(volume.extent_mm(), 256);
+    let clip = [
+        Some(ClipPlane {
+            normal: [1.0, 0.0, 0.0],
+            offset: 0.0,
+        }),
+        None,
+        None,
+        None,
+    ];
+    let shading = Some(Shading::default());
+    let plain = MarchSettings::default();
+    let cases: Vec<(&str, MarchSettings, bool)> = vec![
+        ("bare kernel", plain, false),
+        ("plain DVR from a scene file", scene.march, true),
+        ("+ clipping plane", MarchSettings { clip, ..plain }, true),
+        ("+ shading", MarchSettings { shading, ..plain }, true),
+        (
+            "all effects",
+            MarchSettings {
+                clip,
+                shading,
+                ..plain
+            },
+            true,
+        ),
+    ];
+    let mut rows = Vec::new();
+    for (name, march, use_scene) in cases {
+        let rc = if use_scene {
+            &mut from_scene
+        } else {
+            &mut bare
+        };
+        let scene_tf = if use_scene { &scene.tf } else { &tf };
+        rc.render(&rig, &CORNERS, &march, scene_tf)
+            .expect("warm-up");
+        let t: Vec<f64> = (0..runs)
+            .map(|_| {
+                rc.render(&rig, &CORNERS, &march, scene_tf)
+                    .expect("render")
+                    .1
+                    .ms_per_view
+            })
+            .collect();
+        rows.push(serde_json::json!({ "case": name, "ms_per_view": median(t) }));
+    }
+    let report = serde_json::json!({ "bench": "effects", "device": device.caps().name, "volume": path, "size": 256, "views": 4, "runs": runs, "results": rows });
+    println!("{}", serde_json::to_string_pretty(&report).unwrap());
+}
