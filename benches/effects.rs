@@ -9,18 +9,13 @@ use std::sync::Arc;
 
 use lfsn::render::{ClipPlane, MarchSettings, Raycaster, Rig, Shading, TransferFunction, CORNERS};
 use lfsn::scene::Scene;
-use lfsn::volume::{Volume, Window};
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
-}
+#[path = "common.rs"]
+mod common;
+use common::median;
 
 fn main() {
-    let runs: usize = std::env::var("LFSN_BENCH_RUNS")
-        .ok()
-        .and_then(|r| r.parse().ok())
-        .unwrap_or(5);
+    let runs = common::runs(5);
     let path = "../shared/data/mni152_t1_1mm.nii.gz";
     let dir = std::env::temp_dir().join(format!("lfsn-effects-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -29,7 +24,7 @@ fn main() {
     std::fs::write(&scene_path, format!("[volume]\nsource = {:?}\n[transfer_function]\npreset = \"mri-brain\"\n[rig]\nsize = 256\n", abs.display().to_string())).unwrap();
     let scene = Scene::open(scene_path.to_str().unwrap()).expect("scene");
     let volume = Arc::new(scene.load_volume().expect("volume"));
-    let bare_volume = Arc::new(Volume::open(path, Window::Range).unwrap());
+    let bare_volume = Arc::new(common::volume());
     let device = lfsn::cli::open_device().expect("a Vulkan device");
     let mut from_scene = Raycaster::vulkan(&device, &volume).unwrap();
     let mut bare = Raycaster::vulkan(&device, &bare_volume).unwrap();

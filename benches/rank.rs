@@ -6,24 +6,15 @@
 use std::time::Instant;
 
 use lfsn::rank::{ranked_images, GpuRanker, Order, RviSettings, SolverSettings};
-use lfsn::volume::{DeviceVolume, Volume, Window};
+use lfsn::volume::DeviceVolume;
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
-}
+#[path = "common.rs"]
+mod common;
+use common::median;
 
 fn main() {
-    let path = std::env::var("LFSN_BENCH_VOLUME")
-        .unwrap_or_else(|_| "../shared/data/mni152_t1_1mm.nii.gz".into());
-    let runs: usize = std::env::var("LFSN_BENCH_RUNS")
-        .ok()
-        .and_then(|r| r.parse().ok())
-        .unwrap_or(5);
-    let volume = Volume::open(&path, Window::Range).unwrap_or_else(|e| {
-        eprintln!("rank bench: {e}");
-        std::process::exit(1)
-    });
+    let runs = common::runs(5);
+    let volume = common::volume();
     let device = lfsn::cli::open_device().expect("a Vulkan device");
     let dv = DeviceVolume::upload(&device, &volume, None).expect("upload");
     let ranker = GpuRanker::new(&device, &dv).expect("pipelines");

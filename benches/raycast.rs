@@ -7,30 +7,15 @@
 //! for the number of timed runs, default 7; the first, untimed run pays the pipeline compile).
 //! Times are GPU timestamps of the ray-casting dispatches, medians (and minima) over the runs.
 
-use std::sync::Arc;
-
 use lfsn::render::{MarchSettings, Raycaster, Rig, TransferFunction, VIEWS};
-use lfsn::volume::{Volume, Window};
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
-}
+#[path = "common.rs"]
+mod common;
+use common::median;
 
 fn main() {
-    let path = std::env::var("LFSN_BENCH_VOLUME")
-        .unwrap_or_else(|_| "../shared/data/mni152_t1_1mm.nii.gz".into());
-    let runs: usize = std::env::var("LFSN_BENCH_RUNS")
-        .ok()
-        .and_then(|r| r.parse().ok())
-        .unwrap_or(7);
-    let volume = match Volume::open(&path, Window::Range) {
-        Ok(v) => Arc::new(v),
-        Err(e) => {
-            eprintln!("raycast bench: {e}");
-            std::process::exit(1);
-        }
-    };
+    let runs = common::runs(7);
+    let volume = common::volume();
     let device = lfsn::cli::open_device().expect("a Vulkan device");
     let mut raycaster = Raycaster::vulkan(&device, &volume).expect("upload");
     let tf = TransferFunction::preset("mri-sparse").unwrap();

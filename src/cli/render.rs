@@ -122,11 +122,7 @@ pub fn run(a: RenderArgs) -> Result<(), CliError> {
         (rig.width, rig.height) = (s, s);
     }
     if let Some(f) = a.fov {
-        // Keep the framing at the new field of view.
-        if f.is_finite() && f > 0.0 && f < 170.0 {
-            rig.distance *= (0.5 * rig.fov_y_deg.to_radians()).sin() / (0.5 * f.to_radians()).sin();
-        }
-        rig.fov_y_deg = f;
+        rig.set_fov_keeping_framing(f);
     }
     rig.distance = a.distance.unwrap_or(rig.distance);
     rig.spacing = a.camera_spacing.unwrap_or(rig.spacing);

@@ -73,6 +73,16 @@ impl Rig {
         }
     }
 
+    /// Sets the vertical field of view and moves the rig so what was framed stays framed (an
+    /// out-of-range angle is stored as given, for `validate` to report).
+    pub fn set_fov_keeping_framing(&mut self, fov_y_deg: f32) {
+        if fov_y_deg.is_finite() && fov_y_deg > 0.0 && fov_y_deg < 170.0 {
+            self.distance *=
+                (0.5 * self.fov_y_deg.to_radians()).sin() / (0.5 * fov_y_deg.to_radians()).sin();
+        }
+        self.fov_y_deg = fov_y_deg;
+    }
+
     /// Checks the geometry.
     pub fn validate(&self) -> Result<(), String> {
         if self.width == 0 || self.height == 0 || self.width > 8192 || self.height > 8192 {

@@ -392,11 +392,7 @@ impl Scene {
         let o = &self.rig;
         let mut rig = Rig::framing(extent, o.size.unwrap_or(256));
         if let Some(f) = o.fov_deg {
-            if f.is_finite() && f > 0.0 && f < 170.0 {
-                rig.distance *=
-                    (0.5 * rig.fov_y_deg.to_radians()).sin() / (0.5 * f.to_radians()).sin();
-            }
-            rig.fov_y_deg = f;
+            rig.set_fov_keeping_framing(f);
         }
         rig.distance = o.distance.unwrap_or(rig.distance);
         rig.spacing = o.camera_spacing.unwrap_or(rig.spacing);

@@ -1,0 +1,26 @@
+//! Shared by the benchmarks: run count, medians, and the benchmark volume.
+
+use lfsn::volume::{Volume, Window};
+
+/// LFSN_BENCH_RUNS, else `default`.
+pub fn runs(default: usize) -> usize {
+    std::env::var("LFSN_BENCH_RUNS")
+        .ok()
+        .and_then(|r| r.parse().ok())
+        .unwrap_or(default)
+}
+
+pub fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+/// LFSN_BENCH_VOLUME, else the MNI volume; exits with the error when it cannot be read.
+pub fn volume() -> Volume {
+    let path = std::env::var("LFSN_BENCH_VOLUME")
+        .unwrap_or_else(|_| "../shared/data/mni152_t1_1mm.nii.gz".into());
+    Volume::open(&path, Window::Range).unwrap_or_else(|e| {
+        eprintln!("benchmark: {e}");
+        std::process::exit(1)
+    })
+}
