@@ -37,7 +37,7 @@ layout(std430, set = 0, binding = 10) readonly buffer Params {
     uvec4 dims;        // xyz voxels, w = slices per chunk
     uvec4 cells;       // xyz macro cells, w = transfer-function table length
     uvec4 image;       // width, height, views in this dispatch, jitter seed
-    uvec4 control;     // x: iteration budget per dispatch, y: jitter on
+    uvec4 control;     // x: iteration budget per dispatch, y: jitter on, z: clipping planes, w: shading on
     vec4 inv_spacing;  // voxels per mm
     vec4 center;       // voxel coordinates of the world origin
     vec4 forward;      // camera basis, world

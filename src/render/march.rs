@@ -233,7 +233,7 @@ impl RaycastParams {
                 ITERATION_BUDGET,
                 u32::from(march.jitter_seed.is_some()),
                 Self::clip_count(march),
-                0,
+                u32::from(march.shading.is_some()),
             ],
             inv_spacing: [
                 1.0 / shape.spacing[0],

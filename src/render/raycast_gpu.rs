@@ -170,11 +170,12 @@ impl GpuRaycaster {
     ) -> Result<(Vec<[f32; 4]>, GpuTimings), RenderError> {
         rig.validate().map_err(RenderError::Invalid)?;
         march.validate().map_err(RenderError::Invalid)?;
-        let table = tf.table(march.step_voxels);
+        // The device table, packed once for every batch.
+        let packed = pack_table(&tf.table(march.step_voxels));
         let mut pixels = Vec::with_capacity(views.len() * (rig.width * rig.height) as usize);
         let mut timings = GpuTimings::default();
         for batch in views.chunks(self.batch_views(rig)) {
-            let t = self.render_batch(rig, batch, march, &table, &mut pixels)?;
+            let t = self.render_batch(rig, batch, march, &packed, &mut pixels)?;
             timings.classify_ms += t.classify_ms;
             timings.raycast_ms += t.raycast_ms;
             timings.readback_ms += t.readback_ms;
@@ -188,7 +189,7 @@ impl GpuRaycaster {
         rig: &Rig,
         views: &[usize],
         march: &MarchSettings,
-        table: &[[f32; 4]],
+        packed: &[[u32; 4]],
         pixels: &mut Vec<[f32; 4]>,
     ) -> Result<GpuTimings, RenderError> {
         let n_px = views.len() as u64 * u64::from(rig.width) * u64::from(rig.height);
@@ -206,8 +207,7 @@ impl GpuRaycaster {
         };
         let params = RaycastParams::new(shape, rig, views, march);
 
-        let packed = pack_table(table);
-        let table_bytes: &[u8] = bytemuck::cast_slice(&packed);
+        let table_bytes: &[u8] = bytemuck::cast_slice(packed);
         let params_bytes = bytemuck::bytes_of(&params);
         let map = self
             .staging

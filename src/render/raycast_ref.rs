@@ -197,7 +197,7 @@ fn render_pixel(
     let len = len2.sqrt();
     let dn: V3 = [0, 1, 2].map(|a| dw[a] / len);
     let d: V3 = [0, 1, 2].map(|a| dn[a] * p.inv_spacing[a]);
-    let shading = p.phong != [0.0; 4] || p.light != [0.0; 4];
+    let shading = p.control[3] != 0;
     let to_eye: V3 = dn.map(|c| -c);
     let half_vec: V3 = {
         let hs: V3 = [0, 1, 2].map(|a| p.light[a] + to_eye[a]);
