@@ -7,7 +7,9 @@
 //           it) is covered. Runs once per volume.
 // classify: per cell, 1 if the opacity-corrected transfer function is zero over the cell's value
 //           range (widened by the table entries a sample's lookup can touch), else 0. Runs per
-//           frame, so a new transfer function needs no rebuild.
+//           frame, so a new transfer function needs no rebuild. With an isosurface, a cell is also
+//           kept when a cell of its 3x3x3 neighbourhood straddles the isovalue (min < iso <= max),
+//           so the two samples that bracket any crossing both lie in kept cells.
 
 layout(local_size_x = 64) in;
 
@@ -17,6 +19,8 @@ layout(push_constant) uniform Push {
     uvec4 dims;   // xyz voxel count, w = slices per chunk
     uvec4 cells;  // xyz cell count, w = transfer-function table length
     float tf_scale; // table position per u16 value: (len - 1) / 65535
+    float iso;      // isovalue (u16 units) when iso_on
+    uint iso_on;
 } pc;
 
 #ifdef MODE_BUILD
@@ -74,6 +78,20 @@ void main() {
         if (unpackHalf2x16(tf[i].y).y > 0.0) {
             is_empty = 0u;
             break;
+        }
+    }
+    if (is_empty == 1u && pc.iso_on != 0u) {
+        uvec3 lo_c = uvec3(max(ivec3(cell_x, cell_y, cell_z) - 1, ivec3(0)));
+        uvec3 hi_c = min(uvec3(cell_x, cell_y, cell_z) + 1u, pc.cells.xyz - 1u);
+        for (uint z = lo_c.z; z <= hi_c.z; ++z) {
+            for (uint y = lo_c.y; y <= hi_c.y; ++y) {
+                for (uint x = lo_c.x; x <= hi_c.x; ++x) {
+                    uvec2 n = ranges[(z * pc.cells.y + y) * pc.cells.x + x];
+                    if (float(n.x) < pc.iso && pc.iso <= float(n.y)) {
+                        is_empty = 0u;
+                    }
+                }
+            }
         }
     }
     empty[c] = is_empty;

@@ -14,6 +14,15 @@
 // A ray may need more iterations than the driver allows one loop (lavapipe: 65,534); the loop runs at
 // most BUDGET iterations per dispatch and keeps its state in `next_sample`, and the host dispatches
 // again until every ray is done.
+//
+// Effects are specialization constants, so a scene pays only for those it uses: clipping planes
+// (12), Blinn-Phong shading (13), an isosurface (14) and global illumination (15).
+//
+// Isosurface: sample i crosses the surface when it and sample i-1 (both evaluated, unclipped)
+// lie on different sides of the isovalue (s >= iso); the crossing is bisected 10 times
+// (ISO_BISECTIONS in march.rs), shaded, and composited before sample i. With skipping, the
+// classification keeps every cell whose neighbourhood's value range straddles the isovalue, so
+// every bracketing pair lies in kept cells and skipping stays lossless.
 
 #include "volume.glsl"
 
@@ -22,6 +31,9 @@ layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z = 1) in;
 const uint CELL = 8u;
 layout(constant_id = 12) const uint CLIP_PLANES = 0u; // 0..4
 layout(constant_id = 13) const bool SHADING = false;   // Blinn-Phong from central differences
+layout(constant_id = 14) const bool ISO = false;       // isosurface by bisection
+layout(constant_id = 15) const bool GI = false;        // shadows and ambient occlusion
+const uint NO_PREV = 0xffffffffu;
 const uint DONE = 0xffffffffu;
 const float BIG = 3.0e38;
 
@@ -48,12 +60,23 @@ layout(std430, set = 0, binding = 10) readonly buffer Params {
     vec4 clip[4];      // voxel-space clipping planes: a sample p is kept where dot(xyz, p) <= w
     vec4 light;        // xyz: unit direction towards the light (world)
     vec4 phong;        // ambient, diffuse, specular, shininess
+    vec4 iso;          // x: isovalue (u16 units), y: opacity, z: 1 when on
+    vec4 iso_color;    // straight RGB
+    uvec4 illum;       // xyz: illumination grid dims, w: voxels per grid step
+    vec4 illum_scale;  // x: 1 / voxels per grid step
     ViewParams views[36];
 } P;
 layout(std430, set = 0, binding = 11) buffer Out { vec4 out_rgba[]; };
-layout(std430, set = 0, binding = 12) buffer State { uint next_sample[]; };
+// Per ray: the next sample index (DONE when finished) and, for the isosurface, the value of the
+// previous sample (NO_PREV when there is none to bracket a crossing with).
+layout(std430, set = 0, binding = 12) buffer State { uvec2 state[]; };
 // The box of cells that are not empty, from the classification (macrocell.comp).
 layout(std430, set = 0, binding = 13) readonly buffer Occupied { uint occ_lo[3]; uint occ_hi[3]; };
+// Illumination volume (illumination.comp): per grid point, unorm16 transmittance towards the
+// light (low half) and ambient occlusion (high half).
+layout(std430, set = 0, binding = 14) readonly buffer Illum { uint illum[]; };
+
+#include "sampling.glsl"
 
 layout(push_constant) uniform Push { uint first_pass; } pc;
 
@@ -67,11 +90,7 @@ float g_dt;
 float g_inv_dt;
 float g_scale;
 
-// Whether sample p lies on the far side of a clipping plane.
-bool clipped(vec4 plane, vec3 p) {
-    precise float e = plane.x * p.x + plane.y * p.y + plane.z * p.z;
-    return e > plane.w;
-}
+#define INV_U16_MAX uintBitsToFloat(0x37800080u)
 
 uint hash(uint x) {
     x ^= x >> 16u; x *= 0x7feb352du;
@@ -80,47 +99,12 @@ uint hash(uint x) {
     return x;
 }
 
-// Trilinear sample (u16 units) at voxel position p, clamped to the edge voxels.
 float sample_volume(vec3 p) {
-    precise vec3 pc_ = clamp(p, vec3(0.0), vec3(g_dims - 1u));
-    precise vec3 p0 = floor(pc_);
-    precise vec3 f = pc_ - p0;
-    uvec3 i0 = uvec3(p0);
-    uvec3 i1 = min(i0 + 1u, g_dims - 1u); // x+1 comes with the pair
-    uint chunk = volume_chunk(i0.z, g_chunk_slices);
-    uint z0 = i0.z - chunk * g_chunk_slices;
-    uint z1 = i1.z - chunk * g_chunk_slices;
-    uint w00_index = (z0 * g_dims.y + i0.y) * g_dims.x + i0.x;
-    uint dy = (i1.y - i0.y) * g_dims.x;
-    uint dz = (z1 - z0) * g_dims.x * g_dims.y;
-    uint w00 = volume_word(chunk, w00_index);
-    uint w10 = volume_word(chunk, w00_index + dy);
-    uint w01 = volume_word(chunk, w00_index + dz);
-    uint w11 = volume_word(chunk, w00_index + dz + dy);
-    float v000 = float(w00 & 0xffffu), v100 = float(w00 >> 16u);
-    float v010 = float(w10 & 0xffffu), v110 = float(w10 >> 16u);
-    float v001 = float(w01 & 0xffffu), v101 = float(w01 >> 16u);
-    float v011 = float(w11 & 0xffffu), v111 = float(w11 >> 16u);
-    precise float c00 = v000 + f.x * (v100 - v000);
-    precise float c10 = v010 + f.x * (v110 - v010);
-    precise float c01 = v001 + f.x * (v101 - v001);
-    precise float c11 = v011 + f.x * (v111 - v011);
-    precise float c0 = c00 + f.y * (c10 - c00);
-    precise float c1 = c01 + f.y * (c11 - c01);
-    precise float c = c0 + f.z * (c1 - c0);
-    return c;
+    return trilinear(p, g_dims, g_chunk_slices);
 }
 
-// Opacity-corrected RGBA of a sample value, linear between table entries.
 vec4 classify(float s) {
-    precise float x = s * g_scale;
-    uint i = min(uint(x), g_tf_last);
-    precise float f = x - float(i);
-    uvec4 e = tf[i];
-    vec4 a = vec4(unpackHalf2x16(e.x), unpackHalf2x16(e.y));
-    vec4 b = vec4(unpackHalf2x16(e.z), unpackHalf2x16(e.w));
-    precise vec4 r = a + f * (b - a);
-    return r;
+    return lookup(s, g_scale, g_tf_last);
 }
 
 float sample_t(uint i, float jitter) {
@@ -165,16 +149,64 @@ vec3 cell_exits(ivec3 c, vec3 o, vec3 inv_d, bvec3 moving, ivec3 stp) {
                 axis_exit(c.z, 2, o.z, inv_d.z, moving.z, stp.z));
 }
 
-// Blinn-Phong shading of a sample's colour with the normal from central differences of the
-// volume (world units); a zero gradient (flat region) leaves the colour unshaded.
-vec3 shade(vec3 rgb, vec3 p, vec3 to_eye, vec3 half_vec) {
-    precise float gx = sample_volume(p + vec3(1.0, 0.0, 0.0)) - sample_volume(p - vec3(1.0, 0.0, 0.0));
-    precise float gy = sample_volume(p + vec3(0.0, 1.0, 0.0)) - sample_volume(p - vec3(0.0, 1.0, 0.0));
-    precise float gz = sample_volume(p + vec3(0.0, 0.0, 1.0)) - sample_volume(p - vec3(0.0, 0.0, 1.0));
-    precise vec3 g = vec3(gx, gy, gz) * P.inv_spacing.xyz;
-    precise float g2 = g.x * g.x + g.y * g.y + g.z * g.z;
+// (transmittance towards the light, ambient occlusion) at voxel position p, trilinear in the
+// illumination grid.
+vec2 sample_illum(vec3 p) {
+    uvec3 n = P.illum.xyz;
+    precise vec3 q = clamp(p * P.illum_scale.x, vec3(0.0), vec3(n - 1u));
+    precise vec3 q0 = floor(q);
+    precise vec3 f = q - q0;
+    uvec3 i0 = uvec3(q0);
+    uvec3 i1 = min(i0 + 1u, n - 1u);
+    uint w000 = illum[(i0.z * n.y + i0.y) * n.x + i0.x];
+    uint w100 = illum[(i0.z * n.y + i0.y) * n.x + i1.x];
+    uint w010 = illum[(i0.z * n.y + i1.y) * n.x + i0.x];
+    uint w110 = illum[(i0.z * n.y + i1.y) * n.x + i1.x];
+    uint w001 = illum[(i1.z * n.y + i0.y) * n.x + i0.x];
+    uint w101 = illum[(i1.z * n.y + i0.y) * n.x + i1.x];
+    uint w011 = illum[(i1.z * n.y + i1.y) * n.x + i0.x];
+    uint w111 = illum[(i1.z * n.y + i1.y) * n.x + i1.x];
+    vec2 v000 = vec2(w000 & 0xffffu, w000 >> 16u), v100 = vec2(w100 & 0xffffu, w100 >> 16u);
+    vec2 v010 = vec2(w010 & 0xffffu, w010 >> 16u), v110 = vec2(w110 & 0xffffu, w110 >> 16u);
+    vec2 v001 = vec2(w001 & 0xffffu, w001 >> 16u), v101 = vec2(w101 & 0xffffu, w101 >> 16u);
+    vec2 v011 = vec2(w011 & 0xffffu, w011 >> 16u), v111 = vec2(w111 & 0xffffu, w111 >> 16u);
+    precise vec2 c00 = v000 + f.x * (v100 - v000);
+    precise vec2 c10 = v010 + f.x * (v110 - v010);
+    precise vec2 c01 = v001 + f.x * (v101 - v001);
+    precise vec2 c11 = v011 + f.x * (v111 - v011);
+    precise vec2 c0 = c00 + f.y * (c10 - c00);
+    precise vec2 c1 = c01 + f.y * (c11 - c01);
+    precise vec2 c = (c0 + f.z * (c1 - c0)) * INV_U16_MAX;
+    return c;
+}
+
+// Lighting of a sample's colour: Blinn-Phong with the normal from central differences of the
+// volume (world units) when `use_normal`, times the shadow and ambient occlusion of global
+// illumination when GI. A zero gradient (flat region) has no normal: the colour stays unshaded,
+// or under GI takes only ambient occlusion and shadow.
+vec3 light_sample(vec3 rgb, vec3 p, bool use_normal, vec3 to_eye, vec3 half_vec) {
+    float shadow = 1.0;
+    float ao = 1.0;
+    if (GI) {
+        vec2 il = sample_illum(p);
+        shadow = il.x;
+        ao = il.y;
+    }
+    precise vec3 g = vec3(0.0);
+    precise float g2 = 0.0;
+    if (use_normal) {
+        precise float gx = sample_volume(p + vec3(1.0, 0.0, 0.0)) - sample_volume(p - vec3(1.0, 0.0, 0.0));
+        precise float gy = sample_volume(p + vec3(0.0, 1.0, 0.0)) - sample_volume(p - vec3(0.0, 1.0, 0.0));
+        precise float gz = sample_volume(p + vec3(0.0, 0.0, 1.0)) - sample_volume(p - vec3(0.0, 0.0, 1.0));
+        g = vec3(gx, gy, gz) * P.inv_spacing.xyz;
+        g2 = g.x * g.x + g.y * g.y + g.z * g.z;
+    }
     if (g2 == 0.0) {
-        return rgb;
+        if (!GI) {
+            return rgb;
+        }
+        precise vec3 c = rgb * (P.phong.x * ao + P.phong.y * shadow);
+        return min(c, vec3(1.0));
     }
     precise vec3 n = g / sqrt(g2);
     precise float facing = n.x * to_eye.x + n.y * to_eye.y + n.z * to_eye.z;
@@ -184,8 +216,21 @@ vec3 shade(vec3 rgb, vec3 p, vec3 to_eye, vec3 half_vec) {
     precise float nl = max(n.x * P.light.x + n.y * P.light.y + n.z * P.light.z, 0.0);
     precise float nh = max(n.x * half_vec.x + n.y * half_vec.y + n.z * half_vec.z, 0.0);
     float spec = nh > 0.0 ? pow(nh, P.phong.w) : 0.0;
-    precise vec3 c = rgb * (P.phong.x + P.phong.y * nl) + P.phong.z * spec;
+    precise vec3 c = rgb * (P.phong.x * ao + P.phong.y * nl * shadow) + P.phong.z * spec * shadow;
     return min(c, vec3(1.0));
+}
+
+// One bisection step of the bracket [lo, hi] of an isosurface crossing (lo on the side of the
+// previous sample). Called 10 times without a loop: lavapipe counts the iterations
+// of nested loops against one limit.
+void bisect(inout float lo, inout float hi, bool prev_above, vec3 o, vec3 d, float iso) {
+    precise float tm = (lo + hi) * 0.5;
+    bool above = sample_volume(sample_pos(o, d, tm)) >= iso;
+    if (above == prev_above) {
+        lo = tm;
+    } else {
+        hi = tm;
+    }
 }
 
 void main() {
@@ -194,7 +239,7 @@ void main() {
     uint height = P.image.y;
     if (gid.x >= width || gid.y >= height || gid.z >= P.image.z) return;
     uint pix = (gid.z * height + gid.y) * width + gid.x;
-    if (pc.first_pass == 0u && next_sample[pix] == DONE) return;
+    if (pc.first_pass == 0u && state[pix].x == DONE) return;
     g_dims = P.dims.xyz;
     g_chunk_slices = P.dims.w;
     g_cells = ivec3(P.cells.xyz);
@@ -213,7 +258,7 @@ void main() {
     // Shading: the direction to the eye and the Blinn-Phong half vector, per ray.
     vec3 to_eye = vec3(0.0);
     vec3 half_vec = vec3(0.0);
-    if (SHADING) {
+    if (SHADING || ISO || GI) {
         to_eye = -dn;
         precise vec3 hs = P.light.xyz + to_eye;
         precise float hl = sqrt(hs.x * hs.x + hs.y * hs.y + hs.z * hs.z);
@@ -261,13 +306,17 @@ void main() {
 
     vec4 acc;
     uint i;
+    uint prev_bits = NO_PREV;
     if (pc.first_pass != 0u) {
         acc = vec4(0.0);
         i = t_exit > t_enter ? first_sample_at(t_enter, jitter) : DONE;
     } else {
         acc = out_rgba[pix];
-        i = next_sample[pix];
+        uvec2 st = state[pix];
+        i = st.x;
+        prev_bits = st.y;
     }
+    float iso = P.iso.x;
 
     float ert = P.march.z;
     uint budget = P.control.x;
@@ -299,6 +348,7 @@ void main() {
                     break;
                 }
                 i = max(i, first_sample_at(t_cell, jitter));
+                prev_bits = NO_PREV;
             }
             int axis = exits.x <= exits.y ? (exits.x <= exits.z ? 0 : 2) : (exits.y <= exits.z ? 1 : 2);
             cell[axis] += stp[axis];
@@ -318,11 +368,37 @@ void main() {
                 || CLIP_PLANES > 2u && clipped(P.clip[2], p)
                 || CLIP_PLANES > 3u && clipped(P.clip[3], p)) {
             i += 1u;
+            prev_bits = NO_PREV;
             continue;
         }
-        vec4 s = classify(sample_volume(p));
-        if (SHADING && s.a > 0.0) {
-            s.rgb = shade(s.rgb, p, to_eye, half_vec);
+        float value = sample_volume(p);
+        if (ISO) {
+            bool above = value >= iso;
+            if (prev_bits != NO_PREV && (uintBitsToFloat(prev_bits) >= iso) != above) {
+                float lo = sample_t(i - 1u, jitter);
+                float hi = t;
+                bool prev_above = !above;
+                bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
+                bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
+                bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
+                bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
+                bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
+                precise float t_hit = (lo + hi) * 0.5;
+                vec3 rgb = light_sample(P.iso_color.rgb, sample_pos(o, d, t_hit), true, to_eye, half_vec);
+                precise float w = (1.0 - acc.a) * P.iso.y;
+                precise vec3 c = acc.rgb + w * rgb;
+                precise float alpha = acc.a + w;
+                acc = vec4(c, alpha);
+                if (acc.a >= ert) {
+                    done = true;
+                    break;
+                }
+            }
+            prev_bits = floatBitsToUint(value);
+        }
+        vec4 s = classify(value);
+        if ((SHADING || GI) && s.a > 0.0) {
+            s.rgb = light_sample(s.rgb, p, SHADING, to_eye, half_vec);
         }
         precise float w = (1.0 - acc.a) * s.a;
         precise vec3 rgb = acc.rgb + w * s.rgb;
@@ -334,5 +410,5 @@ void main() {
         }
     }
     out_rgba[pix] = acc;
-    next_sample[pix] = done ? DONE : i;
+    state[pix] = uvec2(done ? DONE : i, prev_bits);
 }

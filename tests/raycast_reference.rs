@@ -156,7 +156,7 @@ fn macro_cells_and_classification_match_cpu() {
             let rig = Rig::framing(volume.extent_mm(), 16);
             let march = MarchSettings::default();
             rc.render(&rig, &[0], &march, &tf).unwrap();
-            let expect = cpu.classify(&tf.table(march.step_voxels), table_scale());
+            let expect = cpu.classify(&tf.table(march.step_voxels), table_scale(), None);
             assert_eq!(
                 rc.read_empty_flags().unwrap(),
                 expect,

@@ -38,6 +38,35 @@ impl Default for Shading {
     }
 }
 
+/// An isosurface at `value` (normalised window units, like transfer-function points), found by
+/// bisection between samples, shaded, and composited with the direct volume rendering.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Isosurface {
+    pub value: f32,
+    /// Straight RGB of the surface.
+    pub color: [f32; 3],
+    /// Opacity of one crossing of the surface (1: opaque, later samples are hidden).
+    pub opacity: f32,
+}
+
+/// Global illumination: volumetric shadows from the directional light plus ambient occlusion,
+/// read from an illumination volume that a compute pass precomputes (see `illumination`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GlobalIllumination {
+    /// Radius of the ambient-occlusion neighbourhood, voxels (0: no ambient occlusion).
+    pub ao_radius: f32,
+}
+
+impl Default for GlobalIllumination {
+    fn default() -> Self {
+        GlobalIllumination { ao_radius: 6.0 }
+    }
+}
+
+/// Bisection steps between the two samples that bracket an isosurface crossing: the hit lies
+/// within 2^-10 of a step of the true crossing of the trilinear field.
+pub const ISO_BISECTIONS: u32 = 10;
+
 /// A clipping plane in world coordinates (mm, volume centre at the origin): points p with
 /// normal . p <= offset are kept.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -62,6 +91,10 @@ pub struct MarchSettings {
     pub clip: [Option<ClipPlane>; MAX_CLIP_PLANES],
     /// Shading; None: unshaded.
     pub shading: Option<Shading>,
+    /// An isosurface; None: none.
+    pub iso: Option<Isosurface>,
+    /// Global illumination; None: none (its precomputation does not run).
+    pub gi: Option<GlobalIllumination>,
 }
 
 impl Default for MarchSettings {
@@ -73,12 +106,44 @@ impl Default for MarchSettings {
             skip: true,
             clip: [None; MAX_CLIP_PLANES],
             shading: None,
+            iso: None,
+            gi: None,
         }
     }
 }
 
 impl MarchSettings {
+    /// The light and Phong terms: the shading's, or the defaults where only an isosurface or
+    /// global illumination needs them.
+    pub fn lighting(&self) -> Option<Shading> {
+        self.shading
+            .or((self.iso.is_some() || self.gi.is_some()).then(Shading::default))
+    }
+
     pub fn validate(&self) -> Result<(), String> {
+        if let Some(iso) = self.iso {
+            let ok = (0.0..=1.0).contains(&iso.value)
+                && iso.color.iter().all(|c| (0.0..=1.0).contains(c))
+                && iso.opacity > 0.0
+                && iso.opacity <= 1.0;
+            if !ok {
+                return Err(format!("isosurface: value and colour must be in [0, 1] and opacity in (0, 1], got {iso:?}"));
+            }
+        }
+        if self.iso.is_some() && self.skip && self.step_voxels > CELL_SIZE as f32 {
+            return Err(format!(
+                "isosurface with empty-space skipping: step {} voxels must be at most the macro-cell size {CELL_SIZE}",
+                self.step_voxels
+            ));
+        }
+        if let Some(gi) = self.gi {
+            if !(gi.ao_radius.is_finite() && (0.0..=32.0).contains(&gi.ao_radius)) {
+                return Err(format!(
+                    "global illumination: ambient-occlusion radius {} voxels must be in [0, 32]",
+                    gi.ao_radius
+                ));
+            }
+        }
         if !(self.step_voxels.is_finite() && (0.01..=16.0).contains(&self.step_voxels)) {
             return Err(format!(
                 "step {} voxels must be in [0.01, 16]",
@@ -151,6 +216,14 @@ pub struct RaycastParams {
     pub clip: [[f32; 4]; MAX_CLIP_PLANES],
     pub light: [f32; 4],
     pub phong: [f32; 4],
+    /// x: isovalue (u16 units), y: opacity, z: 1 when the isosurface is on.
+    pub iso: [f32; 4],
+    /// Straight RGB of the isosurface.
+    pub iso_color: [f32; 4],
+    /// xyz: illumination-grid dims, w: voxels per grid step along each axis.
+    pub illum: [u32; 4],
+    /// x: 1 / voxels per grid step.
+    pub illum_scale: [f32; 4],
     pub views: [ViewParams; VIEWS],
 }
 
@@ -172,8 +245,8 @@ fn voxel_planes(shape: VolumeShape, march: &MarchSettings) -> [[f32; 4]; MAX_CLI
 }
 
 /// The unit direction towards the light (a headlight by default).
-fn light_direction(march: &MarchSettings, forward: glam::Vec3) -> [f32; 4] {
-    let Some(s) = march.shading else {
+pub fn light_direction(march: &MarchSettings, forward: glam::Vec3) -> [f32; 4] {
+    let Some(s) = march.lighting() else {
         return [0.0; 4];
     };
     let l = s.light.map_or(-forward, glam::Vec3::from).normalize();
@@ -186,6 +259,13 @@ pub struct VolumeShape {
     pub dims: [usize; 3],
     pub spacing: [f32; 3],
     pub chunk_slices: usize,
+}
+
+impl VolumeShape {
+    /// The illumination grid global illumination uses for this volume.
+    pub fn illum_grid(&self) -> super::illumination::IllumGrid {
+        super::illumination::IllumGrid::for_dims(self.dims)
+    }
 }
 
 impl RaycastParams {
@@ -254,9 +334,25 @@ impl RaycastParams {
             march: [dt, 1.0 / dt, march.early_termination, table_scale()],
             clip: voxel_planes(shape, march),
             light: light_direction(march, basis.forward),
-            phong: march.shading.map_or([0.0; 4], |s| {
+            phong: march.lighting().map_or([0.0; 4], |s| {
                 [s.ambient, s.diffuse, s.specular, s.shininess]
             }),
+            iso: march
+                .iso
+                .map_or([0.0; 4], |i| [i.value * 65535.0, i.opacity, 1.0, 0.0]),
+            iso_color: march
+                .iso
+                .map_or([0.0; 4], |i| [i.color[0], i.color[1], i.color[2], 0.0]),
+            illum: {
+                let g = shape.illum_grid();
+                [
+                    g.dims[0] as u32,
+                    g.dims[1] as u32,
+                    g.dims[2] as u32,
+                    g.factor,
+                ]
+            },
+            illum_scale: [1.0 / shape.illum_grid().factor as f32, 0.0, 0.0, 0.0],
             views: view_params,
         }
     }

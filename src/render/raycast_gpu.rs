@@ -5,6 +5,8 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
+use super::illumination::{illum_table, IllumKey, IllumParams};
+use super::illumination_gpu::IlluminationPass;
 use super::march::{MarchSettings, RaycastParams, VolumeShape};
 use super::rig::Rig;
 use super::tf::{pack_table, table_scale, TransferFunction, TABLE_LEN};
@@ -25,6 +27,8 @@ pub struct GpuTimings {
     pub classify_ms: f64,
     pub raycast_ms: f64,
     pub readback_ms: f64,
+    /// Computing the illumination volume (0 when the last one still holds).
+    pub illumination_ms: f64,
     /// Dispatches of the ray caster (more than one per batch when rays need more iterations
     /// than one dispatch allows).
     pub dispatches: u32,
@@ -35,9 +39,13 @@ pub struct GpuRaycaster {
     device: Arc<Device>,
     volume: DeviceVolume,
     classify: ComputePipeline,
-    /// Ray-caster pipelines by (skipping, clipping planes, shading), made on first use: effects a
-    /// frame does not use are not compiled into the kernel it runs.
-    raycast: HashMap<(bool, u32, bool), ComputePipeline>,
+    /// Ray-caster pipelines by variant, made on first use: effects a frame does not use are not
+    /// compiled into the kernel it runs.
+    raycast: HashMap<Variant, ComputePipeline>,
+    /// The illumination pass, made on the first frame with global illumination.
+    illumination: Option<IlluminationPass>,
+    /// Bound in place of the illumination volume when global illumination is off.
+    no_illumination: Buffer,
     tf: Buffer,
     empty: Buffer,
     occupied: Buffer,
@@ -50,6 +58,28 @@ pub struct GpuRaycaster {
 }
 
 const STAMPS: u32 = 4;
+
+/// The effects compiled into a ray-caster pipeline (its specialization constants).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct Variant {
+    skip: bool,
+    clips: u32,
+    shading: bool,
+    iso: bool,
+    gi: bool,
+}
+
+impl Variant {
+    fn of(march: &MarchSettings) -> Self {
+        Variant {
+            skip: march.skip,
+            clips: RaycastParams::clip_count(march),
+            shading: march.shading.is_some(),
+            iso: march.iso.is_some(),
+            gi: march.gi.is_some(),
+        }
+    }
+}
 
 impl GpuRaycaster {
     /// Uploads the volume and builds its macro-cell grid; `max_binding` lowers the storage
@@ -65,7 +95,7 @@ impl GpuRaycaster {
             &PipelineDesc {
                 kernel: Kernel::MacrocellClassify,
                 bindings: 4,
-                push_constant_bytes: 36,
+                push_constant_bytes: 44,
                 spec: vec![],
             },
         )?;
@@ -75,6 +105,8 @@ impl GpuRaycaster {
         Ok(GpuRaycaster {
             device: device.clone(),
             raycast: HashMap::new(),
+            illumination: None,
+            no_illumination: Buffer::new(device, "no illumination", 16, BufferUsage::Storage)?,
             classify,
             tf: Buffer::new(device, "tf table", table_bytes, BufferUsage::Storage)?,
             empty: Buffer::new(device, "cell empty flags", ncell * 4, BufferUsage::Storage)?,
@@ -94,14 +126,9 @@ impl GpuRaycaster {
         })
     }
 
-    fn ensure_pipeline(
-        &mut self,
-        skip: bool,
-        clips: u32,
-        shading: bool,
-    ) -> Result<(), RenderError> {
-        if !self.raycast.contains_key(&(skip, clips, shading)) {
-            let kernel = if skip {
+    fn ensure_pipeline(&mut self, v: Variant) -> Result<(), RenderError> {
+        if !self.raycast.contains_key(&v) {
+            let kernel = if v.skip {
                 Kernel::RaycastSkip
             } else {
                 Kernel::RaycastNoskip
@@ -110,21 +137,34 @@ impl GpuRaycaster {
                 (0, SpecValue::U32(LOCAL[0])),
                 (1, SpecValue::U32(LOCAL[1])),
                 (10, SpecValue::U32(self.volume.layout.chunks as u32)),
-                (12, SpecValue::U32(clips)),
-                (13, SpecValue::Bool(shading)),
+                (12, SpecValue::U32(v.clips)),
+                (13, SpecValue::Bool(v.shading)),
+                (14, SpecValue::Bool(v.iso)),
+                (15, SpecValue::Bool(v.gi)),
             ];
             let desc = PipelineDesc {
                 kernel,
-                bindings: MAX_CHUNKS as u32 + 6,
+                bindings: MAX_CHUNKS as u32 + 7,
                 push_constant_bytes: 4,
                 spec,
             };
-            self.raycast.insert(
-                (skip, clips, shading),
-                ComputePipeline::new(&self.device, &desc)?,
-            );
+            self.raycast
+                .insert(v, ComputePipeline::new(&self.device, &desc)?);
         }
         Ok(())
+    }
+
+    /// Times the illumination volume has been computed (0 until a frame asks for global
+    /// illumination).
+    pub fn illumination_runs(&self) -> u32 {
+        self.illumination.as_ref().map_or(0, |p| p.runs())
+    }
+
+    /// The current illumination volume (empty before any frame with global illumination).
+    pub fn read_illumination(&self) -> Result<Vec<u32>, RenderError> {
+        self.illumination
+            .as_ref()
+            .map_or(Ok(Vec::new()), |p| p.read())
     }
 
     /// The device volume (dims, chunking, macro-cell build time).
@@ -146,7 +186,7 @@ impl GpuRaycaster {
             let state = Buffer::new(
                 &self.device,
                 "raycast state",
-                bytes / 4,
+                bytes / 2,
                 BufferUsage::Storage,
             )?;
             let readback = Buffer::new(
@@ -174,6 +214,9 @@ impl GpuRaycaster {
         let packed = pack_table(&tf.table(march.step_voxels));
         let mut pixels = Vec::with_capacity(views.len() * (rig.width * rig.height) as usize);
         let mut timings = GpuTimings::default();
+        if march.gi.is_some() {
+            timings.illumination_ms = self.update_illumination(rig, march, tf)?;
+        }
         for batch in views.chunks(self.batch_views(rig)) {
             let t = self.render_batch(rig, batch, march, &packed, &mut pixels)?;
             timings.classify_ms += t.classify_ms;
@@ -182,6 +225,36 @@ impl GpuRaycaster {
             timings.dispatches += t.dispatches;
         }
         Ok((pixels, timings))
+    }
+
+    /// Recomputes the illumination volume when the light, transfer function or clipping changed.
+    fn update_illumination(
+        &mut self,
+        rig: &Rig,
+        march: &MarchSettings,
+        tf: &TransferFunction,
+    ) -> Result<f64, RenderError> {
+        let rp = RaycastParams::new(self.shape(), rig, &[], march);
+        let params = IllumParams::new(self.shape(), &rp, march);
+        let key = IllumKey {
+            table: pack_table(&illum_table(tf, &params)),
+            params,
+        };
+        if self.illumination.is_none() {
+            self.illumination = Some(IlluminationPass::new(&self.device, &self.volume)?);
+        }
+        self.illumination
+            .as_mut()
+            .unwrap()
+            .update(&self.volume, key)
+    }
+
+    fn shape(&self) -> VolumeShape {
+        VolumeShape {
+            dims: self.volume.dims,
+            spacing: self.volume.spacing,
+            chunk_slices: self.volume.layout.chunk_slices,
+        }
     }
 
     fn render_batch(
@@ -194,18 +267,10 @@ impl GpuRaycaster {
     ) -> Result<GpuTimings, RenderError> {
         let n_px = views.len() as u64 * u64::from(rig.width) * u64::from(rig.height);
         self.ensure_out(n_px * 16)?;
-        self.ensure_pipeline(
-            march.skip,
-            RaycastParams::clip_count(march),
-            march.shading.is_some(),
-        )?;
+        let variant = Variant::of(march);
+        self.ensure_pipeline(variant)?;
+        let params = RaycastParams::new(self.shape(), rig, views, march);
         let dv = &self.volume;
-        let shape = VolumeShape {
-            dims: dv.dims,
-            spacing: dv.spacing,
-            chunk_slices: dv.layout.chunk_slices,
-        };
-        let params = RaycastParams::new(shape, rig, views, march);
 
         let table_bytes: &[u8] = bytemuck::cast_slice(packed);
         let params_bytes = bytemuck::bytes_of(&params);
@@ -224,13 +289,14 @@ impl GpuRaycaster {
             dv.cells,
             TABLE_LEN,
             table_scale(),
+            march.iso.map(|_| params.iso[0]),
         );
         let (out, state, readback) = self.out.as_ref().unwrap();
-        let pipeline = &self.raycast[&(
-            march.skip,
-            RaycastParams::clip_count(march),
-            march.shading.is_some(),
-        )];
+        let pipeline = &self.raycast[&variant];
+        let illum = match (&self.illumination, variant.gi) {
+            (Some(pass), true) => pass.buffer().unwrap_or(&self.no_illumination),
+            _ => &self.no_illumination,
+        };
         let mut bindings: Vec<&Buffer> = (0..MAX_CHUNKS)
             .map(|k| &dv.chunks[k.min(dv.chunks.len() - 1)])
             .collect();
@@ -241,6 +307,7 @@ impl GpuRaycaster {
             out,
             state,
             &self.occupied,
+            illum,
         ]);
         let groups = [
             rig.width.div_ceil(LOCAL[0]),
@@ -290,6 +357,7 @@ impl GpuRaycaster {
             classify_ms: (t[1] - t[0]) / 1e6,
             raycast_ms: (t[2] - t[1]) / 1e6,
             readback_ms: (t[3] - t[2]) / 1e6,
+            illumination_ms: 0.0,
             dispatches: passes,
         })
     }

@@ -2,7 +2,9 @@
 //! operation and in the same order (f32, no fused multiply-add), so its images match the kernel's
 //! bit for bit wherever the arithmetic is ours to fix. It is also the CPU backend.
 
-use super::march::RaycastParams;
+use super::march::{RaycastParams, ISO_BISECTIONS};
+use super::sampling::{clipped, lookup, trilinear, V3};
+use crate::rank::INV_U16_MAX;
 use crate::volume::{Volume, CELL_SIZE};
 
 const BIG: f32 = 3.0e38;
@@ -17,13 +19,25 @@ fn hash(mut x: u32) -> u32 {
     x
 }
 
-type V3 = [f32; 3];
+/// What a reference render reads besides its parameter block.
+#[derive(Clone, Copy)]
+pub struct RefFrame<'a> {
+    pub volume: &'a Volume,
+    /// The opacity-corrected transfer-function table.
+    pub table: &'a [[f32; 4]],
+    /// Per-cell empty flags (used when `skip`).
+    pub empty: &'a [u32],
+    /// The illumination volume, when global illumination is on.
+    pub illum: Option<&'a [u32]>,
+    pub skip: bool,
+}
 
 struct Ray<'a> {
     p: &'a RaycastParams,
     vol: &'a Volume,
     table: &'a [[f32; 4]],
     empty: &'a [u32],
+    illum: Option<&'a [u32]>,
     o: V3,
     d: V3,
     inv_d: V3,
@@ -56,46 +70,62 @@ impl Ray<'_> {
     }
 
     fn sample_volume(&self, p: V3) -> f32 {
-        let n = [0, 1, 2].map(|a| self.p.dims[a]);
-        let pc = [0, 1, 2].map(|a| p[a].max(0.0).min((n[a] - 1) as f32));
-        let p0 = pc.map(f32::floor);
-        let f = [0, 1, 2].map(|a| pc[a] - p0[a]);
-        let i0 = p0.map(|v| v as usize);
-        let i1 = [0, 1, 2].map(|a| (i0[a] + 1).min(n[a] as usize - 1));
-        let v = |x: usize, y: usize, z: usize| f32::from(self.vol.at(x, y, z));
-        let (v000, v100, v010, v110) = (
-            v(i0[0], i0[1], i0[2]),
-            v(i1[0], i0[1], i0[2]),
-            v(i0[0], i1[1], i0[2]),
-            v(i1[0], i1[1], i0[2]),
-        );
-        let (v001, v101, v011, v111) = (
-            v(i0[0], i0[1], i1[2]),
-            v(i1[0], i0[1], i1[2]),
-            v(i0[0], i1[1], i1[2]),
-            v(i1[0], i1[1], i1[2]),
-        );
-        let c00 = v000 + f[0] * (v100 - v000);
-        let c10 = v010 + f[0] * (v110 - v010);
-        let c01 = v001 + f[0] * (v101 - v001);
-        let c11 = v011 + f[0] * (v111 - v011);
-        let c0 = c00 + f[1] * (c10 - c00);
-        let c1 = c01 + f[1] * (c11 - c01);
-        c0 + f[2] * (c1 - c0)
+        trilinear(self.vol, p)
     }
 
-    /// Blinn-Phong as kernels/raycast.comp's `shade`.
-    fn shade(&self, rgb: V3, pos: V3) -> V3 {
-        let at = |a: usize, off: f32| {
-            let mut q = pos;
-            q[a] += off;
-            self.sample_volume(q)
+    fn classify(&self, s: f32) -> [f32; 4] {
+        lookup(self.table, self.p.march[3], s)
+    }
+
+    /// (transmittance, ambient occlusion) at p, as kernels/raycast.comp's `sample_illum`.
+    fn sample_illum(&self, p: V3) -> [f32; 2] {
+        let Some(illum) = self.illum else {
+            return [1.0, 1.0];
         };
-        let g0 = [0, 1, 2].map(|a| at(a, 1.0) - at(a, -1.0));
-        let g: V3 = [0, 1, 2].map(|a| g0[a] * self.p.inv_spacing[a]);
-        let g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+        let n = [0, 1, 2].map(|a| self.p.illum[a] as usize);
+        let q = [0, 1, 2].map(|a| {
+            (p[a] * self.p.illum_scale[0])
+                .max(0.0)
+                .min((n[a] - 1) as f32)
+        });
+        let q0 = q.map(f32::floor);
+        let f = [0, 1, 2].map(|a| q[a] - q0[a]);
+        let i0 = q0.map(|v| v as usize);
+        let i1 = [0, 1, 2].map(|a| (i0[a] + 1).min(n[a] - 1));
+        let w = |x: usize, y: usize, z: usize| {
+            let w = illum[(z * n[1] + y) * n[0] + x];
+            [(w & 0xffff) as f32, (w >> 16) as f32]
+        };
+        let lerp = |a: [f32; 2], b: [f32; 2], t: f32| [0, 1].map(|c| a[c] + t * (b[c] - a[c]));
+        let c00 = lerp(w(i0[0], i0[1], i0[2]), w(i1[0], i0[1], i0[2]), f[0]);
+        let c10 = lerp(w(i0[0], i1[1], i0[2]), w(i1[0], i1[1], i0[2]), f[0]);
+        let c01 = lerp(w(i0[0], i0[1], i1[2]), w(i1[0], i0[1], i1[2]), f[0]);
+        let c11 = lerp(w(i0[0], i1[1], i1[2]), w(i1[0], i1[1], i1[2]), f[0]);
+        let c0 = lerp(c00, c10, f[1]);
+        let c1 = lerp(c01, c11, f[1]);
+        lerp(c0, c1, f[2]).map(|c| c * INV_U16_MAX)
+    }
+
+    /// Lighting as kernels/raycast.comp's `light_sample`.
+    fn light_sample(&self, rgb: V3, pos: V3, use_normal: bool) -> V3 {
+        let [shadow, ao] = self.sample_illum(pos);
+        let k = self.p.phong;
+        let (mut g, mut g2) = ([0.0f32; 3], 0.0f32);
+        if use_normal {
+            let at = |a: usize, off: f32| {
+                let mut q = pos;
+                q[a] += off;
+                self.sample_volume(q)
+            };
+            let g0 = [0, 1, 2].map(|a| at(a, 1.0) - at(a, -1.0));
+            g = [0, 1, 2].map(|a| g0[a] * self.p.inv_spacing[a]);
+            g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+        }
         if g2 == 0.0 {
-            return rgb;
+            if self.illum.is_none() {
+                return rgb;
+            }
+            return rgb.map(|c| (c * (k[0] * ao + k[1] * shadow)).min(1.0));
         }
         let glen = g2.sqrt();
         let mut n: V3 = g.map(|c| c / glen);
@@ -103,19 +133,25 @@ impl Ray<'_> {
         if facing < 0.0 {
             n = n.map(|c| -c);
         }
-        let (l, h, k) = (self.p.light, self.half_vec, self.p.phong);
+        let (l, h) = (self.p.light, self.half_vec);
         let nl = (n[0] * l[0] + n[1] * l[1] + n[2] * l[2]).max(0.0);
         let nh = (n[0] * h[0] + n[1] * h[1] + n[2] * h[2]).max(0.0);
         let spec = if nh > 0.0 { nh.powf(k[3]) } else { 0.0 };
-        [0, 1, 2].map(|c| (rgb[c] * (k[0] + k[1] * nl) + k[2] * spec).min(1.0))
+        rgb.map(|c| (c * (k[0] * ao + k[1] * nl * shadow) + k[2] * spec * shadow).min(1.0))
     }
 
-    fn classify(&self, s: f32) -> [f32; 4] {
-        let x = s * self.p.march[3];
-        let i = (x as u32).min(self.p.cells[3] - 2) as usize;
-        let f = x - i as f32;
-        let (a, b) = (self.table[i], self.table[i + 1]);
-        [0, 1, 2, 3].map(|c| a[c] + f * (b[c] - a[c]))
+    /// The isosurface crossing between the samples at `lo` and `hi`, bisected as the kernel.
+    fn bisect_crossing(&self, mut lo: f32, mut hi: f32, prev_above: bool, iso: f32) -> f32 {
+        for _ in 0..ISO_BISECTIONS {
+            let tm = (lo + hi) * 0.5;
+            let above = self.sample_volume(self.pos(tm)) >= iso;
+            if above == prev_above {
+                lo = tm;
+            } else {
+                hi = tm;
+            }
+        }
+        (lo + hi) * 0.5
     }
 
     fn cell_of(&self, p: V3) -> [i32; 3] {
@@ -139,24 +175,13 @@ impl Ray<'_> {
     }
 }
 
-/// Renders slot `slot` of `params` into `out` (width * height RGBA, premultiplied), with the
-/// opacity-corrected `table` and per-cell `empty` flags (used when `skip`).
-pub fn render_view(
-    params: &RaycastParams,
-    vol: &Volume,
-    table: &[[f32; 4]],
-    empty: &[u32],
-    skip: bool,
-    slot: usize,
-    out: &mut [[f32; 4]],
-) {
+/// Renders slot `slot` of `params` into `out` (width * height RGBA, premultiplied).
+pub fn render_view(params: &RaycastParams, frame: RefFrame, slot: usize, out: &mut [[f32; 4]]) {
     let (w, h) = (params.image[0] as usize, params.image[1] as usize);
-    let occupied = skip.then(|| occupied_cells(params, empty));
+    let occupied = frame.skip.then(|| occupied_cells(params, frame.empty));
     crate::parallel::for_each_chunk(out, w, |y, row| {
         for (x, px) in row.iter_mut().enumerate() {
-            *px = render_pixel(
-                params, vol, table, empty, occupied, slot, x as u32, y as u32,
-            );
+            *px = render_pixel(params, frame, occupied, slot, x as u32, y as u32);
         }
     });
     debug_assert_eq!(out.len(), w * h);
@@ -178,12 +203,9 @@ fn occupied_cells(p: &RaycastParams, empty: &[u32]) -> ([u32; 3], [u32; 3]) {
 }
 
 /// With `occupied` (skipping on), rays are clipped to the box of cells that are not empty.
-#[allow(clippy::too_many_arguments)]
 fn render_pixel(
     p: &RaycastParams,
-    vol: &Volume,
-    table: &[[f32; 4]],
-    empty: &[u32],
+    frame: RefFrame,
     occupied: Option<([u32; 3], [u32; 3])>,
     slot: usize,
     x: u32,
@@ -198,6 +220,8 @@ fn render_pixel(
     let dn: V3 = [0, 1, 2].map(|a| dw[a] / len);
     let d: V3 = [0, 1, 2].map(|a| dn[a] * p.inv_spacing[a]);
     let shading = p.control[3] != 0;
+    let iso = (p.iso[2] != 0.0).then_some(p.iso[0]);
+    let lit = shading || frame.illum.is_some();
     let to_eye: V3 = dn.map(|c| -c);
     let half_vec: V3 = {
         let hs: V3 = [0, 1, 2].map(|a| p.light[a] + to_eye[a]);
@@ -255,9 +279,10 @@ fn render_pixel(
     });
     let ray = Ray {
         p,
-        vol,
-        table,
-        empty,
+        vol: frame.volume,
+        table: frame.table,
+        empty: frame.empty,
+        illum: frame.illum,
         o,
         d,
         inv_d,
@@ -272,6 +297,8 @@ fn render_pixel(
         return acc;
     }
     let mut i = ray.first_sample_at(t_enter);
+    // The value of the previous sample, while it can bracket an isosurface crossing.
+    let mut prev: Option<f32> = None;
     let ert = p.march[2];
     let mut cell = [0i32; 3];
     let mut exits = [BIG; 3];
@@ -296,6 +323,7 @@ fn render_pixel(
                         break;
                     }
                     i = i.max(ray.first_sample_at(t_cell));
+                    prev = None;
                 }
                 let axis = if exits[0] <= exits[1] {
                     if exits[0] <= exits[2] {
@@ -317,16 +345,37 @@ fn render_pixel(
             }
         }
         let pos = ray.pos(t);
-        let clipped = p.clip[..p.control[2] as usize]
+        if p.clip[..p.control[2] as usize]
             .iter()
-            .any(|c| c[0] * pos[0] + c[1] * pos[1] + c[2] * pos[2] > c[3]);
-        if clipped {
+            .any(|c| clipped(c, pos))
+        {
             i += 1;
+            prev = None;
             continue;
         }
-        let mut s = ray.classify(ray.sample_volume(pos));
-        if shading && s[3] > 0.0 {
-            let rgb = ray.shade([s[0], s[1], s[2]], pos);
+        let value = ray.sample_volume(pos);
+        if let Some(iso) = iso {
+            let above = value >= iso;
+            if prev.is_some_and(|pv| (pv >= iso) != above) {
+                let t_hit = ray.bisect_crossing(ray.sample_t(i - 1), t, !above, iso);
+                let c = [p.iso_color[0], p.iso_color[1], p.iso_color[2]];
+                let rgb = ray.light_sample(c, ray.pos(t_hit), true);
+                let w = (1.0 - acc[3]) * p.iso[1];
+                acc = [
+                    acc[0] + w * rgb[0],
+                    acc[1] + w * rgb[1],
+                    acc[2] + w * rgb[2],
+                    acc[3] + w,
+                ];
+                if acc[3] >= ert {
+                    break;
+                }
+            }
+            prev = Some(value);
+        }
+        let mut s = ray.classify(value);
+        if lit && s[3] > 0.0 {
+            let rgb = ray.light_sample([s[0], s[1], s[2]], pos, shading);
             s = [rgb[0], rgb[1], rgb[2], s[3]];
         }
         let w = (1.0 - acc[3]) * s[3];

@@ -5,11 +5,12 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use super::illumination::{illum_table, illumination_volume, IllumKey, IllumParams};
 use super::march::{MarchSettings, RaycastParams, VolumeShape};
 use super::raycast_gpu::GpuRaycaster;
-use super::raycast_ref::render_view;
+use super::raycast_ref::{render_view, RefFrame};
 use super::rig::Rig;
-use super::tf::{table_scale, TransferFunction};
+use super::tf::{pack_table, table_scale, TransferFunction};
 use super::RenderError;
 use crate::gpu::Device;
 use crate::volume::{CellGrid, Volume};
@@ -29,6 +30,9 @@ pub struct RenderTimings {
     pub macrocell_build_ms: f64,
     /// Classifying the cells against the transfer function (per frame).
     pub classify_ms: f64,
+    /// Computing the illumination volume of global illumination (0 when it is off or the last
+    /// one still holds).
+    pub illumination_ms: f64,
     /// Ray casting all requested views.
     pub raycast_ms: f64,
     /// raycast_ms divided by the view count.
@@ -45,7 +49,35 @@ pub enum Raycaster {
         volume: Arc<Volume>,
         grid: CellGrid,
         build_ms: f64,
+        illumination: ReferenceIllumination,
     },
+}
+
+/// The reference backend's illumination volume and what it was computed for.
+#[derive(Default)]
+pub struct ReferenceIllumination {
+    current: Option<(IllumKey, Vec<u32>)>,
+    runs: u32,
+}
+
+impl ReferenceIllumination {
+    /// The illumination volume for `params` and `tf`, recomputed only when they changed; and
+    /// the ms it took.
+    fn update(&mut self, params: IllumParams, tf: &TransferFunction, vol: &Volume) -> f64 {
+        let table = illum_table(tf, &params);
+        let key = IllumKey {
+            params,
+            table: pack_table(&table),
+        };
+        if self.current.as_ref().is_some_and(|(k, _)| *k == key) {
+            return 0.0;
+        }
+        let start = Instant::now();
+        let illum = illumination_volume(&params, vol, &table);
+        self.current = Some((key, illum));
+        self.runs += 1;
+        start.elapsed().as_secs_f64() * 1e3
+    }
 }
 
 impl Raycaster {
@@ -64,6 +96,27 @@ impl Raycaster {
             volume,
             grid,
             build_ms: start.elapsed().as_secs_f64() * 1e3,
+            illumination: ReferenceIllumination::default(),
+        }
+    }
+
+    /// Times the illumination volume has been computed: it runs only for frames with global
+    /// illumination, and again only when the light, transfer function or clipping change.
+    pub fn illumination_runs(&self) -> u32 {
+        match self {
+            Raycaster::Vulkan(gpu) => gpu.illumination_runs(),
+            Raycaster::Reference { illumination, .. } => illumination.runs,
+        }
+    }
+
+    /// The current illumination volume (packed unorm16 shadow | ambient occlusion << 16).
+    pub fn illumination(&self) -> Result<Vec<u32>, RenderError> {
+        match self {
+            Raycaster::Vulkan(gpu) => gpu.read_illumination(),
+            Raycaster::Reference { illumination, .. } => Ok(illumination
+                .current
+                .as_ref()
+                .map_or(Vec::new(), |(_, v)| v.clone())),
         }
     }
 
@@ -95,6 +148,7 @@ impl Raycaster {
                 let t = RenderTimings {
                     macrocell_build_ms: gpu.volume().build_ms,
                     classify_ms: g.classify_ms,
+                    illumination_ms: g.illumination_ms,
                     raycast_ms: g.raycast_ms,
                     dispatches: g.dispatches,
                     ..Default::default()
@@ -105,28 +159,45 @@ impl Raycaster {
                 volume,
                 grid,
                 build_ms,
+                illumination,
             } => {
                 rig.validate().map_err(RenderError::Invalid)?;
                 march.validate().map_err(RenderError::Invalid)?;
                 let table = tf.table(march.step_voxels);
-                let c0 = Instant::now();
-                let empty = grid.classify(&table, table_scale());
-                let classify_ms = c0.elapsed().as_secs_f64() * 1e3;
                 let shape = VolumeShape {
                     dims: volume.dims,
                     spacing: volume.spacing,
                     chunk_slices: volume.dims[2],
                 };
                 let params = RaycastParams::new(shape, rig, views, march);
+                let c0 = Instant::now();
+                let empty = grid.classify(&table, table_scale(), march.iso.map(|_| params.iso[0]));
+                let classify_ms = c0.elapsed().as_secs_f64() * 1e3;
+                let illumination_ms = if march.gi.is_some() {
+                    illumination.update(IllumParams::new(shape, &params, march), tf, volume)
+                } else {
+                    0.0
+                };
+                let frame = RefFrame {
+                    volume,
+                    table: &table,
+                    empty: &empty,
+                    illum: march
+                        .gi
+                        .and(illumination.current.as_ref())
+                        .map(|(_, v)| v.as_slice()),
+                    skip: march.skip,
+                };
                 let n = (rig.width * rig.height) as usize;
                 let mut px = vec![[0.0f32; 4]; n * views.len()];
                 let r0 = Instant::now();
                 for (slot, out) in px.chunks_mut(n).enumerate() {
-                    render_view(&params, volume, &table, &empty, march.skip, slot, out);
+                    render_view(&params, frame, slot, out);
                 }
                 let t = RenderTimings {
                     macrocell_build_ms: *build_ms,
                     classify_ms,
+                    illumination_ms,
                     raycast_ms: r0.elapsed().as_secs_f64() * 1e3,
                     dispatches: 0,
                     ..Default::default()

@@ -126,11 +126,11 @@ impl DeviceVolume {
             &PipelineDesc {
                 kernel: Kernel::MacrocellBuild,
                 bindings: MAX_CHUNKS as u32 + 1,
-                push_constant_bytes: 36,
+                push_constant_bytes: 44,
                 spec: vec![(10, SpecValue::U32(layout.chunks as u32))],
             },
         )?;
-        let push = macrocell_push(volume.dims, layout.chunk_slices, cells, 0, 0.0);
+        let push = macrocell_push(volume.dims, layout.chunk_slices, cells, 0, 0.0, None);
         let stamps = TimestampPool::new(device, 2)?;
         let mut bind: Vec<&Buffer> = (0..MAX_CHUNKS)
             .map(|k| &chunks[k.min(chunks.len() - 1)])
@@ -169,8 +169,9 @@ pub(crate) fn macrocell_push(
     cells: [usize; 3],
     tf_len: usize,
     tf_scale: f32,
+    iso: Option<f32>,
 ) -> Vec<u8> {
-    let words: [u32; 9] = [
+    let words: [u32; 11] = [
         dims[0] as u32,
         dims[1] as u32,
         dims[2] as u32,
@@ -180,6 +181,8 @@ pub(crate) fn macrocell_push(
         cells[2] as u32,
         tf_len as u32,
         tf_scale.to_bits(),
+        iso.unwrap_or(0.0).to_bits(),
+        u32::from(iso.is_some()),
     ];
     bytemuck::cast_slice(&words).to_vec()
 }

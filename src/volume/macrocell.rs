@@ -48,15 +48,31 @@ impl CellGrid {
     }
 
     /// Per cell, 1 where the opacity-corrected table is zero over every entry a sample in the
-    /// cell's range can touch (one entry of margin below, two above), else 0.
-    pub fn classify(&self, table: &[[f32; 4]], table_scale: f32) -> Vec<u32> {
+    /// cell's range can touch (one entry of margin below, two above), else 0. With an isovalue
+    /// (u16 units), a cell is also kept when a cell of its 3x3x3 neighbourhood straddles it
+    /// (min < iso <= max): two consecutive samples that bracket a crossing then both lie in
+    /// kept cells.
+    pub fn classify(&self, table: &[[f32; 4]], table_scale: f32, iso: Option<f32>) -> Vec<u32> {
         let last = table.len() as i64 - 1;
+        let [cx, cy, cz] = self.cells;
+        let straddles = |x: usize, y: usize, z: usize, iso: f32| {
+            let [lo, hi] = self.ranges[(z * cy + y) * cx + x];
+            (lo as f32) < iso && iso <= hi as f32
+        };
+        let near_iso = |c: usize, iso: f32| {
+            let (x, y, z) = (c % cx, (c / cx) % cy, c / (cx * cy));
+            let span = |v: usize, n: usize| v.saturating_sub(1)..=(v + 1).min(n - 1);
+            span(z, cz)
+                .any(|nz| span(y, cy).any(|ny| span(x, cx).any(|nx| straddles(nx, ny, nz, iso))))
+        };
         self.ranges
             .iter()
-            .map(|&[lo, hi]| {
+            .enumerate()
+            .map(|(c, &[lo, hi])| {
                 let a = ((lo as f32 * table_scale).floor() as i64 - 1).clamp(0, last);
                 let b = ((hi as f32 * table_scale).floor() as i64 + 2).clamp(0, last);
-                u32::from(table[a as usize..=b as usize].iter().all(|e| e[3] <= 0.0))
+                let clear = table[a as usize..=b as usize].iter().all(|e| e[3] <= 0.0);
+                u32::from(clear && !iso.is_some_and(|v| near_iso(c, v)))
             })
             .collect()
     }
