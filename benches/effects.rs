@@ -2,12 +2,17 @@
 //! (GPU timestamps, median of LFSN_BENCH_RUNS runs, default 5) for plain DVR from a scene file,
 //! the bare ray caster with the same settings, and DVR with each effect alone and all together.
 //! Effects a scene leaves off are not compiled into the kernel it runs (specialization
-//! constants), so plain DVR from a scene must cost what the bare kernel costs.
+//! constants), so plain DVR from a scene must cost what the bare kernel costs. Global
+//! illumination's illumination volume is computed once per light / transfer function / clipping
+//! change; its cost is reported apart (`illumination_ms`), the per-view figures exclude it.
 //! `cargo bench --bench effects`.
 
 use std::sync::Arc;
 
-use lfsn::render::{ClipPlane, MarchSettings, Raycaster, Rig, Shading, TransferFunction, CORNERS};
+use lfsn::render::{
+    ClipPlane, GlobalIllumination, Isosurface, MarchSettings, Raycaster, Rig, Shading,
+    TransferFunction, CORNERS,
+};
 use lfsn::scene::Scene;
 
 #[path = "common.rs"]
@@ -40,17 +45,27 @@ fn main() {
         None,
     ];
     let shading = Some(Shading::default());
+    let iso = Some(Isosurface {
+        value: 0.62,
+        color: [0.95, 0.85, 0.75],
+        opacity: 1.0,
+    });
+    let gi = Some(GlobalIllumination::default());
     let plain = MarchSettings::default();
     let cases: Vec<(&str, MarchSettings, bool)> = vec![
         ("bare kernel", plain, false),
         ("plain DVR from a scene file", scene.march, true),
         ("+ clipping plane", MarchSettings { clip, ..plain }, true),
         ("+ shading", MarchSettings { shading, ..plain }, true),
+        ("+ isosurface", MarchSettings { iso, ..plain }, true),
+        ("+ global illumination", MarchSettings { gi, ..plain }, true),
         (
             "all effects",
             MarchSettings {
                 clip,
                 shading,
+                iso,
+                gi,
                 ..plain
             },
             true,
@@ -64,7 +79,8 @@ fn main() {
             &mut bare
         };
         let scene_tf = if use_scene { &scene.tf } else { &tf };
-        rc.render(&rig, &CORNERS, &march, scene_tf)
+        let (_, warm) = rc
+            .render(&rig, &CORNERS, &march, scene_tf)
             .expect("warm-up");
         let t: Vec<f64> = (0..runs)
             .map(|_| {
@@ -74,7 +90,11 @@ fn main() {
                     .ms_per_view
             })
             .collect();
-        rows.push(serde_json::json!({ "case": name, "ms_per_view": median(t) }));
+        rows.push(serde_json::json!({
+            "case": name,
+            "ms_per_view": median(t),
+            "illumination_ms": warm.illumination_ms,
+        }));
     }
     let report = serde_json::json!({ "bench": "effects", "device": device.caps().name, "volume": path, "size": 256, "views": 4, "runs": runs, "results": rows });
     println!("{}", serde_json::to_string_pretty(&report).unwrap());

@@ -332,7 +332,15 @@ void main() {
         empty = is_empty(cell);
     }
 #endif
-    for (uint it = 0u; it < budget && !done; ++it) {
+    // An isosurface crossing leaves the march loop, is bisected, shaded and composited below,
+    // and the march resumes at the same sample: keeping that code out of the hot loop keeps
+    // the loop small (on lavapipe, inlining it there made every sample several times slower).
+    uint it = 0u;
+    for (;;) {
+    bool crossing = false;
+    float cross_lo = 0.0;
+    float cross_value = 0.0;
+    for (; it < budget && !done; ++it) {
         float t = sample_t(i, jitter);
         if (t >= t_exit) {
             done = true;
@@ -375,24 +383,10 @@ void main() {
         if (ISO) {
             bool above = value >= iso;
             if (prev_bits != NO_PREV && (uintBitsToFloat(prev_bits) >= iso) != above) {
-                float lo = sample_t(i - 1u, jitter);
-                float hi = t;
-                bool prev_above = !above;
-                bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
-                bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
-                bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
-                bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
-                bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
-                precise float t_hit = (lo + hi) * 0.5;
-                vec3 rgb = light_sample(P.iso_color.rgb, sample_pos(o, d, t_hit), true, to_eye, half_vec);
-                precise float w = (1.0 - acc.a) * P.iso.y;
-                precise vec3 c = acc.rgb + w * rgb;
-                precise float alpha = acc.a + w;
-                acc = vec4(c, alpha);
-                if (acc.a >= ert) {
-                    done = true;
-                    break;
-                }
+                crossing = true;
+                cross_lo = sample_t(i - 1u, jitter);
+                cross_value = value;
+                break;
             }
             prev_bits = floatBitsToUint(value);
         }
@@ -408,6 +402,31 @@ void main() {
         if (acc.a >= ert) {
             done = true;
         }
+    }
+    if (!ISO || !crossing) {
+        break;
+    }
+    // The crossing between samples i - 1 and i, composited before sample i.
+    float lo = cross_lo;
+    float hi = sample_t(i, jitter);
+    bool prev_above = !(cross_value >= iso);
+    bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
+    bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
+    bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
+    bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
+    bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
+    precise float t_hit = (lo + hi) * 0.5;
+    vec3 rgb = light_sample(P.iso_color.rgb, sample_pos(o, d, t_hit), true, to_eye, half_vec);
+    precise float w = (1.0 - acc.a) * P.iso.y;
+    precise vec3 c = acc.rgb + w * rgb;
+    precise float alpha = acc.a + w;
+    acc = vec4(c, alpha);
+    if (acc.a >= ert) {
+        done = true;
+        break;
+    }
+    // Sample i is marched again; with itself as the previous value it brackets no crossing.
+    prev_bits = floatBitsToUint(cross_value);
     }
     out_rgba[pix] = acc;
     state[pix] = uvec2(done ? DONE : i, prev_bits);

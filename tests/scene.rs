@@ -95,6 +95,11 @@ fn bad_scenes_name_file_key_and_problem() {
         ("clip.toml", "[volume]\nsource = \"phantom:head\"\n[[clip]]\nnormal = [0.0, 0.0, 0.0]\noffset = 1.0\n", "clipping plane 1"),
         ("clips.toml", "[volume]\nsource = \"phantom:head\"\n[[clip]]\nnormal=[1.0,0.0,0.0]\noffset=0.0\n[[clip]]\nnormal=[1.0,0.0,0.0]\noffset=0.0\n[[clip]]\nnormal=[1.0,0.0,0.0]\noffset=0.0\n[[clip]]\nnormal=[1.0,0.0,0.0]\noffset=0.0\n[[clip]]\nnormal=[1.0,0.0,0.0]\noffset=0.0\n", "at most 4"),
         ("syntax.toml", "[volume\nsource = 1\n", "syntax"),
+        ("iso.toml", "[volume]\nsource = \"phantom:head\"\n[isosurface]\nvalue = 2.0\n", "isosurface"),
+        ("isotype.toml", "[volume]\nsource = \"phantom:head\"\n[isosurface]\nvalue = \"high\"\n", "value"),
+        ("isomissing.toml", "[volume]\nsource = \"phantom:head\"\n[isosurface]\ncolor = [1.0, 1.0, 1.0]\n", "value"),
+        ("gikey.toml", "[volume]\nsource = \"phantom:head\"\n[global_illumination]\nradius = 3.0\n", "radius"),
+        ("girange.toml", "[volume]\nsource = \"phantom:head\"\n[global_illumination]\nambient_occlusion_radius = 100.0\n", "ambient-occlusion radius"),
     ];
     for (name, text, word) in cases {
         let path = write(name, text);
@@ -175,4 +180,38 @@ fn shading_section_and_the_mni_head() {
     let mni = Scene::open("mni-head").unwrap();
     assert!(mni.march.shading.is_some() && mni.march.clip[0].is_some());
     assert_eq!(mni.load_volume().unwrap().dims, [197, 233, 189]);
+}
+
+#[test]
+fn isosurface_and_global_illumination_sections_and_mni_gi() {
+    let path = write("gi.toml", "[volume]\nsource = \"phantom:head:24\"\n[rig]\nsize = 16\n[isosurface]\nvalue = 0.45\nopacity = 0.5\n[global_illumination]\nambient_occlusion_radius = 4.0\n");
+    let s = Scene::open(&path).unwrap();
+    let iso = s.march.iso.expect("isosurface on");
+    assert_eq!((iso.value, iso.opacity), (0.45, 0.5));
+    assert_eq!(s.march.gi.expect("gi on").ao_radius, 4.0);
+    assert!(s.march.shading.is_none(), "no [shading]: not shaded");
+    let plain = Scene::open(&write(
+        "plain.toml",
+        "[volume]\nsource = \"phantom:head\"\n",
+    ))
+    .unwrap();
+    assert!(plain.march.iso.is_none() && plain.march.gi.is_none() && plain.march.shading.is_none());
+    let out = dir().join("gi-lf");
+    let r = Command::new(env!("CARGO_BIN_EXE_lfsn"))
+        .args([
+            "render", "--scene", &path, "--views", "corners", "--json", "--out",
+        ])
+        .arg(&out)
+        .env("LFSN_VALIDATION", "1")
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert!(v["timings"]["illumination_ms"].as_f64().unwrap() > 0.0);
+    std::env::set_var(
+        "LFSN_DATA_DIR",
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
+    );
+    let gi = Scene::open("mni-gi").unwrap();
+    assert!(gi.march.iso.is_some() && gi.march.gi.is_some() && gi.march.shading.is_some());
 }

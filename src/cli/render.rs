@@ -171,6 +171,7 @@ pub fn run(a: RenderArgs) -> Result<(), CliError> {
         "timings": {
             "macrocell_build_ms": timings.macrocell_build_ms,
             "classify_ms": timings.classify_ms,
+            "illumination_ms": timings.illumination_ms,
             "raycast_ms": timings.raycast_ms,
             "ms_per_view": timings.ms_per_view,
             "ms_per_lightfield": timings.ms_per_view * VIEWS as f64,
@@ -187,7 +188,7 @@ pub fn run(a: RenderArgs) -> Result<(), CliError> {
         print_json(&summary);
     } else {
         eprintln!(
-            "{} views of {} at {}x{} on {:?}: {:.2} ms per view (macro cells {:.2} ms, classify {:.3} ms) -> {}",
+            "{} views of {} at {}x{} on {:?}: {:.2} ms per view (macro cells {:.2} ms, classify {:.3} ms, illumination {:.2} ms) -> {}",
             views.len(),
             volume.source,
             rig.width,
@@ -196,6 +197,7 @@ pub fn run(a: RenderArgs) -> Result<(), CliError> {
             timings.ms_per_view,
             timings.macrocell_build_ms,
             timings.classify_ms,
+            timings.illumination_ms,
             a.out.display()
         );
     }

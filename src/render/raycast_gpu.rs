@@ -46,6 +46,9 @@ pub struct GpuRaycaster {
     illumination: Option<IlluminationPass>,
     /// Bound in place of the illumination volume when global illumination is off.
     no_illumination: Buffer,
+    /// Loop iterations per dispatch (tests lower it to exercise the state rays carry between
+    /// dispatches).
+    iteration_budget: u32,
     tf: Buffer,
     empty: Buffer,
     occupied: Buffer,
@@ -106,6 +109,7 @@ impl GpuRaycaster {
             device: device.clone(),
             raycast: HashMap::new(),
             illumination: None,
+            iteration_budget: super::march::ITERATION_BUDGET,
             no_illumination: Buffer::new(device, "no illumination", 16, BufferUsage::Storage)?,
             classify,
             tf: Buffer::new(device, "tf table", table_bytes, BufferUsage::Storage)?,
@@ -151,6 +155,20 @@ impl GpuRaycaster {
             self.raycast
                 .insert(v, ComputePipeline::new(&self.device, &desc)?);
         }
+        Ok(())
+    }
+
+    /// Sets the loop iterations a ray runs per dispatch (1..=ITERATION_BUDGET); rays continue
+    /// over further dispatches. Lower budgets only cost time; tests use them to make every ray
+    /// cross many dispatch boundaries.
+    pub fn set_iteration_budget(&mut self, budget: u32) -> Result<(), RenderError> {
+        if !(1..=super::march::ITERATION_BUDGET).contains(&budget) {
+            return Err(RenderError::Invalid(format!(
+                "iteration budget {budget} must be 1..={}",
+                super::march::ITERATION_BUDGET
+            )));
+        }
+        self.iteration_budget = budget;
         Ok(())
     }
 
@@ -269,7 +287,8 @@ impl GpuRaycaster {
         self.ensure_out(n_px * 16)?;
         let variant = Variant::of(march);
         self.ensure_pipeline(variant)?;
-        let params = RaycastParams::new(self.shape(), rig, views, march);
+        let mut params = RaycastParams::new(self.shape(), rig, views, march);
+        params.control[0] = self.iteration_budget;
         let dv = &self.volume;
 
         let table_bytes: &[u8] = bytemuck::cast_slice(packed);

@@ -49,7 +49,7 @@ pub enum Raycaster {
         volume: Arc<Volume>,
         grid: CellGrid,
         build_ms: f64,
-        illumination: ReferenceIllumination,
+        illumination: Box<ReferenceIllumination>,
     },
 }
 
@@ -96,7 +96,7 @@ impl Raycaster {
             volume,
             grid,
             build_ms: start.elapsed().as_secs_f64() * 1e3,
-            illumination: ReferenceIllumination::default(),
+            illumination: Box::default(),
         }
     }
 

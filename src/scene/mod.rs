@@ -36,7 +36,21 @@
 //!
 //! A `[shading]` section (all keys optional) turns on Blinn-Phong shading from central
 //! differences: `light = [x, y, z]` (towards the light, world; default a headlight), `ambient`,
-//! `diffuse`, `specular`, `shininess`. Isosurfaces and global illumination are issue 3's next part.
+//! `diffuse`, `specular`, `shininess`. The light also lights the isosurface and casts the shadows
+//! of global illumination.
+//!
+//! ```toml
+//! [isosurface]                   # an isosurface, bisected between samples and shaded
+//! value = 0.4                    # normalised window units, like transfer-function points
+//! color = [0.9, 0.8, 0.7]        # optional
+//! opacity = 1.0                  # optional
+//!
+//! [global_illumination]          # volumetric shadows from the light, ambient occlusion
+//! ambient_occlusion_radius = 6.0 # voxels, optional; 0 turns ambient occlusion off
+//! ```
+//!
+//! Only what a scene names is simulated: an effect left out is not compiled into the ray
+//! caster's kernel, and the illumination volume is not computed without `[global_illumination]`.
 
 use std::path::{Path, PathBuf};
 
@@ -44,7 +58,8 @@ use serde::Deserialize;
 
 use crate::rank::{Axis, Order, RviSettings};
 use crate::render::{
-    ClipPlane, ControlPoint, MarchSettings, Rig, Shading, TransferFunction, MAX_CLIP_PLANES,
+    ClipPlane, ControlPoint, GlobalIllumination, Isosurface, MarchSettings, Rig, Shading,
+    TransferFunction, MAX_CLIP_PLANES,
 };
 use crate::volume::{Volume, VolumeError, Window};
 
@@ -66,7 +81,23 @@ struct SceneFile {
     march: Option<MarchSection>,
     clip: Option<Vec<ClipSection>>,
     shading: Option<ShadingSection>,
+    isosurface: Option<IsoSection>,
+    global_illumination: Option<GiSection>,
     rank: Option<RankSection>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct IsoSection {
+    value: f32,
+    color: Option<[f32; 3]>,
+    opacity: Option<f32>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GiSection {
+    ambient_occlusion_radius: Option<f32>,
 }
 
 #[derive(Deserialize)]
@@ -155,7 +186,7 @@ struct RigOverrides {
 }
 
 /// Built-in scene names.
-pub const BUILT_IN: &[&str] = &["phantom-head", "mni-head"];
+pub const BUILT_IN: &[&str] = &["phantom-head", "mni-head", "mni-gi"];
 
 /// The MNI head of the paper's MRI-Head case: gradient shading and a sagittal clipping plane.
 /// Its volume is `mni152_t1_1mm.nii.gz` in `LFSN_DATA_DIR` (default: ../shared/data).
@@ -187,6 +218,37 @@ order = "axis"
 count = 16
 "#;
 
+/// The harder case (the paper's MRI-Torso): global illumination and an extracted isosurface
+/// under a translucent volume rendering, lit from above.
+const MNI_GI: &str = r#"
+[volume]
+source = "mni152_t1_1mm.nii.gz"
+
+[transfer_function]
+preset = "mri-sparse"
+
+[rig]
+size = 256
+azimuth_deg = 30.0
+elevation_deg = 20.0
+
+[shading]
+light = [0.4, 1.0, 0.6]
+
+[isosurface]
+value = 0.62
+color = [0.95, 0.85, 0.75]
+opacity = 1.0
+
+[global_illumination]
+ambient_occlusion_radius = 6.0
+
+[rank]
+axis = "z"
+order = "entropy"
+count = 16
+"#;
+
 const PHANTOM_HEAD: &str = r#"
 [volume]
 source = "phantom:head"
@@ -211,10 +273,11 @@ impl Scene {
     pub fn open(spec: &str) -> Result<Self, SceneError> {
         match spec {
             "phantom-head" => Self::parse(spec, PHANTOM_HEAD, Path::new(".")),
-            "mni-head" => {
+            "mni-head" | "mni-gi" => {
                 let data =
                     std::env::var("LFSN_DATA_DIR").unwrap_or_else(|_| "../shared/data".into());
-                Self::parse(spec, MNI_HEAD, Path::new(&data))
+                let text = if spec == "mni-head" { MNI_HEAD } else { MNI_GI };
+                Self::parse(spec, text, Path::new(&data))
             }
             _ => {
                 let path = Path::new(spec);
@@ -337,9 +400,25 @@ impl Scene {
                 shininess: sh.shininess.unwrap_or(d.shininess),
             });
         }
-        march
-            .validate()
-            .map_err(|e| bad(format!("march / clip / shading: {e}")))?;
+        if let Some(iso) = f.isosurface {
+            march.iso = Some(Isosurface {
+                value: iso.value,
+                color: iso.color.unwrap_or([0.9, 0.85, 0.8]),
+                opacity: iso.opacity.unwrap_or(1.0),
+            });
+        }
+        if let Some(gi) = f.global_illumination {
+            march.gi = Some(GlobalIllumination {
+                ao_radius: gi
+                    .ambient_occlusion_radius
+                    .unwrap_or(GlobalIllumination::default().ao_radius),
+            });
+        }
+        march.validate().map_err(|e| {
+            bad(format!(
+                "march / clip / shading / isosurface / global_illumination: {e}"
+            ))
+        })?;
         let k = f.rank.unwrap_or_default();
         let mut rank = RviSettings {
             size: rig.size.unwrap_or(256) as usize,
