@@ -2,13 +2,15 @@
 //!
 //! Stages (one module each): [`gpu`] (the Vulkan layer), [`kernels`] (compiled SPIR-V),
 //! [`volume`] (loading, phantoms, macro cells), [`render`] (rig, transfer function, ray caster and
-//! its reference), [`lightfield`] (output files), [`cli`] (the `lfsn` command).
+//! its reference), [`rank`] (ranked volume images), [`net`] (the LFSN networks), [`scene`] (scene files),
+//! [`lightfield`] (output files), [`cli`] (the `lfsn` command).
 
 pub mod cli;
 pub mod fsio;
 pub mod gpu;
 pub mod kernels;
 pub mod lightfield;
+pub mod net;
 pub mod parallel;
 pub mod rank;
 pub mod render;

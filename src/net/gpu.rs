@@ -1,0 +1,399 @@
+//! The network on Vulkan: one fused conv3x3 dispatch per convolution of the graph
+//! (kernels/conv3x3.comp), all recorded in one command buffer with a barrier between them and a
+//! timestamp around each, so every kernel invocation's GPU time is known.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use serde::Serialize;
+
+use super::f16::F16Model;
+use super::graph::{Conv, Graph, Input};
+use super::precision::Precision;
+use super::probe::probe_f16;
+use super::reference::upsample_scale;
+use super::weights::Weights;
+use super::NetError;
+use crate::gpu::{
+    Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, Timeline,
+    TimestampPool,
+};
+use crate::kernels::Kernel;
+
+/// Tile sizes of the conv kernel (specialization constants), per device kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Tuning {
+    /// Output channels per invocation (divides every layer's channel count: 4, 8, 16 or 32).
+    pub ocb: u32,
+    /// Workgroup size in 2x2-pixel blocks.
+    pub local: [u32; 2],
+}
+
+impl Tuning {
+    /// Measured on lavapipe (CPU drivers); a real GPU gets larger workgroups.
+    pub fn for_device(device: &Device) -> Self {
+        if device.caps().device_type == ash::vk::PhysicalDeviceType::CPU {
+            Tuning {
+                ocb: 8,
+                local: [8, 4],
+            }
+        } else {
+            Tuning {
+                ocb: 8,
+                local: [16, 8],
+            }
+        }
+    }
+}
+
+/// One kernel invocation of a run.
+#[derive(Debug, Clone, Serialize)]
+pub struct KernelTiming {
+    /// The convolution (weight-name prefix).
+    pub name: String,
+    /// The kernel variant.
+    pub kernel: &'static str,
+    pub ms: f64,
+    pub flops: u64,
+    /// Bytes read and written (inputs, weights, outputs).
+    pub bytes: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct Variant {
+    upsample: bool,
+    pool: bool,
+    residual: bool,
+    write_out: bool,
+}
+
+impl Variant {
+    fn of(c: &Conv) -> Self {
+        Variant {
+            upsample: matches!(c.input, Input::Upsampled(_)),
+            pool: c.pool.is_some(),
+            residual: c.residual.is_some(),
+            write_out: c.output.is_some(),
+        }
+    }
+
+    fn kernel(self, p: Precision) -> Kernel {
+        match (p, self.upsample) {
+            (Precision::F32, false) => Kernel::Conv3x3F32,
+            (Precision::F32, true) => Kernel::Conv3x3F32Up,
+            (Precision::F16, false) => Kernel::Conv3x3F16,
+            (Precision::F16, true) => Kernel::Conv3x3F16Up,
+            (Precision::F16Arith, false) => Kernel::Conv3x3F16a,
+            (Precision::F16Arith, true) => Kernel::Conv3x3F16aUp,
+        }
+    }
+}
+
+/// A network bound to a device, a size and weights.
+pub struct GpuNet {
+    device: Arc<Device>,
+    graph: Graph,
+    precision: Precision,
+    f16: Option<F16Model>,
+    tuning: Tuning,
+    pipelines: HashMap<Variant, ComputePipeline>,
+    /// Per conv: weights (reordered for the kernel) and bias.
+    params: Vec<(Buffer, Buffer)>,
+    tensors: Vec<Buffer>,
+    /// Bound where a kernel variant does not use a binding.
+    unused: Buffer,
+    staging: Buffer,
+    readback: Buffer,
+    commands: Commands,
+    timeline: Timeline,
+    stamps: TimestampPool,
+}
+
+/// Weights [out, in, 3, 3] reordered as [out block][in][tap][out in block].
+fn reorder(c: &Conv, w: &[f32], ocb: usize) -> Vec<f32> {
+    let mut out = vec![0.0f32; w.len()];
+    for o in 0..c.cout {
+        for ci in 0..c.cin {
+            for k in 0..9 {
+                let (ob, j) = (o / ocb, o % ocb);
+                out[((ob * c.cin + ci) * 9 + k) * ocb + j] = w[(o * c.cin + ci) * 9 + k];
+            }
+        }
+    }
+    out
+}
+
+impl GpuNet {
+    pub fn new(
+        device: &Arc<Device>,
+        graph: Graph,
+        weights: &Weights,
+        precision: Precision,
+    ) -> Result<Self, NetError> {
+        if weights.model != graph.model || weights.rvi_count != graph.rvi_channels {
+            return Err(NetError::Invalid(format!(
+                "weights are for {} with {} ranked volume images, the graph is {} with {}",
+                weights.model.name(),
+                weights.rvi_count,
+                graph.model.name(),
+                graph.rvi_channels
+            )));
+        }
+        let f16 = match precision {
+            Precision::F32 => None,
+            _ => Some(probe_f16(device)?),
+        };
+        let tuning = Tuning::for_device(device);
+        let limit = device.caps().max_binding_bytes();
+        let bytes_of = |n: usize| (n as u64 * precision.bytes()).next_multiple_of(4);
+        let mut tensors = Vec::with_capacity(graph.tensors.len());
+        for t in &graph.tensors {
+            if bytes_of(t.len()) > limit {
+                return Err(NetError::Invalid(format!(
+                    "tensor {} ({} x {} x {}) needs {} bytes, above the device's storage-binding limit of {limit}: use a smaller size",
+                    t.name, t.channels, t.height, t.width, bytes_of(t.len())
+                )));
+            }
+            tensors.push(Buffer::new(
+                device,
+                &t.name,
+                bytes_of(t.len()),
+                BufferUsage::Storage,
+            )?);
+        }
+        let mut net = GpuNet {
+            device: device.clone(),
+            precision,
+            f16,
+            tuning,
+            pipelines: HashMap::new(),
+            params: Vec::new(),
+            tensors,
+            unused: Buffer::new(device, "unused binding", 16, BufferUsage::Storage)?,
+            staging: Buffer::new(device, "net staging", 16, BufferUsage::Upload)?,
+            readback: Buffer::new(
+                device,
+                "net readback",
+                bytes_of(graph.tensors[graph.output].len()),
+                BufferUsage::Readback,
+            )?,
+            commands: Commands::new(device)?,
+            timeline: Timeline::new(device)?,
+            stamps: TimestampPool::new(device, 2 * graph.convs.len() as u32)?,
+            graph,
+        };
+        net.upload_weights(weights)?;
+        Ok(net)
+    }
+
+    /// Values as the device stores them.
+    fn encode(&self, v: &[f32]) -> Vec<u8> {
+        match self.f16 {
+            None => bytemuck::cast_slice(v).to_vec(),
+            Some(m) => v.iter().flat_map(|x| m.store(*x).to_le_bytes()).collect(),
+        }
+    }
+
+    fn upload(&self, name: &str, bytes: &[u8]) -> Result<Buffer, NetError> {
+        let mut padded = bytes.to_vec();
+        padded.resize(bytes.len().next_multiple_of(4), 0);
+        Ok(crate::gpu::upload_buffer(&self.device, name, &padded)?)
+    }
+
+    fn upload_weights(&mut self, weights: &Weights) -> Result<(), NetError> {
+        let ocb = self.tuning.ocb as usize;
+        for c in &self.graph.convs {
+            let (w, b) = weights.conv(&c.name)?;
+            let wt = self.upload(&c.name, &self.encode(&reorder(c, w, ocb)))?;
+            let bias = self.upload(&c.name, bytemuck::cast_slice(b))?;
+            self.params.push((wt, bias));
+        }
+        let variants: Vec<Variant> = self.graph.convs.iter().map(Variant::of).collect();
+        for v in variants {
+            if !self.pipelines.contains_key(&v) {
+                let desc = PipelineDesc {
+                    kernel: v.kernel(self.precision),
+                    bindings: 6,
+                    push_constant_bytes: 40,
+                    spec: vec![
+                        (0, SpecValue::U32(self.tuning.local[0])),
+                        (1, SpecValue::U32(self.tuning.local[1])),
+                        (2, SpecValue::U32(self.tuning.ocb)),
+                        (3, SpecValue::Bool(v.pool)),
+                        (4, SpecValue::Bool(v.residual)),
+                        (5, SpecValue::Bool(v.write_out)),
+                    ],
+                };
+                self.pipelines
+                    .insert(v, ComputePipeline::new(&self.device, &desc)?);
+            }
+        }
+        Ok(())
+    }
+
+    pub fn graph(&self) -> &Graph {
+        &self.graph
+    }
+
+    pub fn precision(&self) -> Precision {
+        self.precision
+    }
+
+    /// The device's f16 conversions (f16 precisions only).
+    pub fn f16_model(&self) -> Option<F16Model> {
+        self.f16
+    }
+
+    pub fn tuning(&self) -> Tuning {
+        self.tuning
+    }
+
+    fn conv_bytes(&self, c: &Conv) -> u64 {
+        let g = &self.graph;
+        let e = self.precision.bytes();
+        let input = g.tensors[c.input.tensor()].len() as u64;
+        let out = (c.cout * c.height * c.width) as u64;
+        let mut n = input + (c.cin * c.cout * 9) as u64;
+        n += if c.output.is_some() { out } else { 0 };
+        n += if c.pool.is_some() { out / 4 } else { 0 };
+        n += if c.residual.is_some() { out } else { 0 };
+        n * e + c.cout as u64 * 4
+    }
+
+    /// Runs the network on prepared inputs (`corners` [16, H, W], `rvi` [K, H, W]): the raw
+    /// output [128, H, W] and the GPU time of every kernel invocation.
+    pub fn run(
+        &mut self,
+        corners: &[f32],
+        rvi: Option<&[f32]>,
+    ) -> Result<(Vec<f32>, Vec<KernelTiming>), NetError> {
+        let g = &self.graph;
+        let mut inputs = vec![(g.corners, corners)];
+        match (g.rvi, rvi) {
+            (Some(id), Some(r)) => inputs.push((id, r)),
+            (Some(_), None) => {
+                return Err(NetError::Invalid(format!(
+                    "the {} model needs ranked volume images",
+                    g.model.name()
+                )))
+            }
+            _ => {}
+        }
+        let mut upload = Vec::new();
+        let mut copies = Vec::new();
+        for (id, data) in inputs {
+            let t = &g.tensors[id];
+            if data.len() != t.len() {
+                return Err(NetError::Invalid(format!(
+                    "input {} has {} values, expected {} ({} x {} x {})",
+                    t.name,
+                    data.len(),
+                    t.len(),
+                    t.channels,
+                    t.height,
+                    t.width
+                )));
+            }
+            let bytes = self.encode(data);
+            copies.push((id, upload.len() as u64, bytes.len() as u64));
+            upload.extend_from_slice(&bytes);
+        }
+        if self.staging.size() < upload.len() as u64 {
+            self.staging = Buffer::new(
+                &self.device,
+                "net staging",
+                upload.len() as u64,
+                BufferUsage::Upload,
+            )?;
+        }
+        self.staging
+            .mapped_mut()
+            .ok_or_else(|| NetError::Invalid("staging memory is not host-visible".into()))?
+            [..upload.len()]
+            .copy_from_slice(&upload);
+
+        let g = &self.graph;
+        let cmds = self.commands.begin()?;
+        cmds.reset_timestamps(&self.stamps);
+        for (id, offset, len) in &copies {
+            cmds.copy(&self.staging, *offset, &self.tensors[*id], 0, *len);
+        }
+        cmds.barrier();
+        for (k, c) in g.convs.iter().enumerate() {
+            let v = Variant::of(c);
+            let src = &g.tensors[c.input.tensor()];
+            let res_c = c.residual.map_or(1, |r| g.tensors[r].channels as u32);
+            let mut push = Vec::with_capacity(40);
+            for x in [
+                c.cin as u32,
+                c.cout as u32,
+                c.height as u32,
+                c.width as u32,
+                src.height as u32,
+                src.width as u32,
+                res_c,
+                0,
+            ] {
+                push.extend_from_slice(&x.to_le_bytes());
+            }
+            let (sy, sx) = if v.upsample {
+                (
+                    upsample_scale(src.height, c.height),
+                    upsample_scale(src.width, c.width),
+                )
+            } else {
+                (0.0, 0.0)
+            };
+            push.extend_from_slice(&sy.to_le_bytes());
+            push.extend_from_slice(&sx.to_le_bytes());
+            let opt = |t: Option<usize>| t.map_or(&self.unused, |id| &self.tensors[id]);
+            let bindings = [
+                &self.tensors[c.input.tensor()],
+                &self.params[k].0,
+                &self.params[k].1,
+                opt(c.output),
+                opt(c.pool),
+                opt(c.residual),
+            ];
+            let groups = [
+                (c.width as u32).div_ceil(2).div_ceil(self.tuning.local[0]),
+                (c.height as u32).div_ceil(2).div_ceil(self.tuning.local[1]),
+                c.cout as u32 / self.tuning.ocb,
+            ];
+            cmds.timestamp(&self.stamps, 2 * k as u32)
+                .dispatch(&self.pipelines[&v], &bindings, &push, groups)?
+                .barrier()
+                .timestamp(&self.stamps, 2 * k as u32 + 1);
+        }
+        let out_bytes = self.readback.size();
+        cmds.copy(&self.tensors[g.output], 0, &self.readback, 0, out_bytes);
+        self.commands.submit_and_wait(&mut self.timeline)?;
+
+        let t = self.stamps.read_ns(2 * g.convs.len() as u32)?;
+        let timings = g
+            .convs
+            .iter()
+            .enumerate()
+            .map(|(k, c)| KernelTiming {
+                name: c.name.clone(),
+                kernel: Variant::of(c).kernel(self.precision).name(),
+                ms: (t[2 * k + 1] - t[2 * k]) / 1e6,
+                flops: c.flops(),
+                bytes: self.conv_bytes(c),
+            })
+            .collect();
+        let bytes = self
+            .readback
+            .mapped()
+            .ok_or_else(|| NetError::Invalid("readback memory is not host-visible".into()))?;
+        let n = g.tensors[g.output].len();
+        let out = match self.f16 {
+            None => bytemuck::cast_slice::<u8, f32>(&bytes[..n * 4]).to_vec(),
+            Some(m) => bytes[..n * 2]
+                .chunks_exact(2)
+                .map(|b| m.load(u16::from_le_bytes([b[0], b[1]])))
+                .collect(),
+        };
+        Ok((out, timings))
+    }
+}

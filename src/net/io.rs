@@ -1,0 +1,36 @@
+//! The network's input and output as images: the 4 corner views in, normalised per RGBA
+//! channel; the 32 synthesised views out, de-normalised. Host code shared by both backends.
+
+use super::graph::{CORNER_CHANNELS, OUTPUT_CHANNELS};
+use super::weights::Weights;
+
+/// The corner input [16, H, W]: channel 4v + c is (corner v's channel c - mean[c]) / std[c];
+/// `corners` holds the 4 views (H x W RGBA each, row-major).
+pub fn prepare_corners(corners: &[&[[f32; 4]]], weights: &Weights, pixels: usize) -> Vec<f32> {
+    let mut out = vec![0.0f32; CORNER_CHANNELS * pixels];
+    for (v, view) in corners.iter().enumerate() {
+        for (i, px) in view.iter().enumerate().take(pixels) {
+            for c in 0..4 {
+                out[(4 * v + c) * pixels + i] =
+                    (px[c] - weights.norm_mean[c]) / weights.norm_std[c];
+            }
+        }
+    }
+    out
+}
+
+/// The 32 synthesised views (H x W RGBA each) from the raw output [128, H, W]: y * std + mean.
+pub fn finish_views(output: &[f32], weights: &Weights, pixels: usize) -> Vec<Vec<[f32; 4]>> {
+    (0..OUTPUT_CHANNELS / 4)
+        .map(|v| {
+            (0..pixels)
+                .map(|i| {
+                    [0, 1, 2, 3].map(|c| {
+                        output[(4 * v + c) * pixels + i] * weights.norm_std[c]
+                            + weights.norm_mean[c]
+                    })
+                })
+                .collect()
+        })
+        .collect()
+}

@@ -1,0 +1,35 @@
+//! The LFSN networks (SPEC §4): the graph, weights, the Vulkan executor with its fused f16/f32
+//! kernels, and the bit-exact Rust reference.
+
+mod f16;
+mod gpu;
+mod graph;
+mod io;
+mod precision;
+mod probe;
+mod reference;
+mod weights;
+
+pub use f16::{F16Model, Rounding, F16_MAX};
+pub use gpu::{GpuNet, KernelTiming};
+pub use graph::{
+    Conv, Graph, Input, Model, TensorDesc, TensorId, CORNER_CHANNELS, DECODER_CHANNELS,
+    ENCODER_CHANNELS, OUTPUT_CHANNELS,
+};
+pub use io::{finish_views, prepare_corners};
+pub use precision::Precision;
+pub use probe::probe_f16;
+pub use reference::{conv as reference_conv, forward as reference_forward, upsample, Storage};
+pub use weights::{expected_shapes, WeightType, Weights};
+
+/// Errors of the network stage.
+#[derive(Debug, thiserror::Error)]
+pub enum NetError {
+    /// A weights file that cannot be used: names the file and the problem.
+    #[error("weights {path}: {message}")]
+    Weights { path: String, message: String },
+    #[error("{0}")]
+    Invalid(String),
+    #[error(transparent)]
+    Gpu(#[from] crate::gpu::GpuError),
+}

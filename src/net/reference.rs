@@ -1,0 +1,211 @@
+//! The reference network: every fused convolution of the graph in Rust, in the accumulation
+//! order the Vulkan kernel (kernels/conv3x3.comp) fixes, so the f32 and f16-storage variants
+//! match it bit for bit. Per output value:
+//!
+//! ```text
+//! acc = bias[o]
+//! for ci in 0..cin { for ky in 0..3 { for kx in 0..3 { acc = acc + w[o][ci][ky][kx] * x[ci][y+ky-1][x+kx-1] } } }
+//! v = acc > 0 ? acc : 0            (ReLU; -0 and NaN become +0)
+//! v = v + residual[o mod rc][y][x] (when the graph adds one)
+//! pooled = ((v00 + v01) + (v10 + v11)) * 0.25
+//! ```
+//!
+//! Each product and sum is rounded separately (no FMA), zero padding takes part as x = 0, and an
+//! upsampled input is the align_corners bilinear sample `top + fy * (bottom - top)` with
+//! `top = a + fx * (b - a)`, source position `dst * ((n_in - 1) / (n_out - 1))`. With f16
+//! storage every stored tensor (and the input and the weights) passes through the device's
+//! f32 -> f16 -> f32 conversions (`F16Model`); arithmetic stays f32.
+
+use super::f16::F16Model;
+use super::graph::{Conv, Graph, Input};
+use super::weights::Weights;
+use super::NetError;
+
+/// How tensors are stored between convolutions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Storage {
+    F32,
+    F16(F16Model),
+}
+
+impl Storage {
+    fn round(&self, v: &mut [f32]) {
+        if let Storage::F16(m) = self {
+            for x in v {
+                *x = m.round_trip(*x);
+            }
+        }
+    }
+}
+
+/// The upsampling scale of align_corners for `n_in` -> `n_out` samples.
+pub fn upsample_scale(n_in: usize, n_out: usize) -> f32 {
+    if n_out <= 1 {
+        0.0
+    } else {
+        (n_in - 1) as f32 / (n_out - 1) as f32
+    }
+}
+
+/// Bilinear x2 upsampling (align_corners) of a [c, h, w] tensor to [c, 2h, 2w].
+pub fn upsample(src: &[f32], c: usize, h: usize, w: usize) -> Vec<f32> {
+    let (oh, ow) = (2 * h, 2 * w);
+    let (sy, sx) = (upsample_scale(h, oh), upsample_scale(w, ow));
+    let mut out = vec![0.0f32; c * oh * ow];
+    for ch in 0..c {
+        let plane = &src[ch * h * w..(ch + 1) * h * w];
+        for y in 0..oh {
+            let fy_pos = y as f32 * sy;
+            let y0 = fy_pos as usize;
+            let y1 = (y0 + 1).min(h - 1);
+            let fy = fy_pos - y0 as f32;
+            for x in 0..ow {
+                let fx_pos = x as f32 * sx;
+                let x0 = fx_pos as usize;
+                let x1 = (x0 + 1).min(w - 1);
+                let fx = fx_pos - x0 as f32;
+                let (a, b) = (plane[y0 * w + x0], plane[y0 * w + x1]);
+                let (cc, d) = (plane[y1 * w + x0], plane[y1 * w + x1]);
+                let top = a + fx * (b - a);
+                let bottom = cc + fx * (d - cc);
+                out[(ch * oh + y) * ow + x] = top + fy * (bottom - top);
+            }
+        }
+    }
+    out
+}
+
+/// One fused convolution on an input already at the convolution's size: the f32 outputs
+/// (before storage rounding), full size and pooled.
+pub fn conv(
+    c: &Conv,
+    input: &[f32],
+    weight: &[f32],
+    bias: &[f32],
+    residual: Option<(&[f32], usize)>,
+) -> (Vec<f32>, Option<Vec<f32>>) {
+    let (h, w) = (c.height, c.width);
+    let (ph, pw) = (h + 2, w + 2);
+    // Zero-padded input planes, so padding takes part in the sum as x = 0 like in the kernel.
+    let mut padded = vec![0.0f32; c.cin * ph * pw];
+    for ci in 0..c.cin {
+        for y in 0..h {
+            let src = &input[(ci * h + y) * w..(ci * h + y + 1) * w];
+            padded[(ci * ph + y + 1) * pw + 1..(ci * ph + y + 1) * pw + 1 + w].copy_from_slice(src);
+        }
+    }
+    let mut out = vec![0.0f32; c.cout * h * w];
+    crate::parallel::for_each_chunk(&mut out, h * w, |o, plane| {
+        plane.fill(bias[o]);
+        for ci in 0..c.cin {
+            for ky in 0..3 {
+                for kx in 0..3 {
+                    let wv = weight[((o * c.cin + ci) * 3 + ky) * 3 + kx];
+                    for y in 0..h {
+                        let row = &padded[(ci * ph + y + ky) * pw + kx..][..w];
+                        let acc = &mut plane[y * w..(y + 1) * w];
+                        for (a, x) in acc.iter_mut().zip(row) {
+                            *a += wv * *x;
+                        }
+                    }
+                }
+            }
+        }
+        for (i, v) in plane.iter_mut().enumerate() {
+            let mut r = if *v > 0.0 { *v } else { 0.0 };
+            if let Some((res, rc)) = residual {
+                r += res[(o % rc) * h * w + i];
+            }
+            *v = r;
+        }
+    });
+    let pooled = c.pool.map(|_| {
+        let (qh, qw) = (h / 2, w / 2);
+        let mut p = vec![0.0f32; c.cout * qh * qw];
+        for o in 0..c.cout {
+            for y in 0..qh {
+                for x in 0..qw {
+                    let at = |dy: usize, dx: usize| out[(o * h + 2 * y + dy) * w + 2 * x + dx];
+                    p[(o * qh + y) * qw + x] =
+                        ((at(0, 0) + at(0, 1)) + (at(1, 0) + at(1, 1))) * 0.25;
+                }
+            }
+        }
+        p
+    });
+    (out, pooled)
+}
+
+/// The network's raw output [128, H, W] for prepared inputs (`corners` [16, H, W] and `rvi`
+/// [K, H, W], already normalised), weights rounded through `storage` as the device holds them.
+pub fn forward(
+    graph: &Graph,
+    weights: &Weights,
+    corners: &[f32],
+    rvi: Option<&[f32]>,
+    storage: Storage,
+) -> Result<Vec<f32>, NetError> {
+    let mut values: Vec<Option<Vec<f32>>> = vec![None; graph.tensors.len()];
+    let mut set_input = |id: usize, data: &[f32]| -> Result<(), NetError> {
+        let t = &graph.tensors[id];
+        if data.len() != t.len() {
+            return Err(NetError::Invalid(format!(
+                "input {} has {} values, expected {} ({} x {} x {})",
+                t.name,
+                data.len(),
+                t.len(),
+                t.channels,
+                t.height,
+                t.width
+            )));
+        }
+        let mut v = data.to_vec();
+        storage.round(&mut v);
+        values[id] = Some(v);
+        Ok(())
+    };
+    set_input(graph.corners, corners)?;
+    match (graph.rvi, rvi) {
+        (Some(id), Some(data)) => set_input(id, data)?,
+        (Some(_), None) => {
+            return Err(NetError::Invalid(format!(
+                "the {} model needs ranked volume images",
+                graph.model.name()
+            )))
+        }
+        _ => {}
+    }
+    for c in &graph.convs {
+        let (w, b) = weights.conv(&c.name)?;
+        let mut w = w.to_vec();
+        storage.round(&mut w);
+        let src = values[c.input.tensor()]
+            .as_ref()
+            .ok_or_else(|| NetError::Invalid(format!("{}: input not computed", c.name)))?;
+        let input = match c.input {
+            Input::Plain(_) => src.clone(),
+            Input::Upsampled(t) => {
+                let d = &graph.tensors[t];
+                upsample(src, d.channels, d.height, d.width)
+            }
+        };
+        let residual = c.residual.map(|r| {
+            (
+                values[r].as_deref().unwrap_or(&[]),
+                graph.tensors[r].channels,
+            )
+        });
+        let (mut out, pooled) = conv(c, &input, &w, b, residual);
+        if let (Some(id), Some(mut p)) = (c.pool, pooled) {
+            storage.round(&mut p);
+            values[id] = Some(p);
+        }
+        if let Some(id) = c.output {
+            storage.round(&mut out);
+            values[id] = Some(out);
+        }
+    }
+    values[graph.output]
+        .take()
+        .ok_or_else(|| NetError::Invalid("the output was not computed".into()))
+}

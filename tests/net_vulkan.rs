@@ -1,0 +1,78 @@
+//! The LFSN networks on Vulkan against the Rust reference: bit-identical for f32 and for f16
+//! storage with f32 accumulation, within a stated bound for f16 arithmetic.
+
+mod common;
+
+use common::gpu;
+use lfsn::net::{reference_forward, GpuNet, Graph, Model, Precision, Storage, Weights};
+
+/// Deterministic pseudo-random values in [lo, hi).
+fn values(n: usize, seed: u64, lo: f32, hi: f32) -> Vec<f32> {
+    let mut s = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+    (0..n)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            lo + (hi - lo) * ((s >> 40) as f32 / (1u64 << 24) as f32)
+        })
+        .collect()
+}
+
+fn bits_equal(a: &[f32], b: &[f32]) -> usize {
+    a.iter()
+        .zip(b)
+        .filter(|(x, y)| x.to_bits() != y.to_bits())
+        .count()
+}
+
+#[test]
+fn graph_flops_match_the_architecture_notes() {
+    let direct = Graph::new(Model::Direct, 256, 256, 0).unwrap();
+    let orvi = Graph::new(Model::Orvi, 256, 256, 16).unwrap();
+    assert_eq!(direct.convs.len(), 20);
+    assert!(
+        (direct.flops() as f64 / 1e9 - 47.4).abs() < 0.1,
+        "{}",
+        direct.flops()
+    );
+    // The volume branch's first conv takes 16 RVI channels like the render branch's 16 corners.
+    assert_eq!(orvi.flops(), 2 * direct.flops());
+    assert!(Graph::new(Model::Direct, 100, 256, 0).is_err());
+    assert!(Graph::new(Model::Orvi, 64, 64, 0).is_err());
+}
+
+#[test]
+fn networks_match_the_reference() {
+    let gpu = gpu();
+    for (model, size, k) in [
+        (Model::Direct, 32, 0),
+        (Model::Orvi, 32, 4),
+        (Model::Ervi, 64, 16),
+        (Model::Direct, 64, 0),
+    ] {
+        let graph = Graph::new(model, size, size, k).unwrap();
+        let weights = Weights::he_init(model, k, 7);
+        let px = size * size;
+        let corners = values(16 * px, 1, 0.0, 1.0);
+        let rvi = (k > 0).then(|| values(k * px, 2, -1.0, 1.0));
+        for precision in [Precision::F32, Precision::F16] {
+            let mut net = GpuNet::new(&gpu.device, graph.clone(), &weights, precision).unwrap();
+            let (out, timings) = net.run(&corners, rvi.as_deref()).unwrap();
+            assert_eq!(timings.len(), graph.convs.len());
+            let storage = match net.f16_model() {
+                None => Storage::F32,
+                Some(m) => Storage::F16(m),
+            };
+            let expect =
+                reference_forward(&graph, &weights, &corners, rvi.as_deref(), storage).unwrap();
+            assert!(out.iter().any(|v| *v != 0.0));
+            assert_eq!(
+                bits_equal(&out, &expect),
+                0,
+                "{model:?} {size} {precision:?}"
+            );
+        }
+    }
+    gpu.finish();
+}
