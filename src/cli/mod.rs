@@ -1,8 +1,11 @@
 //! The `lfsn` command: one file per subcommand; `main.rs` only dispatches.
 
 mod info;
+mod init_weights;
+mod profile;
 mod rank;
 mod render;
+mod synth;
 
 use std::sync::{Arc, Mutex};
 
@@ -25,6 +28,10 @@ pub enum CliError {
     Output(#[from] crate::lightfield::OutputError),
     #[error(transparent)]
     Scene(#[from] crate::scene::SceneError),
+    #[error(transparent)]
+    Net(#[from] crate::net::NetError),
+    #[error(transparent)]
+    Rank(#[from] crate::rank::RankError),
 }
 
 #[derive(Parser, Debug)]
@@ -46,6 +53,12 @@ enum Command {
     Render(render::RenderArgs),
     /// Compute ranked volume images (ORVI/ERVI; approximate or exact rank pooling).
     Rank(rank::RankArgs),
+    /// Write He-initialised network weights (for tests and benchmarks).
+    InitWeights(init_weights::InitWeightsArgs),
+    /// Synthesise a light field: render the 4 corners, run the network, write the 36 views.
+    Synth(synth::SynthArgs),
+    /// Per-kernel GPU time, GFLOP/s and GB/s of a network, and a trace of one run.
+    Profile(profile::ProfileArgs),
 }
 
 /// Parses the arguments and runs the subcommand.
@@ -54,6 +67,9 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Info(a) => info::run(a),
         Command::Render(a) => render::run(a),
         Command::Rank(a) => rank::run(a),
+        Command::InitWeights(a) => init_weights::run(a),
+        Command::Synth(a) => synth::run(a),
+        Command::Profile(a) => profile::run(a),
     }
 }
 

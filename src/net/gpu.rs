@@ -20,28 +20,30 @@ use crate::gpu::{
 };
 use crate::kernels::Kernel;
 
+/// Output channels one invocation of conv3x3.comp computes (it divides every layer's).
+pub const CHANNELS_PER_INVOCATION: u32 = 8;
+
 /// Tile sizes of the conv kernel (specialization constants), per device kind.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct Tuning {
-    /// Output channels per invocation (divides every layer's channel count: 4, 8, 16 or 32).
-    pub ocb: u32,
     /// Workgroup size in 2x2-pixel blocks.
     pub local: [u32; 2],
 }
 
 impl Tuning {
     /// Measured on lavapipe (CPU drivers); a real GPU gets larger workgroups.
+    /// `LFSN_CONV_LOCAL=X,Y` overrides it (for tuning on a new device).
     pub fn for_device(device: &Device) -> Self {
+        if let Some([x, y]) = std::env::var("LFSN_CONV_LOCAL").ok().and_then(|v| {
+            let p: Vec<u32> = v.split(',').filter_map(|t| t.trim().parse().ok()).collect();
+            (p.len() == 2 && p.iter().all(|&n| (1..=64).contains(&n))).then(|| [p[0], p[1]])
+        }) {
+            return Tuning { local: [x, y] };
+        }
         if device.caps().device_type == ash::vk::PhysicalDeviceType::CPU {
-            Tuning {
-                ocb: 8,
-                local: [8, 4],
-            }
+            Tuning { local: [8, 4] }
         } else {
-            Tuning {
-                ocb: 8,
-                local: [16, 8],
-            }
+            Tuning { local: [16, 8] }
         }
     }
 }
@@ -53,6 +55,8 @@ pub struct KernelTiming {
     pub name: String,
     /// The kernel variant.
     pub kernel: &'static str,
+    /// Start, from the first kernel's start.
+    pub start_ms: f64,
     pub ms: f64,
     pub flops: u64,
     /// Bytes read and written (inputs, weights, outputs).
@@ -144,6 +148,13 @@ impl GpuNet {
             _ => Some(probe_f16(device)?),
         };
         let tuning = Tuning::for_device(device);
+        let sg = device.caps().subgroup_size;
+        if sg < 8 || (tuning.local[0] * tuning.local[1]) % sg != 0 {
+            return Err(NetError::Invalid(format!(
+                "the conv kernel needs a subgroup size of at least 8 dividing its workgroup {:?}; the device has {sg}",
+                tuning.local
+            )));
+        }
         let limit = device.caps().max_binding_bytes();
         let bytes_of = |n: usize| (n as u64 * precision.bytes()).next_multiple_of(4);
         let mut tensors = Vec::with_capacity(graph.tensors.len());
@@ -201,10 +212,13 @@ impl GpuNet {
     }
 
     fn upload_weights(&mut self, weights: &Weights) -> Result<(), NetError> {
-        let ocb = self.tuning.ocb as usize;
+        let ocb = CHANNELS_PER_INVOCATION as usize;
         for c in &self.graph.convs {
             let (w, b) = weights.conv(&c.name)?;
-            let wt = self.upload(&c.name, &self.encode(&reorder(c, w, ocb)))?;
+            // 64 vectors of padding: every lane of a subgroup loads one (see conv3x3.comp).
+            let mut w = reorder(c, w, ocb);
+            w.resize(w.len() + 64 * 4, 0.0);
+            let wt = self.upload(&c.name, &self.encode(&w))?;
             let bias = self.upload(&c.name, bytemuck::cast_slice(b))?;
             self.params.push((wt, bias));
         }
@@ -218,10 +232,10 @@ impl GpuNet {
                     spec: vec![
                         (0, SpecValue::U32(self.tuning.local[0])),
                         (1, SpecValue::U32(self.tuning.local[1])),
-                        (2, SpecValue::U32(self.tuning.ocb)),
                         (3, SpecValue::Bool(v.pool)),
                         (4, SpecValue::Bool(v.residual)),
                         (5, SpecValue::Bool(v.write_out)),
+                        (6, SpecValue::U32(self.device.caps().subgroup_size)),
                     ],
                 };
                 self.pipelines
@@ -358,7 +372,7 @@ impl GpuNet {
             let groups = [
                 (c.width as u32).div_ceil(2).div_ceil(self.tuning.local[0]),
                 (c.height as u32).div_ceil(2).div_ceil(self.tuning.local[1]),
-                c.cout as u32 / self.tuning.ocb,
+                c.cout as u32 / CHANNELS_PER_INVOCATION,
             ];
             cmds.timestamp(&self.stamps, 2 * k as u32)
                 .dispatch(&self.pipelines[&v], &bindings, &push, groups)?
@@ -377,6 +391,7 @@ impl GpuNet {
             .map(|(k, c)| KernelTiming {
                 name: c.name.clone(),
                 kernel: Variant::of(c).kernel(self.precision).name(),
+                start_ms: (t[2 * k] - t[0]) / 1e6,
                 ms: (t[2 * k + 1] - t[2 * k]) / 1e6,
                 flops: c.flops(),
                 bytes: self.conv_bytes(c),
@@ -396,4 +411,74 @@ impl GpuNet {
         };
         Ok((out, timings))
     }
+}
+
+/// The precision whose kernels run fastest on `device`: LFSN-Direct at 64 x 64 timed once per
+/// supported precision after a warm-up run (remembered per device for the process).
+pub fn fastest_precision(device: &Arc<Device>) -> Result<Precision, NetError> {
+    static CHOSEN: std::sync::Mutex<Option<(String, Precision)>> = std::sync::Mutex::new(None);
+    let name = device.caps().name.clone();
+    let mut chosen = CHOSEN.lock().unwrap_or_else(|p| p.into_inner());
+    if let Some((n, p)) = chosen.as_ref() {
+        if *n == name {
+            return Ok(*p);
+        }
+    }
+    let graph = Graph::new(super::Model::Direct, 64, 64, 0).map_err(NetError::Invalid)?;
+    let weights = Weights::he_init(super::Model::Direct, 0, 0);
+    let corners = vec![0.5f32; graph.tensors[graph.corners].len()];
+    let mut best = (f64::INFINITY, Precision::F32);
+    for p in Precision::ALL {
+        let Ok(mut net) = GpuNet::new(device, graph.clone(), &weights, p) else {
+            continue;
+        };
+        net.run(&corners, None)?;
+        let ms: f64 = net.run(&corners, None)?.1.iter().map(|t| t.ms).sum();
+        if ms < best.0 {
+            best = (ms, p);
+        }
+    }
+    *chosen = Some((name, best.1));
+    Ok(best.1)
+}
+
+/// The device's f32 multiply-add ceiling in GFLOP/s, from kernels/fma_peak.comp (64 multiply-
+/// adds of vec4 per loop iteration, 2 flops each), best of `runs` dispatches.
+pub fn fma_ceiling_gflops(device: &Arc<Device>, runs: usize) -> Result<f64, NetError> {
+    const INVOCATIONS: u32 = 64 * 512;
+    const ITERATIONS: u32 = 2048;
+    let pipeline = ComputePipeline::new(
+        device,
+        &PipelineDesc {
+            kernel: Kernel::FmaPeak,
+            bindings: 1,
+            push_constant_bytes: 8,
+            spec: vec![],
+        },
+    )?;
+    let sink = Buffer::new(
+        device,
+        "fma sink",
+        u64::from(INVOCATIONS) * 16,
+        BufferUsage::Storage,
+    )?;
+    let stamps = TimestampPool::new(device, 2)?;
+    let mut commands = Commands::new(device)?;
+    let mut timeline = Timeline::new(device)?;
+    let mut push = ITERATIONS.to_le_bytes().to_vec();
+    push.extend_from_slice(&0.999f32.to_le_bytes());
+    let mut best = f64::INFINITY;
+    for _ in 0..runs.max(1) + 1 {
+        commands
+            .begin()?
+            .reset_timestamps(&stamps)
+            .timestamp(&stamps, 0)
+            .dispatch(&pipeline, &[&sink], &push, [INVOCATIONS / 64, 1, 1])?
+            .timestamp(&stamps, 1);
+        commands.submit_and_wait(&mut timeline)?;
+        let t = stamps.read_ns(2)?;
+        best = best.min(t[1] - t[0]);
+    }
+    let flops = f64::from(INVOCATIONS) * f64::from(ITERATIONS) * 64.0 * 4.0 * 2.0;
+    Ok(flops / best)
 }

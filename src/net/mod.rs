@@ -11,7 +11,7 @@ mod reference;
 mod weights;
 
 pub use f16::{F16Model, Rounding, F16_MAX};
-pub use gpu::{GpuNet, KernelTiming};
+pub use gpu::{fastest_precision, fma_ceiling_gflops, GpuNet, KernelTiming, Tuning};
 pub use graph::{
     Conv, Graph, Input, Model, TensorDesc, TensorId, CORNER_CHANNELS, DECODER_CHANNELS,
     ENCODER_CHANNELS, OUTPUT_CHANNELS,

@@ -20,11 +20,8 @@ fn test_values() -> Vec<f32> {
         let base = 2.0f32.powi(e);
         for m in [
             1.0f32,
-            1.0004883,
-            1.0009766,
-            1.00048828125,
-            1.3333334,
-            1.9999999,
+            // Halfway between two f16 values (ties: even and odd), and just above it.
+            1.0004883, 1.0014648, 1.0004884, 1.0009766, 1.3333334, 1.9999999,
         ] {
             v.push(base * m);
             v.push(-base * m);

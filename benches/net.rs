@@ -1,0 +1,61 @@
+//! The networks on this device (issue 5): LFSN-Direct and LFSN-ORVI at 256 x 256 and
+//! 128 x 128, ms per synthesis (sum of the kernels' GPU timestamps, median of LFSN_BENCH_RUNS
+//! runs, default 3) for each precision, the 3x3 convolutions' GFLOP/s, and the device's f32
+//! multiply-add ceiling from our microbenchmark kernel, to state efficiency.
+//! `cargo bench --bench net` (`LFSN_BENCH_ONLY=fma` runs only the ceiling).
+
+use lfsn::net::{fma_ceiling_gflops, GpuNet, Graph, Model, Precision, Weights};
+
+// Shared with the other benchmarks; this one needs no volume.
+#[allow(dead_code)]
+#[path = "common.rs"]
+mod common;
+use common::median;
+
+fn main() {
+    let runs = common::runs(3);
+    let device = lfsn::cli::open_device().expect("a Vulkan device");
+    let ceiling = fma_ceiling_gflops(&device, 5).expect("fma microbenchmark");
+    eprintln!("f32 multiply-add ceiling: {ceiling:.1} GFLOP/s");
+    let mut rows = Vec::new();
+    if std::env::var("LFSN_BENCH_ONLY").as_deref() != Ok("fma") {
+        for model in [Model::Direct, Model::Orvi] {
+            for size in [256, 128] {
+                let k = if model == Model::Direct { 0 } else { 16 };
+                let graph = Graph::new(model, size, size, k).unwrap();
+                let weights = Weights::he_init(model, k, 0);
+                let corners = vec![0.5f32; 16 * size * size];
+                let rvi = (k > 0).then(|| vec![0.25f32; k * size * size]);
+                for precision in Precision::ALL {
+                    let Ok(mut net) = GpuNet::new(&device, graph.clone(), &weights, precision)
+                    else {
+                        eprintln!("{model:?} {precision:?}: not supported here");
+                        continue;
+                    };
+                    net.run(&corners, rvi.as_deref()).expect("warm-up");
+                    let t: Vec<f64> = (0..runs)
+                        .map(|_| {
+                            let (_, k) = net.run(&corners, rvi.as_deref()).expect("run");
+                            k.iter().map(|t| t.ms).sum()
+                        })
+                        .collect();
+                    let ms = median(t);
+                    let gflops = graph.flops() as f64 / ms / 1e6;
+                    eprintln!(
+                        "{model:?} {size} {}: {ms:.1} ms, {gflops:.1} GFLOP/s",
+                        precision.name()
+                    );
+                    rows.push(serde_json::json!({
+                        "model": model, "size": size, "precision": precision, "ms": ms,
+                        "gflops": gflops, "efficiency": gflops / ceiling,
+                    }));
+                }
+            }
+        }
+    }
+    let report = serde_json::json!({
+        "bench": "net", "device": device.caps().name, "runs": runs,
+        "fma_ceiling_gflops": ceiling, "results": rows,
+    });
+    println!("{}", serde_json::to_string_pretty(&report).unwrap());
+}

@@ -1,0 +1,313 @@
+//! `lfsn synth`: the whole light field from the network. With `--scene`, the 4 corners are ray
+//! cast and the ranked volume images computed when the model needs them; with `--inputs`,
+//! tensors `corners` [4, H, W, 4] and `rvi` [K, H, W] come from a file. The 32 other views are
+//! synthesised and the 36-view light field written.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use clap::{Args, ValueEnum};
+
+use super::profile::parse_precision;
+use super::{open_device, print_json, CliError};
+use crate::gpu::Device;
+use crate::lightfield::LightField;
+use crate::net::{
+    fastest_precision, finish_views, prepare_corners, reference_forward, F16Model, GpuNet, Graph,
+    Model, Precision, Storage, Weights,
+};
+use crate::rank::{ranked_images, GpuRanker, Order};
+use crate::render::{Raycaster, CORNERS, VIEWS};
+use crate::scene::Scene;
+use crate::volume::DeviceVolume;
+
+#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
+pub enum SynthBackend {
+    /// Vulkan when a device opens, else the reference (with a note).
+    Auto,
+    Vulkan,
+    Reference,
+}
+
+#[derive(Args, Debug)]
+pub struct SynthArgs {
+    /// Network weights (safetensors).
+    #[arg(long)]
+    weights: PathBuf,
+    /// A scene (TOML file or built-in name) whose 4 corners are rendered.
+    #[arg(long, conflicts_with = "inputs", required_unless_present = "inputs")]
+    scene: Option<String>,
+    /// Input tensors instead of rendering: `corners` [4, H, W, 4] and, for orvi/ervi, `rvi`
+    /// [K, H, W] (values as the network sees them before normalisation).
+    #[arg(long)]
+    inputs: Option<PathBuf>,
+    /// f32, f16 (f16 storage, f32 arithmetic) or f16-arith [default: the device's fastest].
+    #[arg(long, value_parser = parse_precision)]
+    precision: Option<Precision>,
+    #[arg(long, value_enum, default_value_t = SynthBackend::Auto)]
+    backend: SynthBackend,
+    /// Output directory for the light field.
+    #[arg(long, default_value = "synth-out")]
+    out: PathBuf,
+    /// Also write the raw views as a safetensors tensor `views` [36, H, W, 4].
+    #[arg(long)]
+    dump: Option<PathBuf>,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// The network's inputs as images: 4 corner views and the ranked volume images.
+struct Inputs {
+    width: usize,
+    height: usize,
+    corners: Vec<Vec<[f32; 4]>>,
+    rvi: Option<Vec<f32>>,
+    render_ms: f64,
+    rank_ms: f64,
+    source: String,
+}
+
+fn tensor_f32(
+    path: &Path,
+    file: &safetensors::SafeTensors,
+    name: &str,
+) -> Result<(Vec<usize>, Vec<f32>), CliError> {
+    let bad = |m: String| CliError::Usage(format!("inputs {}: {m}", path.display()));
+    let t = file
+        .tensor(name)
+        .map_err(|_| bad(format!("tensor {name} is missing")))?;
+    let values: Vec<f32> = match t.dtype() {
+        safetensors::Dtype::F32 => t
+            .data()
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect(),
+        safetensors::Dtype::F16 => t
+            .data()
+            .chunks_exact(2)
+            .map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32())
+            .collect(),
+        other => {
+            return Err(bad(format!(
+                "tensor {name} is {other:?}, expected F32 or F16"
+            )))
+        }
+    };
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(bad(format!(
+            "tensor {name} holds {} at index {i}",
+            values[i]
+        )));
+    }
+    Ok((t.shape().to_vec(), values))
+}
+
+fn read_inputs(path: &Path, weights: &Weights) -> Result<Inputs, CliError> {
+    let bad = |m: String| CliError::Usage(format!("inputs {}: {m}", path.display()));
+    let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read: {e}")))?;
+    let file = safetensors::SafeTensors::deserialize(&bytes)
+        .map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+    let (shape, corners) = tensor_f32(path, &file, "corners")?;
+    let [4, h, w, 4] = shape[..] else {
+        return Err(bad(format!(
+            "tensor corners has shape {shape:?}, expected [4, H, W, 4]"
+        )));
+    };
+    let px = h * w;
+    let corners = (0..4)
+        .map(|v| {
+            bytemuck::cast_slice::<f32, [f32; 4]>(&corners[v * px * 4..(v + 1) * px * 4]).to_vec()
+        })
+        .collect();
+    let rvi = if weights.model.has_volume_branch() {
+        let (shape, rvi) = tensor_f32(path, &file, "rvi")?;
+        if shape != [weights.rvi_count, h, w] {
+            return Err(bad(format!(
+                "tensor rvi has shape {shape:?}, expected [{}, {h}, {w}] for these weights",
+                weights.rvi_count
+            )));
+        }
+        Some(rvi)
+    } else {
+        None
+    };
+    Ok(Inputs {
+        width: w,
+        height: h,
+        corners,
+        rvi,
+        render_ms: 0.0,
+        rank_ms: 0.0,
+        source: path.display().to_string(),
+    })
+}
+
+fn render_inputs(
+    spec: &str,
+    weights: &Weights,
+    device: Option<&Arc<Device>>,
+) -> Result<Inputs, CliError> {
+    let scene = Scene::open(spec)?;
+    let volume = Arc::new(scene.load_volume()?);
+    let rig = scene.rig_for(volume.extent_mm());
+    let (w, h) = (rig.width as usize, rig.height as usize);
+    let t0 = Instant::now();
+    let mut raycaster = match device {
+        Some(d) => Raycaster::vulkan(d, &volume)?,
+        None => Raycaster::reference(volume.clone()),
+    };
+    let (pixels, _) = raycaster.render(&rig, &CORNERS, &scene.march, &scene.tf)?;
+    let render_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let corners = pixels.chunks(w * h).map(<[[f32; 4]]>::to_vec).collect();
+    let t1 = Instant::now();
+    let rvi = if weights.model.has_volume_branch() {
+        if w != h {
+            return Err(CliError::Usage(format!(
+                "scene {spec}: ranked volume images are square; the rig is {w}x{h}"
+            )));
+        }
+        let mut settings = scene.rank;
+        settings.count = weights.rvi_count;
+        settings.size = w;
+        settings.order = if weights.model == Model::Ervi {
+            Order::Entropy
+        } else {
+            Order::Axis
+        };
+        let images = match device {
+            Some(d) => {
+                let dv = DeviceVolume::upload(d, &volume, None)?;
+                GpuRanker::new(d, &dv)?.ranked_images(&dv, &settings)?.0
+            }
+            None => ranked_images(&volume, &settings)?,
+        };
+        Some(images.images.concat())
+    } else {
+        None
+    };
+    Ok(Inputs {
+        width: w,
+        height: h,
+        corners,
+        rvi,
+        render_ms,
+        rank_ms: t1.elapsed().as_secs_f64() * 1e3,
+        source: scene.name,
+    })
+}
+
+pub fn run(a: SynthArgs) -> Result<(), CliError> {
+    let t_start = Instant::now();
+    let weights = Weights::open(&a.weights)?;
+    let mut note = None;
+    let device = match a.backend {
+        SynthBackend::Reference => None,
+        SynthBackend::Vulkan => Some(open_device()?),
+        SynthBackend::Auto => match open_device() {
+            Ok(d) => Some(d),
+            Err(e) => {
+                note = Some(format!(
+                    "no Vulkan device ({e}); running on the reference backend"
+                ));
+                None
+            }
+        },
+    };
+    if let Some(n) = &note {
+        eprintln!("lfsn: note: {n}");
+    }
+    let inputs = match (&a.scene, &a.inputs) {
+        (Some(spec), _) => render_inputs(spec, &weights, device.as_ref())?,
+        (None, Some(path)) => read_inputs(path, &weights)?,
+        (None, None) => return Err(CliError::Usage("give --scene or --inputs".into())),
+    };
+    let graph = Graph::new(
+        weights.model,
+        inputs.height,
+        inputs.width,
+        weights.rvi_count,
+    )
+    .map_err(|e| CliError::Usage(format!("{}: {e}", inputs.source)))?;
+    let px = inputs.width * inputs.height;
+    let views: Vec<&[[f32; 4]]> = inputs.corners.iter().map(Vec::as_slice).collect();
+    let net_in = prepare_corners(&views, &weights, px);
+    let t_synth = Instant::now();
+    let (output, precision, gpu_ms, kernels) = match &device {
+        Some(d) => {
+            let precision = match a.precision {
+                Some(p) => p,
+                None => fastest_precision(d)?,
+            };
+            let mut net = GpuNet::new(d, graph.clone(), &weights, precision)?;
+            let (out, timings) = net.run(&net_in, inputs.rvi.as_deref())?;
+            let gpu: f64 = timings.iter().map(|t| t.ms).sum();
+            (out, precision, Some(gpu), timings.len())
+        }
+        None => {
+            let precision = a.precision.unwrap_or(Precision::F32);
+            let storage = match precision {
+                Precision::F32 => Storage::F32,
+                Precision::F16 => Storage::F16(F16Model::IEEE),
+                Precision::F16Arith => {
+                    return Err(CliError::Usage(
+                        "--precision f16-arith runs only on Vulkan".into(),
+                    ))
+                }
+            };
+            let out = reference_forward(&graph, &weights, &net_in, inputs.rvi.as_deref(), storage)?;
+            (out, precision, None, graph.convs.len())
+        }
+    };
+    let synth_ms = t_synth.elapsed().as_secs_f64() * 1e3;
+    let synthesised = finish_views(&output, &weights, px);
+    let mut lf = LightField::from_views(inputs.width as u32, inputs.height as u32, &[], &[]);
+    for (k, &i) in CORNERS.iter().enumerate() {
+        lf.views[i] = Some(inputs.corners[k].clone());
+    }
+    let others = (0..VIEWS).filter(|i| !CORNERS.contains(i));
+    for (view, i) in synthesised.into_iter().zip(others) {
+        lf.views[i] = Some(view);
+    }
+    let t_write = Instant::now();
+    let mut summary = serde_json::json!({
+        "backend": if device.is_some() { "vulkan" } else { "reference" },
+        "note": note,
+        "weights": a.weights,
+        "model": weights.model,
+        "inputs": inputs.source,
+        "precision": precision,
+        "width": inputs.width,
+        "height": inputs.height,
+        "kernels": kernels,
+        "timings": {
+            "render_ms": inputs.render_ms,
+            "rank_ms": inputs.rank_ms,
+            "synth_ms": synth_ms,
+            "synth_gpu_ms": gpu_ms,
+        },
+    });
+    lf.write_dir(&a.out, &summary)?;
+    if let Some(d) = &a.dump {
+        lf.dump(d)?;
+    }
+    summary["timings"]["write_ms"] = serde_json::json!(t_write.elapsed().as_secs_f64() * 1e3);
+    summary["timings"]["total_ms"] = serde_json::json!(t_start.elapsed().as_secs_f64() * 1e3);
+    if a.json {
+        print_json(&summary);
+    } else {
+        eprintln!(
+            "{} on {}x{} ({}): render {:.1} ms, rank {:.1} ms, synthesis {:.1} ms -> {}",
+            weights.model.name(),
+            inputs.width,
+            inputs.height,
+            precision.name(),
+            inputs.render_ms,
+            inputs.rank_ms,
+            synth_ms,
+            a.out.display()
+        );
+    }
+    Ok(())
+}
