@@ -76,3 +76,18 @@ fn networks_match_the_reference() {
     }
     gpu.finish();
 }
+
+/// One full-size case: LFSN-Direct at 256 x 256 (47 GFLOP on each side).
+#[test]
+fn direct_256_matches_the_reference() {
+    let gpu = gpu();
+    let graph = Graph::new(Model::Direct, 256, 256, 0).unwrap();
+    let weights = Weights::he_init(Model::Direct, 0, 21);
+    let corners = values(16 * 256 * 256, 22, 0.0, 1.0);
+    let mut net = GpuNet::new(&gpu.device, graph.clone(), &weights, Precision::F16).unwrap();
+    let (out, _) = net.run(&corners, None).unwrap();
+    let storage = Storage::F16(net.f16_model().unwrap());
+    let expect = reference_forward(&graph, &weights, &corners, None, storage).unwrap();
+    assert_eq!(bits_equal(&out, &expect), 0);
+    gpu.finish();
+}
