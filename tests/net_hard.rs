@@ -114,7 +114,7 @@ fn values_near_the_f16_maximum_saturate_instead_of_overflowing() {
     let corners = values(16 * 256, 5, 60000.0, 65504.0);
     let (a, r) = both(&gpu, &graph, &w, &corners, None, Precision::F16);
     assert_identical("near the f16 maximum", &a, &r);
-    assert!(a.iter().any(|v| *v == F16_MAX), "nothing saturated");
+    assert!(a.contains(&F16_MAX), "nothing saturated");
     gpu.finish();
 }
 
