@@ -12,13 +12,14 @@
 // Precision: PREC=0 f32 storage and arithmetic; PREC=1 f16 storage, f32 arithmetic; PREC=2 f16
 // storage and f16 arithmetic. Stored values saturate at +-65504 before the f16 conversion.
 //
-// Work split: an invocation computes a 2x2 block of output pixels for 8 output channels (eight
-// vec4 accumulators, one per channel, one component per pixel); a workgroup shares one block of
-// 8 output channels (gl_WorkGroupID.z). Per input channel an invocation loads its 4x4 input
-// window once (with upsampling: the 3x3 half-size neighbourhood it interpolates from) and uses
-// it for 9 taps x 4 pixels x 8 channels. The 18 weight vectors of an input channel are the same
-// for the whole subgroup: each lane loads a different one and subgroupBroadcast hands them
-// round, so a subgroup issues ceil(18 / SG) weight loads instead of 18.
+// Work split: an invocation computes a block of 2 x 4 output pixels for 4 output channels
+// (eight vec4 accumulators: per channel its top and bottom row); a workgroup shares one block
+// of 4 output channels (gl_WorkGroupID.z). Per input channel an invocation loads its 4 x 6
+// input window once (with upsampling: the 3 x 5 half-size neighbourhood it interpolates from)
+// and uses it for 9 taps x 8 pixels x 4 channels. The 9 weight vectors of an input channel are
+// the same for the whole subgroup: each lane loads one and subgroupBroadcast hands them round.
+// On lavapipe the broadcasts, not the loads, are the cost that matters, so the block is shaped
+// to use each broadcast weight for 8 pixels.
 //
 // Accumulation order (the Rust reference, src/net/reference.rs, follows it): per output value,
 // acc = bias; for ci, for ky, for kx: acc = acc + w * x, every product and sum rounded (precise:
@@ -50,9 +51,11 @@
 
 #if PREC == 2
 #define AT float16_t
+#define AV2 f16vec2
 #define AV4 f16vec4
 #else
 #define AT float
+#define AV2 vec2
 #define AV4 vec4
 #endif
 
@@ -64,8 +67,8 @@ layout(constant_id = 5) const bool WRITE_OUT = true;
 layout(constant_id = 6) const uint SG = 8u;
 
 layout(std430, set = 0, binding = 0) readonly buffer In { ST x_in[]; };
-// Weights by [output-channel block][input channel][tap ky*3+kx][channel in block], as two
-// 4-vectors per tap, padded by 64 vectors so every lane's load stays inside.
+// Weights by [output-channel block][input channel][tap ky*3+kx][channel in block], one
+// 4-vector per tap, padded by 64 vectors so every lane's load stays inside.
 layout(std430, set = 0, binding = 1) readonly buffer Weights { WBITS wt[]; };
 layout(std430, set = 0, binding = 2) readonly buffer Bias { float bias[]; };
 layout(std430, set = 0, binding = 3) writeonly buffer Out { ST y_out[]; };
@@ -85,38 +88,51 @@ layout(push_constant) uniform Push {
     float up_sx;
 } pc;
 
-// Weight vector i (0..17) of the current input channel, from the lane that loaded it.
-#define WEIGHT(i) WDECODE(subgroupBroadcast((i) < SG ? r0 : ((i) < 2u * SG ? r1 : r2), (i) % SG))
+// Weight vector k (0..8: the 4 channels of tap k) of the current input channel, from the lane
+// that loaded it.
+#define WEIGHT(k) WDECODE(subgroupBroadcast((k) < SG ? r0 : r1, (k) % SG))
 
-// One tap of the 3x3 kernel: 8 output channels times the 4 pixels of the block.
-#define TAP(k, X)                                                                    \
+// Window rows are a vec4 (columns 0..3) and a vec2 (4, 5); the 4 columns a tap with offset
+// kx reads start at kx.
+#define SH0(a, b) (a)
+#define SH1(a, b) AV4((a).yzw, (b).x)
+#define SH2(a, b) AV4((a).zw, (b).xy)
+
+// Tap (ky, kx) for the 4 channels and both rows of the block.
+#define TAP(k, XT, XB)                                                               \
     {                                                                                \
-        WT4 wa = WEIGHT(2u * (k));                                                   \
-        WT4 wb = WEIGHT(2u * (k) + 1u);                                              \
-        AV4 xv = (X);                                                                \
-        a0 = a0 + AT(wa.x) * xv; a1 = a1 + AT(wa.y) * xv;                            \
-        a2 = a2 + AT(wa.z) * xv; a3 = a3 + AT(wa.w) * xv;                            \
-        a4 = a4 + AT(wb.x) * xv; a5 = a5 + AT(wb.y) * xv;                            \
-        a6 = a6 + AT(wb.z) * xv; a7 = a7 + AT(wb.w) * xv;                            \
+        WT4 w = WEIGHT(k);                                                           \
+        AV4 xt = (XT);                                                               \
+        AV4 xb = (XB);                                                               \
+        t0 = t0 + AT(w.x) * xt; b0 = b0 + AT(w.x) * xb;                              \
+        t1 = t1 + AT(w.y) * xt; b1 = b1 + AT(w.y) * xb;                              \
+        t2 = t2 + AT(w.z) * xt; b2 = b2 + AT(w.z) * xb;                              \
+        t3 = t3 + AT(w.w) * xt; b3 = b3 + AT(w.w) * xb;                              \
     }
 
 bvec4 in_range(ivec4 v, int n) {
     return bvec4(uvec4(greaterThanEqual(v, ivec4(0))) & uvec4(lessThan(v, ivec4(n))));
 }
 
+bvec2 in_range2(ivec2 v, int n) {
+    return bvec2(uvec2(greaterThanEqual(v, ivec2(0))) & uvec2(lessThan(v, ivec2(n))));
+}
+
 #if UPSAMPLE
-// Per window column (or row) d: whether it lies inside the output, whether its interpolation
-// pair starts at the first of the three half-size columns (else the second), and its weight.
-struct Axis4 {
+// Upsampling (align_corners): output position p samples source position p * step, between
+// source samples lo = floor(p * step) and lo + 1 (clamped) with weight f = p * step - lo.
+// Positions 2m - 1 .. 2m + 2 around source sample m have lo in {m - 1, m}.
+
+// The window rows 2b-1 .. 2b+2 of a block of 2 rows starting at 2b: inside the image, whether
+// lo is b - 1 (else b), and f.
+struct Rows4 {
     bvec4 inside;
     bvec4 first;
     vec4 f;
 };
 
-// The 4 window positions 2b-1 .. 2b+2 along an axis of n output samples upsampled from
-// n / 2: source position p * step, pair start floor of it (b - 1 or b, see below).
-Axis4 axis4(uint b, uint n, float step) {
-    Axis4 a;
+Rows4 rows4(uint b, uint n, float step) {
+    Rows4 a;
     for (uint d = 0u; d < 4u; ++d) {
         int p = int(2u * b) - 1 + int(d);
         a.inside[d] = p >= 0 && p < int(n);
@@ -129,34 +145,39 @@ Axis4 axis4(uint b, uint n, float step) {
     return a;
 }
 
-// The horizontal interpolations of one half-size row (columns b-1, b, b+1) at the 4 window
-// columns: a + f * (b - a) over the column pair each one uses.
-vec4 row_lerp(vec3 r, Axis4 ax) {
-    vec4 a = mix(vec4(r.y), vec4(r.x), ax.first);
-    vec4 b = mix(vec4(r.z), vec4(r.y), ax.first);
-    precise vec4 v = a + ax.f * (b - a);
-    return v;
+// One window column of a block of 4 columns starting at 4b: inside the image, lo relative to
+// the first of the 5 source columns 2b-1 .. 2b+3 (0..3), and f.
+void column(int p, uint b, uint n, float step, out bool inside, out uint off, out float f) {
+    inside = p >= 0 && p < int(n);
+    precise float s = float(max(p, 0)) * step;
+    uint lo = uint(s);
+    precise float fr = s - float(lo);
+    off = lo + 1u - 2u * b;
+    f = fr;
 }
 
-// Window row d: the vertical interpolation of the two half-size rows it uses.
-AV4 window_row(uint d, vec4 h0, vec4 h1, vec4 h2, Axis4 ay, Axis4 ax) {
-    vec4 top = ay.first[d] ? h0 : h1;
-    vec4 bottom = ay.first[d] ? h1 : h2;
-    precise vec4 v = top + ay.f[d] * (bottom - top);
-    // Padding is an exact +0 (selects, not multiplies), like the reference's.
-    v = ay.inside[d] ? mix(vec4(0.0), v, ax.inside) : vec4(0.0);
-    return AV4(v);
+float pick5(vec4 r, float r4, uint o) {
+    return o == 0u ? r.x : (o == 1u ? r.y : (o == 2u ? r.z : (o == 3u ? r.w : r4)));
+}
+
+// a + f * (b - a) of one source row at a window column.
+float hlerp(vec4 r, float r4, uint o, float f) {
+    float a = pick5(r, r4, o);
+    float b = pick5(r, r4, o + 1u);
+    precise float v = a + f * (b - a);
+    return v;
 }
 #endif
 
-void store_channel(uint oc, AV4 acc, uint bx, uint by, int x0, int y0) {
+// ReLU, residual, stores and pooling of one channel's 2 x 4 block.
+void store_channel(uint oc, AV4 top, AV4 bottom, uint bx, uint by, int x0, int y0) {
     uint h = pc.height;
     uint w = pc.width;
-    precise float v[4];
-    for (uint p = 0u; p < 4u; ++p) {
-        uint y = uint(y0) + (p >> 1u);
-        uint x = uint(x0) + (p & 1u);
-        float a = float(acc[p]);
+    precise float v[8];
+    for (uint p = 0u; p < 8u; ++p) {
+        uint y = uint(y0) + (p >> 2u);
+        uint x = uint(x0) + (p & 3u);
+        float a = float(p < 4u ? top[p & 3u] : bottom[p & 3u]);
         v[p] = a > 0.0 ? a : 0.0;
         bool inside = y < h && x < w;
         if (RESIDUAL && inside) {
@@ -166,9 +187,13 @@ void store_channel(uint oc, AV4 acc, uint bx, uint by, int x0, int y0) {
             y_out[(oc * h + y) * w + x] = STORE(v[p]);
         }
     }
-    if (POOL && uint(y0) + 1u < h && uint(x0) + 1u < w) {
-        precise float pooled = ((v[0] + v[1]) + (v[2] + v[3])) * 0.25;
-        y_pool[(oc * (h / 2u) + by) * (w / 2u) + bx] = STORE(pooled);
+    if (POOL && uint(y0) + 1u < h) {
+        for (uint s = 0u; s < 2u; ++s) {
+            if (uint(x0) + 2u * s + 1u < w) {
+                precise float pooled = ((v[2u * s] + v[2u * s + 1u]) + (v[4u + 2u * s] + v[5u + 2u * s])) * 0.25;
+                y_pool[(oc * (h / 2u) + by) * (w / 2u) + 2u * bx + s] = STORE(pooled);
+            }
+        }
     }
 }
 
@@ -176,94 +201,126 @@ void main() {
     uint bx = gl_GlobalInvocationID.x;
     uint by = gl_GlobalInvocationID.y;
     uint ob = gl_WorkGroupID.z;
-    int x0 = int(2u * bx);
+    int x0 = int(4u * bx);
     int y0 = int(2u * by);
     uint lane = gl_SubgroupInvocationID;
     // Invocations past the image edge stay to the end: their lanes load weights for the rest.
 
-    // Accumulators: channel j of the block in a_j, its 4 pixels (00, 01, 10, 11) in x, y, z, w.
-    precise AV4 a0 = AV4(AT(bias[8u * ob + 0u]));
-    precise AV4 a1 = AV4(AT(bias[8u * ob + 1u]));
-    precise AV4 a2 = AV4(AT(bias[8u * ob + 2u]));
-    precise AV4 a3 = AV4(AT(bias[8u * ob + 3u]));
-    precise AV4 a4 = AV4(AT(bias[8u * ob + 4u]));
-    precise AV4 a5 = AV4(AT(bias[8u * ob + 5u]));
-    precise AV4 a6 = AV4(AT(bias[8u * ob + 6u]));
-    precise AV4 a7 = AV4(AT(bias[8u * ob + 7u]));
+    // Accumulators: channel j's top row in t_j, its bottom row in b_j (4 pixels each).
+    precise AV4 t0 = AV4(AT(bias[4u * ob + 0u]));
+    precise AV4 t1 = AV4(AT(bias[4u * ob + 1u]));
+    precise AV4 t2 = AV4(AT(bias[4u * ob + 2u]));
+    precise AV4 t3 = AV4(AT(bias[4u * ob + 3u]));
+    precise AV4 b0 = t0;
+    precise AV4 b1 = t1;
+    precise AV4 b2 = t2;
+    precise AV4 b3 = t3;
 
 #if UPSAMPLE
-    Axis4 ax = axis4(bx, pc.width, pc.up_sx);
-    Axis4 ay = axis4(by, pc.height, pc.up_sy);
-    // The half-size columns and rows b-1, b, b+1, clamped (a clamped one is never weighted in
-    // where it differs from the edge sample the reference clamps to).
-    uvec3 cols = uvec3(clamp(ivec3(int(bx) - 1, int(bx), int(bx) + 1), 0, int(pc.in_w) - 1));
+    Rows4 ay = rows4(by, pc.height, pc.up_sy);
     uvec3 rows = uvec3(clamp(ivec3(int(by) - 1, int(by), int(by) + 1), 0, int(pc.in_h) - 1));
+    // The 5 source columns 2b-1 .. 2b+3, clamped (a clamped one is only read where the
+    // reference clamps too).
+    ivec4 sc = clamp(ivec4(2 * int(bx) - 1, 2 * int(bx), 2 * int(bx) + 1, 2 * int(bx) + 2), 0, int(pc.in_w) - 1);
+    uint sc4 = uint(clamp(2 * int(bx) + 3, 0, int(pc.in_w) - 1));
+    uvec4 scu = uvec4(sc);
+    bool in0, in1, in2, in3, in4, in5;
+    uint o0, o1, o2, o3, o4, o5;
+    float f0, f1, f2, f3, f4, f5;
+    column(x0 - 1, bx, pc.width, pc.up_sx, in0, o0, f0);
+    column(x0, bx, pc.width, pc.up_sx, in1, o1, f1);
+    column(x0 + 1, bx, pc.width, pc.up_sx, in2, o2, f2);
+    column(x0 + 2, bx, pc.width, pc.up_sx, in3, o3, f3);
+    column(x0 + 3, bx, pc.width, pc.up_sx, in4, o4, f4);
+    column(x0 + 4, bx, pc.width, pc.up_sx, in5, o5, f5);
+    bvec4 cin_a = bvec4(in0, in1, in2, in3);
+    bvec2 cin_b = bvec2(in4, in5);
 #else
-    // Window columns and rows 2b-1 .. 2b+2, clamped, and which of them are padding.
-    ivec4 xs = ivec4(x0 - 1, x0, x0 + 1, x0 + 2);
+    // Window columns 4b-1 .. 4b+4 and rows 2b-1 .. 2b+2, clamped, and which are padding.
+    ivec4 xa = ivec4(x0 - 1, x0, x0 + 1, x0 + 2);
+    ivec2 xb = ivec2(x0 + 3, x0 + 4);
     ivec4 ys = ivec4(y0 - 1, y0, y0 + 1, y0 + 2);
-    bvec4 x_in_range = in_range(xs, int(pc.width));
-    bvec4 y_in_range = in_range(ys, int(pc.height));
-    uvec4 xc = uvec4(clamp(xs, ivec4(0), ivec4(int(pc.width) - 1)));
+    bvec4 xa_in = in_range(xa, int(pc.width));
+    bvec2 xb_in = in_range2(xb, int(pc.width));
+    bvec4 y_in = in_range(ys, int(pc.height));
+    uvec4 xac = uvec4(clamp(xa, ivec4(0), ivec4(int(pc.width) - 1)));
+    uvec2 xbc = uvec2(clamp(xb, ivec2(0), ivec2(int(pc.width) - 1)));
     uvec4 yc = uvec4(clamp(ys, ivec4(0), ivec4(int(pc.height) - 1)));
 #endif
 
     for (uint ci = 0u; ci < pc.cin; ++ci) {
-        uint wbase = (ob * pc.cin + ci) * 18u;
+        uint wbase = (ob * pc.cin + ci) * 9u;
         WBITS r0 = wt[wbase + lane];
-        WBITS r1 = SG < 18u ? wt[wbase + SG + lane] : r0;
-        WBITS r2 = 2u * SG < 18u ? wt[wbase + 2u * SG + lane] : r0;
+        WBITS r1 = SG < 9u ? wt[wbase + SG + lane] : r0;
 #if UPSAMPLE
         uint plane = ci * pc.in_h;
-        vec3 l0 = vec3(float(x_in[(plane + rows.x) * pc.in_w + cols.x]),
-                       float(x_in[(plane + rows.x) * pc.in_w + cols.y]),
-                       float(x_in[(plane + rows.x) * pc.in_w + cols.z]));
-        vec3 l1 = vec3(float(x_in[(plane + rows.y) * pc.in_w + cols.x]),
-                       float(x_in[(plane + rows.y) * pc.in_w + cols.y]),
-                       float(x_in[(plane + rows.y) * pc.in_w + cols.z]));
-        vec3 l2 = vec3(float(x_in[(plane + rows.z) * pc.in_w + cols.x]),
-                       float(x_in[(plane + rows.z) * pc.in_w + cols.y]),
-                       float(x_in[(plane + rows.z) * pc.in_w + cols.z]));
-        vec4 h0 = row_lerp(l0, ax);
-        vec4 h1 = row_lerp(l1, ax);
-        vec4 h2 = row_lerp(l2, ax);
-        AV4 q0 = window_row(0u, h0, h1, h2, ay, ax);
-        AV4 q1 = window_row(1u, h0, h1, h2, ay, ax);
-        AV4 q2 = window_row(2u, h0, h1, h2, ay, ax);
-        AV4 q3 = window_row(3u, h0, h1, h2, ay, ax);
+#define SRC_ROW(r, R, E)                                                                  \
+        vec4 R = vec4(float(x_in[(plane + rows[r]) * pc.in_w + scu.x]),                   \
+                      float(x_in[(plane + rows[r]) * pc.in_w + scu.y]),                   \
+                      float(x_in[(plane + rows[r]) * pc.in_w + scu.z]),                   \
+                      float(x_in[(plane + rows[r]) * pc.in_w + scu.w]));                  \
+        float E = float(x_in[(plane + rows[r]) * pc.in_w + sc4]);
+        SRC_ROW(0, s0, e0)
+        SRC_ROW(1, s1, e1)
+        SRC_ROW(2, s2, e2)
+#define HROW(R, E, HA, HB)                                                                \
+        vec4 HA = vec4(hlerp(R, E, o0, f0), hlerp(R, E, o1, f1), hlerp(R, E, o2, f2),      \
+                       hlerp(R, E, o3, f3));                                               \
+        vec2 HB = vec2(hlerp(R, E, o4, f4), hlerp(R, E, o5, f5));
+        HROW(s0, e0, h0a, h0b)
+        HROW(s1, e1, h1a, h1b)
+        HROW(s2, e2, h2a, h2b)
+        // Window row d: the vertical interpolation of the two source rows it uses; padding
+        // is an exact +0 (selects, not multiplies), like the reference's.
+#define VROW(d, QA, QB)                                                                   \
+        AV4 QA;                                                                           \
+        AV2 QB;                                                                           \
+        {                                                                                 \
+            vec4 ta = ay.first[d] ? h0a : h1a;                                            \
+            vec4 ba = ay.first[d] ? h1a : h2a;                                            \
+            vec2 tb = ay.first[d] ? h0b : h1b;                                            \
+            vec2 bb = ay.first[d] ? h1b : h2b;                                            \
+            precise vec4 va = ta + ay.f[d] * (ba - ta);                                   \
+            precise vec2 vb = tb + ay.f[d] * (bb - tb);                                   \
+            QA = AV4(ay.inside[d] ? mix(vec4(0.0), va, cin_a) : vec4(0.0));               \
+            QB = AV2(ay.inside[d] ? mix(vec2(0.0), vb, cin_b) : vec2(0.0));               \
+        }
+        VROW(0, q0a, q0b)
+        VROW(1, q1a, q1b)
+        VROW(2, q2a, q2b)
+        VROW(3, q3a, q3b)
 #else
         uint plane = ci * pc.height;
-        vec4 v0 = vec4(float(x_in[(plane + yc.x) * pc.width + xc.x]), float(x_in[(plane + yc.x) * pc.width + xc.y]),
-                       float(x_in[(plane + yc.x) * pc.width + xc.z]), float(x_in[(plane + yc.x) * pc.width + xc.w]));
-        vec4 v1 = vec4(float(x_in[(plane + yc.y) * pc.width + xc.x]), float(x_in[(plane + yc.y) * pc.width + xc.y]),
-                       float(x_in[(plane + yc.y) * pc.width + xc.z]), float(x_in[(plane + yc.y) * pc.width + xc.w]));
-        vec4 v2 = vec4(float(x_in[(plane + yc.z) * pc.width + xc.x]), float(x_in[(plane + yc.z) * pc.width + xc.y]),
-                       float(x_in[(plane + yc.z) * pc.width + xc.z]), float(x_in[(plane + yc.z) * pc.width + xc.w]));
-        vec4 v3 = vec4(float(x_in[(plane + yc.w) * pc.width + xc.x]), float(x_in[(plane + yc.w) * pc.width + xc.y]),
-                       float(x_in[(plane + yc.w) * pc.width + xc.z]), float(x_in[(plane + yc.w) * pc.width + xc.w]));
+#define WROW(r, QA, QB)                                                                   \
+        AV4 QA;                                                                           \
+        AV2 QB;                                                                           \
+        {                                                                                 \
+            uint row = (plane + yc[r]) * pc.width;                                        \
+            vec4 va = vec4(float(x_in[row + xac.x]), float(x_in[row + xac.y]),            \
+                           float(x_in[row + xac.z]), float(x_in[row + xac.w]));           \
+            vec2 vb = vec2(float(x_in[row + xbc.x]), float(x_in[row + xbc.y]));           \
+            QA = AV4(y_in[r] ? mix(vec4(0.0), va, xa_in) : vec4(0.0));                    \
+            QB = AV2(y_in[r] ? mix(vec2(0.0), vb, xb_in) : vec2(0.0));                    \
+        }
         // Padding is an exact +0 (selects, not multiplies), like the reference's.
-        AV4 q0 = AV4(y_in_range.x ? mix(vec4(0.0), v0, x_in_range) : vec4(0.0));
-        AV4 q1 = AV4(y_in_range.y ? mix(vec4(0.0), v1, x_in_range) : vec4(0.0));
-        AV4 q2 = AV4(y_in_range.z ? mix(vec4(0.0), v2, x_in_range) : vec4(0.0));
-        AV4 q3 = AV4(y_in_range.w ? mix(vec4(0.0), v3, x_in_range) : vec4(0.0));
+        WROW(0, q0a, q0b)
+        WROW(1, q1a, q1b)
+        WROW(2, q2a, q2b)
+        WROW(3, q3a, q3b)
 #endif
-        TAP(0u, AV4(q0.x, q0.y, q1.x, q1.y))
-        TAP(1u, AV4(q0.y, q0.z, q1.y, q1.z))
-        TAP(2u, AV4(q0.z, q0.w, q1.z, q1.w))
-        TAP(3u, AV4(q1.x, q1.y, q2.x, q2.y))
-        TAP(4u, AV4(q1.y, q1.z, q2.y, q2.z))
-        TAP(5u, AV4(q1.z, q1.w, q2.z, q2.w))
-        TAP(6u, AV4(q2.x, q2.y, q3.x, q3.y))
-        TAP(7u, AV4(q2.y, q2.z, q3.y, q3.z))
-        TAP(8u, AV4(q2.z, q2.w, q3.z, q3.w))
+        TAP(0u, SH0(q0a, q0b), SH0(q1a, q1b))
+        TAP(1u, SH1(q0a, q0b), SH1(q1a, q1b))
+        TAP(2u, SH2(q0a, q0b), SH2(q1a, q1b))
+        TAP(3u, SH0(q1a, q1b), SH0(q2a, q2b))
+        TAP(4u, SH1(q1a, q1b), SH1(q2a, q2b))
+        TAP(5u, SH2(q1a, q1b), SH2(q2a, q2b))
+        TAP(6u, SH0(q2a, q2b), SH0(q3a, q3b))
+        TAP(7u, SH1(q2a, q2b), SH1(q3a, q3b))
+        TAP(8u, SH2(q2a, q2b), SH2(q3a, q3b))
     }
     if (x0 >= int(pc.width) || y0 >= int(pc.height)) return;
-    store_channel(8u * ob + 0u, a0, bx, by, x0, y0);
-    store_channel(8u * ob + 1u, a1, bx, by, x0, y0);
-    store_channel(8u * ob + 2u, a2, bx, by, x0, y0);
-    store_channel(8u * ob + 3u, a3, bx, by, x0, y0);
-    store_channel(8u * ob + 4u, a4, bx, by, x0, y0);
-    store_channel(8u * ob + 5u, a5, bx, by, x0, y0);
-    store_channel(8u * ob + 6u, a6, bx, by, x0, y0);
-    store_channel(8u * ob + 7u, a7, bx, by, x0, y0);
+    store_channel(4u * ob + 0u, t0, b0, bx, by, x0, y0);
+    store_channel(4u * ob + 1u, t1, b1, bx, by, x0, y0);
+    store_channel(4u * ob + 2u, t2, b2, bx, by, x0, y0);
+    store_channel(4u * ob + 3u, t3, b3, bx, by, x0, y0);
 }

@@ -21,12 +21,12 @@ use crate::gpu::{
 use crate::kernels::Kernel;
 
 /// Output channels one invocation of conv3x3.comp computes (it divides every layer's).
-pub const CHANNELS_PER_INVOCATION: u32 = 8;
+pub const CHANNELS_PER_INVOCATION: u32 = 4;
 
 /// Tile sizes of the conv kernel (specialization constants), per device kind.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct Tuning {
-    /// Workgroup size in 2x2-pixel blocks.
+    /// Workgroup size in blocks of 2 x 4 pixels.
     pub local: [u32; 2],
 }
 
@@ -370,7 +370,7 @@ impl GpuNet {
                 opt(c.residual),
             ];
             let groups = [
-                (c.width as u32).div_ceil(2).div_ceil(self.tuning.local[0]),
+                (c.width as u32).div_ceil(4).div_ceil(self.tuning.local[0]),
                 (c.height as u32).div_ceil(2).div_ceil(self.tuning.local[1]),
                 c.cout as u32 / CHANNELS_PER_INVOCATION,
             ];
