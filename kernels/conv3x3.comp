@@ -14,7 +14,7 @@
 //
 // Work split: an invocation computes a block of 2 x 4 output pixels for 4 output channels
 // (eight vec4 accumulators: per channel its top and bottom row); a workgroup shares one block
-// of 4 output channels (gl_WorkGroupID.z). Per input channel an invocation loads its 4 x 6
+// of 4 output channels (gl_WorkGroupID.x). Per input channel an invocation loads its 4 x 6
 // input window once (with upsampling: the 3 x 5 half-size neighbourhood it interpolates from)
 // and uses it for 9 taps x 8 pixels x 4 channels. The 9 weight vectors of an input channel are
 // the same for the whole subgroup: each lane loads one and subgroupBroadcast hands them round.
@@ -198,9 +198,11 @@ void store_channel(uint oc, AV4 top, AV4 bottom, uint bx, uint by, int x0, int y
 }
 
 void main() {
-    uint bx = gl_GlobalInvocationID.x;
-    uint by = gl_GlobalInvocationID.y;
-    uint ob = gl_WorkGroupID.z;
+    // Workgroups run in order of gl_WorkGroupID.x first: making it the channel block keeps
+    // consecutive workgroups on the same input tile, which then stays in the CPU's caches.
+    uint ob = gl_WorkGroupID.x;
+    uint bx = gl_WorkGroupID.y * gl_WorkGroupSize.x + gl_LocalInvocationID.x;
+    uint by = gl_WorkGroupID.z * gl_WorkGroupSize.y + gl_LocalInvocationID.y;
     int x0 = int(4u * bx);
     int y0 = int(2u * by);
     uint lane = gl_SubgroupInvocationID;

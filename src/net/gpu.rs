@@ -370,9 +370,9 @@ impl GpuNet {
                 opt(c.residual),
             ];
             let groups = [
+                c.cout as u32 / CHANNELS_PER_INVOCATION,
                 (c.width as u32).div_ceil(4).div_ceil(self.tuning.local[0]),
                 (c.height as u32).div_ceil(2).div_ceil(self.tuning.local[1]),
-                c.cout as u32 / CHANNELS_PER_INVOCATION,
             ];
             cmds.timestamp(&self.stamps, 2 * k as u32)
                 .dispatch(&self.pipelines[&v], &bindings, &push, groups)?
