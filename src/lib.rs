@@ -3,9 +3,11 @@
 //! Stages (one module each): [`gpu`] (the Vulkan layer), [`kernels`] (compiled SPIR-V),
 //! [`volume`] (loading, phantoms, macro cells), [`render`] (rig, transfer function, ray caster and
 //! its reference), [`rank`] (ranked volume images), [`net`] (the LFSN networks), [`scene`] (scene files),
-//! [`lightfield`] (output files), [`cli`] (the `lfsn` command).
+//! [`engine`] (the API for embedding hosts) and [`ffi`] (its C ABI), [`lightfield`] (output files), [`cli`] (the `lfsn` command).
 
 pub mod cli;
+pub mod engine;
+pub mod ffi;
 pub mod fsio;
 pub mod gpu;
 pub mod kernels;

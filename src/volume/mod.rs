@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 pub(crate) use device::macrocell_push;
 pub use device::{ChunkLayout, DeviceVolume, MAX_CHUNKS};
-pub use macrocell::{CellGrid, CELL_SIZE};
+pub use macrocell::{cell_counts, CellGrid, CELL_SIZE};
 pub use normalise::Window;
 pub use phantom::Phantom;
 

@@ -1,0 +1,368 @@
+//! The engine for hosts that embed lfsn (light-field display firmware): one object that owns a
+//! device, a scene, its volume and optionally network weights, and per frame renders the 4
+//! corners and synthesises the other 32 views (or ray casts all 36 without weights) into a
+//! buffer the caller provides. Errors are values; the memory a configuration needs is known
+//! before anything is allocated, and a configured limit is honoured.
+
+mod memory;
+
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+pub use memory::MemoryEstimate;
+
+use crate::gpu::{Device, DevicePreference, Instance, Validation};
+use crate::net::{
+    finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision, Storage, Weights,
+};
+use crate::rank::{ranked_images, Order};
+use crate::render::{Raycaster, Rig, CORNERS, VIEWS};
+use crate::scene::Scene;
+use crate::volume::Volume;
+
+/// Errors of the engine, each with a message naming the problem.
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    #[error("{0}")]
+    InvalidArgument(String),
+    #[error("{0}")]
+    Input(String),
+    #[error("{0}")]
+    Device(String),
+    #[error("{0}")]
+    Limit(String),
+}
+
+impl From<crate::gpu::GpuError> for EngineError {
+    fn from(e: crate::gpu::GpuError) -> Self {
+        EngineError::Device(e.to_string())
+    }
+}
+
+impl From<crate::render::RenderError> for EngineError {
+    fn from(e: crate::render::RenderError) -> Self {
+        match e {
+            crate::render::RenderError::Invalid(m) => EngineError::InvalidArgument(m),
+            other => EngineError::Device(other.to_string()),
+        }
+    }
+}
+
+impl From<crate::net::NetError> for EngineError {
+    fn from(e: crate::net::NetError) -> Self {
+        match e {
+            crate::net::NetError::Gpu(g) => EngineError::Device(g.to_string()),
+            other => EngineError::Input(other.to_string()),
+        }
+    }
+}
+
+/// Where the engine computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EngineBackend {
+    /// Vulkan when a device opens, else the reference.
+    Auto,
+    Vulkan,
+    Reference,
+}
+
+/// How an engine is created.
+#[derive(Debug, Clone)]
+pub struct EngineConfig {
+    pub backend: EngineBackend,
+    /// A device index or part of its name (else the default choice).
+    pub device: Option<String>,
+    /// The most device memory (bytes) the engine may use; None: no limit.
+    pub memory_limit: Option<u64>,
+    pub precision: Option<Precision>,
+}
+
+impl Default for EngineConfig {
+    fn default() -> Self {
+        EngineConfig {
+            backend: EngineBackend::Auto,
+            device: None,
+            memory_limit: None,
+            precision: None,
+        }
+    }
+}
+
+/// Timings of one frame, ms.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FrameTimings {
+    pub render_ms: f64,
+    pub rank_ms: f64,
+    pub synth_ms: f64,
+    pub total_ms: f64,
+}
+
+struct Loaded {
+    scene: Scene,
+    volume: Arc<Volume>,
+    raycaster: Raycaster,
+    rig: Rig,
+    /// Ranked volume images of the scene (they do not depend on the camera).
+    rvi: Option<(usize, Vec<f32>)>,
+}
+
+/// One embedded engine.
+pub struct Engine {
+    config: EngineConfig,
+    device: Option<Arc<Device>>,
+    /// Messages of the validation layer (when LFSN_VALIDATION=1 loaded it).
+    validation: Option<Arc<Mutex<Vec<String>>>>,
+    loaded: Option<Loaded>,
+    weights: Option<Weights>,
+    net: Option<GpuNet>,
+}
+
+impl Engine {
+    pub fn new(config: EngineConfig) -> Result<Self, EngineError> {
+        if config.memory_limit == Some(0) {
+            return Err(EngineError::InvalidArgument(
+                "memory limit 0: give None for no limit".into(),
+            ));
+        }
+        type Opened = (Arc<Device>, Arc<Mutex<Vec<String>>>);
+        let open = || -> Result<Opened, EngineError> {
+            let instance = Instance::new(Validation::from_env())?;
+            let preference = match &config.device {
+                Some(d) => DevicePreference::Named(d.clone()),
+                None => DevicePreference::from_env(),
+            };
+            let messages = instance.validation_messages();
+            Ok((Device::new(instance, &preference)?, messages))
+        };
+        let opened = match config.backend {
+            EngineBackend::Reference => None,
+            EngineBackend::Vulkan => Some(open()?),
+            EngineBackend::Auto => open().ok(),
+        };
+        let (device, validation) = match opened {
+            Some((d, m)) => (Some(d), Some(m)),
+            None => (None, None),
+        };
+        Ok(Engine {
+            config,
+            device,
+            validation,
+            loaded: None,
+            weights: None,
+            net: None,
+        })
+    }
+
+    /// Validation-layer messages so far (empty without the layer).
+    pub fn validation_messages(&self) -> Vec<String> {
+        self.validation
+            .as_ref()
+            .and_then(|m| m.lock().ok().map(|v| v.clone()))
+            .unwrap_or_default()
+    }
+
+    /// Whether frames run on Vulkan.
+    pub fn uses_vulkan(&self) -> bool {
+        self.device.is_some()
+    }
+
+    /// Loads a scene (file or built-in name) and its volume; the camera starts at the scene's.
+    pub fn load_scene(&mut self, spec: &str) -> Result<(), EngineError> {
+        let scene = Scene::open(spec).map_err(|e| EngineError::Input(e.to_string()))?;
+        let volume = Arc::new(
+            scene
+                .load_volume()
+                .map_err(|e| EngineError::Input(e.to_string()))?,
+        );
+        let rig = scene.rig_for(volume.extent_mm());
+        self.check_memory(MemoryEstimate::new(&volume, &rig, self.weights.as_ref()))?;
+        let raycaster = match &self.device {
+            Some(d) => Raycaster::vulkan(d, &volume)?,
+            None => Raycaster::reference(volume.clone()),
+        };
+        self.net = None;
+        self.loaded = Some(Loaded {
+            scene,
+            volume,
+            raycaster,
+            rig,
+            rvi: None,
+        });
+        Ok(())
+    }
+
+    /// Loads network weights; frames then synthesise the 32 inner views.
+    pub fn load_weights(&mut self, path: &Path) -> Result<(), EngineError> {
+        let weights = Weights::open(path)?;
+        if let Some(l) = &self.loaded {
+            self.check_memory(MemoryEstimate::new(&l.volume, &l.rig, Some(&weights)))?;
+        }
+        self.weights = Some(weights);
+        self.net = None;
+        if let Some(l) = &mut self.loaded {
+            l.rvi = None;
+        }
+        Ok(())
+    }
+
+    /// The device memory the loaded scene and weights need (None before a scene is loaded).
+    pub fn memory_estimate(&self) -> Option<MemoryEstimate> {
+        self.loaded
+            .as_ref()
+            .map(|l| MemoryEstimate::new(&l.volume, &l.rig, self.weights.as_ref()))
+    }
+
+    fn check_memory(&self, need: MemoryEstimate) -> Result<(), EngineError> {
+        match self.config.memory_limit {
+            Some(limit) if need.total() > limit => Err(EngineError::Limit(format!(
+                "this scene needs about {} bytes of device memory ({need:?}), above the configured limit of {limit}",
+                need.total()
+            ))),
+            _ => Ok(()),
+        }
+    }
+
+    fn loaded(&self) -> Result<&Loaded, EngineError> {
+        self.loaded
+            .as_ref()
+            .ok_or_else(|| EngineError::InvalidArgument("no scene is loaded".into()))
+    }
+
+    /// Width and height of every view.
+    pub fn frame_size(&self) -> Result<(u32, u32), EngineError> {
+        let l = self.loaded()?;
+        Ok((l.rig.width, l.rig.height))
+    }
+
+    /// Floats one frame needs: 36 views x height x width x RGBA.
+    pub fn frame_len(&self) -> Result<usize, EngineError> {
+        let (w, h) = self.frame_size()?;
+        Ok(VIEWS * w as usize * h as usize * 4)
+    }
+
+    /// Moves the rig: azimuth and elevation (degrees) and distance (mm) around the volume.
+    pub fn set_camera(
+        &mut self,
+        azimuth_deg: f32,
+        elevation_deg: f32,
+        distance_mm: f32,
+    ) -> Result<(), EngineError> {
+        let l = self
+            .loaded
+            .as_mut()
+            .ok_or_else(|| EngineError::InvalidArgument("no scene is loaded".into()))?;
+        let mut rig = l.rig.clone();
+        rig.azimuth_deg = azimuth_deg;
+        rig.elevation_deg = elevation_deg;
+        rig.distance = distance_mm;
+        rig.validate().map_err(|e| {
+            EngineError::InvalidArgument(format!(
+                "camera ({azimuth_deg}, {elevation_deg}, {distance_mm}): {e}"
+            ))
+        })?;
+        l.rig = rig;
+        Ok(())
+    }
+
+    /// Renders one frame into `out` (36 views, row-major grid order, each height x width
+    /// premultiplied RGBA f32): the 4 corners ray cast, the other 32 synthesised when weights
+    /// are loaded, else ray cast too.
+    pub fn render_frame(&mut self, out: &mut [f32]) -> Result<FrameTimings, EngineError> {
+        let need = self.frame_len()?;
+        if out.len() != need {
+            return Err(EngineError::InvalidArgument(format!(
+                "the frame buffer holds {} floats; this frame needs {need} (36 x height x width x 4)",
+                out.len()
+            )));
+        }
+        let start = Instant::now();
+        let mut t = FrameTimings::default();
+        let px = {
+            let (w, h) = self.frame_size()?;
+            (w * h) as usize
+        };
+        if self.weights.is_none() {
+            let l = self.loaded.as_mut().unwrap();
+            let all: Vec<usize> = (0..VIEWS).collect();
+            let (pixels, _) = l
+                .raycaster
+                .render(&l.rig, &all, &l.scene.march, &l.scene.tf)?;
+            out.copy_from_slice(bytemuck::cast_slice(&pixels));
+            t.render_ms = start.elapsed().as_secs_f64() * 1e3;
+            t.total_ms = t.render_ms;
+            return Ok(t);
+        }
+        let l = self.loaded.as_mut().unwrap();
+        let (corners, _) = l
+            .raycaster
+            .render(&l.rig, &CORNERS, &l.scene.march, &l.scene.tf)?;
+        t.render_ms = start.elapsed().as_secs_f64() * 1e3;
+        let weights = self.weights.as_ref().unwrap();
+        let t1 = Instant::now();
+        if weights.model.has_volume_branch()
+            && l.rvi.as_ref().is_none_or(|(k, _)| *k != weights.rvi_count)
+        {
+            if l.rig.width != l.rig.height {
+                return Err(EngineError::InvalidArgument(
+                    "ranked volume images are square: the views must be too".into(),
+                ));
+            }
+            let mut s = l.scene.rank;
+            s.count = weights.rvi_count;
+            s.size = l.rig.width as usize;
+            s.order = if weights.model == crate::net::Model::Ervi {
+                Order::Entropy
+            } else {
+                Order::Axis
+            };
+            let images =
+                ranked_images(&l.volume, &s).map_err(|e| EngineError::Input(e.to_string()))?;
+            l.rvi = Some((weights.rvi_count, images.images.concat()));
+        }
+        t.rank_ms = t1.elapsed().as_secs_f64() * 1e3;
+        let t2 = Instant::now();
+        let views: Vec<&[[f32; 4]]> = corners.chunks(px).collect();
+        let input = prepare_corners(&views, weights, px);
+        let rvi = l.rvi.as_ref().map(|(_, r)| r.as_slice());
+        let graph = Graph::new(
+            weights.model,
+            l.rig.height as usize,
+            l.rig.width as usize,
+            weights.rvi_count,
+        )
+        .map_err(EngineError::InvalidArgument)?;
+        let output = match &self.device {
+            Some(d) => {
+                if self.net.as_ref().is_none_or(|n| n.graph().height != graph.height || n.graph().width != graph.width) {
+                    let precision = match self.config.precision {
+                        Some(p) => p,
+                        None => crate::net::fastest_precision(d)?,
+                    };
+                    self.net = Some(GpuNet::new(d, graph, weights, precision)?);
+                }
+                self.net.as_mut().unwrap().run(&input, rvi)?.0
+            }
+            None => {
+                let storage = match self.config.precision {
+                    Some(Precision::F16) => Storage::F16(crate::net::F16Model::IEEE),
+                    _ => Storage::F32,
+                };
+                reference_forward(&graph, weights, &input, rvi, storage)?
+            }
+        };
+        t.synth_ms = t2.elapsed().as_secs_f64() * 1e3;
+        let synthesised = finish_views(&output, weights, px);
+        let mut others = synthesised.into_iter();
+        for v in 0..VIEWS {
+            let dst = &mut out[v * px * 4..(v + 1) * px * 4];
+            if let Some(k) = CORNERS.iter().position(|&c| c == v) {
+                dst.copy_from_slice(bytemuck::cast_slice(&corners[k * px..(k + 1) * px]));
+            } else if let Some(view) = others.next() {
+                dst.copy_from_slice(bytemuck::cast_slice(&view));
+            }
+        }
+        t.total_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(t)
+    }
+}

@@ -1,0 +1,323 @@
+//! The C ABI over [`crate::engine`]: opaque handles, status codes plus a per-thread message,
+//! and no panic crossing the boundary (each entry point catches it and returns
+//! `LFSN_STATUS_PANIC`). The header, `include/lfsn.h`, is generated from this file by cbindgen
+//! (`tests/c_host.rs` checks it is current and builds and runs the C host of `tools/c-host`).
+//!
+//! Thread safety: an engine may be used from any thread, but from one thread at a time (calls
+//! on one engine must not overlap); different engines are independent. The error message is
+//! per thread.
+
+use std::cell::RefCell;
+use std::ffi::{c_char, CStr, CString};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use crate::engine::{Engine, EngineBackend, EngineConfig, EngineError};
+
+/// Result of every call.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LfsnStatus {
+    Ok = 0,
+    /// A null pointer, a bad value or a call out of order.
+    InvalidArgument = 1,
+    /// A file (volume, scene, weights) that cannot be used.
+    Input = 2,
+    /// The Vulkan device failed or is missing.
+    Device = 3,
+    /// The configured memory limit would be exceeded; nothing was allocated.
+    Limit = 4,
+    /// A bug inside lfsn (a caught panic); the engine should be destroyed.
+    Panic = 5,
+}
+
+/// Backends for `lfsn_engine_create`.
+pub const LFSN_BACKEND_AUTO: u32 = 0;
+pub const LFSN_BACKEND_VULKAN: u32 = 1;
+pub const LFSN_BACKEND_REFERENCE: u32 = 2;
+
+/// An engine (opaque to C).
+pub struct LfsnEngine {
+    engine: Engine,
+}
+
+thread_local! {
+    static LAST_ERROR: RefCell<CString> = RefCell::new(CString::default());
+}
+
+fn set_error(message: &str) {
+    let text = CString::new(message.replace('\0', " ")).unwrap_or_default();
+    LAST_ERROR.with(|e| *e.borrow_mut() = text);
+}
+
+fn status_of(e: &EngineError) -> LfsnStatus {
+    match e {
+        EngineError::InvalidArgument(_) => LfsnStatus::InvalidArgument,
+        EngineError::Input(_) => LfsnStatus::Input,
+        EngineError::Device(_) => LfsnStatus::Device,
+        EngineError::Limit(_) => LfsnStatus::Limit,
+    }
+}
+
+/// Runs `f`, turning errors and panics into a status and the thread's message.
+fn guard(f: impl FnOnce() -> Result<(), EngineError>) -> LfsnStatus {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(Ok(())) => {
+            set_error("");
+            LfsnStatus::Ok
+        }
+        Ok(Err(e)) => {
+            set_error(&e.to_string());
+            status_of(&e)
+        }
+        Err(panic) => {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            set_error(&format!("internal error (please report): {what}"));
+            LfsnStatus::Panic
+        }
+    }
+}
+
+fn null(what: &str) -> EngineError {
+    EngineError::InvalidArgument(format!("{what} is a null pointer"))
+}
+
+/// A C string argument as UTF-8.
+///
+/// # Safety
+/// `s` is null or points to a NUL-terminated string.
+unsafe fn text<'a>(s: *const c_char, what: &str) -> Result<&'a str, EngineError> {
+    if s.is_null() {
+        return Err(null(what));
+    }
+    // SAFETY: the caller passes a NUL-terminated string (documented in the header).
+    unsafe { CStr::from_ptr(s) }
+        .to_str()
+        .map_err(|_| EngineError::InvalidArgument(format!("{what} is not UTF-8")))
+}
+
+/// The engine behind a handle.
+///
+/// # Safety
+/// `e` is null or a handle from `lfsn_engine_create` not yet destroyed, used by one thread.
+unsafe fn engine<'a>(e: *mut LfsnEngine) -> Result<&'a mut Engine, EngineError> {
+    // SAFETY: per the contract above the pointer is valid and not aliased during the call.
+    unsafe { e.as_mut() }
+        .map(|h| &mut h.engine)
+        .ok_or_else(|| null("engine"))
+}
+
+/// The message of the last failed call on this thread ("" after a success). Valid until the
+/// next call on this thread.
+#[no_mangle]
+pub extern "C" fn lfsn_last_error() -> *const c_char {
+    LAST_ERROR.with(|e| e.borrow().as_ptr())
+}
+
+/// Creates an engine. `backend` is one of LFSN_BACKEND_*; `device` is null (the default
+/// choice) or a device index or part of its name; `memory_limit` is the most device memory in
+/// bytes the engine may use, 0 for none. On success `*out` holds the handle.
+///
+/// # Safety
+/// `device` is null or a NUL-terminated string; `out` points to writable storage.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_create(
+    backend: u32,
+    device: *const c_char,
+    memory_limit: u64,
+    out: *mut *mut LfsnEngine,
+) -> LfsnStatus {
+    guard(|| {
+        if out.is_null() {
+            return Err(null("out"));
+        }
+        let backend = match backend {
+            LFSN_BACKEND_AUTO => EngineBackend::Auto,
+            LFSN_BACKEND_VULKAN => EngineBackend::Vulkan,
+            LFSN_BACKEND_REFERENCE => EngineBackend::Reference,
+            other => {
+                return Err(EngineError::InvalidArgument(format!(
+                    "backend {other} is not one of LFSN_BACKEND_*"
+                )))
+            }
+        };
+        let device = if device.is_null() {
+            None
+        } else {
+            // SAFETY: non-null, NUL-terminated per the contract.
+            Some(unsafe { text(device, "device") }?.to_string())
+        };
+        let engine = Engine::new(EngineConfig {
+            backend,
+            device,
+            memory_limit: (memory_limit > 0).then_some(memory_limit),
+            precision: None,
+        })?;
+        let handle = Box::into_raw(Box::new(LfsnEngine { engine }));
+        // SAFETY: `out` is non-null and writable per the contract.
+        unsafe { *out = handle };
+        Ok(())
+    })
+}
+
+/// Destroys an engine and everything it holds (null is allowed and does nothing).
+///
+/// # Safety
+/// `engine` is null or a live handle from `lfsn_engine_create`, not used afterwards.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_destroy(engine: *mut LfsnEngine) {
+    if !engine.is_null() {
+        // SAFETY: the handle came from Box::into_raw in lfsn_engine_create and is dropped once.
+        let _ = catch_unwind(AssertUnwindSafe(|| drop(unsafe { Box::from_raw(engine) })));
+    }
+}
+
+/// Loads a scene: a TOML file or a built-in name (phantom-head, mni-head, mni-gi).
+///
+/// # Safety
+/// `engine` is a live handle; `scene` is a NUL-terminated string.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_load_scene(
+    engine: *mut LfsnEngine,
+    scene: *const c_char,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let (e, s) = unsafe { (self::engine(engine)?, text(scene, "scene")?) };
+        e.load_scene(s)
+    })
+}
+
+/// Loads network weights (safetensors); frames then synthesise the 32 inner views.
+///
+/// # Safety
+/// `engine` is a live handle; `path` is a NUL-terminated string.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_load_weights(
+    engine: *mut LfsnEngine,
+    path: *const c_char,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let (e, p) = unsafe { (self::engine(engine)?, text(path, "path")?) };
+        e.load_weights(std::path::Path::new(p))
+    })
+}
+
+/// Moves the camera rig: azimuth and elevation in degrees, distance in mm.
+///
+/// # Safety
+/// `engine` is a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_set_camera(
+    engine: *mut LfsnEngine,
+    azimuth_deg: f32,
+    elevation_deg: f32,
+    distance_mm: f32,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        unsafe { self::engine(engine) }?.set_camera(azimuth_deg, elevation_deg, distance_mm)
+    })
+}
+
+/// The size of every view, and the floats a frame buffer must hold (36 x height x width x 4).
+///
+/// # Safety
+/// `engine` is a live handle; the out pointers are writable.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_frame_size(
+    engine: *mut LfsnEngine,
+    width: *mut u32,
+    height: *mut u32,
+    floats: *mut usize,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine) }?;
+        if width.is_null() || height.is_null() || floats.is_null() {
+            return Err(null("width, height or floats"));
+        }
+        let (w, h) = e.frame_size()?;
+        let n = e.frame_len()?;
+        // SAFETY: checked non-null above; writable per the contract.
+        unsafe {
+            *width = w;
+            *height = h;
+            *floats = n;
+        }
+        Ok(())
+    })
+}
+
+/// The device memory (bytes) the loaded scene and weights need.
+///
+/// # Safety
+/// `engine` is a live handle; `bytes` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_memory_estimate(
+    engine: *mut LfsnEngine,
+    bytes: *mut u64,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine) }?;
+        if bytes.is_null() {
+            return Err(null("bytes"));
+        }
+        let m = e
+            .memory_estimate()
+            .ok_or_else(|| EngineError::InvalidArgument("no scene is loaded".into()))?;
+        // SAFETY: checked non-null above.
+        unsafe { *bytes = m.total() };
+        Ok(())
+    })
+}
+
+/// Renders one frame into `views` (`floats` floats: 36 views in row-major grid order, each
+/// height x width premultiplied RGBA); on failure the buffer's contents are unspecified.
+///
+/// # Safety
+/// `engine` is a live handle; `views` points to `floats` writable floats.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_render(
+    engine: *mut LfsnEngine,
+    views: *mut f32,
+    floats: usize,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine) }?;
+        if views.is_null() {
+            return Err(null("views"));
+        }
+        // SAFETY: `views` holds `floats` writable floats per the contract.
+        let out = unsafe { std::slice::from_raw_parts_mut(views, floats) };
+        e.render_frame(out).map(|_| ())
+    })
+}
+
+/// Validation-layer messages so far (0 unless LFSN_VALIDATION=1 loaded the layer).
+///
+/// # Safety
+/// `engine` is a live handle; `count` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_validation_messages(
+    engine: *mut LfsnEngine,
+    count: *mut u32,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine) }?;
+        if count.is_null() {
+            return Err(null("count"));
+        }
+        let n = e.validation_messages().len() as u32;
+        // SAFETY: checked non-null above.
+        unsafe { *count = n };
+        Ok(())
+    })
+}
