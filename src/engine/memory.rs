@@ -28,15 +28,18 @@ impl MemoryEstimate {
         let illum = IllumGrid::for_dims(volume.dims).points() as u64 * 4;
         let render = VIEWS as u64 * px * (16 + 8 + 16) + illum + (1 << 16);
         let network = weights.map_or(0, |w| {
-            Graph::new(w.model, rig.height as usize, rig.width as usize, w.rvi_count).map_or(
-                0,
-                |g| {
-                    let tensors: u64 = g.tensors.iter().map(|t| t.len() as u64 * 4).sum();
-                    let params: u64 = w.tensors.values().map(|(_, v)| v.len() as u64 * 4).sum();
-                    let out = g.tensors[g.output].len() as u64 * 4;
-                    tensors + params + out + g.convs.len() as u64 * 2048
-                },
+            Graph::new(
+                w.model,
+                rig.height as usize,
+                rig.width as usize,
+                w.rvi_count,
             )
+            .map_or(0, |g| {
+                let tensors: u64 = g.tensors.iter().map(|t| t.len() as u64 * 4).sum();
+                let params: u64 = w.tensors.values().map(|(_, v)| v.len() as u64 * 4).sum();
+                let out = g.tensors[g.output].len() as u64 * 4;
+                tensors + params + out + g.convs.len() as u64 * 2048
+            })
         });
         MemoryEstimate {
             volume: vol,

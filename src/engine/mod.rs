@@ -334,7 +334,9 @@ impl Engine {
         .map_err(EngineError::InvalidArgument)?;
         let output = match &self.device {
             Some(d) => {
-                if self.net.as_ref().is_none_or(|n| n.graph().height != graph.height || n.graph().width != graph.width) {
+                if self.net.as_ref().is_none_or(|n| {
+                    n.graph().height != graph.height || n.graph().width != graph.width
+                }) {
                     let precision = match self.config.precision {
                         Some(p) => p,
                         None => crate::net::fastest_precision(d)?,

@@ -12,6 +12,7 @@ use std::ffi::{c_char, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use crate::engine::{Engine, EngineBackend, EngineConfig, EngineError};
+use crate::net::Precision;
 
 /// Result of every call.
 #[repr(C)]
@@ -34,6 +35,14 @@ pub enum LfsnStatus {
 pub const LFSN_BACKEND_AUTO: u32 = 0;
 pub const LFSN_BACKEND_VULKAN: u32 = 1;
 pub const LFSN_BACKEND_REFERENCE: u32 = 2;
+
+/// Network precisions for `lfsn_engine_create`: the device's fastest (timed at start-up, so it
+/// can differ between runs), or fixed.
+pub const LFSN_PRECISION_FASTEST: u32 = 0;
+pub const LFSN_PRECISION_F32: u32 = 1;
+/// f16 storage, f32 arithmetic.
+pub const LFSN_PRECISION_F16: u32 = 2;
+pub const LFSN_PRECISION_F16_ARITH: u32 = 3;
 
 /// An engine (opaque to C).
 pub struct LfsnEngine {
@@ -117,15 +126,17 @@ pub extern "C" fn lfsn_last_error() -> *const c_char {
     LAST_ERROR.with(|e| e.borrow().as_ptr())
 }
 
-/// Creates an engine. `backend` is one of LFSN_BACKEND_*; `device` is null (the default
-/// choice) or a device index or part of its name; `memory_limit` is the most device memory in
-/// bytes the engine may use, 0 for none. On success `*out` holds the handle.
+/// Creates an engine. `backend` is one of LFSN_BACKEND_*, `precision` one of LFSN_PRECISION_*;
+/// `device` is null (the default choice) or a device index or part of its name;
+/// `memory_limit` is the most device memory in bytes the engine may use, 0 for none. On
+/// success `*out` holds the handle.
 ///
 /// # Safety
 /// `device` is null or a NUL-terminated string; `out` points to writable storage.
 #[no_mangle]
 pub unsafe extern "C" fn lfsn_engine_create(
     backend: u32,
+    precision: u32,
     device: *const c_char,
     memory_limit: u64,
     out: *mut *mut LfsnEngine,
@@ -144,6 +155,17 @@ pub unsafe extern "C" fn lfsn_engine_create(
                 )))
             }
         };
+        let precision = match precision {
+            LFSN_PRECISION_FASTEST => None,
+            LFSN_PRECISION_F32 => Some(Precision::F32),
+            LFSN_PRECISION_F16 => Some(Precision::F16),
+            LFSN_PRECISION_F16_ARITH => Some(Precision::F16Arith),
+            other => {
+                return Err(EngineError::InvalidArgument(format!(
+                    "precision {other} is not one of LFSN_PRECISION_*"
+                )))
+            }
+        };
         let device = if device.is_null() {
             None
         } else {
@@ -154,7 +176,7 @@ pub unsafe extern "C" fn lfsn_engine_create(
             backend,
             device,
             memory_limit: (memory_limit > 0).then_some(memory_limit),
-            precision: None,
+            precision,
         })?;
         let handle = Box::into_raw(Box::new(LfsnEngine { engine }));
         // SAFETY: `out` is non-null and writable per the contract.

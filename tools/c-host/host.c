@@ -1,0 +1,83 @@
+/* An example host: renders and synthesises one light field through the C ABI of lfsn.
+ *
+ *   host SCENE [WEIGHTS] [OUT.rgba]
+ *
+ * SCENE is a scene file or built-in name, WEIGHTS an optional safetensors file (without it all
+ * 36 views are ray cast). Prints the frame size, the memory estimate and the mean alpha of the
+ * corner and of a synthesised view; with OUT, writes the raw frame (36 x H x W x RGBA f32).
+ * Also checks that bad calls fail cleanly. Exit status 0 on success. */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "lfsn.h"
+
+static int fail(const char *what, LfsnStatus s) {
+    fprintf(stderr, "host: %s failed (status %d): %s\n", what, (int)s, lfsn_last_error());
+    return 1;
+}
+
+static double mean_alpha(const float *view, size_t pixels) {
+    double sum = 0.0;
+    for (size_t i = 0; i < pixels; ++i) sum += view[4 * i + 3];
+    return sum / (double)pixels;
+}
+
+int main(int argc, char **argv) {
+    if (argc < 2) {
+        fprintf(stderr, "usage: host SCENE [WEIGHTS] [OUT.rgba]\n");
+        return 2;
+    }
+    LfsnEngine *engine = NULL;
+    LfsnStatus s = lfsn_engine_create(LFSN_BACKEND_AUTO, LFSN_PRECISION_F16, NULL, 0, &engine);
+    if (s != LFSN_STATUS_OK) return fail("lfsn_engine_create", s);
+
+    /* Bad calls return errors with messages, and leave the engine usable. */
+    if (lfsn_engine_load_scene(engine, "/no/such/scene.toml") != LFSN_STATUS_INPUT || strlen(lfsn_last_error()) == 0) {
+        fprintf(stderr, "host: a missing scene was not reported\n");
+        return 1;
+    }
+    if (lfsn_engine_load_scene(engine, NULL) != LFSN_STATUS_INVALID_ARGUMENT) {
+        fprintf(stderr, "host: a null scene was not reported\n");
+        return 1;
+    }
+    if (lfsn_engine_render(engine, NULL, 0) != LFSN_STATUS_INVALID_ARGUMENT) {
+        fprintf(stderr, "host: rendering without a scene was not reported\n");
+        return 1;
+    }
+
+    if ((s = lfsn_engine_load_scene(engine, argv[1])) != LFSN_STATUS_OK) return fail("lfsn_engine_load_scene", s);
+    if (argc > 2 && (s = lfsn_engine_load_weights(engine, argv[2])) != LFSN_STATUS_OK) return fail("lfsn_engine_load_weights", s);
+    if (lfsn_engine_set_camera(engine, 0.0f / 0.0f, 0.0f, 300.0f) != LFSN_STATUS_INVALID_ARGUMENT) {
+        fprintf(stderr, "host: a NaN camera was not reported\n");
+        return 1;
+    }
+    if ((s = lfsn_engine_set_camera(engine, 20.0f, 10.0f, 300.0f)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_camera", s);
+
+    uint32_t width = 0, height = 0;
+    size_t floats = 0;
+    uint64_t bytes = 0;
+    if ((s = lfsn_engine_frame_size(engine, &width, &height, &floats)) != LFSN_STATUS_OK) return fail("lfsn_engine_frame_size", s);
+    if ((s = lfsn_engine_memory_estimate(engine, &bytes)) != LFSN_STATUS_OK) return fail("lfsn_engine_memory_estimate", s);
+    float *frame = malloc(floats * sizeof(float));
+    if (!frame) return 1;
+    if (lfsn_engine_render(engine, frame, floats - 1) != LFSN_STATUS_INVALID_ARGUMENT) {
+        fprintf(stderr, "host: a short buffer was not reported\n");
+        return 1;
+    }
+    if ((s = lfsn_engine_render(engine, frame, floats)) != LFSN_STATUS_OK) return fail("lfsn_engine_render", s);
+    size_t pixels = (size_t)width * height;
+    printf("frame %ux%u, %zu floats, estimate %llu bytes\n", width, height, floats, (unsigned long long)bytes);
+    printf("mean alpha: corner %.6f, view 1 %.6f\n", mean_alpha(frame, pixels), mean_alpha(frame + 4 * pixels, pixels));
+    if (argc > 3) {
+        FILE *f = fopen(argv[3], "wb");
+        if (!f || fwrite(frame, sizeof(float), floats, f) != floats) return 1;
+        fclose(f);
+    }
+    uint32_t messages = 0;
+    if ((s = lfsn_engine_validation_messages(engine, &messages)) != LFSN_STATUS_OK) return fail("lfsn_engine_validation_messages", s);
+    printf("validation messages: %u\n", messages);
+    free(frame);
+    lfsn_engine_destroy(engine);
+    return messages == 0 ? 0 : 3;
+}
