@@ -252,6 +252,11 @@ impl Engine {
             .loaded
             .as_mut()
             .ok_or_else(|| EngineError::InvalidArgument("no scene is loaded".into()))?;
+        if !(distance_mm.is_finite() && distance_mm > 0.0) {
+            return Err(EngineError::InvalidArgument(format!(
+                "camera distance {distance_mm} mm must be finite and positive"
+            )));
+        }
         let mut rig = l.rig.clone();
         rig.azimuth_deg = azimuth_deg;
         rig.elevation_deg = elevation_deg;

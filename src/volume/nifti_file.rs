@@ -13,6 +13,7 @@ pub(super) fn load(path: &Path, window: Window) -> Result<Volume, VolumeError> {
     if !path.exists() {
         return Err(err("no such file".into()));
     }
+    check_data_length(path)?;
     let obj = ReaderOptions::new()
         .read_file(path)
         .map_err(|e| err(format!("not a readable NIfTI-1 file: {e}")))?;
@@ -102,4 +103,59 @@ pub(super) fn load(path: &Path, window: Window) -> Result<Volume, VolumeError> {
         window: range,
         source,
     })
+}
+
+/// Refuses a file whose header promises more voxel bytes than the file holds, before anything
+/// is allocated for them: a 64-byte file must not make the loader reserve gigabytes. A
+/// compressed file is decompressed once into a small buffer, counting, up to the promised size.
+fn check_data_length(path: &Path) -> Result<(), VolumeError> {
+    let err = |m: String| VolumeError::file(path, m);
+    let header = nifti::NiftiHeader::from_file(path)
+        .map_err(|e| err(format!("not a readable NIfTI-1 header: {e}")))?;
+    let ndim = header.dim[0] as i16;
+    if !(1..=7).contains(&ndim) {
+        return Err(err(format!("dim[0] = {ndim} must be 1..7")));
+    }
+    let dims = &header.dim[1..=ndim as usize];
+    // NIfTI-1 sizes are signed 16-bit.
+    let dims: Vec<i16> = dims.iter().map(|&d| d as i16).collect();
+    if let Some(d) = dims.iter().find(|&&d| d <= 0) {
+        return Err(err(format!(
+            "dimensions {dims:?}: {d} is not a positive size"
+        )));
+    }
+    if header.bitpix <= 0 || header.bitpix % 8 != 0 {
+        return Err(err(format!(
+            "bitpix {} is not a whole number of bytes",
+            header.bitpix
+        )));
+    }
+    let voxels: u128 = dims.iter().map(|&d| d as u128).product();
+    let offset = (header.vox_offset.max(352.0)) as u128;
+    let needed = offset + voxels * (header.bitpix as u128 / 8);
+    let available = if path.extension().is_some_and(|e| e == "gz") {
+        let file = std::fs::File::open(path).map_err(|e| err(format!("cannot read: {e}")))?;
+        let mut decoder = flate2::read::GzDecoder::new(std::io::BufReader::new(file));
+        let mut buf = vec![0u8; 1 << 16];
+        let mut total = 0u128;
+        while total < needed {
+            match std::io::Read::read(&mut decoder, &mut buf) {
+                Ok(0) => break,
+                Ok(n) => total += n as u128,
+                Err(e) => return Err(err(format!("corrupt gzip data: {e}"))),
+            }
+        }
+        total
+    } else {
+        std::fs::metadata(path)
+            .map_err(|e| err(format!("cannot read: {e}")))?
+            .len() as u128
+    };
+    if available < needed {
+        return Err(err(format!(
+            "the header promises {needed} bytes ({dims:?} voxels of {} bits from offset {offset}) but the file holds {available}",
+            header.bitpix
+        )));
+    }
+    Ok(())
 }

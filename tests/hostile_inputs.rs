@@ -1,0 +1,320 @@
+//! Inputs that must not break the engine: lying headers, and a deterministic mutation fuzzer
+//! over the volume (NIfTI, .dat/.raw), scene and weights loaders. Every input gets Ok or an
+//! error, never a panic, and a header cannot make the loader allocate beyond what the file
+//! holds. Inputs that once broke a loader stay in tests/corpus/ as regression cases.
+
+use std::io::Write;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::path::{Path, PathBuf};
+
+use lfsn::net::{Model, WeightType, Weights};
+use lfsn::scene::Scene;
+use lfsn::volume::{Volume, Window};
+
+fn dir() -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lfsn-hostile-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// xorshift64*: the fuzzer's deterministic generator.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
+    }
+
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
+}
+
+/// One random mutation: flip bits, overwrite with extreme values, truncate, insert or cut a
+/// range, or duplicate a range.
+fn mutate(input: &[u8], rng: &mut Rng, header: usize) -> Vec<u8> {
+    let mut v = input.to_vec();
+    let n = v.len().max(1);
+    // Mutations favour the header, where the lies that matter live.
+    let at = |rng: &mut Rng| {
+        if rng.below(3) > 0 {
+            rng.below(header.min(n))
+        } else {
+            rng.below(n)
+        }
+    };
+    match rng.below(6) {
+        0 => {
+            for _ in 0..1 + rng.below(8) {
+                let i = at(rng);
+                if i < v.len() {
+                    v[i] ^= 1 << rng.below(8);
+                }
+            }
+        }
+        1 => {
+            let extremes: [&[u8]; 6] = [
+                &[0xff, 0x7f],
+                &[0x00, 0x80],
+                &[0xff, 0xff, 0xff, 0x7f],
+                &[0x00, 0x00, 0xc0, 0x7f],
+                &[0x00, 0x00, 0x80, 0xff],
+                &[0, 0, 0, 0],
+            ];
+            let e = extremes[rng.below(extremes.len())];
+            let i = at(rng);
+            for (k, b) in e.iter().enumerate() {
+                if i + k < v.len() {
+                    v[i + k] = *b;
+                }
+            }
+        }
+        2 => v.truncate(rng.below(n)),
+        3 => {
+            let i = rng.below(n);
+            let bytes: Vec<u8> = (0..rng.below(64)).map(|_| rng.next() as u8).collect();
+            v.splice(i.min(v.len())..i.min(v.len()), bytes);
+        }
+        4 => {
+            let i = rng.below(n);
+            let j = (i + rng.below(64)).min(v.len());
+            v.drain(i.min(j)..j);
+        }
+        _ => {
+            let i = rng.below(n);
+            let j = (i + rng.below(256)).min(v.len());
+            let dup = v[i.min(j)..j].to_vec();
+            v.extend_from_slice(&dup);
+        }
+    }
+    v
+}
+
+/// Runs `load` on the bytes written to `path`; a panic fails with the input kept for the
+/// corpus.
+fn survives(what: &str, path: &Path, bytes: &[u8], load: &dyn Fn(&Path) -> Result<(), String>) {
+    std::fs::write(path, bytes).unwrap();
+    let r = catch_unwind(AssertUnwindSafe(|| load(path)));
+    if r.is_err() {
+        let keep = dir().join(format!("crash-{what}"));
+        std::fs::write(&keep, bytes).unwrap();
+        panic!(
+            "{what}: the loader panicked; input kept at {}",
+            keep.display()
+        );
+    }
+    if let Ok(Err(e)) = r {
+        assert!(
+            e.contains(path.to_str().unwrap()),
+            "{what}: the error does not name the file: {e}"
+        );
+    }
+}
+
+fn nifti(dims: [i16; 3], data: &[u8]) -> Vec<u8> {
+    let mut h = vec![0u8; 352];
+    h[0..4].copy_from_slice(&348i32.to_le_bytes());
+    for (i, d) in [3, dims[0], dims[1], dims[2], 1, 1, 1, 1]
+        .iter()
+        .enumerate()
+    {
+        h[40 + 2 * i..42 + 2 * i].copy_from_slice(&d.to_le_bytes());
+    }
+    h[70..72].copy_from_slice(&2i16.to_le_bytes());
+    h[72..74].copy_from_slice(&8i16.to_le_bytes());
+    for (i, p) in [1.0f32, 1.0, 1.5, 2.0, 1.0, 1.0, 1.0, 1.0]
+        .iter()
+        .enumerate()
+    {
+        h[76 + 4 * i..80 + 4 * i].copy_from_slice(&p.to_le_bytes());
+    }
+    h[108..112].copy_from_slice(&352.0f32.to_le_bytes());
+    h[344..348].copy_from_slice(b"n+1\0");
+    h.extend_from_slice(data);
+    h
+}
+
+fn gz(bytes: &[u8]) -> Vec<u8> {
+    let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+    e.write_all(bytes).unwrap();
+    e.finish().unwrap()
+}
+
+fn load_volume(p: &Path) -> Result<(), String> {
+    Volume::open(p.to_str().unwrap(), Window::Range)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+}
+
+#[test]
+fn lying_nifti_headers_are_refused_before_allocating() {
+    let d = dir();
+    let data = vec![7u8; 64];
+    for (name, dims) in [
+        ("huge.nii", [32767i16, 32767, 32767]),
+        ("two-to-the-31.nii", [2048, 1024, 1024]),
+        ("negative.nii", [-4, 4, 4]),
+        ("zero.nii", [0, 4, 4]),
+    ] {
+        let path = d.join(name);
+        std::fs::write(&path, nifti(dims, &data)).unwrap();
+        let e = load_volume(&path).unwrap_err();
+        assert!(e.contains(name), "{e}");
+        let gzp = d.join(format!("{name}.gz"));
+        std::fs::write(&gzp, gz(&nifti(dims, &data))).unwrap();
+        assert!(load_volume(&gzp).is_err());
+    }
+    let e = load_volume(&d.join("huge.nii")).unwrap_err();
+    assert!(e.contains("promises") && e.contains("holds"), "{e}");
+    // A datatype that disagrees with the data length.
+    let mut wrong = nifti([4, 4, 4], &data);
+    wrong[70..72].copy_from_slice(&16i16.to_le_bytes());
+    wrong[72..74].copy_from_slice(&32i16.to_le_bytes());
+    let path = d.join("f32-header-u8-data.nii");
+    std::fs::write(&path, &wrong).unwrap();
+    assert!(load_volume(&path).unwrap_err().contains("promises"));
+    // The regression corpus: inputs that once broke a loader.
+    let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/corpus");
+    for entry in std::fs::read_dir(&corpus).unwrap() {
+        let p = entry.unwrap().path();
+        let r = catch_unwind(AssertUnwindSafe(|| {
+            match p.extension().and_then(|e| e.to_str()) {
+                Some("toml") => Scene::open(p.to_str().unwrap())
+                    .map(|_| ())
+                    .map_err(|e| e.to_string()),
+                Some("safetensors") => Weights::open(&p).map(|_| ()).map_err(|e| e.to_string()),
+                _ => load_volume(&p),
+            }
+        }));
+        assert!(
+            matches!(r, Ok(Err(_))),
+            "{}: expected a clean error",
+            p.display()
+        );
+    }
+}
+
+#[test]
+fn fuzzed_volumes_never_panic() {
+    let d = dir();
+    let voxels: Vec<u8> = (0..6 * 5 * 4).map(|i| (i * 37 % 251) as u8).collect();
+    let plain = nifti([6, 5, 4], &voxels);
+    let packed = gz(&plain);
+    let raw: Vec<u8> = (0..6 * 5 * 4 * 2).map(|i| (i * 11) as u8).collect();
+    std::fs::write(d.join("vol.raw"), &raw).unwrap();
+    let dat = b"ObjectFileName: vol.raw\nResolution: 6 5 4\nSliceThickness: 1.0 1.0 2.0\nFormat: USHORT\n".to_vec();
+    let mut rng = Rng(0x1234_5678_9abc_def1);
+    for i in 0..300 {
+        let m = mutate(&plain, &mut rng, 352);
+        survives(
+            &format!("nifti-{i}.nii"),
+            &d.join("fuzz.nii"),
+            &m,
+            &load_volume,
+        );
+        let m = mutate(&packed, &mut rng, 64);
+        survives(
+            &format!("nifti-{i}.nii.gz"),
+            &d.join("fuzz.nii.gz"),
+            &m,
+            &load_volume,
+        );
+        let m = mutate(&dat, &mut rng, dat.len());
+        survives(
+            &format!("dat-{i}.dat"),
+            &d.join("fuzz.dat"),
+            &m,
+            &load_volume,
+        );
+    }
+}
+
+#[test]
+fn fuzzed_scenes_and_weights_never_panic() {
+    let d = dir();
+    let scene = b"[volume]\nsource = \"phantom:head:16\"\nwindow = [0.0, 1.0]\n[transfer_function]\npoints = [[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 1.0, 1.0, 0.5]]\n[rig]\nsize = 32\nfov_deg = 30.0\n[march]\nstep = 0.5\n[[clip]]\nnormal = [1.0, 0.0, 0.0]\noffset = 0.0\n[shading]\nshininess = 8.0\n[isosurface]\nvalue = 0.4\n[global_illumination]\nambient_occlusion_radius = 4.0\n[rank]\ncount = 4\n".to_vec();
+    let scene_load = |p: &Path| {
+        Scene::open(p.to_str().unwrap())
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    };
+    let wpath = d.join("w.safetensors");
+    Weights::he_init(Model::Orvi, 2, 1)
+        .save(&wpath, WeightType::F16)
+        .unwrap();
+    let weights = std::fs::read(&wpath).unwrap();
+    let header = u64::from_le_bytes(weights[..8].try_into().unwrap()) as usize + 8;
+    let weights_load = |p: &Path| Weights::open(p).map(|_| ()).map_err(|e| e.to_string());
+    let mut rng = Rng(0x0fed_cba9_8765_4321);
+    for i in 0..300 {
+        let m = mutate(&scene, &mut rng, scene.len());
+        survives(
+            &format!("scene-{i}.toml"),
+            &d.join("fuzz.toml"),
+            &m,
+            &scene_load,
+        );
+        let m = mutate(&weights, &mut rng, header);
+        survives(
+            &format!("weights-{i}.safetensors"),
+            &d.join("fuzz.safetensors"),
+            &m,
+            &weights_load,
+        );
+    }
+}
+
+#[test]
+fn engine_refuses_bad_cameras_buffers_and_limits() {
+    use lfsn::engine::{Engine, EngineBackend, EngineConfig};
+    let d = dir();
+    let scene = d.join("engine.toml");
+    std::fs::write(
+        &scene,
+        "[volume]\nsource = \"phantom:head:24\"\n[rig]\nsize = 16\n",
+    )
+    .unwrap();
+    let mut e = Engine::new(EngineConfig {
+        backend: EngineBackend::Reference,
+        ..Default::default()
+    })
+    .unwrap();
+    let mut frame = vec![0.0f32; 36 * 16 * 16 * 4];
+    assert!(e.render_frame(&mut frame).is_err(), "no scene loaded");
+    e.load_scene(scene.to_str().unwrap()).unwrap();
+    for bad in [
+        (f32::NAN, 0.0, 300.0),
+        (0.0, f32::INFINITY, 300.0),
+        (0.0, 0.0, -5.0),
+        (0.0, 0.0, f32::NAN),
+    ] {
+        assert!(e.set_camera(bad.0, bad.1, bad.2).is_err(), "{bad:?}");
+    }
+    assert!(e.render_frame(&mut frame[1..]).is_err(), "short buffer");
+    e.render_frame(&mut frame).unwrap();
+    assert!(frame.iter().all(|v| v.is_finite()) && frame.iter().any(|v| *v != 0.0));
+    // The memory estimate is known before allocation, and a limit below it is refused.
+    let need = e.memory_estimate().unwrap().total();
+    let mut small = Engine::new(EngineConfig {
+        backend: EngineBackend::Reference,
+        memory_limit: Some(need / 2),
+        ..Default::default()
+    })
+    .unwrap();
+    let err = small
+        .load_scene(scene.to_str().unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("limit"), "{err}");
+    assert!(small.memory_estimate().is_none(), "nothing was loaded");
+    let mut enough = Engine::new(EngineConfig {
+        backend: EngineBackend::Reference,
+        memory_limit: Some(need),
+        ..Default::default()
+    })
+    .unwrap();
+    enough.load_scene(scene.to_str().unwrap()).unwrap();
+}
