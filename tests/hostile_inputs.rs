@@ -318,3 +318,52 @@ fn engine_refuses_bad_cameras_buffers_and_limits() {
     .unwrap();
     enough.load_scene(scene.to_str().unwrap()).unwrap();
 }
+
+/// The estimate bounds what the engine really allocates on the device, for scenes with and
+/// without global illumination and for each model.
+#[test]
+fn memory_estimate_bounds_real_device_use() {
+    use lfsn::engine::{Engine, EngineBackend, EngineConfig};
+    let d = dir();
+    let gpu_check = Engine::new(EngineConfig {
+        backend: EngineBackend::Vulkan,
+        ..Default::default()
+    });
+    let Ok(_) = gpu_check else {
+        panic!("the tests need a Vulkan device (lavapipe)");
+    };
+    for (name, extra, model, k) in [
+        ("plain", "", Model::Direct, 0),
+        (
+            "gi",
+            "[global_illumination]\n[isosurface]\nvalue = 0.4\n",
+            Model::Orvi,
+            4,
+        ),
+    ] {
+        let scene = d.join(format!("mem-{name}.toml"));
+        std::fs::write(&scene, format!("[volume]\nsource = \"phantom:head:40\"\n[rig]\nsize = 32\n[rank]\ncount = 4\n{extra}")).unwrap();
+        let w = d.join(format!("mem-{name}.safetensors"));
+        Weights::he_init(model, k, 3)
+            .save(&w, WeightType::F16)
+            .unwrap();
+        let mut e = Engine::new(EngineConfig {
+            backend: EngineBackend::Vulkan,
+            precision: Some(lfsn::net::Precision::F32),
+            ..Default::default()
+        })
+        .unwrap();
+        let base = e.device_bytes_in_use().unwrap();
+        e.load_scene(scene.to_str().unwrap()).unwrap();
+        e.load_weights(&w).unwrap();
+        let mut frame = vec![0.0f32; e.frame_len().unwrap()];
+        e.render_frame(&mut frame).unwrap();
+        let used = e.device_bytes_in_use().unwrap() - base;
+        let estimate = e.memory_estimate().unwrap().total();
+        eprintln!("{name}: device memory used {used} bytes, estimated {estimate}");
+        assert!(
+            used <= estimate,
+            "{name}: used {used} > estimate {estimate}"
+        );
+    }
+}

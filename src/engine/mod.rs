@@ -162,6 +162,11 @@ impl Engine {
             .unwrap_or_default()
     }
 
+    /// Device memory the engine holds now (None on the reference backend).
+    pub fn device_bytes_in_use(&self) -> Option<u64> {
+        self.device.as_ref().map(|d| d.allocated_bytes())
+    }
+
     /// Whether frames run on Vulkan.
     pub fn uses_vulkan(&self) -> bool {
         self.device.is_some()

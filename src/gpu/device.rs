@@ -382,6 +382,11 @@ impl Device {
         &self.instance
     }
 
+    /// Bytes of device memory held by live allocations now.
+    pub fn allocated_bytes(&self) -> u64 {
+        self.allocator().generate_report().total_allocated_bytes
+    }
+
     pub(crate) fn allocator(&self) -> MutexGuard<'_, ManuallyDrop<Allocator>> {
         self.allocator.lock().unwrap_or_else(|p| p.into_inner())
     }
