@@ -2,11 +2,12 @@
 # The README's Quick start: `tools/quickstart.sh demo` renders the demo light field,
 # `tools/quickstart.sh test` runs the test suite (with the Khronos validation layer). Each first
 # installs the Debian/Ubuntu packages that are missing: the Vulkan loader, Mesa's lavapipe CPU
-# driver, the validation layer, and what the shaderc crate needs to build glslang from source.
+# driver, the validation layer, what the shaderc crate needs to build glslang from source, and gcc for
+# the example C host the tests build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-packages=(mesa-vulkan-drivers libvulkan1 libvulkan-dev vulkan-validationlayers cmake ninja-build python3 g++ pkg-config)
+packages=(mesa-vulkan-drivers libvulkan1 libvulkan-dev vulkan-validationlayers cmake ninja-build python3 g++ gcc pkg-config)
 missing=()
 for p in "${packages[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
