@@ -4,30 +4,18 @@
 
 mod common;
 
-use common::gpu;
+use common::{gpu, pseudo_random};
 use lfsn::net::{
     reference_forward, F16Model, GpuNet, Graph, Model, Precision, Rounding, Storage, Weights,
     F16_MAX,
 };
-
-fn values(n: usize, seed: u64, lo: f32, hi: f32) -> Vec<f32> {
-    let mut s = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
-    (0..n)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            lo + (hi - lo) * ((s >> 40) as f32 / (1u64 << 24) as f32)
-        })
-        .collect()
-}
 
 /// He weights with small random biases (so an all-zero input still gives a non-trivial output).
 fn weights(model: Model, k: usize, seed: u64) -> Weights {
     let mut w = Weights::he_init(model, k, seed);
     for (i, (name, (_, v))) in w.tensors.iter_mut().enumerate() {
         if name.ends_with(".bias") {
-            *v = values(v.len(), seed + i as u64, -0.05, 0.1);
+            *v = pseudo_random(v.len(), seed + i as u64, -0.05, 0.1);
         }
     }
     w
@@ -111,7 +99,7 @@ fn values_near_the_f16_maximum_saturate_instead_of_overflowing() {
             *x = if *x >= 0.0 { 60000.0 } else { -50000.0 };
         }
     }
-    let corners = values(16 * 256, 5, 60000.0, 65504.0);
+    let corners = pseudo_random(16 * 256, 5, 60000.0, 65504.0);
     let (a, r) = both(&gpu, &graph, &w, &corners, None, Precision::F16);
     assert_identical("near the f16 maximum", &a, &r);
     assert!(a.contains(&F16_MAX), "nothing saturated");
@@ -124,7 +112,7 @@ fn f16_denormal_inputs_follow_the_device() {
     let graph = Graph::new(Model::Direct, 32, 32, 0).unwrap();
     let w = weights(Model::Direct, 0, 4);
     // Below 2^-14: f16 denormals, or zero where the device flushes them.
-    let corners = values(16 * 1024, 6, -6e-5, 6e-5);
+    let corners = pseudo_random(16 * 1024, 6, -6e-5, 6e-5);
     for precision in [Precision::F32, Precision::F16] {
         let (a, r) = both(&gpu, &graph, &w, &corners, None, precision);
         assert_identical(&format!("denormal inputs, {precision:?}"), &a, &r);
@@ -180,8 +168,8 @@ fn zero_input_single_pixels_and_small_sizes() {
     ] {
         let graph = Graph::new(model, h, wd, k).unwrap();
         let w = weights(model, k, 10);
-        let corners = values(16 * h * wd, 11, 0.0, 1.0);
-        let rvi = (k > 0).then(|| values(k * h * wd, 12, -1.0, 1.0));
+        let corners = pseudo_random(16 * h * wd, 11, 0.0, 1.0);
+        let rvi = (k > 0).then(|| pseudo_random(k * h * wd, 12, -1.0, 1.0));
         for precision in [Precision::F32, Precision::F16] {
             let (a, r) = both(&gpu, &graph, &w, &corners, rvi.as_deref(), precision);
             assert_identical(&format!("{model:?} {h}x{wd} {precision:?}"), &a, &r);
@@ -200,8 +188,8 @@ fn f16_arithmetic_stays_within_its_bound() {
     for (model, size, k) in [(Model::Direct, 32, 0), (Model::Orvi, 64, 4)] {
         let graph = Graph::new(model, size, size, k).unwrap();
         let w = weights(model, k, 13);
-        let corners = values(16 * size * size, 14, 0.0, 1.0);
-        let rvi = (k > 0).then(|| values(k * size * size, 15, -1.0, 1.0));
+        let corners = pseudo_random(16 * size * size, 14, 0.0, 1.0);
+        let rvi = (k > 0).then(|| pseudo_random(k * size * size, 15, -1.0, 1.0));
         let (a, r) = both(
             &gpu,
             &graph,

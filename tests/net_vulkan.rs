@@ -3,21 +3,8 @@
 
 mod common;
 
-use common::gpu;
+use common::{gpu, pseudo_random};
 use lfsn::net::{reference_forward, GpuNet, Graph, Model, Precision, Storage, Weights};
-
-/// Deterministic pseudo-random values in [lo, hi).
-fn values(n: usize, seed: u64, lo: f32, hi: f32) -> Vec<f32> {
-    let mut s = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
-    (0..n)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            lo + (hi - lo) * ((s >> 40) as f32 / (1u64 << 24) as f32)
-        })
-        .collect()
-}
 
 fn bits_equal(a: &[f32], b: &[f32]) -> usize {
     a.iter()
@@ -54,8 +41,8 @@ fn networks_match_the_reference() {
         let graph = Graph::new(model, size, size, k).unwrap();
         let weights = Weights::he_init(model, k, 7);
         let px = size * size;
-        let corners = values(16 * px, 1, 0.0, 1.0);
-        let rvi = (k > 0).then(|| values(k * px, 2, -1.0, 1.0));
+        let corners = pseudo_random(16 * px, 1, 0.0, 1.0);
+        let rvi = (k > 0).then(|| pseudo_random(k * px, 2, -1.0, 1.0));
         for precision in [Precision::F32, Precision::F16] {
             let mut net = GpuNet::new(&gpu.device, graph.clone(), &weights, precision).unwrap();
             let (out, timings) = net.run(&corners, rvi.as_deref()).unwrap();
@@ -83,7 +70,7 @@ fn direct_256_matches_the_reference() {
     let gpu = gpu();
     let graph = Graph::new(Model::Direct, 256, 256, 0).unwrap();
     let weights = Weights::he_init(Model::Direct, 0, 21);
-    let corners = values(16 * 256 * 256, 22, 0.0, 1.0);
+    let corners = pseudo_random(16 * 256 * 256, 22, 0.0, 1.0);
     let mut net = GpuNet::new(&gpu.device, graph.clone(), &weights, Precision::F16).unwrap();
     let (out, _) = net.run(&corners, None).unwrap();
     let storage = Storage::F16(net.f16_model().unwrap());

@@ -23,7 +23,7 @@ fn pipeline_cache_on_disk() {
                 &PipelineDesc {
                     kernel: Kernel::MacrocellClassify,
                     bindings: 4,
-                    push_constant_bytes: 36,
+                    push_constant_bytes: lfsn::volume::MACROCELL_PUSH_BYTES,
                     spec: vec![],
                 },
             )

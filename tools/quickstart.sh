@@ -28,7 +28,7 @@ case "${1:-}" in
     test)
         log=$(mktemp)
         status=0
-        LFSN_VALIDATION=1 cargo test 2>&1 | tee "$log" || status=$?
+        LFSN_VALIDATION=1 cargo test --no-fail-fast 2>&1 | tee "$log" || status=$?
         # One closing line for the whole suite (cargo prints one per test binary).
         awk '/^test result:/ { p += $4; f += $6 } END { printf "tests: %d passed, %d failed\n", p, f }' "$log"
         rm -f "$log"

@@ -296,18 +296,7 @@ impl GpuNet {
         let mut upload = Vec::new();
         let mut copies = Vec::new();
         for (id, data) in inputs {
-            let t = &g.tensors[id];
-            if data.len() != t.len() {
-                return Err(NetError::Invalid(format!(
-                    "input {} has {} values, expected {} ({} x {} x {})",
-                    t.name,
-                    data.len(),
-                    t.len(),
-                    t.channels,
-                    t.height,
-                    t.width
-                )));
-            }
+            g.check_input(id, data.len()).map_err(NetError::Invalid)?;
             let bytes = self.encode(data);
             copies.push((id, upload.len() as u64, bytes.len() as u64));
             upload.extend_from_slice(&bytes);

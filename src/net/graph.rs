@@ -314,6 +314,22 @@ impl Graph {
         (skips, x)
     }
 
+    /// Checks that an input tensor holds the values its description calls for.
+    pub fn check_input(&self, id: TensorId, len: usize) -> Result<(), String> {
+        let t = &self.tensors[id];
+        if len != t.len() {
+            return Err(format!(
+                "input {} has {len} values, expected {} ({} x {} x {})",
+                t.name,
+                t.len(),
+                t.channels,
+                t.height,
+                t.width
+            ));
+        }
+        Ok(())
+    }
+
     /// Multiply-adds x 2 of the whole network.
     pub fn flops(&self) -> u64 {
         self.convs.iter().map(Conv::flops).sum()

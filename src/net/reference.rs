@@ -147,18 +147,9 @@ pub fn forward(
 ) -> Result<Vec<f32>, NetError> {
     let mut values: Vec<Option<Vec<f32>>> = vec![None; graph.tensors.len()];
     let mut set_input = |id: usize, data: &[f32]| -> Result<(), NetError> {
-        let t = &graph.tensors[id];
-        if data.len() != t.len() {
-            return Err(NetError::Invalid(format!(
-                "input {} has {} values, expected {} ({} x {} x {})",
-                t.name,
-                data.len(),
-                t.len(),
-                t.channels,
-                t.height,
-                t.width
-            )));
-        }
+        graph
+            .check_input(id, data.len())
+            .map_err(NetError::Invalid)?;
         let mut v = data.to_vec();
         storage.round(&mut v);
         values[id] = Some(v);

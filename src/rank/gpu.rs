@@ -85,9 +85,7 @@ impl GpuRanker {
     }
 
     fn volume_bindings(dv: &DeviceVolume) -> Vec<&Buffer> {
-        (0..MAX_CHUNKS)
-            .map(|k| &dv.chunks[k.min(dv.chunks.len() - 1)])
-            .collect()
+        crate::volume::volume_bindings(&dv.chunks)
     }
 
     fn run(

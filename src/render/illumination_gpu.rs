@@ -100,9 +100,7 @@ impl IlluminationPass {
         map[table_bytes.len()..table_bytes.len() + params_bytes.len()]
             .copy_from_slice(params_bytes);
         let illum = self.illum.as_ref().unwrap();
-        let mut bindings: Vec<&Buffer> = (0..MAX_CHUNKS)
-            .map(|k| &volume.chunks[k.min(volume.chunks.len() - 1)])
-            .collect();
+        let mut bindings = crate::volume::volume_bindings(&volume.chunks);
         bindings.extend([&self.table, &self.params, illum]);
         let cmds = self.commands.begin()?;
         cmds.reset_timestamps(&self.stamps)

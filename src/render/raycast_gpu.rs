@@ -98,7 +98,7 @@ impl GpuRaycaster {
             &PipelineDesc {
                 kernel: Kernel::MacrocellClassify,
                 bindings: 4,
-                push_constant_bytes: 44,
+                push_constant_bytes: crate::volume::MACROCELL_PUSH_BYTES,
                 spec: vec![],
             },
         )?;
@@ -316,9 +316,7 @@ impl GpuRaycaster {
             (Some(pass), true) => pass.buffer().unwrap_or(&self.no_illumination),
             _ => &self.no_illumination,
         };
-        let mut bindings: Vec<&Buffer> = (0..MAX_CHUNKS)
-            .map(|k| &dv.chunks[k.min(dv.chunks.len() - 1)])
-            .collect();
+        let mut bindings = crate::volume::volume_bindings(&dv.chunks);
         bindings.extend([
             &self.empty,
             &self.tf,

@@ -126,15 +126,13 @@ impl DeviceVolume {
             &PipelineDesc {
                 kernel: Kernel::MacrocellBuild,
                 bindings: MAX_CHUNKS as u32 + 1,
-                push_constant_bytes: 44,
+                push_constant_bytes: MACROCELL_PUSH_BYTES,
                 spec: vec![(10, SpecValue::U32(layout.chunks as u32))],
             },
         )?;
         let push = macrocell_push(volume.dims, layout.chunk_slices, cells, 0, 0.0, None);
         let stamps = TimestampPool::new(device, 2)?;
-        let mut bind: Vec<&Buffer> = (0..MAX_CHUNKS)
-            .map(|k| &chunks[k.min(chunks.len() - 1)])
-            .collect();
+        let mut bind = volume_bindings(&chunks);
         bind.push(&ranges);
         cmds.begin()?
             .reset_timestamps(&stamps)
@@ -161,6 +159,17 @@ impl DeviceVolume {
         Ok(bytemuck::cast_slice::<u8, [u32; 2]>(&bytes[..n * 8]).to_vec())
     }
 }
+
+/// The 8 volume bindings of a kernel (include/volume.glsl): the chunks, the last repeated in
+/// the bindings a smaller volume leaves unused.
+pub fn volume_bindings(chunks: &[Buffer]) -> Vec<&Buffer> {
+    (0..MAX_CHUNKS)
+        .map(|k| &chunks[k.min(chunks.len() - 1)])
+        .collect()
+}
+
+/// Bytes of kernels/macrocell.comp's push constants.
+pub const MACROCELL_PUSH_BYTES: u32 = 44;
 
 /// Push constants of kernels/macrocell.comp.
 pub(crate) fn macrocell_push(

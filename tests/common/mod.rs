@@ -135,3 +135,16 @@ pub fn mean_alpha(img: &[[f32; 4]]) -> f64 {
 pub fn mni_path() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/mni152_t1_1mm.nii.gz")
 }
+
+/// Deterministic pseudo-random values in [lo, hi) (xorshift), for network inputs and weights.
+pub fn pseudo_random(n: usize, seed: u64, lo: f32, hi: f32) -> Vec<f32> {
+    let mut s = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+    (0..n)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            lo + (hi - lo) * ((s >> 40) as f32 / (1u64 << 24) as f32)
+        })
+        .collect()
+}
