@@ -109,6 +109,23 @@ void lfsn_engine_destroy(struct LfsnEngine *engine);
 enum LfsnStatus lfsn_engine_load_scene(struct LfsnEngine *engine, const char *scene);
 
 /**
+ * Replaces the loaded scene's volume (a .nii, .nii.gz or .dat file, or phantom:NAME).
+ *
+ * # Safety
+ * `engine` is a live handle; `volume` is a NUL-terminated string.
+ */
+enum LfsnStatus lfsn_engine_load_volume(struct LfsnEngine *engine, const char *volume);
+
+/**
+ * The device memory (bytes) a scene and optional weights (null for none) would need, known
+ * before any engine or device allocation exists.
+ *
+ * # Safety
+ * `scene` is a NUL-terminated string, `weights` null or one; `bytes` is writable.
+ */
+enum LfsnStatus lfsn_estimate_memory(const char *scene, const char *weights, uint64_t *bytes);
+
+/**
  * Loads network weights (safetensors); frames then synthesise the 32 inner views.
  *
  * # Safety

@@ -296,8 +296,25 @@ fn engine_refuses_bad_cameras_buffers_and_limits() {
     assert!(e.render_frame(&mut frame[1..]).is_err(), "short buffer");
     e.render_frame(&mut frame).unwrap();
     assert!(frame.iter().all(|v| v.is_finite()) && frame.iter().any(|v| *v != 0.0));
+    // Another volume under the same scene; a bad one leaves the engine as it was.
+    let bad = d.join("engine-bad.nii");
+    std::fs::write(&bad, b"not a volume").unwrap();
+    let err = e
+        .load_volume(bad.to_str().unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("engine-bad.nii"), "{err}");
+    let mut again = frame.clone();
+    e.render_frame(&mut again).unwrap();
+    assert!(again == frame, "a failed load changed the engine");
+    e.load_volume("phantom:torso:24").unwrap();
+    e.render_frame(&mut again).unwrap();
+    assert!(again != frame, "the new volume changed nothing");
+
     // The memory estimate is known before allocation, and a limit below it is refused.
-    let need = e.memory_estimate().unwrap().total();
+    let need = Engine::estimate(scene.to_str().unwrap(), None)
+        .unwrap()
+        .total();
     let mut small = Engine::new(EngineConfig {
         backend: EngineBackend::Reference,
         memory_limit: Some(need / 2),
@@ -317,6 +334,8 @@ fn engine_refuses_bad_cameras_buffers_and_limits() {
     })
     .unwrap();
     enough.load_scene(scene.to_str().unwrap()).unwrap();
+    // The estimate known before loading is the one the loaded engine reports.
+    assert_eq!(enough.memory_estimate().unwrap().total(), need);
 }
 
 /// The estimate bounds what the engine really allocates on the device, for scenes with and

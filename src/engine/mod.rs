@@ -197,6 +197,39 @@ impl Engine {
         Ok(())
     }
 
+    /// Replaces the loaded scene's volume (a NIfTI or .dat file, or phantom:NAME), keeping its
+    /// transfer function, effects and rig; the camera is framed for the new volume.
+    pub fn load_volume(&mut self, spec: &str) -> Result<(), EngineError> {
+        let l = self.loaded()?;
+        let volume = Arc::new(
+            Volume::open(spec, l.scene.window).map_err(|e| EngineError::Input(e.to_string()))?,
+        );
+        let rig = l.scene.rig_for(volume.extent_mm());
+        self.check_memory(MemoryEstimate::new(&volume, &rig, self.weights.as_ref()))?;
+        let raycaster = match &self.device {
+            Some(d) => Raycaster::vulkan(d, &volume)?,
+            None => Raycaster::reference(volume.clone()),
+        };
+        let l = self.loaded.as_mut().unwrap();
+        l.volume = volume;
+        l.raycaster = raycaster;
+        l.rig = rig;
+        l.rvi = None;
+        Ok(())
+    }
+
+    /// The device memory a scene (and weights) would need, without creating an engine or
+    /// allocating anything on a device: the volume is read on the host to learn its size.
+    pub fn estimate(scene: &str, weights: Option<&Path>) -> Result<MemoryEstimate, EngineError> {
+        let scene = Scene::open(scene).map_err(|e| EngineError::Input(e.to_string()))?;
+        let volume = scene
+            .load_volume()
+            .map_err(|e| EngineError::Input(e.to_string()))?;
+        let weights = weights.map(Weights::open).transpose()?;
+        let rig = scene.rig_for(volume.extent_mm());
+        Ok(MemoryEstimate::new(&volume, &rig, weights.as_ref()))
+    }
+
     /// Loads network weights; frames then synthesise the 32 inner views.
     pub fn load_weights(&mut self, path: &Path) -> Result<(), EngineError> {
         let weights = Weights::open(path)?;

@@ -213,6 +213,52 @@ pub unsafe extern "C" fn lfsn_engine_load_scene(
     })
 }
 
+/// Replaces the loaded scene's volume (a .nii, .nii.gz or .dat file, or phantom:NAME).
+///
+/// # Safety
+/// `engine` is a live handle; `volume` is a NUL-terminated string.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_load_volume(
+    engine: *mut LfsnEngine,
+    volume: *const c_char,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let (e, v) = unsafe { (self::engine(engine)?, text(volume, "volume")?) };
+        e.load_volume(v)
+    })
+}
+
+/// The device memory (bytes) a scene and optional weights (null for none) would need, known
+/// before any engine or device allocation exists.
+///
+/// # Safety
+/// `scene` is a NUL-terminated string, `weights` null or one; `bytes` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_estimate_memory(
+    scene: *const c_char,
+    weights: *const c_char,
+    bytes: *mut u64,
+) -> LfsnStatus {
+    guard(|| {
+        if bytes.is_null() {
+            return Err(null("bytes"));
+        }
+        // SAFETY: per the function's contract.
+        let scene = unsafe { text(scene, "scene") }?;
+        let weights = if weights.is_null() {
+            None
+        } else {
+            // SAFETY: non-null, NUL-terminated per the contract.
+            Some(std::path::Path::new(unsafe { text(weights, "weights") }?))
+        };
+        let m = Engine::estimate(scene, weights)?;
+        // SAFETY: checked non-null above.
+        unsafe { *bytes = m.total() };
+        Ok(())
+    })
+}
+
 /// Loads network weights (safetensors); frames then synthesise the 32 inner views.
 ///
 /// # Safety

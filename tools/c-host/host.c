@@ -28,8 +28,24 @@ int main(int argc, char **argv) {
         fprintf(stderr, "usage: host SCENE [WEIGHTS] [OUT.rgba]\n");
         return 2;
     }
+    /* What the scene will need, before any engine exists. */
+    uint64_t planned = 0;
+    LfsnStatus s = lfsn_estimate_memory(argv[1], argc > 2 ? argv[2] : NULL, &planned);
+    if (s != LFSN_STATUS_OK) return fail("lfsn_estimate_memory", s);
+    /* A limit below the scene's own need is refused when it loads, and nothing is allocated. */
+    uint64_t scene_only = 0;
+    if ((s = lfsn_estimate_memory(argv[1], NULL, &scene_only)) != LFSN_STATUS_OK) return fail("lfsn_estimate_memory", s);
+    LfsnEngine *tight = NULL;
+    if ((s = lfsn_engine_create(LFSN_BACKEND_AUTO, LFSN_PRECISION_F16, NULL, scene_only / 2, &tight)) != LFSN_STATUS_OK)
+        return fail("lfsn_engine_create", s);
+    if (lfsn_engine_load_scene(tight, argv[1]) != LFSN_STATUS_LIMIT) {
+        fprintf(stderr, "host: the memory limit was not honoured\n");
+        return 1;
+    }
+    lfsn_engine_destroy(tight);
+
     LfsnEngine *engine = NULL;
-    LfsnStatus s = lfsn_engine_create(LFSN_BACKEND_AUTO, LFSN_PRECISION_F16, NULL, 0, &engine);
+    s = lfsn_engine_create(LFSN_BACKEND_AUTO, LFSN_PRECISION_F16, NULL, 0, &engine);
     if (s != LFSN_STATUS_OK) return fail("lfsn_engine_create", s);
 
     /* Bad calls return errors with messages, and leave the engine usable. */
@@ -67,6 +83,11 @@ int main(int argc, char **argv) {
     }
     if ((s = lfsn_engine_render(engine, frame, floats)) != LFSN_STATUS_OK) return fail("lfsn_engine_render", s);
     size_t pixels = (size_t)width * height;
+    if (bytes != planned) {
+        fprintf(stderr, "host: the estimate changed after loading (%llu, %llu)\n", (unsigned long long)planned,
+                (unsigned long long)bytes);
+        return 1;
+    }
     printf("frame %ux%u, %zu floats, estimate %llu bytes\n", width, height, floats, (unsigned long long)bytes);
     printf("mean alpha: corner %.6f, view 1 %.6f\n", mean_alpha(frame, pixels), mean_alpha(frame + 4 * pixels, pixels));
     if (argc > 3) {
