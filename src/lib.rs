@@ -2,11 +2,13 @@
 //!
 //! Stages (one module each): [`gpu`] (the Vulkan layer), [`kernels`] (compiled SPIR-V),
 //! [`volume`] (loading, phantoms, macro cells), [`render`] (rig, transfer function, ray caster and
-//! its reference), [`rank`] (ranked volume images), [`net`] (the LFSN networks), [`scene`] (scene files),
+//! its reference), [`rank`] (ranked volume images), [`net`] (the LFSN networks), [`scene`] (scene files), [`dataset`] (light-field data sets), [`eval`] (metrics),
 //! [`engine`] (the API for embedding hosts) and [`ffi`] (its C ABI), [`lightfield`] (output files), [`cli`] (the `lfsn` command).
 
 pub mod cli;
+pub mod dataset;
 pub mod engine;
+pub mod eval;
 pub mod ffi;
 pub mod fsio;
 pub mod gpu;

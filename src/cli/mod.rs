@@ -1,5 +1,7 @@
 //! The `lfsn` command: one file per subcommand; `main.rs` only dispatches.
 
+mod dataset;
+mod eval;
 mod info;
 mod init_weights;
 mod profile;
@@ -32,6 +34,8 @@ pub enum CliError {
     Net(#[from] crate::net::NetError),
     #[error(transparent)]
     Rank(#[from] crate::rank::RankError),
+    #[error(transparent)]
+    Dataset(#[from] crate::dataset::DatasetError),
 }
 
 #[derive(Parser, Debug)]
@@ -53,6 +57,11 @@ enum Command {
     Render(render::RenderArgs),
     /// Compute ranked volume images (ORVI/ERVI; approximate or exact rank pooling).
     Rank(rank::RankArgs),
+    /// Generate a light-field data set from a scene (SPEC §5), resumably.
+    Dataset(dataset::DatasetArgs),
+    /// SSIM, PSNR and MSE of synthesised views on a data set's test split, against bilinear
+    /// blending of the corners.
+    Eval(eval::EvalArgs),
     /// Write He-initialised network weights (for tests and benchmarks).
     InitWeights(init_weights::InitWeightsArgs),
     /// Synthesise a light field: render the 4 corners, run the network, write the 36 views.
@@ -67,6 +76,8 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Info(a) => info::run(a),
         Command::Render(a) => render::run(a),
         Command::Rank(a) => rank::run(a),
+        Command::Dataset(a) => dataset::run(a),
+        Command::Eval(a) => eval::run(a),
         Command::InitWeights(a) => init_weights::run(a),
         Command::Synth(a) => synth::run(a),
         Command::Profile(a) => profile::run(a),

@@ -1,0 +1,227 @@
+//! `lfsn eval`: SSIM, PSNR and MSE of the synthesised views on a data set's test split, per
+//! view and averaged over the 32, next to the baseline of blending the 4 corners bilinearly;
+//! writes a per-view table and a mosaic of mean absolute errors.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use clap::Args;
+
+use super::profile::parse_precision;
+use super::{open_device, print_json, CliError};
+use crate::dataset::{read_shard, Manifest};
+use crate::eval::{bilinear_view, ViewMetrics};
+use crate::fsio::atomic_write;
+use crate::net::{
+    fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision,
+    Storage, Weights,
+};
+use crate::render::{CORNERS, GRID, VIEWS};
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// Network weights (safetensors).
+    #[arg(long)]
+    weights: PathBuf,
+    /// A data set directory (from `lfsn dataset`).
+    #[arg(long)]
+    data: PathBuf,
+    #[arg(long, value_parser = parse_precision)]
+    precision: Option<Precision>,
+    /// Run the network on the reference backend.
+    #[arg(long)]
+    reference: bool,
+    /// Where the per-view table and the error mosaic go.
+    #[arg(long, default_value = "eval-out")]
+    out: PathBuf,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Default, Clone, Copy)]
+struct Sum {
+    ssim: f64,
+    psnr: f64,
+    mse: f64,
+    n: usize,
+}
+
+impl Sum {
+    fn add(&mut self, m: ViewMetrics) {
+        self.ssim += m.ssim;
+        // Identical views (infinite PSNR) count at 100 dB.
+        self.psnr += m.psnr_db.min(100.0);
+        self.mse += m.mse;
+        self.n += 1;
+    }
+
+    fn json(&self) -> serde_json::Value {
+        let n = self.n.max(1) as f64;
+        serde_json::json!({ "ssim": self.ssim / n, "psnr_db": self.psnr / n, "mse": self.mse / n })
+    }
+}
+
+pub fn run(a: EvalArgs) -> Result<(), CliError> {
+    let start = Instant::now();
+    let weights = Weights::open(&a.weights)?;
+    let manifest_path = a.data.join("dataset.json");
+    let manifest: Manifest = std::fs::read_to_string(&manifest_path)
+        .map_err(|e| e.to_string())
+        .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
+        .map_err(|e| CliError::Usage(format!("{}: {e}", manifest_path.display())))?;
+    if weights.model.has_volume_branch() && weights.rvi_count != manifest.rvi_count {
+        return Err(CliError::Usage(format!(
+            "the weights take {} ranked volume images, the data set has {}",
+            weights.rvi_count, manifest.rvi_count
+        )));
+    }
+    let size = manifest.size as usize;
+    let px = size * size;
+    if size < crate::eval::SSIM_WINDOW {
+        return Err(CliError::Usage(format!(
+            "views of {size}x{size} are smaller than the SSIM window"
+        )));
+    }
+    let graph =
+        Graph::new(weights.model, size, size, weights.rvi_count).map_err(CliError::Usage)?;
+    let device = if a.reference {
+        None
+    } else {
+        Some(open_device()?)
+    };
+    let precision = match (&device, a.precision) {
+        (_, Some(p)) => p,
+        (Some(d), None) => fastest_precision(d)?,
+        (None, None) => Precision::F32,
+    };
+    let mut net = match &device {
+        Some(d) => Some(GpuNet::new(d, graph.clone(), &weights, precision)?),
+        None => None,
+    };
+    let mut per_view_net = vec![Sum::default(); VIEWS];
+    let mut per_view_bil = vec![Sum::default(); VIEWS];
+    let (mut all_net, mut all_bil) = (Sum::default(), Sum::default());
+    let mut mae = vec![vec![0.0f64; px]; VIEWS];
+    let mut test_fields = 0usize;
+    for name in &manifest.shards {
+        let shard = read_shard(&a.data.join(name))?;
+        let k = shard.rvi_count;
+        for (j, p) in shard.placements.iter().enumerate() {
+            if p.train {
+                continue;
+            }
+            test_fields += 1;
+            let view = |v: usize| -> &[[f32; 4]] {
+                let at = ((j * VIEWS + v) * px) * 4;
+                bytemuck::cast_slice(&shard.views[at..at + px * 4])
+            };
+            let corners: Vec<&[[f32; 4]]> = CORNERS.iter().map(|&c| view(c)).collect();
+            let input = prepare_corners(&corners, &weights, px);
+            let rvi = weights
+                .model
+                .has_volume_branch()
+                .then(|| &shard.rvi[j * k * px..(j + 1) * k * px]);
+            let output = match net.as_mut() {
+                Some(n) => n.run(&input, rvi)?.0,
+                None => {
+                    let storage = match precision {
+                        Precision::F16 => Storage::F16(crate::net::F16Model::IEEE),
+                        _ => Storage::F32,
+                    };
+                    reference_forward(&graph, &weights, &input, rvi, storage)?
+                }
+            };
+            let synthesised = finish_views(&output, &weights, px);
+            let others = (0..VIEWS).filter(|v| !CORNERS.contains(v));
+            for (img, v) in synthesised.iter().zip(others) {
+                let truth = view(v);
+                let m = ViewMetrics::of(img, truth, size, size).unwrap_or(ViewMetrics {
+                    ssim: 0.0,
+                    psnr_db: 0.0,
+                    mse: 0.0,
+                });
+                per_view_net[v].add(m);
+                all_net.add(m);
+                let blend = bilinear_view([corners[0], corners[1], corners[2], corners[3]], v);
+                if let Some(b) = ViewMetrics::of(&blend, truth, size, size) {
+                    per_view_bil[v].add(b);
+                    all_bil.add(b);
+                }
+                for (e, (x, t)) in mae[v].iter_mut().zip(img.iter().zip(truth)) {
+                    *e += (0..3).map(|c| f64::from((x[c] - t[c]).abs())).sum::<f64>() / 3.0;
+                }
+            }
+        }
+    }
+    if test_fields == 0 {
+        return Err(CliError::Usage(format!(
+            "{}: the data set has no test light fields",
+            a.data.display()
+        )));
+    }
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| CliError::Usage(format!("{}: {e}", a.out.display())))?;
+    let mut csv =
+        String::from("view,row,col,ssim,psnr_db,mse,bilinear_ssim,bilinear_psnr_db,bilinear_mse\n");
+    let mut rows = Vec::new();
+    for v in (0..VIEWS).filter(|v| !CORNERS.contains(v)) {
+        let (n, b) = (per_view_net[v].json(), per_view_bil[v].json());
+        csv.push_str(&format!(
+            "{v},{},{},{:.6},{:.4},{:.4},{:.6},{:.4},{:.4}\n",
+            v / GRID,
+            v % GRID,
+            n["ssim"].as_f64().unwrap_or(0.0),
+            n["psnr_db"].as_f64().unwrap_or(0.0),
+            n["mse"].as_f64().unwrap_or(0.0),
+            b["ssim"].as_f64().unwrap_or(0.0),
+            b["psnr_db"].as_f64().unwrap_or(0.0),
+            b["mse"].as_f64().unwrap_or(0.0)
+        ));
+        rows.push(serde_json::json!({ "view": v, "network": n, "bilinear": b }));
+    }
+    let table = a.out.join("per_view.csv");
+    atomic_write(&table, csv.as_bytes())
+        .map_err(|e| CliError::Usage(format!("{}: {e}", table.display())))?;
+    // Mean absolute error per view as a 6 x 6 grey mosaic (white = 0.25 or more).
+    let mut mosaic = vec![0u8; GRID * size * GRID * size];
+    for (v, m) in mae.iter().enumerate() {
+        let (r, c) = (v / GRID, v % GRID);
+        for (i, e) in m.iter().enumerate() {
+            let g = (e / test_fields as f64 / 0.25).clamp(0.0, 1.0) * 255.0;
+            mosaic[(r * size + i / size) * GRID * size + c * size + i % size] = g as u8;
+        }
+    }
+    let png = a.out.join("mae.png");
+    let mut bytes = Vec::new();
+    image::ImageEncoder::write_image(
+        image::codecs::png::PngEncoder::new(&mut bytes),
+        &mosaic,
+        (GRID * size) as u32,
+        (GRID * size) as u32,
+        image::ExtendedColorType::L8,
+    )
+    .map_err(|e| CliError::Usage(format!("{}: {e}", png.display())))?;
+    atomic_write(&png, &bytes).map_err(|e| CliError::Usage(format!("{}: {e}", png.display())))?;
+    let summary = serde_json::json!({
+        "weights": a.weights, "model": weights.model, "data": a.data, "precision": precision,
+        "backend": if device.is_some() { "vulkan" } else { "reference" },
+        "test_light_fields": test_fields, "size": size,
+        "network": all_net.json(), "bilinear": all_bil.json(), "per_view": rows,
+        "total_ms": start.elapsed().as_secs_f64() * 1e3,
+    });
+    if a.json {
+        print_json(&summary);
+    } else {
+        eprintln!(
+            "{} on {test_fields} test light fields: SSIM {:.4} PSNR {:.2} dB (bilinear blending {:.4} / {:.2} dB) -> {}",
+            weights.model.name(),
+            summary["network"]["ssim"].as_f64().unwrap_or(0.0),
+            summary["network"]["psnr_db"].as_f64().unwrap_or(0.0),
+            summary["bilinear"]["ssim"].as_f64().unwrap_or(0.0),
+            summary["bilinear"]["psnr_db"].as_f64().unwrap_or(0.0),
+            a.out.display()
+        );
+    }
+    Ok(())
+}

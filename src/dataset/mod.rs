@@ -1,0 +1,248 @@
+//! Light-field data sets following the paper's protocol (SPEC §5): per light field an
+//! inspection clipping plane (several light fields share one), a random placement of the rig
+//! around the volume, all 36 views ray cast, and the ranked volume images of the clipped
+//! volume. The first 80% of light fields train, the last 20% test.
+//!
+//! Format: `DIR/dataset.json` (the manifest) and shards `DIR/shard_NNNNN.safetensors` of up to
+//! `SHARD_LIGHT_FIELDS` light fields, each with tensors `views` [n, 36, H, W, 4] (f16,
+//! premultiplied RGBA) and `rvi` [n, K, H, W] (f16, in [-1, 1]), and metadata
+//! `lfsn.light_fields` (JSON: per light field its index, split, camera and clipping plane). Every
+//! file is written atomically; a rerun skips the shards already complete, so an interrupted run
+//! resumes; the parameters of light field i depend only on (seed, i), so the same seed gives
+//! the same data.
+
+mod shard;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+pub use shard::{read_shard, Shard};
+
+use crate::render::{ClipPlane, Raycaster, VIEWS};
+use crate::scene::Scene;
+use crate::volume::Volume;
+
+/// Light fields per shard.
+pub const SHARD_LIGHT_FIELDS: usize = 8;
+/// Light fields that share one clipping plane.
+pub const LIGHT_FIELDS_PER_PLANE: usize = 4;
+/// The share of light fields that train (the rest test).
+pub const TRAIN_FRACTION: f64 = 0.8;
+
+/// Errors of data-set generation and reading.
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    #[error("{0}")]
+    Invalid(String),
+    #[error("data set {path}: {message}")]
+    File { path: String, message: String },
+    #[error(transparent)]
+    Render(#[from] crate::render::RenderError),
+}
+
+/// Where one light field was taken.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Placement {
+    pub index: usize,
+    pub train: bool,
+    pub azimuth_deg: f32,
+    pub elevation_deg: f32,
+    pub distance_mm: f32,
+    /// The inspection plane (world mm, keeps normal . p <= offset); None: the whole volume.
+    pub clip: Option<([f32; 3], f32)>,
+}
+
+/// The manifest, `dataset.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub scene: String,
+    pub count: usize,
+    pub size: u32,
+    pub rvi_count: usize,
+    pub seed: u64,
+    /// Light fields 0..train are the training split, the rest the test split.
+    pub train: usize,
+    pub shards: Vec<String>,
+}
+
+/// SplitMix64, seeded per light field so resumed runs draw the same values.
+struct Draw(u64);
+
+impl Draw {
+    fn new(seed: u64, stream: u64) -> Self {
+        Draw(seed ^ stream.wrapping_mul(0xd1b5_4a32_d192_ed03))
+    }
+
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [lo, hi).
+    fn uniform(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * ((self.next() >> 40) as f32 / (1u64 << 24) as f32)
+    }
+}
+
+/// The inspection plane of plane group `g`: one in five groups sees the whole volume; the
+/// others cut along a main axis (either side) or an oblique direction, at an offset within the
+/// inner 60% of the volume so a plausible part stays.
+fn inspection_plane(seed: u64, g: usize, extent: [f32; 3]) -> Option<([f32; 3], f32)> {
+    let mut d = Draw::new(seed, 1_000_000 + g as u64);
+    if d.next() % 5 == 0 {
+        return None;
+    }
+    let normal = match d.next() % 4 {
+        3 => {
+            let v = [
+                d.uniform(-1.0, 1.0),
+                d.uniform(-1.0, 1.0),
+                d.uniform(-1.0, 1.0),
+            ];
+            let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(1e-3);
+            v.map(|c| c / len)
+        }
+        axis => {
+            let mut n = [0.0; 3];
+            n[axis as usize] = if d.next() % 2 == 0 { 1.0 } else { -1.0 };
+            n
+        }
+    };
+    let half: f32 = (0..3).map(|a| (normal[a] * extent[a] * 0.5).abs()).sum();
+    Some((normal, d.uniform(-0.6, 0.6) * half))
+}
+
+/// The placement of light field `i` of `count`.
+pub fn placement(seed: u64, i: usize, count: usize, extent: [f32; 3], framing: f32) -> Placement {
+    let mut d = Draw::new(seed, i as u64);
+    Placement {
+        index: i,
+        train: (i as f64) < (count as f64 * TRAIN_FRACTION).round(),
+        azimuth_deg: d.uniform(0.0, 360.0),
+        elevation_deg: d.uniform(-30.0, 30.0),
+        distance_mm: framing * d.uniform(0.9, 1.2),
+        clip: inspection_plane(seed, i / LIGHT_FIELDS_PER_PLANE, extent),
+    }
+}
+
+/// The volume with every voxel beyond the plane set to 0, for the ranked volume images.
+fn clipped_volume(volume: &Volume, plane: Option<([f32; 3], f32)>) -> Volume {
+    let Some((n, offset)) = plane else {
+        return volume.clone();
+    };
+    let [nx, ny, nz] = volume.dims;
+    let c = volume.dims.map(|d| (d as f32 - 1.0) * 0.5);
+    let mut out = volume.clone();
+    for z in 0..nz {
+        for y in 0..ny {
+            for x in 0..nx {
+                let p = [x, y, z].map(|v| v as f32);
+                let w: f32 = (0..3)
+                    .map(|a| n[a] * (p[a] - c[a]) * volume.spacing[a])
+                    .sum();
+                if w > offset {
+                    out.data[(z * ny + y) * nx + x] = 0;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Generates (or completes) the data set; `progress` is told each finished light field.
+pub fn generate(
+    scene_spec: &str,
+    count: usize,
+    size: u32,
+    seed: u64,
+    out: &Path,
+    raycaster_for: &mut dyn FnMut(&Arc<Volume>) -> Result<Raycaster, DatasetError>,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Manifest, DatasetError> {
+    if count == 0 {
+        return Err(DatasetError::Invalid("--count must be at least 1".into()));
+    }
+    if size == 0 || size % 16 != 0 {
+        return Err(DatasetError::Invalid(format!(
+            "--size {size} must be a positive multiple of 16 (the networks' sizes)"
+        )));
+    }
+    let scene = Scene::open(scene_spec).map_err(|e| DatasetError::Invalid(e.to_string()))?;
+    let volume = Arc::new(
+        scene
+            .load_volume()
+            .map_err(|e| DatasetError::Invalid(e.to_string()))?,
+    );
+    let file_err = |p: &Path, m: String| DatasetError::File {
+        path: p.display().to_string(),
+        message: m,
+    };
+    std::fs::create_dir_all(out).map_err(|e| file_err(out, e.to_string()))?;
+    let mut rank = scene.rank;
+    rank.size = size as usize;
+    let k = rank.count;
+    let mut raycaster = raycaster_for(&volume)?;
+    let mut base_rig = scene.rig_for(volume.extent_mm());
+    (base_rig.width, base_rig.height) = (size, size);
+    let framing = base_rig.distance;
+    let shards = count.div_ceil(SHARD_LIGHT_FIELDS);
+    let mut names = Vec::with_capacity(shards);
+    let mut done = 0;
+    for s in 0..shards {
+        let name = format!("shard_{s:05}.safetensors");
+        let path = out.join(&name);
+        let range = s * SHARD_LIGHT_FIELDS..((s + 1) * SHARD_LIGHT_FIELDS).min(count);
+        let placements: Vec<Placement> = range
+            .clone()
+            .map(|i| placement(seed, i, count, volume.extent_mm(), framing))
+            .collect();
+        // A complete shard of an earlier run (same placements, shapes) is kept as it is.
+        let complete = read_shard(&path)
+            .is_ok_and(|sh| sh.placements == placements && sh.size == size && sh.rvi_count == k);
+        if !complete {
+            let mut views = Vec::with_capacity(placements.len() * VIEWS);
+            let mut rvi = Vec::with_capacity(placements.len() * k);
+            for p in &placements {
+                let mut rig = base_rig.clone();
+                rig.azimuth_deg = p.azimuth_deg;
+                rig.elevation_deg = p.elevation_deg;
+                rig.distance = p.distance_mm;
+                let mut march = scene.march;
+                march.clip = [None; 4];
+                march.clip[0] = p.clip.map(|(normal, offset)| ClipPlane { normal, offset });
+                let all: Vec<usize> = (0..VIEWS).collect();
+                let (pixels, _) = raycaster.render(&rig, &all, &march, &scene.tf)?;
+                views.extend(pixels);
+                let images = crate::rank::ranked_images(&clipped_volume(&volume, p.clip), &rank)
+                    .map_err(|e| DatasetError::Invalid(e.to_string()))?;
+                rvi.extend(images.images);
+                done += 1;
+                progress(done, count);
+            }
+            shard::write_shard(&path, &placements, size, k, &views, &rvi)?;
+        } else {
+            done += placements.len();
+            progress(done, count);
+        }
+        names.push(name);
+    }
+    let manifest = Manifest {
+        scene: scene.name.clone(),
+        count,
+        size,
+        rvi_count: k,
+        seed,
+        train: (count as f64 * TRAIN_FRACTION).round() as usize,
+        shards: names,
+    };
+    let text = serde_json::to_string_pretty(&manifest).unwrap_or_default();
+    let path: PathBuf = out.join("dataset.json");
+    crate::fsio::atomic_write(&path, text.as_bytes())
+        .map_err(|e| file_err(&path, e.to_string()))?;
+    Ok(manifest)
+}

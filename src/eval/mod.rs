@@ -1,0 +1,6 @@
+//! Image metrics (SSIM, PSNR, MSE on the 0–255 scale) and the trivial baseline of blending the
+//! 4 corners bilinearly by grid position.
+
+mod metrics;
+
+pub use metrics::{bilinear_view, mse, psnr, ssim, ViewMetrics, SSIM_WINDOW};

@@ -1,0 +1,171 @@
+//! SSIM, PSNR and MSE on known cases, the bilinear baseline, and `lfsn eval` on a small data
+//! set.
+
+use std::process::Command;
+
+use lfsn::eval::{bilinear_view, mse, psnr, ssim};
+
+fn image(w: usize, h: usize, f: impl Fn(usize, usize) -> f32) -> Vec<[f32; 4]> {
+    (0..w * h)
+        .map(|i| {
+            let v = f(i % w, i / w);
+            [v, v * 0.5, 1.0 - v, 1.0]
+        })
+        .collect()
+}
+
+#[test]
+fn metrics_on_known_cases() {
+    let (w, h) = (32, 24);
+    let a = image(w, h, |x, y| ((x * 7 + y * 13) % 17) as f32 / 17.0);
+    assert_eq!(ssim(&a, &a, w, h), Some(1.0));
+    assert_eq!(mse(&a, &a), 0.0);
+    assert!(psnr(&a, &a).is_infinite());
+    // An offset of 10/255 on every colour channel: MSE 100, PSNR 10 log10(255^2 / 100).
+    let b: Vec<[f32; 4]> = a
+        .iter()
+        .map(|p| {
+            [
+                p[0] + 10.0 / 255.0,
+                p[1] + 10.0 / 255.0,
+                p[2] + 10.0 / 255.0,
+                p[3],
+            ]
+        })
+        .collect();
+    assert!((mse(&a, &b) - 100.0).abs() < 1e-3, "{}", mse(&a, &b));
+    assert!((psnr(&a, &b) - 28.1308).abs() < 1e-3, "{}", psnr(&a, &b));
+    // Constant images: SSIM reduces to the luminance term (2 mx my + C1) / (mx^2 + my^2 + C1).
+    let c = image(w, h, |_, _| 0.5);
+    let d = image(w, h, |_, _| 0.25);
+    let (c1, lum) = ((0.01f64 * 255.0).powi(2), |x: f64, y: f64, c1: f64| {
+        (2.0 * x * y + c1) / (x * x + y * y + c1)
+    });
+    let channels = [(0.5, 0.25), (0.25, 0.125), (0.5, 0.75)];
+    let expect = channels
+        .iter()
+        .map(|(x, y)| lum(x * 255.0, y * 255.0, c1))
+        .sum::<f64>()
+        / 3.0;
+    assert!((ssim(&c, &d, w, h).unwrap() - expect).abs() < 1e-9);
+    // More noise, lower SSIM; symmetric.
+    let noisy = |amp: f32| -> Vec<[f32; 4]> {
+        a.iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let n = (((i * 2654435761) % 1000) as f32 / 1000.0 - 0.5) * amp;
+                [p[0] + n, p[1] + n, p[2] + n, p[3]]
+            })
+            .collect()
+    };
+    let (s1, s2) = (
+        ssim(&a, &noisy(0.05), w, h).unwrap(),
+        ssim(&a, &noisy(0.3), w, h).unwrap(),
+    );
+    assert!(1.0 > s1 && s1 > s2, "{s1} {s2}");
+    assert!((ssim(&noisy(0.3), &a, w, h).unwrap() - s2).abs() < 1e-12);
+    assert!(
+        ssim(&a[..100], &a[..100], 10, 10).is_none(),
+        "below the window"
+    );
+}
+
+#[test]
+fn bilinear_blending_by_grid_position() {
+    let corners: Vec<Vec<[f32; 4]>> = (0..4)
+        .map(|k| vec![[k as f32 * 0.25, 0.0, 0.0, 1.0]; 4])
+        .collect();
+    let c = [
+        &corners[0][..],
+        &corners[1][..],
+        &corners[2][..],
+        &corners[3][..],
+    ];
+    assert_eq!(bilinear_view(c, 0)[0], corners[0][0]);
+    assert_eq!(bilinear_view(c, 5)[0], corners[1][0]);
+    assert_eq!(bilinear_view(c, 30)[0], corners[2][0]);
+    assert_eq!(bilinear_view(c, 35)[0], corners[3][0]);
+    // Row 0, column 2: 3/5 of corner 0 and 2/5 of corner 1.
+    assert!((bilinear_view(c, 2)[0][0] - 0.4 * 0.25).abs() < 1e-6);
+}
+
+#[test]
+fn eval_reports_network_and_baseline() {
+    let d = std::env::temp_dir().join(format!("lfsn-eval-{}", std::process::id()));
+    let data = d.join("data");
+    let run = |args: &[&str]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_lfsn"))
+            .args(args)
+            .env("LFSN_VALIDATION", "1")
+            .output()
+            .unwrap();
+        (
+            o.status.success(),
+            String::from_utf8_lossy(&o.stdout).to_string(),
+            String::from_utf8_lossy(&o.stderr).to_string(),
+        )
+    };
+    let (ok, _, err) = run(&[
+        "dataset",
+        "--scene",
+        "phantom-head",
+        "--count",
+        "5",
+        "--size",
+        "16",
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let w = d.join("w.safetensors");
+    let (ok, _, err) = run(&[
+        "init-weights",
+        "--model",
+        "direct",
+        "--out",
+        w.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let out = d.join("eval");
+    let (ok, stdout, err) = run(&[
+        "eval",
+        "--weights",
+        w.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--precision",
+        "f32",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(v["test_light_fields"], 1);
+    assert_eq!(v["per_view"].as_array().unwrap().len(), 32);
+    for k in ["network", "bilinear"] {
+        let s = v[k]["ssim"].as_f64().unwrap();
+        assert!((-1.0..=1.0).contains(&s), "{k} ssim {s}");
+        assert!(v[k]["mse"].as_f64().unwrap() >= 0.0);
+    }
+    assert!(out.join("per_view.csv").exists() && out.join("mae.png").exists());
+    let wo = d.join("orvi.safetensors");
+    let (ok, _, err) = run(&[
+        "init-weights",
+        "--model",
+        "orvi",
+        "--rvi-count",
+        "4",
+        "--out",
+        wo.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let (ok, _, err) = run(&[
+        "eval",
+        "--weights",
+        wo.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("ranked volume images"), "{err}");
+}
