@@ -18,5 +18,6 @@ pub mod net;
 pub mod parallel;
 pub mod rank;
 pub mod render;
+pub mod rng;
 pub mod scene;
 pub mod volume;

@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 pub use shard::{read_shard, Shard};
 
 use crate::render::{ClipPlane, Raycaster, VIEWS};
+use crate::rng::SplitMix64;
 use crate::scene::Scene;
 use crate::volume::Volume;
 
@@ -67,37 +68,15 @@ pub struct Manifest {
     pub shards: Vec<String>,
 }
 
-/// SplitMix64, seeded per light field so resumed runs draw the same values.
-struct Draw(u64);
-
-impl Draw {
-    fn new(seed: u64, stream: u64) -> Self {
-        Draw(seed ^ stream.wrapping_mul(0xd1b5_4a32_d192_ed03))
-    }
-
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [lo, hi).
-    fn uniform(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * ((self.next() >> 40) as f32 / (1u64 << 24) as f32)
-    }
-}
-
 /// The inspection plane of plane group `g`: one in five groups sees the whole volume; the
 /// others cut along a main axis (either side) or an oblique direction, at an offset within the
 /// inner 60% of the volume so a plausible part stays.
 fn inspection_plane(seed: u64, g: usize, extent: [f32; 3]) -> Option<([f32; 3], f32)> {
-    let mut d = Draw::new(seed, 1_000_000 + g as u64);
-    if d.next() % 5 == 0 {
+    let mut d = SplitMix64::stream(seed, 1_000_000 + g as u64);
+    if d.next_u64() % 5 == 0 {
         return None;
     }
-    let normal = match d.next() % 4 {
+    let normal = match d.next_u64() % 4 {
         3 => {
             let v = [
                 d.uniform(-1.0, 1.0),
@@ -109,7 +88,7 @@ fn inspection_plane(seed: u64, g: usize, extent: [f32; 3]) -> Option<([f32; 3], 
         }
         axis => {
             let mut n = [0.0; 3];
-            n[axis as usize] = if d.next() % 2 == 0 { 1.0 } else { -1.0 };
+            n[axis as usize] = if d.next_u64() % 2 == 0 { 1.0 } else { -1.0 };
             n
         }
     };
@@ -119,7 +98,7 @@ fn inspection_plane(seed: u64, g: usize, extent: [f32; 3]) -> Option<([f32; 3], 
 
 /// The placement of light field `i` of `count`.
 pub fn placement(seed: u64, i: usize, count: usize, extent: [f32; 3], framing: f32) -> Placement {
-    let mut d = Draw::new(seed, i as u64);
+    let mut d = SplitMix64::stream(seed, i as u64);
     Placement {
         index: i,
         train: (i as f64) < (count as f64 * TRAIN_FRACTION).round(),

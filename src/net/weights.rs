@@ -210,7 +210,7 @@ impl Weights {
         } else {
             0
         };
-        let mut rng = SplitMix64(seed);
+        let mut rng = crate::rng::SplitMix64::new(seed);
         let mut tensors = BTreeMap::new();
         for (name, shape) in expected_shapes(model, rvi_count) {
             let n: usize = shape.iter().product();
@@ -287,28 +287,5 @@ impl Weights {
                 .ok_or_else(|| NetError::Invalid(format!("weights lack {name}.{suffix}")))
         };
         Ok((get("weight")?, get("bias")?))
-    }
-}
-
-/// SplitMix64 with Box-Muller normals: a reproducible generator without a crate.
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in (0, 1].
-    fn uniform(&mut self) -> f64 {
-        ((self.next() >> 11) as f64 + 1.0) / (1u64 << 53) as f64
-    }
-
-    fn normal(&mut self) -> f64 {
-        let (u, v) = (self.uniform(), self.uniform());
-        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
     }
 }

@@ -4,6 +4,7 @@
 use std::sync::Arc;
 
 use super::illumination::{IllumKey, IllumParams};
+use super::staging::stage;
 use super::RenderError;
 use crate::gpu::{
     read_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue,
@@ -90,28 +91,18 @@ impl IlluminationPass {
                 BufferUsage::Storage,
             )?);
         }
-        let table_bytes: &[u8] = bytemuck::cast_slice(&key.table);
-        let params_bytes = bytemuck::bytes_of(&key.params);
-        let map = self
-            .staging
-            .mapped_mut()
-            .ok_or_else(|| RenderError::Invalid("staging memory is not host-visible".into()))?;
-        map[..table_bytes.len()].copy_from_slice(table_bytes);
-        map[table_bytes.len()..table_bytes.len() + params_bytes.len()]
-            .copy_from_slice(params_bytes);
+        let staged = stage(
+            &mut self.staging,
+            bytemuck::cast_slice(&key.table),
+            bytemuck::bytes_of(&key.params),
+        )?;
         let illum = self.illum.as_ref().unwrap();
         let mut bindings = crate::volume::volume_bindings(&volume.chunks);
         bindings.extend([&self.table, &self.params, illum]);
         let cmds = self.commands.begin()?;
-        cmds.reset_timestamps(&self.stamps)
-            .copy(&self.staging, 0, &self.table, 0, table_bytes.len() as u64)
-            .copy(
-                &self.staging,
-                table_bytes.len() as u64,
-                &self.params,
-                0,
-                params_bytes.len() as u64,
-            )
+        cmds.reset_timestamps(&self.stamps);
+        staged
+            .copy_into(cmds, &self.staging, &self.table, &self.params)
             .barrier()
             .timestamp(&self.stamps, 0)
             .dispatch(

@@ -9,6 +9,7 @@ mod raycast_ref;
 mod raycaster;
 mod rig;
 mod sampling;
+mod staging;
 mod tf;
 
 pub use illumination::{IllumGrid, IllumParams};

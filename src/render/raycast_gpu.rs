@@ -9,6 +9,7 @@ use super::illumination::{illum_table, IllumKey, IllumParams};
 use super::illumination_gpu::IlluminationPass;
 use super::march::{MarchSettings, RaycastParams, VolumeShape};
 use super::rig::Rig;
+use super::staging::stage;
 use super::tf::{pack_table, table_scale, TransferFunction, TABLE_LEN};
 use super::RenderError;
 use crate::gpu::{
@@ -291,15 +292,11 @@ impl GpuRaycaster {
         params.control[0] = self.iteration_budget;
         let dv = &self.volume;
 
-        let table_bytes: &[u8] = bytemuck::cast_slice(packed);
-        let params_bytes = bytemuck::bytes_of(&params);
-        let map = self
-            .staging
-            .mapped_mut()
-            .ok_or_else(|| RenderError::Invalid("staging memory is not host-visible".into()))?;
-        map[..table_bytes.len()].copy_from_slice(table_bytes);
-        map[table_bytes.len()..table_bytes.len() + params_bytes.len()]
-            .copy_from_slice(params_bytes);
+        let staged = stage(
+            &mut self.staging,
+            bytemuck::cast_slice(packed),
+            bytemuck::bytes_of(&params),
+        )?;
 
         let ncell = (dv.cells[0] * dv.cells[1] * dv.cells[2]) as u32;
         let classify_push = crate::volume::macrocell_push(
@@ -334,15 +331,9 @@ impl GpuRaycaster {
         let passes = params.passes();
 
         let cmds = self.commands.begin()?;
-        cmds.reset_timestamps(&self.stamps)
-            .copy(&self.staging, 0, &self.tf, 0, table_bytes.len() as u64)
-            .copy(
-                &self.staging,
-                table_bytes.len() as u64,
-                &self.params,
-                0,
-                params_bytes.len() as u64,
-            )
+        cmds.reset_timestamps(&self.stamps);
+        staged
+            .copy_into(cmds, &self.staging, &self.tf, &self.params)
             .fill(&self.occupied, 0, 12, u32::MAX)
             .fill(&self.occupied, 12, 12, 0)
             .barrier()
