@@ -6,10 +6,10 @@ mod common;
 
 use std::sync::Arc;
 
-use common::{both, diff, gpu, mean_alpha, Diff};
+use common::{both, diff, gpu, mean_alpha, tf_points, Diff};
 use lfsn::render::{
-    ClipPlane, ControlPoint, GlobalIllumination, GpuRaycaster, Isosurface, MarchSettings,
-    Raycaster, Rig, Shading, TransferFunction, CORNERS,
+    ClipPlane, GlobalIllumination, GpuRaycaster, Isosurface, MarchSettings, Raycaster, Rig,
+    Shading, TransferFunction, CORNERS,
 };
 use lfsn::volume::{Volume, Window};
 
@@ -148,20 +148,7 @@ fn flat_regions_stay_lit() {
         })
         .unwrap(),
     );
-    let tf = TransferFunction::new(
-        "flat",
-        vec![
-            ControlPoint {
-                value: 0.0,
-                rgba: [0.8, 0.8, 0.8, 0.02],
-            },
-            ControlPoint {
-                value: 1.0,
-                rgba: [0.8, 0.8, 0.8, 0.02],
-            },
-        ],
-    )
-    .unwrap();
+    let tf = tf_points(&[(0.0, [0.8, 0.8, 0.8, 0.02]), (1.0, [0.8, 0.8, 0.8, 0.02])]);
     let rig = Rig::framing(volume.extent_mm(), 32);
     for (name, march) in [
         (
@@ -273,24 +260,11 @@ fn shadows_fall_behind_occluders() {
         })
         .unwrap(),
     );
-    let tf = TransferFunction::new(
-        "slab",
-        vec![
-            ControlPoint {
-                value: 0.0,
-                rgba: [1.0, 1.0, 1.0, 0.0],
-            },
-            ControlPoint {
-                value: 0.5,
-                rgba: [1.0, 1.0, 1.0, 0.0],
-            },
-            ControlPoint {
-                value: 1.0,
-                rgba: [1.0, 1.0, 1.0, 1.0],
-            },
-        ],
-    )
-    .unwrap();
+    let tf = tf_points(&[
+        (0.0, [1.0, 1.0, 1.0, 0.0]),
+        (0.5, [1.0, 1.0, 1.0, 0.0]),
+        (1.0, [1.0, 1.0, 1.0, 1.0]),
+    ]);
     let rig = Rig::framing(volume.extent_mm(), 16);
     let march = MarchSettings {
         gi: Some(GlobalIllumination::default()),

@@ -4,23 +4,12 @@ mod common;
 
 use std::sync::Arc;
 
-use common::{assert_close, both, diff, gpu, mean_alpha};
+use common::{assert_close, both, diff, gpu, mean_alpha, tf_points};
 use lfsn::render::{
-    ControlPoint, GpuRaycaster, MarchSettings, RaycastParams, Raycaster, Rig, TransferFunction,
-    VolumeShape, CORNERS, VIEWS,
+    GpuRaycaster, MarchSettings, RaycastParams, Raycaster, Rig, TransferFunction, VolumeShape,
+    CORNERS, VIEWS,
 };
 use lfsn::volume::{ChunkLayout, Volume, Window};
-
-fn tf(points: &[(f32, [f32; 4])]) -> TransferFunction {
-    TransferFunction::new(
-        "test",
-        points
-            .iter()
-            .map(|&(value, rgba)| ControlPoint { value, rgba })
-            .collect(),
-    )
-    .unwrap()
-}
 
 fn head(n: usize) -> Arc<Volume> {
     Arc::new(Volume::open(&format!("phantom:head:{n}"), Window::Range).unwrap())
@@ -98,7 +87,7 @@ fn rays_grazing_the_box() {
     for c in [0, 5] {
         assert_eq!(rig.camera(c).origin.x.abs(), 16.0);
     }
-    let dense = tf(&[(0.0, [1.0, 1.0, 1.0, 0.2]), (1.0, [1.0, 0.5, 0.2, 0.9])]);
+    let dense = tf_points(&[(0.0, [1.0, 1.0, 1.0, 0.2]), (1.0, [1.0, 0.5, 0.2, 0.9])]);
     let (a, r) = both(
         &gpu,
         &volume,
@@ -172,7 +161,7 @@ fn one_voxel_thick_volumes() {
             .unwrap(),
         )
     };
-    let dense = tf(&[
+    let dense = tf_points(&[
         (0.0, [0.2, 0.4, 1.0, 0.0]),
         (0.2, [0.2, 0.4, 1.0, 0.5]),
         (1.0, [1.0, 0.8, 0.2, 0.9]),
@@ -224,7 +213,7 @@ fn all_zero_volume_renders_nothing() {
         );
     }
     // A transfer function that is opaque at 0 sees the box.
-    let at_zero = tf(&[(0.0, [1.0, 1.0, 1.0, 0.3]), (1.0, [1.0, 1.0, 1.0, 0.3])]);
+    let at_zero = tf_points(&[(0.0, [1.0, 1.0, 1.0, 0.3]), (1.0, [1.0, 1.0, 1.0, 0.3])]);
     let (a, r) = both(
         &gpu,
         &volume,
@@ -244,7 +233,7 @@ fn all_zero_volume_renders_nothing() {
 fn transfer_function_with_alpha_one() {
     let gpu = gpu();
     let volume = head(48);
-    let opaque = tf(&[
+    let opaque = tf_points(&[
         (0.0, [0.0, 0.0, 0.0, 0.0]),
         (0.1, [0.0, 0.0, 0.0, 0.0]),
         (0.15, [1.0, 0.6, 0.3, 1.0]),
@@ -319,7 +308,7 @@ fn rays_longer_than_the_driver_loop_limit() {
         })
         .unwrap(),
     );
-    let faint_then_red = tf(&[
+    let faint_then_red = tf_points(&[
         (0.0, [0.5, 0.5, 0.5, 0.0002]),
         (0.6, [0.5, 0.5, 0.5, 0.0002]),
         (1.0, [1.0, 0.0, 0.0, 0.3]),

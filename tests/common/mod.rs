@@ -148,3 +148,15 @@ pub fn pseudo_random(n: usize, seed: u64, lo: f32, hi: f32) -> Vec<f32> {
         })
         .collect()
 }
+
+/// A transfer function from (value, straight RGBA) points.
+pub fn tf_points(points: &[(f32, [f32; 4])]) -> lfsn::render::TransferFunction {
+    lfsn::render::TransferFunction::new(
+        "test",
+        points
+            .iter()
+            .map(|&(value, rgba)| lfsn::render::ControlPoint { value, rgba })
+            .collect(),
+    )
+    .unwrap()
+}
