@@ -1,6 +1,8 @@
 //! SSIM, PSNR and MSE on known cases, the bilinear baseline, and `lfsn eval` on a small data
 //! set.
 
+mod common;
+
 use std::process::Command;
 
 use lfsn::eval::{bilinear_view, mse, psnr, ssim};
@@ -168,4 +170,45 @@ fn eval_reports_network_and_baseline() {
         data.to_str().unwrap(),
     ]);
     assert!(!ok && err.contains("ranked volume images"), "{err}");
+}
+
+/// SSIM on Vulkan: the map matches its f32 twin within the division's freedom (relative 1e-6),
+/// identical images give exactly 1, and the mean stays within 1e-4 of the f64 reference.
+#[test]
+fn ssim_on_vulkan_matches_its_twin_and_the_reference() {
+    use lfsn::eval::{map_mean, ssim_map_f32, GpuSsim};
+    let harness = common::gpu();
+    let gpu = GpuSsim::new(&harness.device).unwrap();
+    let (w, h) = (48, 40);
+    let a = image(w, h, |x, y| ((x * 7 + y * 13) % 17) as f32 / 17.0);
+    let b = image(w, h, |x, y| {
+        ((x * 5 + y * 3) % 11) as f32 / 11.0 * 0.7 + 0.1
+    });
+    let flat = image(w, h, |_, _| 0.5);
+    for (name, x, y) in [
+        ("different", &a, &b),
+        ("same", &a, &a),
+        ("flat vs texture", &flat, &a),
+    ] {
+        let map = gpu.map(x, y, w, h).unwrap().unwrap();
+        let twin = ssim_map_f32(x, y, w, h);
+        let worst = map
+            .iter()
+            .zip(&twin)
+            .map(|(p, q)| ((p - q) / q.abs().max(1e-6)).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst <= 1e-6, "{name}: relative difference {worst}");
+        let reference = ssim(x, y, w, h).unwrap();
+        assert!(
+            (map_mean(&map) - reference).abs() <= 1e-4,
+            "{name}: {} vs {reference}",
+            map_mean(&map)
+        );
+        if name == "same" {
+            assert!(map.iter().all(|v| *v == 1.0));
+        }
+    }
+    assert!(gpu.map(&a[..100], &a[..100], 10, 10).unwrap().is_none());
+    drop(gpu);
+    harness.finish();
 }

@@ -10,7 +10,7 @@ use clap::Args;
 use super::profile::parse_precision;
 use super::{open_device, print_json, CliError};
 use crate::dataset::{read_shard, Manifest};
-use crate::eval::{bilinear_view, ViewMetrics};
+use crate::eval::{bilinear_view, map_mean, GpuSsim, ViewMetrics};
 use crate::fsio::atomic_write;
 use crate::net::{
     fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision,
@@ -95,6 +95,22 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         (Some(d), None) => fastest_precision(d)?,
         (None, None) => Precision::F32,
     };
+    // SSIM runs on the device when there is one (kernels/ssim.comp), else on the CPU.
+    let gpu_ssim = match &device {
+        Some(d) => Some(GpuSsim::new(d)?),
+        None => None,
+    };
+    let metrics = |img: &[[f32; 4]], truth: &[[f32; 4]]| -> Result<Option<ViewMetrics>, CliError> {
+        let Some(mut m) = ViewMetrics::of(img, truth, size, size) else {
+            return Ok(None);
+        };
+        if let Some(g) = &gpu_ssim {
+            if let Some(map) = g.map(img, truth, size, size)? {
+                m.ssim = map_mean(&map);
+            }
+        }
+        Ok(Some(m))
+    };
     let mut net = match &device {
         Some(d) => Some(GpuNet::new(d, graph.clone(), &weights, precision)?),
         None => None,
@@ -136,7 +152,7 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
             let others = (0..VIEWS).filter(|v| !CORNERS.contains(v));
             for (img, v) in synthesised.iter().zip(others) {
                 let truth = view(v);
-                let m = ViewMetrics::of(img, truth, size, size).unwrap_or(ViewMetrics {
+                let m = metrics(img, truth)?.unwrap_or(ViewMetrics {
                     ssim: 0.0,
                     psnr_db: 0.0,
                     mse: 0.0,
@@ -144,7 +160,7 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
                 per_view_net[v].add(m);
                 all_net.add(m);
                 let blend = bilinear_view([corners[0], corners[1], corners[2], corners[3]], v);
-                if let Some(b) = ViewMetrics::of(&blend, truth, size, size) {
+                if let Some(b) = metrics(&blend, truth)? {
                     per_view_bil[v].add(b);
                     all_bil.add(b);
                 }
@@ -206,6 +222,7 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
     let summary = serde_json::json!({
         "weights": a.weights, "model": weights.model, "data": a.data, "precision": precision,
         "backend": if device.is_some() { "vulkan" } else { "reference" },
+        "ssim_on": if gpu_ssim.is_some() { "vulkan" } else { "cpu" },
         "test_light_fields": test_fields, "size": size,
         "network": all_net.json(), "bilinear": all_bil.json(), "per_view": rows,
         "total_ms": start.elapsed().as_secs_f64() * 1e3,

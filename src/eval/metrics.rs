@@ -57,7 +57,7 @@ pub fn psnr(a: &[[f32; 4]], b: &[[f32; 4]]) -> f64 {
     }
 }
 
-fn gaussian() -> [f64; SSIM_WINDOW] {
+pub(crate) fn gaussian() -> [f64; SSIM_WINDOW] {
     let r = (SSIM_WINDOW / 2) as f64;
     let mut g = [0.0; SSIM_WINDOW];
     for (i, v) in g.iter_mut().enumerate() {
