@@ -33,3 +33,16 @@ pub enum RenderError {
     #[error(transparent)]
     Volume(#[from] crate::volume::VolumeError),
 }
+
+/// Room for `pixels` RGBA pixels, or an error that says how much was asked for: a huge request
+/// (views x width x height from a small scene file) fails cleanly instead of aborting.
+pub(crate) fn pixel_buffer(pixels: usize) -> Result<Vec<[f32; 4]>, RenderError> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(pixels).map_err(|_| {
+        RenderError::Invalid(format!(
+            "cannot hold {pixels} pixels ({} bytes) of rendered views in memory: use fewer views or a smaller size",
+            pixels as u128 * 16
+        ))
+    })?;
+    Ok(v)
+}

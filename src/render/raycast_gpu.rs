@@ -231,7 +231,8 @@ impl GpuRaycaster {
         march.validate().map_err(RenderError::Invalid)?;
         // The device table, packed once for every batch.
         let packed = pack_table(&tf.table(march.step_voxels));
-        let mut pixels = Vec::with_capacity(views.len() * (rig.width * rig.height) as usize);
+        let mut pixels =
+            super::pixel_buffer(views.len() * rig.width as usize * rig.height as usize)?;
         let mut timings = GpuTimings::default();
         if march.gi.is_some() {
             timings.illumination_ms = self.update_illumination(rig, march, tf)?;

@@ -189,7 +189,8 @@ impl Raycaster {
                     skip: march.skip,
                 };
                 let n = (rig.width * rig.height) as usize;
-                let mut px = vec![[0.0f32; 4]; n * views.len()];
+                let mut px = super::pixel_buffer(n * views.len())?;
+                px.resize(n * views.len(), [0.0; 4]);
                 let r0 = Instant::now();
                 for (slot, out) in px.chunks_mut(n).enumerate() {
                     render_view(&params, frame, slot, out);
