@@ -20,4 +20,5 @@ pub mod rank;
 pub mod render;
 pub mod rng;
 pub mod scene;
+pub mod timeline;
 pub mod volume;

@@ -54,7 +54,9 @@ impl Commands {
         })
     }
 
-    fn wait_pending(&mut self) -> Result<()> {
+    /// Waits until this buffer's last submission has finished (host memory it reads, such as
+    /// staging, may then be rewritten).
+    pub fn wait_pending(&mut self) -> Result<()> {
         if let Some((sem, value)) = self.pending.take() {
             let sems = [sem];
             let values = [value];

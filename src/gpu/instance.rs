@@ -15,6 +15,9 @@ pub enum Validation {
     Off,
     /// Load it and record every message; a missing layer is an error.
     Required,
+    /// As Required, plus the layer's synchronization validation (hazards between commands and
+    /// submissions that no barrier or semaphore orders).
+    Synchronization,
 }
 
 impl Validation {
@@ -22,6 +25,7 @@ impl Validation {
     pub fn from_env() -> Self {
         match std::env::var("LFSN_VALIDATION").as_deref() {
             Ok("1") | Ok("true") | Ok("on") => Validation::Required,
+            Ok("sync") => Validation::Synchronization,
             _ => Validation::Off,
         }
     }
@@ -67,7 +71,7 @@ impl Instance {
         let entry = unsafe { ash::Entry::load() }.map_err(|e| GpuError::Loader(e.to_string()))?;
         let mut layers = Vec::new();
         let mut extensions = Vec::new();
-        if validation == Validation::Required {
+        if validation != Validation::Off {
             // SAFETY: plain enumeration on a loaded entry.
             let available = unsafe { entry.enumerate_instance_layer_properties() }
                 .vk("vkEnumerateInstanceLayerProperties")?;
@@ -79,20 +83,28 @@ impl Instance {
             }
             layers.push(VALIDATION_LAYER.as_ptr());
             extensions.push(debug_utils::NAME.as_ptr());
+            if validation == Validation::Synchronization {
+                extensions.push(ash::ext::validation_features::NAME.as_ptr());
+            }
         }
+        let sync = [vk::ValidationFeatureEnableEXT::SYNCHRONIZATION_VALIDATION];
+        let mut features = vk::ValidationFeaturesEXT::default().enabled_validation_features(&sync);
         let app = vk::ApplicationInfo::default()
             .application_name(c"lfsn")
             .engine_name(c"lfsn")
             .api_version(vk::API_VERSION_1_3);
-        let info = vk::InstanceCreateInfo::default()
+        let mut info = vk::InstanceCreateInfo::default()
             .application_info(&app)
             .enabled_layer_names(&layers)
             .enabled_extension_names(&extensions);
+        if validation == Validation::Synchronization {
+            info = info.push_next(&mut features);
+        }
         // SAFETY: `info` and the name arrays it points to outlive the call.
         let raw = unsafe { entry.create_instance(&info, None) }.vk("vkCreateInstance")?;
 
         let messages = Arc::new(Mutex::new(Vec::new()));
-        let debug = if validation == Validation::Required {
+        let debug = if validation != Validation::Off {
             let loader = debug_utils::Instance::new(&entry, &raw);
             let severity = vk::DebugUtilsMessageSeverityFlagsEXT::WARNING
                 | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR;

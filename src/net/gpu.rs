@@ -63,6 +63,14 @@ pub struct KernelTiming {
     pub bytes: u64,
 }
 
+/// Where a synthesis takes its corner input from.
+enum Source<'a> {
+    /// Tensors copied from staging: (tensor, offset, bytes).
+    Host(Vec<(usize, u64, u64)>),
+    /// The 4 corner views in a device buffer, normalised by kernels/normalise.comp.
+    Views(&'a Buffer),
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 struct Variant {
     upsample: bool,
@@ -95,12 +103,19 @@ impl Variant {
 
 /// A network bound to a device, a size and weights.
 pub struct GpuNet {
+    /// First, so it is dropped first: its Drop waits for the queue, and only then are the
+    /// buffers below freed (a submission may still use them).
+    commands: Commands,
     device: Arc<Device>,
     graph: Graph,
     precision: Precision,
     f16: Option<F16Model>,
     tuning: Tuning,
     pipelines: HashMap<Variant, ComputePipeline>,
+    /// Corner views on the device -> the normalised input tensor (kernels/normalise.comp).
+    normalise: ComputePipeline,
+    /// Per RGBA channel: mean and 1 / std.
+    norm: ([f32; 4], [f32; 4]),
     /// Per conv: weights (reordered for the kernel) and bias.
     params: Vec<(Buffer, Buffer)>,
     tensors: Vec<Buffer>,
@@ -108,7 +123,6 @@ pub struct GpuNet {
     unused: Buffer,
     staging: Buffer,
     readback: Buffer,
-    commands: Commands,
     timeline: Timeline,
     stamps: TimestampPool,
 }
@@ -172,8 +186,23 @@ impl GpuNet {
                 BufferUsage::Storage,
             )?);
         }
+        let normalise = ComputePipeline::new(
+            device,
+            &PipelineDesc {
+                kernel: if precision == Precision::F32 {
+                    Kernel::NormaliseF32
+                } else {
+                    Kernel::NormaliseF16
+                },
+                bindings: 2,
+                push_constant_bytes: 36,
+                spec: vec![],
+            },
+        )?;
         let mut net = GpuNet {
             device: device.clone(),
+            normalise,
+            norm: (weights.norm_mean, super::io::inverse_std(weights)),
             precision,
             f16,
             tuning,
@@ -293,6 +322,8 @@ impl GpuNet {
             }
             _ => {}
         }
+        // The staging memory is rewritten below: the last submission must be done with it.
+        self.commands.wait_pending()?;
         let mut upload = Vec::new();
         let mut copies = Vec::new();
         for (id, data) in inputs {
@@ -315,11 +346,57 @@ impl GpuNet {
             [..upload.len()]
             .copy_from_slice(&upload);
 
+        self.record_and_submit(Source::Host(copies), &[], None)?;
+        let g = &self.graph;
+        let t = self.stamps.read_ns(2 * g.convs.len() as u32)?;
+        let timings = g
+            .convs
+            .iter()
+            .enumerate()
+            .map(|(k, c)| KernelTiming {
+                name: c.name.clone(),
+                kernel: Variant::of(c).kernel(self.precision).name(),
+                start_ms: (t[2 * k] - t[0]) / 1e6,
+                ms: (t[2 * k + 1] - t[2 * k]) / 1e6,
+                flops: c.flops(),
+                bytes: self.conv_bytes(c),
+            })
+            .collect();
+        Ok((self.read_output()?, timings))
+    }
+
+    /// Records the whole network after its input (copied from staging, or normalised from
+    /// corner views on the device) and submits it: waited for when `signal` is None, else
+    /// after `waits` and signalling `signal` (returns the signalled value).
+    fn record_and_submit(
+        &mut self,
+        source: Source,
+        waits: &[(&Timeline, u64)],
+        signal: Option<&mut Timeline>,
+    ) -> Result<u64, NetError> {
         let g = &self.graph;
         let cmds = self.commands.begin()?;
         cmds.reset_timestamps(&self.stamps);
-        for (id, offset, len) in &copies {
-            cmds.copy(&self.staging, *offset, &self.tensors[*id], 0, *len);
+        match source {
+            Source::Host(copies) => {
+                for (id, offset, len) in &copies {
+                    cmds.copy(&self.staging, *offset, &self.tensors[*id], 0, *len);
+                }
+            }
+            Source::Views(views) => {
+                let pixels = (g.height * g.width) as u32;
+                let mut push = Vec::with_capacity(36);
+                for v in self.norm.0.iter().chain(&self.norm.1) {
+                    push.extend_from_slice(&v.to_le_bytes());
+                }
+                push.extend_from_slice(&pixels.to_le_bytes());
+                cmds.dispatch(
+                    &self.normalise,
+                    &[views, &self.tensors[g.corners]],
+                    &push,
+                    [(4 * pixels).div_ceil(64), 1, 1],
+                )?;
+            }
         }
         cmds.barrier();
         for (k, c) in g.convs.iter().enumerate() {
@@ -370,35 +447,65 @@ impl GpuNet {
         }
         let out_bytes = self.readback.size();
         cmds.copy(&self.tensors[g.output], 0, &self.readback, 0, out_bytes);
-        self.commands.submit_and_wait(&mut self.timeline)?;
+        match signal {
+            Some(timeline) => Ok(self.commands.submit(waits, timeline)?),
+            None => {
+                self.commands.submit_and_wait(&mut self.timeline)?;
+                Ok(0)
+            }
+        }
+    }
 
-        let t = self.stamps.read_ns(2 * g.convs.len() as u32)?;
-        let timings = g
-            .convs
-            .iter()
-            .enumerate()
-            .map(|(k, c)| KernelTiming {
-                name: c.name.clone(),
-                kernel: Variant::of(c).kernel(self.precision).name(),
-                start_ms: (t[2 * k] - t[0]) / 1e6,
-                ms: (t[2 * k + 1] - t[2 * k]) / 1e6,
-                flops: c.flops(),
-                bytes: self.conv_bytes(c),
-            })
-            .collect();
+    /// Uploads the ranked volume images once, for frames synthesised by `submit_from_views`.
+    pub fn set_rvi(&mut self, rvi: &[f32]) -> Result<(), NetError> {
+        let id = self
+            .graph
+            .rvi
+            .ok_or_else(|| NetError::Invalid("this model has no volume branch".into()))?;
+        self.graph
+            .check_input(id, rvi.len())
+            .map_err(NetError::Invalid)?;
+        self.commands.wait_pending()?;
+        let mut bytes = self.encode(rvi);
+        bytes.resize(bytes.len().next_multiple_of(4), 0);
+        crate::gpu::write_buffer(&self.device, &self.tensors[id], &bytes)?;
+        Ok(())
+    }
+
+    /// Submits a synthesis from the 4 corner views in `views` (premultiplied RGBA on the
+    /// device, as the ray caster leaves them) after `waits`, signalling `signal`; the host
+    /// does not wait. `read_output` gives the result once `signal` has reached the value.
+    pub fn submit_from_views(
+        &mut self,
+        views: &Buffer,
+        waits: &[(&Timeline, u64)],
+        signal: &mut Timeline,
+    ) -> Result<u64, NetError> {
+        self.record_and_submit(Source::Views(views), waits, Some(signal))
+    }
+
+    /// The raw output of the last finished synthesis.
+    pub fn read_output(&self) -> Result<Vec<f32>, NetError> {
+        let g = &self.graph;
         let bytes = self
             .readback
             .mapped()
             .ok_or_else(|| NetError::Invalid("readback memory is not host-visible".into()))?;
         let n = g.tensors[g.output].len();
-        let out = match self.f16 {
+        Ok(match self.f16 {
             None => bytemuck::cast_slice::<u8, f32>(&bytes[..n * 4]).to_vec(),
             Some(m) => bytes[..n * 2]
                 .chunks_exact(2)
                 .map(|b| m.load(u16::from_le_bytes([b[0], b[1]])))
                 .collect(),
-        };
-        Ok((out, timings))
+        })
+    }
+
+    /// GPU ns of the last synthesis: first kernel start, last kernel end.
+    pub fn last_span_ns(&self) -> Result<(f64, f64), NetError> {
+        let n = 2 * self.graph.convs.len() as u32;
+        let t = self.stamps.read_ns(n)?;
+        Ok((t[0], t[n as usize - 1]))
     }
 }
 

@@ -4,15 +4,21 @@
 use super::graph::{CORNER_CHANNELS, OUTPUT_CHANNELS};
 use super::weights::Weights;
 
-/// The corner input [16, H, W]: channel 4v + c is (corner v's channel c - mean[c]) / std[c];
-/// `corners` holds the 4 views (H x W RGBA each, row-major).
+/// 1 / std per RGBA channel: the input is normalised by multiplying with it, on the host and on
+/// the device alike (kernels/normalise.comp), so both give the same bits.
+pub fn inverse_std(weights: &Weights) -> [f32; 4] {
+    weights.norm_std.map(|s| 1.0 / s)
+}
+
+/// The corner input [16, H, W]: channel 4v + c is (corner v's channel c - mean[c]) * (1 /
+/// std[c]); `corners` holds the 4 views (H x W RGBA each, row-major).
 pub fn prepare_corners(corners: &[&[[f32; 4]]], weights: &Weights, pixels: usize) -> Vec<f32> {
+    let inv_std = inverse_std(weights);
     let mut out = vec![0.0f32; CORNER_CHANNELS * pixels];
     for (v, view) in corners.iter().enumerate() {
         for (i, px) in view.iter().enumerate().take(pixels) {
             for c in 0..4 {
-                out[(4 * v + c) * pixels + i] =
-                    (px[c] - weights.norm_mean[c]) / weights.norm_std[c];
+                out[(4 * v + c) * pixels + i] = (px[c] - weights.norm_mean[c]) * inv_std[c];
             }
         }
     }

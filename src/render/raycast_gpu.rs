@@ -37,6 +37,9 @@ pub struct GpuTimings {
 
 /// The ray caster's device state for one volume.
 pub struct GpuRaycaster {
+    /// First, so it is dropped first: its Drop waits for the queue, and only then are the
+    /// buffers below freed (a submission may still use them).
+    commands: Commands,
     device: Arc<Device>,
     volume: DeviceVolume,
     classify: ComputePipeline,
@@ -56,7 +59,6 @@ pub struct GpuRaycaster {
     params: Buffer,
     staging: Buffer,
     out: Option<(Buffer, Buffer, Buffer)>,
-    commands: Commands,
     timeline: Timeline,
     stamps: TimestampPool,
 }
@@ -277,6 +279,40 @@ impl GpuRaycaster {
         }
     }
 
+    /// Submits `views` (at most one batch) without waiting for them: they are classified and
+    /// ray cast into `output()`, and `signal` is signalled when they are done. The frame loop
+    /// (src/timeline) chains the synthesis of these views to that signal.
+    pub fn submit_views(
+        &mut self,
+        rig: &Rig,
+        views: &[usize],
+        march: &MarchSettings,
+        tf: &TransferFunction,
+        signal: &mut Timeline,
+    ) -> Result<u64, RenderError> {
+        rig.validate().map_err(RenderError::Invalid)?;
+        march.validate().map_err(RenderError::Invalid)?;
+        if views.len() > self.batch_views(rig) {
+            return Err(RenderError::Invalid(format!(
+                "{} views of {}x{} do not fit one storage binding",
+                views.len(),
+                rig.width,
+                rig.height
+            )));
+        }
+        if march.gi.is_some() {
+            self.update_illumination(rig, march, tf)?;
+        }
+        let packed = pack_table(&tf.table(march.step_voxels));
+        self.record_batch(rig, views, march, &packed, false)?;
+        Ok(self.commands.submit(&[], signal)?)
+    }
+
+    /// The ray-cast views of the last submission (premultiplied RGBA, views x height x width).
+    pub fn output(&self) -> Option<&Buffer> {
+        self.out.as_ref().map(|(o, _, _)| o)
+    }
+
     fn render_batch(
         &mut self,
         rig: &Rig,
@@ -285,6 +321,36 @@ impl GpuRaycaster {
         packed: &[[u32; 4]],
         pixels: &mut Vec<[f32; 4]>,
     ) -> Result<GpuTimings, RenderError> {
+        let n_px = views.len() as u64 * u64::from(rig.width) * u64::from(rig.height);
+        let passes = self.record_batch(rig, views, march, packed, true)?;
+        self.commands.submit_and_wait(&mut self.timeline)?;
+
+        let t = self.stamps.read_ns(STAMPS)?;
+        let (_, _, readback) = self.out.as_ref().unwrap();
+        let bytes = readback
+            .mapped()
+            .ok_or_else(|| RenderError::Invalid("readback memory is not host-visible".into()))?;
+        pixels.extend_from_slice(bytemuck::cast_slice(&bytes[..(n_px * 16) as usize]));
+        Ok(GpuTimings {
+            classify_ms: (t[1] - t[0]) / 1e6,
+            raycast_ms: (t[2] - t[1]) / 1e6,
+            readback_ms: (t[3] - t[2]) / 1e6,
+            illumination_ms: 0.0,
+            dispatches: passes,
+        })
+    }
+
+    /// Records one batch into the command buffer (begun here, after its last submission has
+    /// finished, so the staging memory is free); returns the ray-caster dispatches.
+    fn record_batch(
+        &mut self,
+        rig: &Rig,
+        views: &[usize],
+        march: &MarchSettings,
+        packed: &[[u32; 4]],
+        readback: bool,
+    ) -> Result<u32, RenderError> {
+        self.commands.wait_pending()?;
         let n_px = views.len() as u64 * u64::from(rig.width) * u64::from(rig.height);
         self.ensure_out(n_px * 16)?;
         let variant = Variant::of(march);
@@ -308,7 +374,7 @@ impl GpuRaycaster {
             table_scale(),
             march.iso.map(|_| params.iso[0]),
         );
-        let (out, state, readback) = self.out.as_ref().unwrap();
+        let (out, state, readback_buf) = self.out.as_ref().unwrap();
         let pipeline = &self.raycast[&variant];
         let illum = match (&self.illumination, variant.gi) {
             (Some(pass), true) => pass.buffer().unwrap_or(&self.no_illumination),
@@ -349,26 +415,25 @@ impl GpuRaycaster {
             .timestamp(&self.stamps, 1);
         for pass in 0..passes {
             let first = u32::from(pass == 0);
-            cmds.dispatch(pipeline, &bindings, &first.to_le_bytes(), groups)?
-                .barrier();
+            if pass > 0 {
+                cmds.barrier();
+            }
+            cmds.dispatch(pipeline, &bindings, &first.to_le_bytes(), groups)?;
         }
-        cmds.timestamp(&self.stamps, 2)
-            .copy(out, 0, readback, 0, n_px * 16)
-            .timestamp(&self.stamps, 3);
-        self.commands.submit_and_wait(&mut self.timeline)?;
+        cmds.timestamp(&self.stamps, 2);
+        // Without read-back the views' consumer orders itself after them (the frame loop's
+        // semaphore); no barrier here, so that semaphore is the only ordering.
+        if readback {
+            cmds.barrier().copy(out, 0, readback_buf, 0, n_px * 16);
+        }
+        cmds.timestamp(&self.stamps, 3);
+        Ok(passes)
+    }
 
+    /// GPU ns of the last batch's stages: classify start, ray cast end.
+    pub fn last_span_ns(&self) -> Result<(f64, f64), RenderError> {
         let t = self.stamps.read_ns(STAMPS)?;
-        let bytes = readback
-            .mapped()
-            .ok_or_else(|| RenderError::Invalid("readback memory is not host-visible".into()))?;
-        pixels.extend_from_slice(bytemuck::cast_slice(&bytes[..(n_px * 16) as usize]));
-        Ok(GpuTimings {
-            classify_ms: (t[1] - t[0]) / 1e6,
-            raycast_ms: (t[2] - t[1]) / 1e6,
-            readback_ms: (t[3] - t[2]) / 1e6,
-            illumination_ms: 0.0,
-            dispatches: passes,
-        })
+        Ok((t[0], t[2]))
     }
 
     /// The per-cell empty flags of the last render (for tests against the CPU classification).
