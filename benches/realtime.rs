@@ -12,8 +12,8 @@ use std::time::Instant;
 use lfsn::dataset::placement;
 use lfsn::eval::bilinear_view;
 use lfsn::net::{prepare_corners, GpuNet, Graph, Model, Precision, Weights};
-use lfsn::rank::{ranked_images, Order};
-use lfsn::render::{Raycaster, CORNERS, VIEWS};
+use lfsn::rank::ranked_images;
+use lfsn::render::{inner_views, Raycaster, CORNERS, VIEWS};
 use lfsn::scene::Scene;
 
 #[path = "common.rs"]
@@ -68,7 +68,7 @@ fn main() {
             corners_ms.push(t.elapsed().as_secs_f64() * 1e3);
             let t = Instant::now();
             let views: Vec<&[[f32; 4]]> = c.chunks(px).collect();
-            for v in (0..VIEWS).filter(|v| !CORNERS.contains(v)) {
+            for v in inner_views() {
                 std::hint::black_box(bilinear_view([views[0], views[1], views[2], views[3]], v));
             }
             blend_ms.push(t.elapsed().as_secs_f64() * 1e3);
@@ -95,12 +95,8 @@ fn main() {
             // camera: computed once per scene, reported apart.
             let t = Instant::now();
             let rvi = (k > 0).then(|| {
-                rank.order = if model == Model::Ervi {
-                    Order::Entropy
-                } else {
-                    Order::Axis
-                };
-                ranked_images(&volume, &rank).unwrap().images.concat()
+                let settings = model.rvi_settings(rank, k, size as usize);
+                ranked_images(&volume, &settings).unwrap().images.concat()
             });
             let rank_ms = t.elapsed().as_secs_f64() * 1e3;
             for precision in [Precision::F32, Precision::F16] {

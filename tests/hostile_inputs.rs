@@ -3,7 +3,8 @@
 //! error, never a panic, and a header cannot make the loader allocate beyond what the file
 //! holds. Inputs that once broke a loader stay in tests/corpus/ as regression cases.
 
-use std::io::Write;
+mod common;
+
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 
@@ -114,33 +115,9 @@ fn survives(what: &str, path: &Path, bytes: &[u8], load: &dyn Fn(&Path) -> Resul
     }
 }
 
+/// A u8 NIfTI-1 file of `dims` (spacing 1, 1.5, 2).
 fn nifti(dims: [i16; 3], data: &[u8]) -> Vec<u8> {
-    let mut h = vec![0u8; 352];
-    h[0..4].copy_from_slice(&348i32.to_le_bytes());
-    for (i, d) in [3, dims[0], dims[1], dims[2], 1, 1, 1, 1]
-        .iter()
-        .enumerate()
-    {
-        h[40 + 2 * i..42 + 2 * i].copy_from_slice(&d.to_le_bytes());
-    }
-    h[70..72].copy_from_slice(&2i16.to_le_bytes());
-    h[72..74].copy_from_slice(&8i16.to_le_bytes());
-    for (i, p) in [1.0f32, 1.0, 1.5, 2.0, 1.0, 1.0, 1.0, 1.0]
-        .iter()
-        .enumerate()
-    {
-        h[76 + 4 * i..80 + 4 * i].copy_from_slice(&p.to_le_bytes());
-    }
-    h[108..112].copy_from_slice(&352.0f32.to_le_bytes());
-    h[344..348].copy_from_slice(b"n+1\0");
-    h.extend_from_slice(data);
-    h
-}
-
-fn gz(bytes: &[u8]) -> Vec<u8> {
-    let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
-    e.write_all(bytes).unwrap();
-    e.finish().unwrap()
+    common::nifti_bytes(dims, [1.0, 1.5, 2.0], 2, 8, 0.0, 0.0, data)
 }
 
 fn load_volume(p: &Path) -> Result<(), String> {
@@ -164,7 +141,7 @@ fn lying_nifti_headers_are_refused_before_allocating() {
         let e = load_volume(&path).unwrap_err();
         assert!(e.contains(name), "{e}");
         let gzp = d.join(format!("{name}.gz"));
-        std::fs::write(&gzp, gz(&nifti(dims, &data))).unwrap();
+        std::fs::write(&gzp, common::gz(&nifti(dims, &data))).unwrap();
         assert!(load_volume(&gzp).is_err());
     }
     let e = load_volume(&d.join("huge.nii")).unwrap_err();
@@ -202,7 +179,7 @@ fn fuzzed_volumes_never_panic() {
     let d = dir();
     let voxels: Vec<u8> = (0..6 * 5 * 4).map(|i| (i * 37 % 251) as u8).collect();
     let plain = nifti([6, 5, 4], &voxels);
-    let packed = gz(&plain);
+    let packed = common::gz(&plain);
     let raw: Vec<u8> = (0..6 * 5 * 4 * 2).map(|i| (i * 11) as u8).collect();
     std::fs::write(d.join("vol.raw"), &raw).unwrap();
     let dat = b"ObjectFileName: vol.raw\nResolution: 6 5 4\nSliceThickness: 1.0 1.0 2.0\nFormat: USHORT\n".to_vec();

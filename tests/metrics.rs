@@ -178,7 +178,7 @@ fn eval_reports_network_and_baseline() {
 fn ssim_on_vulkan_matches_its_twin_and_the_reference() {
     use lfsn::eval::{map_mean, ssim_map_f32, GpuSsim};
     let harness = common::gpu();
-    let gpu = GpuSsim::new(&harness.device).unwrap();
+    let mut gpu = GpuSsim::new(&harness.device).unwrap();
     let (w, h) = (48, 40);
     let a = image(w, h, |x, y| ((x * 7 + y * 13) % 17) as f32 / 17.0);
     let b = image(w, h, |x, y| {

@@ -1,7 +1,8 @@
 //! Volume loading: NIfTI-1 (u8, i16, u16, f32; .nii and .nii.gz; spacing and scaling), Inviwo
 //! .dat + raw, phantoms, and clear errors for bad files.
 
-use std::io::Write;
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -12,53 +13,6 @@ fn tmpdir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("lfsn-test-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
     d
-}
-
-/// A NIfTI-1 single file: 348-byte header, 4 bytes of extension flags, then the voxels.
-fn nifti_bytes(
-    dims: [u16; 3],
-    spacing: [f32; 3],
-    datatype: i16,
-    bitpix: i16,
-    slope: f32,
-    inter: f32,
-    data: &[u8],
-) -> Vec<u8> {
-    let mut h = vec![0u8; 352];
-    h[0..4].copy_from_slice(&348i32.to_le_bytes());
-    let dim: [i16; 8] = [
-        3,
-        dims[0] as i16,
-        dims[1] as i16,
-        dims[2] as i16,
-        1,
-        1,
-        1,
-        1,
-    ];
-    for (i, d) in dim.iter().enumerate() {
-        h[40 + 2 * i..42 + 2 * i].copy_from_slice(&d.to_le_bytes());
-    }
-    h[70..72].copy_from_slice(&datatype.to_le_bytes());
-    h[72..74].copy_from_slice(&bitpix.to_le_bytes());
-    let pixdim = [
-        1.0f32, spacing[0], spacing[1], spacing[2], 1.0, 1.0, 1.0, 1.0,
-    ];
-    for (i, p) in pixdim.iter().enumerate() {
-        h[76 + 4 * i..80 + 4 * i].copy_from_slice(&p.to_le_bytes());
-    }
-    h[108..112].copy_from_slice(&352.0f32.to_le_bytes());
-    h[112..116].copy_from_slice(&slope.to_le_bytes());
-    h[116..120].copy_from_slice(&inter.to_le_bytes());
-    h[344..348].copy_from_slice(b"n+1\0");
-    h.extend_from_slice(data);
-    h
-}
-
-fn gz(bytes: &[u8]) -> Vec<u8> {
-    let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
-    e.write_all(bytes).unwrap();
-    e.finish().unwrap()
 }
 
 fn write(dir: &Path, name: &str, bytes: &[u8]) -> String {
@@ -74,7 +28,7 @@ fn ramp(n: usize) -> Vec<f64> {
 #[test]
 fn nifti_all_types_and_spacing() {
     let dir = tmpdir("nifti");
-    let dims = [6u16, 5, 4];
+    let dims = [6i16, 5, 4];
     let n = 120;
     let values = ramp(n);
     let cases: Vec<(&str, i16, i16, Vec<u8>)> = vec![
@@ -113,10 +67,10 @@ fn nifti_all_types_and_spacing() {
         ),
     ];
     for (name, dt, bits, data) in cases {
-        let raw = nifti_bytes(dims, [0.5, 1.0, 2.5], dt, bits, 0.0, 0.0, &data);
+        let raw = common::nifti_bytes(dims, [0.5, 1.0, 2.5], dt, bits, 0.0, 0.0, &data);
         for (file, bytes) in [
             (format!("{name}.nii"), raw.clone()),
-            (format!("{name}.nii.gz"), gz(&raw)),
+            (format!("{name}.nii.gz"), common::gz(&raw)),
         ] {
             let path = write(&dir, &file, &bytes);
             let v = Volume::open(&path, Window::Range).unwrap_or_else(|e| panic!("{file}: {e}"));
@@ -138,7 +92,7 @@ fn nifti_scaling_and_window() {
     let path = write(
         &dir,
         "s.nii",
-        &nifti_bytes([4, 4, 4], [1.0; 3], 2, 8, 2.0, -10.0, &data),
+        &common::nifti_bytes([4, 4, 4], [1.0; 3], 2, 8, 2.0, -10.0, &data),
     );
     let v = Volume::open(&path, Window::Range).unwrap();
     assert_eq!(
@@ -166,7 +120,7 @@ fn mni_volume_loads() {
 #[test]
 fn nifti_errors_name_the_file_and_problem() {
     let dir = tmpdir("nifti-bad");
-    let good = nifti_bytes([4, 4, 4], [1.0; 3], 2, 8, 0.0, 0.0, &[7u8; 64]);
+    let good = common::nifti_bytes([4, 4, 4], [1.0; 3], 2, 8, 0.0, 0.0, &[7u8; 64]);
     let expect = |name: &str, bytes: &[u8], words: &[&str]| {
         let path = write(&dir, name, bytes);
         let e = Volume::open(&path, Window::Range)
@@ -185,31 +139,31 @@ fn nifti_errors_name_the_file_and_problem() {
     };
     expect("truncated.nii", &good[..good.len() - 10], &[]);
     expect("header-only.nii", &good[..200], &[]);
-    let gzipped = gz(&good);
+    let gzipped = common::gz(&good);
     let mut corrupt = gzipped.clone();
     let mid = corrupt.len() / 2;
     corrupt[mid..].iter_mut().for_each(|b| *b ^= 0x5a);
     expect("corrupt.nii.gz", &corrupt, &[]);
     expect("cut.nii.gz", &gzipped[..gzipped.len() / 2], &[]);
-    let mut nan = nifti_bytes([2, 2, 2], [1.0; 3], 16, 32, 0.0, 0.0, &[0u8; 32]);
+    let mut nan = common::nifti_bytes([2, 2, 2], [1.0; 3], 16, 32, 0.0, 0.0, &[0u8; 32]);
     nan[352 + 12..352 + 16].copy_from_slice(&f32::NAN.to_le_bytes());
     expect("nan.nii", &nan, &["nan"]);
-    let mut inf = nifti_bytes([2, 2, 2], [1.0; 3], 16, 32, 0.0, 0.0, &[0u8; 32]);
+    let mut inf = common::nifti_bytes([2, 2, 2], [1.0; 3], 16, 32, 0.0, 0.0, &[0u8; 32]);
     inf[352..356].copy_from_slice(&f32::INFINITY.to_le_bytes());
     expect("inf.nii", &inf, &["infinite"]);
     expect(
         "int32.nii",
-        &nifti_bytes([2, 2, 2], [1.0; 3], 8, 32, 0.0, 0.0, &[0u8; 32]),
+        &common::nifti_bytes([2, 2, 2], [1.0; 3], 8, 32, 0.0, 0.0, &[0u8; 32]),
         &["not supported"],
     );
     expect(
         "nan-spacing.nii",
-        &nifti_bytes([4, 4, 4], [f32::NAN, 1.0, 1.0], 2, 8, 0.0, 0.0, &[7u8; 64]),
+        &common::nifti_bytes([4, 4, 4], [f32::NAN, 1.0, 1.0], 2, 8, 0.0, 0.0, &[7u8; 64]),
         &["spacing"],
     );
     expect(
         "zero-spacing.nii",
-        &nifti_bytes([4, 4, 4], [1.0, 0.0, 1.0], 2, 8, 0.0, 0.0, &[7u8; 64]),
+        &common::nifti_bytes([4, 4, 4], [1.0, 0.0, 1.0], 2, 8, 0.0, 0.0, &[7u8; 64]),
         &["spacing"],
     );
     let mut two_d = good.clone();
@@ -418,7 +372,7 @@ fn f32_values_near_1e30() {
     let path = write(
         &dir,
         "huge.nii",
-        &nifti_bytes([8, 8, 8], [1.0; 3], 16, 32, 0.0, 0.0, &data),
+        &common::nifti_bytes([8, 8, 8], [1.0; 3], 16, 32, 0.0, 0.0, &data),
     );
     let v = Volume::open(&path, Window::Range).unwrap();
     assert_eq!(v.data[0], 0);

@@ -16,7 +16,7 @@ use crate::net::{
     fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision,
     Storage, Weights,
 };
-use crate::render::{CORNERS, GRID, VIEWS};
+use crate::render::{inner_views, CORNERS, GRID, VIEWS};
 
 #[derive(Args, Debug)]
 pub struct EvalArgs {
@@ -96,21 +96,22 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         (None, None) => Precision::F32,
     };
     // SSIM runs on the device when there is one (kernels/ssim.comp), else on the CPU.
-    let gpu_ssim = match &device {
+    let mut gpu_ssim = match &device {
         Some(d) => Some(GpuSsim::new(d)?),
         None => None,
     };
-    let metrics = |img: &[[f32; 4]], truth: &[[f32; 4]]| -> Result<Option<ViewMetrics>, CliError> {
-        let Some(mut m) = ViewMetrics::of(img, truth, size, size) else {
-            return Ok(None);
-        };
-        if let Some(g) = &gpu_ssim {
-            if let Some(map) = g.map(img, truth, size, size)? {
-                m.ssim = map_mean(&map);
+    let mut metrics =
+        |img: &[[f32; 4]], truth: &[[f32; 4]]| -> Result<Option<ViewMetrics>, CliError> {
+            let Some(mut m) = ViewMetrics::of(img, truth, size, size) else {
+                return Ok(None);
+            };
+            if let Some(g) = gpu_ssim.as_mut() {
+                if let Some(map) = g.map(img, truth, size, size)? {
+                    m.ssim = map_mean(&map);
+                }
             }
-        }
-        Ok(Some(m))
-    };
+            Ok(Some(m))
+        };
     let mut net = match &device {
         Some(d) => Some(GpuNet::new(d, graph.clone(), &weights, precision)?),
         None => None,
@@ -140,17 +141,16 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
                 .then(|| &shard.rvi[j * k * px..(j + 1) * k * px]);
             let output = match net.as_mut() {
                 Some(n) => n.run(&input, rvi)?.0,
-                None => {
-                    let storage = match precision {
-                        Precision::F16 => Storage::F16(crate::net::F16Model::IEEE),
-                        _ => Storage::F32,
-                    };
-                    reference_forward(&graph, &weights, &input, rvi, storage)?
-                }
+                None => reference_forward(
+                    &graph,
+                    &weights,
+                    &input,
+                    rvi,
+                    Storage::for_reference(precision)?,
+                )?,
             };
             let synthesised = finish_views(&output, &weights, px);
-            let others = (0..VIEWS).filter(|v| !CORNERS.contains(v));
-            for (img, v) in synthesised.iter().zip(others) {
+            for (img, v) in synthesised.iter().zip(inner_views()) {
                 let truth = view(v);
                 let m = metrics(img, truth)?.unwrap_or(ViewMetrics {
                     ssim: 0.0,
@@ -181,7 +181,7 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
     let mut csv =
         String::from("view,row,col,ssim,psnr_db,mse,bilinear_ssim,bilinear_psnr_db,bilinear_mse\n");
     let mut rows = Vec::new();
-    for v in (0..VIEWS).filter(|v| !CORNERS.contains(v)) {
+    for v in inner_views() {
         let (n, b) = (per_view_net[v].json(), per_view_bil[v].json());
         csv.push_str(&format!(
             "{v},{},{},{:.6},{:.4},{:.4},{:.6},{:.4},{:.4}\n",

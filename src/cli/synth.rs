@@ -14,11 +14,11 @@ use super::{open_device, print_json, CliError};
 use crate::gpu::Device;
 use crate::lightfield::LightField;
 use crate::net::{
-    fastest_precision, finish_views, prepare_corners, reference_forward, F16Model, GpuNet, Graph,
-    Model, Precision, Storage, Weights,
+    fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision,
+    Storage, Weights,
 };
-use crate::rank::{ranked_images, GpuRanker, Order};
-use crate::render::{Raycaster, CORNERS, VIEWS};
+use crate::rank::{ranked_images, GpuRanker};
+use crate::render::{inner_views, Raycaster, CORNERS};
 use crate::scene::Scene;
 use crate::volume::DeviceVolume;
 
@@ -168,14 +168,7 @@ fn render_inputs(
                 "scene {spec}: ranked volume images are square; the rig is {w}x{h}"
             )));
         }
-        let mut settings = scene.rank;
-        settings.count = weights.rvi_count;
-        settings.size = w;
-        settings.order = if weights.model == Model::Ervi {
-            Order::Entropy
-        } else {
-            Order::Axis
-        };
+        let settings = weights.model.rvi_settings(scene.rank, weights.rvi_count, w);
         let images = match device {
             Some(d) => {
                 let dv = DeviceVolume::upload(d, &volume, None)?;
@@ -247,15 +240,7 @@ pub fn run(a: SynthArgs) -> Result<(), CliError> {
         }
         None => {
             let precision = a.precision.unwrap_or(Precision::F32);
-            let storage = match precision {
-                Precision::F32 => Storage::F32,
-                Precision::F16 => Storage::F16(F16Model::IEEE),
-                Precision::F16Arith => {
-                    return Err(CliError::Usage(
-                        "--precision f16-arith runs only on Vulkan".into(),
-                    ))
-                }
-            };
+            let storage = Storage::for_reference(precision)?;
             let out = reference_forward(&graph, &weights, &net_in, inputs.rvi.as_deref(), storage)?;
             (out, precision, None, graph.convs.len())
         }
@@ -266,8 +251,7 @@ pub fn run(a: SynthArgs) -> Result<(), CliError> {
     for (k, &i) in CORNERS.iter().enumerate() {
         lf.views[i] = Some(inputs.corners[k].clone());
     }
-    let others = (0..VIEWS).filter(|i| !CORNERS.contains(i));
-    for (view, i) in synthesised.into_iter().zip(others) {
+    for (view, i) in synthesised.into_iter().zip(inner_views()) {
         lf.views[i] = Some(view);
     }
     let t_write = Instant::now();

@@ -16,8 +16,8 @@ use crate::gpu::{Device, DevicePreference, Instance, Validation};
 use crate::net::{
     finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision, Storage, Weights,
 };
-use crate::rank::{ranked_images, Order};
-use crate::render::{Raycaster, Rig, CORNERS, VIEWS};
+use crate::rank::ranked_images;
+use crate::render::{inner_views, Raycaster, Rig, CORNERS, VIEWS};
 use crate::scene::Scene;
 use crate::volume::Volume;
 
@@ -351,14 +351,10 @@ impl Engine {
                     "ranked volume images are square: the views must be too".into(),
                 ));
             }
-            let mut s = l.scene.rank;
-            s.count = weights.rvi_count;
-            s.size = l.rig.width as usize;
-            s.order = if weights.model == crate::net::Model::Ervi {
-                Order::Entropy
-            } else {
-                Order::Axis
-            };
+            let s =
+                weights
+                    .model
+                    .rvi_settings(l.scene.rank, weights.rvi_count, l.rig.width as usize);
             let images =
                 ranked_images(&l.volume, &s).map_err(|e| EngineError::Input(e.to_string()))?;
             l.rvi = Some((weights.rvi_count, images.images.concat()));
@@ -389,23 +385,21 @@ impl Engine {
                 self.net.as_mut().unwrap().run(&input, rvi)?.0
             }
             None => {
-                let storage = match self.config.precision {
-                    Some(Precision::F16) => Storage::F16(crate::net::F16Model::IEEE),
-                    _ => Storage::F32,
-                };
+                let storage =
+                    Storage::for_reference(self.config.precision.unwrap_or(Precision::F32))?;
                 reference_forward(&graph, weights, &input, rvi, storage)?
             }
         };
         t.synth_ms = t2.elapsed().as_secs_f64() * 1e3;
         let synthesised = finish_views(&output, weights, px);
-        let mut others = synthesised.into_iter();
-        for v in 0..VIEWS {
-            let dst = &mut out[v * px * 4..(v + 1) * px * 4];
-            if let Some(k) = CORNERS.iter().position(|&c| c == v) {
-                dst.copy_from_slice(bytemuck::cast_slice(&corners[k * px..(k + 1) * px]));
-            } else if let Some(view) = others.next() {
-                dst.copy_from_slice(bytemuck::cast_slice(&view));
-            }
+        let mut place = |v: usize, view: &[[f32; 4]]| {
+            out[v * px * 4..(v + 1) * px * 4].copy_from_slice(bytemuck::cast_slice(view));
+        };
+        for (k, &v) in CORNERS.iter().enumerate() {
+            place(v, &corners[k * px..(k + 1) * px]);
+        }
+        for (view, v) in synthesised.iter().zip(inner_views()) {
+            place(v, view);
         }
         t.total_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(t)

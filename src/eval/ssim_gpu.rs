@@ -74,8 +74,10 @@ pub fn map_mean(map: &[f32]) -> f64 {
         / 3.0
 }
 
-/// The SSIM kernel bound to a device.
+/// The SSIM kernel bound to a device (one command buffer, reused for every map).
 pub struct GpuSsim {
+    commands: Commands,
+    timeline: Timeline,
     device: Arc<Device>,
     pipeline: ComputePipeline,
 }
@@ -92,6 +94,8 @@ impl GpuSsim {
             },
         )?;
         Ok(GpuSsim {
+            commands: Commands::new(device)?,
+            timeline: Timeline::new(device)?,
             device: device.clone(),
             pipeline,
         })
@@ -99,7 +103,7 @@ impl GpuSsim {
 
     /// The SSIM map of two w x h images (None below the window size).
     pub fn map(
-        &self,
+        &mut self,
         a: &[[f32; 4]],
         b: &[[f32; 4]],
         w: usize,
@@ -126,15 +130,13 @@ impl GpuSsim {
         for v in g {
             push.extend_from_slice(&v.to_le_bytes());
         }
-        let mut cmds = Commands::new(&self.device)?;
-        let mut timeline = Timeline::new(&self.device)?;
-        cmds.begin()?.dispatch(
+        self.commands.begin()?.dispatch(
             &self.pipeline,
             &[&ba, &bb, &out],
             &push,
             [(ow as u32).div_ceil(8), (oh as u32).div_ceil(8), 3],
         )?;
-        cmds.submit_and_wait(&mut timeline)?;
+        self.commands.submit_and_wait(&mut self.timeline)?;
         let bytes = read_buffer(&self.device, &out)?;
         Ok(Some(
             bytemuck::cast_slice::<u8, f32>(&bytes)[..3 * ow * oh].to_vec(),

@@ -39,6 +39,26 @@ impl Model {
         }
     }
 
+    /// The ranked-volume-image settings this model's volume branch takes: the scene's axis,
+    /// `count` images of `size` x `size`, ordered by entropy for ERVI and by axis otherwise.
+    pub fn rvi_settings(
+        self,
+        base: crate::rank::RviSettings,
+        count: usize,
+        size: usize,
+    ) -> crate::rank::RviSettings {
+        crate::rank::RviSettings {
+            count,
+            size,
+            order: if self == Model::Ervi {
+                crate::rank::Order::Entropy
+            } else {
+                crate::rank::Order::Axis
+            },
+            ..base
+        }
+    }
+
     /// Whether the model has a volume branch (and so needs ranked volume images).
     pub fn has_volume_branch(self) -> bool {
         self != Model::Direct

@@ -29,6 +29,18 @@ pub enum Storage {
 }
 
 impl Storage {
+    /// How the reference backend stores tensors for `precision` (IEEE f16 conversions, as no
+    /// device is there to probe). f16 arithmetic has no reference of its own: an error.
+    pub fn for_reference(precision: super::Precision) -> Result<Self, NetError> {
+        match precision {
+            super::Precision::F32 => Ok(Storage::F32),
+            super::Precision::F16 => Ok(Storage::F16(F16Model::IEEE)),
+            super::Precision::F16Arith => Err(NetError::Invalid(
+                "precision f16-arith runs only on Vulkan".into(),
+            )),
+        }
+    }
+
     fn round(&self, v: &mut [f32]) {
         if let Storage::F16(m) = self {
             for x in v {

@@ -280,6 +280,7 @@ impl RaycastParams {
         let min_spacing = shape.spacing.iter().cloned().fold(f32::INFINITY, f32::min);
         let dt = march.step_voxels * min_spacing;
         let basis = rig.basis();
+        let illum = shape.illum_grid();
         let [tx, ty] = rig.tan_half();
         let v4 = |v: glam::Vec3| [v.x, v.y, v.z, 0.0];
         let mut view_params = [ViewParams::zeroed(); VIEWS];
@@ -343,16 +344,13 @@ impl RaycastParams {
             iso_color: march
                 .iso
                 .map_or([0.0; 4], |i| [i.color[0], i.color[1], i.color[2], 0.0]),
-            illum: {
-                let g = shape.illum_grid();
-                [
-                    g.dims[0] as u32,
-                    g.dims[1] as u32,
-                    g.dims[2] as u32,
-                    g.factor,
-                ]
-            },
-            illum_scale: [1.0 / shape.illum_grid().factor as f32, 0.0, 0.0, 0.0],
+            illum: [
+                illum.dims[0] as u32,
+                illum.dims[1] as u32,
+                illum.dims[2] as u32,
+                illum.factor,
+            ],
+            illum_scale: [1.0 / illum.factor as f32, 0.0, 0.0, 0.0],
             views: view_params,
         }
     }

@@ -20,7 +20,7 @@ pub use march::{
 pub use raycast_gpu::{GpuRaycaster, GpuTimings};
 pub use raycast_ref::{render_view, RefFrame};
 pub use raycaster::{Backend, Raycaster, RenderTimings};
-pub use rig::{Basis, Camera, Rig, CORNERS, GRID, VIEWS};
+pub use rig::{inner_views, Basis, Camera, Rig, CORNERS, GRID, VIEWS};
 pub use tf::{table_scale, ControlPoint, TransferFunction, PRESETS, TABLE_LEN};
 
 /// Errors of rendering.

@@ -12,6 +12,11 @@ pub const VIEWS: usize = GRID * GRID;
 /// The corner views the network takes: (0,0), (0,5), (5,0), (5,5).
 pub const CORNERS: [usize; 4] = [0, 5, 30, 35];
 
+/// The 32 views the network synthesises, in increasing index order (its output order).
+pub fn inner_views() -> impl Iterator<Item = usize> {
+    (0..VIEWS).filter(|v| !CORNERS.contains(v))
+}
+
 /// Rig geometry. Distances in mm of the volume's physical space (centre at the origin).
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Rig {
