@@ -8,7 +8,9 @@
 //   POOL        the output is also written 2x2-average-pooled (the encoders' second conv);
 //   RESIDUAL    a tensor is added after the ReLU, channel o taking channel o mod res_c (skips,
 //               tiled repeats, the volume branch's final add);
-//   WRITE_OUT   the full-size output is written (off where only the pooled one is read).
+//   WRITE_OUT   the full-size output is written (off where only the pooled one is read);
+//   RELU        off: no ReLU (training's input gradients, src/train, run the transposed
+//               convolution through this kernel).
 // Precision: PREC=0 f32 storage and arithmetic; PREC=1 f16 storage, f32 arithmetic; PREC=2 f16
 // storage and f16 arithmetic. Stored values saturate at +-65504 before the f16 conversion.
 //
@@ -65,6 +67,7 @@ layout(constant_id = 4) const bool RESIDUAL = false;
 layout(constant_id = 5) const bool WRITE_OUT = true;
 // The subgroup size (at least 8): lanes of a subgroup are consecutive invocations of a row.
 layout(constant_id = 6) const uint SG = 8u;
+layout(constant_id = 7) const bool RELU = true;
 
 layout(std430, set = 0, binding = 0) readonly buffer In { ST x_in[]; };
 // Weights by [output-channel block][input channel][tap ky*3+kx][channel in block], one
@@ -178,7 +181,7 @@ void store_channel(uint oc, AV4 top, AV4 bottom, uint bx, uint by, int x0, int y
         uint y = uint(y0) + (p >> 2u);
         uint x = uint(x0) + (p & 3u);
         float a = float(p < 4u ? top[p & 3u] : bottom[p & 3u]);
-        v[p] = a > 0.0 ? a : 0.0;
+        v[p] = RELU ? (a > 0.0 ? a : 0.0) : a;
         bool inside = y < h && x < w;
         if (RESIDUAL && inside) {
             v[p] = v[p] + float(res[((oc % pc.res_c) * h + y) * w + x]);

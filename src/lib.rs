@@ -21,4 +21,5 @@ pub mod render;
 pub mod rng;
 pub mod scene;
 pub mod timeline;
+pub mod train;
 pub mod volume;

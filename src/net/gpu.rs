@@ -71,16 +71,17 @@ enum Source<'a> {
     Views(&'a Buffer),
 }
 
+/// The specialisation of conv3x3.comp a convolution needs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-struct Variant {
-    upsample: bool,
-    pool: bool,
-    residual: bool,
-    write_out: bool,
+pub(crate) struct Variant {
+    pub upsample: bool,
+    pub pool: bool,
+    pub residual: bool,
+    pub write_out: bool,
 }
 
 impl Variant {
-    fn of(c: &Conv) -> Self {
+    pub fn of(c: &Conv) -> Self {
         Variant {
             upsample: matches!(c.input, Input::Upsampled(_)),
             pool: c.pool.is_some(),
@@ -254,21 +255,8 @@ impl GpuNet {
         let variants: Vec<Variant> = self.graph.convs.iter().map(Variant::of).collect();
         for v in variants {
             if !self.pipelines.contains_key(&v) {
-                let desc = PipelineDesc {
-                    kernel: v.kernel(self.precision),
-                    bindings: 6,
-                    push_constant_bytes: 40,
-                    spec: vec![
-                        (0, SpecValue::U32(self.tuning.local[0])),
-                        (1, SpecValue::U32(self.tuning.local[1])),
-                        (3, SpecValue::Bool(v.pool)),
-                        (4, SpecValue::Bool(v.residual)),
-                        (5, SpecValue::Bool(v.write_out)),
-                        (6, SpecValue::U32(self.device.caps().subgroup_size)),
-                    ],
-                };
-                self.pipelines
-                    .insert(v, ComputePipeline::new(&self.device, &desc)?);
+                let p = conv_pipeline(&self.device, self.tuning, v, self.precision, true)?;
+                self.pipelines.insert(v, p);
             }
         }
         Ok(())
@@ -401,31 +389,7 @@ impl GpuNet {
         cmds.barrier();
         for (k, c) in g.convs.iter().enumerate() {
             let v = Variant::of(c);
-            let src = &g.tensors[c.input.tensor()];
-            let res_c = c.residual.map_or(1, |r| g.tensors[r].channels as u32);
-            let mut push = Vec::with_capacity(40);
-            for x in [
-                c.cin as u32,
-                c.cout as u32,
-                c.height as u32,
-                c.width as u32,
-                src.height as u32,
-                src.width as u32,
-                res_c,
-                0,
-            ] {
-                push.extend_from_slice(&x.to_le_bytes());
-            }
-            let (sy, sx) = if v.upsample {
-                (
-                    upsample_scale(src.height, c.height),
-                    upsample_scale(src.width, c.width),
-                )
-            } else {
-                (0.0, 0.0)
-            };
-            push.extend_from_slice(&sy.to_le_bytes());
-            push.extend_from_slice(&sx.to_le_bytes());
+            let res_c = c.residual.map_or(1, |r| g.tensors[r].channels);
             let opt = |t: Option<usize>| t.map_or(&self.unused, |id| &self.tensors[id]);
             let bindings = [
                 &self.tensors[c.input.tensor()],
@@ -435,15 +399,17 @@ impl GpuNet {
                 opt(c.pool),
                 opt(c.residual),
             ];
-            let groups = [
-                c.cout as u32 / CHANNELS_PER_INVOCATION,
-                (c.width as u32).div_ceil(4).div_ceil(self.tuning.local[0]),
-                (c.height as u32).div_ceil(2).div_ceil(self.tuning.local[1]),
-            ];
-            cmds.timestamp(&self.stamps, 2 * k as u32)
-                .dispatch(&self.pipelines[&v], &bindings, &push, groups)?
-                .barrier()
-                .timestamp(&self.stamps, 2 * k as u32 + 1);
+            cmds.timestamp(&self.stamps, 2 * k as u32);
+            record_conv(
+                cmds,
+                &self.pipelines[&v],
+                self.tuning,
+                c,
+                &g.tensors[c.input.tensor()],
+                res_c,
+                &bindings,
+            )?;
+            cmds.barrier().timestamp(&self.stamps, 2 * k as u32 + 1);
         }
         let out_bytes = self.readback.size();
         cmds.copy(&self.tensors[g.output], 0, &self.readback, 0, out_bytes);
@@ -507,6 +473,69 @@ impl GpuNet {
         let t = self.stamps.read_ns(n)?;
         Ok((t[0], t[n as usize - 1]))
     }
+}
+
+/// The conv3x3 pipeline of `v` at `precision`; `relu` off gives the plain convolution.
+pub(crate) fn conv_pipeline(
+    device: &Arc<Device>,
+    tuning: Tuning,
+    v: Variant,
+    precision: Precision,
+    relu: bool,
+) -> Result<ComputePipeline, NetError> {
+    let desc = PipelineDesc {
+        kernel: v.kernel(precision),
+        bindings: 6,
+        push_constant_bytes: 40,
+        spec: vec![
+            (0, SpecValue::U32(tuning.local[0])),
+            (1, SpecValue::U32(tuning.local[1])),
+            (3, SpecValue::Bool(v.pool)),
+            (4, SpecValue::Bool(v.residual)),
+            (5, SpecValue::Bool(v.write_out)),
+            (6, SpecValue::U32(device.caps().subgroup_size)),
+            (7, SpecValue::Bool(relu)),
+        ],
+    };
+    Ok(ComputePipeline::new(device, &desc)?)
+}
+
+/// Records one conv3x3 dispatch of `c` reading `src` (the input tensor, half size when
+/// upsampling) with `res_c` residual channels; bindings: input, weights (blocked), bias,
+/// output, pooled output, residual.
+pub(crate) fn record_conv(
+    cmds: &mut Commands,
+    pipeline: &ComputePipeline,
+    tuning: Tuning,
+    c: &Conv,
+    src: &super::graph::TensorDesc,
+    res_c: usize,
+    bindings: &[&Buffer; 6],
+) -> Result<(), NetError> {
+    let upsample = matches!(c.input, Input::Upsampled(_));
+    let mut push = Vec::with_capacity(40);
+    for x in [
+        c.cin, c.cout, c.height, c.width, src.height, src.width, res_c, 0,
+    ] {
+        push.extend_from_slice(&(x as u32).to_le_bytes());
+    }
+    let (sy, sx) = if upsample {
+        (
+            upsample_scale(src.height, c.height),
+            upsample_scale(src.width, c.width),
+        )
+    } else {
+        (0.0, 0.0)
+    };
+    push.extend_from_slice(&sy.to_le_bytes());
+    push.extend_from_slice(&sx.to_le_bytes());
+    let groups = [
+        c.cout as u32 / CHANNELS_PER_INVOCATION,
+        (c.width as u32).div_ceil(4).div_ceil(tuning.local[0]),
+        (c.height as u32).div_ceil(2).div_ceil(tuning.local[1]),
+    ];
+    cmds.dispatch(pipeline, bindings, &push, groups)?;
+    Ok(())
 }
 
 /// The precision whose kernels run fastest on `device`: LFSN-Direct at 64 x 64 timed once per

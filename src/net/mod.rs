@@ -11,6 +11,7 @@ mod reference;
 mod weights;
 
 pub use f16::{F16Model, Rounding, F16_MAX};
+pub(crate) use gpu::{conv_pipeline, record_conv, Variant as ConvVariant};
 pub use gpu::{fastest_precision, fma_ceiling_gflops, GpuNet, KernelTiming, Tuning};
 pub use graph::{
     Conv, Graph, Input, Model, TensorDesc, TensorId, CORNER_CHANNELS, DECODER_CHANNELS,
@@ -19,7 +20,9 @@ pub use graph::{
 pub use io::{finish_views, inverse_std, prepare_corners};
 pub use precision::Precision;
 pub use probe::probe_f16;
-pub use reference::{conv as reference_conv, forward as reference_forward, upsample, Storage};
+pub use reference::{
+    conv as reference_conv, forward as reference_forward, upsample, upsample_scale, Storage,
+};
 pub use weights::{expected_shapes, WeightType, Weights};
 
 /// Errors of the network stage.

@@ -88,13 +88,15 @@ pub fn upsample(src: &[f32], c: usize, h: usize, w: usize) -> Vec<f32> {
 }
 
 /// One fused convolution on an input already at the convolution's size: the f32 outputs
-/// (before storage rounding), full size and pooled.
+/// (before storage rounding), full size and pooled. `relu` off gives the plain convolution
+/// (training's input gradients).
 pub fn conv(
     c: &Conv,
     input: &[f32],
     weight: &[f32],
     bias: &[f32],
     residual: Option<(&[f32], usize)>,
+    relu: bool,
 ) -> (Vec<f32>, Option<Vec<f32>>) {
     let (h, w) = (c.height, c.width);
     let (ph, pw) = (h + 2, w + 2);
@@ -124,7 +126,7 @@ pub fn conv(
             }
         }
         for (i, v) in plane.iter_mut().enumerate() {
-            let mut r = if *v > 0.0 { *v } else { 0.0 };
+            let mut r = if !relu || *v > 0.0 { *v } else { 0.0 };
             if let Some((res, rc)) = residual {
                 r += res[(o % rc) * h * w + i];
             }
@@ -198,7 +200,7 @@ pub fn forward(
                 graph.tensors[r].channels,
             )
         });
-        let (mut out, pooled) = conv(c, &input, &w, b, residual);
+        let (mut out, pooled) = conv(c, &input, &w, b, residual, true);
         if let (Some(id), Some(mut p)) = (c.pool, pooled) {
             storage.round(&mut p);
             values[id] = Some(p);

@@ -1,0 +1,112 @@
+#version 460
+// variants: partial=OP:1 reduce=OP:2 bias=OP:3
+//
+// Weight and bias gradients of a 3x3 convolution (stride 1, zero padding 1), f32:
+//   dW[o][ci][ky][kx] = sum over pixels p of da[o][p] * x[ci][p + (ky - 1, kx - 1)]
+//   db[o]             = sum over pixels p of da[o][p]
+//
+// partial: a workgroup is a tile of 64 columns x `band` rows for 4 output channels and one input
+//   channel (gl_WorkGroupID = (tile, output-channel block, input channel)); its lane x sums its
+//   column down the band's rows (36 accumulators: 9 taps x 4 channels), then lane j < 36 adds the
+//   64 lanes' sums in lane order and writes the tile's partial sum [tile][o][ci][tap].
+// reduce: grad[offset + j] += ((partial[0][j] + partial[1][j]) + partial[2][j]) ...
+// bias: a workgroup per output channel; lane l sums pixels l, l + 64, ...; lane 0 adds the 64
+//   sums in lane order: grad[offset + o] += that.
+// Every sum starts at +0 and rounds each product and sum (no FMA); src/train/reference.rs
+// reproduces the order.
+
+layout(local_size_x = 64) in;
+
+layout(push_constant) uniform Push {
+    uvec4 u0;
+    uvec4 u1;
+} pc;
+
+#if OP == 1
+layout(std430, set = 0, binding = 0) readonly buffer Da { float da[]; };
+layout(std430, set = 0, binding = 1) readonly buffer X { float x_in[]; };
+layout(std430, set = 0, binding = 2) writeonly buffer Partial { float partial[]; };
+shared float sums[36][64];
+
+// u0 = (cin, cout, h, w), u1 = (band rows, column tiles)
+void main() {
+    uint cin = pc.u0.x, cout = pc.u0.y, h = pc.u0.z, w = pc.u0.w;
+    uint band = pc.u1.x, xtiles = pc.u1.y;
+    uint tile = gl_WorkGroupID.x;
+    uint ob = gl_WorkGroupID.y;
+    uint ci = gl_WorkGroupID.z;
+    uint lane = gl_LocalInvocationID.x;
+    uint x = (tile % xtiles) * 64u + lane;
+    uint y_begin = (tile / xtiles) * band;
+    uint y_end = min(y_begin + band, h);
+    precise vec4 acc[9];
+    for (uint k = 0u; k < 9u; ++k) acc[k] = vec4(0.0);
+    if (x < w) {
+        uint plane = ci * h;
+        uint pix = h * w;
+        bool left = x > 0u;
+        bool right = x + 1u < w;
+        for (uint y = y_begin; y < y_end; ++y) {
+            uint at = y * w + x;
+            vec4 d = vec4(da[(4u * ob) * pix + at], da[(4u * ob + 1u) * pix + at],
+                          da[(4u * ob + 2u) * pix + at], da[(4u * ob + 3u) * pix + at]);
+            for (uint ky = 0u; ky < 3u; ++ky) {
+                int yy = int(y) + int(ky) - 1;
+                bool row_in = yy >= 0 && yy < int(h);
+                uint row = (plane + uint(clamp(yy, 0, int(h) - 1))) * w;
+                // Padding is an exact +0, like the reference's.
+                float x0 = row_in && left ? x_in[row + x - 1u] : 0.0;
+                float x1 = row_in ? x_in[row + x] : 0.0;
+                float x2 = row_in && right ? x_in[row + x + 1u] : 0.0;
+                acc[3u * ky] = acc[3u * ky] + d * x0;
+                acc[3u * ky + 1u] = acc[3u * ky + 1u] + d * x1;
+                acc[3u * ky + 2u] = acc[3u * ky + 2u] + d * x2;
+            }
+        }
+    }
+    for (uint k = 0u; k < 9u; ++k) {
+        for (uint j = 0u; j < 4u; ++j) sums[j * 9u + k][lane] = acc[k][j];
+    }
+    barrier();
+    if (lane < 36u) {
+        uint j = lane / 9u, k = lane % 9u;
+        precise float s = sums[lane][0];
+        for (uint l = 1u; l < 64u; ++l) s = s + sums[lane][l];
+        uint o = 4u * ob + j;
+        partial[((tile * cout + o) * cin + ci) * 9u + k] = s;
+    }
+}
+#elif OP == 2
+layout(std430, set = 0, binding = 0) readonly buffer Partial { float partial[]; };
+layout(std430, set = 0, binding = 1) buffer Grad { float grad[]; };
+// u0 = (values, tiles, offset)
+void main() {
+    uint n = pc.u0.x, tiles = pc.u0.y;
+    uint j = (gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x) * 64u + gl_LocalInvocationID.x;
+    if (j >= n) return;
+    precise float s = partial[j];
+    for (uint t = 1u; t < tiles; ++t) s = s + partial[t * n + j];
+    precise float g = grad[pc.u0.z + j] + s;
+    grad[pc.u0.z + j] = g;
+}
+#elif OP == 3
+layout(std430, set = 0, binding = 0) readonly buffer Da { float da[]; };
+layout(std430, set = 0, binding = 1) buffer Grad { float grad[]; };
+shared float sums[64];
+// u0 = (channels, pixels, offset)
+void main() {
+    uint o = gl_WorkGroupID.x;
+    uint lane = gl_LocalInvocationID.x;
+    uint px = pc.u0.y;
+    precise float s = 0.0;
+    for (uint p = lane; p < px; p += 64u) s = s + da[o * px + p];
+    sums[lane] = s;
+    barrier();
+    if (lane == 0u) {
+        precise float t = sums[0];
+        for (uint l = 1u; l < 64u; ++l) t = t + sums[l];
+        precise float g = grad[pc.u0.z + o] + t;
+        grad[pc.u0.z + o] = g;
+    }
+}
+#endif

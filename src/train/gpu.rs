@@ -1,0 +1,815 @@
+//! The training step on Vulkan: the plan's ops (src/train/plan.rs) recorded for a whole
+//! minibatch into one command buffer (per sample: inputs copied in, forward, loss, backward
+//! accumulating into the flat gradient), then Adamax on the f32 master weights and the weights
+//! laid out again for the conv kernel, forward and transposed. One submission per minibatch.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use super::plan::{is_input, plan, relu_slot, wgrad_tiling, Op, ParamLayout, Slot};
+use super::reference::GROUP;
+use super::{Adamax, TrainError};
+use crate::gpu::{Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, Timeline};
+use crate::kernels::Kernel;
+use crate::net::{
+    conv_pipeline, record_conv, upsample_scale, Conv, ConvVariant, Graph, Input, Precision,
+    TensorDesc, Tuning,
+};
+
+/// One training sample, prepared: the normalised corners [16, H, W], the ranked volume images
+/// [K, H, W] for models with a volume branch, and the 32 target views [128, H, W].
+#[derive(Debug, Clone)]
+pub struct Sample {
+    pub corners: Vec<f32>,
+    pub rvi: Option<Vec<f32>>,
+    pub target: Vec<f32>,
+}
+
+const OPS_PUSH: u32 = 80;
+const WGRAD_PUSH: u32 = 32;
+const OPTIM_PUSH: u32 = 32;
+
+/// Workgroups of 64 for `n` elements, spread over x and y (x is limited per dimension).
+fn grid(n: usize) -> [u32; 3] {
+    let groups = n.div_ceil(GROUP).max(1) as u32;
+    let x = groups.min(32768);
+    [x, groups.div_ceil(x), 1]
+}
+
+fn push(words: &[u32], floats: &[f32], len: u32) -> Vec<u8> {
+    let mut p: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+    p.extend(floats.iter().flat_map(|f| f.to_le_bytes()));
+    p.resize(len as usize, 0);
+    p
+}
+
+/// The f32 master weights, Adamax's moments and its step count.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainState {
+    pub params: Vec<f32>,
+    /// First moments.
+    pub m: Vec<f32>,
+    /// Infinity norms.
+    pub u: Vec<f32>,
+    pub step: u64,
+}
+
+/// A network's training state on a device.
+pub struct GpuTrainer {
+    /// First, so it is dropped first: its Drop waits for the queue before the buffers go.
+    commands: Commands,
+    device: Arc<Device>,
+    adamax: Adamax,
+    /// Adamax steps taken.
+    step: u64,
+    res: Resources,
+    staging: Buffer,
+    readback: Buffer,
+    timeline: Timeline,
+}
+
+/// What the recorded ops read and write.
+struct Resources {
+    graph: Graph,
+    ops: Vec<Op>,
+    layout: ParamLayout,
+    tuning: Tuning,
+    norm: ([f32; 4], [f32; 4]),
+    conv: HashMap<ConvVariant, ComputePipeline>,
+    conv_linear: ComputePipeline,
+    kernels: HashMap<Kernel, ComputePipeline>,
+    tensors: Vec<Buffer>,
+    grads_t: Vec<Buffer>,
+    extra: HashMap<Slot, Buffer>,
+    partial: Buffer,
+    target: Buffer,
+    fwd_w: Vec<Buffer>,
+    bwd_w: Vec<Option<Buffer>>,
+    bias: Vec<Buffer>,
+    zero_bias: Buffer,
+    params: Buffer,
+    grads: Buffer,
+    m: Buffer,
+    u: Buffer,
+    loss_partials: Buffer,
+    unused: Buffer,
+}
+
+fn kernel_desc(kernel: Kernel) -> PipelineDesc {
+    let (bindings, push) = match kernel {
+        Kernel::TrainOpsUpsample
+        | Kernel::TrainOpsUpsampleBack
+        | Kernel::TrainOpsTileSum
+        | Kernel::TrainOpsAdd => (2, OPS_PUSH),
+        Kernel::TrainOpsResidualAdd => (3, OPS_PUSH),
+        Kernel::TrainOpsReluBack => (5, OPS_PUSH),
+        Kernel::TrainOpsL1Loss => (4, OPS_PUSH),
+        Kernel::WgradPartial => (3, WGRAD_PUSH),
+        Kernel::WgradReduce | Kernel::WgradBias => (2, WGRAD_PUSH),
+        Kernel::OptimAdamax => (4, OPTIM_PUSH),
+        _ => (3, OPTIM_PUSH), // OptimLayout
+    };
+    PipelineDesc {
+        kernel,
+        bindings,
+        push_constant_bytes: push,
+        spec: vec![],
+    }
+}
+
+const KERNELS: [Kernel; 12] = [
+    Kernel::TrainOpsUpsample,
+    Kernel::TrainOpsUpsampleBack,
+    Kernel::TrainOpsResidualAdd,
+    Kernel::TrainOpsReluBack,
+    Kernel::TrainOpsTileSum,
+    Kernel::TrainOpsAdd,
+    Kernel::TrainOpsL1Loss,
+    Kernel::WgradPartial,
+    Kernel::WgradReduce,
+    Kernel::WgradBias,
+    Kernel::OptimAdamax,
+    Kernel::OptimLayout,
+];
+
+impl GpuTrainer {
+    /// A trainer for `graph` starting from the flat parameters `params` (ParamLayout order),
+    /// with the data normalisation `norm` (mean, std per RGBA channel).
+    pub fn new(
+        device: &Arc<Device>,
+        graph: Graph,
+        params: &[f32],
+        norm: ([f32; 4], [f32; 4]),
+        adamax: Adamax,
+    ) -> Result<Self, TrainError> {
+        let layout = ParamLayout::of(&graph);
+        if params.len() != layout.len {
+            return Err(TrainError::Invalid(format!(
+                "{} parameters given, the {} network has {}",
+                params.len(),
+                graph.model.name(),
+                layout.len
+            )));
+        }
+        let ops = plan(&graph);
+        let tuning = Tuning::for_device(device);
+        let limit = device.caps().max_binding_bytes();
+        let storage = |name: &str, floats: usize| -> Result<Buffer, TrainError> {
+            let bytes = 4 * floats as u64;
+            if bytes > limit {
+                return Err(TrainError::Invalid(format!(
+                    "{name} needs {bytes} bytes, above the device's storage-binding limit of {limit}: train at a smaller size"
+                )));
+            }
+            Ok(Buffer::new(device, name, bytes, BufferUsage::Storage)?)
+        };
+        let mut conv = HashMap::new();
+        for c in &graph.convs {
+            let v = ConvVariant {
+                upsample: false,
+                write_out: true,
+                residual: false,
+                ..ConvVariant::of(c)
+            };
+            if let std::collections::hash_map::Entry::Vacant(e) = conv.entry(v) {
+                e.insert(conv_pipeline(device, tuning, v, Precision::F32, true)?);
+            }
+        }
+        let linear = ConvVariant {
+            upsample: false,
+            pool: false,
+            residual: false,
+            write_out: true,
+        };
+        let conv_linear = conv_pipeline(device, tuning, linear, Precision::F32, false)?;
+        let mut kernels = HashMap::new();
+        for k in KERNELS {
+            kernels.insert(k, ComputePipeline::new(device, &kernel_desc(k))?);
+        }
+        let tensors = graph
+            .tensors
+            .iter()
+            .map(|t| storage(&t.name, t.len()))
+            .collect::<Result<Vec<_>, _>>()?;
+        let grads_t = graph
+            .tensors
+            .iter()
+            .map(|t| storage(&format!("grad {}", t.name), t.len()))
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut extra = HashMap::new();
+        let (mut max_out, mut max_in, mut max_partial) = (1, 1, 1);
+        for (k, c) in graph.convs.iter().enumerate() {
+            let px = c.height * c.width;
+            if let Slot::Relu(_) = relu_slot(k, c) {
+                extra.insert(
+                    Slot::Relu(k),
+                    storage(&format!("{} relu", c.name), c.cout * px)?,
+                );
+            }
+            if let Input::Upsampled(_) = c.input {
+                extra.insert(Slot::Up(k), storage(&format!("{} up", c.name), c.cin * px)?);
+            }
+            let (_, xt, yt) = wgrad_tiling(c.height, c.width);
+            max_out = max_out.max(c.cout * px);
+            max_in = max_in.max(c.cin * px);
+            max_partial = max_partial.max(xt * yt * c.cout * c.cin * 9);
+        }
+        extra.insert(Slot::Dv, storage("dv", max_out)?);
+        extra.insert(Slot::Da, storage("da", max_out)?);
+        extra.insert(Slot::Dx, storage("dx", max_in)?);
+        let out_len = graph.tensors[graph.output].len();
+        let loss_groups = grid(out_len);
+        let n_partials = (loss_groups[0] * loss_groups[1]) as usize;
+        let mut fwd_w = Vec::new();
+        let mut bwd_w = Vec::new();
+        let mut bias = Vec::new();
+        for c in &graph.convs {
+            // 64 vectors of padding after the weights: conv3x3.comp's lanes load past the end.
+            let w_len = c.cout * c.cin * 9 + 64 * 4;
+            fwd_w.push(storage(&c.name, w_len)?);
+            bwd_w.push(if is_input(&graph, c.input.tensor()) {
+                None
+            } else {
+                Some(storage(&format!("{} transposed", c.name), w_len)?)
+            });
+            bias.push(storage(&format!("{} bias", c.name), c.cout)?);
+        }
+        let max_cin = graph.convs.iter().map(|c| c.cin).max().unwrap_or(1);
+        let res = Resources {
+            ops,
+            tuning,
+            norm,
+            conv,
+            conv_linear,
+            kernels,
+            tensors,
+            grads_t,
+            extra,
+            partial: storage("wgrad partials", max_partial)?,
+            target: storage("target", out_len)?,
+            fwd_w,
+            bwd_w,
+            bias,
+            zero_bias: storage("zero bias", max_cin)?,
+            params: storage("master weights", layout.len)?,
+            grads: storage("gradients", layout.len)?,
+            m: storage("adamax m", layout.len)?,
+            u: storage("adamax u", layout.len)?,
+            loss_partials: storage("loss partials", n_partials)?,
+            unused: Buffer::new(device, "unused binding", 16, BufferUsage::Storage)?,
+            layout,
+            graph,
+        };
+        let mut t = GpuTrainer {
+            commands: Commands::new(device)?,
+            device: device.clone(),
+            adamax,
+            step: 0,
+            res,
+            staging: Buffer::new(device, "train staging", 16, BufferUsage::Upload)?,
+            readback: Buffer::new(device, "train readback", 16, BufferUsage::Readback)?,
+            timeline: Timeline::new(device)?,
+        };
+        t.set_state(params, None, 0)?;
+        Ok(t)
+    }
+
+    pub fn graph(&self) -> &Graph {
+        &self.res.graph
+    }
+
+    pub fn layout(&self) -> &ParamLayout {
+        &self.res.layout
+    }
+
+    /// Adamax steps taken.
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    /// Replaces the master weights (and the Adamax moments, zero when None) and the step count.
+    pub fn set_state(
+        &mut self,
+        params: &[f32],
+        moments: Option<(&[f32], &[f32])>,
+        step: u64,
+    ) -> Result<(), TrainError> {
+        let n = self.res.layout.len;
+        let ok = params.len() == n && moments.is_none_or(|(m, u)| m.len() == n && u.len() == n);
+        if !ok {
+            return Err(TrainError::Invalid(format!(
+                "training state of the wrong size: the network has {n} parameters"
+            )));
+        }
+        let zeros = vec![0.0f32; n];
+        let (m, u) = moments.unwrap_or((&zeros, &zeros));
+        let mut bytes: Vec<u8> = Vec::with_capacity(12 * n);
+        for part in [params, m, u] {
+            bytes.extend_from_slice(bytemuck::cast_slice(part));
+        }
+        self.ensure_staging(bytes.len())?;
+        self.stage(&bytes)?;
+        let b = 4 * n as u64;
+        let cmds = self.commands.begin()?;
+        cmds.copy(&self.staging, 0, &self.res.params, 0, b)
+            .copy(&self.staging, b, &self.res.m, 0, b)
+            .copy(&self.staging, 2 * b, &self.res.u, 0, b)
+            .fill(&self.res.zero_bias, 0, self.res.zero_bias.size(), 0);
+        for (k, w) in self.res.fwd_w.iter().enumerate() {
+            cmds.fill(w, 0, w.size(), 0);
+            if let Some(bw) = &self.res.bwd_w[k] {
+                cmds.fill(bw, 0, bw.size(), 0);
+            }
+        }
+        cmds.barrier();
+        self.res.record_layout(cmds)?;
+        self.commands.submit_and_wait(&mut self.timeline)?;
+        self.step = step;
+        Ok(())
+    }
+
+    /// The master weights and the Adamax moments.
+    pub fn state(&mut self) -> Result<TrainState, TrainError> {
+        let n = 4 * self.res.layout.len as u64;
+        self.ensure_readback(3 * n)?;
+        let cmds = self.commands.begin()?;
+        cmds.copy(&self.res.params, 0, &self.readback, 0, n)
+            .copy(&self.res.m, 0, &self.readback, n, n)
+            .copy(&self.res.u, 0, &self.readback, 2 * n, n);
+        self.commands.submit_and_wait(&mut self.timeline)?;
+        let all = self.read_floats(3 * self.res.layout.len)?;
+        let (p, rest) = all.split_at(self.res.layout.len);
+        let (m, u) = rest.split_at(self.res.layout.len);
+        Ok(TrainState {
+            params: p.to_vec(),
+            m: m.to_vec(),
+            u: u.to_vec(),
+            step: self.step,
+        })
+    }
+
+    /// One minibatch: gradients of the mean L1 loss over the batch, then an Adamax step. Returns
+    /// the mean absolute error per output value of each sample (before the step).
+    pub fn train_batch(&mut self, batch: &[Sample]) -> Result<Vec<f64>, TrainError> {
+        self.run(batch, true).map(|(l, _)| l)
+    }
+
+    /// The gradient of the mean L1 loss over `batch` (no step taken) and each sample's mean
+    /// absolute error; the per-tensor gradients of the last sample stay readable through
+    /// `tensor_gradient`.
+    pub fn gradients(&mut self, batch: &[Sample]) -> Result<(Vec<f32>, Vec<f64>), TrainError> {
+        let (losses, _) = self.run(batch, false)?;
+        let n = 4 * self.res.layout.len as u64;
+        self.ensure_readback(n)?;
+        self.commands
+            .begin()?
+            .copy(&self.res.grads, 0, &self.readback, 0, n);
+        self.commands.submit_and_wait(&mut self.timeline)?;
+        Ok((self.read_floats(self.res.layout.len)?, losses))
+    }
+
+    /// The gradient of graph tensor `t` from the last sample run.
+    pub fn tensor_gradient(&mut self, t: usize) -> Result<Vec<f32>, TrainError> {
+        let len = self.res.graph.tensors[t].len();
+        self.ensure_readback(4 * len as u64)?;
+        self.commands
+            .begin()?
+            .copy(&self.res.grads_t[t], 0, &self.readback, 0, 4 * len as u64);
+        self.commands.submit_and_wait(&mut self.timeline)?;
+        self.read_floats(len)
+    }
+
+    fn read_floats(&self, n: usize) -> Result<Vec<f32>, TrainError> {
+        let bytes = self
+            .readback
+            .mapped()
+            .ok_or_else(|| TrainError::Invalid("readback memory is not host-visible".into()))?;
+        Ok(bytemuck::cast_slice::<u8, f32>(&bytes[..4 * n]).to_vec())
+    }
+
+    fn ensure_staging(&mut self, bytes: usize) -> Result<(), TrainError> {
+        if self.staging.size() < bytes as u64 {
+            self.commands.wait_pending()?;
+            self.staging = Buffer::new(
+                &self.device,
+                "train staging",
+                bytes as u64,
+                BufferUsage::Upload,
+            )?;
+        }
+        Ok(())
+    }
+
+    fn ensure_readback(&mut self, bytes: u64) -> Result<(), TrainError> {
+        if self.readback.size() < bytes {
+            self.commands.wait_pending()?;
+            self.readback =
+                Buffer::new(&self.device, "train readback", bytes, BufferUsage::Readback)?;
+        }
+        Ok(())
+    }
+
+    fn stage(&mut self, bytes: &[u8]) -> Result<(), TrainError> {
+        self.commands.wait_pending()?;
+        self.staging
+            .mapped_mut()
+            .ok_or_else(|| TrainError::Invalid("staging memory is not host-visible".into()))?
+            [..bytes.len()]
+            .copy_from_slice(bytes);
+        Ok(())
+    }
+
+    /// Records and runs forward + backward for every sample, then (with `update`) Adamax.
+    fn run(&mut self, batch: &[Sample], update: bool) -> Result<(Vec<f64>, ()), TrainError> {
+        if batch.is_empty() {
+            return Err(TrainError::Invalid("an empty minibatch".into()));
+        }
+        let g = self.res.graph.clone();
+        // Staging: per sample its corners, ranked volume images and target.
+        let mut bytes = Vec::new();
+        let mut copies = Vec::new();
+        for s in batch {
+            let mut list = vec![(Some(g.corners), &s.corners)];
+            g.check_input(g.corners, s.corners.len())
+                .map_err(TrainError::Invalid)?;
+            match (g.rvi, &s.rvi) {
+                (Some(id), Some(r)) => {
+                    g.check_input(id, r.len()).map_err(TrainError::Invalid)?;
+                    list.push((Some(id), r));
+                }
+                (Some(_), None) => {
+                    return Err(TrainError::Invalid(
+                        "the model needs ranked volume images".into(),
+                    ))
+                }
+                _ => {}
+            }
+            if s.target.len() != g.tensors[g.output].len() {
+                return Err(TrainError::Invalid(format!(
+                    "a target of {} values, the network puts out {}",
+                    s.target.len(),
+                    g.tensors[g.output].len()
+                )));
+            }
+            list.push((None, &s.target));
+            let mut sample = Vec::new();
+            for (id, data) in list {
+                sample.push((id, bytes.len() as u64, 4 * data.len() as u64));
+                bytes.extend_from_slice(bytemuck::cast_slice(data));
+            }
+            copies.push(sample);
+        }
+        self.ensure_staging(bytes.len())?;
+        self.stage(&bytes)?;
+        let partials_per_sample = (self.res.loss_partials.size() / 4) as usize;
+        self.ensure_readback(4 * (partials_per_sample * batch.len()) as u64)?;
+        let scale = 1.0 / (batch.len() * g.tensors[g.output].len()) as f32;
+
+        let cmds = self.commands.begin()?;
+        cmds.fill(&self.res.grads, 0, self.res.grads.size(), 0);
+        for (b, sample) in copies.iter().enumerate() {
+            for &(id, offset, len) in sample {
+                let dst = id.map_or(&self.res.target, |t| &self.res.tensors[t]);
+                cmds.copy(&self.staging, offset, dst, 0, len);
+            }
+            for gt in &self.res.grads_t {
+                cmds.fill(gt, 0, gt.size(), 0);
+            }
+            cmds.barrier();
+            for op in self.res.ops.iter() {
+                self.res.record_op(cmds, *op, scale)?;
+                cmds.barrier();
+            }
+            let bytes = self.res.loss_partials.size();
+            cmds.copy(
+                &self.res.loss_partials,
+                0,
+                &self.readback,
+                b as u64 * bytes,
+                bytes,
+            )
+            .barrier();
+        }
+        if update {
+            self.step += 1;
+            let a = self.adamax;
+            let n = self.res.layout.len;
+            let p = push(
+                &[n as u32, 0, 0, 0],
+                &[a.beta1, a.beta2, a.eps, a.corrected_lr(self.step)],
+                OPTIM_PUSH,
+            );
+            cmds.dispatch(
+                &self.res.kernels[&Kernel::OptimAdamax],
+                &[&self.res.params, &self.res.grads, &self.res.m, &self.res.u],
+                &p,
+                grid(n),
+            )?
+            .barrier();
+            self.res.record_layout(cmds)?;
+        }
+        self.commands.submit_and_wait(&mut self.timeline)?;
+        let all = self.read_floats(partials_per_sample * batch.len())?;
+        let per_value = self.res.graph.tensors[self.res.graph.output].len() as f64;
+        let losses = all
+            .chunks(partials_per_sample)
+            .map(|c| c.iter().map(|&v| f64::from(v)).sum::<f64>() / per_value)
+            .collect();
+        Ok((losses, ()))
+    }
+}
+
+impl Resources {
+    /// The master weights into the conv kernel's layouts (and the biases copied out).
+    fn record_layout(&self, cmds: &mut Commands) -> Result<(), TrainError> {
+        for (k, c) in self.graph.convs.iter().enumerate() {
+            let (wo, bo) = self.layout.offsets[k];
+            let bw = self.bwd_w[k].as_ref();
+            let p = push(
+                &[
+                    c.cout as u32,
+                    c.cin as u32,
+                    wo as u32,
+                    u32::from(bw.is_some()),
+                ],
+                &[],
+                OPTIM_PUSH,
+            );
+            cmds.dispatch(
+                &self.kernels[&Kernel::OptimLayout],
+                &[&self.params, &self.fwd_w[k], bw.unwrap_or(&self.unused)],
+                &p,
+                grid(c.cout * c.cin * 9),
+            )?;
+            cmds.copy(
+                &self.params,
+                4 * bo as u64,
+                &self.bias[k],
+                0,
+                4 * c.cout as u64,
+            );
+        }
+        cmds.barrier();
+        Ok(())
+    }
+
+    fn slot(&self, s: Slot) -> &Buffer {
+        match s {
+            Slot::Tensor(t) => &self.tensors[t],
+            Slot::Grad(t) => &self.grads_t[t],
+            other => &self.extra[&other],
+        }
+    }
+
+    fn ops_push(&self, u0: [usize; 4], floats: [f32; 4]) -> Vec<u8> {
+        let words: Vec<u32> = u0.iter().map(|&v| v as u32).collect();
+        let mut f = floats.to_vec();
+        f.extend_from_slice(&self.norm.0);
+        f.extend_from_slice(&self.norm.1);
+        let mut p = push(&words, &[], 32);
+        p.extend(f.iter().flat_map(|v| v.to_le_bytes()));
+        p
+    }
+
+    fn record_op(&self, cmds: &mut Commands, op: Op, scale: f32) -> Result<(), TrainError> {
+        let g = &self.graph;
+        let k = |kernel: Kernel| &self.kernels[&kernel];
+        match op {
+            Op::Upsample { conv, src } => {
+                let d = &g.tensors[src];
+                let c = &g.convs[conv];
+                let p = self.ops_push(
+                    [d.channels, d.height, d.width, 0],
+                    [
+                        upsample_scale(d.height, c.height),
+                        upsample_scale(d.width, c.width),
+                        0.0,
+                        0.0,
+                    ],
+                );
+                cmds.dispatch(
+                    k(Kernel::TrainOpsUpsample),
+                    &[self.slot(Slot::Tensor(src)), self.slot(Slot::Up(conv))],
+                    &p,
+                    grid(d.channels * c.height * c.width),
+                )?;
+            }
+            Op::Conv { conv, input } => {
+                let c = &g.convs[conv];
+                let v = ConvVariant {
+                    upsample: false,
+                    write_out: true,
+                    residual: false,
+                    ..ConvVariant::of(c)
+                };
+                let plain = Conv {
+                    input: Input::Plain(0),
+                    residual: None,
+                    ..c.clone()
+                };
+                let src = TensorDesc {
+                    name: String::new(),
+                    channels: c.cin,
+                    height: c.height,
+                    width: c.width,
+                };
+                let pool = c.pool.map_or(&self.unused, |t| &self.tensors[t]);
+                record_conv(
+                    cmds,
+                    &self.conv[&v],
+                    self.tuning,
+                    &plain,
+                    &src,
+                    1,
+                    &[
+                        self.slot(input),
+                        &self.fwd_w[conv],
+                        &self.bias[conv],
+                        self.slot(relu_slot(conv, c)),
+                        pool,
+                        &self.unused,
+                    ],
+                )?;
+            }
+            Op::ResidualAdd { conv } => {
+                let c = &g.convs[conv];
+                let res = c.residual.expect("planned for a residual");
+                let out = c.output.expect("a residual conv has an output");
+                let px = c.height * c.width;
+                let p = self.ops_push([c.cout, px, g.tensors[res].channels, 0], [0.0; 4]);
+                cmds.dispatch(
+                    k(Kernel::TrainOpsResidualAdd),
+                    &[
+                        self.slot(Slot::Relu(conv)),
+                        self.slot(Slot::Tensor(res)),
+                        self.slot(Slot::Tensor(out)),
+                    ],
+                    &p,
+                    grid(c.cout * px),
+                )?;
+            }
+            Op::Loss => {
+                let n = g.tensors[g.output].len();
+                let p = self.ops_push([n, g.height * g.width, 0, 0], [scale, 0.0, 0.0, 0.0]);
+                cmds.dispatch(
+                    k(Kernel::TrainOpsL1Loss),
+                    &[
+                        self.slot(Slot::Tensor(g.output)),
+                        &self.target,
+                        self.slot(Slot::Grad(g.output)),
+                        &self.loss_partials,
+                    ],
+                    &p,
+                    grid(n),
+                )?;
+            }
+            Op::ReluBack { conv } => {
+                let c = &g.convs[conv];
+                let flags = usize::from(c.output.is_some())
+                    | (usize::from(c.pool.is_some()) << 1)
+                    | (usize::from(c.residual.is_some()) << 2);
+                let p = self.ops_push([c.cout, c.height, c.width, flags], [0.0; 4]);
+                let grad_of = |t: Option<usize>| t.map_or(&self.unused, |t| &self.grads_t[t]);
+                cmds.dispatch(
+                    k(Kernel::TrainOpsReluBack),
+                    &[
+                        grad_of(c.output),
+                        grad_of(c.pool),
+                        self.slot(relu_slot(conv, c)),
+                        self.slot(Slot::Dv),
+                        self.slot(Slot::Da),
+                    ],
+                    &p,
+                    grid(c.cout * c.height * c.width),
+                )?;
+            }
+            Op::TileSum { conv } => {
+                let c = &g.convs[conv];
+                let res = c.residual.expect("planned for a residual");
+                let rc = g.tensors[res].channels;
+                let px = c.height * c.width;
+                let p = self.ops_push([rc, px, c.cout / rc, 0], [0.0; 4]);
+                cmds.dispatch(
+                    k(Kernel::TrainOpsTileSum),
+                    &[self.slot(Slot::Dv), self.slot(Slot::Grad(res))],
+                    &p,
+                    grid(rc * px),
+                )?;
+            }
+            Op::BiasGrad { conv } => {
+                let c = &g.convs[conv];
+                let bo = self.layout.offsets[conv].1;
+                let p = push(
+                    &[c.cout as u32, (c.height * c.width) as u32, bo as u32, 0],
+                    &[],
+                    WGRAD_PUSH,
+                );
+                cmds.dispatch(
+                    k(Kernel::WgradBias),
+                    &[self.slot(Slot::Da), &self.grads],
+                    &p,
+                    [c.cout as u32, 1, 1],
+                )?;
+            }
+            Op::WeightGrad { conv, input } => {
+                let c = &g.convs[conv];
+                let (band, xt, yt) = wgrad_tiling(c.height, c.width);
+                let p = push(
+                    &[
+                        c.cin as u32,
+                        c.cout as u32,
+                        c.height as u32,
+                        c.width as u32,
+                        band as u32,
+                        xt as u32,
+                    ],
+                    &[],
+                    WGRAD_PUSH,
+                );
+                cmds.dispatch(
+                    k(Kernel::WgradPartial),
+                    &[self.slot(Slot::Da), self.slot(input), &self.partial],
+                    &p,
+                    [(xt * yt) as u32, (c.cout / 4) as u32, c.cin as u32],
+                )?
+                .barrier();
+                let n = c.cout * c.cin * 9;
+                let wo = self.layout.offsets[conv].0;
+                let p = push(&[n as u32, (xt * yt) as u32, wo as u32, 0], &[], WGRAD_PUSH);
+                cmds.dispatch(
+                    k(Kernel::WgradReduce),
+                    &[&self.partial, &self.grads],
+                    &p,
+                    grid(n),
+                )?;
+            }
+            Op::InputGrad { conv } => {
+                let c = &g.convs[conv];
+                let transposed = Conv {
+                    cin: c.cout,
+                    cout: c.cin,
+                    input: Input::Plain(0),
+                    output: Some(0),
+                    pool: None,
+                    residual: None,
+                    ..c.clone()
+                };
+                let src = TensorDesc {
+                    name: String::new(),
+                    channels: c.cout,
+                    height: c.height,
+                    width: c.width,
+                };
+                let bw = self.bwd_w[conv].as_ref().ok_or_else(|| {
+                    TrainError::Invalid(format!("{}: no transposed weights", c.name))
+                })?;
+                record_conv(
+                    cmds,
+                    &self.conv_linear,
+                    self.tuning,
+                    &transposed,
+                    &src,
+                    1,
+                    &[
+                        self.slot(Slot::Da),
+                        bw,
+                        &self.zero_bias,
+                        self.slot(Slot::Dx),
+                        &self.unused,
+                        &self.unused,
+                    ],
+                )?;
+            }
+            Op::AddGrad { dst } => {
+                let n = g.tensors[dst].len();
+                let p = self.ops_push([n, 0, 0, 0], [0.0; 4]);
+                cmds.dispatch(
+                    k(Kernel::TrainOpsAdd),
+                    &[self.slot(Slot::Dx), self.slot(Slot::Grad(dst))],
+                    &p,
+                    grid(n),
+                )?;
+            }
+            Op::UpsampleBack { conv, src } => {
+                let d = &g.tensors[src];
+                let c = &g.convs[conv];
+                let p = self.ops_push(
+                    [d.channels, d.height, d.width, 0],
+                    [
+                        upsample_scale(d.height, c.height),
+                        upsample_scale(d.width, c.width),
+                        0.0,
+                        0.0,
+                    ],
+                );
+                cmds.dispatch(
+                    k(Kernel::TrainOpsUpsampleBack),
+                    &[self.slot(Slot::Dx), self.slot(Slot::Grad(src))],
+                    &p,
+                    grid(d.len()),
+                )?;
+            }
+        }
+        Ok(())
+    }
+}

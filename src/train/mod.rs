@@ -1,0 +1,50 @@
+//! Training the LFSN networks on the engine's kernels (SPEC §4): the step as a plan of ops
+//! (forward with the ReLU outputs kept, L1 loss on the 32 synthesised views, backward of every
+//! op), run on Vulkan (`GpuTrainer`) with a bit-exact Rust twin (`reference`), Adamax on f32
+//! master weights, and the loop over a data set with checkpoints, evaluation and a curve.
+
+mod gpu;
+mod plan;
+pub mod reference;
+
+pub use gpu::{GpuTrainer, Sample, TrainState};
+pub use plan::{plan, relu_slot, wgrad_tiling, Op, ParamLayout, Slot};
+
+/// Errors of training.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("{0}")]
+    Invalid(String),
+    #[error(transparent)]
+    Net(#[from] crate::net::NetError),
+    #[error(transparent)]
+    Gpu(#[from] crate::gpu::GpuError),
+}
+
+/// Adamax's settings (the paper's: lr 0.002, betas 0.9 and 0.999).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Adamax {
+    pub lr: f32,
+    pub beta1: f32,
+    pub beta2: f32,
+    pub eps: f32,
+}
+
+impl Default for Adamax {
+    fn default() -> Self {
+        Adamax {
+            lr: 0.002,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+        }
+    }
+}
+
+impl Adamax {
+    /// lr / (1 - beta1^t), the bias-corrected step of update t (from 1), computed in f64.
+    pub fn corrected_lr(&self, t: u64) -> f32 {
+        let b1 = f64::from(self.beta1);
+        (f64::from(self.lr) / (1.0 - b1.powi(t.min(i32::MAX as u64) as i32))) as f32
+    }
+}

@@ -1,0 +1,172 @@
+//! One training step of a graph as a list of ops over named buffers: the forward pass as
+//! training needs it (the ReLU outputs kept, upsampled inputs materialised for the weight
+//! gradients), the L1 loss, and the backward pass in reverse graph order. Both backends walk
+//! the same list, so gradients are accumulated in the same order on both.
+
+use std::collections::BTreeMap;
+
+use crate::net::{Conv, Graph, Input, NetError, TensorId, WeightType, Weights};
+
+/// A buffer of the step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Slot {
+    /// A graph tensor's values.
+    Tensor(TensorId),
+    /// Convolution k's ReLU output, where it differs from its output tensor (a residual is
+    /// added after it, or only the pooled output is a tensor).
+    Relu(usize),
+    /// Convolution k's upsampled input.
+    Up(usize),
+    /// The gradient of a graph tensor.
+    Grad(TensorId),
+    /// Scratch: the gradient of the current convolution's output (before the ReLU's backward),
+    /// after it (`Da`), and of its input (`Dx`).
+    Dv,
+    Da,
+    Dx,
+}
+
+/// One op of the step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Op {
+    /// `Up(conv)` = the align_corners x2 upsampling of `Tensor(src)`.
+    Upsample { conv: usize, src: TensorId },
+    /// Convolution + bias + ReLU into `relu_slot(conv)` (and its pooled tensor).
+    Conv { conv: usize, input: Slot },
+    /// `Tensor(output)` = `Relu(conv)` + the tiled residual.
+    ResidualAdd { conv: usize },
+    /// L1 loss of the de-normalised output against the target; writes `Grad(output)`.
+    Loss,
+    /// `Dv` (when the conv has a residual) and `Da` from the output's gradients.
+    ReluBack { conv: usize },
+    /// `Grad(residual)` += the tiles of `Dv`.
+    TileSum { conv: usize },
+    /// The bias gradient from `Da`.
+    BiasGrad { conv: usize },
+    /// The weight gradient from `Da` and the conv's input.
+    WeightGrad { conv: usize, input: Slot },
+    /// `Dx` = the transposed convolution of `Da`.
+    InputGrad { conv: usize },
+    /// `Grad(dst)` += `Dx`.
+    AddGrad { dst: TensorId },
+    /// `Grad(src)` += the upsampling's backward of `Dx`.
+    UpsampleBack { conv: usize, src: TensorId },
+}
+
+/// Where convolution `k` leaves its ReLU output.
+pub fn relu_slot(k: usize, c: &Conv) -> Slot {
+    match (c.output, c.residual) {
+        (Some(t), None) => Slot::Tensor(t),
+        _ => Slot::Relu(k),
+    }
+}
+
+/// Whether a tensor is one of the network's inputs (no gradient flows into it).
+pub fn is_input(g: &Graph, t: TensorId) -> bool {
+    t == g.corners || Some(t) == g.rvi
+}
+
+/// The ops of one training step of `g`.
+pub fn plan(g: &Graph) -> Vec<Op> {
+    let mut ops = Vec::new();
+    let input_slot = |k: usize, c: &Conv| match c.input {
+        Input::Plain(t) => Slot::Tensor(t),
+        Input::Upsampled(_) => Slot::Up(k),
+    };
+    for (k, c) in g.convs.iter().enumerate() {
+        if let Input::Upsampled(src) = c.input {
+            ops.push(Op::Upsample { conv: k, src });
+        }
+        ops.push(Op::Conv {
+            conv: k,
+            input: input_slot(k, c),
+        });
+        if c.residual.is_some() {
+            ops.push(Op::ResidualAdd { conv: k });
+        }
+    }
+    ops.push(Op::Loss);
+    for (k, c) in g.convs.iter().enumerate().rev() {
+        ops.push(Op::ReluBack { conv: k });
+        if c.residual.is_some() {
+            ops.push(Op::TileSum { conv: k });
+        }
+        ops.push(Op::BiasGrad { conv: k });
+        ops.push(Op::WeightGrad {
+            conv: k,
+            input: input_slot(k, c),
+        });
+        if !is_input(g, c.input.tensor()) {
+            ops.push(Op::InputGrad { conv: k });
+            ops.push(match c.input {
+                Input::Plain(t) => Op::AddGrad { dst: t },
+                Input::Upsampled(src) => Op::UpsampleBack { conv: k, src },
+            });
+        }
+    }
+    ops
+}
+
+/// Where each convolution's weight and bias sit in the flat parameter vector (graph order,
+/// weight [out, in, 3, 3] then bias).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ParamLayout {
+    /// Per convolution: (weight offset, bias offset).
+    pub offsets: Vec<(usize, usize)>,
+    pub len: usize,
+}
+
+impl ParamLayout {
+    pub fn of(g: &Graph) -> Self {
+        let mut offsets = Vec::with_capacity(g.convs.len());
+        let mut at = 0;
+        for c in &g.convs {
+            let w = at;
+            at += c.cout * c.cin * 9;
+            offsets.push((w, at));
+            at += c.cout;
+        }
+        ParamLayout { offsets, len: at }
+    }
+
+    /// The flat parameters of `weights` for graph `g`.
+    pub fn flatten(&self, g: &Graph, weights: &Weights) -> Result<Vec<f32>, NetError> {
+        let mut flat = vec![0.0f32; self.len];
+        for (c, &(wo, bo)) in g.convs.iter().zip(&self.offsets) {
+            let (w, b) = weights.conv(&c.name)?;
+            flat[wo..wo + w.len()].copy_from_slice(w);
+            flat[bo..bo + b.len()].copy_from_slice(b);
+        }
+        Ok(flat)
+    }
+
+    /// Weights of graph `g` from flat parameters, with the normalisation `norm` (mean, std).
+    pub fn weights(&self, g: &Graph, params: &[f32], norm: ([f32; 4], [f32; 4])) -> Weights {
+        let mut tensors = BTreeMap::new();
+        for (c, &(wo, bo)) in g.convs.iter().zip(&self.offsets) {
+            let n = c.cout * c.cin * 9;
+            tensors.insert(
+                format!("{}.weight", c.name),
+                (vec![c.cout, c.cin, 3, 3], params[wo..wo + n].to_vec()),
+            );
+            tensors.insert(
+                format!("{}.bias", c.name),
+                (vec![c.cout], params[bo..bo + c.cout].to_vec()),
+            );
+        }
+        Weights {
+            model: g.model,
+            rvi_count: g.rvi_channels,
+            norm_mean: norm.0,
+            norm_std: norm.1,
+            tensors,
+            stored_as: WeightType::F32,
+        }
+    }
+}
+
+/// Rows a weight-gradient workgroup sums (kernels/wgrad.comp) and the column tiles of 64.
+pub fn wgrad_tiling(height: usize, width: usize) -> (usize, usize, usize) {
+    let band = height.min(32);
+    (band, width.div_ceil(64), height.div_ceil(band))
+}
