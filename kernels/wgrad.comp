@@ -1,17 +1,21 @@
 #version 460
-// variants: partial=OP:1 reduce=OP:2 bias=OP:3
+// variants: partial=OP:1 reduce=OP:2 bias=OP:3 by_channel=OP:4
 //
 // Weight and bias gradients of a 3x3 convolution (stride 1, zero padding 1), f32:
 //   dW[o][ci][ky][kx] = sum over pixels p of da[o][p] * x[ci][p + (ky - 1, kx - 1)]
 //   db[o]             = sum over pixels p of da[o][p]
 //
 // partial: a workgroup is a tile of 64 columns x `band` rows for 4 output channels and one input
-//   channel (gl_WorkGroupID = (tile, output-channel block, input channel)); its lane x sums its
-//   column down the band's rows (36 accumulators: 9 taps x 4 channels), then lane j < 36 adds the
-//   64 lanes' sums in lane order and writes the tile's partial sum [tile][o][ci][tap].
+//   channel (gl_WorkGroupID = (tile, output-channel block, input channel)); its lane sums its
+//   column down the band's rows (36 accumulators: 9 taps x 4 channels; rows narrower than 64
+//   share the lanes, a pass covering 64 / w rows), then lane j < 36 adds the 64 lanes' sums in
+//   lane order and writes the tile's partial sum [tile][o][ci][tap].
 // reduce: grad[offset + j] += ((partial[0][j] + partial[1][j]) + partial[2][j]) ...
 // bias: a workgroup per output channel; lane l sums pixels l, l + 64, ...; lane 0 adds the 64
 //   sums in lane order: grad[offset + o] += that.
+// by_channel (layers of few pixels, where a workgroup per channel pair would be all overhead):
+//   an invocation per (output-channel block, input channel) sums every pixel in row-major order
+//   and adds the 36 sums to grad directly.
 // Every sum starts at +0 and rounds each product and sum (no FMA); src/train/reference.rs
 // reproduces the order.
 
@@ -28,25 +32,29 @@ layout(std430, set = 0, binding = 1) readonly buffer X { float x_in[]; };
 layout(std430, set = 0, binding = 2) writeonly buffer Partial { float partial[]; };
 shared float sums[36][64];
 
-// u0 = (cin, cout, h, w), u1 = (band rows, column tiles)
+// u0 = (cin, cout, h, w), u1 = (band rows, column tiles, rows per pass)
 void main() {
     uint cin = pc.u0.x, cout = pc.u0.y, h = pc.u0.z, w = pc.u0.w;
-    uint band = pc.u1.x, xtiles = pc.u1.y;
+    uint band = pc.u1.x, xtiles = pc.u1.y, rows_per_pass = pc.u1.z;
     uint tile = gl_WorkGroupID.x;
     uint ob = gl_WorkGroupID.y;
     uint ci = gl_WorkGroupID.z;
     uint lane = gl_LocalInvocationID.x;
-    uint x = (tile % xtiles) * 64u + lane;
+    // Rows narrower than 64 pixels share the lanes: lane l is column l mod w of the pass's
+    // row l / w.
+    uint row_lanes = min(w, 64u);
+    uint x = (tile % xtiles) * 64u + lane % row_lanes;
+    uint r = lane / row_lanes;
     uint y_begin = (tile / xtiles) * band;
     uint y_end = min(y_begin + band, h);
     precise vec4 acc[9];
     for (uint k = 0u; k < 9u; ++k) acc[k] = vec4(0.0);
-    if (x < w) {
+    if (x < w && r < rows_per_pass) {
         uint plane = ci * h;
         uint pix = h * w;
         bool left = x > 0u;
         bool right = x + 1u < w;
-        for (uint y = y_begin; y < y_end; ++y) {
+        for (uint y = y_begin + r; y < y_end; y += rows_per_pass) {
             uint at = y * w + x;
             vec4 d = vec4(da[(4u * ob) * pix + at], da[(4u * ob + 1u) * pix + at],
                           da[(4u * ob + 2u) * pix + at], da[(4u * ob + 3u) * pix + at]);
@@ -107,6 +115,46 @@ void main() {
         for (uint l = 1u; l < 64u; ++l) t = t + sums[l];
         precise float g = grad[pc.u0.z + o] + t;
         grad[pc.u0.z + o] = g;
+    }
+}
+#elif OP == 4
+layout(std430, set = 0, binding = 0) readonly buffer Da { float da[]; };
+layout(std430, set = 0, binding = 1) readonly buffer X { float x_in[]; };
+layout(std430, set = 0, binding = 2) buffer Grad { float grad[]; };
+// u0 = (cin, cout, h, w), u1 = (offset)
+void main() {
+    uint cin = pc.u0.x, cout = pc.u0.y, h = pc.u0.z, w = pc.u0.w;
+    uint id = (gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x) * 64u + gl_LocalInvocationID.x;
+    uint ci = id % cin;
+    uint ob = id / cin;
+    if (ob >= cout / 4u) return;
+    uint pix = h * w;
+    precise vec4 acc[9];
+    for (uint k = 0u; k < 9u; ++k) acc[k] = vec4(0.0);
+    for (uint y = 0u; y < h; ++y) {
+        for (uint x = 0u; x < w; ++x) {
+            uint at = y * w + x;
+            vec4 d = vec4(da[(4u * ob) * pix + at], da[(4u * ob + 1u) * pix + at],
+                          da[(4u * ob + 2u) * pix + at], da[(4u * ob + 3u) * pix + at]);
+            for (uint ky = 0u; ky < 3u; ++ky) {
+                int yy = int(y) + int(ky) - 1;
+                bool row_in = yy >= 0 && yy < int(h);
+                uint row = (ci * h + uint(clamp(yy, 0, int(h) - 1))) * w;
+                float x0 = row_in && x > 0u ? x_in[row + x - 1u] : 0.0;
+                float x1 = row_in ? x_in[row + x] : 0.0;
+                float x2 = row_in && x + 1u < w ? x_in[row + x + 1u] : 0.0;
+                acc[3u * ky] = acc[3u * ky] + d * x0;
+                acc[3u * ky + 1u] = acc[3u * ky + 1u] + d * x1;
+                acc[3u * ky + 2u] = acc[3u * ky + 2u] + d * x2;
+            }
+        }
+    }
+    for (uint j = 0u; j < 4u; ++j) {
+        for (uint k = 0u; k < 9u; ++k) {
+            uint i = pc.u1.x + ((4u * ob + j) * cin + ci) * 9u + k;
+            precise float g = grad[i] + acc[k][j];
+            grad[i] = g;
+        }
     }
 }
 #endif

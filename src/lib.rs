@@ -16,6 +16,7 @@ pub mod kernels;
 pub mod lightfield;
 pub mod net;
 pub mod parallel;
+pub mod plot;
 pub mod rank;
 pub mod render;
 pub mod rng;

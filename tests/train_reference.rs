@@ -9,7 +9,10 @@ use lfsn::net::{reference_conv, upsample, Conv, Graph, Input, Model, Weights};
 use lfsn::train::{plan, reference, ParamLayout};
 
 fn dot(a: &[f32], b: &[f32]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| f64::from(*x) * f64::from(*y)).sum()
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| f64::from(*x) * f64::from(*y))
+        .sum()
 }
 
 /// (f(x + eps d) - f(x - eps d)) / 2 eps in f64 sums of f32 evaluations.
@@ -42,8 +45,9 @@ fn conv_desc(cin: usize, cout: usize, h: usize, w: usize, pool: bool) -> Conv {
 
 #[test]
 fn convolution_gradients_match_finite_differences() {
-    // 70 columns: two column tiles of the weight-gradient kernel; 40 rows: two bands.
-    for (cin, cout, h, w) in [(4, 8, 8, 8), (8, 4, 40, 70)] {
+    // The weight-gradient kernel's three ways: by channel (8 x 8), tiles of 64 columns x 32
+    // rows (80 x 72: 2 x 3 tiles), narrow rows sharing the lanes (100 x 20: 3 rows a pass).
+    for (cin, cout, h, w) in [(4, 8, 8, 8), (8, 4, 80, 72), (4, 4, 100, 20)] {
         let c = conv_desc(cin, cout, h, w, false);
         let x = pseudo_random(cin * h * w, 1, -1.0, 1.0);
         let wt = pseudo_random(cout * cin * 9, 2, -0.5, 0.5);
@@ -97,7 +101,12 @@ fn upsampling_pooling_and_tiling_gradients_match_finite_differences() {
     };
     let (_, da) = reference::relu_back(None, Some(&r), &x, c, h, w);
     let d = pseudo_random(x.len(), 11, -0.2, 0.2);
-    close(directional(pooled, &x, &d, 1e-2), dot(&da, &d), 1e-4, "pooling");
+    close(
+        directional(pooled, &x, &d, 1e-2),
+        dot(&da, &d),
+        1e-4,
+        "pooling",
+    );
     // Tiled residual: out = r + res tiled x4.
     let (rc, px) = (2, 20);
     let res = pseudo_random(rc * px, 12, -1.0, 1.0);
@@ -107,7 +116,12 @@ fn upsampling_pooling_and_tiling_gradients_match_finite_differences() {
     reference::tile_sum(&probe_r, rc, px, 4, &mut g);
     let f = |v: &[f32]| dot(&reference::residual_add(&zero, v, rc, px), &probe_r);
     let d = pseudo_random(res.len(), 14, -1.0, 1.0);
-    close(directional(f, &res, &d, 1e-2), dot(&g, &d), 1e-4, "tiled residual");
+    close(
+        directional(f, &res, &d, 1e-2),
+        dot(&g, &d),
+        1e-4,
+        "tiled residual",
+    );
 }
 
 #[test]
@@ -116,9 +130,7 @@ fn network_gradients_match_finite_differences() {
         let g = Graph::new(model, 16, 16, k).unwrap();
         let layout = ParamLayout::of(&g);
         let ops = plan(&g);
-        let p = layout
-            .flatten(&g, &Weights::he_init(model, k, 21))
-            .unwrap();
+        let p = layout.flatten(&g, &Weights::he_init(model, k, 21)).unwrap();
         let px = 256;
         let corners = pseudo_random(16 * px, 22, -1.0, 1.0);
         let rvi = (k > 0).then(|| pseudo_random(k * px, 23, -1.0, 1.0));
@@ -128,26 +140,53 @@ fn network_gradients_match_finite_differences() {
         let loss = |params: &[f32]| {
             let mut sink = vec![0.0f32; layout.len];
             let (sum, _) = reference::step(
-                &g, &ops, &layout, params, &corners, rvi.as_deref(), &target, norm, scale, &mut sink,
+                &g,
+                &ops,
+                &layout,
+                params,
+                &corners,
+                rvi.as_deref(),
+                &target,
+                norm,
+                scale,
+                &mut sink,
             )
             .unwrap();
             sum / (128 * px) as f64
         };
         let mut grads = vec![0.0f32; layout.len];
         reference::step(
-            &g, &ops, &layout, &p, &corners, rvi.as_deref(), &target, norm, scale, &mut grads,
+            &g,
+            &ops,
+            &layout,
+            &p,
+            &corners,
+            rvi.as_deref(),
+            &target,
+            norm,
+            scale,
+            &mut grads,
         )
         .unwrap();
         // Directions over all parameters, and over the first and the last convolution alone.
         let first = layout.offsets[0];
         let last = *layout.offsets.last().unwrap();
-        for (seed, range) in [(31, 0..layout.len), (32, first.0..first.1), (33, last.0..layout.len)] {
+        for (seed, range) in [
+            (31, 0..layout.len),
+            (32, first.0..first.1),
+            (33, last.0..layout.len),
+        ] {
             let mut d = vec![0.0f32; layout.len];
             let noise = pseudo_random(range.len(), seed, -1.0, 1.0);
             d[range.clone()].copy_from_slice(&noise);
             // Small enough that few ReLU and L1 kinks fall inside, large enough for f32 sums.
             let fd = directional(loss, &p, &d, 1e-4);
-            close(fd, dot(&grads, &d), 0.03, &format!("{model:?} network, range {range:?}"));
+            close(
+                fd,
+                dot(&grads, &d),
+                0.03,
+                &format!("{model:?} network, range {range:?}"),
+            );
         }
     }
 }

@@ -43,12 +43,15 @@ fn mismatches(a: &[f32], b: &[f32]) -> usize {
 #[test]
 fn gradients_match_the_reference_bit_for_bit() {
     let gpu = gpu();
-    for (model, size, k, batch) in [
-        (Model::Direct, 16, 0, 2),
-        (Model::Orvi, 32, 3, 1),
-        (Model::Direct, 64, 0, 1),
+    // 16 x 272: weight-gradient tiles of 15 rows (two at full size), rows of 272, 136, 68 and
+    // 34 pixels against the 64 lanes.
+    for (model, (h, w), k, batch) in [
+        (Model::Direct, (16, 16), 0, 2),
+        (Model::Orvi, (32, 32), 3, 1),
+        (Model::Direct, (16, 272), 0, 1),
     ] {
-        let g = Graph::new(model, size, size, k).unwrap();
+        let size = format!("{h}x{w}");
+        let g = Graph::new(model, h, w, k).unwrap();
         let layout = ParamLayout::of(&g);
         let p = params(&g, &layout, 3);
         let samples: Vec<Sample> = (0..batch).map(|b| sample(&g, 10 * b as u64)).collect();

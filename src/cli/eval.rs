@@ -9,7 +9,7 @@ use clap::Args;
 
 use super::profile::parse_precision;
 use super::{open_device, print_json, CliError};
-use crate::dataset::{read_shard, Manifest};
+use crate::dataset::{light_fields, Manifest};
 use crate::eval::{bilinear_view, map_mean, GpuSsim, ViewMetrics};
 use crate::fsio::atomic_write;
 use crate::net::{
@@ -65,11 +65,7 @@ impl Sum {
 pub fn run(a: EvalArgs) -> Result<(), CliError> {
     let start = Instant::now();
     let weights = Weights::open(&a.weights)?;
-    let manifest_path = a.data.join("dataset.json");
-    let manifest: Manifest = std::fs::read_to_string(&manifest_path)
-        .map_err(|e| e.to_string())
-        .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
-        .map_err(|e| CliError::Usage(format!("{}: {e}", manifest_path.display())))?;
+    let manifest = Manifest::open(&a.data)?;
     if weights.model.has_volume_branch() && weights.rvi_count != manifest.rvi_count {
         return Err(CliError::Usage(format!(
             "the weights take {} ranked volume images, the data set has {}",
@@ -121,52 +117,40 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
     let (mut all_net, mut all_bil) = (Sum::default(), Sum::default());
     let mut mae = vec![vec![0.0f64; px]; VIEWS];
     let mut test_fields = 0usize;
-    for name in &manifest.shards {
-        let shard = read_shard(&a.data.join(name))?;
-        let k = shard.rvi_count;
-        for (j, p) in shard.placements.iter().enumerate() {
-            if p.train {
-                continue;
+    for field in light_fields(&a.data, &manifest, false) {
+        let field = field?;
+        test_fields += 1;
+        let view = |v: usize| field.view(v);
+        let corners: Vec<&[[f32; 4]]> = CORNERS.iter().map(|&c| view(c)).collect();
+        let input = prepare_corners(&corners, &weights, px);
+        let rvi = weights.model.has_volume_branch().then(|| field.rvi());
+        let output = match net.as_mut() {
+            Some(n) => n.run(&input, rvi)?.0,
+            None => reference_forward(
+                &graph,
+                &weights,
+                &input,
+                rvi,
+                Storage::for_reference(precision)?,
+            )?,
+        };
+        let synthesised = finish_views(&output, &weights, px);
+        for (img, v) in synthesised.iter().zip(inner_views()) {
+            let truth = view(v);
+            let m = metrics(img, truth)?.unwrap_or(ViewMetrics {
+                ssim: 0.0,
+                psnr_db: 0.0,
+                mse: 0.0,
+            });
+            per_view_net[v].add(m);
+            all_net.add(m);
+            let blend = bilinear_view([corners[0], corners[1], corners[2], corners[3]], v);
+            if let Some(b) = metrics(&blend, truth)? {
+                per_view_bil[v].add(b);
+                all_bil.add(b);
             }
-            test_fields += 1;
-            let view = |v: usize| -> &[[f32; 4]] {
-                let at = ((j * VIEWS + v) * px) * 4;
-                bytemuck::cast_slice(&shard.views[at..at + px * 4])
-            };
-            let corners: Vec<&[[f32; 4]]> = CORNERS.iter().map(|&c| view(c)).collect();
-            let input = prepare_corners(&corners, &weights, px);
-            let rvi = weights
-                .model
-                .has_volume_branch()
-                .then(|| &shard.rvi[j * k * px..(j + 1) * k * px]);
-            let output = match net.as_mut() {
-                Some(n) => n.run(&input, rvi)?.0,
-                None => reference_forward(
-                    &graph,
-                    &weights,
-                    &input,
-                    rvi,
-                    Storage::for_reference(precision)?,
-                )?,
-            };
-            let synthesised = finish_views(&output, &weights, px);
-            for (img, v) in synthesised.iter().zip(inner_views()) {
-                let truth = view(v);
-                let m = metrics(img, truth)?.unwrap_or(ViewMetrics {
-                    ssim: 0.0,
-                    psnr_db: 0.0,
-                    mse: 0.0,
-                });
-                per_view_net[v].add(m);
-                all_net.add(m);
-                let blend = bilinear_view([corners[0], corners[1], corners[2], corners[3]], v);
-                if let Some(b) = metrics(&blend, truth)? {
-                    per_view_bil[v].add(b);
-                    all_bil.add(b);
-                }
-                for (e, (x, t)) in mae[v].iter_mut().zip(img.iter().zip(truth)) {
-                    *e += (0..3).map(|c| f64::from((x[c] - t[c]).abs())).sum::<f64>() / 3.0;
-                }
+            for (e, (x, t)) in mae[v].iter_mut().zip(img.iter().zip(truth)) {
+                *e += (0..3).map(|c| f64::from((x[c] - t[c]).abs())).sum::<f64>() / 3.0;
             }
         }
     }

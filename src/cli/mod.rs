@@ -8,6 +8,7 @@ mod profile;
 mod rank;
 mod render;
 mod synth;
+mod train;
 
 use std::sync::{Arc, Mutex};
 
@@ -36,6 +37,8 @@ pub enum CliError {
     Rank(#[from] crate::rank::RankError),
     #[error(transparent)]
     Dataset(#[from] crate::dataset::DatasetError),
+    #[error(transparent)]
+    Train(#[from] crate::train::TrainError),
 }
 
 #[derive(Parser, Debug)]
@@ -68,6 +71,8 @@ enum Command {
     Synth(synth::SynthArgs),
     /// Per-kernel GPU time, GFLOP/s and GB/s of a network, and a trace of one run.
     Profile(profile::ProfileArgs),
+    /// Train a network on a data set (Vulkan kernels, Adamax), with checkpoints and a curve.
+    Train(train::TrainArgs),
 }
 
 /// Parses the arguments and runs the subcommand.
@@ -81,6 +86,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::InitWeights(a) => init_weights::run(a),
         Command::Synth(a) => synth::run(a),
         Command::Profile(a) => profile::run(a),
+        Command::Train(a) => train::run(a),
     }
 }
 

@@ -225,3 +225,74 @@ pub fn generate(
         .map_err(|e| file_err(&path, e.to_string()))?;
     Ok(manifest)
 }
+
+impl Manifest {
+    /// Reads `DIR/dataset.json`.
+    pub fn open(dir: &Path) -> Result<Self, DatasetError> {
+        let path = dir.join("dataset.json");
+        std::fs::read_to_string(&path)
+            .map_err(|e| e.to_string())
+            .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
+            .map_err(|message| DatasetError::File {
+                path: path.display().to_string(),
+                message,
+            })
+    }
+}
+
+/// One light field of a data set: its shard (shared by the light fields in it) and its index
+/// there.
+#[derive(Debug, Clone)]
+pub struct LightField {
+    pub shard: Arc<Shard>,
+    pub index: usize,
+}
+
+impl LightField {
+    fn pixels(&self) -> usize {
+        (self.shard.size * self.shard.size) as usize
+    }
+
+    /// View `v` (0..36), premultiplied RGBA.
+    pub fn view(&self, v: usize) -> &[[f32; 4]] {
+        let px = self.pixels();
+        let at = (self.index * VIEWS + v) * px * 4;
+        bytemuck::cast_slice(&self.shard.views[at..at + px * 4])
+    }
+
+    /// The ranked volume images [K, H, W].
+    pub fn rvi(&self) -> &[f32] {
+        let n = self.shard.rvi_count * self.pixels();
+        &self.shard.rvi[self.index * n..(self.index + 1) * n]
+    }
+
+    pub fn placement(&self) -> &Placement {
+        &self.shard.placements[self.index]
+    }
+}
+
+/// The light fields of one split (`train` or test) in data-set order, read shard by shard.
+pub fn light_fields<'a>(
+    dir: &'a Path,
+    manifest: &'a Manifest,
+    train: bool,
+) -> impl Iterator<Item = Result<LightField, DatasetError>> + 'a {
+    manifest.shards.iter().flat_map(move |name| {
+        let fields: Vec<Result<LightField, DatasetError>> = match read_shard(&dir.join(name)) {
+            Err(e) => vec![Err(e)],
+            Ok(s) => {
+                let shard = Arc::new(s);
+                (0..shard.placements.len())
+                    .filter(|&j| shard.placements[j].train == train)
+                    .map(|index| {
+                        Ok(LightField {
+                            shard: shard.clone(),
+                            index,
+                        })
+                    })
+                    .collect()
+            }
+        };
+        fields
+    })
+}

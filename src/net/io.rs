@@ -13,12 +13,22 @@ pub fn inverse_std(weights: &Weights) -> [f32; 4] {
 /// The corner input [16, H, W]: channel 4v + c is (corner v's channel c - mean[c]) * (1 /
 /// std[c]); `corners` holds the 4 views (H x W RGBA each, row-major).
 pub fn prepare_corners(corners: &[&[[f32; 4]]], weights: &Weights, pixels: usize) -> Vec<f32> {
-    let inv_std = inverse_std(weights);
+    normalise_corners(corners, (weights.norm_mean, weights.norm_std), pixels)
+}
+
+/// `prepare_corners` with the normalisation (mean, std) given directly (training).
+pub fn normalise_corners(
+    corners: &[&[[f32; 4]]],
+    norm: ([f32; 4], [f32; 4]),
+    pixels: usize,
+) -> Vec<f32> {
+    let (mean, std) = norm;
+    let inv_std = std.map(|s| 1.0 / s);
     let mut out = vec![0.0f32; CORNER_CHANNELS * pixels];
     for (v, view) in corners.iter().enumerate() {
         for (i, px) in view.iter().enumerate().take(pixels) {
             for c in 0..4 {
-                out[(4 * v + c) * pixels + i] = (px[c] - weights.norm_mean[c]) * inv_std[c];
+                out[(4 * v + c) * pixels + i] = (px[c] - mean[c]) * inv_std[c];
             }
         }
     }

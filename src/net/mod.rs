@@ -17,7 +17,7 @@ pub use graph::{
     Conv, Graph, Input, Model, TensorDesc, TensorId, CORNER_CHANNELS, DECODER_CHANNELS,
     ENCODER_CHANNELS, OUTPUT_CHANNELS,
 };
-pub use io::{finish_views, inverse_std, prepare_corners};
+pub use io::{finish_views, inverse_std, normalise_corners, prepare_corners};
 pub use precision::Precision;
 pub use probe::probe_f16;
 pub use reference::{

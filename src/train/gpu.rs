@@ -6,10 +6,12 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use super::plan::{is_input, plan, relu_slot, wgrad_tiling, Op, ParamLayout, Slot};
+use super::plan::{is_input, plan, relu_slot, wgrad_tiling, Op, ParamLayout, Slot, WgradTiling};
 use super::reference::GROUP;
 use super::{Adamax, TrainError};
-use crate::gpu::{Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, Timeline};
+use crate::gpu::{
+    Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, Timeline, TimestampPool,
+};
 use crate::kernels::Kernel;
 use crate::net::{
     conv_pipeline, record_conv, upsample_scale, Conv, ConvVariant, Graph, Input, Precision,
@@ -66,6 +68,15 @@ pub struct GpuTrainer {
     staging: Buffer,
     readback: Buffer,
     timeline: Timeline,
+    /// Around each op of a minibatch's first sample, and around the optimiser step.
+    stamps: TimestampPool,
+}
+
+/// GPU time of the last minibatch: each op of its first sample, and the optimiser step.
+#[derive(Debug, Clone)]
+pub struct StepTimes {
+    pub ops: Vec<(Op, f64)>,
+    pub optimiser_ms: f64,
 }
 
 /// What the recorded ops read and write.
@@ -104,7 +115,7 @@ fn kernel_desc(kernel: Kernel) -> PipelineDesc {
         Kernel::TrainOpsResidualAdd => (3, OPS_PUSH),
         Kernel::TrainOpsReluBack => (5, OPS_PUSH),
         Kernel::TrainOpsL1Loss => (4, OPS_PUSH),
-        Kernel::WgradPartial => (3, WGRAD_PUSH),
+        Kernel::WgradPartial | Kernel::WgradByChannel => (3, WGRAD_PUSH),
         Kernel::WgradReduce | Kernel::WgradBias => (2, WGRAD_PUSH),
         Kernel::OptimAdamax => (4, OPTIM_PUSH),
         _ => (3, OPTIM_PUSH), // OptimLayout
@@ -117,7 +128,7 @@ fn kernel_desc(kernel: Kernel) -> PipelineDesc {
     }
 }
 
-const KERNELS: [Kernel; 12] = [
+const KERNELS: [Kernel; 13] = [
     Kernel::TrainOpsUpsample,
     Kernel::TrainOpsUpsampleBack,
     Kernel::TrainOpsResidualAdd,
@@ -128,6 +139,7 @@ const KERNELS: [Kernel; 12] = [
     Kernel::WgradPartial,
     Kernel::WgradReduce,
     Kernel::WgradBias,
+    Kernel::WgradByChannel,
     Kernel::OptimAdamax,
     Kernel::OptimLayout,
 ];
@@ -152,6 +164,7 @@ impl GpuTrainer {
             )));
         }
         let ops = plan(&graph);
+        let n_ops = ops.len() as u32;
         let tuning = Tuning::for_device(device);
         let limit = device.caps().max_binding_bytes();
         let storage = |name: &str, floats: usize| -> Result<Buffer, TrainError> {
@@ -209,10 +222,10 @@ impl GpuTrainer {
             if let Input::Upsampled(_) = c.input {
                 extra.insert(Slot::Up(k), storage(&format!("{} up", c.name), c.cin * px)?);
             }
-            let (_, xt, yt) = wgrad_tiling(c.height, c.width);
+            let tiles = wgrad_tiling(c.height, c.width).tiles();
             max_out = max_out.max(c.cout * px);
             max_in = max_in.max(c.cin * px);
-            max_partial = max_partial.max(xt * yt * c.cout * c.cin * 9);
+            max_partial = max_partial.max(tiles * c.cout * c.cin * 9);
         }
         extra.insert(Slot::Dv, storage("dv", max_out)?);
         extra.insert(Slot::Da, storage("da", max_out)?);
@@ -269,6 +282,7 @@ impl GpuTrainer {
             staging: Buffer::new(device, "train staging", 16, BufferUsage::Upload)?,
             readback: Buffer::new(device, "train readback", 16, BufferUsage::Readback)?,
             timeline: Timeline::new(device)?,
+            stamps: TimestampPool::new(device, 2 * n_ops + 2)?,
         };
         t.set_state(params, None, 0)?;
         Ok(t)
@@ -379,6 +393,22 @@ impl GpuTrainer {
         self.read_floats(len)
     }
 
+    /// The GPU time of the last minibatch's ops (its first sample) and optimiser step.
+    pub fn last_times(&self) -> Result<StepTimes, TrainError> {
+        let n = self.res.ops.len();
+        let t = self.stamps.read_ns(2 * n as u32 + 2)?;
+        Ok(StepTimes {
+            ops: self
+                .res
+                .ops
+                .iter()
+                .enumerate()
+                .map(|(i, op)| (*op, (t[2 * i + 1] - t[2 * i]) / 1e6))
+                .collect(),
+            optimiser_ms: (t[2 * n + 1] - t[2 * n]) / 1e6,
+        })
+    }
+
     fn read_floats(&self, n: usize) -> Result<Vec<f32>, TrainError> {
         let bytes = self
             .readback
@@ -465,8 +495,10 @@ impl GpuTrainer {
         self.ensure_readback(4 * (partials_per_sample * batch.len()) as u64)?;
         let scale = 1.0 / (batch.len() * g.tensors[g.output].len()) as f32;
 
+        let n_ops = self.res.ops.len() as u32;
         let cmds = self.commands.begin()?;
-        cmds.fill(&self.res.grads, 0, self.res.grads.size(), 0);
+        cmds.reset_timestamps(&self.stamps)
+            .fill(&self.res.grads, 0, self.res.grads.size(), 0);
         for (b, sample) in copies.iter().enumerate() {
             for &(id, offset, len) in sample {
                 let dst = id.map_or(&self.res.target, |t| &self.res.tensors[t]);
@@ -476,9 +508,15 @@ impl GpuTrainer {
                 cmds.fill(gt, 0, gt.size(), 0);
             }
             cmds.barrier();
-            for op in self.res.ops.iter() {
+            for (i, op) in self.res.ops.iter().enumerate() {
+                if b == 0 {
+                    cmds.timestamp(&self.stamps, 2 * i as u32);
+                }
                 self.res.record_op(cmds, *op, scale)?;
                 cmds.barrier();
+                if b == 0 {
+                    cmds.timestamp(&self.stamps, 2 * i as u32 + 1);
+                }
             }
             let bytes = self.res.loss_partials.size();
             cmds.copy(
@@ -490,6 +528,7 @@ impl GpuTrainer {
             )
             .barrier();
         }
+        cmds.timestamp(&self.stamps, 2 * n_ops);
         if update {
             self.step += 1;
             let a = self.adamax;
@@ -508,6 +547,7 @@ impl GpuTrainer {
             .barrier();
             self.res.record_layout(cmds)?;
         }
+        cmds.timestamp(&self.stamps, 2 * n_ops + 1);
         self.commands.submit_and_wait(&mut self.timeline)?;
         let all = self.read_floats(partials_per_sample * batch.len())?;
         let per_value = self.res.graph.tensors[self.res.graph.output].len() as f64;
@@ -713,35 +753,62 @@ impl Resources {
             }
             Op::WeightGrad { conv, input } => {
                 let c = &g.convs[conv];
-                let (band, xt, yt) = wgrad_tiling(c.height, c.width);
-                let p = push(
-                    &[
-                        c.cin as u32,
-                        c.cout as u32,
-                        c.height as u32,
-                        c.width as u32,
-                        band as u32,
-                        xt as u32,
-                    ],
-                    &[],
-                    WGRAD_PUSH,
-                );
-                cmds.dispatch(
-                    k(Kernel::WgradPartial),
-                    &[self.slot(Slot::Da), self.slot(input), &self.partial],
-                    &p,
-                    [(xt * yt) as u32, (c.cout / 4) as u32, c.cin as u32],
-                )?
-                .barrier();
-                let n = c.cout * c.cin * 9;
                 let wo = self.layout.offsets[conv].0;
-                let p = push(&[n as u32, (xt * yt) as u32, wo as u32, 0], &[], WGRAD_PUSH);
-                cmds.dispatch(
-                    k(Kernel::WgradReduce),
-                    &[&self.partial, &self.grads],
-                    &p,
-                    grid(n),
-                )?;
+                let dims = [c.cin as u32, c.cout as u32, c.height as u32, c.width as u32];
+                match wgrad_tiling(c.height, c.width) {
+                    WgradTiling::ByChannel => {
+                        let p = push(
+                            &[dims[0], dims[1], dims[2], dims[3], wo as u32],
+                            &[],
+                            WGRAD_PUSH,
+                        );
+                        cmds.dispatch(
+                            k(Kernel::WgradByChannel),
+                            &[self.slot(Slot::Da), self.slot(input), &self.grads],
+                            &p,
+                            grid(c.cout / 4 * c.cin),
+                        )?;
+                    }
+                    WgradTiling::Tiles {
+                        band,
+                        xtiles,
+                        ytiles,
+                        rows_per_pass,
+                    } => {
+                        let p = push(
+                            &[
+                                dims[0],
+                                dims[1],
+                                dims[2],
+                                dims[3],
+                                band as u32,
+                                xtiles as u32,
+                                rows_per_pass as u32,
+                            ],
+                            &[],
+                            WGRAD_PUSH,
+                        );
+                        cmds.dispatch(
+                            k(Kernel::WgradPartial),
+                            &[self.slot(Slot::Da), self.slot(input), &self.partial],
+                            &p,
+                            [(xtiles * ytiles) as u32, (c.cout / 4) as u32, c.cin as u32],
+                        )?
+                        .barrier();
+                        let n = c.cout * c.cin * 9;
+                        let p = push(
+                            &[n as u32, (xtiles * ytiles) as u32, wo as u32, 0],
+                            &[],
+                            WGRAD_PUSH,
+                        );
+                        cmds.dispatch(
+                            k(Kernel::WgradReduce),
+                            &[&self.partial, &self.grads],
+                            &p,
+                            grid(n),
+                        )?;
+                    }
+                }
             }
             Op::InputGrad { conv } => {
                 let c = &g.convs[conv];

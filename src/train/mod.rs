@@ -3,12 +3,21 @@
 //! op), run on Vulkan (`GpuTrainer`) with a bit-exact Rust twin (`reference`), Adamax on f32
 //! master weights, and the loop over a data set with checkpoints, evaluation and a curve.
 
+pub mod checkpoint;
+mod curve;
+mod data;
 mod gpu;
 mod plan;
 pub mod reference;
+mod run;
 
-pub use gpu::{GpuTrainer, Sample, TrainState};
-pub use plan::{plan, relu_slot, wgrad_tiling, Op, ParamLayout, Slot};
+pub use curve::CurveRow;
+pub use data::{sample_of, TrainingData};
+pub use gpu::{GpuTrainer, Sample, StepTimes, TrainState};
+pub use plan::{
+    plan, relu_slot, wgrad_tiling, Op, ParamLayout, Slot, WgradTiling, WGRAD_BY_CHANNEL_PIXELS,
+};
+pub use run::{beside, evaluate, train, Progress, TrainConfig, TrainReport};
 
 /// Errors of training.
 #[derive(Debug, thiserror::Error)]

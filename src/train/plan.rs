@@ -53,6 +53,41 @@ pub enum Op {
     UpsampleBack { conv: usize, src: TensorId },
 }
 
+impl Op {
+    /// The op's kind, for timings.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Op::Upsample { .. } => "upsample",
+            Op::Conv { .. } => "conv",
+            Op::ResidualAdd { .. } => "residual_add",
+            Op::Loss => "l1_loss",
+            Op::ReluBack { .. } => "relu_back",
+            Op::TileSum { .. } => "tile_sum",
+            Op::BiasGrad { .. } => "bias_grad",
+            Op::WeightGrad { .. } => "weight_grad",
+            Op::InputGrad { .. } => "input_grad",
+            Op::AddGrad { .. } => "add_grad",
+            Op::UpsampleBack { .. } => "upsample_back",
+        }
+    }
+
+    /// The convolution the op belongs to (None for the loss).
+    pub fn conv(&self) -> Option<usize> {
+        match *self {
+            Op::Loss | Op::AddGrad { .. } => None,
+            Op::Upsample { conv, .. }
+            | Op::Conv { conv, .. }
+            | Op::ResidualAdd { conv }
+            | Op::ReluBack { conv }
+            | Op::TileSum { conv }
+            | Op::BiasGrad { conv }
+            | Op::WeightGrad { conv, .. }
+            | Op::InputGrad { conv }
+            | Op::UpsampleBack { conv, .. } => Some(conv),
+        }
+    }
+}
+
 /// Where convolution `k` leaves its ReLU output.
 pub fn relu_slot(k: usize, c: &Conv) -> Slot {
     match (c.output, c.residual) {
@@ -165,8 +200,44 @@ impl ParamLayout {
     }
 }
 
-/// Rows a weight-gradient workgroup sums (kernels/wgrad.comp) and the column tiles of 64.
-pub fn wgrad_tiling(height: usize, width: usize) -> (usize, usize, usize) {
-    let band = height.min(32);
-    (band, width.div_ceil(64), height.div_ceil(band))
+/// How kernels/wgrad.comp splits a layer's weight gradient.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WgradTiling {
+    /// Few pixels: an invocation per channel pair sums them all.
+    ByChannel,
+    /// Tiles of 64 columns x `band` rows, a lane per column and row of a pass (`rows_per_pass`
+    /// rows of a narrow layer share the 64 lanes).
+    Tiles {
+        band: usize,
+        xtiles: usize,
+        ytiles: usize,
+        rows_per_pass: usize,
+    },
+}
+
+/// Layers of at most this many pixels take the by-channel kernel.
+pub const WGRAD_BY_CHANNEL_PIXELS: usize = 256;
+
+pub fn wgrad_tiling(height: usize, width: usize) -> WgradTiling {
+    if height * width <= WGRAD_BY_CHANNEL_PIXELS {
+        return WgradTiling::ByChannel;
+    }
+    let rows_per_pass = (64 / width).max(1);
+    let band = height.min(32 * rows_per_pass);
+    WgradTiling::Tiles {
+        band,
+        xtiles: width.div_ceil(64),
+        ytiles: height.div_ceil(band),
+        rows_per_pass,
+    }
+}
+
+impl WgradTiling {
+    /// Partial sums the tiled kernel writes per weight (0 by channel).
+    pub fn tiles(&self) -> usize {
+        match self {
+            WgradTiling::ByChannel => 0,
+            WgradTiling::Tiles { xtiles, ytiles, .. } => xtiles * ytiles,
+        }
+    }
 }

@@ -5,7 +5,7 @@
 
 use std::collections::HashMap;
 
-use super::plan::{relu_slot, wgrad_tiling, Op, ParamLayout, Slot};
+use super::plan::{relu_slot, wgrad_tiling, Op, ParamLayout, Slot, WgradTiling};
 use super::{Adamax, TrainError};
 use crate::net::{reference_conv, upsample, upsample_scale, Conv, Graph, Input};
 
@@ -142,7 +142,7 @@ pub fn bias_grad(da: &[f32], cout: usize, px: usize, grad: &mut [f32]) {
 }
 
 /// `grad` [cout, cin, 3, 3] += the weight gradient of a 3x3 convolution with output gradient
-/// `da` [cout, h, w] and input `x` [cin, h, w], tiled and summed as kernels/wgrad.comp does.
+/// `da` [cout, h, w] and input `x` [cin, h, w], split and summed as kernels/wgrad.comp does.
 pub fn weight_grad(
     da: &[f32],
     x: &[f32],
@@ -152,43 +152,67 @@ pub fn weight_grad(
     w: usize,
     grad: &mut [f32],
 ) {
-    let (band, xtiles, ytiles) = wgrad_tiling(h, w);
-    let tiles = xtiles * ytiles;
-    let at = |ci: usize, y: isize, xx: isize| -> f32 {
-        if y < 0 || y >= h as isize || xx < 0 || xx >= w as isize {
+    let tiling = wgrad_tiling(h, w);
+    let at = |ci: usize, y: usize, xx: usize, k: usize| -> f32 {
+        let (yy, xs) = ((y + k / 3) as isize - 1, (xx + k % 3) as isize - 1);
+        if yy < 0 || yy >= h as isize || xs < 0 || xs >= w as isize {
             0.0
         } else {
-            x[(ci * h + y as usize) * w + xx as usize]
+            x[(ci * h + yy as usize) * w + xs as usize]
         }
     };
     crate::parallel::for_each_chunk(&mut grad[..cout * cin * 9], cin * 9, |o, out| {
         let plane = &da[o * h * w..(o + 1) * h * w];
         for ci in 0..cin {
-            let mut partials = vec![[0.0f32; 9]; tiles];
-            for (tile, partial) in partials.iter_mut().enumerate() {
-                let (x0, y0) = ((tile % xtiles) * GROUP, (tile / xtiles) * band);
-                let mut lanes = vec![[0.0f32; 9]; GROUP];
-                for (lane, acc) in lanes.iter_mut().enumerate() {
-                    let xx = x0 + lane;
-                    if xx >= w {
-                        continue;
-                    }
-                    for y in y0..(y0 + band).min(h) {
-                        let d = plane[y * w + xx];
+            let sums: [f32; 9] = match tiling {
+                WgradTiling::ByChannel => {
+                    let mut acc = [0.0f32; 9];
+                    for (p, d) in plane.iter().enumerate() {
                         for (k, a) in acc.iter_mut().enumerate() {
-                            let (ky, kx) = ((k / 3) as isize - 1, (k % 3) as isize - 1);
-                            *a += d * at(ci, y as isize + ky, xx as isize + kx);
+                            *a += d * at(ci, p / w, p % w, k);
                         }
                     }
+                    acc
                 }
-                for k in 0..9 {
-                    let col: Vec<f32> = lanes.iter().map(|l| l[k]).collect();
-                    partial[k] = lanes_sum(&col);
+                WgradTiling::Tiles {
+                    band,
+                    xtiles,
+                    ytiles,
+                    rows_per_pass,
+                } => {
+                    let row_lanes = w.min(GROUP);
+                    let partials: Vec<[f32; 9]> = (0..xtiles * ytiles)
+                        .map(|tile| {
+                            let y0 = (tile / xtiles) * band;
+                            let y1 = (y0 + band).min(h);
+                            let lanes: Vec<[f32; 9]> = (0..GROUP)
+                                .map(|lane| {
+                                    let xx = (tile % xtiles) * GROUP + lane % row_lanes;
+                                    let r = lane / row_lanes;
+                                    let mut acc = [0.0f32; 9];
+                                    if xx < w && r < rows_per_pass {
+                                        for y in (y0 + r..y1).step_by(rows_per_pass) {
+                                            let d = plane[y * w + xx];
+                                            for (k, a) in acc.iter_mut().enumerate() {
+                                                *a += d * at(ci, y, xx, k);
+                                            }
+                                        }
+                                    }
+                                    acc
+                                })
+                                .collect();
+                            std::array::from_fn(|k| {
+                                lanes[1..].iter().fold(lanes[0][k], |s, l| s + l[k])
+                            })
+                        })
+                        .collect();
+                    std::array::from_fn(|k| {
+                        partials[1..].iter().fold(partials[0][k], |s, p| s + p[k])
+                    })
                 }
-            }
-            for k in 0..9 {
-                let s = partials[1..].iter().fold(partials[0][k], |s, p| s + p[k]);
-                out[ci * 9 + k] += s;
+            };
+            for (g, s) in out[ci * 9..ci * 9 + 9].iter_mut().zip(sums) {
+                *g += s;
             }
         }
     });

@@ -1,0 +1,101 @@
+//! Training on this device (issue 6): GPU ms per training sample (forward, L1 loss, backward,
+//! and the optimiser step per minibatch) for LFSN-Direct and LFSN-ORVI at 32, 64 and 128,
+//! broken down by op kind with the convolutions' GFLOP/s, next to one forward synthesis.
+//! `cargo bench --bench train` (LFSN_BENCH_RUNS minibatches of 4, default 2).
+
+use std::collections::BTreeMap;
+
+use lfsn::net::{GpuNet, Graph, Model, Precision, Weights};
+use lfsn::train::{Adamax, GpuTrainer, ParamLayout, Sample};
+
+#[allow(dead_code)]
+#[path = "common.rs"]
+mod common;
+use common::median;
+
+fn main() {
+    let runs = common::runs(2);
+    let device = lfsn::cli::open_device().expect("a Vulkan device");
+    let mut rows = Vec::new();
+    for (model, k) in [(Model::Direct, 0), (Model::Orvi, 8)] {
+        for size in [32, 64, 128] {
+            let g = Graph::new(model, size, size, k).unwrap();
+            let layout = ParamLayout::of(&g);
+            let weights = Weights::he_init(model, k, 0);
+            let params = layout.flatten(&g, &weights).unwrap();
+            let px = size * size;
+            let sample = Sample {
+                corners: vec![0.5; 16 * px],
+                rvi: (k > 0).then(|| vec![0.25; k * px]),
+                target: vec![0.3; 128 * px],
+            };
+            let batch = vec![sample.clone(); 4];
+            let norm = ([0.0; 4], [0.3; 4]);
+            let mut t = GpuTrainer::new(&device, g.clone(), &params, norm, Adamax::default())
+                .expect("trainer");
+            t.train_batch(&batch).expect("warm-up");
+            let mut per_kind: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+            let mut sample_ms = Vec::new();
+            let mut optimiser = Vec::new();
+            for _ in 0..runs {
+                t.train_batch(&batch).expect("step");
+                let times = t.last_times().expect("timestamps");
+                let mut kinds: BTreeMap<&str, f64> = BTreeMap::new();
+                for (op, ms) in &times.ops {
+                    *kinds.entry(op.kind()).or_default() += ms;
+                }
+                for (kind, ms) in kinds {
+                    per_kind.entry(kind).or_default().push(ms);
+                }
+                sample_ms.push(times.ops.iter().map(|(_, ms)| ms).sum::<f64>());
+                optimiser.push(times.optimiser_ms);
+            }
+            let mut net = GpuNet::new(&device, g.clone(), &weights, Precision::F32).unwrap();
+            net.run(&sample.corners, sample.rvi.as_deref()).unwrap();
+            let fwd: f64 = net
+                .run(&sample.corners, sample.rvi.as_deref())
+                .unwrap()
+                .1
+                .iter()
+                .map(|k| k.ms)
+                .sum();
+            let conv_flops = g.flops() as f64;
+            let kinds: BTreeMap<&str, f64> =
+                per_kind.into_iter().map(|(k, v)| (k, median(v))).collect();
+            let gflops = |kind: &str| conv_flops / (kinds.get(kind).copied().unwrap_or(0.0) * 1e6);
+            // Input gradients skip the first convolution of each branch.
+            let first: u64 = g
+                .convs
+                .iter()
+                .filter(|c| c.name.ends_with("enc1.conv1"))
+                .map(|c| c.flops())
+                .sum();
+            let input_gflops = (conv_flops - first as f64)
+                / (kinds.get("input_grad").copied().unwrap_or(0.0) * 1e6);
+            let per_sample = median(sample_ms);
+            let opt = median(optimiser);
+            eprintln!(
+                "{model:?} {size}: {per_sample:.1} ms per sample + {opt:.1} ms optimiser per minibatch; forward synthesis {fwd:.1} ms; conv {:.1}, weight grad {:.1}, input grad {input_gflops:.1} GFLOP/s",
+                gflops("conv"),
+                gflops("weight_grad"),
+            );
+            for (kind, ms) in &kinds {
+                eprintln!("    {kind:14} {ms:9.2} ms");
+            }
+            rows.push(serde_json::json!({
+                "model": model, "size": size, "ms_per_sample": per_sample,
+                "optimiser_ms_per_minibatch": opt, "forward_synthesis_ms": fwd,
+                "ms_by_op": kinds, "conv_gflops": gflops("conv"),
+                "weight_grad_gflops": gflops("weight_grad"), "input_grad_gflops": input_gflops,
+                "ops_per_sample": lfsn::train::plan(&g).len(),
+            }));
+        }
+    }
+    println!(
+        "{}",
+        serde_json::to_string_pretty(
+            &serde_json::json!({ "device": device.caps().name, "rows": rows })
+        )
+        .unwrap()
+    );
+}

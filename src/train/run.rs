@@ -1,0 +1,289 @@
+//! The training loop over a data set: minibatches in a shuffled order per epoch, an Adamax
+//! step each, a checkpoint every few minibatches and after each epoch, then the test split
+//! evaluated (PSNR, SSIM next to bilinear blending), the weights written as f16 and the curve
+//! as CSV and PNG.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::checkpoint::{self, CheckpointMeta};
+use super::curve::{write_csv, write_plot, CurveRow};
+use super::data::{sample_of, TrainingData};
+use super::{Adamax, GpuTrainer, ParamLayout, TrainError, TrainState};
+use crate::dataset::light_fields;
+use crate::eval::{bilinear_view, ViewMetrics};
+use crate::gpu::Device;
+use crate::net::{finish_views, GpuNet, Graph, Model, Precision, WeightType, Weights};
+use crate::render::{inner_views, CORNERS};
+
+/// What `lfsn train` was asked for.
+#[derive(Debug, Clone)]
+pub struct TrainConfig {
+    pub model: Model,
+    pub epochs: usize,
+    pub batch: usize,
+    pub seed: u64,
+    /// The f16 weights file; the checkpoint and the curve go beside it.
+    pub out: PathBuf,
+    pub resume: bool,
+    pub adamax: Adamax,
+    /// Minibatches between checkpoints within an epoch.
+    pub checkpoint_every: usize,
+    /// Test light fields evaluated per epoch (None: all).
+    pub eval_fields: Option<usize>,
+}
+
+/// Where a run stands, for a progress bar.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress {
+    pub epoch: usize,
+    pub epochs: usize,
+    pub batch: usize,
+    pub batches: usize,
+    pub loss: f64,
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainReport {
+    pub model: Model,
+    pub size: usize,
+    pub train_light_fields: usize,
+    pub epochs: usize,
+    pub steps: u64,
+    pub train_seconds: f64,
+    pub weights: PathBuf,
+    pub checkpoint: PathBuf,
+    pub curve_csv: PathBuf,
+    pub curve_png: PathBuf,
+    pub curve: Vec<CurveRow>,
+}
+
+/// `W.safetensors` -> `W.<suffix>`.
+pub fn beside(out: &Path, suffix: &str) -> PathBuf {
+    let stem = out
+        .file_name()
+        .map(|n| {
+            n.to_string_lossy()
+                .trim_end_matches(".safetensors")
+                .to_string()
+        })
+        .unwrap_or_else(|| "weights".into());
+    out.with_file_name(format!("{stem}.{suffix}"))
+}
+
+/// Mean PSNR and SSIM over the 32 synthesised views of up to `limit` test light fields, for
+/// the network and for bilinear blending of the corners.
+pub fn evaluate(
+    device: &Arc<Device>,
+    data: &TrainingData,
+    weights: &Weights,
+    limit: Option<usize>,
+) -> Result<[f64; 4], TrainError> {
+    let size = data.manifest.size as usize;
+    let graph =
+        Graph::new(weights.model, size, size, weights.rvi_count).map_err(TrainError::Invalid)?;
+    let mut net = GpuNet::new(device, graph, weights, Precision::F32)?;
+    let norm = (weights.norm_mean, weights.norm_std);
+    let mut sums = [0.0f64; 4];
+    let mut n = 0usize;
+    let fields = light_fields(&data.dir, &data.manifest, false).take(limit.unwrap_or(usize::MAX));
+    for field in fields {
+        let field = field.map_err(|e| TrainError::Invalid(e.to_string()))?;
+        let s = sample_of(&field, norm, weights.model.has_volume_branch());
+        let (out, _) = net.run(&s.corners, s.rvi.as_deref())?;
+        let views = finish_views(&out, weights, size * size);
+        let corners: Vec<&[[f32; 4]]> = CORNERS.iter().map(|&c| field.view(c)).collect();
+        for (img, v) in views.iter().zip(inner_views()) {
+            let truth = field.view(v);
+            let blend = bilinear_view([corners[0], corners[1], corners[2], corners[3]], v);
+            for (k, m) in [
+                ViewMetrics::of(img, truth, size, size),
+                ViewMetrics::of(&blend, truth, size, size),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                let m = m.ok_or_else(|| {
+                    TrainError::Invalid("views smaller than the SSIM window".into())
+                })?;
+                // Identical views (infinite PSNR) count at 100 dB.
+                sums[2 * k] += m.psnr_db.min(100.0);
+                sums[2 * k + 1] += m.ssim;
+            }
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return Err(TrainError::Invalid(format!(
+            "{}: no test light fields",
+            data.dir.display()
+        )));
+    }
+    Ok(sums.map(|s| s / n as f64))
+}
+
+fn identity(data: &TrainingData) -> (String, usize, u64) {
+    let m = &data.manifest;
+    (m.scene.clone(), m.count, m.seed)
+}
+
+/// Runs (or resumes) training on `data_dir`.
+pub fn train(
+    device: &Arc<Device>,
+    data_dir: &Path,
+    cfg: &TrainConfig,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<TrainReport, TrainError> {
+    if cfg.batch == 0 || cfg.epochs == 0 || cfg.checkpoint_every == 0 {
+        return Err(TrainError::Invalid(
+            "--epochs, --batch and the checkpoint interval must be at least 1".into(),
+        ));
+    }
+    let mut data = TrainingData::open(data_dir)?;
+    let size = data.manifest.size as usize;
+    let rvi_count = if cfg.model.has_volume_branch() {
+        data.manifest.rvi_count
+    } else {
+        0
+    };
+    let graph = Graph::new(cfg.model, size, size, rvi_count).map_err(TrainError::Invalid)?;
+    let layout = ParamLayout::of(&graph);
+    let ckpt = beside(&cfg.out, "ckpt.safetensors");
+    let (mut meta, state) = if cfg.resume {
+        if !ckpt.is_file() {
+            return Err(TrainError::Invalid(format!(
+                "--resume: no checkpoint at {}",
+                ckpt.display()
+            )));
+        }
+        let (meta, state) = checkpoint::load(&ckpt)?;
+        let same = meta.model == cfg.model.name()
+            && meta.rvi_count == rvi_count
+            && meta.size == size
+            && meta.batch == cfg.batch
+            && meta.seed == cfg.seed
+            && meta.data == identity(&data)
+            && state.params.len() == layout.len;
+        if !same {
+            return Err(TrainError::Invalid(format!(
+                "--resume: {} is from another run ({} at {}x{}, batch {}, seed {}, data {:?}); pass the same settings",
+                ckpt.display(), meta.model, meta.size, meta.size, meta.batch, meta.seed, meta.data
+            )));
+        }
+        (meta, state)
+    } else {
+        if ckpt.exists() {
+            return Err(TrainError::Invalid(format!(
+                "{} holds the checkpoint of an earlier run: pass --resume to continue it, or remove it",
+                ckpt.display()
+            )));
+        }
+        let (mean, std) = data.norm_stats()?;
+        let params = layout.flatten(&graph, &Weights::he_init(cfg.model, rvi_count, cfg.seed))?;
+        let n = params.len();
+        let meta = CheckpointMeta {
+            model: cfg.model.name().into(),
+            rvi_count,
+            size,
+            batch: cfg.batch,
+            seed: cfg.seed,
+            data: identity(&data),
+            norm_mean: mean,
+            norm_std: std,
+            epoch: 0,
+            batch_in_epoch: 0,
+            loss_sum: 0.0,
+            loss_count: 0,
+            seconds: 0.0,
+            curve: Vec::new(),
+        };
+        (
+            meta,
+            TrainState {
+                params,
+                m: vec![0.0; n],
+                u: vec![0.0; n],
+                step: 0,
+            },
+        )
+    };
+    let norm = (meta.norm_mean, meta.norm_std);
+    let mut trainer = GpuTrainer::new(device, graph.clone(), &state.params, norm, cfg.adamax)?;
+    trainer.set_state(&state.params, Some((&state.m, &state.u)), state.step)?;
+    let with_rvi = cfg.model.has_volume_branch();
+    let (csv, png) = (beside(&cfg.out, "curve.csv"), beside(&cfg.out, "curve.png"));
+    let started = Instant::now();
+    let base_seconds = meta.seconds;
+    let title = format!("LFSN-{} on {}", cfg.model.name(), data.manifest.scene);
+    for epoch in meta.epoch..cfg.epochs {
+        let order = data.epoch_order(cfg.seed, epoch);
+        let batches: Vec<&[(usize, usize)]> = order.chunks(cfg.batch).collect();
+        for (b, chunk) in batches.iter().enumerate().skip(meta.batch_in_epoch) {
+            let samples = chunk
+                .iter()
+                .map(|&(s, j)| data.sample(s, j, norm, with_rvi))
+                .collect::<Result<Vec<_>, _>>()?;
+            let losses = trainer.train_batch(&samples)?;
+            if losses.iter().any(|l| !l.is_finite()) {
+                return Err(TrainError::Invalid(format!(
+                    "the loss is no longer finite at epoch {} minibatch {b}: training diverged; the last checkpoint ({}) is kept",
+                    epoch + 1,
+                    ckpt.display()
+                )));
+            }
+            meta.loss_sum += losses.iter().sum::<f64>();
+            meta.loss_count += losses.len();
+            progress(Progress {
+                epoch,
+                epochs: cfg.epochs,
+                batch: b + 1,
+                batches: batches.len(),
+                loss: meta.loss_sum / meta.loss_count as f64,
+            });
+            if (b + 1) % cfg.checkpoint_every == 0 && b + 1 < batches.len() {
+                meta.batch_in_epoch = b + 1;
+                meta.seconds = base_seconds + started.elapsed().as_secs_f64();
+                checkpoint::save(&ckpt, &meta, &trainer.state()?)?;
+            }
+        }
+        let state = trainer.state()?;
+        let weights = layout.weights(&graph, &state.params, norm);
+        let [psnr, ssim, bil_psnr, bil_ssim] = evaluate(device, &data, &weights, cfg.eval_fields)?;
+        meta.seconds = base_seconds + started.elapsed().as_secs_f64();
+        meta.curve.push(CurveRow {
+            epoch: epoch + 1,
+            steps: state.step,
+            train_l1: meta.loss_sum / meta.loss_count.max(1) as f64,
+            test_psnr_db: psnr,
+            test_ssim: ssim,
+            bilinear_psnr_db: bil_psnr,
+            bilinear_ssim: bil_ssim,
+            seconds: meta.seconds,
+        });
+        meta.epoch = epoch + 1;
+        meta.batch_in_epoch = 0;
+        meta.loss_sum = 0.0;
+        meta.loss_count = 0;
+        weights.save(&cfg.out, WeightType::F16)?;
+        checkpoint::save(&ckpt, &meta, &state)?;
+        write_csv(&csv, &meta.curve)?;
+        write_plot(&png, &meta.curve, &title)?;
+    }
+    Ok(TrainReport {
+        model: cfg.model,
+        size,
+        train_light_fields: data.train_count(),
+        epochs: meta.epoch,
+        steps: trainer.steps(),
+        train_seconds: meta.seconds,
+        weights: cfg.out.clone(),
+        checkpoint: ckpt,
+        curve_csv: csv,
+        curve_png: png,
+        curve: meta.curve,
+    })
+}
