@@ -22,5 +22,6 @@ pub mod render;
 pub mod rng;
 pub mod scene;
 pub mod timeline;
+pub mod tradeoff;
 pub mod train;
 pub mod volume;

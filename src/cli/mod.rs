@@ -1,6 +1,7 @@
 //! The `lfsn` command: one file per subcommand; `main.rs` only dispatches.
 
 mod dataset;
+mod demo;
 mod eval;
 mod info;
 mod init_weights;
@@ -8,6 +9,7 @@ mod profile;
 mod rank;
 mod render;
 mod synth;
+mod tradeoff;
 mod train;
 
 use std::sync::{Arc, Mutex};
@@ -71,6 +73,12 @@ enum Command {
     Synth(synth::SynthArgs),
     /// Per-kernel GPU time, GFLOP/s and GB/s of a network, and a trace of one run.
     Profile(profile::ProfileArgs),
+    /// The whole system on the built-in phantom with the shipped model, against ray casting
+    /// all 36 views (writes demo-out/).
+    Demo(demo::DemoArgs),
+    /// What accuracy costs in time: a sweep of rendering and synthesis settings with its
+    /// Pareto front, as tables and a plot.
+    Tradeoff(tradeoff::TradeoffArgs),
     /// Train a network on a data set (Vulkan kernels, Adamax), with checkpoints and a curve.
     Train(train::TrainArgs),
 }
@@ -87,6 +95,8 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Synth(a) => synth::run(a),
         Command::Profile(a) => profile::run(a),
         Command::Train(a) => train::run(a),
+        Command::Tradeoff(a) => tradeoff::run(a),
+        Command::Demo(a) => demo::run(a),
     }
 }
 

@@ -1,0 +1,482 @@
+//! What accuracy costs in time: a sweep of the knobs that trade one for the other (ray-caster
+//! step and early termination, empty-space skipping, image size; synthesis by each network and
+//! precision against full ray casting and bilinear blending of the corners). Every point is a
+//! whole light field, timed in ms and scored by PSNR and SSIM over the 32 inner views against
+//! a ground truth ray cast at the largest size with half the finest step and no early
+//! termination. The Pareto front (fastest for its accuracy) is marked.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::dataset::placement;
+use crate::eval::{bilinear_view, ViewMetrics};
+use crate::gpu::Device;
+use crate::net::{
+    finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision, Storage, Weights,
+};
+use crate::plot::{write_png, Mark, Panel, Series};
+use crate::rank::ranked_images;
+use crate::render::{inner_views, MarchSettings, Raycaster, Rig, CORNERS, VIEWS};
+use crate::scene::Scene;
+use crate::volume::Volume;
+
+/// Errors of a sweep.
+#[derive(Debug, thiserror::Error)]
+pub enum TradeoffError {
+    #[error("{0}")]
+    Invalid(String),
+    #[error(transparent)]
+    Render(#[from] crate::render::RenderError),
+    #[error(transparent)]
+    Net(#[from] crate::net::NetError),
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+}
+
+/// The knob values a sweep visits; each is varied on its own around the first value of the
+/// others (the scene's defaults first).
+#[derive(Debug, Clone)]
+pub struct Sweep {
+    /// Image sizes, largest first (the ground truth is at the first).
+    pub sizes: Vec<u32>,
+    pub steps_voxels: Vec<f32>,
+    pub early_terminations: Vec<f32>,
+    pub precisions: Vec<Precision>,
+    /// Camera placements averaged over.
+    pub placements: usize,
+}
+
+/// One measured configuration.
+#[derive(Debug, Clone, Serialize)]
+pub struct Point {
+    /// `ray cast 36`, `bilinear`, or `LFSN-<model>`.
+    pub method: String,
+    pub size: u32,
+    pub step_voxels: f32,
+    pub early_termination: f32,
+    pub skip: bool,
+    pub precision: Option<Precision>,
+    /// Mean over the placements.
+    pub ms_per_light_field: f64,
+    pub psnr_db: f64,
+    pub ssim: f64,
+    /// On the PSNR-against-time Pareto front.
+    pub pareto: bool,
+}
+
+impl Point {
+    pub fn label(&self) -> String {
+        let mut s = format!("{} {}px", self.method, self.size);
+        if let Some(p) = self.precision {
+            s.push_str(&format!(" {}", p.name()));
+        }
+        s
+    }
+}
+
+/// What a configuration renders and how it fills in the other views.
+#[derive(Debug, Clone, Copy)]
+enum Method<'a> {
+    Full,
+    Bilinear,
+    Network(&'a str, &'a Weights, Precision),
+}
+
+/// Bilinear resampling of an RGBA image to `to` x `to` (align_corners), to score a smaller
+/// image against the ground truth.
+pub fn resample(view: &[[f32; 4]], from: usize, to: usize) -> Vec<[f32; 4]> {
+    if from == to {
+        return view.to_vec();
+    }
+    let scale = if to > 1 {
+        (from - 1) as f32 / (to - 1) as f32
+    } else {
+        0.0
+    };
+    let mut out = Vec::with_capacity(to * to);
+    for y in 0..to {
+        let sy = y as f32 * scale;
+        let (y0, fy) = (sy as usize, sy - sy.floor());
+        let y1 = (y0 + 1).min(from - 1);
+        for x in 0..to {
+            let sx = x as f32 * scale;
+            let (x0, fx) = (sx as usize, sx - sx.floor());
+            let x1 = (x0 + 1).min(from - 1);
+            let at = |yy: usize, xx: usize| view[yy * from + xx];
+            out.push(std::array::from_fn(|c| {
+                let top = at(y0, x0)[c] + fx * (at(y0, x1)[c] - at(y0, x0)[c]);
+                let bottom = at(y1, x0)[c] + fx * (at(y1, x1)[c] - at(y1, x0)[c]);
+                top + fy * (bottom - top)
+            }));
+        }
+    }
+    out
+}
+
+/// Marks the points no other point beats on both time and PSNR.
+pub fn mark_pareto(points: &mut [Point]) {
+    let snapshot: Vec<(f64, f64)> = points
+        .iter()
+        .map(|p| (p.ms_per_light_field, p.psnr_db))
+        .collect();
+    for (i, p) in points.iter_mut().enumerate() {
+        let (ms, q) = snapshot[i];
+        p.pareto = !snapshot
+            .iter()
+            .enumerate()
+            .any(|(j, &(m2, q2))| j != i && m2 <= ms && q2 >= q && (m2 < ms || q2 > q));
+    }
+}
+
+/// The sweep's configurations: (method, size, march settings).
+fn configurations<'a>(
+    base: &MarchSettings,
+    sweep: &Sweep,
+    networks: &'a [(String, Weights)],
+) -> Vec<(Method<'a>, u32, MarchSettings)> {
+    let size0 = sweep.sizes[0];
+    let mut base = *base;
+    base.step_voxels = sweep.steps_voxels[0];
+    base.early_termination = sweep.early_terminations[0];
+    let mut out = Vec::new();
+    for &size in &sweep.sizes {
+        out.push((Method::Full, size, base));
+        out.push((Method::Bilinear, size, base));
+        for (name, w) in networks {
+            for &p in &sweep.precisions {
+                out.push((Method::Network(name, w, p), size, base));
+            }
+        }
+    }
+    for &s in &sweep.steps_voxels[1..] {
+        out.push((
+            Method::Full,
+            size0,
+            MarchSettings {
+                step_voxels: s,
+                ..base
+            },
+        ));
+    }
+    for &t in &sweep.early_terminations[1..] {
+        out.push((
+            Method::Full,
+            size0,
+            MarchSettings {
+                early_termination: t,
+                ..base
+            },
+        ));
+    }
+    out.push((
+        Method::Full,
+        size0,
+        MarchSettings {
+            skip: !base.skip,
+            ..base
+        },
+    ));
+    out
+}
+
+struct Engines {
+    device: Option<Arc<Device>>,
+    raycaster: Raycaster,
+}
+
+impl Engines {
+    fn render(
+        &mut self,
+        rig: &Rig,
+        views: &[usize],
+        march: &MarchSettings,
+        scene: &Scene,
+    ) -> Result<Vec<[f32; 4]>, TradeoffError> {
+        Ok(self.raycaster.render(rig, views, march, &scene.tf)?.0)
+    }
+}
+
+/// Runs the sweep on `scene` (Vulkan on `device`, else the reference backends) with the given
+/// networks; `progress(done, total)` after each configuration.
+pub fn run(
+    scene: &Scene,
+    volume: Arc<Volume>,
+    device: Option<&Arc<Device>>,
+    networks: &[(String, Weights)],
+    sweep: &Sweep,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Vec<Point>, TradeoffError> {
+    if sweep.sizes.is_empty()
+        || sweep.steps_voxels.is_empty()
+        || sweep.early_terminations.is_empty()
+        || sweep.placements == 0
+    {
+        return Err(TradeoffError::Invalid(
+            "a sweep needs at least one size, step, early termination and placement".into(),
+        ));
+    }
+    if let Some(s) = sweep.sizes.iter().find(|s| **s == 0 || **s % 16 != 0) {
+        return Err(TradeoffError::Invalid(format!(
+            "size {s}: sizes must be positive multiples of 16"
+        )));
+    }
+    let raycaster = match device {
+        Some(d) => Raycaster::vulkan(d, &volume)?,
+        None => Raycaster::reference(volume.clone()),
+    };
+    let mut eng = Engines {
+        device: device.cloned(),
+        raycaster,
+    };
+    let size0 = sweep.sizes[0];
+    let base_rig = {
+        let mut r = scene.rig_for(volume.extent_mm());
+        (r.width, r.height) = (size0, size0);
+        r
+    };
+    let rigs: Vec<Rig> = (0..sweep.placements)
+        .map(|i| {
+            let p = placement(
+                11,
+                i,
+                sweep.placements,
+                volume.extent_mm(),
+                base_rig.distance,
+            );
+            Rig {
+                azimuth_deg: p.azimuth_deg,
+                elevation_deg: p.elevation_deg,
+                distance: p.distance_mm,
+                ..base_rig.clone()
+            }
+        })
+        .collect();
+    // Ground truth: the largest size, half the finest step, no early termination.
+    let finest = sweep
+        .steps_voxels
+        .iter()
+        .copied()
+        .fold(f32::INFINITY, f32::min);
+    let truth_march = MarchSettings {
+        step_voxels: finest / 2.0,
+        early_termination: 1.0,
+        ..scene.march
+    };
+    let all: Vec<usize> = (0..VIEWS).collect();
+    let truths = rigs
+        .iter()
+        .map(|r| eng.render(r, &all, &truth_march, scene))
+        .collect::<Result<Vec<_>, _>>()?;
+    let configs = configurations(&scene.march, sweep, networks);
+    let mut points = Vec::with_capacity(configs.len());
+    let mut rvi_cache: std::collections::HashMap<(String, u32), Vec<f32>> = Default::default();
+    for (n, (method, size, march)) in configs.iter().enumerate() {
+        let s = *size as usize;
+        let px = s * s;
+        let mut net = match (method, &eng.device) {
+            (Method::Network(_, w, p), Some(d)) => {
+                let g = Graph::new(w.model, s, s, w.rvi_count).map_err(TradeoffError::Invalid)?;
+                Some(GpuNet::new(d, g, w, *p)?)
+            }
+            _ => None,
+        };
+        // The ranked volume images follow the volume and its clipping, not the camera: computed
+        // once per network and size, outside the timing, as in a frame loop.
+        if let Method::Network(name, w, _) = method {
+            let key = (name.to_string(), *size);
+            if w.model.has_volume_branch() && !rvi_cache.contains_key(&key) {
+                let settings = w.model.rvi_settings(scene.rank, w.rvi_count, s);
+                let images = ranked_images(&volume, &settings)
+                    .map_err(|e| TradeoffError::Invalid(e.to_string()))?;
+                rvi_cache.insert(key, images.images.concat());
+            }
+        }
+        let (mut ms, mut psnr, mut ssim) = (0.0, 0.0, 0.0);
+        for (pi, (rig, truth)) in rigs.iter().zip(&truths).enumerate() {
+            let rig = Rig {
+                width: *size,
+                height: *size,
+                ..rig.clone()
+            };
+            // A warm-up first, so pipeline compiles do not count.
+            if pi == 0 {
+                eng.render(&rig, &CORNERS, march, scene)?;
+            }
+            let t = Instant::now();
+            let views: Vec<Vec<[f32; 4]>> = match method {
+                Method::Full => eng
+                    .render(&rig, &all, march, scene)?
+                    .chunks(px)
+                    .map(<[_]>::to_vec)
+                    .collect(),
+                Method::Bilinear | Method::Network(..) => {
+                    let c = eng.render(&rig, &CORNERS, march, scene)?;
+                    let corners: Vec<&[[f32; 4]]> = c.chunks(px).collect();
+                    let inner: Vec<Vec<[f32; 4]>> = match method {
+                        Method::Network(name, w, p) => {
+                            let k = w.rvi_count;
+                            let rvi = rvi_cache.get(&(name.to_string(), *size)).map(Vec::as_slice);
+                            let input = prepare_corners(&corners, w, px);
+                            let out = match net.as_mut() {
+                                Some(nn) => {
+                                    if pi == 0 {
+                                        nn.run(&input, rvi)?;
+                                    }
+                                    nn.run(&input, rvi)?.0
+                                }
+                                None => {
+                                    let g = Graph::new(w.model, s, s, k)
+                                        .map_err(TradeoffError::Invalid)?;
+                                    reference_forward(
+                                        &g,
+                                        w,
+                                        &input,
+                                        rvi,
+                                        Storage::for_reference(*p)?,
+                                    )?
+                                }
+                            };
+                            finish_views(&out, w, px)
+                        }
+                        _ => inner_views()
+                            .map(|v| {
+                                bilinear_view([corners[0], corners[1], corners[2], corners[3]], v)
+                            })
+                            .collect(),
+                    };
+                    let mut full = vec![Vec::new(); VIEWS];
+                    for (img, v) in inner.into_iter().zip(inner_views()) {
+                        full[v] = img;
+                    }
+                    full
+                }
+            };
+            ms += t.elapsed().as_secs_f64() * 1e3;
+            let t_px = (size0 * size0) as usize;
+            for v in inner_views() {
+                let img = resample(&views[v], s, size0 as usize);
+                let m = ViewMetrics::of(
+                    &img,
+                    &truth[v * t_px..(v + 1) * t_px],
+                    size0 as usize,
+                    size0 as usize,
+                )
+                .ok_or_else(|| {
+                    TradeoffError::Invalid("views smaller than the SSIM window".into())
+                })?;
+                psnr += m.psnr_db.min(100.0);
+                ssim += m.ssim;
+            }
+        }
+        let runs = rigs.len() as f64;
+        let inner = runs * (VIEWS - CORNERS.len()) as f64;
+        let (name, precision) = match method {
+            Method::Full => ("ray cast 36".to_string(), None),
+            Method::Bilinear => ("bilinear".to_string(), None),
+            Method::Network(name, _, p) => (name.to_string(), Some(*p)),
+        };
+        points.push(Point {
+            method: name,
+            size: *size,
+            step_voxels: march.step_voxels,
+            early_termination: march.early_termination,
+            skip: march.skip,
+            precision,
+            ms_per_light_field: ms / runs,
+            psnr_db: psnr / inner,
+            ssim: ssim / inner,
+            pareto: false,
+        });
+        progress(n + 1, configs.len());
+    }
+    mark_pareto(&mut points);
+    Ok(points)
+}
+
+/// The points as CSV and as a Markdown table.
+pub fn tables(points: &[Point]) -> (String, String) {
+    let mut csv = String::from("method,size,step_voxels,early_termination,skip,precision,ms_per_light_field,psnr_db,ssim,pareto\n");
+    let mut md = String::from("| method | size | step | early term. | skip | precision | ms / light field | PSNR dB | SSIM | Pareto |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    for p in points {
+        let prec = p.precision.map_or("", |q| q.name());
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{:.2},{:.3},{:.5},{}\n",
+            p.method,
+            p.size,
+            p.step_voxels,
+            p.early_termination,
+            p.skip,
+            prec,
+            p.ms_per_light_field,
+            p.psnr_db,
+            p.ssim,
+            p.pareto
+        ));
+        md.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {:.1} | {:.2} | {:.4} | {} |\n",
+            p.method,
+            p.size,
+            p.step_voxels,
+            p.early_termination,
+            if p.skip { "on" } else { "off" },
+            prec,
+            p.ms_per_light_field,
+            p.psnr_db,
+            p.ssim,
+            if p.pareto { "yes" } else { "" }
+        ));
+    }
+    (csv, md)
+}
+
+/// PSNR and SSIM against ms per light field, a series per method, the front joined.
+pub fn plot(path: &Path, points: &[Point], title: &str) -> Result<(), TradeoffError> {
+    let panel = |metric: &str, get: fn(&Point) -> f64| {
+        let mut methods: Vec<String> = points.iter().map(|p| p.method.clone()).collect();
+        methods.dedup();
+        methods.sort();
+        methods.dedup();
+        let mut series: Vec<Series> = methods
+            .iter()
+            .map(|m| Series {
+                label: m.clone(),
+                points: points
+                    .iter()
+                    .filter(|p| &p.method == m)
+                    .map(|p| (p.ms_per_light_field, get(p)))
+                    .collect(),
+                mark: Mark::Points,
+            })
+            .collect();
+        // The front of this metric.
+        let mut front: Vec<(f64, f64)> = points
+            .iter()
+            .filter(|p| {
+                !points.iter().any(|o| {
+                    o.ms_per_light_field <= p.ms_per_light_field
+                        && get(o) >= get(p)
+                        && (o.ms_per_light_field < p.ms_per_light_field || get(o) > get(p))
+                })
+            })
+            .map(|p| (p.ms_per_light_field, get(p)))
+            .collect();
+        front.sort_by(|a, b| a.0.total_cmp(&b.0));
+        series.push(Series {
+            label: "Pareto front".into(),
+            points: front,
+            mark: Mark::LinePoints,
+        });
+        Panel {
+            title: format!("{title}: {metric} against time"),
+            x_label: "ms per light field (log)".into(),
+            y_label: metric.into(),
+            log_x: true,
+            series,
+        }
+    };
+    let panels = [panel("PSNR (dB)", |p| p.psnr_db), panel("SSIM", |p| p.ssim)];
+    Ok(write_png(path, &panels, 900, 900)?)
+}
