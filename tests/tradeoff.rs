@@ -1,0 +1,178 @@
+//! The accuracy/time trade-off: the Pareto front, resampling, and `lfsn tradeoff` / `lfsn demo`
+//! end to end.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use lfsn::tradeoff::{mark_pareto, resample, Point};
+
+fn point(ms: f64, psnr: f64) -> Point {
+    Point {
+        method: "m".into(),
+        size: 16,
+        step_voxels: 0.5,
+        early_termination: 0.99,
+        skip: true,
+        precision: None,
+        ms_per_light_field: ms,
+        psnr_db: psnr,
+        ssim: 0.5,
+        pareto: false,
+    }
+}
+
+#[test]
+fn the_front_holds_exactly_the_points_nothing_beats() {
+    let mut pts = vec![
+        point(10.0, 20.0),
+        point(20.0, 30.0),
+        point(15.0, 19.0),
+        point(20.0, 25.0),
+        point(5.0, 20.0),
+    ];
+    mark_pareto(&mut pts);
+    let front: Vec<bool> = pts.iter().map(|p| p.pareto).collect();
+    // (10, 20) loses to (5, 20); (15, 19) to both; (20, 25) to (20, 30).
+    assert_eq!(front, [false, true, false, false, true]);
+}
+
+#[test]
+fn resampling_keeps_corners_and_interpolates_between() {
+    let img: Vec<[f32; 4]> = (0..4).map(|i| [i as f32; 4]).collect(); // 2 x 2: 0 1 / 2 3
+    let up = resample(&img, 2, 3);
+    assert_eq!(up[0], [0.0; 4]);
+    assert_eq!(up[2], [1.0; 4]);
+    assert_eq!(up[8], [3.0; 4]);
+    assert_eq!(up[4], [1.5; 4]);
+    assert_eq!(resample(&img, 2, 2), img);
+}
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lfsn-tradeoff-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn lfsn(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_lfsn"))
+        .args(args)
+        .env("LFSN_VALIDATION", "1")
+        .output()
+        .unwrap()
+}
+
+fn json(o: &Output) -> serde_json::Value {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).expect("one JSON object on stdout")
+}
+
+#[test]
+fn tradeoff_sweeps_scores_and_plots() {
+    let d = dir("sweep");
+    let w = d.join("he.safetensors");
+    json(&lfsn(&[
+        "init-weights",
+        "--model",
+        "direct",
+        "--seed",
+        "2",
+        "--out",
+        w.to_str().unwrap(),
+        "--json",
+    ]));
+    let out = d.join("out");
+    let v = json(&lfsn(&[
+        "tradeoff",
+        "--scene",
+        "phantom-head",
+        "--weights",
+        w.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--sizes",
+        "32,16",
+        "--steps",
+        "0.5,2",
+        "--terminations",
+        "0.99",
+        "--precisions",
+        "f32",
+        "--placements",
+        "1",
+        "--json",
+    ]));
+    let pts = v["points"].as_array().unwrap();
+    // Per size: ray cast, bilinear, the network; then step 2 and skipping off at 32.
+    assert_eq!(pts.len(), 8, "{pts:?}");
+    let find = |method: &str, size: u64, step: f64, skip: bool| {
+        pts.iter()
+            .find(|p| {
+                p["method"] == method
+                    && p["size"] == size
+                    && p["step_voxels"] == step
+                    && p["skip"] == skip
+            })
+            .unwrap_or_else(|| panic!("no {method} {size} {step} {skip}"))
+    };
+    let psnr = |p: &serde_json::Value| p["psnr_db"].as_f64().unwrap();
+    let fine = find("ray cast 36", 32, 0.5, true);
+    assert!(
+        psnr(fine) > psnr(find("ray cast 36", 32, 2.0, true)),
+        "a finer step is closer to the truth"
+    );
+    assert!(psnr(fine) > psnr(find("bilinear", 32, 0.5, true)));
+    assert!(
+        psnr(fine) > psnr(find("ray cast 36", 16, 0.5, true)),
+        "a smaller image loses detail"
+    );
+    // Skipping is exact: the same image.
+    assert_eq!(psnr(fine), psnr(find("ray cast 36", 32, 0.5, false)));
+    assert!(pts.iter().any(|p| p["pareto"] == true));
+    for f in ["tradeoff.csv", "tradeoff.md", "tradeoff.json"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    assert_eq!(
+        &std::fs::read(out.join("tradeoff.png")).unwrap()[1..4],
+        b"PNG"
+    );
+    let o = lfsn(&[
+        "tradeoff",
+        "--scene",
+        "phantom-head",
+        "--out",
+        out.to_str().unwrap(),
+        "--sizes",
+        "24",
+    ]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("multiples of 16"));
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn demo_writes_its_pictures_and_summary() {
+    let d = dir("demo");
+    let out = d.join("demo-out");
+    let v = json(&lfsn(&["demo", "--out", out.to_str().unwrap(), "--json"]));
+    assert_eq!(v["backend"], "vulkan");
+    for key in ["ray_cast_36", "ray_cast_4_corners", "synthesis"] {
+        assert!(v["ms"][key].as_f64().unwrap() > 0.0, "{key}");
+    }
+    // The shipped model must do better than blending the corners.
+    assert!(
+        v["synthesis"]["psnr_db"].as_f64().unwrap()
+            > v["bilinear_blending"]["psnr_db"].as_f64().unwrap(),
+        "{v}"
+    );
+    for f in [
+        "mosaic.png",
+        "raycast_mosaic.png",
+        "error.png",
+        "tradeoff.png",
+        "summary.json",
+        "lightfield/view_02_03.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
