@@ -1,7 +1,8 @@
 //! Training on this device (issue 6): GPU ms per training sample (forward, L1 loss, backward,
 //! and the optimiser step per minibatch) for LFSN-Direct and LFSN-ORVI at 32, 64 and 128,
 //! broken down by op kind with the convolutions' GFLOP/s, next to one forward synthesis.
-//! `cargo bench --bench train` (LFSN_BENCH_RUNS minibatches of 4, default 2).
+//! `cargo bench --bench train` (LFSN_BENCH_RUNS minibatches of 4, default 2; LFSN_BENCH_SIZES,
+//! default 32,64,128).
 
 use std::collections::BTreeMap;
 
@@ -16,9 +17,13 @@ use common::median;
 fn main() {
     let runs = common::runs(2);
     let device = lfsn::cli::open_device().expect("a Vulkan device");
+    let sizes: Vec<usize> = std::env::var("LFSN_BENCH_SIZES")
+        .ok()
+        .map(|s| s.split(',').filter_map(|t| t.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![32, 64, 128]);
     let mut rows = Vec::new();
     for (model, k) in [(Model::Direct, 0), (Model::Orvi, 8)] {
-        for size in [32, 64, 128] {
+        for &size in &sizes {
             let g = Graph::new(model, size, size, k).unwrap();
             let layout = ParamLayout::of(&g);
             let weights = Weights::he_init(model, k, 0);

@@ -32,6 +32,14 @@ layout(std430, set = 0, binding = 1) readonly buffer X { float x_in[]; };
 layout(std430, set = 0, binding = 2) writeonly buffer Partial { float partial[]; };
 shared float sums[36][64];
 
+// Input channel ci's row yy at columns x - 1, x, x + 1; padding is an exact +0, like the
+// reference's.
+vec3 input_row(uint ci, int yy, uint x, uint h, uint w) {
+    if (yy < 0 || yy >= int(h)) return vec3(0.0);
+    uint row = (ci * h + uint(yy)) * w;
+    return vec3(x > 0u ? x_in[row + x - 1u] : 0.0, x_in[row + x], x + 1u < w ? x_in[row + x + 1u] : 0.0);
+}
+
 // u0 = (cin, cout, h, w), u1 = (band rows, column tiles, rows per pass)
 void main() {
     uint cin = pc.u0.x, cout = pc.u0.y, h = pc.u0.z, w = pc.u0.w;
@@ -50,26 +58,34 @@ void main() {
     precise vec4 acc[9];
     for (uint k = 0u; k < 9u; ++k) acc[k] = vec4(0.0);
     if (x < w && r < rows_per_pass) {
-        uint plane = ci * h;
         uint pix = h * w;
-        bool left = x > 0u;
-        bool right = x + 1u < w;
+        // The input rows y - 1, y, y + 1 at columns x - 1, x, x + 1; with one row a pass the
+        // window rolls down, so each row is loaded once.
+        vec3 row0 = input_row(ci, int(y_begin + r) - 1, x, h, w);
+        vec3 row1 = input_row(ci, int(y_begin + r), x, h, w);
+        vec3 row2;
         for (uint y = y_begin + r; y < y_end; y += rows_per_pass) {
+            if (rows_per_pass == 1u || y == y_begin + r) {
+                row2 = input_row(ci, int(y) + 1, x, h, w);
+            } else {
+                row0 = input_row(ci, int(y) - 1, x, h, w);
+                row1 = input_row(ci, int(y), x, h, w);
+                row2 = input_row(ci, int(y) + 1, x, h, w);
+            }
             uint at = y * w + x;
             vec4 d = vec4(da[(4u * ob) * pix + at], da[(4u * ob + 1u) * pix + at],
                           da[(4u * ob + 2u) * pix + at], da[(4u * ob + 3u) * pix + at]);
-            for (uint ky = 0u; ky < 3u; ++ky) {
-                int yy = int(y) + int(ky) - 1;
-                bool row_in = yy >= 0 && yy < int(h);
-                uint row = (plane + uint(clamp(yy, 0, int(h) - 1))) * w;
-                // Padding is an exact +0, like the reference's.
-                float x0 = row_in && left ? x_in[row + x - 1u] : 0.0;
-                float x1 = row_in ? x_in[row + x] : 0.0;
-                float x2 = row_in && right ? x_in[row + x + 1u] : 0.0;
-                acc[3u * ky] = acc[3u * ky] + d * x0;
-                acc[3u * ky + 1u] = acc[3u * ky + 1u] + d * x1;
-                acc[3u * ky + 2u] = acc[3u * ky + 2u] + d * x2;
-            }
+            acc[0] = acc[0] + d * row0.x;
+            acc[1] = acc[1] + d * row0.y;
+            acc[2] = acc[2] + d * row0.z;
+            acc[3] = acc[3] + d * row1.x;
+            acc[4] = acc[4] + d * row1.y;
+            acc[5] = acc[5] + d * row1.z;
+            acc[6] = acc[6] + d * row2.x;
+            acc[7] = acc[7] + d * row2.y;
+            acc[8] = acc[8] + d * row2.z;
+            row0 = row1;
+            row1 = row2;
         }
     }
     for (uint k = 0u; k < 9u; ++k) {

@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
-# The README's Quick start: `tools/quickstart.sh demo` renders the demo light field,
-# `tools/quickstart.sh test` runs the test suite (with the Khronos validation layer). Each first
-# installs the Debian/Ubuntu packages that are missing: the Vulkan loader, Mesa's lavapipe CPU
-# driver, the validation layer, what the shaderc crate needs to build glslang from source, and gcc for
-# the example C host the tests build.
+# The README's Quick start: `tools/quickstart.sh demo` runs `lfsn demo` (the phantom light field
+# synthesised by the shipped model, against ray casting all 36 views), `tools/quickstart.sh test`
+# runs the test suite (with the Khronos validation layer). Each first installs the Debian/Ubuntu
+# packages that are missing: the Vulkan loader, Mesa's lavapipe CPU driver, the validation layer,
+# what the shaderc crate needs to build glslang from source, gcc for the example C host the tests
+# build, and the DejaVu font the plots' text uses.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-packages=(mesa-vulkan-drivers libvulkan1 libvulkan-dev vulkan-validationlayers cmake ninja-build python3 g++ gcc pkg-config)
+packages=(mesa-vulkan-drivers libvulkan1 libvulkan-dev vulkan-validationlayers cmake ninja-build python3 g++ gcc pkg-config fonts-dejavu-core)
 missing=()
 for p in "${packages[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -22,8 +23,7 @@ fi
 
 case "${1:-}" in
     demo)
-        cargo run --release -- render --scene phantom-head --out demo-out
-        echo "quickstart: the light field is in demo-out/ (mosaic.png shows all 36 views)" >&2
+        cargo run --release -- demo --out demo-out
         ;;
     test)
         log=$(mktemp)
