@@ -146,22 +146,10 @@ fn draw_panel(area: &Area, p: &Panel) -> Result<(), String> {
         let mut chart = builder
             .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
             .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc(&p.x_label)
-            .y_desc(&p.y_label)
-            .draw()
-            .map_err(|e| e.to_string())?;
         draw_series(&mut chart, p)
     } else {
         let mut chart = builder
             .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc(&p.x_label)
-            .y_desc(&p.y_label)
-            .draw()
             .map_err(|e| e.to_string())?;
         draw_series(&mut chart, p)
     }
@@ -176,8 +164,15 @@ fn draw_series<'a, X>(
     p: &Panel,
 ) -> Result<(), String>
 where
-    X: plotters::coord::ranged1d::Ranged<ValueType = f64>,
+    X: plotters::coord::ranged1d::Ranged<ValueType = f64>
+        + plotters::coord::ranged1d::ValueFormatter<f64>,
 {
+    chart
+        .configure_mesh()
+        .x_desc(&p.x_label)
+        .y_desc(&p.y_label)
+        .draw()
+        .map_err(|e| e.to_string())?;
     for (i, s) in p.series.iter().enumerate() {
         let color = COLORS[i % COLORS.len()];
         let pts: Vec<(f64, f64)> = s

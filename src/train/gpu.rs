@@ -611,22 +611,24 @@ impl Resources {
         p
     }
 
+    /// Push constants of the upsampling from `d` to convolution `c`'s size and of its backward.
+    fn upsample_push(&self, d: &TensorDesc, c: &Conv) -> Vec<u8> {
+        let steps = [
+            upsample_scale(d.height, c.height),
+            upsample_scale(d.width, c.width),
+            0.0,
+            0.0,
+        ];
+        self.ops_push([d.channels, d.height, d.width, 0], steps)
+    }
+
     fn record_op(&self, cmds: &mut Commands, op: Op, scale: f32) -> Result<(), TrainError> {
         let g = &self.graph;
         let k = |kernel: Kernel| &self.kernels[&kernel];
         match op {
             Op::Upsample { conv, src } => {
-                let d = &g.tensors[src];
-                let c = &g.convs[conv];
-                let p = self.ops_push(
-                    [d.channels, d.height, d.width, 0],
-                    [
-                        upsample_scale(d.height, c.height),
-                        upsample_scale(d.width, c.width),
-                        0.0,
-                        0.0,
-                    ],
-                );
+                let (d, c) = (&g.tensors[src], &g.convs[conv]);
+                let p = self.upsample_push(d, c);
                 cmds.dispatch(
                     k(Kernel::TrainOpsUpsample),
                     &[self.slot(Slot::Tensor(src)), self.slot(Slot::Up(conv))],
@@ -858,17 +860,8 @@ impl Resources {
                 )?;
             }
             Op::UpsampleBack { conv, src } => {
-                let d = &g.tensors[src];
-                let c = &g.convs[conv];
-                let p = self.ops_push(
-                    [d.channels, d.height, d.width, 0],
-                    [
-                        upsample_scale(d.height, c.height),
-                        upsample_scale(d.width, c.width),
-                        0.0,
-                        0.0,
-                    ],
-                );
+                let (d, c) = (&g.tensors[src], &g.convs[conv]);
+                let p = self.upsample_push(d, c);
                 cmds.dispatch(
                     k(Kernel::TrainOpsUpsampleBack),
                     &[self.slot(Slot::Dx), self.slot(Slot::Grad(src))],
