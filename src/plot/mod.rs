@@ -32,6 +32,8 @@ pub struct Series {
     pub label: String,
     pub points: Vec<(f64, f64)>,
     pub mark: Mark,
+    /// Drawn in black over the coloured series (a front, a baseline).
+    pub emphasis: bool,
 }
 
 /// One panel.
@@ -174,7 +176,11 @@ where
         .draw()
         .map_err(|e| e.to_string())?;
     for (i, s) in p.series.iter().enumerate() {
-        let color = COLORS[i % COLORS.len()];
+        let color = if s.emphasis {
+            BLACK
+        } else {
+            COLORS[i % COLORS.len()]
+        };
         let pts: Vec<(f64, f64)> = s
             .points
             .iter()

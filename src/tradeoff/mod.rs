@@ -449,6 +449,7 @@ pub fn plot(path: &Path, points: &[Point], title: &str) -> Result<(), TradeoffEr
                     .map(|p| (p.ms_per_light_field, get(p)))
                     .collect(),
                 mark: Mark::Points,
+                emphasis: false,
             })
             .collect();
         // The front of this metric.
@@ -468,6 +469,7 @@ pub fn plot(path: &Path, points: &[Point], title: &str) -> Result<(), TradeoffEr
             label: "Pareto front".into(),
             points: front,
             mark: Mark::LinePoints,
+            emphasis: false,
         });
         Panel {
             title: format!("{title}: {metric} against time"),

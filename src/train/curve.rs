@@ -58,6 +58,7 @@ pub fn write_plot(path: &Path, rows: &[CurveRow], title: &str) -> Result<(), Tra
                 label: "train L1".into(),
                 points: by_epoch(|r| r.train_l1),
                 mark: Mark::LinePoints,
+                emphasis: false,
             }],
         },
         Panel {
@@ -70,11 +71,13 @@ pub fn write_plot(path: &Path, rows: &[CurveRow], title: &str) -> Result<(), Tra
                     label: "network".into(),
                     points: by_epoch(|r| r.test_psnr_db),
                     mark: Mark::LinePoints,
+                    emphasis: false,
                 },
                 Series {
                     label: "bilinear blending".into(),
                     points: by_epoch(|r| r.bilinear_psnr_db),
                     mark: Mark::Line,
+                    emphasis: true,
                 },
             ],
         },
