@@ -469,7 +469,7 @@ pub fn plot(path: &Path, points: &[Point], title: &str) -> Result<(), TradeoffEr
             label: "Pareto front".into(),
             points: front,
             mark: Mark::LinePoints,
-            emphasis: false,
+            emphasis: true,
         });
         Panel {
             title: format!("{title}: {metric} against time"),
