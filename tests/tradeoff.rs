@@ -176,3 +176,21 @@ fn demo_writes_its_pictures_and_summary() {
     }
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn demo_falls_back_to_the_reference_backends_without_a_driver() {
+    let d = dir("demo-fallback");
+    let out = d.join("demo-out");
+    let o = Command::new(env!("CARGO_BIN_EXE_lfsn"))
+        .args(["demo", "--out", out.to_str().unwrap(), "--json"])
+        .env("VK_ICD_FILENAMES", "/nonexistent/icd.json")
+        .env("VK_DRIVER_FILES", "/nonexistent/icd.json")
+        .output()
+        .unwrap();
+    let v = json(&o);
+    assert_eq!(v["backend"], "reference");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no Vulkan device"));
+    assert!(v["synthesis"]["psnr_db"].as_f64().unwrap() > 8.0, "{v}");
+    assert!(out.join("error.png").is_file());
+    let _ = std::fs::remove_dir_all(&d);
+}
