@@ -1,6 +1,8 @@
 //! The accuracy/time trade-off: the Pareto front, resampling, and `lfsn tradeoff` / `lfsn demo`
 //! end to end.
 
+mod common;
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
@@ -48,23 +50,15 @@ fn resampling_keeps_corners_and_interpolates_between() {
 }
 
 fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lfsn-tradeoff-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch_dir("tradeoff", name)
 }
 
 fn lfsn(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lfsn"))
-        .args(args)
-        .env("LFSN_VALIDATION", "1")
-        .output()
-        .unwrap()
+    common::lfsn_output(args)
 }
 
 fn json(o: &Output) -> serde_json::Value {
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    serde_json::from_slice(&o.stdout).expect("one JSON object on stdout")
+    common::json_of(o)
 }
 
 #[test]

@@ -198,3 +198,26 @@ pub fn gz(bytes: &[u8]) -> Vec<u8> {
     std::io::Write::write_all(&mut e, bytes).unwrap();
     e.finish().unwrap()
 }
+
+/// A fresh scratch directory for one test of this process.
+pub fn scratch_dir(test: &str, name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("lfsn-{test}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Runs the `lfsn` command with the validation layer on.
+pub fn lfsn_output(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_lfsn"))
+        .args(args)
+        .env("LFSN_VALIDATION", "1")
+        .output()
+        .unwrap()
+}
+
+/// The one JSON object a successful command printed.
+pub fn json_of(o: &std::process::Output) -> serde_json::Value {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).expect("one JSON object on stdout")
+}
