@@ -26,11 +26,9 @@ layout(push_constant) uniform Push {
     uvec4 u1;
 } pc;
 
-#if OP == 1
+#if OP == 1 || OP == 4
 layout(std430, set = 0, binding = 0) readonly buffer Da { float da[]; };
 layout(std430, set = 0, binding = 1) readonly buffer X { float x_in[]; };
-layout(std430, set = 0, binding = 2) writeonly buffer Partial { float partial[]; };
-shared float sums[36][64];
 
 // Input channel ci's row yy at columns x - 1, x, x + 1; padding is an exact +0, like the
 // reference's.
@@ -39,6 +37,31 @@ vec3 input_row(uint ci, int yy, uint x, uint h, uint w) {
     uint row = (ci * h + uint(yy)) * w;
     return vec3(x > 0u ? x_in[row + x - 1u] : 0.0, x_in[row + x], x + 1u < w ? x_in[row + x + 1u] : 0.0);
 }
+
+// The output gradient of the 4 channels of block ob at pixel `at`.
+vec4 da4(uint ob, uint pix, uint at) {
+    return vec4(da[(4u * ob) * pix + at], da[(4u * ob + 1u) * pix + at],
+                da[(4u * ob + 2u) * pix + at], da[(4u * ob + 3u) * pix + at]);
+}
+
+// One pixel's products added to the 9 taps' accumulators (rows y - 1, y, y + 1 of the window).
+void accumulate(inout vec4 acc[9], vec4 d, vec3 row0, vec3 row1, vec3 row2) {
+    precise vec4 t0 = acc[0] + d * row0.x;
+    precise vec4 t1 = acc[1] + d * row0.y;
+    precise vec4 t2 = acc[2] + d * row0.z;
+    precise vec4 t3 = acc[3] + d * row1.x;
+    precise vec4 t4 = acc[4] + d * row1.y;
+    precise vec4 t5 = acc[5] + d * row1.z;
+    precise vec4 t6 = acc[6] + d * row2.x;
+    precise vec4 t7 = acc[7] + d * row2.y;
+    precise vec4 t8 = acc[8] + d * row2.z;
+    acc = vec4[9](t0, t1, t2, t3, t4, t5, t6, t7, t8);
+}
+#endif
+
+#if OP == 1
+layout(std430, set = 0, binding = 2) writeonly buffer Partial { float partial[]; };
+shared float sums[36][64];
 
 // u0 = (cin, cout, h, w), u1 = (band rows, column tiles, rows per pass)
 void main() {
@@ -72,18 +95,7 @@ void main() {
                 row1 = input_row(ci, int(y), x, h, w);
                 row2 = input_row(ci, int(y) + 1, x, h, w);
             }
-            uint at = y * w + x;
-            vec4 d = vec4(da[(4u * ob) * pix + at], da[(4u * ob + 1u) * pix + at],
-                          da[(4u * ob + 2u) * pix + at], da[(4u * ob + 3u) * pix + at]);
-            acc[0] = acc[0] + d * row0.x;
-            acc[1] = acc[1] + d * row0.y;
-            acc[2] = acc[2] + d * row0.z;
-            acc[3] = acc[3] + d * row1.x;
-            acc[4] = acc[4] + d * row1.y;
-            acc[5] = acc[5] + d * row1.z;
-            acc[6] = acc[6] + d * row2.x;
-            acc[7] = acc[7] + d * row2.y;
-            acc[8] = acc[8] + d * row2.z;
+            accumulate(acc, da4(ob, pix, y * w + x), row0, row1, row2);
             row0 = row1;
             row1 = row2;
         }
@@ -134,8 +146,6 @@ void main() {
     }
 }
 #elif OP == 4
-layout(std430, set = 0, binding = 0) readonly buffer Da { float da[]; };
-layout(std430, set = 0, binding = 1) readonly buffer X { float x_in[]; };
 layout(std430, set = 0, binding = 2) buffer Grad { float grad[]; };
 // u0 = (cin, cout, h, w), u1 = (offset)
 void main() {
@@ -149,20 +159,8 @@ void main() {
     for (uint k = 0u; k < 9u; ++k) acc[k] = vec4(0.0);
     for (uint y = 0u; y < h; ++y) {
         for (uint x = 0u; x < w; ++x) {
-            uint at = y * w + x;
-            vec4 d = vec4(da[(4u * ob) * pix + at], da[(4u * ob + 1u) * pix + at],
-                          da[(4u * ob + 2u) * pix + at], da[(4u * ob + 3u) * pix + at]);
-            for (uint ky = 0u; ky < 3u; ++ky) {
-                int yy = int(y) + int(ky) - 1;
-                bool row_in = yy >= 0 && yy < int(h);
-                uint row = (ci * h + uint(clamp(yy, 0, int(h) - 1))) * w;
-                float x0 = row_in && x > 0u ? x_in[row + x - 1u] : 0.0;
-                float x1 = row_in ? x_in[row + x] : 0.0;
-                float x2 = row_in && x + 1u < w ? x_in[row + x + 1u] : 0.0;
-                acc[3u * ky] = acc[3u * ky] + d * x0;
-                acc[3u * ky + 1u] = acc[3u * ky + 1u] + d * x1;
-                acc[3u * ky + 2u] = acc[3u * ky + 2u] + d * x2;
-            }
+            accumulate(acc, da4(ob, pix, y * w + x), input_row(ci, int(y) - 1, x, h, w),
+                       input_row(ci, int(y), x, h, w), input_row(ci, int(y) + 1, x, h, w));
         }
     }
     for (uint j = 0u; j < 4u; ++j) {

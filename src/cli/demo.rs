@@ -12,7 +12,7 @@ use clap::Args;
 
 use super::tradeoff::{named_weights, sweep_and_write};
 use super::{open_device, print_json, CliError};
-use crate::eval::{bilinear_view, ViewMetrics};
+use crate::eval::{bilinear_view, MetricSums, ViewMetrics};
 use crate::fsio::atomic_write;
 use crate::lightfield::LightField;
 use crate::net::{
@@ -58,15 +58,15 @@ fn score(
     truth: &[Vec<[f32; 4]>],
     size: usize,
 ) -> Result<(f64, f64), CliError> {
-    let (mut p, mut s) = (0.0, 0.0);
+    let mut sums = MetricSums::default();
     for v in inner_views() {
-        let m = ViewMetrics::of(&views[v], &truth[v], size, size)
-            .ok_or_else(|| CliError::Usage("views smaller than the SSIM window".into()))?;
-        p += m.psnr_db.min(100.0);
-        s += m.ssim;
+        sums.add(
+            ViewMetrics::of(&views[v], &truth[v], size, size)
+                .ok_or_else(|| CliError::Usage("views smaller than the SSIM window".into()))?,
+        );
     }
-    let n = (VIEWS - CORNERS.len()) as f64;
-    Ok((p / n, s / n))
+    let m = sums.mean();
+    Ok((m.psnr_db, m.ssim))
 }
 
 /// |synthesised - ray cast| per view as a grey 6 x 6 mosaic, x4 so small errors show.

@@ -10,7 +10,7 @@ use clap::Args;
 use super::profile::parse_precision;
 use super::{open_device, print_json, CliError};
 use crate::dataset::{light_fields, Manifest};
-use crate::eval::{bilinear_view, map_mean, GpuSsim, ViewMetrics};
+use crate::eval::{bilinear_view, map_mean, GpuSsim, MetricSums, ViewMetrics};
 use crate::fsio::atomic_write;
 use crate::net::{
     fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision,
@@ -39,27 +39,9 @@ pub struct EvalArgs {
     json: bool,
 }
 
-#[derive(Default, Clone, Copy)]
-struct Sum {
-    ssim: f64,
-    psnr: f64,
-    mse: f64,
-    n: usize,
-}
-
-impl Sum {
-    fn add(&mut self, m: ViewMetrics) {
-        self.ssim += m.ssim;
-        // Identical views (infinite PSNR) count at 100 dB.
-        self.psnr += m.psnr_db.min(100.0);
-        self.mse += m.mse;
-        self.n += 1;
-    }
-
-    fn json(&self) -> serde_json::Value {
-        let n = self.n.max(1) as f64;
-        serde_json::json!({ "ssim": self.ssim / n, "psnr_db": self.psnr / n, "mse": self.mse / n })
-    }
+/// The means of `s` as JSON: ssim, psnr_db, mse.
+fn json_of(s: &MetricSums) -> serde_json::Value {
+    serde_json::to_value(s.mean()).unwrap_or_default()
 }
 
 pub fn run(a: EvalArgs) -> Result<(), CliError> {
@@ -112,9 +94,9 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         Some(d) => Some(GpuNet::new(d, graph.clone(), &weights, precision)?),
         None => None,
     };
-    let mut per_view_net = vec![Sum::default(); VIEWS];
-    let mut per_view_bil = vec![Sum::default(); VIEWS];
-    let (mut all_net, mut all_bil) = (Sum::default(), Sum::default());
+    let mut per_view_net = vec![MetricSums::default(); VIEWS];
+    let mut per_view_bil = vec![MetricSums::default(); VIEWS];
+    let (mut all_net, mut all_bil) = (MetricSums::default(), MetricSums::default());
     let mut mae = vec![vec![0.0f64; px]; VIEWS];
     let mut test_fields = 0usize;
     for field in light_fields(&a.data, &manifest, false) {
@@ -166,7 +148,7 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         String::from("view,row,col,ssim,psnr_db,mse,bilinear_ssim,bilinear_psnr_db,bilinear_mse\n");
     let mut rows = Vec::new();
     for v in inner_views() {
-        let (n, b) = (per_view_net[v].json(), per_view_bil[v].json());
+        let (n, b) = (json_of(&per_view_net[v]), json_of(&per_view_bil[v]));
         csv.push_str(&format!(
             "{v},{},{},{:.6},{:.4},{:.4},{:.6},{:.4},{:.4}\n",
             v / GRID,
@@ -208,7 +190,7 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         "backend": if device.is_some() { "vulkan" } else { "reference" },
         "ssim_on": if gpu_ssim.is_some() { "vulkan" } else { "cpu" },
         "test_light_fields": test_fields, "size": size,
-        "network": all_net.json(), "bilinear": all_bil.json(), "per_view": rows,
+        "network": json_of(&all_net), "bilinear": json_of(&all_bil), "per_view": rows,
         "total_ms": start.elapsed().as_secs_f64() * 1e3,
     });
     if a.json {

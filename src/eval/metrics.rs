@@ -29,6 +29,35 @@ impl ViewMetrics {
     }
 }
 
+/// Running sums of view metrics, for means over views and light fields. Identical views
+/// (infinite PSNR) count at 100 dB.
+#[derive(Debug, Default, Clone, Copy, PartialEq)]
+pub struct MetricSums {
+    pub ssim: f64,
+    pub psnr_db: f64,
+    pub mse: f64,
+    pub n: usize,
+}
+
+impl MetricSums {
+    pub fn add(&mut self, m: ViewMetrics) {
+        self.ssim += m.ssim;
+        self.psnr_db += m.psnr_db.min(100.0);
+        self.mse += m.mse;
+        self.n += 1;
+    }
+
+    /// The means (zeros when nothing was added).
+    pub fn mean(&self) -> ViewMetrics {
+        let n = self.n.max(1) as f64;
+        ViewMetrics {
+            ssim: self.ssim / n,
+            psnr_db: self.psnr_db / n,
+            mse: self.mse / n,
+        }
+    }
+}
+
 fn channel(img: &[[f32; 4]], c: usize) -> Vec<f64> {
     img.iter().map(|p| f64::from(p[c]) * 255.0).collect()
 }

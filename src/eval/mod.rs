@@ -4,5 +4,5 @@
 mod metrics;
 mod ssim_gpu;
 
-pub use metrics::{bilinear_view, mse, psnr, ssim, ViewMetrics, SSIM_WINDOW};
+pub use metrics::{bilinear_view, mse, psnr, ssim, MetricSums, ViewMetrics, SSIM_WINDOW};
 pub use ssim_gpu::{map_mean, ssim_map_f32, GpuSsim};

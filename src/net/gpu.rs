@@ -299,23 +299,12 @@ impl GpuNet {
         rvi: Option<&[f32]>,
     ) -> Result<(Vec<f32>, Vec<KernelTiming>), NetError> {
         let g = &self.graph;
-        let mut inputs = vec![(g.corners, corners)];
-        match (g.rvi, rvi) {
-            (Some(id), Some(r)) => inputs.push((id, r)),
-            (Some(_), None) => {
-                return Err(NetError::Invalid(format!(
-                    "the {} model needs ranked volume images",
-                    g.model.name()
-                )))
-            }
-            _ => {}
-        }
+        let inputs = g.inputs(corners, rvi).map_err(NetError::Invalid)?;
         // The staging memory is rewritten below: the last submission must be done with it.
         self.commands.wait_pending()?;
         let mut upload = Vec::new();
         let mut copies = Vec::new();
         for (id, data) in inputs {
-            g.check_input(id, data.len()).map_err(NetError::Invalid)?;
             let bytes = self.encode(data);
             copies.push((id, upload.len() as u64, bytes.len() as u64));
             upload.extend_from_slice(&bytes);

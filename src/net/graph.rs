@@ -350,6 +350,26 @@ impl Graph {
         Ok(())
     }
 
+    /// The network's inputs checked against the graph: (tensor, values) of the corners and, for
+    /// a model with a volume branch, the ranked volume images (which it needs; a model without
+    /// one ignores them).
+    pub fn inputs<'a>(
+        &self,
+        corners: &'a [f32],
+        rvi: Option<&'a [f32]>,
+    ) -> Result<Vec<(TensorId, &'a [f32])>, String> {
+        self.check_input(self.corners, corners.len())?;
+        let mut inputs = vec![(self.corners, corners)];
+        if let Some(id) = self.rvi {
+            let r = rvi.ok_or_else(|| {
+                format!("the {} model needs ranked volume images", self.model.name())
+            })?;
+            self.check_input(id, r.len())?;
+            inputs.push((id, r));
+        }
+        Ok(inputs)
+    }
+
     /// Multiply-adds x 2 of the whole network.
     pub fn flops(&self) -> u64 {
         self.convs.iter().map(Conv::flops).sum()

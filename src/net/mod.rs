@@ -21,7 +21,8 @@ pub use io::{finish_views, inverse_std, normalise_corners, prepare_corners};
 pub use precision::Precision;
 pub use probe::probe_f16;
 pub use reference::{
-    conv as reference_conv, forward as reference_forward, upsample, upsample_scale, Storage,
+    conv as reference_conv, forward as reference_forward, upsample, upsample_scale,
+    upsample_source, Storage,
 };
 pub use weights::{expected_shapes, WeightType, Weights};
 

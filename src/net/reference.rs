@@ -59,6 +59,14 @@ pub fn upsample_scale(n_in: usize, n_out: usize) -> f32 {
     }
 }
 
+/// The align_corners source of output position `p` at source step `step`: the lower sample,
+/// the upper one (clamped to `n_in - 1`) and the fraction between them.
+pub fn upsample_source(p: usize, n_in: usize, step: f32) -> (usize, usize, f32) {
+    let s = p as f32 * step;
+    let lo = s as usize;
+    (lo, (lo + 1).min(n_in - 1), s - lo as f32)
+}
+
 /// Bilinear x2 upsampling (align_corners) of a [c, h, w] tensor to [c, 2h, 2w].
 pub fn upsample(src: &[f32], c: usize, h: usize, w: usize) -> Vec<f32> {
     let (oh, ow) = (2 * h, 2 * w);
@@ -67,15 +75,9 @@ pub fn upsample(src: &[f32], c: usize, h: usize, w: usize) -> Vec<f32> {
     for ch in 0..c {
         let plane = &src[ch * h * w..(ch + 1) * h * w];
         for y in 0..oh {
-            let fy_pos = y as f32 * sy;
-            let y0 = fy_pos as usize;
-            let y1 = (y0 + 1).min(h - 1);
-            let fy = fy_pos - y0 as f32;
+            let (y0, y1, fy) = upsample_source(y, h, sy);
             for x in 0..ow {
-                let fx_pos = x as f32 * sx;
-                let x0 = fx_pos as usize;
-                let x1 = (x0 + 1).min(w - 1);
-                let fx = fx_pos - x0 as f32;
+                let (x0, x1, fx) = upsample_source(x, w, sx);
                 let (a, b) = (plane[y0 * w + x0], plane[y0 * w + x1]);
                 let (cc, d) = (plane[y1 * w + x0], plane[y1 * w + x1]);
                 let top = a + fx * (b - a);
@@ -160,25 +162,10 @@ pub fn forward(
     storage: Storage,
 ) -> Result<Vec<f32>, NetError> {
     let mut values: Vec<Option<Vec<f32>>> = vec![None; graph.tensors.len()];
-    let mut set_input = |id: usize, data: &[f32]| -> Result<(), NetError> {
-        graph
-            .check_input(id, data.len())
-            .map_err(NetError::Invalid)?;
+    for (id, data) in graph.inputs(corners, rvi).map_err(NetError::Invalid)? {
         let mut v = data.to_vec();
         storage.round(&mut v);
         values[id] = Some(v);
-        Ok(())
-    };
-    set_input(graph.corners, corners)?;
-    match (graph.rvi, rvi) {
-        (Some(id), Some(data)) => set_input(id, data)?,
-        (Some(_), None) => {
-            return Err(NetError::Invalid(format!(
-                "the {} model needs ranked volume images",
-                graph.model.name()
-            )))
-        }
-        _ => {}
     }
     for c in &graph.convs {
         let (w, b) = weights.conv(&c.name)?;

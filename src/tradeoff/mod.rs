@@ -12,10 +12,11 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::dataset::placement;
-use crate::eval::{bilinear_view, ViewMetrics};
+use crate::eval::{bilinear_view, MetricSums, ViewMetrics};
 use crate::gpu::Device;
 use crate::net::{
-    finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision, Storage, Weights,
+    finish_views, prepare_corners, reference_forward, upsample_scale, upsample_source, GpuNet,
+    Graph, Precision, Storage, Weights,
 };
 use crate::plot::{write_png, Mark, Panel, Series};
 use crate::rank::ranked_images;
@@ -91,20 +92,12 @@ pub fn resample(view: &[[f32; 4]], from: usize, to: usize) -> Vec<[f32; 4]> {
     if from == to {
         return view.to_vec();
     }
-    let scale = if to > 1 {
-        (from - 1) as f32 / (to - 1) as f32
-    } else {
-        0.0
-    };
+    let step = upsample_scale(from, to);
     let mut out = Vec::with_capacity(to * to);
     for y in 0..to {
-        let sy = y as f32 * scale;
-        let (y0, fy) = (sy as usize, sy - sy.floor());
-        let y1 = (y0 + 1).min(from - 1);
+        let (y0, y1, fy) = upsample_source(y, from, step);
         for x in 0..to {
-            let sx = x as f32 * scale;
-            let (x0, fx) = (sx as usize, sx - sx.floor());
-            let x1 = (x0 + 1).min(from - 1);
+            let (x0, x1, fx) = upsample_source(x, from, step);
             let at = |yy: usize, xx: usize| view[yy * from + xx];
             out.push(std::array::from_fn(|c| {
                 let top = at(y0, x0)[c] + fx * (at(y0, x1)[c] - at(y0, x0)[c]);
@@ -182,21 +175,21 @@ fn configurations<'a>(
     out
 }
 
-struct Engines {
-    device: Option<Arc<Device>>,
-    raycaster: Raycaster,
+/// Renders `views` of `rig` with the scene's transfer function.
+fn render(
+    raycaster: &mut Raycaster,
+    rig: &Rig,
+    views: &[usize],
+    march: &MarchSettings,
+    scene: &Scene,
+) -> Result<Vec<[f32; 4]>, TradeoffError> {
+    Ok(raycaster.render(rig, views, march, &scene.tf)?.0)
 }
 
-impl Engines {
-    fn render(
-        &mut self,
-        rig: &Rig,
-        views: &[usize],
-        march: &MarchSettings,
-        scene: &Scene,
-    ) -> Result<Vec<[f32; 4]>, TradeoffError> {
-        Ok(self.raycaster.render(rig, views, march, &scene.tf)?.0)
-    }
+/// How a configuration's network runs: on the device, or on the reference backend.
+enum Runner {
+    Vulkan(Box<GpuNet>),
+    Reference(Graph, Storage),
 }
 
 /// Runs the sweep on `scene` (Vulkan on `device`, else the reference backends) with the given
@@ -223,13 +216,9 @@ pub fn run(
             "size {s}: sizes must be positive multiples of 16"
         )));
     }
-    let raycaster = match device {
+    let mut raycaster = match device {
         Some(d) => Raycaster::vulkan(d, &volume)?,
         None => Raycaster::reference(volume.clone()),
-    };
-    let mut eng = Engines {
-        device: device.cloned(),
-        raycaster,
     };
     let size0 = sweep.sizes[0];
     let base_rig = {
@@ -268,7 +257,7 @@ pub fn run(
     let all: Vec<usize> = (0..VIEWS).collect();
     let truths = rigs
         .iter()
-        .map(|r| eng.render(r, &all, &truth_march, scene))
+        .map(|r| render(&mut raycaster, r, &all, &truth_march, scene))
         .collect::<Result<Vec<_>, _>>()?;
     let configs = configurations(&scene.march, sweep, networks);
     let mut points = Vec::with_capacity(configs.len());
@@ -276,10 +265,13 @@ pub fn run(
     for (n, (method, size, march)) in configs.iter().enumerate() {
         let s = *size as usize;
         let px = s * s;
-        let mut net = match (method, &eng.device) {
-            (Method::Network(_, w, p), Some(d)) => {
+        let mut runner = match method {
+            Method::Network(_, w, p) => {
                 let g = Graph::new(w.model, s, s, w.rvi_count).map_err(TradeoffError::Invalid)?;
-                Some(GpuNet::new(d, g, w, *p)?)
+                Some(match device {
+                    Some(d) => Runner::Vulkan(Box::new(GpuNet::new(d, g, w, *p)?)),
+                    None => Runner::Reference(g, Storage::for_reference(*p)?),
+                })
             }
             _ => None,
         };
@@ -294,7 +286,7 @@ pub fn run(
                 rvi_cache.insert(key, images.images.concat());
             }
         }
-        let (mut ms, mut psnr, mut ssim) = (0.0, 0.0, 0.0);
+        let (mut ms, mut quality) = (0.0, MetricSums::default());
         for (pi, (rig, truth)) in rigs.iter().zip(&truths).enumerate() {
             let rig = Rig {
                 width: *size,
@@ -303,40 +295,35 @@ pub fn run(
             };
             // A warm-up first, so pipeline compiles do not count.
             if pi == 0 {
-                eng.render(&rig, &CORNERS, march, scene)?;
+                render(&mut raycaster, &rig, &CORNERS, march, scene)?;
             }
             let t = Instant::now();
             let views: Vec<Vec<[f32; 4]>> = match method {
-                Method::Full => eng
-                    .render(&rig, &all, march, scene)?
+                Method::Full => render(&mut raycaster, &rig, &all, march, scene)?
                     .chunks(px)
                     .map(<[_]>::to_vec)
                     .collect(),
                 Method::Bilinear | Method::Network(..) => {
-                    let c = eng.render(&rig, &CORNERS, march, scene)?;
+                    let c = render(&mut raycaster, &rig, &CORNERS, march, scene)?;
                     let corners: Vec<&[[f32; 4]]> = c.chunks(px).collect();
                     let inner: Vec<Vec<[f32; 4]>> = match method {
-                        Method::Network(name, w, p) => {
-                            let k = w.rvi_count;
+                        Method::Network(name, w, _) => {
                             let rvi = rvi_cache.get(&(name.to_string(), *size)).map(Vec::as_slice);
                             let input = prepare_corners(&corners, w, px);
-                            let out = match net.as_mut() {
-                                Some(nn) => {
+                            let out = match runner.as_mut() {
+                                Some(Runner::Vulkan(nn)) => {
                                     if pi == 0 {
                                         nn.run(&input, rvi)?;
                                     }
                                     nn.run(&input, rvi)?.0
                                 }
+                                Some(Runner::Reference(g, storage)) => {
+                                    reference_forward(g, w, &input, rvi, *storage)?
+                                }
                                 None => {
-                                    let g = Graph::new(w.model, s, s, k)
-                                        .map_err(TradeoffError::Invalid)?;
-                                    reference_forward(
-                                        &g,
-                                        w,
-                                        &input,
-                                        rvi,
-                                        Storage::for_reference(*p)?,
-                                    )?
+                                    return Err(TradeoffError::Invalid(format!(
+                                        "{name}: no network set up"
+                                    )))
                                 }
                             };
                             finish_views(&out, w, px)
@@ -358,21 +345,21 @@ pub fn run(
             let t_px = (size0 * size0) as usize;
             for v in inner_views() {
                 let img = resample(&views[v], s, size0 as usize);
-                let m = ViewMetrics::of(
-                    &img,
-                    &truth[v * t_px..(v + 1) * t_px],
-                    size0 as usize,
-                    size0 as usize,
-                )
-                .ok_or_else(|| {
-                    TradeoffError::Invalid("views smaller than the SSIM window".into())
-                })?;
-                psnr += m.psnr_db.min(100.0);
-                ssim += m.ssim;
+                quality.add(
+                    ViewMetrics::of(
+                        &img,
+                        &truth[v * t_px..(v + 1) * t_px],
+                        size0 as usize,
+                        size0 as usize,
+                    )
+                    .ok_or_else(|| {
+                        TradeoffError::Invalid("views smaller than the SSIM window".into())
+                    })?,
+                );
             }
         }
         let runs = rigs.len() as f64;
-        let inner = runs * (VIEWS - CORNERS.len()) as f64;
+        let quality = quality.mean();
         let (name, precision) = match method {
             Method::Full => ("ray cast 36".to_string(), None),
             Method::Bilinear => ("bilinear".to_string(), None),
@@ -386,8 +373,8 @@ pub fn run(
             skip: march.skip,
             precision,
             ms_per_light_field: ms / runs,
-            psnr_db: psnr / inner,
-            ssim: ssim / inner,
+            psnr_db: quality.psnr_db,
+            ssim: quality.ssim,
             pareto: false,
         });
         progress(n + 1, configs.len());

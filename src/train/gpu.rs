@@ -6,7 +6,10 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use super::plan::{is_input, plan, relu_slot, wgrad_tiling, Op, ParamLayout, Slot, WgradTiling};
+use super::plan::{
+    check_target, is_input, plan, relu_slot, transposed_conv, wgrad_tiling, Op, ParamLayout, Slot,
+    WgradTiling,
+};
 use super::reference::GROUP;
 use super::{Adamax, TrainError};
 use crate::gpu::{
@@ -30,6 +33,18 @@ pub struct Sample {
 const OPS_PUSH: u32 = 80;
 const WGRAD_PUSH: u32 = 32;
 const OPTIM_PUSH: u32 = 32;
+
+/// The conv3x3 variant a forward convolution runs as in training: on its input at its own size
+/// (an upsampled input is materialised first), its full ReLU output always written (the ReLU's
+/// backward reads it), the residual added apart.
+fn training_variant(c: &Conv) -> ConvVariant {
+    ConvVariant {
+        upsample: false,
+        write_out: true,
+        residual: false,
+        ..ConvVariant::of(c)
+    }
+}
 
 /// Workgroups of 64 for `n` elements, spread over x and y (x is limited per dimension).
 fn grid(n: usize) -> [u32; 3] {
@@ -178,12 +193,7 @@ impl GpuTrainer {
         };
         let mut conv = HashMap::new();
         for c in &graph.convs {
-            let v = ConvVariant {
-                upsample: false,
-                write_out: true,
-                residual: false,
-                ..ConvVariant::of(c)
-            };
+            let v = training_variant(c);
             if let std::collections::hash_map::Entry::Vacant(e) = conv.entry(v) {
                 e.insert(conv_pipeline(device, tuning, v, Precision::F32, true)?);
             }
@@ -365,14 +375,14 @@ impl GpuTrainer {
     /// One minibatch: gradients of the mean L1 loss over the batch, then an Adamax step. Returns
     /// the mean absolute error per output value of each sample (before the step).
     pub fn train_batch(&mut self, batch: &[Sample]) -> Result<Vec<f64>, TrainError> {
-        self.run(batch, true).map(|(l, _)| l)
+        self.run(batch, true)
     }
 
     /// The gradient of the mean L1 loss over `batch` (no step taken) and each sample's mean
     /// absolute error; the per-tensor gradients of the last sample stay readable through
     /// `tensor_gradient`.
     pub fn gradients(&mut self, batch: &[Sample]) -> Result<(Vec<f32>, Vec<f64>), TrainError> {
-        let (losses, _) = self.run(batch, false)?;
+        let losses = self.run(batch, false)?;
         let n = 4 * self.res.layout.len as u64;
         self.ensure_readback(n)?;
         self.commands
@@ -450,50 +460,14 @@ impl GpuTrainer {
     }
 
     /// Records and runs forward + backward for every sample, then (with `update`) Adamax.
-    fn run(&mut self, batch: &[Sample], update: bool) -> Result<(Vec<f64>, ()), TrainError> {
-        if batch.is_empty() {
-            return Err(TrainError::Invalid("an empty minibatch".into()));
-        }
-        let g = self.res.graph.clone();
-        // Staging: per sample its corners, ranked volume images and target.
-        let mut bytes = Vec::new();
-        let mut copies = Vec::new();
-        for s in batch {
-            let mut list = vec![(Some(g.corners), &s.corners)];
-            g.check_input(g.corners, s.corners.len())
-                .map_err(TrainError::Invalid)?;
-            match (g.rvi, &s.rvi) {
-                (Some(id), Some(r)) => {
-                    g.check_input(id, r.len()).map_err(TrainError::Invalid)?;
-                    list.push((Some(id), r));
-                }
-                (Some(_), None) => {
-                    return Err(TrainError::Invalid(
-                        "the model needs ranked volume images".into(),
-                    ))
-                }
-                _ => {}
-            }
-            if s.target.len() != g.tensors[g.output].len() {
-                return Err(TrainError::Invalid(format!(
-                    "a target of {} values, the network puts out {}",
-                    s.target.len(),
-                    g.tensors[g.output].len()
-                )));
-            }
-            list.push((None, &s.target));
-            let mut sample = Vec::new();
-            for (id, data) in list {
-                sample.push((id, bytes.len() as u64, 4 * data.len() as u64));
-                bytes.extend_from_slice(bytemuck::cast_slice(data));
-            }
-            copies.push(sample);
-        }
+    fn run(&mut self, batch: &[Sample], update: bool) -> Result<Vec<f64>, TrainError> {
+        let (bytes, copies) = stage_batch(&self.res.graph, batch)?;
         self.ensure_staging(bytes.len())?;
         self.stage(&bytes)?;
         let partials_per_sample = (self.res.loss_partials.size() / 4) as usize;
         self.ensure_readback(4 * (partials_per_sample * batch.len()) as u64)?;
-        let scale = 1.0 / (batch.len() * g.tensors[g.output].len()) as f32;
+        let out_len = self.res.graph.tensors[self.res.graph.output].len();
+        let scale = 1.0 / (batch.len() * out_len) as f32;
 
         let n_ops = self.res.ops.len() as u32;
         let cmds = self.commands.begin()?;
@@ -550,13 +524,42 @@ impl GpuTrainer {
         cmds.timestamp(&self.stamps, 2 * n_ops + 1);
         self.commands.submit_and_wait(&mut self.timeline)?;
         let all = self.read_floats(partials_per_sample * batch.len())?;
-        let per_value = self.res.graph.tensors[self.res.graph.output].len() as f64;
-        let losses = all
+        Ok(all
             .chunks(partials_per_sample)
-            .map(|c| c.iter().map(|&v| f64::from(v)).sum::<f64>() / per_value)
-            .collect();
-        Ok((losses, ()))
+            .map(|c| c.iter().map(|&v| f64::from(v)).sum::<f64>() / out_len as f64)
+            .collect())
     }
+}
+
+/// Where each sample's tensor goes: (graph tensor, or None for the target; staging offset;
+/// bytes).
+type SampleCopies = Vec<(Option<usize>, u64, u64)>;
+
+/// A minibatch checked against the graph and laid out for staging: per sample its corners,
+/// ranked volume images and target.
+fn stage_batch(g: &Graph, batch: &[Sample]) -> Result<(Vec<u8>, Vec<SampleCopies>), TrainError> {
+    if batch.is_empty() {
+        return Err(TrainError::Invalid("an empty minibatch".into()));
+    }
+    let mut bytes = Vec::new();
+    let mut copies = Vec::new();
+    for s in batch {
+        let mut list: Vec<(Option<usize>, &[f32])> = g
+            .inputs(&s.corners, s.rvi.as_deref())
+            .map_err(TrainError::Invalid)?
+            .into_iter()
+            .map(|(id, data)| (Some(id), data))
+            .collect();
+        check_target(g, s.target.len()).map_err(TrainError::Invalid)?;
+        list.push((None, &s.target));
+        let mut sample = Vec::new();
+        for (id, data) in list {
+            sample.push((id, bytes.len() as u64, 4 * data.len() as u64));
+            bytes.extend_from_slice(bytemuck::cast_slice(data));
+        }
+        copies.push(sample);
+    }
+    Ok((bytes, copies))
 }
 
 impl Resources {
@@ -638,12 +641,7 @@ impl Resources {
             }
             Op::Conv { conv, input } => {
                 let c = &g.convs[conv];
-                let v = ConvVariant {
-                    upsample: false,
-                    write_out: true,
-                    residual: false,
-                    ..ConvVariant::of(c)
-                };
+                let v = training_variant(c);
                 let plain = Conv {
                     input: Input::Plain(0),
                     residual: None,
@@ -814,15 +812,7 @@ impl Resources {
             }
             Op::InputGrad { conv } => {
                 let c = &g.convs[conv];
-                let transposed = Conv {
-                    cin: c.cout,
-                    cout: c.cin,
-                    input: Input::Plain(0),
-                    output: Some(0),
-                    pool: None,
-                    residual: None,
-                    ..c.clone()
-                };
+                let transposed = transposed_conv(c);
                 let src = TensorDesc {
                     name: String::new(),
                     channels: c.cout,

@@ -96,6 +96,32 @@ pub fn relu_slot(k: usize, c: &Conv) -> Slot {
     }
 }
 
+/// The convolution whose output is `c`'s input gradient: `c`'s transposed, flipped kernel
+/// (`cout` channels in, `cin` out) at `c`'s size, with nothing fused.
+pub fn transposed_conv(c: &Conv) -> Conv {
+    Conv {
+        name: format!("{}.input_grad", c.name),
+        cin: c.cout,
+        cout: c.cin,
+        input: Input::Plain(0),
+        output: Some(0),
+        pool: None,
+        residual: None,
+        ..c.clone()
+    }
+}
+
+/// Checks a training target against the network's output ([128, H, W]).
+pub fn check_target(g: &Graph, len: usize) -> Result<(), String> {
+    let want = g.tensors[g.output].len();
+    if len != want {
+        return Err(format!(
+            "a target of {len} values, the network puts out {want}"
+        ));
+    }
+    Ok(())
+}
+
 /// Whether a tensor is one of the network's inputs (no gradient flows into it).
 pub fn is_input(g: &Graph, t: TensorId) -> bool {
     t == g.corners || Some(t) == g.rvi

@@ -5,23 +5,18 @@
 
 use std::collections::HashMap;
 
-use super::plan::{relu_slot, wgrad_tiling, Op, ParamLayout, Slot, WgradTiling};
+use super::plan::{
+    check_target, relu_slot, transposed_conv, wgrad_tiling, Op, ParamLayout, Slot, WgradTiling,
+};
 use super::{Adamax, TrainError};
-use crate::net::{reference_conv, upsample, upsample_scale, Conv, Graph, Input};
+use crate::net::{reference_conv, upsample, upsample_scale, upsample_source, Conv, Graph};
 
 /// Elements per workgroup of the element-wise kernels.
 pub const GROUP: usize = 64;
 
-/// align_corners source samples of output position p: (lo, hi, f).
-fn source(p: usize, n_in: usize, step: f32) -> (usize, usize, f32) {
-    let s = p as f32 * step;
-    let lo = s as usize;
-    (lo, (lo + 1).min(n_in - 1), s - lo as f32)
-}
-
 /// The weight with which output position p reads source sample q.
 fn up_weight(p: usize, q: usize, n_in: usize, step: f32) -> f32 {
-    let (lo, hi, f) = source(p, n_in, step);
+    let (lo, hi, f) = upsample_source(p, n_in, step);
     if lo == hi {
         return if q == lo { 1.0 } else { 0.0 };
     }
@@ -234,19 +229,8 @@ pub fn transpose_flip(w: &[f32], cout: usize, cin: usize) -> Vec<f32> {
 
 /// The input gradient [cin, h, w] of convolution `c` from `da` [cout, h, w].
 pub fn input_grad(c: &Conv, weight: &[f32], da: &[f32]) -> Vec<f32> {
-    let transposed = Conv {
-        name: format!("{}.input_grad", c.name),
-        cin: c.cout,
-        cout: c.cin,
-        height: c.height,
-        width: c.width,
-        input: Input::Plain(0),
-        output: Some(0),
-        pool: None,
-        residual: None,
-    };
     let wt = transpose_flip(weight, c.cout, c.cin);
-    reference_conv(&transposed, da, &wt, &vec![0.0; c.cin], None, false).0
+    reference_conv(&transposed_conv(c), da, &wt, &vec![0.0; c.cin], None, false).0
 }
 
 /// The L1 loss of the raw output [128, px] de-normalised (y * std + mean per RGBA channel)
@@ -314,22 +298,10 @@ pub fn step(
     grads: &mut [f32],
 ) -> Result<(f64, Vec<Vec<f32>>), TrainError> {
     let mut bufs: HashMap<Slot, Vec<f32>> = HashMap::new();
-    g.check_input(g.corners, corners.len())
-        .map_err(TrainError::Invalid)?;
-    bufs.insert(Slot::Tensor(g.corners), corners.to_vec());
-    if let Some(id) = g.rvi {
-        let r =
-            rvi.ok_or_else(|| TrainError::Invalid("the model needs ranked volume images".into()))?;
-        g.check_input(id, r.len()).map_err(TrainError::Invalid)?;
-        bufs.insert(Slot::Tensor(id), r.to_vec());
+    for (id, data) in g.inputs(corners, rvi).map_err(TrainError::Invalid)? {
+        bufs.insert(Slot::Tensor(id), data.to_vec());
     }
-    if target.len() != g.tensors[g.output].len() {
-        return Err(TrainError::Invalid(format!(
-            "target has {} values, expected {}",
-            target.len(),
-            g.tensors[g.output].len()
-        )));
-    }
+    check_target(g, target.len()).map_err(TrainError::Invalid)?;
     let get = |bufs: &HashMap<Slot, Vec<f32>>, s: Slot| -> Result<Vec<f32>, TrainError> {
         bufs.get(&s)
             .cloned()

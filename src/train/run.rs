@@ -14,7 +14,7 @@ use super::curve::{write_csv, write_plot, CurveRow};
 use super::data::{sample_of, TrainingData};
 use super::{Adamax, GpuTrainer, ParamLayout, TrainError, TrainState};
 use crate::dataset::light_fields;
-use crate::eval::{bilinear_view, ViewMetrics};
+use crate::eval::{bilinear_view, MetricSums, ViewMetrics};
 use crate::gpu::Device;
 use crate::net::{finish_views, GpuNet, Graph, Model, Precision, WeightType, Weights};
 use crate::render::{inner_views, CORNERS};
@@ -75,21 +75,23 @@ pub fn beside(out: &Path, suffix: &str) -> PathBuf {
     out.with_file_name(format!("{stem}.{suffix}"))
 }
 
-/// Mean PSNR and SSIM over the 32 synthesised views of up to `limit` test light fields, for
-/// the network and for bilinear blending of the corners.
+/// Mean metrics over the 32 synthesised views of up to `limit` test light fields: the
+/// network's, and with `baseline` also those of bilinear blending of the corners (which do not
+/// change as the network trains).
 pub fn evaluate(
     device: &Arc<Device>,
     data: &TrainingData,
     weights: &Weights,
     limit: Option<usize>,
-) -> Result<[f64; 4], TrainError> {
+    baseline: bool,
+) -> Result<(ViewMetrics, Option<ViewMetrics>), TrainError> {
     let size = data.manifest.size as usize;
     let graph =
         Graph::new(weights.model, size, size, weights.rvi_count).map_err(TrainError::Invalid)?;
     let mut net = GpuNet::new(device, graph, weights, Precision::F32)?;
     let norm = (weights.norm_mean, weights.norm_std);
-    let mut sums = [0.0f64; 4];
-    let mut n = 0usize;
+    let (mut network, mut bilinear) = (MetricSums::default(), MetricSums::default());
+    let small = || TrainError::Invalid("views smaller than the SSIM window".into());
     let fields = light_fields(&data.dir, &data.manifest, false).take(limit.unwrap_or(usize::MAX));
     for field in fields {
         let field = field.map_err(|e| TrainError::Invalid(e.to_string()))?;
@@ -99,31 +101,20 @@ pub fn evaluate(
         let corners: Vec<&[[f32; 4]]> = CORNERS.iter().map(|&c| field.view(c)).collect();
         for (img, v) in views.iter().zip(inner_views()) {
             let truth = field.view(v);
-            let blend = bilinear_view([corners[0], corners[1], corners[2], corners[3]], v);
-            for (k, m) in [
-                ViewMetrics::of(img, truth, size, size),
-                ViewMetrics::of(&blend, truth, size, size),
-            ]
-            .into_iter()
-            .enumerate()
-            {
-                let m = m.ok_or_else(|| {
-                    TrainError::Invalid("views smaller than the SSIM window".into())
-                })?;
-                // Identical views (infinite PSNR) count at 100 dB.
-                sums[2 * k] += m.psnr_db.min(100.0);
-                sums[2 * k + 1] += m.ssim;
+            network.add(ViewMetrics::of(img, truth, size, size).ok_or_else(small)?);
+            if baseline {
+                let blend = bilinear_view([corners[0], corners[1], corners[2], corners[3]], v);
+                bilinear.add(ViewMetrics::of(&blend, truth, size, size).ok_or_else(small)?);
             }
-            n += 1;
         }
     }
-    if n == 0 {
+    if network.n == 0 {
         return Err(TrainError::Invalid(format!(
             "{}: no test light fields",
             data.dir.display()
         )));
     }
-    Ok(sums.map(|s| s / n as f64))
+    Ok((network.mean(), baseline.then(|| bilinear.mean())))
 }
 
 fn identity(data: &TrainingData) -> (String, usize, u64) {
@@ -213,12 +204,17 @@ pub fn train(
     };
     let norm = (meta.norm_mean, meta.norm_std);
     let mut trainer = GpuTrainer::new(device, graph.clone(), &state.params, norm, cfg.adamax)?;
-    trainer.set_state(&state.params, Some((&state.m, &state.u)), state.step)?;
+    if cfg.resume {
+        // A fresh trainer starts with zero moments at step 0; a resumed one takes its own.
+        trainer.set_state(&state.params, Some((&state.m, &state.u)), state.step)?;
+    }
     let with_rvi = cfg.model.has_volume_branch();
     let (csv, png) = (beside(&cfg.out, "curve.csv"), beside(&cfg.out, "curve.png"));
     let started = Instant::now();
     let base_seconds = meta.seconds;
     let title = format!("LFSN-{} on {}", cfg.model.name(), data.manifest.scene);
+    // Bilinear blending's test metrics, computed at the first evaluation of this run.
+    let mut baseline: Option<ViewMetrics> = None;
     for epoch in meta.epoch..cfg.epochs {
         let order = data.epoch_order(cfg.seed, epoch);
         let batches: Vec<&[(usize, usize)]> = order.chunks(cfg.batch).collect();
@@ -252,16 +248,22 @@ pub fn train(
         }
         let state = trainer.state()?;
         let weights = layout.weights(&graph, &state.params, norm);
-        let [psnr, ssim, bil_psnr, bil_ssim] = evaluate(device, &data, &weights, cfg.eval_fields)?;
+        let (tested, blended) =
+            evaluate(device, &data, &weights, cfg.eval_fields, baseline.is_none())?;
+        if baseline.is_none() {
+            baseline = blended;
+        }
+        let blended = baseline
+            .ok_or_else(|| TrainError::Invalid("the bilinear baseline was not evaluated".into()))?;
         meta.seconds = base_seconds + started.elapsed().as_secs_f64();
         meta.curve.push(CurveRow {
             epoch: epoch + 1,
             steps: state.step,
             train_l1: meta.loss_sum / meta.loss_count.max(1) as f64,
-            test_psnr_db: psnr,
-            test_ssim: ssim,
-            bilinear_psnr_db: bil_psnr,
-            bilinear_ssim: bil_ssim,
+            test_psnr_db: tested.psnr_db,
+            test_ssim: tested.ssim,
+            bilinear_psnr_db: blended.psnr_db,
+            bilinear_ssim: blended.ssim,
             seconds: meta.seconds,
         });
         meta.epoch = epoch + 1;
