@@ -1,9 +1,11 @@
 //! The network subcommands end to end: init-weights, synth (from input tensors and from a
 //! scene), profile (per-kernel JSON and a trace), and their errors.
 
+mod common;
+
 use std::collections::HashMap;
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Output;
 
 fn dir() -> PathBuf {
     let d = std::env::temp_dir().join(format!("lfsn-net-cli-{}", std::process::id()));
@@ -12,16 +14,11 @@ fn dir() -> PathBuf {
 }
 
 fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lfsn"))
-        .args(args)
-        .env("LFSN_VALIDATION", "1")
-        .output()
-        .unwrap()
+    common::lfsn_output(args)
 }
 
 fn json(o: &Output) -> serde_json::Value {
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    serde_json::from_slice(&o.stdout).expect("one JSON object on stdout")
+    common::json_of(o)
 }
 
 fn p(path: &std::path::Path) -> &str {

@@ -29,35 +29,32 @@ fn up_weight(p: usize, q: usize, n_in: usize, step: f32) -> f32 {
     }
 }
 
+/// The output positions (ascending) that read source sample `q` of `n_in` when upsampling x2,
+/// with their non-zero weights: positions 2q - 2 .. 2q + 3 hold every candidate.
+fn up_taps(q: usize, n_in: usize, step: f32) -> Vec<(usize, f32)> {
+    (2 * q as isize - 2..=2 * q as isize + 3)
+        .filter(|&p| p >= 0 && p < 2 * n_in as isize)
+        .map(|p| (p as usize, up_weight(p as usize, q, n_in, step)))
+        .filter(|&(_, w)| w != 0.0)
+        .collect()
+}
+
 /// `g_src` [c, h, w] += the backward of the x2 upsampling of the gradient `g` [c, 2h, 2w].
 pub fn upsample_back(g: &[f32], c: usize, h: usize, w: usize, g_src: &mut [f32]) {
     let (oh, ow) = (2 * h, 2 * w);
     let (sy, sx) = (upsample_scale(h, oh), upsample_scale(w, ow));
+    let rows: Vec<Vec<(usize, f32)>> = (0..h).map(|q| up_taps(q, h, sy)).collect();
+    let cols: Vec<Vec<(usize, f32)>> = (0..w).map(|q| up_taps(q, w, sx)).collect();
     for ch in 0..c {
-        for qy in 0..h {
-            for qx in 0..w {
+        for (qy, row_taps) in rows.iter().enumerate() {
+            for (qx, col_taps) in cols.iter().enumerate() {
                 let mut acc = 0.0f32;
-                for py in (2 * qy as isize - 2)..=(2 * qy as isize + 3) {
-                    if py < 0 || py >= oh as isize {
-                        continue;
-                    }
-                    let wy = up_weight(py as usize, qy, h, sy);
-                    if wy == 0.0 {
-                        continue;
-                    }
-                    for px in (2 * qx as isize - 2)..=(2 * qx as isize + 3) {
-                        if px < 0 || px >= ow as isize {
-                            continue;
-                        }
-                        let wx = up_weight(px as usize, qx, w, sx);
-                        if wx == 0.0 {
-                            continue;
-                        }
-                        acc += (g[(ch * oh + py as usize) * ow + px as usize] * wy) * wx;
+                for &(py, wy) in row_taps {
+                    for &(px, wx) in col_taps {
+                        acc += (g[(ch * oh + py) * ow + px] * wy) * wx;
                     }
                 }
-                let i = (ch * h + qy) * w + qx;
-                g_src[i] += acc;
+                g_src[(ch * h + qy) * w + qx] += acc;
             }
         }
     }
