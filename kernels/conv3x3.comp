@@ -38,16 +38,9 @@
 #extension GL_EXT_shader_16bit_storage : require
 #extension GL_EXT_shader_explicit_arithmetic_types_float16 : require
 #define ST float16_t
-#define WT4 f16vec4
-// f16 weights travel as bits (a subgroup broadcast of f16 types needs an extra feature).
-#define WBITS uvec2
-#define WDECODE(v) f16vec4(unpackFloat2x16((v).x), unpackFloat2x16((v).y))
 #define STORE(v) float16_t(clamp((v), -65504.0, 65504.0))
 #else
 #define ST float
-#define WT4 vec4
-#define WBITS vec4
-#define WDECODE(v) (v)
 #define STORE(v) (v)
 #endif
 
@@ -69,10 +62,13 @@ layout(constant_id = 5) const bool WRITE_OUT = true;
 layout(constant_id = 6) const uint SG = 8u;
 layout(constant_id = 7) const bool RELU = true;
 
-layout(std430, set = 0, binding = 0) readonly buffer In { ST x_in[]; };
+// The input and the weights are read as texels (R32F/RGBA32F, or R16F/RGBA16F with f16
+// storage, which the fetch widens exactly): on lavapipe a texel fetch is one vector gather, a
+// storage-buffer load a loop over the lanes, about 6x slower.
+layout(set = 0, binding = 0) uniform samplerBuffer x_in;
 // Weights by [output-channel block][input channel][tap ky*3+kx][channel in block], one
-// 4-vector per tap, padded by 64 vectors so every lane's load stays inside.
-layout(std430, set = 0, binding = 1) readonly buffer Weights { WBITS wt[]; };
+// 4-vector per tap (a fetch past the end reads zeros).
+layout(set = 0, binding = 1) uniform samplerBuffer wt;
 layout(std430, set = 0, binding = 2) readonly buffer Bias { float bias[]; };
 layout(std430, set = 0, binding = 3) writeonly buffer Out { ST y_out[]; };
 layout(std430, set = 0, binding = 4) writeonly buffer Pooled { ST y_pool[]; };
@@ -93,7 +89,8 @@ layout(push_constant) uniform Push {
 
 // Weight vector k (0..8: the 4 channels of tap k) of the current input channel, from the lane
 // that loaded it.
-#define WEIGHT(k) WDECODE(subgroupBroadcast((k) < SG ? r0 : r1, (k) % SG))
+#define WEIGHT(k) subgroupBroadcast((k) < SG ? r0 : r1, (k) % SG)
+#define X(i) texelFetch(x_in, int(i)).x
 
 // Window rows are a vec4 (columns 0..3) and a vec2 (4, 5); the 4 columns a tap with offset
 // kx reads start at kx.
@@ -104,7 +101,7 @@ layout(push_constant) uniform Push {
 // Tap (ky, kx) for the 4 channels and both rows of the block.
 #define TAP(k, XT, XB)                                                               \
     {                                                                                \
-        WT4 w = WEIGHT(k);                                                           \
+        vec4 w = WEIGHT(k);                                                           \
         AV4 xt = (XT);                                                               \
         AV4 xb = (XB);                                                               \
         t0 = t0 + AT(w.x) * xt; b0 = b0 + AT(w.x) * xb;                              \
@@ -255,16 +252,16 @@ void main() {
 
     for (uint ci = 0u; ci < pc.cin; ++ci) {
         uint wbase = (ob * pc.cin + ci) * 9u;
-        WBITS r0 = wt[wbase + lane];
-        WBITS r1 = SG < 9u ? wt[wbase + SG + lane] : r0;
+        vec4 r0 = texelFetch(wt, int(wbase + lane));
+        vec4 r1 = SG < 9u ? texelFetch(wt, int(wbase + SG + lane)) : r0;
 #if UPSAMPLE
         uint plane = ci * pc.in_h;
 #define SRC_ROW(r, R, E)                                                                  \
-        vec4 R = vec4(float(x_in[(plane + rows[r]) * pc.in_w + scu.x]),                   \
-                      float(x_in[(plane + rows[r]) * pc.in_w + scu.y]),                   \
-                      float(x_in[(plane + rows[r]) * pc.in_w + scu.z]),                   \
-                      float(x_in[(plane + rows[r]) * pc.in_w + scu.w]));                  \
-        float E = float(x_in[(plane + rows[r]) * pc.in_w + sc4]);
+        vec4 R = vec4(X((plane + rows[r]) * pc.in_w + scu.x),                   \
+                      X((plane + rows[r]) * pc.in_w + scu.y),                   \
+                      X((plane + rows[r]) * pc.in_w + scu.z),                   \
+                      X((plane + rows[r]) * pc.in_w + scu.w));                  \
+        float E = X((plane + rows[r]) * pc.in_w + sc4);
         SRC_ROW(0, s0, e0)
         SRC_ROW(1, s1, e1)
         SRC_ROW(2, s2, e2)
@@ -301,9 +298,9 @@ void main() {
         AV2 QB;                                                                           \
         {                                                                                 \
             uint row = (plane + yc[r]) * pc.width;                                        \
-            vec4 va = vec4(float(x_in[row + xac.x]), float(x_in[row + xac.y]),            \
-                           float(x_in[row + xac.z]), float(x_in[row + xac.w]));           \
-            vec2 vb = vec2(float(x_in[row + xbc.x]), float(x_in[row + xbc.y]));           \
+            vec4 va = vec4(X(row + xac.x), X(row + xac.y),            \
+                           X(row + xac.z), X(row + xac.w));           \
+            vec2 vb = vec2(X(row + xbc.x), X(row + xbc.y));           \
             QA = AV4(y_in[r] ? mix(vec4(0.0), va, xa_in) : vec4(0.0));                    \
             QB = AV2(y_in[r] ? mix(vec2(0.0), vb, xb_in) : vec2(0.0));                    \
         }

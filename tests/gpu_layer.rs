@@ -61,6 +61,7 @@ fn timeline_orders_submissions_and_timestamps_advance() {
         &PipelineDesc {
             kernel: Kernel::MacrocellBuild,
             bindings: 9,
+            texels: vec![],
             push_constant_bytes: lfsn::volume::MACROCELL_PUSH_BYTES,
             spec: vec![(10, SpecValue::U32(2))],
         },
@@ -79,6 +80,7 @@ fn a_layout_missing_a_used_binding_is_refused() {
         &PipelineDesc {
             kernel: Kernel::MacrocellClassify,
             bindings: 3,
+            texels: vec![],
             push_constant_bytes: lfsn::volume::MACROCELL_PUSH_BYTES,
             spec: vec![],
         },

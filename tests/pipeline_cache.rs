@@ -23,6 +23,7 @@ fn pipeline_cache_on_disk() {
                 &PipelineDesc {
                     kernel: Kernel::MacrocellClassify,
                     bindings: 4,
+                    texels: vec![],
                     push_constant_bytes: lfsn::volume::MACROCELL_PUSH_BYTES,
                     spec: vec![],
                 },

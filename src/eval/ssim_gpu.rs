@@ -89,6 +89,7 @@ impl GpuSsim {
             &PipelineDesc {
                 kernel: Kernel::Ssim,
                 bindings: 3,
+                texels: vec![],
                 push_constant_bytes: PUSH_BYTES,
                 spec: vec![],
             },

@@ -1,4 +1,4 @@
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use ash::vk;
 use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
@@ -6,6 +6,7 @@ use gpu_allocator::MemoryLocation;
 
 use super::device::Device;
 use super::error::{GpuError, VkContext};
+use super::pipeline::TexelFormat;
 use super::Result;
 
 /// What a buffer is for, which decides where its memory lives.
@@ -25,6 +26,8 @@ pub struct Buffer {
     pub(crate) raw: vk::Buffer,
     allocation: Option<Allocation>,
     size: u64,
+    // Texel views of the whole buffer, made on first use by a kernel that reads it as texels.
+    views: Mutex<Vec<(TexelFormat, vk::BufferView)>>,
 }
 
 impl Buffer {
@@ -32,6 +35,7 @@ impl Buffer {
     pub fn new(device: &Arc<Device>, name: &str, size: u64, usage: BufferUsage) -> Result<Self> {
         let size = size.max(4).next_multiple_of(4);
         let vk_usage = vk::BufferUsageFlags::STORAGE_BUFFER
+            | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER
             | vk::BufferUsageFlags::TRANSFER_SRC
             | vk::BufferUsageFlags::TRANSFER_DST;
         let info = vk::BufferCreateInfo::default()
@@ -73,6 +77,7 @@ impl Buffer {
             raw,
             allocation: Some(allocation),
             size,
+            views: Mutex::new(Vec::new()),
         };
         bound.vk("vkBindBufferMemory")?;
         Ok(buffer)
@@ -81,6 +86,33 @@ impl Buffer {
     /// Size in bytes.
     pub fn size(&self) -> u64 {
         self.size
+    }
+
+    /// A view of the buffer's texels in `format` (as many whole texels as fit, up to the
+    /// device's limit), made once and kept until the buffer goes.
+    pub(crate) fn texel_view(&self, format: TexelFormat) -> Result<vk::BufferView> {
+        let mut views = self.views.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, v)) = views.iter().find(|(f, _)| *f == format) {
+            return Ok(*v);
+        }
+        let texels = self.size / format.bytes();
+        let max = u64::from(self.device.caps().limits.max_texel_buffer_elements);
+        if texels > max {
+            return Err(GpuError::Limit(format!(
+                "a buffer of {texels} {format:?} texels exceeds the device's texel-buffer limit of {max}"
+            )));
+        }
+        let info = vk::BufferViewCreateInfo::default()
+            .buffer(self.raw)
+            .format(format.vk())
+            .offset(0)
+            .range(texels * format.bytes());
+        // SAFETY: the buffer is alive and was created with UNIFORM_TEXEL_BUFFER usage; the
+        // device supports the format for texel buffers (checked when it was chosen).
+        let view =
+            unsafe { self.device.raw.create_buffer_view(&info, None) }.vk("vkCreateBufferView")?;
+        views.push((format, view));
+        Ok(view)
     }
 
     /// The mapped bytes of a host-visible buffer.
@@ -97,8 +129,18 @@ impl Buffer {
 impl Drop for Buffer {
     fn drop(&mut self) {
         // SAFETY: owners keep buffers alive until the work that uses them has completed (every
-        // submission is waited on before its resources go).
-        unsafe { self.device.raw.destroy_buffer(self.raw, None) };
+        // submission is waited on before its resources go); views go before their buffer.
+        unsafe {
+            for (_, view) in self
+                .views
+                .get_mut()
+                .unwrap_or_else(|e| e.into_inner())
+                .drain(..)
+            {
+                self.device.raw.destroy_buffer_view(view, None);
+            }
+            self.device.raw.destroy_buffer(self.raw, None);
+        }
         if let Some(a) = self.allocation.take() {
             let _ = self.device.allocator().free(a);
         }

@@ -140,14 +140,29 @@ impl Commands {
                 }]
             })
             .collect();
+        let views = buffers
+            .iter()
+            .zip(&pipeline.texels)
+            .map(|(b, t)| match t {
+                Some(format) => b.texel_view(*format).map(|v| [v]),
+                None => Ok([vk::BufferView::null()]),
+            })
+            .collect::<Result<Vec<_>>>()?;
         let writes: Vec<_> = infos
             .iter()
+            .zip(&views)
+            .zip(&pipeline.texels)
             .enumerate()
-            .map(|(i, info)| {
-                vk::WriteDescriptorSet::default()
-                    .dst_binding(i as u32)
-                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
-                    .buffer_info(info)
+            .map(|(i, ((info, view), texel))| {
+                let write = vk::WriteDescriptorSet::default().dst_binding(i as u32);
+                match texel {
+                    Some(_) => write
+                        .descriptor_type(vk::DescriptorType::UNIFORM_TEXEL_BUFFER)
+                        .texel_buffer_view(view),
+                    None => write
+                        .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                        .buffer_info(info),
+                }
             })
             .collect();
         // SAFETY: recording; the pipeline, its layout and the buffers outlive the submission

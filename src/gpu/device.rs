@@ -204,6 +204,12 @@ impl Device {
                 e.extension_name_as_c_str()
                     .is_ok_and(|n| n == ash::khr::push_descriptor::NAME)
             });
+            // SAFETY: `physical` comes from this instance.
+            let texel_format_missing = super::pipeline::TexelFormat::ALL.into_iter().find(|f| {
+                !unsafe { raw.get_physical_device_format_properties(physical, f.vk()) }
+                    .buffer_features
+                    .contains(vk::FormatFeatureFlags::UNIFORM_TEXEL_BUFFER)
+            });
             let usable = if vk::api_version_minor(props.api_version) < 2
                 && vk::api_version_major(props.api_version) == 1
             {
@@ -212,6 +218,8 @@ impl Device {
                 Err("it has no compute queue".to_string())
             } else if !has_push {
                 Err("it lacks VK_KHR_push_descriptor".to_string())
+            } else if let Some(f) = texel_format_missing {
+                Err(format!("it cannot read {:?} uniform texel buffers", f.vk()))
             } else {
                 Ok(())
             };

@@ -25,7 +25,7 @@ pub use error::GpuError;
 pub use image::Image;
 pub use info::{DeviceReport, HeapReport};
 pub use instance::{Instance, Validation};
-pub use pipeline::{ComputePipeline, PipelineDesc, SpecValue};
+pub use pipeline::{ComputePipeline, PipelineDesc, SpecValue, TexelFormat};
 pub use timeline::Timeline;
 pub use timestamps::TimestampPool;
 

@@ -25,12 +25,48 @@ impl SpecValue {
     }
 }
 
+/// The format a kernel reads a buffer in through a uniform texel buffer (`samplerBuffer` in
+/// GLSL). On lavapipe a texel fetch is one vector gather while a storage-buffer load is a loop
+/// over the lanes, about 6x slower: hot loops read their inputs this way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TexelFormat {
+    R32F,
+    R16F,
+    Rgba32F,
+    Rgba16F,
+}
+
+impl TexelFormat {
+    pub const ALL: [TexelFormat; 4] = [Self::R32F, Self::R16F, Self::Rgba32F, Self::Rgba16F];
+
+    pub(crate) fn vk(self) -> vk::Format {
+        match self {
+            Self::R32F => vk::Format::R32_SFLOAT,
+            Self::R16F => vk::Format::R16_SFLOAT,
+            Self::Rgba32F => vk::Format::R32G32B32A32_SFLOAT,
+            Self::Rgba16F => vk::Format::R16G16B16A16_SFLOAT,
+        }
+    }
+
+    /// Bytes per texel.
+    pub fn bytes(self) -> u64 {
+        match self {
+            Self::R32F => 4,
+            Self::R16F => 2,
+            Self::Rgba32F => 16,
+            Self::Rgba16F => 8,
+        }
+    }
+}
+
 /// How to build a compute pipeline from a kernel.
 #[derive(Debug, Clone)]
 pub struct PipelineDesc {
     pub kernel: Kernel,
-    /// Storage buffers at bindings 0..bindings.
+    /// Buffers at bindings 0..bindings: storage buffers unless listed in `texels`.
     pub bindings: u32,
+    /// Bindings read as uniform texel buffers, with their formats.
+    pub texels: Vec<(u32, TexelFormat)>,
     /// Bytes of push constants.
     pub push_constant_bytes: u32,
     /// (constant_id, value)
@@ -44,6 +80,8 @@ pub struct ComputePipeline {
     pub(crate) layout: vk::PipelineLayout,
     set_layout: vk::DescriptorSetLayout,
     pub(crate) bindings: u32,
+    /// Per binding: the texel format it is read in, or None for a storage buffer.
+    pub(crate) texels: Vec<Option<TexelFormat>>,
     pub(crate) push_constant_bytes: u32,
     kernel: Kernel,
 }
@@ -64,11 +102,25 @@ impl ComputePipeline {
                 desc.bindings
             )));
         }
+        if let Some((b, _)) = desc.texels.iter().find(|(b, _)| *b >= desc.bindings) {
+            return Err(GpuError::Limit(format!(
+                "{}: texel binding {b} is outside its {} bindings",
+                desc.kernel.name(),
+                desc.bindings
+            )));
+        }
+        let texels: Vec<Option<TexelFormat>> = (0..desc.bindings)
+            .map(|b| desc.texels.iter().find(|(t, _)| *t == b).map(|(_, f)| *f))
+            .collect();
         let bindings: Vec<_> = (0..desc.bindings)
             .map(|b| {
+                let ty = match texels[b as usize] {
+                    Some(_) => vk::DescriptorType::UNIFORM_TEXEL_BUFFER,
+                    None => vk::DescriptorType::STORAGE_BUFFER,
+                };
                 vk::DescriptorSetLayoutBinding::default()
                     .binding(b)
-                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                    .descriptor_type(ty)
                     .descriptor_count(1)
                     .stage_flags(vk::ShaderStageFlags::COMPUTE)
             })
@@ -85,6 +137,7 @@ impl ComputePipeline {
             layout: vk::PipelineLayout::null(),
             set_layout,
             bindings: desc.bindings,
+            texels,
             push_constant_bytes: desc.push_constant_bytes,
             kernel: desc.kernel,
         };

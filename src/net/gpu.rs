@@ -15,8 +15,8 @@ use super::reference::upsample_scale;
 use super::weights::Weights;
 use super::NetError;
 use crate::gpu::{
-    Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, Timeline,
-    TimestampPool,
+    Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, TexelFormat,
+    Timeline, TimestampPool,
 };
 use crate::kernels::Kernel;
 
@@ -196,6 +196,7 @@ impl GpuNet {
                     Kernel::NormaliseF16
                 },
                 bindings: 2,
+                texels: vec![],
                 push_constant_bytes: 36,
                 spec: vec![],
             },
@@ -475,6 +476,11 @@ pub(crate) fn conv_pipeline(
     let desc = PipelineDesc {
         kernel: v.kernel(precision),
         bindings: 6,
+        texels: if precision == Precision::F32 {
+            vec![(0, TexelFormat::R32F), (1, TexelFormat::Rgba32F)]
+        } else {
+            vec![(0, TexelFormat::R16F), (1, TexelFormat::Rgba16F)]
+        },
         push_constant_bytes: 40,
         spec: vec![
             (0, SpecValue::U32(tuning.local[0])),
@@ -566,6 +572,7 @@ pub fn fma_ceiling_gflops(device: &Arc<Device>, runs: usize) -> Result<f64, NetE
         &PipelineDesc {
             kernel: Kernel::FmaPeak,
             bindings: 1,
+            texels: vec![],
             push_constant_bytes: 8,
             spec: vec![],
         },

@@ -65,6 +65,7 @@ pub fn probe_f16(device: &Arc<Device>) -> Result<F16Model, NetError> {
         &PipelineDesc {
             kernel: Kernel::F16probe,
             bindings: 4,
+            texels: vec![],
             push_constant_bytes: 4,
             spec: vec![],
         },

@@ -71,6 +71,7 @@ impl GpuRanker {
                 &PipelineDesc {
                     kernel,
                     bindings,
+                    texels: vec![],
                     push_constant_bytes: 32,
                     spec: vec![(10, chunks)],
                 },

@@ -34,6 +34,7 @@ impl IlluminationPass {
             &PipelineDesc {
                 kernel: Kernel::Illumination,
                 bindings: MAX_CHUNKS as u32 + 3,
+                texels: vec![],
                 push_constant_bytes: 0,
                 spec: vec![(10, SpecValue::U32(volume.layout.chunks as u32))],
             },

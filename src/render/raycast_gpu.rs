@@ -101,6 +101,7 @@ impl GpuRaycaster {
             &PipelineDesc {
                 kernel: Kernel::MacrocellClassify,
                 bindings: 4,
+                texels: vec![],
                 push_constant_bytes: crate::volume::MACROCELL_PUSH_BYTES,
                 spec: vec![],
             },
@@ -152,6 +153,7 @@ impl GpuRaycaster {
             let desc = PipelineDesc {
                 kernel,
                 bindings: MAX_CHUNKS as u32 + 7,
+                texels: vec![],
                 push_constant_bytes: 4,
                 spec,
             };

@@ -138,6 +138,7 @@ fn kernel_desc(kernel: Kernel) -> PipelineDesc {
     PipelineDesc {
         kernel,
         bindings,
+        texels: vec![],
         push_constant_bytes: push,
         spec: vec![],
     }

@@ -126,6 +126,7 @@ impl DeviceVolume {
             &PipelineDesc {
                 kernel: Kernel::MacrocellBuild,
                 bindings: MAX_CHUNKS as u32 + 1,
+                texels: vec![],
                 push_constant_bytes: MACROCELL_PUSH_BYTES,
                 spec: vec![(10, SpecValue::U32(layout.chunks as u32))],
             },
