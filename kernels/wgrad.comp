@@ -1,5 +1,5 @@
 #version 460
-// variants: partial=OP:1 reduce=OP:2 bias=OP:3 by_channel=OP:4
+// variants: partial=OP:1 partial_narrow=OP:1,NARROW:1 reduce=OP:2 bias=OP:3 by_channel=OP:4
 //
 // Weight and bias gradients of a 3x3 convolution (stride 1, zero padding 1), f32:
 //   dW[o][ci][ky][kx] = sum over pixels p of da[o][p] * x[ci][p + (ky - 1, kx - 1)]
@@ -8,9 +8,12 @@
 // partial: a workgroup is a tile of 64 columns x `band` rows for 4 output channels and one input
 //   channel (gl_WorkGroupID = (tile, output-channel block, input channel)); its lane sums its
 //   column down the band's rows (36 accumulators: 9 taps x 4 channels; rows narrower than 64
-//   share the lanes, a pass covering 64 / w rows), then lane j < 36 adds the 64 lanes' sums in
-//   lane order and writes the tile's partial sum [tile][o][ci][tap].
-// reduce: grad[offset + j] += ((partial[0][j] + partial[1][j]) + partial[2][j]) ...
+//   share the lanes, a pass covering 64 / w rows: the partial_narrow variant, which loads the
+//   3 window rows afresh each pass where the other rolls them down). Each group of 8 lanes then adds its sums
+//   in a fixed tree, ((l0 + l1) + (l2 + l3)) + ((l4 + l5) + (l6 + l7)), by subgroup shuffles
+//   (no shared memory: on lavapipe a shared-memory access is a loop over the lanes), and
+//   writes the part [tile * 8 + group][o][ci][tap].
+// reduce: grad[offset + j] += ((part[0][j] + part[1][j]) + part[2][j]) ...
 // bias: a workgroup per output channel; lane l sums pixels l, l + 64, ...; lane 0 adds the 64
 //   sums in lane order: grad[offset + o] += that.
 // by_channel (layers of few pixels, where a workgroup per channel pair would be all overhead):
@@ -19,29 +22,44 @@
 // Every sum starts at +0 and rounds each product and sum (no FMA); src/train/reference.rs
 // reproduces the order.
 
+#extension GL_KHR_shader_subgroup_basic : require
+#extension GL_KHR_shader_subgroup_shuffle : require
+
 layout(local_size_x = 64) in;
+
+// Inputs are read as R32F texels: on lavapipe a texel fetch is one vector gather, a
+// storage-buffer load a loop over the lanes.
+#define FETCH(t, i) texelFetch(t, int(i)).x
 
 layout(push_constant) uniform Push {
     uvec4 u0;
     uvec4 u1;
 } pc;
 
+#ifndef NARROW
+#define NARROW 0
+#endif
+
 #if OP == 1 || OP == 4
-layout(std430, set = 0, binding = 0) readonly buffer Da { float da[]; };
-layout(std430, set = 0, binding = 1) readonly buffer X { float x_in[]; };
+layout(set = 0, binding = 0) uniform samplerBuffer da;
+layout(set = 0, binding = 1) uniform samplerBuffer x_in;
 
 // Input channel ci's row yy at columns x - 1, x, x + 1; padding is an exact +0, like the
 // reference's.
 vec3 input_row(uint ci, int yy, uint x, uint h, uint w) {
-    if (yy < 0 || yy >= int(h)) return vec3(0.0);
-    uint row = (ci * h + uint(yy)) * w;
-    return vec3(x > 0u ? x_in[row + x - 1u] : 0.0, x_in[row + x], x + 1u < w ? x_in[row + x + 1u] : 0.0);
+    // Fetched unconditionally at clamped positions, then selected: a fetch under a per-lane
+    // condition costs a branch.
+    uint row = (ci * h + uint(clamp(yy, 0, int(h) - 1))) * w;
+    vec3 v = vec3(FETCH(x_in, row + max(x, 1u) - 1u), FETCH(x_in, row + x),
+                  FETCH(x_in, row + min(x + 1u, w - 1u)));
+    bool inside = yy >= 0 && yy < int(h);
+    return vec3(inside && x > 0u ? v.x : 0.0, inside ? v.y : 0.0, inside && x + 1u < w ? v.z : 0.0);
 }
 
 // The output gradient of the 4 channels of block ob at pixel `at`.
 vec4 da4(uint ob, uint pix, uint at) {
-    return vec4(da[(4u * ob) * pix + at], da[(4u * ob + 1u) * pix + at],
-                da[(4u * ob + 2u) * pix + at], da[(4u * ob + 3u) * pix + at]);
+    return vec4(FETCH(da, (4u * ob) * pix + at), FETCH(da, (4u * ob + 1u) * pix + at),
+                FETCH(da, (4u * ob + 2u) * pix + at), FETCH(da, (4u * ob + 3u) * pix + at));
 }
 
 // One pixel's products added to the 9 taps' accumulators (rows y - 1, y, y + 1 of the window).
@@ -61,7 +79,15 @@ void accumulate(inout vec4 acc[9], vec4 d, vec3 row0, vec3 row1, vec3 row2) {
 
 #if OP == 1
 layout(std430, set = 0, binding = 2) writeonly buffer Partial { float partial[]; };
-shared float sums[36][64];
+
+// The sum of v over this lane's group of 8, in the fixed tree order; every lane of the group
+// gets the same bits (each add's operands are the same pair, and addition commutes).
+vec4 group_sum(vec4 v) {
+    precise vec4 a = v + subgroupShuffleXor(v, 1u);
+    precise vec4 b = a + subgroupShuffleXor(a, 2u);
+    precise vec4 c = b + subgroupShuffleXor(b, 4u);
+    return c;
+}
 
 // u0 = (cin, cout, h, w), u1 = (band rows, column tiles, rows per pass)
 void main() {
@@ -84,49 +110,54 @@ void main() {
         uint pix = h * w;
         // The input rows y - 1, y, y + 1 at columns x - 1, x, x + 1; with one row a pass the
         // window rolls down, so each row is loaded once.
-        vec3 row0 = input_row(ci, int(y_begin + r) - 1, x, h, w);
-        vec3 row1 = input_row(ci, int(y_begin + r), x, h, w);
-        vec3 row2;
+        // (Separate variants, not a branch: lavapipe runs both sides of a per-lane if.)
+#if NARROW
         for (uint y = y_begin + r; y < y_end; y += rows_per_pass) {
-            if (rows_per_pass == 1u || y == y_begin + r) {
-                row2 = input_row(ci, int(y) + 1, x, h, w);
-            } else {
-                row0 = input_row(ci, int(y) - 1, x, h, w);
-                row1 = input_row(ci, int(y), x, h, w);
-                row2 = input_row(ci, int(y) + 1, x, h, w);
-            }
+            accumulate(acc, da4(ob, pix, y * w + x), input_row(ci, int(y) - 1, x, h, w),
+                       input_row(ci, int(y), x, h, w), input_row(ci, int(y) + 1, x, h, w));
+        }
+#else
+        vec3 row0 = input_row(ci, int(y_begin) - 1, x, h, w);
+        vec3 row1 = input_row(ci, int(y_begin), x, h, w);
+        for (uint y = y_begin; y < y_end; ++y) {
+            vec3 row2 = input_row(ci, int(y) + 1, x, h, w);
             accumulate(acc, da4(ob, pix, y * w + x), row0, row1, row2);
             row0 = row1;
             row1 = row2;
         }
+#endif
     }
-    for (uint k = 0u; k < 9u; ++k) {
-        for (uint j = 0u; j < 4u; ++j) sums[j * 9u + k][lane] = acc[k][j];
-    }
-    barrier();
-    if (lane < 36u) {
-        uint j = lane / 9u, k = lane % 9u;
-        precise float s = sums[lane][0];
-        for (uint l = 1u; l < 64u; ++l) s = s + sums[lane][l];
-        uint o = 4u * ob + j;
-        partial[((tile * cout + o) * cin + ci) * 9u + k] = s;
+    vec4 sums[9];
+    for (uint k = 0u; k < 9u; ++k) sums[k] = group_sum(acc[k]);
+    // Lane j of a group writes the group's sums e = j, j + 8, ... (e = channel * 9 + tap):
+    // 5 stores, each picked by selects (a store is a loop over the lanes, whichever are active).
+    uint part = tile * 8u + lane / 8u;
+    for (uint slot = 0u; slot < 5u; ++slot) {
+        uint e = slot * 8u + lane % 8u;
+        float v = 0.0;
+        for (uint c = 0u; c < 4u; ++c) {
+            for (uint k = 0u; k < 9u; ++k) v = c * 9u + k == e ? sums[k][c] : v;
+        }
+        if (e < 36u) {
+            partial[((part * cout + 4u * ob + e / 9u) * cin + ci) * 9u + e % 9u] = v;
+        }
     }
 }
 #elif OP == 2
-layout(std430, set = 0, binding = 0) readonly buffer Partial { float partial[]; };
+layout(set = 0, binding = 0) uniform samplerBuffer partial;
 layout(std430, set = 0, binding = 1) buffer Grad { float grad[]; };
-// u0 = (values, tiles, offset)
+// u0 = (values, parts, offset)
 void main() {
-    uint n = pc.u0.x, tiles = pc.u0.y;
+    uint n = pc.u0.x, parts = pc.u0.y;
     uint j = (gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x) * 64u + gl_LocalInvocationID.x;
     if (j >= n) return;
-    precise float s = partial[j];
-    for (uint t = 1u; t < tiles; ++t) s = s + partial[t * n + j];
+    precise float s = FETCH(partial, j);
+    for (uint t = 1u; t < parts; ++t) s = s + FETCH(partial, t * n + j);
     precise float g = grad[pc.u0.z + j] + s;
     grad[pc.u0.z + j] = g;
 }
 #elif OP == 3
-layout(std430, set = 0, binding = 0) readonly buffer Da { float da[]; };
+layout(set = 0, binding = 0) uniform samplerBuffer da;
 layout(std430, set = 0, binding = 1) buffer Grad { float grad[]; };
 shared float sums[64];
 // u0 = (channels, pixels, offset)
@@ -135,7 +166,7 @@ void main() {
     uint lane = gl_LocalInvocationID.x;
     uint px = pc.u0.y;
     precise float s = 0.0;
-    for (uint p = lane; p < px; p += 64u) s = s + da[o * px + p];
+    for (uint p = lane; p < px; p += 64u) s = s + FETCH(da, o * px + p);
     sums[lane] = s;
     barrier();
     if (lane == 0u) {

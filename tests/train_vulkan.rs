@@ -43,12 +43,13 @@ fn mismatches(a: &[f32], b: &[f32]) -> usize {
 #[test]
 fn gradients_match_the_reference_bit_for_bit() {
     let gpu = gpu();
-    // 16 x 272: weight-gradient tiles of 15 rows (two at full size), rows of 272, 136, 68 and
-    // 34 pixels against the 64 lanes.
+    // 16 x 272: five column tiles at full size, rows of 272, 136, 68 and 34 pixels against
+    // the 64 lanes; 144 x 64: two bands of rows (128 and 16) at full size.
     for (model, (h, w), k, batch) in [
         (Model::Direct, (16, 16), 0, 2),
         (Model::Orvi, (32, 32), 3, 1),
         (Model::Direct, (16, 272), 0, 1),
+        (Model::Direct, (144, 64), 0, 1),
     ] {
         let size = format!("{h}x{w}");
         let g = Graph::new(model, h, w, k).unwrap();

@@ -13,7 +13,8 @@ use super::plan::{
 use super::reference::GROUP;
 use super::{Adamax, TrainError};
 use crate::gpu::{
-    Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, Timeline, TimestampPool,
+    Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, TexelFormat, Timeline,
+    TimestampPool,
 };
 use crate::kernels::Kernel;
 use crate::net::{
@@ -130,21 +131,30 @@ fn kernel_desc(kernel: Kernel) -> PipelineDesc {
         Kernel::TrainOpsResidualAdd => (3, OPS_PUSH),
         Kernel::TrainOpsReluBack => (5, OPS_PUSH),
         Kernel::TrainOpsL1Loss => (4, OPS_PUSH),
-        Kernel::WgradPartial | Kernel::WgradByChannel => (3, WGRAD_PUSH),
+        Kernel::WgradPartial | Kernel::WgradPartialNarrow | Kernel::WgradByChannel => {
+            (3, WGRAD_PUSH)
+        }
         Kernel::WgradReduce | Kernel::WgradBias => (2, WGRAD_PUSH),
         Kernel::OptimAdamax => (4, OPTIM_PUSH),
         _ => (3, OPTIM_PUSH), // OptimLayout
     };
+    let texels = match kernel {
+        Kernel::WgradPartial | Kernel::WgradPartialNarrow | Kernel::WgradByChannel => {
+            vec![(0, TexelFormat::R32F), (1, TexelFormat::R32F)]
+        }
+        Kernel::WgradReduce | Kernel::WgradBias => vec![(0, TexelFormat::R32F)],
+        _ => vec![],
+    };
     PipelineDesc {
         kernel,
         bindings,
-        texels: vec![],
+        texels,
         push_constant_bytes: push,
         spec: vec![],
     }
 }
 
-const KERNELS: [Kernel; 13] = [
+const KERNELS: [Kernel; 14] = [
     Kernel::TrainOpsUpsample,
     Kernel::TrainOpsUpsampleBack,
     Kernel::TrainOpsResidualAdd,
@@ -153,6 +163,7 @@ const KERNELS: [Kernel; 13] = [
     Kernel::TrainOpsAdd,
     Kernel::TrainOpsL1Loss,
     Kernel::WgradPartial,
+    Kernel::WgradPartialNarrow,
     Kernel::WgradReduce,
     Kernel::WgradBias,
     Kernel::WgradByChannel,
@@ -233,10 +244,10 @@ impl GpuTrainer {
             if let Input::Upsampled(_) = c.input {
                 extra.insert(Slot::Up(k), storage(&format!("{} up", c.name), c.cin * px)?);
             }
-            let tiles = wgrad_tiling(c.height, c.width).tiles();
+            let parts = wgrad_tiling(c.height, c.width).parts();
             max_out = max_out.max(c.cout * px);
             max_in = max_in.max(c.cin * px);
-            max_partial = max_partial.max(tiles * c.cout * c.cin * 9);
+            max_partial = max_partial.max(parts * c.cout * c.cin * 9);
         }
         extra.insert(Slot::Dv, storage("dv", max_out)?);
         extra.insert(Slot::Da, storage("da", max_out)?);
@@ -790,18 +801,19 @@ impl Resources {
                             WGRAD_PUSH,
                         );
                         cmds.dispatch(
-                            k(Kernel::WgradPartial),
+                            k(if rows_per_pass > 1 {
+                                Kernel::WgradPartialNarrow
+                            } else {
+                                Kernel::WgradPartial
+                            }),
                             &[self.slot(Slot::Da), self.slot(input), &self.partial],
                             &p,
                             [(xtiles * ytiles) as u32, (c.cout / 4) as u32, c.cin as u32],
                         )?
                         .barrier();
                         let n = c.cout * c.cin * 9;
-                        let p = push(
-                            &[n as u32, (xtiles * ytiles) as u32, wo as u32, 0],
-                            &[],
-                            WGRAD_PUSH,
-                        );
+                        let parts = wgrad_tiling(c.height, c.width).parts();
+                        let p = push(&[n as u32, parts as u32, wo as u32, 0], &[], WGRAD_PUSH);
                         cmds.dispatch(
                             k(Kernel::WgradReduce),
                             &[&self.partial, &self.grads],

@@ -16,6 +16,7 @@ pub use data::{sample_of, TrainingData};
 pub use gpu::{GpuTrainer, Sample, StepTimes, TrainState};
 pub use plan::{
     plan, relu_slot, wgrad_tiling, Op, ParamLayout, Slot, WgradTiling, WGRAD_BY_CHANNEL_PIXELS,
+    WGRAD_GROUP_LANES,
 };
 pub use run::{beside, evaluate, train, Progress, TrainConfig, TrainReport};
 

@@ -249,7 +249,9 @@ pub fn wgrad_tiling(height: usize, width: usize) -> WgradTiling {
         return WgradTiling::ByChannel;
     }
     let rows_per_pass = (64 / width).max(1);
-    let band = height.min(32 * rows_per_pass);
+    // Tall bands keep the parts (8 per tile) of a 256 x 256 layer with 128 x 128 channels
+    // inside one storage binding.
+    let band = height.min(128 * rows_per_pass);
     WgradTiling::Tiles {
         band,
         xtiles: width.div_ceil(64),
@@ -258,12 +260,18 @@ pub fn wgrad_tiling(height: usize, width: usize) -> WgradTiling {
     }
 }
 
+/// Lanes of a tile whose column sums are added in one fixed tree before they are written.
+pub const WGRAD_GROUP_LANES: usize = 8;
+
 impl WgradTiling {
-    /// Partial sums the tiled kernel writes per weight (0 by channel).
-    pub fn tiles(&self) -> usize {
+    /// Partial sums the tiled kernel writes per weight (0 by channel): one per group of
+    /// WGRAD_GROUP_LANES lanes of each tile.
+    pub fn parts(&self) -> usize {
         match self {
             WgradTiling::ByChannel => 0,
-            WgradTiling::Tiles { xtiles, ytiles, .. } => xtiles * ytiles,
+            WgradTiling::Tiles { xtiles, ytiles, .. } => {
+                xtiles * ytiles * (super::reference::GROUP / WGRAD_GROUP_LANES)
+            }
         }
     }
 }

@@ -7,6 +7,7 @@ use std::collections::HashMap;
 
 use super::plan::{
     check_target, relu_slot, transposed_conv, wgrad_tiling, Op, ParamLayout, Slot, WgradTiling,
+    WGRAD_GROUP_LANES,
 };
 use super::{Adamax, TrainError};
 use crate::net::{reference_conv, upsample, upsample_scale, upsample_source, Conv, Graph};
@@ -116,6 +117,13 @@ fn lanes_sum(lanes: &[f32]) -> f32 {
     lanes[1..].iter().fold(lanes[0], |s, v| s + v)
 }
 
+/// Entry k of 8 lanes summed as kernels/wgrad.comp's subgroup butterfly does:
+/// ((l0 + l1) + (l2 + l3)) + ((l4 + l5) + (l6 + l7)).
+fn group_tree_sum(lanes: &[[f32; 9]], k: usize) -> f32 {
+    let pair = |i: usize| lanes[i][k] + lanes[i + 1][k];
+    (pair(0) + pair(2)) + (pair(4) + pair(6))
+}
+
 /// `grad[o]` += the sum of `da`'s channel o (`px` pixels): lane l sums pixels l, l + 64, ...
 pub fn bias_grad(da: &[f32], cout: usize, px: usize, grad: &mut [f32]) {
     for (o, g) in grad.iter_mut().enumerate().take(cout) {
@@ -193,11 +201,13 @@ pub fn weight_grad(
                                     acc
                                 })
                                 .collect();
-                            std::array::from_fn(|k| {
-                                lanes[1..].iter().fold(lanes[0][k], |s, l| s + l[k])
-                            })
+                            lanes
+                                .chunks(WGRAD_GROUP_LANES)
+                                .map(|g| std::array::from_fn(|k| group_tree_sum(g, k)))
+                                .collect::<Vec<[f32; 9]>>()
                         })
-                        .collect();
+                        .collect::<Vec<_>>()
+                        .concat();
                     std::array::from_fn(|k| {
                         partials[1..].iter().fold(partials[0][k], |s, p| s + p[k])
                     })
