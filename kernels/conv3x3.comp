@@ -54,7 +54,11 @@
 #define AV4 vec4
 #endif
 
-layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z = 1) in;
+// A workgroup is a tile of TILE_W x (local size / TILE_W) blocks, its invocations numbered
+// along x only: lavapipe fills a subgroup's lanes along gl_LocalInvocationID.x, so a workgroup
+// narrower than the subgroup in x would leave lanes empty.
+layout(local_size_x_id = 0, local_size_y = 1, local_size_z = 1) in;
+layout(constant_id = 8) const uint TILE_W = 8u;
 layout(constant_id = 3) const bool POOL = false;
 layout(constant_id = 4) const bool RESIDUAL = false;
 layout(constant_id = 5) const bool WRITE_OUT = true;
@@ -201,8 +205,8 @@ void main() {
     // Workgroups run in order of gl_WorkGroupID.x first: making it the channel block keeps
     // consecutive workgroups on the same input tile, which then stays in the CPU's caches.
     uint ob = gl_WorkGroupID.x;
-    uint bx = gl_WorkGroupID.y * gl_WorkGroupSize.x + gl_LocalInvocationID.x;
-    uint by = gl_WorkGroupID.z * gl_WorkGroupSize.y + gl_LocalInvocationID.y;
+    uint bx = gl_WorkGroupID.y * TILE_W + gl_LocalInvocationID.x % TILE_W;
+    uint by = gl_WorkGroupID.z * (gl_WorkGroupSize.x / TILE_W) + gl_LocalInvocationID.x / TILE_W;
     int x0 = int(4u * bx);
     int y0 = int(2u * by);
     uint lane = gl_SubgroupInvocationID;

@@ -26,7 +26,7 @@ pub const CHANNELS_PER_INVOCATION: u32 = 4;
 /// Tile sizes of the conv kernel (specialization constants), per device kind.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct Tuning {
-    /// Workgroup size in blocks of 2 x 4 pixels.
+    /// Workgroup tile (x, y) in blocks of 2 x 4 pixels.
     pub local: [u32; 2],
 }
 
@@ -45,6 +45,25 @@ impl Tuning {
         } else {
             Tuning { local: [16, 8] }
         }
+    }
+
+    /// The workgroup tile (in blocks) for a layer of `width` x `height` output pixels: the
+    /// device's, narrowed to the layer's blocks where the layer is smaller (an invocation past
+    /// the edge still runs the whole input-channel loop: at 8 x 8 the device's workgroup would
+    /// be three quarters idle), and grown back to at least one full subgroup.
+    pub fn local_for(&self, width: usize, height: usize, subgroup: u32) -> [u32; 2] {
+        let x = (width as u32)
+            .div_ceil(4)
+            .next_power_of_two()
+            .min(self.local[0]);
+        let mut y = (height as u32)
+            .div_ceil(2)
+            .next_power_of_two()
+            .min(self.local[1]);
+        while x * y < subgroup {
+            y *= 2;
+        }
+        [x, y]
     }
 }
 
@@ -112,7 +131,7 @@ pub struct GpuNet {
     precision: Precision,
     f16: Option<F16Model>,
     tuning: Tuning,
-    pipelines: HashMap<Variant, ComputePipeline>,
+    pipelines: ConvPipelines,
     /// Corner views on the device -> the normalised input tensor (kernels/normalise.comp).
     normalise: ComputePipeline,
     /// Per RGBA channel: mean and 1 / std.
@@ -208,7 +227,7 @@ impl GpuNet {
             precision,
             f16,
             tuning,
-            pipelines: HashMap::new(),
+            pipelines: ConvPipelines::new(device, tuning, precision),
             params: Vec::new(),
             tensors,
             unused: Buffer::new(device, "unused binding", 16, BufferUsage::Storage)?,
@@ -253,12 +272,8 @@ impl GpuNet {
             let bias = self.upload(&c.name, bytemuck::cast_slice(b))?;
             self.params.push((wt, bias));
         }
-        let variants: Vec<Variant> = self.graph.convs.iter().map(Variant::of).collect();
-        for v in variants {
-            if !self.pipelines.contains_key(&v) {
-                let p = conv_pipeline(&self.device, self.tuning, v, self.precision, true)?;
-                self.pipelines.insert(v, p);
-            }
+        for c in &self.graph.convs {
+            self.pipelines.prepare(Variant::of(c), true, c)?;
         }
         Ok(())
     }
@@ -392,8 +407,7 @@ impl GpuNet {
             cmds.timestamp(&self.stamps, 2 * k as u32);
             record_conv(
                 cmds,
-                &self.pipelines[&v],
-                self.tuning,
+                self.pipelines.get(v, true, c)?,
                 c,
                 &g.tensors[c.input.tensor()],
                 res_c,
@@ -465,34 +479,74 @@ impl GpuNet {
     }
 }
 
-/// The conv3x3 pipeline of `v` at `precision`; `relu` off gives the plain convolution.
-pub(crate) fn conv_pipeline(
-    device: &Arc<Device>,
+/// A conv3x3 pipeline and the workgroup (in blocks) it was built for.
+pub(crate) struct ConvPipeline {
+    pipeline: ComputePipeline,
+    local: [u32; 2],
+}
+
+/// The conv3x3 pipelines a network needs at one precision, one per variant, ReLU and
+/// workgroup shape (`Tuning::local_for` of the layer), built up front.
+pub(crate) struct ConvPipelines {
+    device: Arc<Device>,
     tuning: Tuning,
-    v: Variant,
     precision: Precision,
-    relu: bool,
-) -> Result<ComputePipeline, NetError> {
-    let desc = PipelineDesc {
-        kernel: v.kernel(precision),
-        bindings: 6,
-        texels: if precision == Precision::F32 {
-            vec![(0, TexelFormat::R32F), (1, TexelFormat::Rgba32F)]
-        } else {
-            vec![(0, TexelFormat::R16F), (1, TexelFormat::Rgba16F)]
-        },
-        push_constant_bytes: 40,
-        spec: vec![
-            (0, SpecValue::U32(tuning.local[0])),
-            (1, SpecValue::U32(tuning.local[1])),
-            (3, SpecValue::Bool(v.pool)),
-            (4, SpecValue::Bool(v.residual)),
-            (5, SpecValue::Bool(v.write_out)),
-            (6, SpecValue::U32(device.caps().subgroup_size)),
-            (7, SpecValue::Bool(relu)),
-        ],
-    };
-    Ok(ComputePipeline::new(device, &desc)?)
+    map: HashMap<(Variant, bool, [u32; 2]), ConvPipeline>,
+}
+
+impl ConvPipelines {
+    pub(crate) fn new(device: &Arc<Device>, tuning: Tuning, precision: Precision) -> Self {
+        ConvPipelines {
+            device: device.clone(),
+            tuning,
+            precision,
+            map: HashMap::new(),
+        }
+    }
+
+    fn key(&self, v: Variant, relu: bool, c: &Conv) -> (Variant, bool, [u32; 2]) {
+        let sg = self.device.caps().subgroup_size;
+        (v, relu, self.tuning.local_for(c.width, c.height, sg))
+    }
+
+    /// Builds the pipeline of `v` for layer `c` unless it exists; `relu` off gives the plain
+    /// convolution.
+    pub(crate) fn prepare(&mut self, v: Variant, relu: bool, c: &Conv) -> Result<(), NetError> {
+        let key = self.key(v, relu, c);
+        if self.map.contains_key(&key) {
+            return Ok(());
+        }
+        let local = key.2;
+        let desc = PipelineDesc {
+            kernel: v.kernel(self.precision),
+            bindings: 6,
+            texels: if self.precision == Precision::F32 {
+                vec![(0, TexelFormat::R32F), (1, TexelFormat::Rgba32F)]
+            } else {
+                vec![(0, TexelFormat::R16F), (1, TexelFormat::Rgba16F)]
+            },
+            push_constant_bytes: 40,
+            spec: vec![
+                (0, SpecValue::U32(local[0] * local[1])),
+                (8, SpecValue::U32(local[0])),
+                (3, SpecValue::Bool(v.pool)),
+                (4, SpecValue::Bool(v.residual)),
+                (5, SpecValue::Bool(v.write_out)),
+                (6, SpecValue::U32(self.device.caps().subgroup_size)),
+                (7, SpecValue::Bool(relu)),
+            ],
+        };
+        let pipeline = ComputePipeline::new(&self.device, &desc)?;
+        self.map.insert(key, ConvPipeline { pipeline, local });
+        Ok(())
+    }
+
+    /// The pipeline `prepare` built for `v`, `relu` and layer `c`.
+    pub(crate) fn get(&self, v: Variant, relu: bool, c: &Conv) -> Result<&ConvPipeline, NetError> {
+        self.map
+            .get(&self.key(v, relu, c))
+            .ok_or_else(|| NetError::Invalid(format!("{}: no conv pipeline was prepared", c.name)))
+    }
 }
 
 /// Records one conv3x3 dispatch of `c` reading `src` (the input tensor, half size when
@@ -500,8 +554,7 @@ pub(crate) fn conv_pipeline(
 /// output, pooled output, residual.
 pub(crate) fn record_conv(
     cmds: &mut Commands,
-    pipeline: &ComputePipeline,
-    tuning: Tuning,
+    pipeline: &ConvPipeline,
     c: &Conv,
     src: &super::graph::TensorDesc,
     res_c: usize,
@@ -526,10 +579,10 @@ pub(crate) fn record_conv(
     push.extend_from_slice(&sx.to_le_bytes());
     let groups = [
         c.cout as u32 / CHANNELS_PER_INVOCATION,
-        (c.width as u32).div_ceil(4).div_ceil(tuning.local[0]),
-        (c.height as u32).div_ceil(2).div_ceil(tuning.local[1]),
+        (c.width as u32).div_ceil(4).div_ceil(pipeline.local[0]),
+        (c.height as u32).div_ceil(2).div_ceil(pipeline.local[1]),
     ];
-    cmds.dispatch(pipeline, bindings, &push, groups)?;
+    cmds.dispatch(&pipeline.pipeline, bindings, &push, groups)?;
     Ok(())
 }
 

@@ -11,8 +11,8 @@ mod reference;
 mod weights;
 
 pub use f16::{F16Model, Rounding, F16_MAX};
-pub(crate) use gpu::{conv_pipeline, record_conv, Variant as ConvVariant};
 pub use gpu::{fastest_precision, fma_ceiling_gflops, GpuNet, KernelTiming, Tuning};
+pub(crate) use gpu::{record_conv, ConvPipelines, Variant as ConvVariant};
 pub use graph::{
     Conv, Graph, Input, Model, TensorDesc, TensorId, CORNER_CHANNELS, DECODER_CHANNELS,
     ENCODER_CHANNELS, OUTPUT_CHANNELS,

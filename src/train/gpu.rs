@@ -18,7 +18,7 @@ use crate::gpu::{
 };
 use crate::kernels::Kernel;
 use crate::net::{
-    conv_pipeline, record_conv, upsample_scale, Conv, ConvVariant, Graph, Input, Precision,
+    record_conv, upsample_scale, Conv, ConvPipelines, ConvVariant, Graph, Input, Precision,
     TensorDesc, Tuning,
 };
 
@@ -46,6 +46,14 @@ fn training_variant(c: &Conv) -> ConvVariant {
         ..ConvVariant::of(c)
     }
 }
+
+/// The plain convolution (no ReLU, nothing fused) that input gradients run as.
+const LINEAR: ConvVariant = ConvVariant {
+    upsample: false,
+    pool: false,
+    residual: false,
+    write_out: true,
+};
 
 /// Workgroups of 64 for `n` elements, spread over x and y (x is limited per dimension).
 fn grid(n: usize) -> [u32; 3] {
@@ -100,10 +108,8 @@ struct Resources {
     graph: Graph,
     ops: Vec<Op>,
     layout: ParamLayout,
-    tuning: Tuning,
     norm: ([f32; 4], [f32; 4]),
-    conv: HashMap<ConvVariant, ComputePipeline>,
-    conv_linear: ComputePipeline,
+    conv: ConvPipelines,
     kernels: HashMap<Kernel, ComputePipeline>,
     tensors: Vec<Buffer>,
     grads_t: Vec<Buffer>,
@@ -203,20 +209,13 @@ impl GpuTrainer {
             }
             Ok(Buffer::new(device, name, bytes, BufferUsage::Storage)?)
         };
-        let mut conv = HashMap::new();
+        // Per conv: its forward variant, and the plain (ReLU-less) convolution of its
+        // input gradient.
+        let mut conv = ConvPipelines::new(device, tuning, Precision::F32);
         for c in &graph.convs {
-            let v = training_variant(c);
-            if let std::collections::hash_map::Entry::Vacant(e) = conv.entry(v) {
-                e.insert(conv_pipeline(device, tuning, v, Precision::F32, true)?);
-            }
+            conv.prepare(training_variant(c), true, c)?;
+            conv.prepare(LINEAR, false, &transposed_conv(c))?;
         }
-        let linear = ConvVariant {
-            upsample: false,
-            pool: false,
-            residual: false,
-            write_out: true,
-        };
-        let conv_linear = conv_pipeline(device, tuning, linear, Precision::F32, false)?;
         let mut kernels = HashMap::new();
         for k in KERNELS {
             kernels.insert(k, ComputePipeline::new(device, &kernel_desc(k))?);
@@ -272,10 +271,8 @@ impl GpuTrainer {
         let max_cin = graph.convs.iter().map(|c| c.cin).max().unwrap_or(1);
         let res = Resources {
             ops,
-            tuning,
             norm,
             conv,
-            conv_linear,
             kernels,
             tensors,
             grads_t,
@@ -668,8 +665,7 @@ impl Resources {
                 let pool = c.pool.map_or(&self.unused, |t| &self.tensors[t]);
                 record_conv(
                     cmds,
-                    &self.conv[&v],
-                    self.tuning,
+                    self.conv.get(v, true, c)?,
                     &plain,
                     &src,
                     1,
@@ -837,8 +833,7 @@ impl Resources {
                 })?;
                 record_conv(
                     cmds,
-                    &self.conv_linear,
-                    self.tuning,
+                    self.conv.get(LINEAR, false, &transposed)?,
                     &transposed,
                     &src,
                     1,
