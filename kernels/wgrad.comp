@@ -6,7 +6,7 @@
 //   db[o]             = sum over pixels p of da[o][p]
 //
 // partial: a workgroup is a tile of 64 columns x `band` rows for 4 output channels and one input
-//   channel (gl_WorkGroupID = (tile, output-channel block, input channel)); its lane sums its
+//   channel (gl_WorkGroupID = (input channel, output-channel block, tile)); its lane sums its
 //   column down the band's rows (36 accumulators: 9 taps x 4 channels; rows narrower than 64
 //   share the lanes, a pass covering 64 / w rows: the partial_narrow variant, which loads the
 //   3 window rows afresh each pass where the other rolls them down). Each group of 8 lanes then adds its sums
@@ -93,9 +93,11 @@ vec4 group_sum(vec4 v) {
 void main() {
     uint cin = pc.u0.x, cout = pc.u0.y, h = pc.u0.z, w = pc.u0.w;
     uint band = pc.u1.x, xtiles = pc.u1.y, rows_per_pass = pc.u1.z;
-    uint tile = gl_WorkGroupID.x;
+    // Workgroups run in order of gl_WorkGroupID.x first: making it the input channel keeps
+    // consecutive workgroups on the same 4 output-gradient planes, which stay in the caches.
+    uint ci = gl_WorkGroupID.x;
     uint ob = gl_WorkGroupID.y;
-    uint ci = gl_WorkGroupID.z;
+    uint tile = gl_WorkGroupID.z;
     uint lane = gl_LocalInvocationID.x;
     // Rows narrower than 64 pixels share the lanes: lane l is column l mod w of the pass's
     // row l / w.

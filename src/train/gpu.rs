@@ -804,7 +804,7 @@ impl Resources {
                             }),
                             &[self.slot(Slot::Da), self.slot(input), &self.partial],
                             &p,
-                            [(xtiles * ytiles) as u32, (c.cout / 4) as u32, c.cin as u32],
+                            [c.cin as u32, (c.cout / 4) as u32, (xtiles * ytiles) as u32],
                         )?
                         .barrier();
                         let n = c.cout * c.cin * 9;
