@@ -103,12 +103,15 @@ fn main() {
                 let mut net = GpuNet::new(&device, graph.clone(), &weights, precision).unwrap();
                 let mut total = Vec::new();
                 for (i, c) in corner_sets.iter().enumerate() {
-                    let t = Instant::now();
                     let views: Vec<&[[f32; 4]]> = c.chunks(px).collect();
-                    let input = prepare_corners(&views, &weights, px);
                     if i == 0 {
+                        // Warm-up, untimed: the first dispatch of each pipeline pays the
+                        // driver's compile.
+                        let input = prepare_corners(&views, &weights, px);
                         net.run(&input, rvi.as_deref()).unwrap();
                     }
+                    let t = Instant::now();
+                    let input = prepare_corners(&views, &weights, px);
                     net.run(&input, rvi.as_deref()).unwrap();
                     total.push(corners_ms[i] + t.elapsed().as_secs_f64() * 1e3);
                 }
