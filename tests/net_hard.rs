@@ -1,13 +1,13 @@
 //! Hard cases of the networks: values near the f16 maximum, f16 denormals, all-zero input, one
 //! non-zero pixel at each border and corner, the smallest size (16 x 16), non-square images,
-//! and the stated bound of f16 arithmetic.
+//! the stated bound of f16 arithmetic, and the workgroup tiles of small layers.
 
 mod common;
 
 use common::{gpu, pseudo_random};
 use lfsn::net::{
-    reference_forward, F16Model, GpuNet, Graph, Model, Precision, Rounding, Storage, Weights,
-    F16_MAX,
+    reference_forward, F16Model, GpuNet, Graph, Model, Precision, Rounding, Storage, Tuning,
+    Weights, F16_MAX,
 };
 
 /// He weights with small random biases (so an all-zero input still gives a non-trivial output).
@@ -223,4 +223,25 @@ fn f16_arithmetic_stays_within_its_bound() {
         );
     }
     gpu.finish();
+}
+
+#[test]
+fn workgroup_tiles_fit_small_layers_in_whole_subgroups() {
+    // lavapipe's default tile is 8 x 4 blocks of 2 x 4 pixels.
+    let tuning = Tuning { local: [8, 4] };
+    for (w, h, sg, expect) in [
+        (256, 256, 8, [8, 4]),
+        (16, 16, 8, [4, 4]),
+        (8, 8, 8, [2, 4]),
+        // 1 x 2 blocks: grown along y to a whole subgroup.
+        (4, 4, 8, [1, 8]),
+        (4, 4, 16, [1, 16]),
+        (1, 1, 8, [1, 8]),
+        (64, 16, 8, [8, 4]),
+        (16, 64, 8, [4, 4]),
+    ] {
+        let tile = tuning.local_for(w, h, sg);
+        assert_eq!(tile, expect, "{w}x{h}, subgroup {sg}");
+        assert_eq!(tile[0] * tile[1] % sg, 0, "{w}x{h}: whole subgroups");
+    }
 }

@@ -6,7 +6,7 @@ mod common;
 
 use common::pseudo_random;
 use lfsn::net::{reference_conv, upsample, Conv, Graph, Input, Model, Weights};
-use lfsn::train::{plan, reference, ParamLayout};
+use lfsn::train::{plan, reference, wgrad_tiling, ParamLayout, WgradTiling};
 
 fn dot(a: &[f32], b: &[f32]) -> f64 {
     a.iter()
@@ -189,4 +189,38 @@ fn network_gradients_match_finite_differences() {
             );
         }
     }
+}
+
+#[test]
+fn weight_gradient_parts_fit_one_storage_binding() {
+    // The largest weight-gradient partial sums LFSN trains with: 128 x 128 channels at
+    // 256 x 256 (the decoders' last layers) must fit lavapipe's 128 MiB binding, and narrow
+    // layers must still cover every row.
+    for (h, w, channels) in [
+        (256, 256, 128 * 128),
+        (128, 128, 128 * 128),
+        (32, 32, 256 * 256),
+    ] {
+        let parts = wgrad_tiling(h, w).parts();
+        assert!(parts > 0, "{h}x{w} is tiled");
+        let bytes = parts * channels * 9 * 4;
+        assert!(bytes <= 128 << 20, "{h}x{w}: {bytes} bytes of parts");
+    }
+    match wgrad_tiling(144, 64) {
+        WgradTiling::Tiles { band, ytiles, .. } => assert_eq!((band, ytiles), (128, 2)),
+        other => panic!("144x64 is tiled, got {other:?}"),
+    }
+    match wgrad_tiling(32, 16) {
+        WgradTiling::Tiles {
+            band,
+            rows_per_pass,
+            ytiles,
+            ..
+        } => {
+            assert_eq!((rows_per_pass, ytiles), (4, 1));
+            assert!(band >= 32);
+        }
+        other => panic!("32x16 is tiled, got {other:?}"),
+    }
+    assert_eq!(wgrad_tiling(16, 16).parts(), 0, "256 pixels go by channel");
 }
