@@ -91,10 +91,16 @@ fn trains_writes_its_outputs_and_resumes_after_a_kill() {
         "{:?}",
         w.norm_std
     );
-    assert_eq!(
-        w.norm_mean, [0.0; 4],
-        "premultiplied views have a black background"
-    );
+    // The shift is one deviation below the smallest value, and premultiplied views have a
+    // black background (smallest value 0).
+    for c in 0..4 {
+        assert!(
+            (w.norm_mean[c] + w.norm_std[c]).abs() < 1e-6,
+            "shift {:?}, scale {:?}",
+            w.norm_mean,
+            w.norm_std
+        );
+    }
 
     // Interrupted: killed once a mid-epoch checkpoint exists, then resumed to 2 epochs.
     let resumed = d.join("resumed.safetensors");

@@ -63,9 +63,13 @@ impl TrainingData {
     }
 
     /// The normalisation (shift, scale) per RGBA channel from every view of the training
-    /// split: the scale is the standard deviation; the shift is the smallest value, not the
-    /// mean, because the network's output is never negative (SPEC §4 ends on a ReLU plus
-    /// ReLU'd skips), so with the mean as shift nothing darker than the mean could come out.
+    /// split: the scale is the standard deviation; the shift is one standard deviation below
+    /// the smallest value, not the mean. The network's output is never negative (SPEC §4 ends
+    /// on a ReLU plus ReLU'd skips): with the mean as shift nothing darker than the mean could
+    /// come out, and with the minimum the background's exact zeros sit on the ReLUs' edge,
+    /// where the loss pushed output channels into staying 0 (31 of 128 over the demo's light
+    /// field after 4 epochs: views missing a colour channel). One deviation lower, every target needs an output of at
+    /// least 1, inside the ReLUs' active range.
     pub fn norm_stats(&self) -> Result<([f32; 4], [f32; 4]), TrainError> {
         let mut sum = [0.0f64; 4];
         let mut sq = [0.0f64; 4];
@@ -92,7 +96,16 @@ impl TrainingData {
             // A channel that never varies is scaled as if it did a little (no division by 0).
             std[c] = (sq[c] / n - mean * mean).max(0.0).sqrt().max(1e-3) as f32;
         }
-        Ok((min.map(|m| if m.is_finite() { m as f32 } else { 0.0 }), std))
+        let mut shift = [0.0f32; 4];
+        for c in 0..4 {
+            let m = if min[c].is_finite() {
+                min[c] as f32
+            } else {
+                0.0
+            };
+            shift[c] = m - std[c];
+        }
+        Ok((shift, std))
     }
 
     /// The training light fields of `epoch` in visiting order: the shards shuffled, and the
