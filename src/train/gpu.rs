@@ -763,7 +763,8 @@ impl Resources {
                 let c = &g.convs[conv];
                 let wo = self.layout.offsets[conv].0;
                 let dims = [c.cin as u32, c.cout as u32, c.height as u32, c.width as u32];
-                match wgrad_tiling(c.height, c.width) {
+                let tiling = wgrad_tiling(c.height, c.width);
+                match tiling {
                     WgradTiling::ByChannel => {
                         let p = push(
                             &[dims[0], dims[1], dims[2], dims[3], wo as u32],
@@ -808,7 +809,7 @@ impl Resources {
                         )?
                         .barrier();
                         let n = c.cout * c.cin * 9;
-                        let parts = wgrad_tiling(c.height, c.width).parts();
+                        let parts = tiling.parts();
                         let p = push(&[n as u32, parts as u32, wo as u32, 0], &[], WGRAD_PUSH);
                         cmds.dispatch(
                             k(Kernel::WgradReduce),
