@@ -1,7 +1,8 @@
-//! Whether Winograd can win on this device (issue 5): the batched GEMM of Winograd's middle
-//! stage (kernels/gemm_probe.comp) at the shape of LFSN's widest layers (128 x 128 channels,
-//! 16384 tiles), GFLOP/s for two per-lane blockings, best of 4 dispatches, next to the f32
-//! multiply-add ceiling. `cargo bench --bench gemm`.
+//! The batched GEMM of Winograd F(4x4, 3x3) (the middle stage of kernels/winograd.comp) at the
+//! shape of LFSN's widest layer (decoder 1's third conv at 256 x 256: 36 positions, 128 x 128
+//! channels, 4096 tiles), GFLOP/s for each per-lane blocking (columns x output channels), best
+//! of 4 dispatches, next to the f32 multiply-add ceiling: which blocking the engine uses
+//! (`src/net/winograd_gpu.rs`). `cargo bench --bench gemm`.
 
 use lfsn::gpu::{
     Buffer, BufferUsage, Commands, ComputePipeline, PipelineDesc, TexelFormat, Timeline,
@@ -12,31 +13,59 @@ use lfsn::net::fma_ceiling_gflops;
 
 fn main() {
     let device = lfsn::cli::open_device().expect("a Vulkan device");
-    let (cin, cout, columns) = (128u32, 128u32, 16384u32);
+    let (positions, cin, cout, columns) = (36u32, 128u32, 128u32, 4096u32);
     let floats = |n: u32| u64::from(n) * 4;
-    let b = Buffer::new(&device, "B", floats(cin * columns), BufferUsage::Storage).unwrap();
-    let a = Buffer::new(&device, "A", floats(cin * cout), BufferUsage::Storage).unwrap();
-    let c = Buffer::new(&device, "C", floats(cout * columns), BufferUsage::Storage).unwrap();
+    let v = Buffer::new(
+        &device,
+        "V",
+        floats(positions * cin * columns),
+        BufferUsage::Storage,
+    )
+    .unwrap();
+    // U with the 64 vectors of padding the kernel's lanes may fetch past the end.
+    let u = Buffer::new(
+        &device,
+        "U",
+        floats(positions * cin * cout + 256),
+        BufferUsage::Storage,
+    )
+    .unwrap();
+    let m = Buffer::new(
+        &device,
+        "M",
+        floats(positions * cout * columns),
+        BufferUsage::Storage,
+    )
+    .unwrap();
     let stamps = TimestampPool::new(&device, 2).unwrap();
     let mut commands = Commands::new(&device).unwrap();
     let mut timeline = Timeline::new(&device).unwrap();
-    let mut push = cin.to_le_bytes().to_vec();
-    push.extend_from_slice(&columns.to_le_bytes());
+    // The push constants of kernels/winograd.comp: cin, cout, (size and upsampling unused
+    // here), Tp.
+    let mut push = Vec::new();
+    for x in [cin, cout, 256, 256, 256, 256, 1, columns] {
+        push.extend_from_slice(&x.to_le_bytes());
+    }
+    push.extend_from_slice(&[0u8; 8]);
     let mut rows = Vec::new();
-    for (kernel, tiles, channels) in [(Kernel::GemmProbeT4c4, 4, 4), (Kernel::GemmProbeT4c8, 4, 8)]
-    {
+    for (kernel, cols, co) in [
+        (Kernel::WinogradGemmT4c8, 4, 8),
+        (Kernel::WinogradGemmT4c8f, 4, 8),
+        (Kernel::WinogradGemmT2c16f, 2, 16),
+        (Kernel::WinogradGemmT4c4f, 4, 4),
+    ] {
         let pipeline = ComputePipeline::new(
             &device,
             &PipelineDesc {
                 kernel,
                 bindings: 3,
                 texels: vec![(0, TexelFormat::R32F), (1, TexelFormat::Rgba32F)],
-                push_constant_bytes: 8,
+                push_constant_bytes: 40,
                 spec: vec![],
             },
         )
         .unwrap();
-        let groups = [columns / (64 * tiles), cout / channels, 1];
+        let groups = [cout / co, columns / (64 * cols), positions];
         let mut best = f64::INFINITY;
         for _ in 0..4 {
             commands
@@ -44,21 +73,23 @@ fn main() {
                 .unwrap()
                 .reset_timestamps(&stamps)
                 .timestamp(&stamps, 0)
-                .dispatch(&pipeline, &[&b, &a, &c], &push, groups)
+                .dispatch(&pipeline, &[&v, &u, &m], &push, groups)
                 .unwrap()
                 .timestamp(&stamps, 1);
             commands.submit_and_wait(&mut timeline).unwrap();
             let t = stamps.read_ns(2).unwrap();
             best = best.min(t[1] - t[0]);
         }
-        let gflops = 2.0 * f64::from(cin) * f64::from(cout) * f64::from(columns) / best;
+        let flops = 2.0 * f64::from(positions * cin * cout) * f64::from(columns);
+        let gflops = flops / best;
         eprintln!(
             "{}: {:.2} ms, {gflops:.1} GFLOP/s",
             kernel.name(),
             best / 1e6
         );
         rows.push(serde_json::json!({
-            "kernel": kernel.name(), "ms": best / 1e6, "gflops": gflops,
+            "kernel": kernel.name(), "columns": cols, "channels": co, "ms": best / 1e6,
+            "gflops": gflops,
         }));
     }
     let ceiling = fma_ceiling_gflops(&device, 5).expect("fma microbenchmark");

@@ -6,8 +6,8 @@ mod common;
 
 use common::{gpu, pseudo_random};
 use lfsn::net::{
-    reference_forward, F16Model, GpuNet, Graph, Model, Precision, Rounding, Storage, Tuning,
-    Weights, F16_MAX,
+    reference_forward_planned, Algo, F16Model, GpuNet, Graph, Model, Precision, Rounding, Storage,
+    Tuning, Weights, F16_MAX,
 };
 
 /// He weights with small random biases (so an all-zero input still gives a non-trivial output).
@@ -21,7 +21,38 @@ fn weights(model: Model, k: usize, seed: u64) -> Weights {
     w
 }
 
-/// Runs `precision` on Vulkan and the reference the device's conversions call for; returns
+/// Runs `precision` on Vulkan with `tuning` and the reference the device's conversions and
+/// the net's plan call for; returns (vulkan, reference).
+fn run_with(
+    gpu: &common::Gpu,
+    graph: &Graph,
+    w: &Weights,
+    corners: &[f32],
+    rvi: Option<&[f32]>,
+    precision: Precision,
+    tuning: Tuning,
+) -> (Vec<f32>, Vec<f32>) {
+    let mut net = GpuNet::with_tuning(&gpu.device, graph.clone(), w, precision, tuning).unwrap();
+    let (out, _) = net.run(corners, rvi).unwrap();
+    let storage = match (precision, net.f16_model()) {
+        (Precision::F16, Some(m)) => Storage::F16(m),
+        _ => Storage::F32,
+    };
+    let expect = reference_forward_planned(graph, w, corners, rvi, storage, net.algos()).unwrap();
+    if tuning.winograd_min_tiles.is_some() && precision != Precision::F16Arith {
+        assert!(
+            net.algos().contains(&Algo::Winograd),
+            "no layer of {}x{} runs Winograd",
+            graph.width,
+            graph.height
+        );
+    }
+    (out, expect)
+}
+
+/// Runs `precision` with every conv direct, and with every conv that can Winograd
+/// (`winograd_min_tiles` 1, so even 16 x 16 layers do); the Winograd run must match its
+/// reference bit for bit wherever the precision is bit-exact. Returns the direct run's
 /// (vulkan, reference).
 fn both(
     gpu: &common::Gpu,
@@ -31,14 +62,16 @@ fn both(
     rvi: Option<&[f32]>,
     precision: Precision,
 ) -> (Vec<f32>, Vec<f32>) {
-    let mut net = GpuNet::new(&gpu.device, graph.clone(), w, precision).unwrap();
-    let (out, _) = net.run(corners, rvi).unwrap();
-    let storage = match (precision, net.f16_model()) {
-        (Precision::F16, Some(m)) => Storage::F16(m),
-        _ => Storage::F32,
-    };
-    let expect = reference_forward(graph, w, corners, rvi, storage).unwrap();
-    (out, expect)
+    let tuning = Tuning::for_device(&gpu.device);
+    if precision != Precision::F16Arith {
+        let everywhere = Tuning {
+            winograd_min_tiles: Some(1),
+            ..tuning
+        };
+        let (a, r) = run_with(gpu, graph, w, corners, rvi, precision, everywhere);
+        assert_identical(&format!("Winograd plan, {precision:?}"), &a, &r);
+    }
+    run_with(gpu, graph, w, corners, rvi, precision, tuning.direct_only())
 }
 
 fn assert_identical(what: &str, a: &[f32], b: &[f32]) {
@@ -228,7 +261,10 @@ fn f16_arithmetic_stays_within_its_bound() {
 #[test]
 fn workgroup_tiles_fit_small_layers_in_whole_subgroups() {
     // lavapipe's default tile is 8 x 4 blocks of 2 x 4 pixels.
-    let tuning = Tuning { local: [8, 4] };
+    let tuning = Tuning {
+        local: [8, 4],
+        winograd_min_tiles: None,
+    };
     for (w, h, sg, expect) in [
         (256, 256, 8, [8, 4]),
         (16, 16, 8, [4, 4]),

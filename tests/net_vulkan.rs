@@ -4,7 +4,9 @@
 mod common;
 
 use common::{gpu, pseudo_random};
-use lfsn::net::{reference_forward, GpuNet, Graph, Model, Precision, Storage, Weights};
+use lfsn::net::{
+    reference_forward_planned, Algo, GpuNet, Graph, Model, Precision, Storage, Tuning, Weights,
+};
 
 fn bits_equal(a: &[f32], b: &[f32]) -> usize {
     a.iter()
@@ -43,38 +45,63 @@ fn networks_match_the_reference() {
         let px = size * size;
         let corners = pseudo_random(16 * px, 1, 0.0, 1.0);
         let rvi = (k > 0).then(|| pseudo_random(k * px, 2, -1.0, 1.0));
-        for precision in [Precision::F32, Precision::F16] {
-            let mut net = GpuNet::new(&gpu.device, graph.clone(), &weights, precision).unwrap();
+        let tuning = Tuning::for_device(&gpu.device);
+        // Every conv direct, and every conv that can (even 16 x 16 layers) Winograd.
+        let plans = [
+            tuning.direct_only(),
+            Tuning {
+                winograd_min_tiles: Some(1),
+                ..tuning
+            },
+        ];
+        for (precision, tuning) in [Precision::F32, Precision::F16]
+            .into_iter()
+            .flat_map(|p| plans.map(|t| (p, t)))
+        {
+            let mut net =
+                GpuNet::with_tuning(&gpu.device, graph.clone(), &weights, precision, tuning)
+                    .unwrap();
             let (out, timings) = net.run(&corners, rvi.as_deref()).unwrap();
-            assert_eq!(timings.len(), graph.convs.len());
+            let winograd = net.algos().iter().filter(|a| **a == Algo::Winograd).count();
+            assert_eq!(timings.len(), graph.convs.len() + 2 * winograd);
+            assert_eq!(winograd > 0, tuning.winograd_min_tiles.is_some());
             let storage = match net.f16_model() {
                 None => Storage::F32,
                 Some(m) => Storage::F16(m),
             };
-            let expect =
-                reference_forward(&graph, &weights, &corners, rvi.as_deref(), storage).unwrap();
+            let expect = reference_forward_planned(
+                &graph,
+                &weights,
+                &corners,
+                rvi.as_deref(),
+                storage,
+                net.algos(),
+            )
+            .unwrap();
             assert!(out.iter().any(|v| *v != 0.0));
             assert_eq!(
                 bits_equal(&out, &expect),
                 0,
-                "{model:?} {size} {precision:?}"
+                "{model:?} {size} {precision:?} {winograd} Winograd convs"
             );
         }
     }
     gpu.finish();
 }
 
-/// One full-size case: LFSN-Direct at 256 x 256 (47 GFLOP on each side).
+/// One full-size case: LFSN-Direct at 256 x 256 (47 GFLOP on each side, less where Winograd).
 #[test]
 fn direct_256_matches_the_reference() {
     let gpu = gpu();
     let graph = Graph::new(Model::Direct, 256, 256, 0).unwrap();
     let weights = Weights::he_init(Model::Direct, 0, 21);
     let corners = pseudo_random(16 * 256 * 256, 22, 0.0, 1.0);
+    // The device's own plan: on lavapipe the 64 x 64 and larger layers run Winograd.
     let mut net = GpuNet::new(&gpu.device, graph.clone(), &weights, Precision::F16).unwrap();
     let (out, _) = net.run(&corners, None).unwrap();
     let storage = Storage::F16(net.f16_model().unwrap());
-    let expect = reference_forward(&graph, &weights, &corners, None, storage).unwrap();
+    let expect =
+        reference_forward_planned(&graph, &weights, &corners, None, storage, net.algos()).unwrap();
     assert_eq!(bits_equal(&out, &expect), 0);
     gpu.finish();
 }

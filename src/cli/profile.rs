@@ -102,7 +102,7 @@ pub fn run(a: ProfileArgs) -> Result<(), CliError> {
         runs.push(net.run(&corners, rvi.as_deref())?.1);
     }
     let last = runs.last().cloned().unwrap_or_default();
-    let kernels: Vec<serde_json::Value> = (0..graph.convs.len())
+    let kernels: Vec<serde_json::Value> = (0..last.len())
         .map(|k| {
             let ms = median(runs.iter().map(|r| r[k].ms).collect());
             let t = &last[k];
@@ -126,8 +126,10 @@ pub fn run(a: ProfileArgs) -> Result<(), CliError> {
         "size": a.size,
         "precision": precision,
         "tuning": net.tuning(),
+        "algos": net.algos(),
         "runs": a.runs,
         "total_ms": total,
+        // The direct convolutions' flops (Winograd layers do fewer: theirs are per kernel).
         "gflop": graph.flops() as f64 / 1e9,
         "gflops": graph.flops() as f64 / total / 1e6,
         "kernels": kernels,
@@ -146,7 +148,7 @@ pub fn run(a: ProfileArgs) -> Result<(), CliError> {
             );
         }
         eprintln!(
-            "{} {}x{} {}: {:.1} ms ({:.1} GFLOP/s) on {}",
+            "{} {}x{} {}: {:.1} ms ({:.1} GFLOP/s of direct convolutions) on {}",
             a.model.name(),
             a.size,
             a.size,

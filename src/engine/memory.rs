@@ -1,6 +1,6 @@
 //! The device memory a configuration needs, known before anything is allocated.
 
-use crate::net::{Graph, Weights};
+use crate::net::{winograd_extra_bytes, Graph, Weights, WINOGRAD_MIN_TILES};
 use crate::render::{IllumGrid, Rig, VIEWS};
 use crate::volume::{cell_counts, Volume};
 
@@ -13,7 +13,8 @@ pub struct MemoryEstimate {
     /// Ray-caster output, per-ray state and read-back for all 36 views, and the illumination
     /// volume when the scene asks for global illumination.
     pub render: u64,
-    /// Network tensors (f32, the largest precision), weights and read-back.
+    /// Network tensors (f32, the largest precision), weights and read-back, and what Winograd
+    /// adds on the layers that may take it (its scratch, its larger weights).
     pub network: u64,
 }
 
@@ -38,7 +39,8 @@ impl MemoryEstimate {
                 let tensors: u64 = g.tensors.iter().map(|t| t.len() as u64 * 4).sum();
                 let params: u64 = w.tensors.values().map(|(_, v)| v.len() as u64 * 4).sum();
                 let out = g.tensors[g.output].len() as u64 * 4;
-                tensors + params + out + g.convs.len() as u64 * 2048
+                let winograd = winograd_extra_bytes(&g, WINOGRAD_MIN_TILES);
+                tensors + params + out + winograd + g.convs.len() as u64 * 2048
             })
         });
         MemoryEstimate {

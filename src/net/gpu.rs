@@ -13,6 +13,8 @@ use super::precision::Precision;
 use super::probe::probe_f16;
 use super::reference::upsample_scale;
 use super::weights::Weights;
+use super::winograd::{self, Algo};
+use super::winograd_gpu::{self, WinogradBindings, WinogradPipelines};
 use super::NetError;
 use crate::gpu::{
     Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, TexelFormat,
@@ -23,27 +25,60 @@ use crate::kernels::Kernel;
 /// Output channels one invocation of conv3x3.comp computes (it divides every layer's).
 pub const CHANNELS_PER_INVOCATION: u32 = 4;
 
-/// Tile sizes of the conv kernel (specialization constants), per device kind.
+/// The default Winograd threshold: layers of 64 x 64 pixels and more. Below, the GEMM's
+/// columns (padded to 256 tiles) are mostly padding.
+pub const WINOGRAD_MIN_TILES: usize = 256;
+
+/// Tile sizes of the conv kernel (specialization constants) and where Winograd takes over,
+/// per device kind.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct Tuning {
     /// Workgroup tile (x, y) in blocks of 2 x 4 pixels.
     pub local: [u32; 2],
+    /// Layers of at least this many 4 x 4 tiles run Winograd F(4x4, 3x3) where they suit it
+    /// (`winograd::suits`); None: every layer direct.
+    pub winograd_min_tiles: Option<usize>,
 }
 
 impl Tuning {
-    /// Measured on lavapipe (CPU drivers); a real GPU gets larger workgroups.
-    /// `LFSN_CONV_LOCAL=X,Y` overrides it (for tuning on a new device).
+    /// Measured on lavapipe (CPU drivers); a real GPU gets larger workgroups (and the same
+    /// Winograd threshold, not measured there). `LFSN_CONV_LOCAL=X,Y` overrides the workgroup
+    /// and `LFSN_WINOGRAD=off|N` the threshold (for tuning on a new device, and to compare).
     pub fn for_device(device: &Device) -> Self {
+        let mut t = if device.caps().device_type == ash::vk::PhysicalDeviceType::CPU {
+            Tuning {
+                local: [8, 4],
+                winograd_min_tiles: Some(WINOGRAD_MIN_TILES),
+            }
+        } else {
+            Tuning {
+                local: [16, 8],
+                winograd_min_tiles: Some(WINOGRAD_MIN_TILES),
+            }
+        };
         if let Some([x, y]) = std::env::var("LFSN_CONV_LOCAL").ok().and_then(|v| {
             let p: Vec<u32> = v.split(',').filter_map(|t| t.trim().parse().ok()).collect();
             (p.len() == 2 && p.iter().all(|&n| (1..=64).contains(&n))).then(|| [p[0], p[1]])
         }) {
-            return Tuning { local: [x, y] };
+            t.local = [x, y];
         }
-        if device.caps().device_type == ash::vk::PhysicalDeviceType::CPU {
-            Tuning { local: [8, 4] }
-        } else {
-            Tuning { local: [16, 8] }
+        match std::env::var("LFSN_WINOGRAD").ok().as_deref() {
+            Some("off") => t.winograd_min_tiles = None,
+            Some(n) => {
+                if let Ok(n) = n.trim().parse() {
+                    t.winograd_min_tiles = Some(n);
+                }
+            }
+            None => {}
+        }
+        t
+    }
+
+    /// The same tuning with every convolution direct.
+    pub fn direct_only(self) -> Self {
+        Tuning {
+            winograd_min_tiles: None,
+            ..self
         }
     }
 
@@ -131,12 +166,19 @@ pub struct GpuNet {
     precision: Precision,
     f16: Option<F16Model>,
     tuning: Tuning,
+    /// Per conv: how it is computed.
+    algos: Vec<Algo>,
     pipelines: ConvPipelines,
+    /// The Winograd stages, where a conv uses them.
+    winograd: Option<WinogradPipelines>,
+    /// Winograd's V and M, sized for the largest Winograd conv.
+    scratch: Option<(Buffer, Buffer)>,
     /// Corner views on the device -> the normalised input tensor (kernels/normalise.comp).
     normalise: ComputePipeline,
     /// Per RGBA channel: mean and 1 / std.
     norm: ([f32; 4], [f32; 4]),
-    /// Per conv: weights (reordered for the kernel) and bias.
+    /// Per conv: weights (reordered for its kernel: `reorder`, or Winograd's U by
+    /// `winograd_gpu::gemm_weights`) and bias.
     params: Vec<(Buffer, Buffer)>,
     tensors: Vec<Buffer>,
     /// Bound where a kernel variant does not use a binding.
@@ -162,11 +204,29 @@ fn reorder(c: &Conv, w: &[f32], ocb: usize) -> Vec<f32> {
 }
 
 impl GpuNet {
+    /// The network with the device's tuning (`Tuning::for_device`).
     pub fn new(
         device: &Arc<Device>,
         graph: Graph,
         weights: &Weights,
         precision: Precision,
+    ) -> Result<Self, NetError> {
+        Self::with_tuning(
+            device,
+            graph,
+            weights,
+            precision,
+            Tuning::for_device(device),
+        )
+    }
+
+    /// The network with a given tuning (benchmarks compare them).
+    pub fn with_tuning(
+        device: &Arc<Device>,
+        graph: Graph,
+        weights: &Weights,
+        precision: Precision,
+        tuning: Tuning,
     ) -> Result<Self, NetError> {
         if weights.model != graph.model || weights.rvi_count != graph.rvi_channels {
             return Err(NetError::Invalid(format!(
@@ -181,7 +241,6 @@ impl GpuNet {
             Precision::F32 => None,
             _ => Some(probe_f16(device)?),
         };
-        let tuning = Tuning::for_device(device);
         let sg = device.caps().subgroup_size;
         if sg < 8 || (tuning.local[0] * tuning.local[1]) % sg != 0 {
             return Err(NetError::Invalid(format!(
@@ -206,6 +265,49 @@ impl GpuNet {
                 BufferUsage::Storage,
             )?);
         }
+        let caps = device.caps();
+        let algos: Vec<Algo> = graph
+            .convs
+            .iter()
+            .map(|c| match tuning.winograd_min_tiles {
+                Some(min)
+                    if winograd::suits(
+                        c,
+                        precision,
+                        min,
+                        limit,
+                        caps.limits.max_texel_buffer_elements.into(),
+                    ) =>
+                {
+                    Algo::Winograd
+                }
+                _ => Algo::Direct,
+            })
+            .collect();
+        let winograd_convs = || {
+            graph
+                .convs
+                .iter()
+                .zip(&algos)
+                .filter(|(_, a)| **a == Algo::Winograd)
+        };
+        let v_bytes = winograd_convs()
+            .map(|(c, _)| winograd::scratch_bytes(c, c.cin))
+            .max();
+        let m_bytes = winograd_convs()
+            .map(|(c, _)| winograd::scratch_bytes(c, c.cout))
+            .max();
+        let (winograd, scratch) = match (v_bytes, m_bytes) {
+            (Some(v), Some(m)) => (
+                Some(WinogradPipelines::new(device, precision)?),
+                Some((
+                    Buffer::new(device, "winograd V", v, BufferUsage::Storage)?,
+                    Buffer::new(device, "winograd M", m, BufferUsage::Storage)?,
+                )),
+            ),
+            _ => (None, None),
+        };
+        let dispatches: u32 = algos.iter().map(|a| dispatches_of(*a)).sum();
         let normalise = ComputePipeline::new(
             device,
             &PipelineDesc {
@@ -227,7 +329,10 @@ impl GpuNet {
             precision,
             f16,
             tuning,
+            algos,
             pipelines: ConvPipelines::new(device, tuning, precision),
+            winograd,
+            scratch,
             params: Vec::new(),
             tensors,
             unused: Buffer::new(device, "unused binding", 16, BufferUsage::Storage)?,
@@ -240,7 +345,7 @@ impl GpuNet {
             )?,
             commands: Commands::new(device)?,
             timeline: Timeline::new(device)?,
-            stamps: TimestampPool::new(device, 2 * graph.convs.len() as u32)?,
+            stamps: TimestampPool::new(device, 2 * dispatches)?,
             graph,
         };
         net.upload_weights(weights)?;
@@ -263,17 +368,34 @@ impl GpuNet {
 
     fn upload_weights(&mut self, weights: &Weights) -> Result<(), NetError> {
         let ocb = CHANNELS_PER_INVOCATION as usize;
-        for c in &self.graph.convs {
+        for (c, algo) in self.graph.convs.iter().zip(&self.algos) {
             let (w, b) = weights.conv(&c.name)?;
-            // 64 vectors of padding: every lane of a subgroup loads one (see conv3x3.comp).
-            let mut w = reorder(c, w, ocb);
-            w.resize(w.len() + 64 * 4, 0.0);
-            let wt = self.upload(&c.name, &self.encode(&w))?;
+            let wt = match algo {
+                Algo::Direct => {
+                    // 64 vectors of padding: every lane of a subgroup loads one (conv3x3.comp).
+                    let mut w = reorder(c, w, ocb);
+                    w.resize(w.len() + 64 * 4, 0.0);
+                    self.upload(&c.name, &self.encode(&w))?
+                }
+                Algo::Winograd => {
+                    // U from the weights as the device stores them, like the reference's.
+                    let stored: Vec<f32> = match self.f16 {
+                        None => w.to_vec(),
+                        Some(m) => w.iter().map(|x| m.round_trip(*x)).collect(),
+                    };
+                    let u = winograd::transform_weights(&stored, c.cout, c.cin);
+                    let u = winograd_gpu::gemm_weights(&u, c.cout, c.cin);
+                    self.upload(&c.name, bytemuck::cast_slice(&u))?
+                }
+            };
             let bias = self.upload(&c.name, bytemuck::cast_slice(b))?;
             self.params.push((wt, bias));
         }
-        for c in &self.graph.convs {
-            self.pipelines.prepare(Variant::of(c), true, c)?;
+        for (c, algo) in self.graph.convs.iter().zip(&self.algos) {
+            match (algo, self.winograd.as_mut()) {
+                (Algo::Winograd, Some(w)) => w.prepare(Variant::of(c))?,
+                _ => self.pipelines.prepare(Variant::of(c), true, c)?,
+            }
         }
         Ok(())
     }
@@ -293,6 +415,12 @@ impl GpuNet {
 
     pub fn tuning(&self) -> Tuning {
         self.tuning
+    }
+
+    /// How each conv of the graph is computed (the reference follows it:
+    /// `reference_forward_planned`).
+    pub fn algos(&self) -> &[Algo] {
+        &self.algos
     }
 
     fn conv_bytes(&self, c: &Conv) -> u64 {
@@ -341,21 +469,43 @@ impl GpuNet {
 
         self.record_and_submit(Source::Host(copies), &[], None)?;
         let g = &self.graph;
-        let t = self.stamps.read_ns(2 * g.convs.len() as u32)?;
-        let timings = g
-            .convs
-            .iter()
-            .enumerate()
-            .map(|(k, c)| KernelTiming {
-                name: c.name.clone(),
-                kernel: Variant::of(c).kernel(self.precision).name(),
-                start_ms: (t[2 * k] - t[0]) / 1e6,
-                ms: (t[2 * k + 1] - t[2 * k]) / 1e6,
-                flops: c.flops(),
-                bytes: self.conv_bytes(c),
-            })
-            .collect();
+        let t = self.stamps.read_ns(self.stamps_used())?;
+        let mut timings = Vec::new();
+        for (c, algo) in g.convs.iter().zip(&self.algos) {
+            let stages: Vec<(&'static str, u64, u64)> = match (algo, &self.winograd) {
+                (Algo::Winograd, Some(w)) => {
+                    let input_len = g.tensors[c.input.tensor()].len();
+                    let costs = winograd_gpu::stage_costs(c, input_len, self.precision.bytes());
+                    w.kernels(Variant::of(c))
+                        .iter()
+                        .zip(costs)
+                        .map(|(k, (flops, bytes))| (k.name(), flops, bytes))
+                        .collect()
+                }
+                _ => vec![(
+                    Variant::of(c).kernel(self.precision).name(),
+                    c.flops(),
+                    self.conv_bytes(c),
+                )],
+            };
+            for (kernel, flops, bytes) in stages {
+                let k = timings.len();
+                timings.push(KernelTiming {
+                    name: c.name.clone(),
+                    kernel,
+                    start_ms: (t[2 * k] - t[0]) / 1e6,
+                    ms: (t[2 * k + 1] - t[2 * k]) / 1e6,
+                    flops,
+                    bytes,
+                });
+            }
+        }
         Ok((self.read_output()?, timings))
+    }
+
+    /// Timestamps one synthesis writes: two per dispatch.
+    fn stamps_used(&self) -> u32 {
+        2 * self.algos.iter().map(|a| dispatches_of(*a)).sum::<u32>()
     }
 
     /// Records the whole network after its input (copied from staging, or normalised from
@@ -392,28 +542,49 @@ impl GpuNet {
             }
         }
         cmds.barrier();
+        let mut stamp = 0u32;
         for (k, c) in g.convs.iter().enumerate() {
             let v = Variant::of(c);
             let res_c = c.residual.map_or(1, |r| g.tensors[r].channels);
             let opt = |t: Option<usize>| t.map_or(&self.unused, |id| &self.tensors[id]);
-            let bindings = [
-                &self.tensors[c.input.tensor()],
-                &self.params[k].0,
-                &self.params[k].1,
-                opt(c.output),
-                opt(c.pool),
-                opt(c.residual),
-            ];
-            cmds.timestamp(&self.stamps, 2 * k as u32);
-            record_conv(
-                cmds,
-                self.pipelines.get(v, true, c)?,
-                c,
-                &g.tensors[c.input.tensor()],
-                res_c,
-                &bindings,
-            )?;
-            cmds.barrier().timestamp(&self.stamps, 2 * k as u32 + 1);
+            let src = &g.tensors[c.input.tensor()];
+            match (self.algos[k], &self.winograd, &self.scratch) {
+                (Algo::Winograd, Some(w), Some((vs, ms))) => {
+                    let b = WinogradBindings {
+                        input: &self.tensors[c.input.tensor()],
+                        weights: &self.params[k].0,
+                        bias: &self.params[k].1,
+                        output: opt(c.output),
+                        pooled: opt(c.pool),
+                        residual: opt(c.residual),
+                        v: vs,
+                        m: ms,
+                    };
+                    w.record(cmds, (&self.stamps, stamp), c, src, res_c, &b)?;
+                    stamp += 6;
+                }
+                _ => {
+                    let bindings = [
+                        &self.tensors[c.input.tensor()],
+                        &self.params[k].0,
+                        &self.params[k].1,
+                        opt(c.output),
+                        opt(c.pool),
+                        opt(c.residual),
+                    ];
+                    cmds.timestamp(&self.stamps, stamp);
+                    record_conv(
+                        cmds,
+                        self.pipelines.get(v, true, c)?,
+                        c,
+                        src,
+                        res_c,
+                        &bindings,
+                    )?;
+                    cmds.barrier().timestamp(&self.stamps, stamp + 1);
+                    stamp += 2;
+                }
+            }
         }
         let out_bytes = self.readback.size();
         cmds.copy(&self.tensors[g.output], 0, &self.readback, 0, out_bytes);
@@ -473,9 +644,17 @@ impl GpuNet {
 
     /// GPU ns of the last synthesis: first kernel start, last kernel end.
     pub fn last_span_ns(&self) -> Result<(f64, f64), NetError> {
-        let n = 2 * self.graph.convs.len() as u32;
+        let n = self.stamps_used();
         let t = self.stamps.read_ns(n)?;
         Ok((t[0], t[n as usize - 1]))
+    }
+}
+
+/// Dispatches one conv takes.
+fn dispatches_of(algo: Algo) -> u32 {
+    match algo {
+        Algo::Direct => 1,
+        Algo::Winograd => 3,
     }
 }
 

@@ -9,9 +9,13 @@ mod precision;
 mod probe;
 mod reference;
 mod weights;
+mod winograd;
+mod winograd_gpu;
 
 pub use f16::{F16Model, Rounding, F16_MAX};
-pub use gpu::{fastest_precision, fma_ceiling_gflops, GpuNet, KernelTiming, Tuning};
+pub use gpu::{
+    fastest_precision, fma_ceiling_gflops, GpuNet, KernelTiming, Tuning, WINOGRAD_MIN_TILES,
+};
 pub(crate) use gpu::{record_conv, ConvPipelines, Variant as ConvVariant};
 pub use graph::{
     Conv, Graph, Input, Model, TensorDesc, TensorId, CORNER_CHANNELS, DECODER_CHANNELS,
@@ -21,10 +25,15 @@ pub use io::{finish_views, inverse_std, normalise_corners, prepare_corners};
 pub use precision::Precision;
 pub use probe::probe_f16;
 pub use reference::{
-    conv as reference_conv, forward as reference_forward, upsample, upsample_scale,
-    upsample_source, Storage,
+    conv as reference_conv, forward as reference_forward,
+    forward_planned as reference_forward_planned, upsample, upsample_scale, upsample_source,
+    Storage,
 };
 pub use weights::{expected_shapes, WeightType, Weights};
+pub use winograd::{
+    conv as winograd_conv, extra_bytes as winograd_extra_bytes, suits as winograd_suits,
+    transform_weights as winograd_weights, Algo,
+};
 
 /// Errors of the network stage.
 #[derive(Debug, thiserror::Error)]

@@ -19,6 +19,7 @@
 use super::f16::F16Model;
 use super::graph::{Conv, Graph, Input};
 use super::weights::Weights;
+use super::winograd::{self, Algo};
 use super::NetError;
 
 /// How tensors are stored between convolutions.
@@ -153,7 +154,8 @@ pub fn conv(
 }
 
 /// The network's raw output [128, H, W] for prepared inputs (`corners` [16, H, W] and `rvi`
-/// [K, H, W], already normalised), weights rounded through `storage` as the device holds them.
+/// [K, H, W], already normalised), weights rounded through `storage` as the device holds them;
+/// every convolution direct.
 pub fn forward(
     graph: &Graph,
     weights: &Weights,
@@ -161,13 +163,33 @@ pub fn forward(
     rvi: Option<&[f32]>,
     storage: Storage,
 ) -> Result<Vec<f32>, NetError> {
+    let direct = vec![Algo::Direct; graph.convs.len()];
+    forward_planned(graph, weights, corners, rvi, storage, &direct)
+}
+
+/// `forward` with convolution k computed by `algos[k]` (a `GpuNet`'s plan, `GpuNet::algos`).
+pub fn forward_planned(
+    graph: &Graph,
+    weights: &Weights,
+    corners: &[f32],
+    rvi: Option<&[f32]>,
+    storage: Storage,
+    algos: &[Algo],
+) -> Result<Vec<f32>, NetError> {
+    if algos.len() != graph.convs.len() {
+        return Err(NetError::Invalid(format!(
+            "a plan of {} convolutions for a graph of {}",
+            algos.len(),
+            graph.convs.len()
+        )));
+    }
     let mut values: Vec<Option<Vec<f32>>> = vec![None; graph.tensors.len()];
     for (id, data) in graph.inputs(corners, rvi).map_err(NetError::Invalid)? {
         let mut v = data.to_vec();
         storage.round(&mut v);
         values[id] = Some(v);
     }
-    for c in &graph.convs {
+    for (c, algo) in graph.convs.iter().zip(algos) {
         let (w, b) = weights.conv(&c.name)?;
         let mut w = w.to_vec();
         storage.round(&mut w);
@@ -187,7 +209,13 @@ pub fn forward(
                 graph.tensors[r].channels,
             )
         });
-        let (mut out, pooled) = conv(c, &input, &w, b, residual, true);
+        let (mut out, pooled) = match algo {
+            Algo::Direct => conv(c, &input, &w, b, residual, true),
+            Algo::Winograd => {
+                let u = winograd::transform_weights(&w, c.cout, c.cin);
+                winograd::conv(c, &input, &u, b, residual, true)
+            }
+        };
         if let (Some(id), Some(mut p)) = (c.pool, pooled) {
             storage.round(&mut p);
             values[id] = Some(p);

@@ -1,0 +1,318 @@
+#version 460
+// variants: in=STAGE:0 in_up=STAGE:0,UPSAMPLE:1 gemm_t4c8=STAGE:1,COLS:4,CO:8 gemm_t4c8f=STAGE:1,COLS:4,CO:8,UFETCH:1 gemm_t2c16f=STAGE:1,COLS:2,CO:16,UFETCH:1 gemm_t4c4f=STAGE:1,COLS:4,CO:4,UFETCH:1 out_f32=STAGE:2,PREC:0 out_f16=STAGE:2,PREC:1
+//
+// Winograd F(4x4, 3x3) for the wide layers of the LFSN networks (src/net/winograd.rs chooses
+// them): the same fused conv3x3 + bias + ReLU (+ pooling, residual, upsampled input) as
+// conv3x3.comp with 36 multiplies per 16 outputs and input channel instead of 144, in three
+// dispatches over 4 x 4 output tiles t (numbered row by row, T of them, padded to Tp columns):
+//   STAGE 0  input transform: V[xi][ci][t] = (B^T d B)[xi] of the tile's 6 x 6 input window d
+//            (zero padding; with UPSAMPLE the window is sampled from the half-size tensor);
+//   STAGE 1  batched GEMM: M[xi][co][t] = sum over ci of U[xi][co][ci] * V[xi][ci][t], with
+//            U = G g G^T the weights' transform (computed once on the host);
+//   STAGE 2  output transform: y = A^T M A + bias, ReLU, residual, stores and 2x2 pooling.
+// V and M stay f32 at every precision. With f16 storage the input is read through an R16F
+// view (the fetch widens exactly; the host picks the view, so STAGE 0 has no f16 variant) and
+// PREC=1 writes the output as f16, saturating at +-65504 like conv3x3.comp. f16 arithmetic
+// does not use this path.
+//
+// Arithmetic order (src/net/winograd.rs follows it for the reference): every product and sum
+// rounded (precise), the 1-D transforms as written in bt6() and at4(), applied first down the
+// columns and then along the rows; the GEMM sums ci upwards from 0.
+
+#extension GL_KHR_shader_subgroup_basic : require
+#extension GL_KHR_shader_subgroup_ballot : require
+#extension GL_EXT_control_flow_attributes : require
+
+#ifndef UPSAMPLE
+#define UPSAMPLE 0
+#endif
+#ifndef UFETCH
+#define UFETCH 0
+#endif
+#ifndef PREC
+#define PREC 0
+#endif
+
+#if PREC != 0
+#extension GL_EXT_shader_16bit_storage : require
+#extension GL_EXT_shader_explicit_arithmetic_types_float16 : require
+#define ST float16_t
+#define STORE(v) float16_t(clamp((v), -65504.0, 65504.0))
+#else
+#define ST float
+#define STORE(v) (v)
+#endif
+
+layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
+
+layout(push_constant) uniform Push {
+    uint cin;
+    uint cout;
+    uint height;   // output size
+    uint width;
+    uint in_h;     // input tensor size (half the output's when upsampling)
+    uint in_w;
+    uint res_c;    // residual channels
+    uint tiles_p;  // Tp: columns of V and M
+    float up_sy;   // align_corners source step: (in - 1) / (out - 1)
+    float up_sx;
+} pc;
+
+#if STAGE == 0
+layout(set = 0, binding = 0) uniform samplerBuffer x_in;
+layout(std430, set = 0, binding = 1) writeonly buffer V { float v_out[]; };
+
+// B^T applied to 6 values.
+void bt6(in float d[6], out float r[6]) {
+    precise float r0 = (4.0 * d[0] - 5.0 * d[2]) + d[4];
+    precise float r1 = (d[3] + d[4]) - 4.0 * (d[1] + d[2]);
+    precise float r2 = (d[4] - d[3]) + 4.0 * (d[1] - d[2]);
+    precise float r3 = (d[4] - d[2]) + 2.0 * (d[3] - d[1]);
+    precise float r4 = (d[4] - d[2]) - 2.0 * (d[3] - d[1]);
+    precise float r5 = (4.0 * d[1] - 5.0 * d[3]) + d[5];
+    r[0] = r0; r[1] = r1; r[2] = r2; r[3] = r3; r[4] = r4; r[5] = r5;
+}
+
+float fetch(uint plane, int y, int x) {
+    return texelFetch(x_in, int((plane + uint(y)) * pc.in_w + uint(x))).x;
+}
+
+#if UPSAMPLE
+// align_corners: output position p samples source position s = p * step, between lo =
+// floor(s) and hi = min(lo + 1, n - 1) with fraction s - lo. The 6 window positions 4b - 1 ..
+// 4b + 4 of tile b read only the 4 source samples 2b - 1 .. 2b + 2 (step < 1/2): per window
+// position, lo and hi as offsets 0..3 into them, the fraction, and whether it is inside.
+struct Taps {
+    uint lo[6];
+    uint hi[6];
+    float f[6];
+    bool inside[6];
+};
+
+Taps taps(uint b, uint n_out, uint n_in, float step) {
+    Taps a;
+    for (int k = 0; k < 6; ++k) {
+        int p = int(4u * b) - 1 + k;
+        a.inside[k] = p >= 0 && p < int(n_out);
+        precise float s = float(max(p, 0)) * step;
+        int lo = int(s);
+        precise float f = s - float(lo);
+        a.f[k] = f;
+        a.lo[k] = uint(lo - (2 * int(b) - 1));
+        a.hi[k] = uint(min(lo + 1, int(n_in) - 1) - (2 * int(b) - 1));
+    }
+    return a;
+}
+
+float pick4(vec4 v, uint o) {
+    return o == 0u ? v.x : (o == 1u ? v.y : (o == 2u ? v.z : v.w));
+}
+#endif
+
+// The tile's 6 x 6 input window at the convolution's size (rows y0 .., columns x0 ..), zero
+// outside the image.
+void load_window(uint ci, uint ty, uint tx, out float d[36]) {
+    int y0 = int(4u * ty) - 1;
+    int x0 = int(4u * tx) - 1;
+#if UPSAMPLE
+    // The 4 x 4 source patch (clamped: a clamped sample is only read where the reference
+    // clamps too), each patch row interpolated at the 6 window columns, then each window row
+    // between its two patch rows: top = a + fx * (b - a), bottom likewise, top + fy * (bottom
+    // - top), the reference's order.
+    uint plane = ci * pc.in_h;
+    Taps ry = taps(ty, pc.height, pc.in_h, pc.up_sy);
+    Taps rx = taps(tx, pc.width, pc.in_w, pc.up_sx);
+    ivec4 sc = clamp(ivec4(2 * int(tx) - 1) + ivec4(0, 1, 2, 3), 0, int(pc.in_w) - 1);
+    float h[24];
+    for (int r = 0; r < 4; ++r) {
+        int row = clamp(2 * int(ty) - 1 + r, 0, int(pc.in_h) - 1);
+        vec4 p = vec4(fetch(plane, row, sc.x), fetch(plane, row, sc.y), fetch(plane, row, sc.z),
+                      fetch(plane, row, sc.w));
+        for (int j = 0; j < 6; ++j) {
+            float a = pick4(p, rx.lo[j]);
+            float b = pick4(p, rx.hi[j]);
+            precise float v = a + rx.f[j] * (b - a);
+            h[6 * r + j] = v;
+        }
+    }
+    for (int i = 0; i < 6; ++i) {
+        for (int j = 0; j < 6; ++j) {
+            vec4 col = vec4(h[j], h[6 + j], h[12 + j], h[18 + j]);
+            float top = pick4(col, ry.lo[i]);
+            float bottom = pick4(col, ry.hi[i]);
+            precise float v = top + ry.f[i] * (bottom - top);
+            d[6 * i + j] = ry.inside[i] && rx.inside[j] ? v : 0.0;
+        }
+    }
+#else
+    uint plane = ci * pc.height;
+    for (int i = 0; i < 6; ++i) {
+        int y = y0 + i;
+        bool yin = y >= 0 && y < int(pc.height);
+        int yc = clamp(y, 0, int(pc.height) - 1);
+        for (int j = 0; j < 6; ++j) {
+            int x = x0 + j;
+            bool in_image = yin && x >= 0 && x < int(pc.width);
+            float v = fetch(plane, yc, clamp(x, 0, int(pc.width) - 1));
+            d[6 * i + j] = in_image ? v : 0.0;
+        }
+    }
+#endif
+}
+
+void main() {
+    uint t = gl_GlobalInvocationID.x;
+    uint ci = gl_WorkGroupID.y;
+    uint tw = pc.width / 4u;
+    uint tiles = tw * (pc.height / 4u);
+    float v[36];
+    if (t < tiles) {
+        float d[36];
+        load_window(ci, t / tw, t % tw, d);
+        // Down the columns, then along the rows.
+        float col[6];
+        float r[6];
+        for (int j = 0; j < 6; ++j) {
+            for (int i = 0; i < 6; ++i) col[i] = d[6 * i + j];
+            bt6(col, r);
+            for (int i = 0; i < 6; ++i) d[6 * i + j] = r[i];
+        }
+        for (int i = 0; i < 6; ++i) {
+            for (int j = 0; j < 6; ++j) col[j] = d[6 * i + j];
+            bt6(col, r);
+            for (int j = 0; j < 6; ++j) v[6 * i + j] = r[j];
+        }
+    } else {
+        // Padding columns of the GEMM: zeros.
+        for (int k = 0; k < 36; ++k) v[k] = 0.0;
+    }
+    for (uint k = 0u; k < 36u; ++k) v_out[(k * pc.cin + ci) * pc.tiles_p + t] = v[k];
+}
+#endif
+
+#if STAGE == 1
+// An invocation holds COLS columns t (64 apart) x CO output channels as accumulators; per input
+// channel it fetches its COLS values of V and the CO values of U (the same for the whole
+// subgroup). Workgroups: x the block of CO output channels (fastest, so consecutive workgroups
+// read the same V columns while they are in cache), y the group of 64 x COLS columns, z the
+// position xi. UFETCH=0 shares U the way conv3x3.comp shares its weights instead: per 8 input
+// channels each lane fetches one 4-vector and subgroupBroadcast hands them round. On lavapipe
+// that is 1.6x slower (a broadcast is a loop over the lanes there, a fetch one gather; the
+// multiply-adds cost little beside either): benches/gemm.rs compares the blockings, the engine
+// runs gemm_t4c8f.
+layout(set = 0, binding = 0) uniform samplerBuffer v_in;  // [xi][ci][t]
+layout(set = 0, binding = 1) uniform samplerBuffer u_in;  // [xi][co / 4][ci], 4-vectors
+layout(std430, set = 0, binding = 2) writeonly buffer M { float m_out[]; };
+
+void main() {
+    uint cb = gl_WorkGroupID.x;
+    uint xi = gl_WorkGroupID.z;
+    uint t0 = gl_WorkGroupID.y * 64u * COLS + gl_LocalInvocationID.x;
+    precise vec4 acc[COLS][CO / 4];
+    [[unroll]] for (int i = 0; i < COLS; ++i) {
+        [[unroll]] for (int j = 0; j < CO / 4; ++j) acc[i][j] = vec4(0.0);
+    }
+    uint ubase = (xi * (pc.cout / 4u) + (CO / 4) * cb) * pc.cin;
+    uint vbase = xi * pc.cin * pc.tiles_p + t0;
+    for (uint ci0 = 0u; ci0 < pc.cin; ci0 += 8u) {
+#if !UFETCH
+        // Lanes 8 and up (subgroups wider than 8) fetch what nobody reads: harmless.
+        vec4 a[CO / 4];
+        [[unroll]] for (int j = 0; j < CO / 4; ++j) {
+            a[j] = texelFetch(u_in, int(ubase + j * pc.cin + ci0 + gl_SubgroupInvocationID));
+        }
+#endif
+        [[unroll]] for (uint k = 0u; k < 8u; ++k) {
+            float b[COLS];
+            [[unroll]] for (int i = 0; i < COLS; ++i) {
+                b[i] = texelFetch(v_in, int(vbase + (ci0 + k) * pc.tiles_p + 64u * i)).x;
+            }
+            [[unroll]] for (int j = 0; j < CO / 4; ++j) {
+#if UFETCH
+                vec4 w = texelFetch(u_in, int(ubase + j * pc.cin + ci0 + k));
+#else
+                vec4 w = subgroupBroadcast(a[j], k);
+#endif
+                [[unroll]] for (int i = 0; i < COLS; ++i) acc[i][j] = acc[i][j] + w * b[i];
+            }
+        }
+    }
+    [[unroll]] for (int i = 0; i < COLS; ++i) {
+        [[unroll]] for (uint q = 0u; q < CO; ++q) {
+            uint co = CO * cb + q;
+            m_out[(xi * pc.cout + co) * pc.tiles_p + t0 + 64u * i] = acc[i][q / 4u][q % 4u];
+        }
+    }
+}
+#endif
+
+#if STAGE == 2
+layout(constant_id = 0) const bool POOL = false;
+layout(constant_id = 1) const bool RESIDUAL = false;
+layout(constant_id = 2) const bool WRITE_OUT = true;
+layout(constant_id = 3) const bool RELU = true;
+
+layout(set = 0, binding = 0) uniform samplerBuffer m_in;  // [xi][co][t]
+layout(std430, set = 0, binding = 1) readonly buffer Bias { float bias[]; };
+layout(std430, set = 0, binding = 2) writeonly buffer Out { ST y_out[]; };
+layout(std430, set = 0, binding = 3) writeonly buffer Pooled { ST y_pool[]; };
+layout(std430, set = 0, binding = 4) readonly buffer Residual { ST res[]; };
+
+// A^T applied to 6 values.
+void at4(in float m[6], out float r[4]) {
+    precise float s12 = m[1] + m[2];
+    precise float d12 = m[1] - m[2];
+    precise float s34 = m[3] + m[4];
+    precise float d34 = m[3] - m[4];
+    precise float r0 = (m[0] + s12) + s34;
+    precise float r1 = d12 + 2.0 * d34;
+    precise float r2 = s12 + 4.0 * s34;
+    precise float r3 = (d12 + 8.0 * d34) + m[5];
+    r[0] = r0; r[1] = r1; r[2] = r2; r[3] = r3;
+}
+
+void main() {
+    uint t = gl_GlobalInvocationID.x;
+    uint co = gl_WorkGroupID.y;
+    uint tw = pc.width / 4u;
+    if (t >= tw * (pc.height / 4u)) return;
+    float m[36];
+    for (uint k = 0u; k < 36u; ++k) m[k] = texelFetch(m_in, int((k * pc.cout + co) * pc.tiles_p + t)).x;
+    // Down the columns (6 x 6 -> 4 x 6), then along the rows (-> 4 x 4).
+    float col[6];
+    float r[4];
+    float mid[24];
+    for (int j = 0; j < 6; ++j) {
+        for (int i = 0; i < 6; ++i) col[i] = m[6 * i + j];
+        at4(col, r);
+        for (int i = 0; i < 4; ++i) mid[6 * i + j] = r[i];
+    }
+    uint h = pc.height;
+    uint w = pc.width;
+    uint y0 = 4u * (t / tw);
+    uint x0 = 4u * (t % tw);
+    precise float v[16];
+    for (int i = 0; i < 4; ++i) {
+        for (int j = 0; j < 6; ++j) col[j] = mid[6 * i + j];
+        at4(col, r);
+        for (int j = 0; j < 4; ++j) {
+            precise float a = r[j] + bias[co];
+            v[4 * i + j] = RELU ? (a > 0.0 ? a : 0.0) : a;
+        }
+    }
+    for (uint p = 0u; p < 16u; ++p) {
+        uint y = y0 + p / 4u;
+        uint x = x0 + p % 4u;
+        if (RESIDUAL) v[p] = v[p] + float(res[((co % pc.res_c) * h + y) * w + x]);
+        if (WRITE_OUT) y_out[(co * h + y) * w + x] = STORE(v[p]);
+    }
+    if (POOL) {
+        for (uint q = 0u; q < 4u; ++q) {
+            uint i = 2u * (q / 2u);
+            uint j = 2u * (q % 2u);
+            precise float pooled = ((v[4u * i + j] + v[4u * i + j + 1u]) + (v[4u * i + 4u + j] + v[4u * i + 5u + j])) * 0.25;
+            y_pool[(co * (h / 2u) + y0 / 2u + i / 2u) * (w / 2u) + x0 / 2u + j / 2u] = STORE(pooled);
+        }
+    }
+}
+#endif

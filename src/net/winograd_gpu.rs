@@ -1,0 +1,228 @@
+//! Winograd F(4x4, 3x3) on Vulkan: the three dispatches of kernels/winograd.comp (input
+//! transform, batched GEMM, output transform with the fused epilogue) for one convolution, and
+//! the weights' layout they read. The arithmetic is src/net/winograd.rs's.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use super::gpu::Variant;
+use super::graph::{Conv, TensorDesc};
+use super::precision::Precision;
+use super::reference::upsample_scale;
+use super::winograd::{self, CHANNEL_BLOCK, COLUMN_GROUP, POSITIONS};
+use super::NetError;
+use crate::gpu::{Buffer, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, TexelFormat};
+use crate::kernels::Kernel;
+
+/// Invocations per workgroup of the transform stages (kernels/winograd.comp).
+const TRANSFORM_GROUP: u32 = 64;
+/// Bytes of the push constants (the struct of kernels/winograd.comp).
+const PUSH_BYTES: u32 = 40;
+
+/// U [36][cout][cin] as the GEMM stage reads it: 4-vectors of output channels,
+/// [36][cout / 4][cin][4], with 64 vectors of padding (lanes past the 8 a block needs fetch
+/// beyond the last row).
+pub fn gemm_weights(u: &[f32], cout: usize, cin: usize) -> Vec<f32> {
+    let mut out = vec![0.0f32; u.len() + 64 * 4];
+    for xi in 0..POSITIONS {
+        for co in 0..cout {
+            for ci in 0..cin {
+                out[((xi * (cout / 4) + co / 4) * cin + ci) * 4 + co % 4] =
+                    u[(xi * cout + co) * cin + ci];
+            }
+        }
+    }
+    out
+}
+
+/// The pipelines of the three stages at one precision: the output stage per epilogue.
+pub(crate) struct WinogradPipelines {
+    device: Arc<Device>,
+    precision: Precision,
+    input: ComputePipeline,
+    input_up: ComputePipeline,
+    gemm: ComputePipeline,
+    output: HashMap<(bool, bool, bool), ComputePipeline>,
+}
+
+/// The buffers one Winograd convolution reads and writes.
+pub(crate) struct WinogradBindings<'a> {
+    pub input: &'a Buffer,
+    pub weights: &'a Buffer,
+    pub bias: &'a Buffer,
+    pub output: &'a Buffer,
+    pub pooled: &'a Buffer,
+    pub residual: &'a Buffer,
+    /// Scratch for V and M (`winograd::scratch_bytes`).
+    pub v: &'a Buffer,
+    pub m: &'a Buffer,
+}
+
+impl WinogradPipelines {
+    pub(crate) fn new(device: &Arc<Device>, precision: Precision) -> Result<Self, NetError> {
+        let input_format = if precision == Precision::F32 {
+            TexelFormat::R32F
+        } else {
+            TexelFormat::R16F
+        };
+        let build = |kernel, bindings, texels| {
+            ComputePipeline::new(
+                device,
+                &PipelineDesc {
+                    kernel,
+                    bindings,
+                    texels,
+                    push_constant_bytes: PUSH_BYTES,
+                    spec: vec![],
+                },
+            )
+        };
+        Ok(WinogradPipelines {
+            device: device.clone(),
+            precision,
+            input: build(Kernel::WinogradIn, 2, vec![(0, input_format)])?,
+            input_up: build(Kernel::WinogradInUp, 2, vec![(0, input_format)])?,
+            gemm: build(
+                Kernel::WinogradGemmT4c8f,
+                3,
+                vec![(0, TexelFormat::R32F), (1, TexelFormat::Rgba32F)],
+            )?,
+            output: HashMap::new(),
+        })
+    }
+
+    /// Builds the output stage for `v`'s epilogue unless it exists.
+    pub(crate) fn prepare(&mut self, v: Variant) -> Result<(), NetError> {
+        let key = (v.pool, v.residual, v.write_out);
+        if self.output.contains_key(&key) {
+            return Ok(());
+        }
+        let pipeline = ComputePipeline::new(
+            &self.device,
+            &PipelineDesc {
+                kernel: self.output_kernel(),
+                bindings: 5,
+                texels: vec![(0, TexelFormat::R32F)],
+                push_constant_bytes: PUSH_BYTES,
+                spec: vec![
+                    (0, SpecValue::Bool(v.pool)),
+                    (1, SpecValue::Bool(v.residual)),
+                    (2, SpecValue::Bool(v.write_out)),
+                    (3, SpecValue::Bool(true)),
+                ],
+            },
+        )?;
+        self.output.insert(key, pipeline);
+        Ok(())
+    }
+
+    fn output_kernel(&self) -> Kernel {
+        if self.precision == Precision::F32 {
+            Kernel::WinogradOutF32
+        } else {
+            Kernel::WinogradOutF16
+        }
+    }
+
+    /// The kernels of the three stages for `v`, in recording order.
+    pub(crate) fn kernels(&self, v: Variant) -> [Kernel; 3] {
+        let input = if v.upsample {
+            Kernel::WinogradInUp
+        } else {
+            Kernel::WinogradIn
+        };
+        [input, Kernel::WinogradGemmT4c8f, self.output_kernel()]
+    }
+
+    /// Records the three dispatches of `c` (input `src`, `res_c` residual channels), with a
+    /// barrier after each and timestamps `first`..`first + 6` of `stamps` around them.
+    pub(crate) fn record(
+        &self,
+        cmds: &mut Commands,
+        (stamps, first): (&crate::gpu::TimestampPool, u32),
+        c: &Conv,
+        src: &TensorDesc,
+        res_c: usize,
+        b: &WinogradBindings,
+    ) -> Result<(), NetError> {
+        let v = Variant::of(c);
+        let output = self
+            .output
+            .get(&(v.pool, v.residual, v.write_out))
+            .ok_or_else(|| {
+                NetError::Invalid(format!("{}: no Winograd pipeline was prepared", c.name))
+            })?;
+        let tp = winograd::tiles(c).1;
+        let mut push = Vec::with_capacity(PUSH_BYTES as usize);
+        for x in [
+            c.cin, c.cout, c.height, c.width, src.height, src.width, res_c, tp,
+        ] {
+            push.extend_from_slice(&(x as u32).to_le_bytes());
+        }
+        let (sy, sx) = if v.upsample {
+            (
+                upsample_scale(src.height, c.height),
+                upsample_scale(src.width, c.width),
+            )
+        } else {
+            (0.0, 0.0)
+        };
+        push.extend_from_slice(&sy.to_le_bytes());
+        push.extend_from_slice(&sx.to_le_bytes());
+        let columns = tp as u32 / TRANSFORM_GROUP;
+        let input = if v.upsample {
+            &self.input_up
+        } else {
+            &self.input
+        };
+        cmds.timestamp(stamps, first);
+        cmds.dispatch(input, &[b.input, b.v], &push, [columns, c.cin as u32, 1])?;
+        cmds.barrier().timestamp(stamps, first + 1);
+        cmds.timestamp(stamps, first + 2);
+        cmds.dispatch(
+            &self.gemm,
+            &[b.v, b.weights, b.m],
+            &push,
+            [
+                (c.cout / CHANNEL_BLOCK) as u32,
+                (tp / COLUMN_GROUP) as u32,
+                POSITIONS as u32,
+            ],
+        )?;
+        cmds.barrier().timestamp(stamps, first + 3);
+        cmds.timestamp(stamps, first + 4);
+        cmds.dispatch(
+            output,
+            &[b.m, b.bias, b.output, b.pooled, b.residual],
+            &push,
+            [columns, c.cout as u32, 1],
+        )?;
+        cmds.barrier().timestamp(stamps, first + 5);
+        Ok(())
+    }
+}
+
+/// Per stage of a Winograd convolution: (flops, bytes read and written), for the profile. The
+/// transforms' flops are their additions and multiplies as kernels/winograd.comp does them (24
+/// per 1-D input transform, 12 times per tile and input channel; 13 per 1-D output transform,
+/// 10 times per tile and output channel, plus bias and ReLU per output), storage of `e` bytes.
+pub fn stage_costs(c: &Conv, input_len: usize, e: u64) -> [(u64, u64); 3] {
+    let (t, tp) = winograd::tiles(c);
+    let (t, tp) = (t as u64, tp as u64);
+    let (cin, cout) = (c.cin as u64, c.cout as u64);
+    let v_bytes = POSITIONS as u64 * cin * tp * 4;
+    let m_bytes = POSITIONS as u64 * cout * tp * 4;
+    let out = cout * (c.height * c.width) as u64;
+    let mut out_bytes = m_bytes + cout * 4;
+    out_bytes += if c.output.is_some() { out * e } else { 0 };
+    out_bytes += if c.pool.is_some() { out / 4 * e } else { 0 };
+    out_bytes += if c.residual.is_some() { out * e } else { 0 };
+    [
+        (12 * 24 * t * cin, input_len as u64 * e + v_bytes),
+        (
+            2 * POSITIONS as u64 * cin * cout * tp,
+            v_bytes + POSITIONS as u64 * cin * cout * 4 + m_bytes,
+        ),
+        (10 * 13 * t * cout + 2 * out, out_bytes),
+    ]
+}
