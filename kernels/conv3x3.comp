@@ -19,16 +19,15 @@
 // of 4 output channels (gl_WorkGroupID.x). Per input channel an invocation loads its 4 x 6
 // input window once (with upsampling: the 3 x 5 half-size neighbourhood it interpolates from)
 // and uses it for 9 taps x 8 pixels x 4 channels. The 9 weight vectors of an input channel are
-// the same for the whole subgroup: each lane loads one and subgroupBroadcast hands them round.
-// On lavapipe the broadcasts, not the loads, are the cost that matters, so the block is shaped
-// to use each broadcast weight for 8 pixels.
+// the same for the whole workgroup; every invocation fetches them itself: on lavapipe a
+// subgroupBroadcast is a loop over the lanes and costs more than the fetch (sharing them by
+// broadcast was 1.3x slower, `lfsn profile` at 128 x 128), so the block is shaped to use each
+// weight vector for 8 pixels.
 //
 // Accumulation order (the Rust reference, src/net/reference.rs, follows it): per output value,
 // acc = bias; for ci, for ky, for kx: acc = acc + w * x, every product and sum rounded (precise:
 // no FMA contraction), padding taking part as x = 0.
 
-#extension GL_KHR_shader_subgroup_basic : require
-#extension GL_KHR_shader_subgroup_ballot : require
 
 #ifndef UPSAMPLE
 #define UPSAMPLE 0
@@ -62,8 +61,6 @@ layout(constant_id = 8) const uint TILE_W = 8u;
 layout(constant_id = 3) const bool POOL = false;
 layout(constant_id = 4) const bool RESIDUAL = false;
 layout(constant_id = 5) const bool WRITE_OUT = true;
-// The subgroup size (at least 8): lanes of a subgroup are consecutive invocations of a row.
-layout(constant_id = 6) const uint SG = 8u;
 layout(constant_id = 7) const bool RELU = true;
 
 // The input and the weights are read as texels (R32F/RGBA32F, or R16F/RGBA16F with f16
@@ -71,7 +68,7 @@ layout(constant_id = 7) const bool RELU = true;
 // storage-buffer load a loop over the lanes, about 6x slower.
 layout(set = 0, binding = 0) uniform samplerBuffer x_in;
 // Weights by [output-channel block][input channel][tap ky*3+kx][channel in block], one
-// 4-vector per tap (a fetch past the end reads zeros).
+// 4-vector per tap.
 layout(set = 0, binding = 1) uniform samplerBuffer wt;
 layout(std430, set = 0, binding = 2) readonly buffer Bias { float bias[]; };
 layout(std430, set = 0, binding = 3) writeonly buffer Out { ST y_out[]; };
@@ -91,9 +88,8 @@ layout(push_constant) uniform Push {
     float up_sx;
 } pc;
 
-// Weight vector k (0..8: the 4 channels of tap k) of the current input channel, from the lane
-// that loaded it.
-#define WEIGHT(k) subgroupBroadcast((k) < SG ? r0 : r1, (k) % SG)
+// Weight vector k (0..8: the 4 channels of tap k) of the current input channel.
+#define WEIGHT(k) texelFetch(wt, int(wbase + (k)))
 #define X(i) texelFetch(x_in, int(i)).x
 
 // Window rows are a vec4 (columns 0..3) and a vec2 (4, 5); the 4 columns a tap with offset
@@ -209,8 +205,6 @@ void main() {
     uint by = gl_WorkGroupID.z * (gl_WorkGroupSize.x / TILE_W) + gl_LocalInvocationID.x / TILE_W;
     int x0 = int(4u * bx);
     int y0 = int(2u * by);
-    uint lane = gl_SubgroupInvocationID;
-    // Invocations past the image edge stay to the end: their lanes load weights for the rest.
 
     // Accumulators: channel j's top row in t_j, its bottom row in b_j (4 pixels each).
     precise AV4 t0 = AV4(AT(bias[4u * ob + 0u]));
@@ -256,8 +250,6 @@ void main() {
 
     for (uint ci = 0u; ci < pc.cin; ++ci) {
         uint wbase = (ob * pc.cin + ci) * 9u;
-        vec4 r0 = texelFetch(wt, int(wbase + lane));
-        vec4 r1 = SG < 9u ? texelFetch(wt, int(wbase + SG + lane)) : r0;
 #if UPSAMPLE
         uint plane = ci * pc.in_h;
 #define SRC_ROW(r, R, E)                                                                  \

@@ -241,13 +241,6 @@ impl GpuNet {
             Precision::F32 => None,
             _ => Some(probe_f16(device)?),
         };
-        let sg = device.caps().subgroup_size;
-        if sg < 8 || (tuning.local[0] * tuning.local[1]) % sg != 0 {
-            return Err(NetError::Invalid(format!(
-                "the conv kernel needs a subgroup size of at least 8 dividing its workgroup {:?}; the device has {sg}",
-                tuning.local
-            )));
-        }
         let limit = device.caps().max_binding_bytes();
         let bytes_of = |n: usize| (n as u64 * precision.bytes()).next_multiple_of(4);
         let mut tensors = Vec::with_capacity(graph.tensors.len());
@@ -371,12 +364,7 @@ impl GpuNet {
         for (c, algo) in self.graph.convs.iter().zip(&self.algos) {
             let (w, b) = weights.conv(&c.name)?;
             let wt = match algo {
-                Algo::Direct => {
-                    // 64 vectors of padding: every lane of a subgroup loads one (conv3x3.comp).
-                    let mut w = reorder(c, w, ocb);
-                    w.resize(w.len() + 64 * 4, 0.0);
-                    self.upload(&c.name, &self.encode(&w))?
-                }
+                Algo::Direct => self.upload(&c.name, &self.encode(&reorder(c, w, ocb)))?,
                 Algo::Winograd => {
                     // U from the weights as the device stores them, like the reference's.
                     let stored: Vec<f32> = match self.f16 {
@@ -711,7 +699,6 @@ impl ConvPipelines {
                 (3, SpecValue::Bool(v.pool)),
                 (4, SpecValue::Bool(v.residual)),
                 (5, SpecValue::Bool(v.write_out)),
-                (6, SpecValue::U32(self.device.caps().subgroup_size)),
                 (7, SpecValue::Bool(relu)),
             ],
         };

@@ -20,10 +20,9 @@ const TRANSFORM_GROUP: u32 = 64;
 const PUSH_BYTES: u32 = 40;
 
 /// U [36][cout][cin] as the GEMM stage reads it: 4-vectors of output channels,
-/// [36][cout / 4][cin][4], with 64 vectors of padding (lanes past the 8 a block needs fetch
-/// beyond the last row).
+/// [36][cout / 4][cin][4].
 pub fn gemm_weights(u: &[f32], cout: usize, cin: usize) -> Vec<f32> {
-    let mut out = vec![0.0f32; u.len() + 64 * 4];
+    let mut out = vec![0.0f32; u.len()];
     for xi in 0..POSITIONS {
         for co in 0..cout {
             for ci in 0..cin {

@@ -258,8 +258,7 @@ impl GpuTrainer {
         let mut bwd_w = Vec::new();
         let mut bias = Vec::new();
         for c in &graph.convs {
-            // 64 vectors of padding after the weights: conv3x3.comp's lanes load past the end.
-            let w_len = c.cout * c.cin * 9 + 64 * 4;
+            let w_len = c.cout * c.cin * 9;
             fwd_w.push(storage(&c.name, w_len)?);
             bwd_w.push(if is_input(&graph, c.input.tensor()) {
                 None
