@@ -1,10 +1,12 @@
 //! The networks on this device (issue 5): LFSN-Direct and LFSN-ORVI at 256 x 256 and
 //! 128 x 128, ms per synthesis (sum of the kernels' GPU timestamps, median of LFSN_BENCH_RUNS
-//! runs, default 3) for each precision, the 3x3 convolutions' GFLOP/s, and the device's f32
-//! multiply-add ceiling from our microbenchmark kernel, to state efficiency.
+//! runs, default 3) for each precision, with the device's plan (Winograd on the wide layers)
+//! and with every conv direct (bit-exact to the direct reference), the effective GFLOP/s (the
+//! direct convolutions' flops over the time), and the device's f32 multiply-add ceiling from
+//! our microbenchmark kernel, to state efficiency.
 //! `cargo bench --bench net` (`LFSN_BENCH_ONLY=fma` runs only the ceiling).
 
-use lfsn::net::{fma_ceiling_gflops, GpuNet, Graph, Model, Precision, Weights};
+use lfsn::net::{fma_ceiling_gflops, Algo, GpuNet, Graph, Model, Precision, Tuning, Weights};
 
 // Shared with the other benchmarks; this one needs no volume.
 #[allow(dead_code)]
@@ -27,28 +29,46 @@ fn main() {
                 let corners = vec![0.5f32; 16 * size * size];
                 let rvi = (k > 0).then(|| vec![0.25f32; k * size * size]);
                 for precision in Precision::ALL {
-                    let Ok(mut net) = GpuNet::new(&device, graph.clone(), &weights, precision)
-                    else {
-                        eprintln!("{model:?} {precision:?}: not supported here");
-                        continue;
-                    };
-                    net.run(&corners, rvi.as_deref()).expect("warm-up");
-                    let t: Vec<f64> = (0..runs)
-                        .map(|_| {
-                            let (_, k) = net.run(&corners, rvi.as_deref()).expect("run");
-                            k.iter().map(|t| t.ms).sum()
-                        })
-                        .collect();
-                    let ms = median(t);
-                    let gflops = graph.flops() as f64 / ms / 1e6;
-                    eprintln!(
-                        "{model:?} {size} {}: {ms:.1} ms, {gflops:.1} GFLOP/s",
-                        precision.name()
-                    );
-                    rows.push(serde_json::json!({
-                        "model": model, "size": size, "precision": precision, "ms": ms,
-                        "gflops": gflops, "efficiency": gflops / ceiling,
-                    }));
+                    let tuning = Tuning::for_device(&device);
+                    for (plan, tuning) in [("device", tuning), ("direct", tuning.direct_only())] {
+                        let Ok(mut net) = GpuNet::with_tuning(
+                            &device,
+                            graph.clone(),
+                            &weights,
+                            precision,
+                            tuning,
+                        ) else {
+                            eprintln!("{model:?} {precision:?}: not supported here");
+                            continue;
+                        };
+                        let winograd = net.algos().iter().filter(|a| **a == Algo::Winograd).count();
+                        if plan == "direct"
+                            && rows
+                                .last()
+                                .is_some_and(|r: &serde_json::Value| r["winograd_layers"] == 0)
+                        {
+                            // The device's plan was already all-direct.
+                            continue;
+                        }
+                        net.run(&corners, rvi.as_deref()).expect("warm-up");
+                        let t: Vec<f64> = (0..runs)
+                            .map(|_| {
+                                let (_, k) = net.run(&corners, rvi.as_deref()).expect("run");
+                                k.iter().map(|t| t.ms).sum()
+                            })
+                            .collect();
+                        let ms = median(t);
+                        let gflops = graph.flops() as f64 / ms / 1e6;
+                        eprintln!(
+                            "{model:?} {size} {} {plan} ({winograd} Winograd layers): {ms:.1} ms, {gflops:.1} effective GFLOP/s",
+                            precision.name()
+                        );
+                        rows.push(serde_json::json!({
+                            "model": model, "size": size, "precision": precision, "plan": plan,
+                            "winograd_layers": winograd, "ms": ms, "gflops": gflops,
+                            "efficiency": gflops / ceiling,
+                        }));
+                    }
                 }
             }
         }
