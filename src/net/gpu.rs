@@ -715,6 +715,34 @@ impl ConvPipelines {
     }
 }
 
+/// The push constants conv3x3.comp and winograd.comp share for layer `c` reading `src` (half
+/// size when upsampling) with `res_c` residual channels: cin, cout, the output and input sizes,
+/// res_c, `extra` (winograd.comp's padded tile count), and the upsampling's source steps.
+pub(crate) fn conv_push(
+    c: &Conv,
+    src: &super::graph::TensorDesc,
+    res_c: usize,
+    extra: usize,
+) -> Vec<u8> {
+    let mut push = Vec::with_capacity(40);
+    for x in [
+        c.cin, c.cout, c.height, c.width, src.height, src.width, res_c, extra,
+    ] {
+        push.extend_from_slice(&(x as u32).to_le_bytes());
+    }
+    let (sy, sx) = if matches!(c.input, Input::Upsampled(_)) {
+        (
+            upsample_scale(src.height, c.height),
+            upsample_scale(src.width, c.width),
+        )
+    } else {
+        (0.0, 0.0)
+    };
+    push.extend_from_slice(&sy.to_le_bytes());
+    push.extend_from_slice(&sx.to_le_bytes());
+    push
+}
+
 /// Records one conv3x3 dispatch of `c` reading `src` (the input tensor, half size when
 /// upsampling) with `res_c` residual channels; bindings: input, weights (blocked), bias,
 /// output, pooled output, residual.
@@ -726,23 +754,7 @@ pub(crate) fn record_conv(
     res_c: usize,
     bindings: &[&Buffer; 6],
 ) -> Result<(), NetError> {
-    let upsample = matches!(c.input, Input::Upsampled(_));
-    let mut push = Vec::with_capacity(40);
-    for x in [
-        c.cin, c.cout, c.height, c.width, src.height, src.width, res_c, 0,
-    ] {
-        push.extend_from_slice(&(x as u32).to_le_bytes());
-    }
-    let (sy, sx) = if upsample {
-        (
-            upsample_scale(src.height, c.height),
-            upsample_scale(src.width, c.width),
-        )
-    } else {
-        (0.0, 0.0)
-    };
-    push.extend_from_slice(&sy.to_le_bytes());
-    push.extend_from_slice(&sx.to_le_bytes());
+    let push = conv_push(c, src, res_c, 0);
     let groups = [
         c.cout as u32 / CHANNELS_PER_INVOCATION,
         (c.width as u32).div_ceil(4).div_ceil(pipeline.local[0]),

@@ -5,10 +5,9 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use super::gpu::Variant;
+use super::gpu::{conv_push, Variant};
 use super::graph::{Conv, TensorDesc};
 use super::precision::Precision;
-use super::reference::upsample_scale;
 use super::winograd::{self, CHANNEL_BLOCK, COLUMN_GROUP, POSITIONS};
 use super::NetError;
 use crate::gpu::{Buffer, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, TexelFormat};
@@ -152,22 +151,7 @@ impl WinogradPipelines {
                 NetError::Invalid(format!("{}: no Winograd pipeline was prepared", c.name))
             })?;
         let tp = winograd::tiles(c).1;
-        let mut push = Vec::with_capacity(PUSH_BYTES as usize);
-        for x in [
-            c.cin, c.cout, c.height, c.width, src.height, src.width, res_c, tp,
-        ] {
-            push.extend_from_slice(&(x as u32).to_le_bytes());
-        }
-        let (sy, sx) = if v.upsample {
-            (
-                upsample_scale(src.height, c.height),
-                upsample_scale(src.width, c.width),
-            )
-        } else {
-            (0.0, 0.0)
-        };
-        push.extend_from_slice(&sy.to_le_bytes());
-        push.extend_from_slice(&sx.to_le_bytes());
+        let push = conv_push(c, src, res_c, tp);
         let columns = tp as u32 / TRANSFORM_GROUP;
         let input = if v.upsample {
             &self.input_up
