@@ -45,16 +45,14 @@ impl Tuning {
     /// Winograd threshold, not measured there). `LFSN_CONV_LOCAL=X,Y` overrides the workgroup
     /// and `LFSN_WINOGRAD=off|N` the threshold (for tuning on a new device, and to compare).
     pub fn for_device(device: &Device) -> Self {
-        let mut t = if device.caps().device_type == ash::vk::PhysicalDeviceType::CPU {
-            Tuning {
-                local: [8, 4],
-                winograd_min_tiles: Some(WINOGRAD_MIN_TILES),
-            }
+        let local = if device.caps().device_type == ash::vk::PhysicalDeviceType::CPU {
+            [8, 4]
         } else {
-            Tuning {
-                local: [16, 8],
-                winograd_min_tiles: Some(WINOGRAD_MIN_TILES),
-            }
+            [16, 8]
+        };
+        let mut t = Tuning {
+            local,
+            winograd_min_tiles: Some(WINOGRAD_MIN_TILES),
         };
         if let Some([x, y]) = std::env::var("LFSN_CONV_LOCAL").ok().and_then(|v| {
             let p: Vec<u32> = v.split(',').filter_map(|t| t.trim().parse().ok()).collect();
