@@ -77,13 +77,19 @@ fn protocol_split_and_determinism() {
         .windows(2)
         .all(|w| w[0].azimuth_deg != w[1].azimuth_deg));
     assert!(sh[0].views.iter().any(|v| *v > 0.0), "nothing rendered");
-    assert!(sh[0].rvi.iter().all(|v| (-1.0..=1.0).contains(v)));
+    for rvi in [&sh[0].rvi_axis, &sh[0].rvi_entropy] {
+        assert_eq!(rvi.len(), 8 * 16 * 16 * 16);
+        assert!(rvi.iter().all(|v| (-1.0..=1.0).contains(v)));
+    }
+    // Both orders are stored, and they are other images (LFSN-ORVI and LFSN-ERVI train on
+    // their own).
+    assert_ne!(sh[0].rvi_axis, sh[0].rvi_entropy);
     // The same seed gives the same data; another seed other data.
     let b = dir("b");
     ok(dataset(&b, 10, 5).output().unwrap());
     for (x, y) in shards(&a).iter().zip(shards(&b).iter()) {
         assert_eq!(x.placements, y.placements);
-        assert!(x.views == y.views && x.rvi == y.rvi);
+        assert!(x.views == y.views && x.rvi_axis == y.rvi_axis && x.rvi_entropy == y.rvi_entropy);
     }
     let c = dir("c");
     ok(dataset(&c, 10, 6).output().unwrap());
@@ -135,8 +141,57 @@ fn an_interrupted_run_resumes_without_rewriting_finished_shards() {
     }
     for (x, y) in shards(&full).iter().zip(shards(&part).iter()) {
         assert_eq!(x.placements, y.placements);
-        assert!(x.views == y.views && x.rvi == y.rvi, "resumed data differ");
+        assert!(
+            x.views == y.views && x.rvi_axis == y.rvi_axis && x.rvi_entropy == y.rvi_entropy,
+            "resumed data differ"
+        );
     }
+}
+
+/// A shard of the older format (one tensor `rvi`, in the scene's order) is refused by name, and
+/// a rerun keeps its views (zeroed here, so re-rendered ones would show) and adds both orders'
+/// images.
+#[test]
+fn an_older_shard_keeps_its_views_and_gains_both_orders() {
+    let d = dir("old");
+    ok(dataset(&d, 8, 3).output().unwrap());
+    let path = d.join("shard_00000.safetensors");
+    let new = read_shard(&path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let file = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+    let keep = |name: &str| {
+        let t = file.tensor(name).unwrap();
+        (t.dtype(), t.shape().to_vec(), t.data().to_vec())
+    };
+    let (mut views, rvi) = (keep("views"), keep("rvi_axis"));
+    views.2.fill(0);
+    let old = safetensors::tensor::serialize(
+        [
+            (
+                "views",
+                safetensors::tensor::TensorView::new(views.0, views.1, &views.2).unwrap(),
+            ),
+            (
+                "rvi",
+                safetensors::tensor::TensorView::new(rvi.0, rvi.1, &rvi.2).unwrap(),
+            ),
+        ],
+        header.metadata(),
+    )
+    .unwrap();
+    std::fs::write(&path, old).unwrap();
+    let e = read_shard(&path).unwrap_err().to_string();
+    assert!(e.contains("rvi_axis") && e.contains("older format"), "{e}");
+    ok(dataset(&d, 8, 3).output().unwrap());
+    let upgraded = read_shard(&path).unwrap();
+    assert_eq!(upgraded.placements, new.placements);
+    assert!(
+        upgraded.views.iter().all(|v| *v == 0.0),
+        "the views were not kept"
+    );
+    assert!(new.views.iter().any(|v| *v != 0.0));
+    assert!(upgraded.rvi_axis == new.rvi_axis && upgraded.rvi_entropy == new.rvi_entropy);
 }
 
 #[test]

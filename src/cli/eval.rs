@@ -105,7 +105,7 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         let view = |v: usize| field.view(v);
         let corners: Vec<&[[f32; 4]]> = CORNERS.iter().map(|&c| view(c)).collect();
         let input = prepare_corners(&corners, &weights, px);
-        let rvi = weights.model.has_volume_branch().then(|| field.rvi());
+        let rvi = weights.model.rvi_order().map(|o| field.rvi(o));
         let output = match net.as_mut() {
             Some(n) => n.run(&input, rvi)?.0,
             None => reference_forward(

@@ -5,11 +5,13 @@
 //!
 //! Format: `DIR/dataset.json` (the manifest) and shards `DIR/shard_NNNNN.safetensors` of up to
 //! `SHARD_LIGHT_FIELDS` light fields, each with tensors `views` [n, 36, H, W, 4] (f16,
-//! premultiplied RGBA) and `rvi` [n, K, H, W] (f16, in [-1, 1]), and metadata
-//! `lfsn.light_fields` (JSON: per light field its index, split, camera and clipping plane). Every
-//! file is written atomically; a rerun skips the shards already complete, so an interrupted run
-//! resumes; the parameters of light field i depend only on (seed, i), so the same seed gives
-//! the same data.
+//! premultiplied RGBA), `rvi_axis` and `rvi_entropy` [n, K, H, W] (f16, in [-1, 1]: the ranked
+//! volume images in axis order for LFSN-ORVI and in entropy order for LFSN-ERVI; the scene's
+//! `[rank]` gives the axis and K), and metadata `lfsn.light_fields` (JSON: per light field its
+//! index, split, camera and clipping plane). Every file is written atomically; a rerun skips the
+//! shards already complete, so an interrupted run resumes (a shard of the older one-order format
+//! keeps its views and gets both orders' images); the parameters of light field i depend only
+//! on (seed, i), so the same seed gives the same data.
 
 mod shard;
 
@@ -20,10 +22,14 @@ use serde::{Deserialize, Serialize};
 
 pub use shard::{read_shard, Shard};
 
+use crate::rank::{Order, RviSettings};
 use crate::render::{ClipPlane, Raycaster, VIEWS};
 use crate::rng::SplitMix64;
 use crate::scene::Scene;
 use crate::volume::Volume;
+
+/// The orders of the ranked volume images a shard holds, in its tensors' order.
+const RVI_ORDERS: [Order; 2] = [Order::Axis, Order::Entropy];
 
 /// Light fields per shard.
 pub const SHARD_LIGHT_FIELDS: usize = 8;
@@ -180,30 +186,42 @@ pub fn generate(
             .clone()
             .map(|i| placement(seed, i, count, volume.extent_mm(), framing))
             .collect();
-        // A complete shard of an earlier run (same placements, shapes) is kept as it is.
+        // A complete shard of an earlier run (same placements, shapes) is kept as it is; one
+        // with the same views but not both orders of ranked images (an older format) keeps its
+        // views and gets its images computed.
         let complete = read_shard(&path)
             .is_ok_and(|sh| sh.placements == placements && sh.size == size && sh.rvi_count == k);
         if !complete {
-            let mut views = Vec::with_capacity(placements.len() * VIEWS);
-            let mut rvi = Vec::with_capacity(placements.len() * k);
+            let kept = shard::read_shard_views(&path)
+                .ok()
+                .filter(|v| v.placements == placements && v.size == size);
+            let render = kept.is_none();
+            let mut views = kept.map_or_else(Vec::new, |v| v.views);
+            let mut rvi = [Vec::new(), Vec::new()];
             for p in &placements {
-                let mut rig = base_rig.clone();
-                rig.azimuth_deg = p.azimuth_deg;
-                rig.elevation_deg = p.elevation_deg;
-                rig.distance = p.distance_mm;
-                let mut march = scene.march;
-                march.clip = [None; 4];
-                march.clip[0] = p.clip.map(|(normal, offset)| ClipPlane { normal, offset });
-                let all: Vec<usize> = (0..VIEWS).collect();
-                let (pixels, _) = raycaster.render(&rig, &all, &march, &scene.tf)?;
-                views.extend(pixels);
-                let images = crate::rank::ranked_images(&clipped_volume(&volume, p.clip), &rank)
-                    .map_err(|e| DatasetError::Invalid(e.to_string()))?;
-                rvi.extend(images.images);
+                if render {
+                    let mut rig = base_rig.clone();
+                    rig.azimuth_deg = p.azimuth_deg;
+                    rig.elevation_deg = p.elevation_deg;
+                    rig.distance = p.distance_mm;
+                    let mut march = scene.march;
+                    march.clip = [None; 4];
+                    march.clip[0] = p.clip.map(|(normal, offset)| ClipPlane { normal, offset });
+                    let all: Vec<usize> = (0..VIEWS).collect();
+                    let (pixels, _) = raycaster.render(&rig, &all, &march, &scene.tf)?;
+                    views.extend_from_slice(bytemuck::cast_slice(&pixels));
+                }
+                let clipped = clipped_volume(&volume, p.clip);
+                for (order, out) in RVI_ORDERS.into_iter().zip(rvi.iter_mut()) {
+                    let images =
+                        crate::rank::ranked_images(&clipped, &RviSettings { order, ..rank })
+                            .map_err(|e| DatasetError::Invalid(e.to_string()))?;
+                    out.extend(images.images.into_iter().flatten());
+                }
                 done += 1;
                 progress(done, count);
             }
-            shard::write_shard(&path, &placements, size, k, &views, &rvi)?;
+            shard::write_shard(&path, &placements, size, k, &views, [&rvi[0], &rvi[1]])?;
         } else {
             done += placements.len();
             progress(done, count);
@@ -260,10 +278,15 @@ impl LightField {
         bytemuck::cast_slice(&self.shard.views[at..at + px * 4])
     }
 
-    /// The ranked volume images [K, H, W].
-    pub fn rvi(&self) -> &[f32] {
+    /// The ranked volume images [K, H, W] in `order` (axis for LFSN-ORVI, entropy for
+    /// LFSN-ERVI: `Model::rvi_order`).
+    pub fn rvi(&self, order: Order) -> &[f32] {
         let n = self.shard.rvi_count * self.pixels();
-        &self.shard.rvi[self.index * n..(self.index + 1) * n]
+        let all = match order {
+            Order::Axis => &self.shard.rvi_axis,
+            Order::Entropy => &self.shard.rvi_entropy,
+        };
+        &all[self.index * n..(self.index + 1) * n]
     }
 
     pub fn placement(&self) -> &Placement {

@@ -50,12 +50,17 @@ impl Model {
         crate::rank::RviSettings {
             count,
             size,
-            order: if self == Model::Ervi {
-                crate::rank::Order::Entropy
-            } else {
-                crate::rank::Order::Axis
-            },
+            order: self.rvi_order().unwrap_or(crate::rank::Order::Axis),
             ..base
+        }
+    }
+
+    /// The order of the ranked volume images the volume branch takes (None: no branch).
+    pub fn rvi_order(self) -> Option<crate::rank::Order> {
+        match self {
+            Model::Direct => None,
+            Model::Orvi => Some(crate::rank::Order::Axis),
+            Model::Ervi => Some(crate::rank::Order::Entropy),
         }
     }
 

@@ -7,6 +7,7 @@ use std::sync::Arc;
 use super::{Sample, TrainError};
 use crate::dataset::{light_fields, read_shard, LightField, Manifest, Shard};
 use crate::net::normalise_corners;
+use crate::rank::Order;
 use crate::render::{inner_views, CORNERS, VIEWS};
 use crate::rng::SplitMix64;
 
@@ -131,7 +132,7 @@ impl TrainingData {
         shard: usize,
         index: usize,
         norm: ([f32; 4], [f32; 4]),
-        with_rvi: bool,
+        rvi_order: Option<Order>,
     ) -> Result<Sample, TrainError> {
         let loaded = match &self.cached {
             Some((s, sh)) if *s == shard => sh.clone(),
@@ -153,14 +154,19 @@ impl TrainingData {
                 index,
             },
             norm,
-            with_rvi,
+            rvi_order,
         ))
     }
 }
 
-/// A light field as a sample: normalised corners, ranked volume images, the 32 inner views as
-/// the [128, H, W] target in output order.
-pub fn sample_of(field: &LightField, norm: ([f32; 4], [f32; 4]), with_rvi: bool) -> Sample {
+/// A light field as a sample: normalised corners, the ranked volume images in `rvi_order` (the
+/// model's, `Model::rvi_order`; None: none), the 32 inner views as the [128, H, W] target in
+/// output order.
+pub fn sample_of(
+    field: &LightField,
+    norm: ([f32; 4], [f32; 4]),
+    rvi_order: Option<Order>,
+) -> Sample {
     let corners: Vec<&[[f32; 4]]> = CORNERS.iter().map(|&c| field.view(c)).collect();
     let px = field.view(0).len();
     let mut target = vec![0.0f32; 128 * px];
@@ -173,7 +179,7 @@ pub fn sample_of(field: &LightField, norm: ([f32; 4], [f32; 4]), with_rvi: bool)
     }
     Sample {
         corners: normalise_corners(&corners, norm, px),
-        rvi: with_rvi.then(|| field.rvi().to_vec()),
+        rvi: rvi_order.map(|o| field.rvi(o).to_vec()),
         target,
     }
 }

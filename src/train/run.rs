@@ -95,7 +95,7 @@ pub fn evaluate(
     let fields = light_fields(&data.dir, &data.manifest, false).take(limit.unwrap_or(usize::MAX));
     for field in fields {
         let field = field.map_err(|e| TrainError::Invalid(e.to_string()))?;
-        let s = sample_of(&field, norm, weights.model.has_volume_branch());
+        let s = sample_of(&field, norm, weights.model.rvi_order());
         let (out, _) = net.run(&s.corners, s.rvi.as_deref())?;
         let views = finish_views(&out, weights, size * size);
         let corners: Vec<&[[f32; 4]]> = CORNERS.iter().map(|&c| field.view(c)).collect();
@@ -208,7 +208,7 @@ pub fn train(
         // A fresh trainer starts with zero moments at step 0; a resumed one takes its own.
         trainer.set_state(&state.params, Some((&state.m, &state.u)), state.step)?;
     }
-    let with_rvi = cfg.model.has_volume_branch();
+    let rvi_order = cfg.model.rvi_order();
     let (csv, png) = (beside(&cfg.out, "curve.csv"), beside(&cfg.out, "curve.png"));
     let started = Instant::now();
     let base_seconds = meta.seconds;
@@ -221,7 +221,7 @@ pub fn train(
         for (b, chunk) in batches.iter().enumerate().skip(meta.batch_in_epoch) {
             let samples = chunk
                 .iter()
-                .map(|&(s, j)| data.sample(s, j, norm, with_rvi))
+                .map(|&(s, j)| data.sample(s, j, norm, rvi_order))
                 .collect::<Result<Vec<_>, _>>()?;
             let losses = trainer.train_batch(&samples)?;
             if losses.iter().any(|l| !l.is_finite()) {
