@@ -148,6 +148,31 @@ fn init_weights_synth_from_inputs_and_profile() {
     let t: serde_json::Value = serde_json::from_slice(&std::fs::read(&trace).unwrap()).unwrap();
     assert_eq!(t["traceEvents"].as_array().unwrap().len(), 20);
     assert_eq!(t["traceEvents"][0]["ph"], "X");
+    // At 64 x 64 the 64 x 64 layers run Winograd: three dispatches each, all listed.
+    let v = json(&run(&[
+        "profile",
+        "--model",
+        "direct",
+        "--size",
+        "64",
+        "--precision",
+        "f32",
+        "--runs",
+        "1",
+        "--json",
+    ]));
+    let algos = v["algos"].as_array().unwrap();
+    let winograd = algos.iter().filter(|a| *a == "winograd").count();
+    assert!(winograd > 0 && algos.len() == 20, "{algos:?}");
+    let kernels = v["kernels"].as_array().unwrap();
+    assert_eq!(kernels.len(), 20 + 2 * winograd);
+    assert_eq!(
+        kernels
+            .iter()
+            .filter(|k| k["kernel"] == "winograd_gemm_t4c8f")
+            .count(),
+        winograd
+    );
 }
 
 #[test]
