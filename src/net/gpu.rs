@@ -62,11 +62,12 @@ impl Tuning {
         }
         match std::env::var("LFSN_WINOGRAD").ok().as_deref() {
             Some("off") => t.winograd_min_tiles = None,
-            Some(n) => {
-                if let Ok(n) = n.trim().parse() {
-                    t.winograd_min_tiles = Some(n);
-                }
-            }
+            Some(n) => match n.trim().parse() {
+                Ok(n) => t.winograd_min_tiles = Some(n),
+                Err(_) => eprintln!(
+                    "lfsn: LFSN_WINOGRAD={n:?} is neither `off` nor a tile count; ignored"
+                ),
+            },
             None => {}
         }
         t
