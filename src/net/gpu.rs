@@ -64,9 +64,15 @@ impl Tuning {
             Some("off") => t.winograd_min_tiles = None,
             Some(n) => match n.trim().parse() {
                 Ok(n) => t.winograd_min_tiles = Some(n),
-                Err(_) => eprintln!(
-                    "lfsn: LFSN_WINOGRAD={n:?} is neither `off` nor a tile count; ignored"
-                ),
+                Err(_) => {
+                    // Said once per process, however many networks are built.
+                    static WARNED: std::sync::Once = std::sync::Once::new();
+                    WARNED.call_once(|| {
+                        eprintln!(
+                            "lfsn: LFSN_WINOGRAD={n:?} is neither `off` nor a tile count; ignored"
+                        )
+                    });
+                }
             },
             None => {}
         }
