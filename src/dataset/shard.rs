@@ -87,31 +87,36 @@ pub fn read_shard(path: &Path) -> Result<Shard, DatasetError> {
     let base = views_of(path, &bytes, &file)?;
     let n = base.placements.len();
     let s = base.size as usize;
-    let mut rvi = Vec::with_capacity(2);
-    let mut k = 0;
-    for name in RVI_TENSORS {
-        let (rs, v) = f16_tensor(path, &file, name).map_err(|e| match e {
-            DatasetError::File { path, message } if file.tensor(name).is_err() => {
-                DatasetError::File {
-                    path,
-                    message: format!(
-                        "{message} (a shard of an older format: run `lfsn dataset` again with the same arguments to add the ranked volume images of both orders; the views are kept)"
-                    ),
-                }
-            }
-            other => other,
-        })?;
-        if rs.len() != 4 || rs[0] != n || rs[2] != s || rs[3] != s || (k != 0 && rs[1] != k) {
+    // Each order's images [n, K, H, W], with K the same for both.
+    let images = |name: &str| {
+        if file.tensor(name).is_err() {
+            return Err(err(
+                path,
+                format!(
+                    "tensor {name} is missing (a shard of an older format: run `lfsn dataset` again with the same arguments to add the ranked volume images of both orders; the views are kept)"
+                ),
+            ));
+        }
+        let (rs, v) = f16_tensor(path, &file, name)?;
+        if rs.len() != 4 || rs[0] != n || rs[2] != s || rs[3] != s {
             return Err(err(
                 path,
                 format!("tensor {name} has shape {rs:?}, expected [{n}, K, {s}, {s}]"),
             ));
         }
-        k = rs[1];
-        rvi.push(v);
+        Ok((rs[1], v))
+    };
+    let (k, rvi_axis) = images(RVI_TENSORS[0])?;
+    let (k_entropy, rvi_entropy) = images(RVI_TENSORS[1])?;
+    if k_entropy != k {
+        return Err(err(
+            path,
+            format!(
+                "{} holds {k} images a light field, {} {k_entropy}",
+                RVI_TENSORS[0], RVI_TENSORS[1]
+            ),
+        ));
     }
-    let rvi_entropy = rvi.pop().unwrap_or_default();
-    let rvi_axis = rvi.pop().unwrap_or_default();
     Ok(Shard {
         placements: base.placements,
         size: base.size,

@@ -282,30 +282,23 @@ impl GpuNet {
                 _ => Algo::Direct,
             })
             .collect();
-        let winograd_convs = || {
-            graph
-                .convs
-                .iter()
-                .zip(&algos)
-                .filter(|(_, a)| **a == Algo::Winograd)
-        };
-        let v_bytes = winograd_convs()
-            .map(|(c, _)| winograd::scratch_bytes(c, c.cin))
-            .max();
-        let m_bytes = winograd_convs()
-            .map(|(c, _)| winograd::scratch_bytes(c, c.cout))
-            .max();
-        let (winograd, scratch) = match (v_bytes, m_bytes) {
-            (Some(v), Some(m)) => (
+        let winograd_convs = graph
+            .convs
+            .iter()
+            .zip(&algos)
+            .filter(|(_, a)| **a == Algo::Winograd)
+            .map(|(c, _)| c);
+        let (winograd, scratch) = match winograd::scratch_sizes(winograd_convs) {
+            Some((v, m)) => (
                 Some(WinogradPipelines::new(device, precision)?),
                 Some((
                     Buffer::new(device, "winograd V", v, BufferUsage::Storage)?,
                     Buffer::new(device, "winograd M", m, BufferUsage::Storage)?,
                 )),
             ),
-            _ => (None, None),
+            None => (None, None),
         };
-        let dispatches: u32 = algos.iter().map(|a| dispatches_of(*a)).sum();
+        let stamps = TimestampPool::new(device, stamps_for(&algos))?;
         let normalise = ComputePipeline::new(
             device,
             &PipelineDesc {
@@ -343,7 +336,7 @@ impl GpuNet {
             )?,
             commands: Commands::new(device)?,
             timeline: Timeline::new(device)?,
-            stamps: TimestampPool::new(device, 2 * dispatches)?,
+            stamps,
             graph,
         };
         net.upload_weights(weights)?;
@@ -496,9 +489,9 @@ impl GpuNet {
         Ok((self.read_output()?, timings))
     }
 
-    /// Timestamps one synthesis writes: two per dispatch.
+    /// Timestamps one synthesis writes.
     fn stamps_used(&self) -> u32 {
-        2 * self.algos.iter().map(|a| dispatches_of(*a)).sum::<u32>()
+        stamps_for(&self.algos)
     }
 
     /// Records the whole network after its input (copied from staging, or normalised from
@@ -541,10 +534,11 @@ impl GpuNet {
             let res_c = c.residual.map_or(1, |r| g.tensors[r].channels);
             let opt = |t: Option<usize>| t.map_or(&self.unused, |id| &self.tensors[id]);
             let src = &g.tensors[c.input.tensor()];
+            let input = &self.tensors[c.input.tensor()];
             match (self.algos[k], &self.winograd, &self.scratch) {
                 (Algo::Winograd, Some(w), Some((vs, ms))) => {
                     let b = WinogradBindings {
-                        input: &self.tensors[c.input.tensor()],
+                        input,
                         weights: &self.params[k].0,
                         bias: &self.params[k].1,
                         output: opt(c.output),
@@ -558,7 +552,7 @@ impl GpuNet {
                 }
                 _ => {
                     let bindings = [
-                        &self.tensors[c.input.tensor()],
+                        input,
                         &self.params[k].0,
                         &self.params[k].1,
                         opt(c.output),
@@ -643,12 +637,16 @@ impl GpuNet {
     }
 }
 
-/// Dispatches one conv takes.
-fn dispatches_of(algo: Algo) -> u32 {
-    match algo {
-        Algo::Direct => 1,
-        Algo::Winograd => 3,
-    }
+/// Timestamps a synthesis with these convs writes: two around each dispatch (a direct conv is
+/// one, a Winograd conv three).
+fn stamps_for(algos: &[Algo]) -> u32 {
+    algos
+        .iter()
+        .map(|a| match a {
+            Algo::Direct => 2,
+            Algo::Winograd => 6,
+        })
+        .sum()
 }
 
 /// A conv3x3 pipeline and the workgroup (in blocks) it was built for.

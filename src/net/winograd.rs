@@ -66,6 +66,14 @@ pub fn suits(
         && scratch_bytes(c, rows) / 4 <= max_texels
 }
 
+/// The bytes of V and M that the layers `convs` need: each the largest layer's (None without
+/// layers).
+pub fn scratch_sizes<'a>(convs: impl Iterator<Item = &'a Conv>) -> Option<(u64, u64)> {
+    convs
+        .map(|c| (scratch_bytes(c, c.cin), scratch_bytes(c, c.cout)))
+        .reduce(|a, b| (a.0.max(b.0), a.1.max(b.1)))
+}
+
 /// Device bytes Winograd adds to a network at most (every layer of `min_tiles` tiles or more
 /// taking it): V and M for the largest layer, and U's 36 values per weight where there were 9.
 pub fn extra_bytes(graph: &super::graph::Graph, min_tiles: usize) -> u64 {
@@ -75,11 +83,7 @@ pub fn extra_bytes(graph: &super::graph::Graph, min_tiles: usize) -> u64 {
             .iter()
             .filter(move |c| suits(c, Precision::F32, min_tiles, u64::MAX, u64::MAX))
     };
-    let v = chosen().map(|c| scratch_bytes(c, c.cin)).max().unwrap_or(0);
-    let m = chosen()
-        .map(|c| scratch_bytes(c, c.cout))
-        .max()
-        .unwrap_or(0);
+    let (v, m) = scratch_sizes(chosen()).unwrap_or((0, 0));
     let u: u64 = chosen().map(|c| (27 * c.cin * c.cout * 4) as u64).sum();
     v + m + u
 }
