@@ -14,6 +14,29 @@ use lfsn::train::{Adamax, GpuTrainer, ParamLayout, Sample};
 mod common;
 use common::median;
 
+/// Each op of one step with its convolution's shape (LFSN_BENCH_OPS set): where the time goes.
+fn print_ops(g: &Graph, ops: &[(lfsn::train::Op, f64)]) {
+    for (op, ms) in ops {
+        let conv = match *op {
+            lfsn::train::Op::Conv { conv, .. }
+            | lfsn::train::Op::WeightGrad { conv, .. }
+            | lfsn::train::Op::InputGrad { conv }
+            | lfsn::train::Op::ReluBack { conv }
+            | lfsn::train::Op::BiasGrad { conv } => Some(&g.convs[conv]),
+            _ => None,
+        };
+        let shape = conv
+            .map(|c| {
+                format!(
+                    "{} {}->{} at {}x{}",
+                    c.name, c.cin, c.cout, c.height, c.width
+                )
+            })
+            .unwrap_or_default();
+        eprintln!("      {:14} {ms:8.2} ms  {shape}", op.kind());
+    }
+}
+
 fn main() {
     let runs = common::runs(2);
     let device = lfsn::cli::open_device().expect("a Vulkan device");
@@ -45,6 +68,9 @@ fn main() {
             for _ in 0..runs {
                 t.train_batch(&batch).expect("step");
                 let times = t.last_times().expect("timestamps");
+                if std::env::var_os("LFSN_BENCH_OPS").is_some() {
+                    print_ops(&g, &times.ops);
+                }
                 let mut kinds: BTreeMap<&str, f64> = BTreeMap::new();
                 for (op, ms) in &times.ops {
                     *kinds.entry(op.kind()).or_default() += ms;

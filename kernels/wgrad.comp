@@ -5,22 +5,24 @@
 //   dW[o][ci][ky][kx] = sum over pixels p of da[o][p] * x[ci][p + (ky - 1, kx - 1)]
 //   db[o]             = sum over pixels p of da[o][p]
 //
-// partial: a workgroup is a tile of 64 columns x `band` rows for 4 output channels and one input
+// partial: a workgroup is a tile of 64 columns x `band` rows for 8 output channels and one input
 //   channel (gl_WorkGroupID = (input channel, output-channel block, tile)); its lane sums its
-//   column down the band's rows (36 accumulators: 9 taps x 4 channels; rows narrower than 64
-//   share the lanes, a pass covering 64 / w rows: the partial_narrow variant, which loads the
-//   3 window rows afresh each pass where the other rolls them down). Each group of 8 lanes then adds its sums
-//   in a fixed tree, ((l0 + l1) + (l2 + l3)) + ((l4 + l5) + (l6 + l7)), by subgroup shuffles
-//   (no shared memory: on lavapipe a shared-memory access is a loop over the lanes), and
+//   column down the band's rows (72 accumulators: 9 taps x 8 channels; 8 channels a block share
+//   each input fetch: 11 gathers per pixel for 72 multiply-adds, where 4 channels took 7 for 36).
+//   Rows narrower than 64 share the lanes, a pass covering 64 / w rows (the partial_narrow
+//   variant: with 2 rows a pass the window keeps its last row, with more it loads the 3 rows
+//   afresh; the other variant rolls the window down a row at a time). Each group of 8 lanes then
+//   adds its sums in a fixed tree, ((l0 + l1) + (l2 + l3)) + ((l4 + l5) + (l6 + l7)), by subgroup
+//   shuffles (no shared memory: on lavapipe a shared-memory access is a loop over the lanes), and
 //   writes the part [tile * 8 + group][o][ci][tap].
 // reduce: grad[offset + j] += ((part[0][j] + part[1][j]) + part[2][j]) ...
 // bias: a workgroup per output channel; lane l sums pixels l, l + 64, ...; lane 0 adds the 64
 //   sums in lane order: grad[offset + o] += that.
 // by_channel (layers of few pixels, where a workgroup per channel pair would be all overhead):
 //   an invocation per (output-channel block, input channel) sums every pixel in row-major order
-//   and adds the 36 sums to grad directly.
-// Every sum starts at +0 and rounds each product and sum (no FMA); src/train/reference.rs
-// reproduces the order.
+//   and adds the 72 sums to grad directly.
+// How channels are blocked does not change any sum's order. Every sum starts at +0 and rounds
+// each product and sum (no FMA); src/train/reference.rs reproduces the order.
 
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_KHR_shader_subgroup_shuffle : require
@@ -56,24 +58,50 @@ vec3 input_row(uint ci, int yy, uint x, uint h, uint w) {
     return vec3(inside && x > 0u ? v.x : 0.0, inside ? v.y : 0.0, inside && x + 1u < w ? v.z : 0.0);
 }
 
-// The output gradient of the 4 channels of block ob at pixel `at`.
-vec4 da4(uint ob, uint pix, uint at) {
-    return vec4(FETCH(da, (4u * ob) * pix + at), FETCH(da, (4u * ob + 1u) * pix + at),
-                FETCH(da, (4u * ob + 2u) * pix + at), FETCH(da, (4u * ob + 3u) * pix + at));
+// Output channels per block (src/train/plan.rs WGRAD_CHANNEL_BLOCK).
+#define OB 8u
+
+// Input channel ci at row yy, column x (x < w), +0 outside the rows.
+float input_value(uint ci, int yy, uint x, uint h, uint w) {
+    float v = FETCH(x_in, (ci * h + uint(clamp(yy, 0, int(h) - 1))) * w + x);
+    return yy >= 0 && yy < int(h) ? v : 0.0;
 }
 
-// One pixel's products added to the 9 taps' accumulators (rows y - 1, y, y + 1 of the window).
-void accumulate(inout vec4 acc[9], vec4 d, vec3 row0, vec3 row1, vec3 row2) {
-    precise vec4 t0 = acc[0] + d * row0.x;
-    precise vec4 t1 = acc[1] + d * row0.y;
-    precise vec4 t2 = acc[2] + d * row0.z;
-    precise vec4 t3 = acc[3] + d * row1.x;
-    precise vec4 t4 = acc[4] + d * row1.y;
-    precise vec4 t5 = acc[5] + d * row1.z;
-    precise vec4 t6 = acc[6] + d * row2.x;
-    precise vec4 t7 = acc[7] + d * row2.y;
-    precise vec4 t8 = acc[8] + d * row2.z;
-    acc = vec4[9](t0, t1, t2, t3, t4, t5, t6, t7, t8);
+// The output gradient of channels 4h .. 4h + 3 of block ob at pixel `at` (h = 0, 1).
+vec4 da4(uint ob, uint h, uint pix, uint at) {
+    uint o = OB * ob + 4u * h;
+    return vec4(FETCH(da, o * pix + at), FETCH(da, (o + 1u) * pix + at),
+                FETCH(da, (o + 2u) * pix + at), FETCH(da, (o + 3u) * pix + at));
+}
+
+// One pixel's products added to the accumulators of block ob's channels: acc[9 h + tap] holds
+// channels 4h .. 4h + 3 (window rows y - 1, y, y + 1 give taps 0-2, 3-5, 6-8). Written out
+// with constant indices: a dynamically indexed array would live in memory.
+#define ACCUMULATE_HALF(H)                                                                     \
+    {                                                                                          \
+        vec4 d = da4(ob, H, pix, at);                                                          \
+        precise vec4 t0 = acc[9 * H] + d * row0.x;                                             \
+        precise vec4 t1 = acc[9 * H + 1] + d * row0.y;                                         \
+        precise vec4 t2 = acc[9 * H + 2] + d * row0.z;                                         \
+        precise vec4 t3 = acc[9 * H + 3] + d * row1.x;                                         \
+        precise vec4 t4 = acc[9 * H + 4] + d * row1.y;                                         \
+        precise vec4 t5 = acc[9 * H + 5] + d * row1.z;                                         \
+        precise vec4 t6 = acc[9 * H + 6] + d * row2.x;                                         \
+        precise vec4 t7 = acc[9 * H + 7] + d * row2.y;                                         \
+        precise vec4 t8 = acc[9 * H + 8] + d * row2.z;                                         \
+        acc[9 * H] = t0;                                                                       \
+        acc[9 * H + 1] = t1;                                                                   \
+        acc[9 * H + 2] = t2;                                                                   \
+        acc[9 * H + 3] = t3;                                                                   \
+        acc[9 * H + 4] = t4;                                                                   \
+        acc[9 * H + 5] = t5;                                                                   \
+        acc[9 * H + 6] = t6;                                                                   \
+        acc[9 * H + 7] = t7;                                                                   \
+        acc[9 * H + 8] = t8;                                                                   \
+    }
+void accumulate(inout vec4 acc[18], uint ob, uint pix, uint at, vec3 row0, vec3 row1, vec3 row2) {
+    ACCUMULATE_HALF(0u)
+    ACCUMULATE_HALF(1u)
 }
 #endif
 
@@ -106,43 +134,44 @@ void main() {
     uint r = lane / row_lanes;
     uint y_begin = (tile / xtiles) * band;
     uint y_end = min(y_begin + band, h);
-    precise vec4 acc[9];
-    for (uint k = 0u; k < 9u; ++k) acc[k] = vec4(0.0);
+    precise vec4 acc[18];
+    for (uint k = 0u; k < 18u; ++k) acc[k] = vec4(0.0);
     if (x < w && r < rows_per_pass) {
         uint pix = h * w;
-        // The input rows y - 1, y, y + 1 at columns x - 1, x, x + 1; with one row a pass the
-        // window rolls down, so each row is loaded once.
+        // The input rows y - 1, y, y + 1 at columns x - 1, x, x + 1; the window moves down
+        // by rows_per_pass and keeps the rows it still covers.
         // (Separate variants, not a branch: lavapipe runs both sides of a per-lane if.)
 #if NARROW
-        for (uint y = y_begin + r; y < y_end; y += rows_per_pass) {
-            accumulate(acc, da4(ob, pix, y * w + x), input_row(ci, int(y) - 1, x, h, w),
-                       input_row(ci, int(y), x, h, w), input_row(ci, int(y) + 1, x, h, w));
+        uint y = y_begin + r;
+        vec3 row0 = input_row(ci, int(y) - 1, x, h, w);
+        for (; y < y_end; y += rows_per_pass) {
+            vec3 row1 = input_row(ci, int(y), x, h, w);
+            vec3 row2 = input_row(ci, int(y) + 1, x, h, w);
+            accumulate(acc, ob, pix, y * w + x, row0, row1, row2);
+            row0 = rows_per_pass == 2u ? row2 : input_row(ci, int(y + rows_per_pass) - 1, x, h, w);
         }
 #else
         vec3 row0 = input_row(ci, int(y_begin) - 1, x, h, w);
         vec3 row1 = input_row(ci, int(y_begin), x, h, w);
         for (uint y = y_begin; y < y_end; ++y) {
             vec3 row2 = input_row(ci, int(y) + 1, x, h, w);
-            accumulate(acc, da4(ob, pix, y * w + x), row0, row1, row2);
+            accumulate(acc, ob, pix, y * w + x, row0, row1, row2);
             row0 = row1;
             row1 = row2;
         }
 #endif
     }
-    vec4 sums[9];
-    for (uint k = 0u; k < 9u; ++k) sums[k] = group_sum(acc[k]);
-    // Lane j of a group writes the group's sums e = j, j + 8, ... (e = channel * 9 + tap):
-    // 5 stores, each picked by selects (a store is a loop over the lanes, whichever are active).
+    vec4 sums[18];
+    for (uint k = 0u; k < 18u; ++k) sums[k] = group_sum(acc[k]);
+    // Lane j of a group writes output channel j's 9 sums (a store is a loop over the lanes,
+    // whichever are active; each picks its channel by 4 selects, a constant-indexed array).
     uint part = tile * 8u + lane / 8u;
-    for (uint slot = 0u; slot < 5u; ++slot) {
-        uint e = slot * 8u + lane % 8u;
-        float v = 0.0;
-        for (uint c = 0u; c < 4u; ++c) {
-            for (uint k = 0u; k < 9u; ++k) v = c * 9u + k == e ? sums[k][c] : v;
-        }
-        if (e < 36u) {
-            partial[((part * cout + 4u * ob + e / 9u) * cin + ci) * 9u + e % 9u] = v;
-        }
+    uint j = lane % 8u;
+    uint c = j % 4u;
+    for (uint k = 0u; k < 9u; ++k) {
+        vec4 q = j < 4u ? sums[k] : sums[9u + k];
+        float v = c == 0u ? q.x : c == 1u ? q.y : c == 2u ? q.z : q.w;
+        partial[((part * cout + OB * ob + j) * cin + ci) * 9u + k] = v;
     }
 }
 #elif OP == 2
@@ -186,20 +215,31 @@ void main() {
     uint id = (gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x) * 64u + gl_LocalInvocationID.x;
     uint ci = id % cin;
     uint ob = id / cin;
-    if (ob >= cout / 4u) return;
+    if (ob >= cout / OB) return;
     uint pix = h * w;
-    precise vec4 acc[9];
-    for (uint k = 0u; k < 9u; ++k) acc[k] = vec4(0.0);
+    precise vec4 acc[18];
+    for (uint k = 0u; k < 18u; ++k) acc[k] = vec4(0.0);
     for (uint y = 0u; y < h; ++y) {
+        vec3 row0 = input_row(ci, int(y) - 1, 0u, h, w);
+        vec3 row1 = input_row(ci, int(y), 0u, h, w);
+        vec3 row2 = input_row(ci, int(y) + 1, 0u, h, w);
         for (uint x = 0u; x < w; ++x) {
-            accumulate(acc, da4(ob, pix, y * w + x), input_row(ci, int(y) - 1, x, h, w),
-                       input_row(ci, int(y), x, h, w), input_row(ci, int(y) + 1, x, h, w));
+            accumulate(acc, ob, pix, y * w + x, row0, row1, row2);
+            // The window moves one column right: keep the columns it still covers.
+            row0 = vec3(row0.yz, 0.0);
+            row1 = vec3(row1.yz, 0.0);
+            row2 = vec3(row2.yz, 0.0);
+            if (x + 2u < w) {
+                row0.z = input_value(ci, int(y) - 1, x + 2u, h, w);
+                row1.z = input_value(ci, int(y), x + 2u, h, w);
+                row2.z = input_value(ci, int(y) + 1, x + 2u, h, w);
+            }
         }
     }
-    for (uint j = 0u; j < 4u; ++j) {
+    for (uint j = 0u; j < OB; ++j) {
         for (uint k = 0u; k < 9u; ++k) {
-            uint i = pc.u1.x + ((4u * ob + j) * cin + ci) * 9u + k;
-            precise float g = grad[i] + acc[k][j];
+            uint i = pc.u1.x + ((OB * ob + j) * cin + ci) * 9u + k;
+            precise float g = grad[i] + acc[9u * (j / 4u) + k][j % 4u];
             grad[i] = g;
         }
     }

@@ -44,8 +44,10 @@ fn mismatches(a: &[f32], b: &[f32]) -> usize {
 fn gradients_match_the_reference_bit_for_bit() {
     let gpu = gpu();
     // 16 x 272: five column tiles at full size, rows of 272, 136, 68 and 34 pixels against
-    // the 64 lanes; 144 x 64: two bands of rows (128 and 16) at full size.
+    // the 64 lanes; 144 x 64: two bands of rows (128 and 16) at full size, 2 rows a pass at
+    // 72 x 32; 48 x 16: 4 rows a pass.
     for (model, (h, w), k, batch) in [
+        (Model::Direct, (48, 16), 0, 1),
         (Model::Direct, (16, 16), 0, 2),
         (Model::Orvi, (32, 32), 3, 1),
         (Model::Direct, (16, 272), 0, 1),

@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use super::plan::{
     check_target, is_input, plan, relu_slot, transposed_conv, wgrad_tiling, Op, ParamLayout, Slot,
-    WgradTiling,
+    WgradTiling, WGRAD_CHANNEL_BLOCK,
 };
 use super::reference::GROUP;
 use super::{Adamax, TrainError};
@@ -774,7 +774,7 @@ impl Resources {
                             k(Kernel::WgradByChannel),
                             &[self.slot(Slot::Da), self.slot(input), &self.grads],
                             &p,
-                            grid(c.cout / 4 * c.cin),
+                            grid(c.cout / WGRAD_CHANNEL_BLOCK * c.cin),
                         )?;
                     }
                     WgradTiling::Tiles {
@@ -804,7 +804,11 @@ impl Resources {
                             }),
                             &[self.slot(Slot::Da), self.slot(input), &self.partial],
                             &p,
-                            [c.cin as u32, (c.cout / 4) as u32, (xtiles * ytiles) as u32],
+                            [
+                                c.cin as u32,
+                                (c.cout / WGRAD_CHANNEL_BLOCK) as u32,
+                                (xtiles * ytiles) as u32,
+                            ],
                         )?
                         .barrier();
                         let n = c.cout * c.cin * 9;

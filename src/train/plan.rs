@@ -260,6 +260,10 @@ pub fn wgrad_tiling(height: usize, width: usize) -> WgradTiling {
     }
 }
 
+/// Output channels a weight-gradient workgroup (or by-channel invocation) covers; every
+/// convolution's output channels come in multiples of it (the graph's are multiples of 32).
+pub const WGRAD_CHANNEL_BLOCK: usize = 8;
+
 /// Lanes of a tile whose column sums are added in one fixed tree before they are written.
 pub const WGRAD_GROUP_LANES: usize = 8;
 
