@@ -148,7 +148,9 @@ fn kernel_desc(kernel: Kernel) -> PipelineDesc {
         Kernel::WgradPartial | Kernel::WgradPartialNarrow | Kernel::WgradByChannel => {
             vec![(0, TexelFormat::R32F), (1, TexelFormat::R32F)]
         }
-        Kernel::WgradReduce | Kernel::WgradBias => vec![(0, TexelFormat::R32F)],
+        Kernel::WgradReduce | Kernel::WgradBias | Kernel::OptimLayout => {
+            vec![(0, TexelFormat::R32F)]
+        }
         _ => vec![],
     };
     PipelineDesc {
@@ -514,7 +516,8 @@ impl GpuTrainer {
         if update {
             self.step += 1;
             let a = self.adamax;
-            let n = self.res.layout.len;
+            // The layout's length is a multiple of 4 (ParamLayout::of): Adamax takes vec4s.
+            let n = self.res.layout.len / 4;
             let p = push(
                 &[n as u32, 0, 0, 0],
                 &[a.beta1, a.beta2, a.eps, a.corrected_lr(self.step)],
@@ -590,7 +593,7 @@ impl Resources {
                 &self.kernels[&Kernel::OptimLayout],
                 &[&self.params, &self.fwd_w[k], bw.unwrap_or(&self.unused)],
                 &p,
-                grid(c.cout * c.cin * 9),
+                grid(c.cout * c.cin * 9 / 4),
             )?;
             cmds.copy(
                 &self.params,

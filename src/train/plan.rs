@@ -169,7 +169,8 @@ pub fn plan(g: &Graph) -> Vec<Op> {
 }
 
 /// Where each convolution's weight and bias sit in the flat parameter vector (graph order,
-/// weight [out, in, 3, 3] then bias).
+/// weight [out, in, 3, 3] then bias). Every offset and the length are multiples of 4, as
+/// every convolution's output channels are (the optimiser kernels move vec4s).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ParamLayout {
     /// Per convolution: (weight offset, bias offset).
