@@ -48,18 +48,20 @@ fn main() {
     }
     push.extend_from_slice(&[0u8; 8]);
     let mut rows = Vec::new();
-    for (kernel, cols, co) in [
-        (Kernel::WinogradGemmT4c8, 4, 8),
-        (Kernel::WinogradGemmT4c8f, 4, 8),
-        (Kernel::WinogradGemmT2c16f, 2, 16),
-        (Kernel::WinogradGemmT4c4f, 4, 4),
+    for (kernel, cols, co, v_format) in [
+        (Kernel::WinogradGemmT4c8, 4, 8, TexelFormat::R32F),
+        (Kernel::WinogradGemmT4c8f, 4, 8, TexelFormat::R32F),
+        (Kernel::WinogradGemmT2c16f, 2, 16, TexelFormat::R32F),
+        (Kernel::WinogradGemmT4c4f, 4, 4, TexelFormat::R32F),
+        (Kernel::WinogradGemmT4c8v, 4, 8, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT4c16v, 4, 16, TexelFormat::Rgba32F),
     ] {
         let pipeline = ComputePipeline::new(
             &device,
             &PipelineDesc {
                 kernel,
                 bindings: 3,
-                texels: vec![(0, TexelFormat::R32F), (1, TexelFormat::Rgba32F)],
+                texels: vec![(0, v_format), (1, TexelFormat::Rgba32F)],
                 push_constant_bytes: 40,
                 spec: vec![],
             },

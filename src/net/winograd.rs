@@ -20,9 +20,11 @@ pub const TILE: usize = 4;
 /// Positions of the transformed 6 x 6 tile.
 pub const POSITIONS: usize = 36;
 /// GEMM columns (tiles) one workgroup of the GEMM stage covers (64 invocations x 4 columns,
-/// kernels/winograd.comp gemm_t4c8f): the tile count is padded to it.
+/// kernels/winograd.comp gemm_t4c16v): the tile count is padded to it.
 pub const COLUMN_GROUP: usize = 256;
-/// Output channels per GEMM invocation, and the input channels it steps through at a time.
+/// Output channels per GEMM invocation (gemm_t4c16v).
+pub const GEMM_OUT_CHANNELS: usize = 16;
+/// Input channels the GEMM steps through at a time.
 pub const CHANNEL_BLOCK: usize = 8;
 
 /// How a convolution is computed.
@@ -47,7 +49,8 @@ pub fn scratch_bytes(c: &Conv, rows: usize) -> u64 {
 }
 
 /// Whether Winograd can run layer `c` at `precision`: f32 arithmetic (f16 arithmetic keeps the
-/// direct kernel: F(4x4)'s transforms lose too much in f16), channel counts in blocks of 8, at
+/// direct kernel: F(4x4)'s transforms lose too much in f16), input channels in blocks of 8 and
+/// output channels in blocks of 16 (the GEMM's), at
 /// least `min_tiles` tiles (below, the padded GEMM columns waste more than Winograd saves), and
 /// V and M within one storage binding (`max_binding`) and one texel view (`max_texels`).
 pub fn suits(
@@ -60,7 +63,7 @@ pub fn suits(
     let rows = c.cin.max(c.cout);
     precision != Precision::F16Arith
         && c.cin % CHANNEL_BLOCK == 0
-        && c.cout % CHANNEL_BLOCK == 0
+        && c.cout % GEMM_OUT_CHANNELS == 0
         && tiles(c).0 >= min_tiles
         && scratch_bytes(c, rows) <= max_binding
         && scratch_bytes(c, rows) / 4 <= max_texels

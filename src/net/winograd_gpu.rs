@@ -8,7 +8,7 @@ use std::sync::Arc;
 use super::gpu::{conv_push, Variant};
 use super::graph::{Conv, TensorDesc};
 use super::precision::Precision;
-use super::winograd::{self, CHANNEL_BLOCK, COLUMN_GROUP, POSITIONS};
+use super::winograd::{self, COLUMN_GROUP, GEMM_OUT_CHANNELS, POSITIONS};
 use super::NetError;
 use crate::gpu::{Buffer, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, TexelFormat};
 use crate::kernels::Kernel;
@@ -80,10 +80,11 @@ impl WinogradPipelines {
             precision,
             input: build(Kernel::WinogradIn, 2, vec![(0, input_format)])?,
             input_up: build(Kernel::WinogradInUp, 2, vec![(0, input_format)])?,
+            // V through an RGBA32F view: the GEMM fetches 4 adjacent columns at once.
             gemm: build(
-                Kernel::WinogradGemmT4c8f,
+                Kernel::WinogradGemmT4c16v,
                 3,
-                vec![(0, TexelFormat::R32F), (1, TexelFormat::Rgba32F)],
+                vec![(0, TexelFormat::Rgba32F), (1, TexelFormat::Rgba32F)],
             )?,
             output: HashMap::new(),
         })
@@ -129,7 +130,7 @@ impl WinogradPipelines {
         } else {
             Kernel::WinogradIn
         };
-        [input, Kernel::WinogradGemmT4c8f, self.output_kernel()]
+        [input, Kernel::WinogradGemmT4c16v, self.output_kernel()]
     }
 
     /// Records the three dispatches of `c` (input `src`, `res_c` residual channels), with a
@@ -167,7 +168,7 @@ impl WinogradPipelines {
             &[b.v, b.weights, b.m],
             &push,
             [
-                (c.cout / CHANNEL_BLOCK) as u32,
+                (c.cout / GEMM_OUT_CHANNELS) as u32,
                 (tp / COLUMN_GROUP) as u32,
                 POSITIONS as u32,
             ],
