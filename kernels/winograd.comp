@@ -281,11 +281,20 @@ layout(constant_id = 1) const bool RESIDUAL = false;
 layout(constant_id = 2) const bool WRITE_OUT = true;
 layout(constant_id = 3) const bool RELU = true;
 
-layout(set = 0, binding = 0) uniform samplerBuffer m_in;  // [xi][co][t]
+// An invocation does 4 adjacent tiles: M fetched through an RGBA32F view (4 tiles a texel), the
+// outputs stored a tile row (4 pixels) per vec4.
+layout(set = 0, binding = 0) uniform samplerBuffer m_in;  // [xi][co][t], 4-vectors of t
 layout(std430, set = 0, binding = 1) readonly buffer Bias { float bias[]; };
-layout(std430, set = 0, binding = 2) writeonly buffer Out { ST y_out[]; };
+#if PREC != 0
+#define ST4 f16vec4
+#define STORE4(v) f16vec4(clamp((v), -65504.0, 65504.0))
+#else
+#define ST4 vec4
+#define STORE4(v) (v)
+#endif
+layout(std430, set = 0, binding = 2) writeonly buffer Out { ST4 y_out[]; };
 layout(std430, set = 0, binding = 3) writeonly buffer Pooled { ST y_pool[]; };
-layout(std430, set = 0, binding = 4) readonly buffer Residual { ST res[]; };
+layout(std430, set = 0, binding = 4) readonly buffer Residual { ST4 res[]; };
 
 // A^T applied to 6 values.
 void at4(in float m[6], out float r[4]) {
@@ -301,46 +310,57 @@ void at4(in float m[6], out float r[4]) {
 }
 
 void main() {
-    uint t = gl_GlobalInvocationID.x;
+    uint t0 = 4u * gl_GlobalInvocationID.x;
     uint co = gl_WorkGroupID.y;
     uint tw = pc.width / 4u;
-    if (t >= tw * (pc.height / 4u)) return;
-    float m[36];
-    for (uint k = 0u; k < 36u; ++k) m[k] = texelFetch(m_in, int((k * pc.cout + co) * pc.tiles_p + t)).x;
-    // Down the columns (6 x 6 -> 4 x 6), then along the rows (-> 4 x 4).
-    float col[6];
-    float r[4];
-    float mid[24];
-    for (int j = 0; j < 6; ++j) {
-        for (int i = 0; i < 6; ++i) col[i] = m[6 * i + j];
-        at4(col, r);
-        for (int i = 0; i < 4; ++i) mid[6 * i + j] = r[i];
+    uint tiles = tw * (pc.height / 4u);
+    if (t0 >= tiles) return;
+    vec4 m4[36];
+    for (uint k = 0u; k < 36u; ++k) {
+        m4[k] = texelFetch(m_in, int(((k * pc.cout + co) * pc.tiles_p + t0) / 4u));
     }
     uint h = pc.height;
     uint w = pc.width;
-    uint y0 = 4u * (t / tw);
-    uint x0 = 4u * (t % tw);
-    precise float v[16];
-    for (int i = 0; i < 4; ++i) {
-        for (int j = 0; j < 6; ++j) col[j] = mid[6 * i + j];
-        at4(col, r);
-        for (int j = 0; j < 4; ++j) {
-            precise float a = r[j] + bias[co];
-            v[4 * i + j] = RELU ? (a > 0.0 ? a : 0.0) : a;
+    uint y0 = 4u * (t0 / tw);
+    [[unroll]] for (uint q = 0u; q < 4u; ++q) {
+        uint x0 = 4u * ((t0 + q) % tw);
+        // Down the columns (6 x 6 -> 4 x 6), then along the rows (-> 4 x 4).
+        float col[6];
+        float r[4];
+        float mid[24];
+        for (int j = 0; j < 6; ++j) {
+            for (int i = 0; i < 6; ++i) col[i] = m4[6 * i + j][q];
+            at4(col, r);
+            for (int i = 0; i < 4; ++i) mid[6 * i + j] = r[i];
         }
-    }
-    for (uint p = 0u; p < 16u; ++p) {
-        uint y = y0 + p / 4u;
-        uint x = x0 + p % 4u;
-        if (RESIDUAL) v[p] = v[p] + float(res[((co % pc.res_c) * h + y) * w + x]);
-        if (WRITE_OUT) y_out[(co * h + y) * w + x] = STORE(v[p]);
-    }
-    if (POOL) {
-        for (uint q = 0u; q < 4u; ++q) {
-            uint i = 2u * (q / 2u);
-            uint j = 2u * (q % 2u);
-            precise float pooled = ((v[4u * i + j] + v[4u * i + j + 1u]) + (v[4u * i + 4u + j] + v[4u * i + 5u + j])) * 0.25;
-            y_pool[(co * (h / 2u) + y0 / 2u + i / 2u) * (w / 2u) + x0 / 2u + j / 2u] = STORE(pooled);
+        precise float v[16];
+        for (int i = 0; i < 4; ++i) {
+            for (int j = 0; j < 6; ++j) col[j] = mid[6 * i + j];
+            at4(col, r);
+            for (int j = 0; j < 4; ++j) {
+                precise float a = r[j] + bias[co];
+                v[4 * i + j] = RELU ? (a > 0.0 ? a : 0.0) : a;
+            }
+        }
+        for (uint i = 0u; i < 4u; ++i) {
+            uint y = y0 + i;
+            precise vec4 row = vec4(v[4u * i], v[4u * i + 1u], v[4u * i + 2u], v[4u * i + 3u]);
+            if (RESIDUAL) {
+                row = row + vec4(res[(((co % pc.res_c) * h + y) * w + x0) / 4u]);
+                v[4u * i] = row.x;
+                v[4u * i + 1u] = row.y;
+                v[4u * i + 2u] = row.z;
+                v[4u * i + 3u] = row.w;
+            }
+            if (WRITE_OUT) y_out[((co * h + y) * w + x0) / 4u] = STORE4(row);
+        }
+        if (POOL) {
+            for (uint p = 0u; p < 4u; ++p) {
+                uint i = 2u * (p / 2u);
+                uint j = 2u * (p % 2u);
+                precise float pooled = ((v[4u * i + j] + v[4u * i + j + 1u]) + (v[4u * i + 4u + j] + v[4u * i + 5u + j])) * 0.25;
+                y_pool[(co * (h / 2u) + y0 / 2u + i / 2u) * (w / 2u) + x0 / 2u + j / 2u] = STORE(pooled);
+            }
         }
     }
 }

@@ -152,4 +152,23 @@ fn the_wide_layers_take_winograd_and_the_rest_stay_direct() {
         limit,
         texels
     ));
+    // A 2048 x 272 image's fourth level is 256 x 34: 512 tiles, but 34 columns are not whole
+    // groups of 4 tiles (nor whole tiles), so it stays direct; its first level takes Winograd.
+    let tall = Graph::new(Model::Direct, 2048, 272, 0).unwrap();
+    let at = |name: &str| tall.convs.iter().find(|c| c.name == name).unwrap();
+    assert_eq!(at("render.enc4.conv1").width, 34);
+    assert!(!winograd_suits(
+        at("render.enc4.conv1"),
+        Precision::F32,
+        256,
+        1 << 31,
+        1 << 31
+    ));
+    assert!(winograd_suits(
+        at("render.enc1.conv2"),
+        Precision::F32,
+        256,
+        1 << 31,
+        1 << 31
+    ));
 }

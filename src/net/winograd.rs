@@ -22,6 +22,8 @@ pub const POSITIONS: usize = 36;
 /// GEMM columns (tiles) one workgroup of the GEMM stage covers (64 invocations x 4 columns,
 /// kernels/winograd.comp gemm_t4c16v): the tile count is padded to it.
 pub const COLUMN_GROUP: usize = 256;
+/// Adjacent tiles of a row the output transform takes per invocation.
+pub const TRANSFORM_TILES: usize = 4;
 /// Output channels per GEMM invocation (gemm_t4c16v).
 pub const GEMM_OUT_CHANNELS: usize = 16;
 /// Input channels the GEMM steps through at a time.
@@ -50,7 +52,9 @@ pub fn scratch_bytes(c: &Conv, rows: usize) -> u64 {
 
 /// Whether Winograd can run layer `c` at `precision`: f32 arithmetic (f16 arithmetic keeps the
 /// direct kernel: F(4x4)'s transforms lose too much in f16), input channels in blocks of 8 and
-/// output channels in blocks of 16 (the GEMM's), at
+/// output channels in blocks of 16 (the GEMM's), a width in whole groups of 4 tiles and a height
+/// in whole tiles (the output transform takes 4 adjacent tiles of a row at a time; a layer deep in a
+/// network whose width is a multiple of 16 need not be one: 272 gives 34 at the fourth level), at
 /// least `min_tiles` tiles (below, the padded GEMM columns waste more than Winograd saves), and
 /// V and M within one storage binding (`max_binding`) and one texel view (`max_texels`).
 pub fn suits(
@@ -64,6 +68,8 @@ pub fn suits(
     precision != Precision::F16Arith
         && c.cin % CHANNEL_BLOCK == 0
         && c.cout % GEMM_OUT_CHANNELS == 0
+        && c.width % (TRANSFORM_TILES * TILE) == 0
+        && c.height % TILE == 0
         && tiles(c).0 >= min_tiles
         && scratch_bytes(c, rows) <= max_binding
         && scratch_bytes(c, rows) / 4 <= max_texels

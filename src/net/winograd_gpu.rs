@@ -8,7 +8,7 @@ use std::sync::Arc;
 use super::gpu::{conv_push, Variant};
 use super::graph::{Conv, TensorDesc};
 use super::precision::Precision;
-use super::winograd::{self, COLUMN_GROUP, GEMM_OUT_CHANNELS, POSITIONS};
+use super::winograd::{self, COLUMN_GROUP, GEMM_OUT_CHANNELS, POSITIONS, TRANSFORM_TILES};
 use super::NetError;
 use crate::gpu::{Buffer, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, TexelFormat};
 use crate::kernels::Kernel;
@@ -101,7 +101,7 @@ impl WinogradPipelines {
             &PipelineDesc {
                 kernel: self.output_kernel(),
                 bindings: 5,
-                texels: vec![(0, TexelFormat::R32F)],
+                texels: vec![(0, TexelFormat::Rgba32F)],
                 push_constant_bytes: PUSH_BYTES,
                 spec: vec![
                     (0, SpecValue::Bool(v.pool)),
@@ -154,6 +154,8 @@ impl WinogradPipelines {
         let tp = winograd::tiles(c).1;
         let push = conv_push(c, src, res_c, tp);
         let columns = tp as u32 / TRANSFORM_GROUP;
+        // An invocation of the output transform takes TRANSFORM_TILES adjacent tiles.
+        let out_columns = (tp / TRANSFORM_TILES) as u32 / TRANSFORM_GROUP;
         let input = if v.upsample {
             &self.input_up
         } else {
@@ -179,7 +181,7 @@ impl WinogradPipelines {
             output,
             &[b.m, b.bias, b.output, b.pooled, b.residual],
             &push,
-            [columns, c.cout as u32, 1],
+            [out_columns, c.cout as u32, 1],
         )?;
         cmds.barrier().timestamp(stamps, first + 5);
         Ok(())
