@@ -5,7 +5,7 @@
 //! (`src/net/winograd_gpu.rs`). `cargo bench --bench gemm`.
 
 use lfsn::gpu::{
-    Buffer, BufferUsage, Commands, ComputePipeline, PipelineDesc, TexelFormat, Timeline,
+    Buffer, BufferUsage, Commands, ComputePipeline, PipelineDesc, SpecValue, TexelFormat, Timeline,
     TimestampPool,
 };
 use lfsn::kernels::Kernel;
@@ -63,7 +63,8 @@ fn main() {
                 bindings: 3,
                 texels: vec![(0, v_format), (1, TexelFormat::Rgba32F)],
                 push_constant_bytes: 40,
-                spec: vec![],
+                // The workgroup width (kernels/winograd.comp GEMM stage): 64 lanes.
+                spec: vec![(8, SpecValue::U32(64))],
             },
         )
         .unwrap();

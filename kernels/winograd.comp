@@ -46,7 +46,12 @@
 #define STORE(v) (v)
 #endif
 
+#if STAGE == 1
+// The GEMM's workgroup width: 64, or 16 for small layers (src/net/winograd.rs gemm_lanes).
+layout(local_size_x_id = 8, local_size_y = 1, local_size_z = 1) in;
+#else
 layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
+#endif
 
 layout(push_constant) uniform Push {
     uint cin;
@@ -219,9 +224,9 @@ void main() {
     uint cb = gl_WorkGroupID.x;
     uint xi = gl_WorkGroupID.z;
 #if VEC4
-    uint t0 = (gl_WorkGroupID.y * 64u + gl_LocalInvocationID.x) * 4u;
+    uint t0 = (gl_WorkGroupID.y * gl_WorkGroupSize.x + gl_LocalInvocationID.x) * 4u;
 #else
-    uint t0 = gl_WorkGroupID.y * 64u * COLS + gl_LocalInvocationID.x;
+    uint t0 = gl_WorkGroupID.y * gl_WorkGroupSize.x * COLS + gl_LocalInvocationID.x;
 #endif
     precise vec4 acc[COLS][CO / 4];
     [[unroll]] for (int i = 0; i < COLS; ++i) {
@@ -244,7 +249,7 @@ void main() {
             b = float[4](b4.x, b4.y, b4.z, b4.w);
 #else
             [[unroll]] for (int i = 0; i < COLS; ++i) {
-                b[i] = texelFetch(v_in, int(vbase + (ci0 + k) * pc.tiles_p + 64u * i)).x;
+                b[i] = texelFetch(v_in, int(vbase + (ci0 + k) * pc.tiles_p + gl_WorkGroupSize.x * i)).x;
             }
 #endif
             [[unroll]] for (int j = 0; j < CO / 4; ++j) {
@@ -268,7 +273,7 @@ void main() {
     [[unroll]] for (int i = 0; i < COLS; ++i) {
         [[unroll]] for (uint q = 0u; q < CO; ++q) {
             uint co = CO * cb + q;
-            m_out[(xi * pc.cout + co) * pc.tiles_p + t0 + 64u * i] = acc[i][q / 4u][q % 4u];
+            m_out[(xi * pc.cout + co) * pc.tiles_p + t0 + gl_WorkGroupSize.x * i] = acc[i][q / 4u][q % 4u];
         }
     }
 #endif

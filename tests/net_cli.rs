@@ -7,6 +7,8 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::process::Output;
 
+use lfsn::net::{winograd_suits, Graph, Model, Precision, WINOGRAD_MIN_TILES};
+
 fn dir() -> PathBuf {
     let d = std::env::temp_dir().join(format!("lfsn-net-cli-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
@@ -23,6 +25,22 @@ fn json(o: &Output) -> serde_json::Value {
 
 fn p(path: &std::path::Path) -> &str {
     path.to_str().unwrap()
+}
+
+/// Dispatches of one synthesis at `size`: one per direct conv, three per Winograd conv (the
+/// engine's threshold; these layers are far inside any binding limit).
+fn dispatches(model: Model, size: usize, rvi: usize, precision: Precision) -> usize {
+    let g = Graph::new(model, size, size, rvi).unwrap();
+    g.convs
+        .iter()
+        .map(|c| {
+            if winograd_suits(c, precision, WINOGRAD_MIN_TILES, u64::MAX, u64::MAX) {
+                3
+            } else {
+                1
+            }
+        })
+        .sum()
 }
 
 #[test]
@@ -76,7 +94,14 @@ fn init_weights_synth_from_inputs_and_profile() {
             "--json",
         ]));
         assert_eq!(v["precision"], precision);
-        assert_eq!(v["kernels"], 20);
+        let p = if precision == "f32" {
+            Precision::F32
+        } else {
+            Precision::F16
+        };
+        // 20 convolutions, the three at 32 x 32 Winograd.
+        assert_eq!(dispatches(Model::Direct, 32, 0, p), 26);
+        assert_eq!(v["kernels"], dispatches(Model::Direct, 32, 0, p));
         assert!(v["timings"]["synth_gpu_ms"].as_f64().unwrap() > 0.0);
         for name in [
             "view_00_00.png",
@@ -88,22 +113,26 @@ fn init_weights_synth_from_inputs_and_profile() {
             assert!(out.join(name).exists(), "{name}");
         }
     }
-    // The reference backend gives the same light field as Vulkan in f32.
+    // The reference backend gives the same light field as Vulkan in f32 with every conv direct
+    // (the reference backend has no device to plan Winograd for).
     let dump_ref = dir().join("lf-ref.safetensors");
-    json(&run(&[
-        "synth",
-        "--weights",
-        p(&w),
-        "--inputs",
-        p(&inputs),
-        "--precision",
-        "f32",
-        "--out",
-        p(&out),
-        "--dump",
-        p(&dump_ref),
-        "--json",
-    ]));
+    json(&common::lfsn_output_with(
+        &[
+            "synth",
+            "--weights",
+            p(&w),
+            "--inputs",
+            p(&inputs),
+            "--precision",
+            "f32",
+            "--out",
+            p(&out),
+            "--dump",
+            p(&dump_ref),
+            "--json",
+        ],
+        &[("LFSN_WINOGRAD", "off")],
+    ));
     json(&run(&[
         "synth",
         "--weights",
@@ -141,14 +170,15 @@ fn init_weights_synth_from_inputs_and_profile() {
         "--json",
     ]));
     let kernels = v["kernels"].as_array().unwrap();
-    assert_eq!(kernels.len(), 20);
+    let n = dispatches(Model::Direct, 32, 0, Precision::F32);
+    assert_eq!(kernels.len(), n);
     assert!(kernels
         .iter()
         .all(|k| k["ms"].as_f64().unwrap() > 0.0 && k["gflops"].as_f64().unwrap() > 0.0));
     let t: serde_json::Value = serde_json::from_slice(&std::fs::read(&trace).unwrap()).unwrap();
-    assert_eq!(t["traceEvents"].as_array().unwrap().len(), 20);
+    assert_eq!(t["traceEvents"].as_array().unwrap().len(), n);
     assert_eq!(t["traceEvents"][0]["ph"], "X");
-    // At 64 x 64 the 64 x 64 layers run Winograd: three dispatches each, all listed.
+    // At 64 x 64 the layers of 32 x 32 and more run Winograd: three dispatches each, all listed.
     let v = json(&run(&[
         "profile",
         "--model",
@@ -208,7 +238,7 @@ fn synth_from_a_scene_with_a_volume_branch() {
         "--json",
     ]));
     assert_eq!(v["model"], "orvi");
-    assert_eq!(v["kernels"], 40);
+    assert_eq!(v["kernels"], dispatches(Model::Orvi, 32, 4, Precision::F16));
     assert!(v["timings"]["render_ms"].as_f64().unwrap() > 0.0);
     assert!(v["timings"]["rank_ms"].as_f64().unwrap() > 0.0);
     assert!(out.join("view_03_02.png").exists());

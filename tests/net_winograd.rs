@@ -9,7 +9,7 @@ mod common;
 use common::pseudo_random;
 use lfsn::net::{
     reference_conv, upsample, winograd_conv, winograd_suits, winograd_weights, Conv, Graph, Input,
-    Model, Precision,
+    Model, Precision, WINOGRAD_MIN_TILES,
 };
 
 fn layer(cin: usize, cout: usize, size: usize, pool: bool, residual: bool) -> Conv {
@@ -131,13 +131,14 @@ fn the_wide_layers_take_winograd_and_the_rest_stay_direct() {
     let chosen: Vec<&str> = g
         .convs
         .iter()
-        .filter(|c| winograd_suits(c, Precision::F32, 256, limit, texels))
+        .filter(|c| winograd_suits(c, Precision::F32, WINOGRAD_MIN_TILES, limit, texels))
         .map(|c| c.name.as_str())
         .collect();
-    // Every layer of 64 x 64 pixels and more, the 16-channel first conv included.
-    assert_eq!(chosen.len(), 13, "{chosen:?}");
+    // Every layer of 32 x 32 pixels and more, the 16-channel first conv included.
+    assert_eq!(chosen.len(), 18, "{chosen:?}");
     assert!(chosen.contains(&"render.dec1.conv3"));
-    assert!(!chosen.contains(&"render.enc4.conv1"));
+    assert!(chosen.contains(&"render.enc4.conv1"));
+    assert!(!chosen.contains(&"render.dec4.conv1"));
     for c in &g.convs {
         assert!(!winograd_suits(c, Precision::F16Arith, 1, limit, texels));
     }

@@ -25,9 +25,11 @@ use crate::kernels::Kernel;
 /// Output channels one invocation of conv3x3.comp computes (it divides every layer's).
 pub const CHANNELS_PER_INVOCATION: u32 = 4;
 
-/// The default Winograd threshold: layers of 64 x 64 pixels and more. Below, the GEMM's
-/// columns (padded to 256 tiles) are mostly padding.
-pub const WINOGRAD_MIN_TILES: usize = 256;
+/// The default Winograd threshold: layers of 32 x 32 pixels and more (64 tiles, one GEMM
+/// workgroup of 16 lanes; at 256 x 256 LFSN-Direct's five 32 x 32 layers take 37-51 ms with
+/// Winograd against 94-117 ms direct, `LFSN_WINOGRAD=64` against `=256` in `lfsn profile`).
+/// Below, the GEMM's columns would be mostly padding.
+pub const WINOGRAD_MIN_TILES: usize = 64;
 
 /// Tile sizes of the conv kernel (specialization constants) and where Winograd takes over,
 /// per device kind.

@@ -19,9 +19,17 @@ use super::precision::Precision;
 pub const TILE: usize = 4;
 /// Positions of the transformed 6 x 6 tile.
 pub const POSITIONS: usize = 36;
-/// GEMM columns (tiles) one workgroup of the GEMM stage covers (64 invocations x 4 columns,
-/// kernels/winograd.comp gemm_t4c16v): the tile count is padded to it.
-pub const COLUMN_GROUP: usize = 256;
+/// Columns (tiles) one GEMM invocation covers (kernels/winograd.comp gemm_t4c16v).
+pub const GEMM_COLUMNS: usize = 4;
+/// Invocations per GEMM workgroup: 64, or 16 for layers of fewer than 256 tiles, so that a
+/// 32 x 32 layer's 64 tiles are not padded to 256 columns.
+pub fn gemm_lanes(tile_count: usize) -> usize {
+    if tile_count >= 256 {
+        64
+    } else {
+        16
+    }
+}
 /// Adjacent tiles of a row the output transform takes per invocation.
 pub const TRANSFORM_TILES: usize = 4;
 /// Output channels per GEMM invocation (gemm_t4c16v).
@@ -39,10 +47,10 @@ pub enum Algo {
     Winograd,
 }
 
-/// Tiles of a layer and the padded GEMM columns.
+/// Tiles of a layer and the GEMM columns, padded to whole workgroups of the GEMM.
 pub fn tiles(c: &Conv) -> (usize, usize) {
     let t = (c.height / TILE) * (c.width / TILE);
-    (t, t.next_multiple_of(COLUMN_GROUP))
+    (t, t.next_multiple_of(GEMM_COLUMNS * gemm_lanes(t)))
 }
 
 /// Bytes of V (`cin` rows) or M (`cout` rows) of a layer: 36 x rows x padded tiles, f32.

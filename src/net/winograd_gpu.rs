@@ -8,7 +8,7 @@ use std::sync::Arc;
 use super::gpu::{conv_push, Variant};
 use super::graph::{Conv, TensorDesc};
 use super::precision::Precision;
-use super::winograd::{self, COLUMN_GROUP, GEMM_OUT_CHANNELS, POSITIONS, TRANSFORM_TILES};
+use super::winograd::{self, GEMM_COLUMNS, GEMM_OUT_CHANNELS, POSITIONS, TRANSFORM_TILES};
 use super::NetError;
 use crate::gpu::{Buffer, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, TexelFormat};
 use crate::kernels::Kernel;
@@ -17,6 +17,8 @@ use crate::kernels::Kernel;
 const TRANSFORM_GROUP: u32 = 64;
 /// Bytes of the push constants (the struct of kernels/winograd.comp).
 const PUSH_BYTES: u32 = 40;
+/// The GEMM stage's specialization constant for its workgroup width (kernels/winograd.comp).
+const GEMM_LANES_ID: u32 = 8;
 
 /// U [36][cout][cin] as the GEMM stage reads it: 4-vectors of output channels,
 /// [36][cout / 4][cin][4].
@@ -39,7 +41,9 @@ pub(crate) struct WinogradPipelines {
     precision: Precision,
     input: ComputePipeline,
     input_up: ComputePipeline,
-    gemm: ComputePipeline,
+    /// The GEMM with workgroups of 64 invocations, and of 16 (`winograd::gemm_lanes`).
+    gemm_wide: ComputePipeline,
+    gemm_narrow: ComputePipeline,
     output: HashMap<(bool, bool, bool), ComputePipeline>,
 }
 
@@ -75,17 +79,27 @@ impl WinogradPipelines {
                 },
             )
         };
+        // V through an RGBA32F view: the GEMM fetches 4 adjacent columns at once. Its
+        // workgroup width (winograd::gemm_lanes) is a specialization constant.
+        let gemm = |lanes: u32| {
+            ComputePipeline::new(
+                device,
+                &PipelineDesc {
+                    kernel: Kernel::WinogradGemmT4c16v,
+                    bindings: 3,
+                    texels: vec![(0, TexelFormat::Rgba32F), (1, TexelFormat::Rgba32F)],
+                    push_constant_bytes: PUSH_BYTES,
+                    spec: vec![(GEMM_LANES_ID, SpecValue::U32(lanes))],
+                },
+            )
+        };
         Ok(WinogradPipelines {
             device: device.clone(),
             precision,
             input: build(Kernel::WinogradIn, 2, vec![(0, input_format)])?,
             input_up: build(Kernel::WinogradInUp, 2, vec![(0, input_format)])?,
-            // V through an RGBA32F view: the GEMM fetches 4 adjacent columns at once.
-            gemm: build(
-                Kernel::WinogradGemmT4c16v,
-                3,
-                vec![(0, TexelFormat::Rgba32F), (1, TexelFormat::Rgba32F)],
-            )?,
+            gemm_wide: gemm(64)?,
+            gemm_narrow: gemm(16)?,
             output: HashMap::new(),
         })
     }
@@ -151,11 +165,17 @@ impl WinogradPipelines {
             .ok_or_else(|| {
                 NetError::Invalid(format!("{}: no Winograd pipeline was prepared", c.name))
             })?;
-        let tp = winograd::tiles(c).1;
+        let (t, tp) = winograd::tiles(c);
+        let lanes = winograd::gemm_lanes(t);
+        let gemm = if lanes == 64 {
+            &self.gemm_wide
+        } else {
+            &self.gemm_narrow
+        };
         let push = conv_push(c, src, res_c, tp);
-        let columns = tp as u32 / TRANSFORM_GROUP;
+        let columns = (tp as u32).div_ceil(TRANSFORM_GROUP);
         // An invocation of the output transform takes TRANSFORM_TILES adjacent tiles.
-        let out_columns = (tp / TRANSFORM_TILES) as u32 / TRANSFORM_GROUP;
+        let out_columns = ((tp / TRANSFORM_TILES) as u32).div_ceil(TRANSFORM_GROUP);
         let input = if v.upsample {
             &self.input_up
         } else {
@@ -166,12 +186,12 @@ impl WinogradPipelines {
         cmds.barrier().timestamp(stamps, first + 1);
         cmds.timestamp(stamps, first + 2);
         cmds.dispatch(
-            &self.gemm,
+            gemm,
             &[b.v, b.weights, b.m],
             &push,
             [
                 (c.cout / GEMM_OUT_CHANNELS) as u32,
-                (tp / COLUMN_GROUP) as u32,
+                (tp / (GEMM_COLUMNS * lanes)) as u32,
                 POSITIONS as u32,
             ],
         )?;

@@ -209,9 +209,15 @@ pub fn scratch_dir(test: &str, name: &str) -> std::path::PathBuf {
 
 /// Runs the `lfsn` command with the validation layer on.
 pub fn lfsn_output(args: &[&str]) -> std::process::Output {
+    lfsn_output_with(args, &[])
+}
+
+/// `lfsn_output` with extra environment variables.
+pub fn lfsn_output_with(args: &[&str], env: &[(&str, &str)]) -> std::process::Output {
     std::process::Command::new(env!("CARGO_BIN_EXE_lfsn"))
         .args(args)
         .env("LFSN_VALIDATION", "1")
+        .envs(env.iter().copied())
         .output()
         .unwrap()
 }
