@@ -769,8 +769,9 @@ pub(crate) fn record_conv(
     Ok(())
 }
 
-/// The precision whose kernels run fastest on `device`: LFSN-Direct at 64 x 64 timed once per
-/// supported precision after a warm-up run (remembered per device for the process).
+/// The precision whose kernels run fastest on `device`: LFSN-Direct at 64 x 64, the best of 3
+/// timed runs per supported precision after a warm-up run (one run alone picks by the noise of
+/// a shared machine), remembered per device for the process.
 pub fn fastest_precision(device: &Arc<Device>) -> Result<Precision, NetError> {
     static CHOSEN: std::sync::Mutex<Option<(String, Precision)>> = std::sync::Mutex::new(None);
     let name = device.caps().name.clone();
@@ -789,7 +790,10 @@ pub fn fastest_precision(device: &Arc<Device>) -> Result<Precision, NetError> {
             continue;
         };
         net.run(&corners, None)?;
-        let ms: f64 = net.run(&corners, None)?.1.iter().map(|t| t.ms).sum();
+        let mut ms = f64::INFINITY;
+        for _ in 0..3 {
+            ms = ms.min(net.run(&corners, None)?.1.iter().map(|t| t.ms).sum());
+        }
         if ms < best.0 {
             best = (ms, p);
         }
