@@ -55,6 +55,7 @@ fn main() {
         (Kernel::WinogradGemmT4c4f, 4, 4, TexelFormat::R32F),
         (Kernel::WinogradGemmT4c8v, 4, 8, TexelFormat::Rgba32F),
         (Kernel::WinogradGemmT4c16v, 4, 16, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT8c8v, 8, 8, TexelFormat::Rgba32F),
     ] {
         let pipeline = ComputePipeline::new(
             &device,

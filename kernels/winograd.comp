@@ -1,5 +1,5 @@
 #version 460
-// variants: in=STAGE:0 in_up=STAGE:0,UPSAMPLE:1 gemm_t4c8=STAGE:1,COLS:4,CO:8 gemm_t4c8f=STAGE:1,COLS:4,CO:8,UFETCH:1 gemm_t2c16f=STAGE:1,COLS:2,CO:16,UFETCH:1 gemm_t4c4f=STAGE:1,COLS:4,CO:4,UFETCH:1 gemm_t4c8v=STAGE:1,COLS:4,CO:8,UFETCH:1,VEC4:1 gemm_t4c16v=STAGE:1,COLS:4,CO:16,UFETCH:1,VEC4:1 out_f32=STAGE:2,PREC:0 out_f16=STAGE:2,PREC:1
+// variants: in=STAGE:0 in_up=STAGE:0,UPSAMPLE:1 gemm_t4c8=STAGE:1,COLS:4,CO:8 gemm_t4c8f=STAGE:1,COLS:4,CO:8,UFETCH:1 gemm_t2c16f=STAGE:1,COLS:2,CO:16,UFETCH:1 gemm_t4c4f=STAGE:1,COLS:4,CO:4,UFETCH:1 gemm_t4c8v=STAGE:1,COLS:4,CO:8,UFETCH:1,VEC4:1 gemm_t4c16v=STAGE:1,COLS:4,CO:16,UFETCH:1,VEC4:1 gemm_t8c8v=STAGE:1,COLS:8,CO:8,UFETCH:1,VEC4:1 out_f32=STAGE:2,PREC:0 out_f16=STAGE:2,PREC:1
 //
 // Winograd F(4x4, 3x3) for the wide layers of the LFSN networks (src/net/winograd.rs chooses
 // them): the same fused conv3x3 + bias + ReLU (+ pooling, residual, upsampled input) as
@@ -202,16 +202,19 @@ void main() {
 // An invocation holds COLS columns t (64 apart) x CO output channels as accumulators; per input
 // channel it fetches its COLS values of V and the CO values of U (the same for the whole
 // subgroup). Workgroups: x the block of CO output channels (fastest, so consecutive workgroups
-// read the same V columns while they are in cache), y the group of 64 x COLS columns, z the
+// read the same V columns while they are in cache), y the group of (workgroup width) x COLS
+// columns, z the
 // position xi. UFETCH=0 shares U the way conv3x3.comp shares its weights instead: per 8 input
 // channels each lane fetches one 4-vector and subgroupBroadcast hands them round. On lavapipe
 // that is 1.6x slower (a broadcast is a loop over the lanes there, a fetch one gather; the
 // multiply-adds cost little beside either): benches/gemm.rs compares the blockings, the engine
-// runs gemm_t4c16v (below; 1.2-1.3x gemm_t4c8f's GFLOP/s there, 1.1x gemm_t4c8v's).
-// VEC4 (with COLS = 4): a lane's 4 columns are adjacent, so one fetch through an RGBA32F view
-// of V brings all 4 and one vec4 store per output channel writes M (a store is a loop over the
-// lanes on lavapipe, a fetch one gather): 1 V fetch per input channel instead of 4, 8 stores
-// instead of 32. The sums are the same (ci upwards from 0 per column), so is the reference.
+// runs gemm_t4c16v (below; 1.2-1.3x gemm_t4c8f's GFLOP/s there, 1.1x gemm_t4c8v's; gemm_t8c8v
+// is 1.06x faster still but its 512-column workgroups would pad a 64 x 64 layer's 256 tiles).
+// VEC4 (COLS a multiple of 4): a lane's columns are adjacent, so one fetch through an RGBA32F
+// view of V brings 4 and one vec4 store per output channel writes 4 of M (a store is a loop over
+// the lanes on lavapipe, a fetch one gather): with COLS = 4 1 V fetch per input channel instead
+// of 4, and a quarter of the stores. The sums are the same (ci upwards from 0 per column), so is
+// the reference.
 layout(set = 0, binding = 0) uniform samplerBuffer v_in;  // [xi][ci][t] (VEC4: 4-vectors of t)
 layout(set = 0, binding = 1) uniform samplerBuffer u_in;  // [xi][co / 4][ci], 4-vectors
 #if VEC4
@@ -224,7 +227,7 @@ void main() {
     uint cb = gl_WorkGroupID.x;
     uint xi = gl_WorkGroupID.z;
 #if VEC4
-    uint t0 = (gl_WorkGroupID.y * gl_WorkGroupSize.x + gl_LocalInvocationID.x) * 4u;
+    uint t0 = (gl_WorkGroupID.y * gl_WorkGroupSize.x + gl_LocalInvocationID.x) * COLS;
 #else
     uint t0 = gl_WorkGroupID.y * gl_WorkGroupSize.x * COLS + gl_LocalInvocationID.x;
 #endif
@@ -245,8 +248,13 @@ void main() {
         [[unroll]] for (uint k = 0u; k < 8u; ++k) {
             float b[COLS];
 #if VEC4
-            vec4 b4 = texelFetch(v_in, int((vbase + (ci0 + k) * pc.tiles_p) / 4u));
-            b = float[4](b4.x, b4.y, b4.z, b4.w);
+            [[unroll]] for (int i = 0; i < COLS / 4; ++i) {
+                vec4 b4 = texelFetch(v_in, int((vbase + (ci0 + k) * pc.tiles_p) / 4u) + i);
+                b[4 * i] = b4.x;
+                b[4 * i + 1] = b4.y;
+                b[4 * i + 2] = b4.z;
+                b[4 * i + 3] = b4.w;
+            }
 #else
             [[unroll]] for (int i = 0; i < COLS; ++i) {
                 b[i] = texelFetch(v_in, int(vbase + (ci0 + k) * pc.tiles_p + gl_WorkGroupSize.x * i)).x;
@@ -265,9 +273,11 @@ void main() {
 #if VEC4
     [[unroll]] for (uint q = 0u; q < CO; ++q) {
         uint co = CO * cb + q;
-        m_out[((xi * pc.cout + co) * pc.tiles_p + t0) / 4u] =
-            vec4(acc[0][q / 4u][q % 4u], acc[1][q / 4u][q % 4u], acc[2][q / 4u][q % 4u],
-                 acc[3][q / 4u][q % 4u]);
+        [[unroll]] for (int i = 0; i < COLS / 4; ++i) {
+            m_out[((xi * pc.cout + co) * pc.tiles_p + t0) / 4u + i] =
+                vec4(acc[4 * i][q / 4u][q % 4u], acc[4 * i + 1][q / 4u][q % 4u],
+                     acc[4 * i + 2][q / 4u][q % 4u], acc[4 * i + 3][q / 4u][q % 4u]);
+        }
     }
 #else
     [[unroll]] for (int i = 0; i < COLS; ++i) {
