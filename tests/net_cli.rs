@@ -116,39 +116,29 @@ fn init_weights_synth_from_inputs_and_profile() {
     // The reference backend gives the same light field as Vulkan in f32 with every conv direct
     // (the reference backend has no device to plan Winograd for).
     let dump_ref = dir().join("lf-ref.safetensors");
-    json(&common::lfsn_output_with(
-        &[
-            "synth",
-            "--weights",
-            p(&w),
-            "--inputs",
-            p(&inputs),
-            "--precision",
-            "f32",
-            "--out",
-            p(&out),
-            "--dump",
-            p(&dump_ref),
-            "--json",
-        ],
-        &[("LFSN_WINOGRAD", "off")],
-    ));
-    json(&run(&[
-        "synth",
-        "--weights",
-        p(&w),
-        "--inputs",
-        p(&inputs),
-        "--precision",
-        "f32",
-        "--backend",
-        "reference",
-        "--out",
-        p(&out),
-        "--dump",
-        p(&dump),
-        "--json",
-    ]));
+    let synth_f32 = |backend: &str, dump: &std::path::Path, env: &[(&str, &str)]| {
+        json(&common::lfsn_output_with(
+            &[
+                "synth",
+                "--weights",
+                p(&w),
+                "--inputs",
+                p(&inputs),
+                "--precision",
+                "f32",
+                "--backend",
+                backend,
+                "--out",
+                p(&out),
+                "--dump",
+                p(dump),
+                "--json",
+            ],
+            env,
+        ))
+    };
+    synth_f32("vulkan", &dump_ref, &[("LFSN_WINOGRAD", "off")]);
+    synth_f32("reference", &dump, &[]);
     assert_eq!(
         std::fs::read(&dump).unwrap(),
         std::fs::read(&dump_ref).unwrap()
