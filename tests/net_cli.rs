@@ -78,8 +78,9 @@ fn init_weights_synth_from_inputs_and_profile() {
     .unwrap();
     let out = dir().join("lf");
     let dump = dir().join("lf.safetensors");
-    for precision in ["f32", "f16"] {
-        let v = json(&run(&[
+    // `lfsn synth` from the inputs at `precision`, `extra` arguments (a backend) and environment.
+    let synth = |precision: &str, extra: &[&str], dump: &std::path::Path, env: &[(&str, &str)]| {
+        let mut args = vec![
             "synth",
             "--weights",
             p(&w),
@@ -90,18 +91,23 @@ fn init_weights_synth_from_inputs_and_profile() {
             "--out",
             p(&out),
             "--dump",
-            p(&dump),
+            p(dump),
             "--json",
-        ]));
+        ];
+        args.extend_from_slice(extra);
+        json(&common::lfsn_output_with(&args, env))
+    };
+    for precision in ["f32", "f16"] {
+        let v = synth(precision, &[], &dump, &[]);
         assert_eq!(v["precision"], precision);
-        let p = if precision == "f32" {
+        let prec = if precision == "f32" {
             Precision::F32
         } else {
             Precision::F16
         };
         // 20 convolutions, the three at 32 x 32 Winograd.
-        assert_eq!(dispatches(Model::Direct, 32, 0, p), 26);
-        assert_eq!(v["kernels"], dispatches(Model::Direct, 32, 0, p));
+        assert_eq!(dispatches(Model::Direct, 32, 0, prec), 26);
+        assert_eq!(v["kernels"], dispatches(Model::Direct, 32, 0, prec));
         assert!(v["timings"]["synth_gpu_ms"].as_f64().unwrap() > 0.0);
         for name in [
             "view_00_00.png",
@@ -116,29 +122,13 @@ fn init_weights_synth_from_inputs_and_profile() {
     // The reference backend gives the same light field as Vulkan in f32 with every conv direct
     // (the reference backend has no device to plan Winograd for).
     let dump_ref = dir().join("lf-ref.safetensors");
-    let synth_f32 = |backend: &str, dump: &std::path::Path, env: &[(&str, &str)]| {
-        json(&common::lfsn_output_with(
-            &[
-                "synth",
-                "--weights",
-                p(&w),
-                "--inputs",
-                p(&inputs),
-                "--precision",
-                "f32",
-                "--backend",
-                backend,
-                "--out",
-                p(&out),
-                "--dump",
-                p(dump),
-                "--json",
-            ],
-            env,
-        ))
-    };
-    synth_f32("vulkan", &dump_ref, &[("LFSN_WINOGRAD", "off")]);
-    synth_f32("reference", &dump, &[]);
+    synth(
+        "f32",
+        &["--backend", "vulkan"],
+        &dump_ref,
+        &[("LFSN_WINOGRAD", "off")],
+    );
+    synth("f32", &["--backend", "reference"], &dump, &[]);
     assert_eq!(
         std::fs::read(&dump).unwrap(),
         std::fs::read(&dump_ref).unwrap()

@@ -21,13 +21,16 @@ pub const TILE: usize = 4;
 pub const POSITIONS: usize = 36;
 /// Columns (tiles) one GEMM invocation covers (kernels/winograd.comp gemm_t4c16v).
 pub const GEMM_COLUMNS: usize = 4;
-/// Invocations per GEMM workgroup: 64, or 16 for layers of fewer than 256 tiles, so that a
-/// 32 x 32 layer's 64 tiles are not padded to 256 columns.
+/// The GEMM's two workgroup widths (invocations).
+pub const GEMM_LANES_WIDE: usize = 64;
+pub const GEMM_LANES_NARROW: usize = 16;
+/// Invocations per GEMM workgroup: wide, or narrow for layers of fewer than a wide workgroup's
+/// columns (256 tiles), so that a 32 x 32 layer's 64 tiles are not padded to 256 columns.
 pub fn gemm_lanes(tile_count: usize) -> usize {
-    if tile_count >= 256 {
-        64
+    if tile_count >= GEMM_COLUMNS * GEMM_LANES_WIDE {
+        GEMM_LANES_WIDE
     } else {
-        16
+        GEMM_LANES_NARROW
     }
 }
 /// Adjacent tiles of a row the output transform takes per invocation.

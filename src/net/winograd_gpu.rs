@@ -8,7 +8,10 @@ use std::sync::Arc;
 use super::gpu::{conv_push, Variant};
 use super::graph::{Conv, TensorDesc};
 use super::precision::Precision;
-use super::winograd::{self, GEMM_COLUMNS, GEMM_OUT_CHANNELS, POSITIONS, TRANSFORM_TILES};
+use super::winograd::{
+    self, GEMM_COLUMNS, GEMM_LANES_NARROW, GEMM_LANES_WIDE, GEMM_OUT_CHANNELS, POSITIONS,
+    TRANSFORM_TILES,
+};
 use super::NetError;
 use crate::gpu::{Buffer, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, TexelFormat};
 use crate::kernels::Kernel;
@@ -41,7 +44,7 @@ pub(crate) struct WinogradPipelines {
     precision: Precision,
     input: ComputePipeline,
     input_up: ComputePipeline,
-    /// The GEMM with workgroups of 64 invocations, and of 16 (`winograd::gemm_lanes`).
+    /// The GEMM with wide and with narrow workgroups (`winograd::gemm_lanes`).
     gemm_wide: ComputePipeline,
     gemm_narrow: ComputePipeline,
     output: HashMap<(bool, bool, bool), ComputePipeline>,
@@ -81,7 +84,7 @@ impl WinogradPipelines {
         };
         // V through an RGBA32F view: the GEMM fetches 4 adjacent columns at once. Its
         // workgroup width (winograd::gemm_lanes) is a specialization constant.
-        let gemm = |lanes: u32| {
+        let gemm = |lanes: usize| {
             ComputePipeline::new(
                 device,
                 &PipelineDesc {
@@ -89,7 +92,7 @@ impl WinogradPipelines {
                     bindings: 3,
                     texels: vec![(0, TexelFormat::Rgba32F), (1, TexelFormat::Rgba32F)],
                     push_constant_bytes: PUSH_BYTES,
-                    spec: vec![(GEMM_LANES_ID, SpecValue::U32(lanes))],
+                    spec: vec![(GEMM_LANES_ID, SpecValue::U32(lanes as u32))],
                 },
             )
         };
@@ -98,8 +101,8 @@ impl WinogradPipelines {
             precision,
             input: build(Kernel::WinogradIn, 2, vec![(0, input_format)])?,
             input_up: build(Kernel::WinogradInUp, 2, vec![(0, input_format)])?,
-            gemm_wide: gemm(64)?,
-            gemm_narrow: gemm(16)?,
+            gemm_wide: gemm(GEMM_LANES_WIDE)?,
+            gemm_narrow: gemm(GEMM_LANES_NARROW)?,
             output: HashMap::new(),
         })
     }
@@ -167,7 +170,7 @@ impl WinogradPipelines {
             })?;
         let (t, tp) = winograd::tiles(c);
         let lanes = winograd::gemm_lanes(t);
-        let gemm = if lanes == 64 {
+        let gemm = if lanes == GEMM_LANES_WIDE {
             &self.gemm_wide
         } else {
             &self.gemm_narrow
