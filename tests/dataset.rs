@@ -227,3 +227,52 @@ fn bad_dataset_arguments_are_errors() {
         .unwrap();
     assert!(String::from_utf8_lossy(&o.stderr).contains("/no/scene.toml"));
 }
+
+/// Every inspection plane keeps at least MIN_KEPT of what the transfer function shows (the MNI
+/// data sets' planes 62, 218 and 248 once clipped away the whole head: all-black light fields,
+/// which bilinear blending reproduces exactly); a plane whose first draw kept enough is the one
+/// it was before the check.
+#[test]
+fn every_inspection_plane_leaves_something_to_inspect() {
+    std::env::set_var(
+        "LFSN_DATA_DIR",
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
+    );
+    for name in ["mni-head", "phantom-head"] {
+        let scene = lfsn::scene::Scene::open(name).unwrap();
+        let volume = scene.load_volume().unwrap();
+        let content = lfsn::dataset::Content::of(&volume, &scene.tf);
+        let mut whole = 0;
+        for g in 0..250 {
+            let Some((n, offset)) = lfsn::dataset::inspection_plane(0, g, &content) else {
+                whole += 1;
+                continue;
+            };
+            let kept = content.kept_fraction(n, offset);
+            assert!(
+                kept >= lfsn::dataset::MIN_KEPT,
+                "{name}: plane {g} keeps {kept}"
+            );
+            let p = lfsn::dataset::placement(0, g * LIGHT_FIELDS_PER_PLANE, 1000, &content, 1.0);
+            assert_eq!(p.clip, Some((n, offset)));
+        }
+        assert!(
+            (30..=70).contains(&whole),
+            "{name}: {whole} of 250 see the whole volume"
+        );
+    }
+    // Light fields 992-999 of the MNI data sets (seed 0) before the check: plane 248 kept
+    // nothing and is drawn again, plane 249 kept part of the head and stays.
+    let scene = lfsn::scene::Scene::open("mni-head").unwrap();
+    let content = lfsn::dataset::Content::of(&scene.load_volume().unwrap(), &scene.tf);
+    let empty = ([0.736_697_7, -0.475_323_17, -0.480_982_54], -78.718_704);
+    assert_eq!(content.kept_fraction(empty.0, empty.1), 0.0);
+    assert_ne!(
+        lfsn::dataset::inspection_plane(0, 248, &content),
+        Some(empty)
+    );
+    assert_eq!(
+        lfsn::dataset::inspection_plane(0, 249, &content),
+        Some(([1.0, 0.0, 0.0], 31.970_655))
+    );
+}

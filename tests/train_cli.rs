@@ -121,6 +121,16 @@ fn trains_writes_its_outputs_and_resumes_after_a_kill() {
     let o = run(&train_args(&data, &resumed, "2"));
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--resume"));
+    // The run keeps the warm-up it started with (the default); another one is refused.
+    let mut args = train_args(&data, &resumed, "2");
+    args.extend(["--resume", "--warmup", "7"]);
+    let o = run(&args);
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("warm-up 200"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let mut args = train_args(&data, &resumed, "2");
     args.push("--resume");
     ok(&run(&args));

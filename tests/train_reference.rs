@@ -224,3 +224,24 @@ fn weight_gradient_parts_fit_one_storage_binding() {
     }
     assert_eq!(wgrad_tiling(16, 16).parts(), 0, "256 pixels go by channel");
 }
+
+/// The learning-rate warm-up ramps the bias-corrected step linearly over `warmup` updates and
+/// leaves it alone after them and with no warm-up (the paper's schedule).
+#[test]
+fn warm_up_ramps_the_learning_rate_linearly() {
+    let paper = lfsn::train::Adamax::default();
+    assert_eq!(paper.warmup, 0);
+    let warm = lfsn::train::Adamax {
+        warmup: 200,
+        ..paper
+    };
+    let b1 = f64::from(paper.beta1);
+    for t in [1u64, 2, 50, 199, 200, 201, 5000] {
+        let full = f64::from(paper.lr) / (1.0 - b1.powi(t as i32));
+        assert_eq!(paper.corrected_lr(t), full as f32, "update {t}");
+        let ramp = (t as f64 / 200.0).min(1.0);
+        assert_eq!(warm.corrected_lr(t), (full * ramp) as f32, "update {t}");
+    }
+    assert!(warm.corrected_lr(1) < paper.corrected_lr(1) / 100.0);
+    assert_eq!(warm.corrected_lr(200), paper.corrected_lr(200));
+}

@@ -38,6 +38,10 @@ pub struct TrainArgs {
     /// Adamax learning rate.
     #[arg(long, default_value_t = 0.002)]
     lr: f32,
+    /// Updates over which the learning rate ramps linearly up to --lr (0: none, the paper's
+    /// schedule) [default: 200 for a new run; on --resume, the run's own].
+    #[arg(long)]
+    warmup: Option<u64>,
     /// Minibatches between checkpoints within an epoch.
     #[arg(long, default_value_t = 25)]
     checkpoint_every: usize,
@@ -76,6 +80,7 @@ pub fn run(a: TrainArgs) -> Result<(), CliError> {
             lr: a.lr,
             ..Adamax::default()
         },
+        warmup: a.warmup,
         checkpoint_every: a.checkpoint_every,
         eval_fields: a.eval_fields,
     };

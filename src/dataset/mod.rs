@@ -13,6 +13,7 @@
 //! keeps its views and gets both orders' images); the parameters of light field i depend only
 //! on (seed, i), so the same seed gives the same data.
 
+mod plane;
 mod shard;
 
 use std::path::{Path, PathBuf};
@@ -20,6 +21,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+pub use plane::{inspection_plane, Content, MIN_KEPT};
 pub use shard::{read_shard, Shard};
 
 use crate::rank::{Order, RviSettings};
@@ -74,36 +76,8 @@ pub struct Manifest {
     pub shards: Vec<String>,
 }
 
-/// The inspection plane of plane group `g`: one in five groups sees the whole volume; the
-/// others cut along a main axis (either side) or an oblique direction, at an offset within the
-/// inner 60% of the volume so a plausible part stays.
-fn inspection_plane(seed: u64, g: usize, extent: [f32; 3]) -> Option<([f32; 3], f32)> {
-    let mut d = SplitMix64::stream(seed, 1_000_000 + g as u64);
-    if d.next_u64() % 5 == 0 {
-        return None;
-    }
-    let normal = match d.next_u64() % 4 {
-        3 => {
-            let v = [
-                d.uniform(-1.0, 1.0),
-                d.uniform(-1.0, 1.0),
-                d.uniform(-1.0, 1.0),
-            ];
-            let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(1e-3);
-            v.map(|c| c / len)
-        }
-        axis => {
-            let mut n = [0.0; 3];
-            n[axis as usize] = if d.next_u64() % 2 == 0 { 1.0 } else { -1.0 };
-            n
-        }
-    };
-    let half: f32 = (0..3).map(|a| (normal[a] * extent[a] * 0.5).abs()).sum();
-    Some((normal, d.uniform(-0.6, 0.6) * half))
-}
-
 /// The placement of light field `i` of `count`.
-pub fn placement(seed: u64, i: usize, count: usize, extent: [f32; 3], framing: f32) -> Placement {
+pub fn placement(seed: u64, i: usize, count: usize, content: &Content, framing: f32) -> Placement {
     let mut d = SplitMix64::stream(seed, i as u64);
     Placement {
         index: i,
@@ -111,7 +85,7 @@ pub fn placement(seed: u64, i: usize, count: usize, extent: [f32; 3], framing: f
         azimuth_deg: d.uniform(0.0, 360.0),
         elevation_deg: d.uniform(-30.0, 30.0),
         distance_mm: framing * d.uniform(0.9, 1.2),
-        clip: inspection_plane(seed, i / LIGHT_FIELDS_PER_PLANE, extent),
+        clip: inspection_plane(seed, i / LIGHT_FIELDS_PER_PLANE, content),
     }
 }
 
@@ -175,6 +149,7 @@ pub fn generate(
     let mut base_rig = scene.rig_for(volume.extent_mm());
     (base_rig.width, base_rig.height) = (size, size);
     let framing = base_rig.distance;
+    let content = Content::of(&volume, &scene.tf);
     let shards = count.div_ceil(SHARD_LIGHT_FIELDS);
     let mut names = Vec::with_capacity(shards);
     let mut done = 0;
@@ -184,7 +159,7 @@ pub fn generate(
         let range = s * SHARD_LIGHT_FIELDS..((s + 1) * SHARD_LIGHT_FIELDS).min(count);
         let placements: Vec<Placement> = range
             .clone()
-            .map(|i| placement(seed, i, count, volume.extent_mm(), framing))
+            .map(|i| placement(seed, i, count, &content, framing))
             .collect();
         // A complete shard of an earlier run (same placements, shapes) is kept as it is; one
         // with the same views but not both orders of ranked images (an older format) keeps its

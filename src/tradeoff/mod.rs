@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::dataset::placement;
+use crate::dataset::{placement, Content};
 use crate::eval::{bilinear_view, MetricSums, ViewMetrics};
 use crate::gpu::Device;
 use crate::net::{
@@ -226,15 +226,11 @@ pub fn run(
         (r.width, r.height) = (size0, size0);
         r
     };
+    // Only the cameras are used (the sweep renders unclipped).
+    let content = Content::of(&volume, &scene.tf);
     let rigs: Vec<Rig> = (0..sweep.placements)
         .map(|i| {
-            let p = placement(
-                11,
-                i,
-                sweep.placements,
-                volume.extent_mm(),
-                base_rig.distance,
-            );
+            let p = placement(11, i, sweep.placements, &content, base_rig.distance);
             Rig {
                 azimuth_deg: p.azimuth_deg,
                 elevation_deg: p.elevation_deg,

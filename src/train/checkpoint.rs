@@ -20,6 +20,9 @@ pub struct CheckpointMeta {
     pub size: usize,
     pub batch: usize,
     pub seed: u64,
+    /// Updates of learning-rate warm-up (checkpoints from before it existed had none).
+    #[serde(default)]
+    pub warmup: u64,
     /// The data set: scene, light fields and seed.
     pub data: (String, usize, u64),
     pub norm_mean: [f32; 4],

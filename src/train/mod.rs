@@ -31,13 +31,15 @@ pub enum TrainError {
     Gpu(#[from] crate::gpu::GpuError),
 }
 
-/// Adamax's settings (the paper's: lr 0.002, betas 0.9 and 0.999).
+/// Adamax's settings (the paper's: lr 0.002, betas 0.9 and 0.999), with an optional linear
+/// warm-up of the learning rate over the first `warmup` updates (0: none, the paper's).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Adamax {
     pub lr: f32,
     pub beta1: f32,
     pub beta2: f32,
     pub eps: f32,
+    pub warmup: u64,
 }
 
 impl Default for Adamax {
@@ -47,14 +49,28 @@ impl Default for Adamax {
             beta1: 0.9,
             beta2: 0.999,
             eps: 1e-8,
+            warmup: 0,
         }
     }
 }
 
 impl Adamax {
-    /// lr / (1 - beta1^t), the bias-corrected step of update t (from 1), computed in f64.
+    /// lr * min(1, t / warmup) / (1 - beta1^t), the bias-corrected step of update t (from 1),
+    /// computed in f64.
+    ///
+    /// Why the warm-up: Adamax moves every weight by about lr per update whatever its gradient,
+    /// so a 3x3 convolution over 1152 inputs shifts each pre-activation by ~2 per update. While
+    /// the first updates' gradients all point one way, that drives output channels of the last
+    /// convolution below zero at every pixel, where their ReLU passes no gradient again. On 51
+    /// mni-head light fields at 64 x 64 (LFSN-Direct, seed 1), 38 of the 128 output channels were
+    /// dead after 26 updates; after 130, 19 without warm-up and 12 with 100 updates of it.
     pub fn corrected_lr(&self, t: u64) -> f32 {
         let b1 = f64::from(self.beta1);
-        (f64::from(self.lr) / (1.0 - b1.powi(t.min(i32::MAX as u64) as i32))) as f32
+        let ramp = if self.warmup == 0 {
+            1.0
+        } else {
+            (t as f64 / self.warmup as f64).min(1.0)
+        };
+        (f64::from(self.lr) * ramp / (1.0 - b1.powi(t.min(i32::MAX as u64) as i32))) as f32
     }
 }

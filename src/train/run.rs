@@ -19,6 +19,10 @@ use crate::gpu::Device;
 use crate::net::{finish_views, GpuNet, Graph, Model, Precision, WeightType, Weights};
 use crate::render::{inner_views, CORNERS};
 
+/// Updates of linear learning-rate warm-up when `--warmup` is not given: one epoch of the
+/// shipped models' 800 training light fields in minibatches of 4 (see Adamax::corrected_lr).
+pub const DEFAULT_WARMUP: u64 = 200;
+
 /// What `lfsn train` was asked for.
 #[derive(Debug, Clone)]
 pub struct TrainConfig {
@@ -29,7 +33,11 @@ pub struct TrainConfig {
     /// The f16 weights file; the checkpoint and the curve go beside it.
     pub out: PathBuf,
     pub resume: bool,
+    /// Adamax's settings; its `warmup` is the run's own (recorded in the checkpoint).
     pub adamax: Adamax,
+    /// Updates of learning-rate warm-up asked for (None: DEFAULT_WARMUP for a new run, the
+    /// recorded one on --resume).
+    pub warmup: Option<u64>,
     /// Minibatches between checkpoints within an epoch.
     pub checkpoint_every: usize,
     /// Test light fields evaluated per epoch (None: all).
@@ -158,11 +166,12 @@ pub fn train(
             && meta.batch == cfg.batch
             && meta.seed == cfg.seed
             && meta.data == identity(&data)
+            && cfg.warmup.is_none_or(|w| w == meta.warmup)
             && state.params.len() == layout.len;
         if !same {
             return Err(TrainError::Invalid(format!(
-                "--resume: {} is from another run ({} at {}x{}, batch {}, seed {}, data {:?}); pass the same settings",
-                ckpt.display(), meta.model, meta.size, meta.size, meta.batch, meta.seed, meta.data
+                "--resume: {} is from another run ({} at {}x{}, batch {}, seed {}, warm-up {}, data {:?}); pass the same settings",
+                ckpt.display(), meta.model, meta.size, meta.size, meta.batch, meta.seed, meta.warmup, meta.data
             )));
         }
         (meta, state)
@@ -182,6 +191,7 @@ pub fn train(
             size,
             batch: cfg.batch,
             seed: cfg.seed,
+            warmup: cfg.warmup.unwrap_or(DEFAULT_WARMUP),
             data: identity(&data),
             norm_mean: mean,
             norm_std: std,
@@ -203,7 +213,11 @@ pub fn train(
         )
     };
     let norm = (meta.norm_mean, meta.norm_std);
-    let mut trainer = GpuTrainer::new(device, graph.clone(), &state.params, norm, cfg.adamax)?;
+    let adamax = Adamax {
+        warmup: meta.warmup,
+        ..cfg.adamax
+    };
+    let mut trainer = GpuTrainer::new(device, graph.clone(), &state.params, norm, adamax)?;
     if cfg.resume {
         // A fresh trainer starts with zero moments at step 0; a resumed one takes its own.
         trainer.set_state(&state.params, Some((&state.m, &state.u)), state.step)?;
