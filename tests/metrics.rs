@@ -151,6 +151,12 @@ fn eval_reports_network_and_baseline() {
         assert!(v[k]["mse"].as_f64().unwrap() >= 0.0);
     }
     assert!(out.join("per_view.csv").exists() && out.join("mae.png").exists());
+    // The dead output channels of the last convolution, over the one test light field.
+    assert_eq!(v["activity_light_fields"], 1);
+    let dead = v["dead_output_channels"].as_array().unwrap();
+    assert_eq!(dead.len(), 1);
+    assert_eq!(dead[0]["conv"], "render.dec1.conv3");
+    assert!(dead[0]["count"].as_u64().unwrap() < 128);
     let wo = d.join("orvi.safetensors");
     let (ok, _, err) = run(&[
         "init-weights",

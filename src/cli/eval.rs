@@ -13,10 +13,14 @@ use crate::dataset::{light_fields, Manifest};
 use crate::eval::{bilinear_view, map_mean, GpuSsim, MetricSums, ViewMetrics};
 use crate::fsio::atomic_write;
 use crate::net::{
-    fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision,
-    Storage, Weights,
+    fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph,
+    OutputActivity, Precision, Storage, Weights,
 };
 use crate::render::{inner_views, CORNERS, GRID, VIEWS};
+
+/// Test light fields over which the last convolutions' dead output channels are counted (on
+/// the reference path: a second forward pass each).
+const ACTIVITY_FIELDS: usize = 8;
 
 #[derive(Args, Debug)]
 pub struct EvalArgs {
@@ -99,6 +103,7 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
     let (mut all_net, mut all_bil) = (MetricSums::default(), MetricSums::default());
     let mut mae = vec![vec![0.0f64; px]; VIEWS];
     let mut test_fields = 0usize;
+    let mut activity = OutputActivity::new(&graph);
     for field in light_fields(&a.data, &manifest, false) {
         let field = field?;
         test_fields += 1;
@@ -116,6 +121,9 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
                 Storage::for_reference(precision)?,
             )?,
         };
+        if activity.inputs() < ACTIVITY_FIELDS {
+            activity.add(&graph, &weights, &input, rvi)?;
+        }
         let synthesised = finish_views(&output, &weights, px);
         for (img, v) in synthesised.iter().zip(inner_views()) {
             let truth = view(v);
@@ -185,12 +193,18 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
     )
     .map_err(|e| CliError::Usage(format!("{}: {e}", png.display())))?;
     atomic_write(&png, &bytes).map_err(|e| CliError::Usage(format!("{}: {e}", png.display())))?;
+    let dead = activity.dead(&graph);
+    let dead_json: Vec<serde_json::Value> = dead
+        .iter()
+        .map(|(conv, ch)| serde_json::json!({ "conv": conv, "count": ch.len(), "channels": ch }))
+        .collect();
     let summary = serde_json::json!({
         "weights": a.weights, "model": weights.model, "data": a.data, "precision": precision,
         "backend": if device.is_some() { "vulkan" } else { "reference" },
         "ssim_on": if gpu_ssim.is_some() { "vulkan" } else { "cpu" },
         "test_light_fields": test_fields, "size": size,
         "network": json_of(&all_net), "bilinear": json_of(&all_bil), "per_view": rows,
+        "dead_output_channels": dead_json, "activity_light_fields": activity.inputs(),
         "total_ms": start.elapsed().as_secs_f64() * 1e3,
     });
     if a.json {
@@ -205,6 +219,13 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
             summary["bilinear"]["psnr_db"].as_f64().unwrap_or(0.0),
             a.out.display()
         );
+        for (conv, ch) in &dead {
+            eprintln!(
+                "{conv}: {} of the output channels dead over the first {} test light fields {ch:?}",
+                ch.len(),
+                activity.inputs()
+            );
+        }
     }
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! The LFSN networks (SPEC §4): the graph, weights, the Vulkan executor with its fused f16/f32
 //! kernels, and the bit-exact Rust reference.
 
+mod activity;
 mod f16;
 mod gpu;
 mod graph;
@@ -12,6 +13,7 @@ mod weights;
 mod winograd;
 mod winograd_gpu;
 
+pub use activity::OutputActivity;
 pub use f16::{F16Model, Rounding, F16_MAX};
 pub use gpu::{
     fastest_precision, fma_ceiling_gflops, GpuNet, KernelTiming, Tuning, WINOGRAD_MIN_TILES,

@@ -176,6 +176,21 @@ pub fn forward_planned(
     storage: Storage,
     algos: &[Algo],
 ) -> Result<Vec<f32>, NetError> {
+    let mut values = forward_tensors(graph, weights, corners, rvi, storage, algos)?;
+    values[graph.output]
+        .take()
+        .ok_or_else(|| NetError::Invalid("the output was not computed".into()))
+}
+
+/// Every tensor of the graph (by TensorId; None where nothing stores it) after a forward pass.
+pub fn forward_tensors(
+    graph: &Graph,
+    weights: &Weights,
+    corners: &[f32],
+    rvi: Option<&[f32]>,
+    storage: Storage,
+    algos: &[Algo],
+) -> Result<Vec<Option<Vec<f32>>>, NetError> {
     if algos.len() != graph.convs.len() {
         return Err(NetError::Invalid(format!(
             "a plan of {} convolutions for a graph of {}",
@@ -225,7 +240,5 @@ pub fn forward_planned(
             values[id] = Some(out);
         }
     }
-    values[graph.output]
-        .take()
-        .ok_or_else(|| NetError::Invalid("the output was not computed".into()))
+    Ok(values)
 }
