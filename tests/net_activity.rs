@@ -2,8 +2,6 @@
 //! it below zero everywhere is reported, one lifted above zero everywhere is not, and the others
 //! are unchanged; both branches' last convolutions are covered.
 
-#[path = "common/mod.rs"]
-#[allow(dead_code)]
 mod common;
 
 use common::pseudo_random;
