@@ -201,3 +201,34 @@ fn a_failed_save_leaves_the_old_file() {
     assert!(!bad.exists());
     assert_eq!(std::fs::read(&path).unwrap(), before);
 }
+
+/// The synthesised views are the output de-normalised (y * std + mean) and clamped to [0, 1]:
+/// an output below the shift's black or above white does not leave the range of light.
+#[test]
+fn synthesised_views_are_denormalised_and_clamped() {
+    let mut w = Weights::he_init(Model::Direct, 0, 0);
+    w.norm_mean = [-0.2, -0.1, -0.3, -0.25];
+    w.norm_std = [0.2, 0.1, 0.3, 0.25];
+    let px = 3;
+    // Pixel 0: y = 1 (exact black), pixel 1: y = 0 (below black), pixel 2: y = 3.5.
+    let mut out = vec![0.0f32; 128 * px];
+    for ch in 0..128 {
+        out[ch * px] = 1.0;
+        out[ch * px + 2] = 3.5;
+    }
+    let views = lfsn::net::finish_views(&out, &w, px);
+    assert_eq!(views.len(), 32);
+    for v in &views {
+        assert_eq!(v[0], [0.0; 4]);
+        assert_eq!(v[1], [0.0; 4], "below black clamps to 0");
+        let expect = [0.5f32, 0.25, 0.75, 0.625].map(|x| x.min(1.0));
+        for c in 0..4 {
+            let raw = 3.5 * w.norm_std[c] + w.norm_mean[c];
+            assert_eq!(v[2][c], raw.clamp(0.0, 1.0));
+            assert!((v[2][c] - expect[c]).abs() < 1e-6);
+        }
+    }
+    // Above white clamps to 1.
+    let views = lfsn::net::finish_views(&vec![100.0; 128 * px], &w, px);
+    assert!(views.iter().flatten().all(|p| *p == [1.0; 4]));
+}

@@ -35,15 +35,19 @@ pub fn normalise_corners(
     out
 }
 
-/// The 32 synthesised views (H x W RGBA each) from the raw output [128, H, W]: y * std + mean.
+/// The 32 synthesised views (H x W RGBA each) from the raw output [128, H, W]: y * std + mean,
+/// clamped to [0, 1], the range of light a view holds (premultiplied RGBA): the shift sits a
+/// deviation below black (src/train/data.rs), so a background output just under 1 would
+/// otherwise be a slightly negative colour that no display shows and every metric counts.
 pub fn finish_views(output: &[f32], weights: &Weights, pixels: usize) -> Vec<Vec<[f32; 4]>> {
     (0..OUTPUT_CHANNELS / 4)
         .map(|v| {
             (0..pixels)
                 .map(|i| {
                     [0, 1, 2, 3].map(|c| {
-                        output[(4 * v + c) * pixels + i] * weights.norm_std[c]
-                            + weights.norm_mean[c]
+                        (output[(4 * v + c) * pixels + i] * weights.norm_std[c]
+                            + weights.norm_mean[c])
+                            .clamp(0.0, 1.0)
                     })
                 })
                 .collect()
