@@ -184,3 +184,67 @@ fn bad_settings_are_refused_with_a_message() {
     assert!(!out.exists(), "a refused run wrote weights");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// The learning-rate warm-up keeps the last convolution's output channels alive: on 32 phantom
+/// light fields at 16 x 16, 64 updates leave fewer of them dead (never active over the test
+/// split, `lfsn eval`) with 30 updates of warm-up than without (9 against 18 here).
+#[test]
+fn warm_up_leaves_fewer_dead_output_channels() {
+    let d = dir("warmup");
+    let data = d.join("data");
+    ok(&run(&[
+        "dataset",
+        "--scene",
+        "phantom-head",
+        "--count",
+        "40",
+        "--size",
+        "16",
+        "--seed",
+        "3",
+        "--out",
+        p(&data),
+    ]));
+    let mut dead = Vec::new();
+    for warmup in ["0", "30"] {
+        let out = d.join(format!("w{warmup}.safetensors"));
+        ok(&run(&[
+            "train",
+            "--data",
+            p(&data),
+            "--model",
+            "direct",
+            "--epochs",
+            "8",
+            "--batch",
+            "4",
+            "--seed",
+            "1",
+            "--warmup",
+            warmup,
+            "--eval-fields",
+            "1",
+            "--out",
+            p(&out),
+        ]));
+        let o = run(&[
+            "eval",
+            "--weights",
+            p(&out),
+            "--data",
+            p(&data),
+            "--out",
+            p(&d.join("eval")),
+            "--json",
+        ]);
+        ok(&o);
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(v["activity_light_fields"], 8);
+        dead.push(v["dead_output_channels"][0]["count"].as_u64().unwrap());
+    }
+    assert!(
+        dead[1] < dead[0],
+        "dead output channels without / with warm-up: {dead:?}"
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
