@@ -33,15 +33,22 @@ fn p(path: &Path) -> &str {
 
 /// 10 light fields of 16 x 16 (8 train, 2 test).
 fn dataset(d: &Path) -> PathBuf {
+    phantom_light_fields(d, "10", "0")
+}
+
+/// `count` phantom light fields of 16 x 16 from `seed`, in d/data.
+fn phantom_light_fields(d: &Path, count: &str, seed: &str) -> PathBuf {
     let data = d.join("data");
     ok(&run(&[
         "dataset",
         "--scene",
         "phantom-head",
         "--count",
-        "10",
+        count,
         "--size",
         "16",
+        "--seed",
+        seed,
         "--out",
         p(&data),
     ]));
@@ -191,20 +198,7 @@ fn bad_settings_are_refused_with_a_message() {
 #[test]
 fn warm_up_leaves_fewer_dead_output_channels() {
     let d = dir("warmup");
-    let data = d.join("data");
-    ok(&run(&[
-        "dataset",
-        "--scene",
-        "phantom-head",
-        "--count",
-        "40",
-        "--size",
-        "16",
-        "--seed",
-        "3",
-        "--out",
-        p(&data),
-    ]));
+    let data = phantom_light_fields(&d, "40", "3");
     let mut dead = Vec::new();
     for warmup in ["0", "30"] {
         let out = d.join(format!("w{warmup}.safetensors"));

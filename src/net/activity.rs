@@ -3,8 +3,8 @@
 //! that channel (and the view colour it feeds is left to the tiled skip alone). Computed on the
 //! reference path: the last convolutions' pre-activations from a full forward pass.
 
-use super::graph::{Graph, Input};
-use super::reference::{conv, forward_tensors, upsample, Storage};
+use super::graph::Graph;
+use super::reference::{conv, conv_input, forward_tensors, Storage};
 use super::weights::Weights;
 use super::winograd::Algo;
 use super::NetError;
@@ -41,16 +41,7 @@ impl OutputActivity {
         let values = forward_tensors(graph, weights, corners, rvi, Storage::F32, &direct)?;
         for (k, active) in &mut self.convs {
             let c = &graph.convs[*k];
-            let src = values[c.input.tensor()]
-                .as_deref()
-                .ok_or_else(|| NetError::Invalid(format!("{}: input not computed", c.name)))?;
-            let input = match c.input {
-                Input::Plain(_) => src.to_vec(),
-                Input::Upsampled(t) => {
-                    let d = &graph.tensors[t];
-                    upsample(src, d.channels, d.height, d.width)
-                }
-            };
+            let input = conv_input(graph, c, &values)?;
             let (w, b) = weights.conv(&c.name)?;
             let (pre, _) = conv(c, &input, w, b, None, false);
             let px = c.height * c.width;

@@ -182,6 +182,25 @@ pub fn forward_planned(
         .ok_or_else(|| NetError::Invalid("the output was not computed".into()))
 }
 
+/// Convolution c's input at its own size from the tensors computed so far: the tensor itself, or
+/// its bilinear x2 upsampling.
+pub(crate) fn conv_input(
+    graph: &Graph,
+    c: &Conv,
+    values: &[Option<Vec<f32>>],
+) -> Result<Vec<f32>, NetError> {
+    let src = values[c.input.tensor()]
+        .as_deref()
+        .ok_or_else(|| NetError::Invalid(format!("{}: input not computed", c.name)))?;
+    Ok(match c.input {
+        Input::Plain(_) => src.to_vec(),
+        Input::Upsampled(t) => {
+            let d = &graph.tensors[t];
+            upsample(src, d.channels, d.height, d.width)
+        }
+    })
+}
+
 /// Every tensor of the graph (by TensorId; None where nothing stores it) after a forward pass.
 pub fn forward_tensors(
     graph: &Graph,
@@ -208,16 +227,7 @@ pub fn forward_tensors(
         let (w, b) = weights.conv(&c.name)?;
         let mut w = w.to_vec();
         storage.round(&mut w);
-        let src = values[c.input.tensor()]
-            .as_ref()
-            .ok_or_else(|| NetError::Invalid(format!("{}: input not computed", c.name)))?;
-        let input = match c.input {
-            Input::Plain(_) => src.clone(),
-            Input::Upsampled(t) => {
-                let d = &graph.tensors[t];
-                upsample(src, d.channels, d.height, d.width)
-            }
-        };
+        let input = conv_input(graph, c, &values)?;
         let residual = c.residual.map(|r| {
             (
                 values[r].as_deref().unwrap_or(&[]),
