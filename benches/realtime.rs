@@ -9,7 +9,7 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use lfsn::dataset::{placement, Content};
+use lfsn::dataset::camera_placement;
 use lfsn::eval::bilinear_view;
 use lfsn::net::{prepare_corners, GpuNet, Graph, Model, Precision, Weights};
 use lfsn::rank::ranked_images;
@@ -46,7 +46,6 @@ fn main() {
         let mut rig = scene.rig_for(volume.extent_mm());
         (rig.width, rig.height) = (size, size);
         let framing = rig.distance;
-        let content = Content::of(&volume, &scene.tf);
         let px = (size * size) as usize;
         let all: Vec<usize> = (0..VIEWS).collect();
         rc.render(&rig, &CORNERS, &scene.march, &scene.tf)
@@ -56,7 +55,7 @@ fn main() {
         let mut blend_ms = Vec::new();
         let mut corner_sets = Vec::new();
         for i in 0..poses {
-            let p = placement(7, i, poses, &content, framing);
+            let p = camera_placement(7, i, framing);
             let mut r = rig.clone();
             r.azimuth_deg = p.azimuth_deg;
             r.elevation_deg = p.elevation_deg;

@@ -76,15 +76,34 @@ pub struct Manifest {
     pub shards: Vec<String>,
 }
 
-/// The placement of light field `i` of `count`.
-pub fn placement(seed: u64, i: usize, count: usize, content: &Content, framing: f32) -> Placement {
+/// Where the rig of light field `i` stands around the volume.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraPlacement {
+    pub azimuth_deg: f32,
+    pub elevation_deg: f32,
+    pub distance_mm: f32,
+}
+
+/// The camera of light field `i`, for `framing` the scene's framing distance (what needs only
+/// cameras, not the clipping planes, calls this instead of `placement`).
+pub fn camera_placement(seed: u64, i: usize, framing: f32) -> CameraPlacement {
     let mut d = SplitMix64::stream(seed, i as u64);
-    Placement {
-        index: i,
-        train: (i as f64) < (count as f64 * TRAIN_FRACTION).round(),
+    CameraPlacement {
         azimuth_deg: d.uniform(0.0, 360.0),
         elevation_deg: d.uniform(-30.0, 30.0),
         distance_mm: framing * d.uniform(0.9, 1.2),
+    }
+}
+
+/// The placement of light field `i` of `count`.
+pub fn placement(seed: u64, i: usize, count: usize, content: &Content, framing: f32) -> Placement {
+    let camera = camera_placement(seed, i, framing);
+    Placement {
+        index: i,
+        train: (i as f64) < (count as f64 * TRAIN_FRACTION).round(),
+        azimuth_deg: camera.azimuth_deg,
+        elevation_deg: camera.elevation_deg,
+        distance_mm: camera.distance_mm,
         clip: inspection_plane(seed, i / LIGHT_FIELDS_PER_PLANE, content),
     }
 }

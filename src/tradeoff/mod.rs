@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::dataset::{placement, Content};
+use crate::dataset::camera_placement;
 use crate::eval::{bilinear_view, MetricSums, ViewMetrics};
 use crate::gpu::Device;
 use crate::net::{
@@ -226,11 +226,10 @@ pub fn run(
         (r.width, r.height) = (size0, size0);
         r
     };
-    // Only the cameras are used (the sweep renders unclipped).
-    let content = Content::of(&volume, &scene.tf);
+    // Cameras only: the sweep renders unclipped.
     let rigs: Vec<Rig> = (0..sweep.placements)
         .map(|i| {
-            let p = placement(11, i, sweep.placements, &content, base_rig.distance);
+            let p = camera_placement(11, i, base_rig.distance);
             Rig {
                 azimuth_deg: p.azimuth_deg,
                 elevation_deg: p.elevation_deg,

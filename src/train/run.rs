@@ -33,7 +33,7 @@ pub struct TrainConfig {
     /// The f16 weights file; the checkpoint and the curve go beside it.
     pub out: PathBuf,
     pub resume: bool,
-    /// Adamax's settings; its `warmup` is the run's own (recorded in the checkpoint).
+    /// Adamax's settings but the warm-up, which is `warmup`'s (its own field here is not read).
     pub adamax: Adamax,
     /// Updates of learning-rate warm-up asked for (None: DEFAULT_WARMUP for a new run, the
     /// recorded one on --resume).
