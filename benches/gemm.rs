@@ -56,6 +56,9 @@ fn main() {
         (Kernel::WinogradGemmT4c8v, 4, 8, TexelFormat::Rgba32F),
         (Kernel::WinogradGemmT4c16v, 4, 16, TexelFormat::Rgba32F),
         (Kernel::WinogradGemmT8c8v, 8, 8, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT8c4v, 8, 4, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT16c4v, 16, 4, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT16c8v, 16, 8, TexelFormat::Rgba32F),
     ] {
         let pipeline = ComputePipeline::new(
             &device,

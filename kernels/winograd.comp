@@ -1,5 +1,5 @@
 #version 460
-// variants: in=STAGE:0 in_up=STAGE:0,UPSAMPLE:1 gemm_t4c8=STAGE:1,COLS:4,CO:8 gemm_t4c8f=STAGE:1,COLS:4,CO:8,UFETCH:1 gemm_t2c16f=STAGE:1,COLS:2,CO:16,UFETCH:1 gemm_t4c4f=STAGE:1,COLS:4,CO:4,UFETCH:1 gemm_t4c8v=STAGE:1,COLS:4,CO:8,UFETCH:1,VEC4:1 gemm_t4c16v=STAGE:1,COLS:4,CO:16,UFETCH:1,VEC4:1 gemm_t8c8v=STAGE:1,COLS:8,CO:8,UFETCH:1,VEC4:1 out_f32=STAGE:2,PREC:0 out_f16=STAGE:2,PREC:1
+// variants: in=STAGE:0 in_up=STAGE:0,UPSAMPLE:1 gemm_t4c8=STAGE:1,COLS:4,CO:8 gemm_t4c8f=STAGE:1,COLS:4,CO:8,UFETCH:1 gemm_t2c16f=STAGE:1,COLS:2,CO:16,UFETCH:1 gemm_t4c4f=STAGE:1,COLS:4,CO:4,UFETCH:1 gemm_t4c8v=STAGE:1,COLS:4,CO:8,UFETCH:1,VEC4:1 gemm_t4c16v=STAGE:1,COLS:4,CO:16,UFETCH:1,VEC4:1 gemm_t8c8v=STAGE:1,COLS:8,CO:8,UFETCH:1,VEC4:1 gemm_t8c4v=STAGE:1,COLS:8,CO:4,UFETCH:1,VEC4:1 gemm_t16c4v=STAGE:1,COLS:16,CO:4,UFETCH:1,VEC4:1 gemm_t16c8v=STAGE:1,COLS:16,CO:8,UFETCH:1,VEC4:1 out_f32=STAGE:2,PREC:0 out_f16=STAGE:2,PREC:1
 //
 // Winograd F(4x4, 3x3) for the wide layers of the LFSN networks (src/net/winograd.rs chooses
 // them): the same fused conv3x3 + bias + ReLU (+ pooling, residual, upsampled input) as
@@ -10,7 +10,7 @@
 //   STAGE 1  batched GEMM: M[xi][co][t] = sum over ci of U[xi][co][ci] * V[xi][ci][t], with
 //            U = G g G^T the weights' transform (computed once on the host);
 //   STAGE 2  output transform: y = A^T M A + bias, ReLU, residual, stores and 2x2 pooling.
-// V and M stay f32 at every precision. With f16 storage the input is read through an R16F
+// V and M stay f32 at every precision. With f16 storage the input is read through an RGBA16F
 // view (the fetch widens exactly; the host picks the view, so STAGE 0 has no f16 variant) and
 // PREC=1 writes the output as f16, saturating at +-65504 like conv3x3.comp. f16 arithmetic
 // does not use this path.
@@ -67,8 +67,13 @@ layout(push_constant) uniform Push {
 } pc;
 
 #if STAGE == 0
-layout(set = 0, binding = 0) uniform samplerBuffer x_in;
-layout(std430, set = 0, binding = 1) writeonly buffer V { float v_out[]; };
+// An invocation transforms 4 adjacent tiles of a row (the quad tx0 .. tx0 + 3 of tile row ty):
+// the input comes through a 4-vector view (RGBA32F, or RGBA16F with f16 storage), so the quad's
+// 6 x 18 window takes 36 fetches instead of 4 x 36 single pixels, and V is stored a 4-vector of
+// the quad's tiles at a time (4 x fewer stores: a store is a loop over the lanes on lavapipe).
+// Every value is computed as a tile alone would compute it.
+layout(set = 0, binding = 0) uniform samplerBuffer x_in;  // 4-vectors of pixels
+layout(std430, set = 0, binding = 1) writeonly buffer V { vec4 v_out[]; };
 
 // B^T applied to 6 values.
 void bt6(in float d[6], out float r[6]) {
@@ -81,8 +86,10 @@ void bt6(in float d[6], out float r[6]) {
     r[0] = r0; r[1] = r1; r[2] = r2; r[3] = r3; r[4] = r4; r[5] = r5;
 }
 
-float fetch(uint plane, int y, int x) {
-    return texelFetch(x_in, int((plane + uint(y)) * pc.in_w + uint(x))).x;
+// Pixels 4 g .. 4 g + 3 of row y of a plane `groups` 4-vectors wide (g clamped into the row: a
+// group outside it is fetched only for pixels the caller masks or does not use).
+vec4 fetch4(uint plane, int y, int g, int groups) {
+    return texelFetch(x_in, int((plane + uint(y)) * uint(groups)) + clamp(g, 0, groups - 1));
 }
 
 #if UPSAMPLE
@@ -115,27 +122,42 @@ Taps taps(uint b, uint n_out, uint n_in, float step) {
 float pick4(vec4 v, uint o) {
     return o == 0u ? v.x : (o == 1u ? v.y : (o == 2u ? v.z : v.w));
 }
-#endif
 
-// The tile's 6 x 6 input window at the convolution's size (rows y0 .., columns x0 ..), zero
-// outside the image.
-void load_window(uint ci, uint ty, uint tx, out float d[36]) {
-    int y0 = int(4u * ty) - 1;
-    int x0 = int(4u * tx) - 1;
-#if UPSAMPLE
-    // The 4 x 4 source patch (clamped: a clamped sample is only read where the reference
-    // clamps too), each patch row interpolated at the 6 window columns, then each window row
-    // between its two patch rows: top = a + fx * (b - a), bottom likewise, top + fy * (bottom
-    // - top), the reference's order.
+// The quad's source: rows 2 ty - 1 .. 2 ty + 2 (clamped), 16 pixels each from column 2 tx0 - 4
+// (4 groups), which hold every patch of the quad's tiles.
+void load_source(uint ci, uint ty, uint tx0, out vec4 src[16]) {
     uint plane = ci * pc.in_h;
+    int groups = int(pc.in_w / 4u);
+    [[unroll]] for (int r = 0; r < 4; ++r) {
+        int row = clamp(2 * int(ty) - 1 + r, 0, int(pc.in_h) - 1);
+        [[unroll]] for (int g = 0; g < 4; ++g) {
+            src[4 * r + g] = fetch4(plane, row, int(tx0 / 2u) - 1 + g, groups);
+        }
+    }
+}
+
+// Row r of tile tx0 + q's 4 x 4 source patch, columns 2 tx - 1 .. 2 tx + 2 clamped to the image:
+// pixels 2 q + 3 .. 2 q + 6 of the quad's source row, but for the clamps at the image's first
+// column (the first tile of the first quad) and its last (the last tile of the last quad).
+vec4 patch_row(vec4 src[16], int r, int q, uint tx0) {
+    int k0 = 2 * q + 3;
+    vec4 p = vec4(src[4 * r + k0 / 4][k0 % 4], src[4 * r + (k0 + 1) / 4][(k0 + 1) % 4],
+                  src[4 * r + (k0 + 2) / 4][(k0 + 2) % 4], src[4 * r + (k0 + 3) / 4][(k0 + 3) % 4]);
+    if (q == 0 && tx0 == 0u) p.x = src[4 * r + 1].x;
+    if (q == 3 && 2u * tx0 + 8u >= pc.in_w) p.w = src[4 * r + 2].w;
+    return p;
+}
+
+// Tile tx = tx0 + q's 6 x 6 input window at the convolution's size: each patch row interpolated
+// at the 6 window columns, then each window row between its two patch rows: top = a + fx * (b -
+// a), bottom likewise, top + fy * (bottom - top), the reference's order; zero outside the image.
+void load_window(vec4 src[16], uint ty, uint tx0, int q, out float d[36]) {
+    uint tx = tx0 + uint(q);
     Taps ry = taps(ty, pc.height, pc.in_h, pc.up_sy);
     Taps rx = taps(tx, pc.width, pc.in_w, pc.up_sx);
-    ivec4 sc = clamp(ivec4(2 * int(tx) - 1) + ivec4(0, 1, 2, 3), 0, int(pc.in_w) - 1);
     float h[24];
     for (int r = 0; r < 4; ++r) {
-        int row = clamp(2 * int(ty) - 1 + r, 0, int(pc.in_h) - 1);
-        vec4 p = vec4(fetch(plane, row, sc.x), fetch(plane, row, sc.y), fetch(plane, row, sc.z),
-                      fetch(plane, row, sc.w));
+        vec4 p = patch_row(src, r, q, tx0);
         for (int j = 0; j < 6; ++j) {
             float a = pick4(p, rx.lo[j]);
             float b = pick4(p, rx.hi[j]);
@@ -152,49 +174,78 @@ void load_window(uint ci, uint ty, uint tx, out float d[36]) {
             d[6 * i + j] = ry.inside[i] && rx.inside[j] ? v : 0.0;
         }
     }
+}
 #else
+// The quad's 6 x 18 input window, rows 4 ty - 1 .., columns 4 tx0 - 1 .., zero outside the
+// image: per row the 6 groups from pixel 4 tx0 - 4.
+void load_block(uint ci, uint ty, uint tx0, out float blk[108]) {
     uint plane = ci * pc.height;
-    for (int i = 0; i < 6; ++i) {
-        int y = y0 + i;
+    int groups = int(pc.width / 4u);
+    [[unroll]] for (int i = 0; i < 6; ++i) {
+        int y = int(4u * ty) - 1 + i;
         bool yin = y >= 0 && y < int(pc.height);
         int yc = clamp(y, 0, int(pc.height) - 1);
-        for (int j = 0; j < 6; ++j) {
-            int x = x0 + j;
-            bool in_image = yin && x >= 0 && x < int(pc.width);
-            float v = fetch(plane, yc, clamp(x, 0, int(pc.width) - 1));
-            d[6 * i + j] = in_image ? v : 0.0;
+        [[unroll]] for (int g = 0; g < 6; ++g) {
+            vec4 p = fetch4(plane, yc, int(tx0) - 1 + g, groups);
+            [[unroll]] for (int e = 0; e < 4; ++e) {
+                int c = 4 * g + e - 3;
+                int x = int(4u * tx0) - 1 + c;
+                if (c >= 0 && c < 18) {
+                    blk[18 * i + c] = yin && x >= 0 && x < int(pc.width) ? p[e] : 0.0;
+                }
+            }
         }
     }
-#endif
 }
+#endif
 
 void main() {
-    uint t = gl_GlobalInvocationID.x;
+    uint t0 = 4u * gl_GlobalInvocationID.x;
     uint ci = gl_WorkGroupID.y;
     uint tw = pc.width / 4u;
     uint tiles = tw * (pc.height / 4u);
-    float v[36];
-    if (t < tiles) {
-        float d[36];
-        load_window(ci, t / tw, t % tw, d);
-        // Down the columns, then along the rows.
-        float col[6];
-        float r[6];
-        for (int j = 0; j < 6; ++j) {
-            for (int i = 0; i < 6; ++i) col[i] = d[6 * i + j];
-            bt6(col, r);
-            for (int i = 0; i < 6; ++i) d[6 * i + j] = r[i];
-        }
-        for (int i = 0; i < 6; ++i) {
-            for (int j = 0; j < 6; ++j) col[j] = d[6 * i + j];
-            bt6(col, r);
-            for (int j = 0; j < 6; ++j) v[6 * i + j] = r[j];
+    // The last workgroup may reach past the padded columns.
+    if (t0 >= pc.tiles_p) return;
+    vec4 v[36];
+    if (t0 < tiles) {
+        uint ty = t0 / tw;
+        uint tx0 = t0 % tw;
+#if UPSAMPLE
+        vec4 src[16];
+        load_source(ci, ty, tx0, src);
+#else
+        float blk[108];
+        load_block(ci, ty, tx0, blk);
+#endif
+        [[unroll]] for (int q = 0; q < 4; ++q) {
+            float d[36];
+#if UPSAMPLE
+            load_window(src, ty, tx0, q, d);
+#else
+            [[unroll]] for (int i = 0; i < 6; ++i) {
+                [[unroll]] for (int j = 0; j < 6; ++j) d[6 * i + j] = blk[18 * i + 4 * q + j];
+            }
+#endif
+            // Down the columns, then along the rows (plain loops: glslang's [[unroll]] here loses
+            // the transforms' precise, and LLVM then fuses multiply-adds).
+            float col[6];
+            float r[6];
+            for (int j = 0; j < 6; ++j) {
+                for (int i = 0; i < 6; ++i) col[i] = d[6 * i + j];
+                bt6(col, r);
+                for (int i = 0; i < 6; ++i) d[6 * i + j] = r[i];
+            }
+            for (int i = 0; i < 6; ++i) {
+                for (int j = 0; j < 6; ++j) col[j] = d[6 * i + j];
+                bt6(col, r);
+                for (int j = 0; j < 6; ++j) v[6 * i + j][q] = r[j];
+            }
         }
     } else {
         // Padding columns of the GEMM: zeros.
-        for (int k = 0; k < 36; ++k) v[k] = 0.0;
+        [[unroll]] for (int k = 0; k < 36; ++k) v[k] = vec4(0.0);
     }
-    for (uint k = 0u; k < 36u; ++k) v_out[(k * pc.cin + ci) * pc.tiles_p + t] = v[k];
+    [[unroll]] for (uint k = 0u; k < 36u; ++k) v_out[((k * pc.cin + ci) * pc.tiles_p + t0) / 4u] = v[k];
 }
 #endif
 
@@ -208,8 +259,12 @@ void main() {
 // channels each lane fetches one 4-vector and subgroupBroadcast hands them round. On lavapipe
 // that is 1.6x slower (a broadcast is a loop over the lanes there, a fetch one gather; the
 // multiply-adds cost little beside either): benches/gemm.rs compares the blockings, the engine
-// runs gemm_t4c16v (below; 1.2-1.3x gemm_t4c8f's GFLOP/s there, 1.1x gemm_t4c8v's; gemm_t8c8v
-// is 1.06x faster still but its 512-column workgroups would pad a 64 x 64 layer's 256 tiles).
+// runs gemm_t8c8v (4 fetches per input channel for 64 multiply-adds; 31 GFLOP/s on an AVX2
+// lavapipe against gemm_t4c16v's 24 and gemm_t16c8v's 27, 1.06x gemm_t4c16v on an AVX-512 one),
+// in workgroups of 64 lanes down to 8 so that a small layer's tiles fill them. Reading U from a
+// uniform block does not help: lavapipe 22.3 loads it with one scalar load and a broadcast only
+// at compile-time offsets, and the fully unrolled input-channel loop that needs spills (14
+// GFLOP/s).
 // VEC4 (COLS a multiple of 4): a lane's columns are adjacent, so one fetch through an RGBA32F
 // view of V brings 4 and one vec4 store per output channel writes 4 of M (a store is a loop over
 // the lanes on lavapipe, a fetch one gather): with COLS = 4 1 V fetch per input channel instead

@@ -381,7 +381,7 @@ impl GpuNet {
         }
         for (c, algo) in self.graph.convs.iter().zip(&self.algos) {
             match (algo, self.winograd.as_mut()) {
-                (Algo::Winograd, Some(w)) => w.prepare(Variant::of(c))?,
+                (Algo::Winograd, Some(w)) => w.prepare(c)?,
                 _ => self.pipelines.prepare(Variant::of(c), true, c)?,
             }
         }

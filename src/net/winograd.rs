@@ -19,24 +19,23 @@ use super::precision::Precision;
 pub const TILE: usize = 4;
 /// Positions of the transformed 6 x 6 tile.
 pub const POSITIONS: usize = 36;
-/// Columns (tiles) one GEMM invocation covers (kernels/winograd.comp gemm_t4c16v).
-pub const GEMM_COLUMNS: usize = 4;
-/// The GEMM's two workgroup widths (invocations).
-pub const GEMM_LANES_WIDE: usize = 64;
-pub const GEMM_LANES_NARROW: usize = 16;
-/// Invocations per GEMM workgroup: wide, or narrow for layers of fewer than a wide workgroup's
-/// columns (256 tiles), so that a 32 x 32 layer's 64 tiles are not padded to 256 columns.
+/// Columns (tiles) one GEMM invocation covers (kernels/winograd.comp gemm_t8c8v).
+pub const GEMM_COLUMNS: usize = 8;
+/// The GEMM's workgroup widths (invocations), widest first.
+pub const GEMM_LANE_WIDTHS: [usize; 4] = [64, 32, 16, 8];
+/// Invocations per GEMM workgroup: the widest whose columns the layer's tiles fill, so that a
+/// 64 x 64 layer's 256 tiles are not padded to a 64-lane workgroup's 512 columns nor a 32 x 32
+/// layer's 64 to 128 (8 lanes at the least: one lavapipe subgroup).
 pub fn gemm_lanes(tile_count: usize) -> usize {
-    if tile_count >= GEMM_COLUMNS * GEMM_LANES_WIDE {
-        GEMM_LANES_WIDE
-    } else {
-        GEMM_LANES_NARROW
-    }
+    GEMM_LANE_WIDTHS
+        .into_iter()
+        .find(|&lanes| lanes * GEMM_COLUMNS <= tile_count)
+        .unwrap_or(GEMM_LANE_WIDTHS[GEMM_LANE_WIDTHS.len() - 1])
 }
 /// Adjacent tiles of a row the output transform takes per invocation.
 pub const TRANSFORM_TILES: usize = 4;
-/// Output channels per GEMM invocation (gemm_t4c16v).
-pub const GEMM_OUT_CHANNELS: usize = 16;
+/// Output channels per GEMM invocation (gemm_t8c8v).
+pub const GEMM_OUT_CHANNELS: usize = 8;
 /// Input channels the GEMM steps through at a time.
 pub const CHANNEL_BLOCK: usize = 8;
 

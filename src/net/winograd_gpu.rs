@@ -8,10 +8,7 @@ use std::sync::Arc;
 use super::gpu::{conv_push, Variant};
 use super::graph::{Conv, TensorDesc};
 use super::precision::Precision;
-use super::winograd::{
-    self, GEMM_COLUMNS, GEMM_LANES_NARROW, GEMM_LANES_WIDE, GEMM_OUT_CHANNELS, POSITIONS,
-    TRANSFORM_TILES,
-};
+use super::winograd::{self, GEMM_COLUMNS, GEMM_OUT_CHANNELS, POSITIONS, TRANSFORM_TILES};
 use super::NetError;
 use crate::gpu::{Buffer, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, TexelFormat};
 use crate::kernels::Kernel;
@@ -22,6 +19,9 @@ const TRANSFORM_GROUP: u32 = 64;
 const PUSH_BYTES: u32 = 40;
 /// The GEMM stage's specialization constant for its workgroup width (kernels/winograd.comp).
 const GEMM_LANES_ID: u32 = 8;
+/// The GEMM's blocking: GEMM_COLUMNS x GEMM_OUT_CHANNELS per invocation (benches/gemm.rs
+/// compares the blockings).
+const GEMM_KERNEL: Kernel = Kernel::WinogradGemmT8c8v;
 
 /// U [36][cout][cin] as the GEMM stage reads it: 4-vectors of output channels,
 /// [36][cout / 4][cin][4].
@@ -44,9 +44,8 @@ pub(crate) struct WinogradPipelines {
     precision: Precision,
     input: ComputePipeline,
     input_up: ComputePipeline,
-    /// The GEMM with wide and with narrow workgroups (`winograd::gemm_lanes`).
-    gemm_wide: ComputePipeline,
-    gemm_narrow: ComputePipeline,
+    /// The GEMM per workgroup width (`winograd::gemm_lanes`).
+    gemm: HashMap<usize, ComputePipeline>,
     output: HashMap<(bool, bool, bool), ComputePipeline>,
 }
 
@@ -66,9 +65,9 @@ pub(crate) struct WinogradBindings<'a> {
 impl WinogradPipelines {
     pub(crate) fn new(device: &Arc<Device>, precision: Precision) -> Result<Self, NetError> {
         let input_format = if precision == Precision::F32 {
-            TexelFormat::R32F
+            TexelFormat::Rgba32F
         } else {
-            TexelFormat::R16F
+            TexelFormat::Rgba16F
         };
         let build = |kernel, bindings, texels| {
             ComputePipeline::new(
@@ -82,33 +81,35 @@ impl WinogradPipelines {
                 },
             )
         };
-        // V through an RGBA32F view: the GEMM fetches 4 adjacent columns at once. Its
-        // workgroup width (winograd::gemm_lanes) is a specialization constant.
-        let gemm = |lanes: usize| {
-            ComputePipeline::new(
-                device,
-                &PipelineDesc {
-                    kernel: Kernel::WinogradGemmT4c16v,
-                    bindings: 3,
-                    texels: vec![(0, TexelFormat::Rgba32F), (1, TexelFormat::Rgba32F)],
-                    push_constant_bytes: PUSH_BYTES,
-                    spec: vec![(GEMM_LANES_ID, SpecValue::U32(lanes as u32))],
-                },
-            )
-        };
         Ok(WinogradPipelines {
             device: device.clone(),
             precision,
             input: build(Kernel::WinogradIn, 2, vec![(0, input_format)])?,
             input_up: build(Kernel::WinogradInUp, 2, vec![(0, input_format)])?,
-            gemm_wide: gemm(GEMM_LANES_WIDE)?,
-            gemm_narrow: gemm(GEMM_LANES_NARROW)?,
+            gemm: HashMap::new(),
             output: HashMap::new(),
         })
     }
 
-    /// Builds the output stage for `v`'s epilogue unless it exists.
-    pub(crate) fn prepare(&mut self, v: Variant) -> Result<(), NetError> {
+    /// Builds the GEMM for `c`'s workgroup width and the output stage for its epilogue unless
+    /// they exist.
+    pub(crate) fn prepare(&mut self, c: &Conv) -> Result<(), NetError> {
+        let lanes = winograd::gemm_lanes(winograd::tiles(c).0);
+        if let std::collections::hash_map::Entry::Vacant(e) = self.gemm.entry(lanes) {
+            // V through an RGBA32F view: the GEMM fetches 4 adjacent columns at once. Its
+            // workgroup width is a specialization constant.
+            e.insert(ComputePipeline::new(
+                &self.device,
+                &PipelineDesc {
+                    kernel: GEMM_KERNEL,
+                    bindings: 3,
+                    texels: vec![(0, TexelFormat::Rgba32F), (1, TexelFormat::Rgba32F)],
+                    push_constant_bytes: PUSH_BYTES,
+                    spec: vec![(GEMM_LANES_ID, SpecValue::U32(lanes as u32))],
+                },
+            )?);
+        }
+        let v = Variant::of(c);
         let key = (v.pool, v.residual, v.write_out);
         if self.output.contains_key(&key) {
             return Ok(());
@@ -147,7 +148,7 @@ impl WinogradPipelines {
         } else {
             Kernel::WinogradIn
         };
-        [input, Kernel::WinogradGemmT4c16v, self.output_kernel()]
+        [input, GEMM_KERNEL, self.output_kernel()]
     }
 
     /// Records the three dispatches of `c` (input `src`, `res_c` residual channels), with a
@@ -162,23 +163,18 @@ impl WinogradPipelines {
         b: &WinogradBindings,
     ) -> Result<(), NetError> {
         let v = Variant::of(c);
+        let (t, tp) = winograd::tiles(c);
+        let lanes = winograd::gemm_lanes(t);
+        let unprepared =
+            || NetError::Invalid(format!("{}: no Winograd pipeline was prepared", c.name));
         let output = self
             .output
             .get(&(v.pool, v.residual, v.write_out))
-            .ok_or_else(|| {
-                NetError::Invalid(format!("{}: no Winograd pipeline was prepared", c.name))
-            })?;
-        let (t, tp) = winograd::tiles(c);
-        let lanes = winograd::gemm_lanes(t);
-        let gemm = if lanes == GEMM_LANES_WIDE {
-            &self.gemm_wide
-        } else {
-            &self.gemm_narrow
-        };
+            .ok_or_else(unprepared)?;
+        let gemm = self.gemm.get(&lanes).ok_or_else(unprepared)?;
         let push = conv_push(c, src, res_c, tp);
-        let columns = (tp as u32).div_ceil(TRANSFORM_GROUP);
-        // An invocation of the output transform takes TRANSFORM_TILES adjacent tiles.
-        let out_columns = ((tp / TRANSFORM_TILES) as u32).div_ceil(TRANSFORM_GROUP);
+        // An invocation of either transform takes TRANSFORM_TILES adjacent tiles.
+        let columns = ((tp / TRANSFORM_TILES) as u32).div_ceil(TRANSFORM_GROUP);
         let input = if v.upsample {
             &self.input_up
         } else {
@@ -204,7 +200,7 @@ impl WinogradPipelines {
             output,
             &[b.m, b.bias, b.output, b.pooled, b.residual],
             &push,
-            [out_columns, c.cout as u32, 1],
+            [columns, c.cout as u32, 1],
         )?;
         cmds.barrier().timestamp(stamps, first + 5);
         Ok(())
