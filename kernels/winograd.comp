@@ -352,7 +352,10 @@ layout(constant_id = 2) const bool WRITE_OUT = true;
 layout(constant_id = 3) const bool RELU = true;
 
 // An invocation does 4 adjacent tiles: M fetched through an RGBA32F view (4 tiles a texel), the
-// outputs stored a tile row (4 pixels) per vec4.
+// outputs stored a tile row (4 pixels) per vec4, the pooled outputs a pooled row of the 4 tiles
+// (8 pixels) per 2 vec4, the residual fetched through a 4-vector view (RGBA32F, or RGBA16F with
+// f16 storage), the bias loaded once: on lavapipe a storage-buffer load or store is a loop over
+// the lanes, a texel fetch one gather.
 layout(set = 0, binding = 0) uniform samplerBuffer m_in;  // [xi][co][t], 4-vectors of t
 layout(std430, set = 0, binding = 1) readonly buffer Bias { float bias[]; };
 #if PREC != 0
@@ -363,8 +366,8 @@ layout(std430, set = 0, binding = 1) readonly buffer Bias { float bias[]; };
 #define STORE4(v) (v)
 #endif
 layout(std430, set = 0, binding = 2) writeonly buffer Out { ST4 y_out[]; };
-layout(std430, set = 0, binding = 3) writeonly buffer Pooled { ST y_pool[]; };
-layout(std430, set = 0, binding = 4) readonly buffer Residual { ST4 res[]; };
+layout(std430, set = 0, binding = 3) writeonly buffer Pooled { ST4 y_pool[]; };
+layout(set = 0, binding = 4) uniform samplerBuffer res_in;  // 4-vectors of pixels
 
 // A^T applied to 6 values.
 void at4(in float m[6], out float r[4]) {
@@ -385,6 +388,7 @@ void main() {
     uint tw = pc.width / 4u;
     uint tiles = tw * (pc.height / 4u);
     if (t0 >= tiles) return;
+    float b = bias[co];
     vec4 m4[36];
     for (uint k = 0u; k < 36u; ++k) {
         m4[k] = texelFetch(m_in, int(((k * pc.cout + co) * pc.tiles_p + t0) / 4u));
@@ -392,6 +396,8 @@ void main() {
     uint h = pc.height;
     uint w = pc.width;
     uint y0 = 4u * (t0 / tw);
+    // The quad's pooled outputs: 2 rows of 8, [row][4-vector].
+    vec4 pooled4[4];
     [[unroll]] for (uint q = 0u; q < 4u; ++q) {
         uint x0 = 4u * ((t0 + q) % tw);
         // Down the columns (6 x 6 -> 4 x 6), then along the rows (-> 4 x 4).
@@ -408,7 +414,7 @@ void main() {
             for (int j = 0; j < 6; ++j) col[j] = mid[6 * i + j];
             at4(col, r);
             for (int j = 0; j < 4; ++j) {
-                precise float a = r[j] + bias[co];
+                precise float a = r[j] + b;
                 v[4 * i + j] = RELU ? (a > 0.0 ? a : 0.0) : a;
             }
         }
@@ -416,7 +422,7 @@ void main() {
             uint y = y0 + i;
             precise vec4 row = vec4(v[4u * i], v[4u * i + 1u], v[4u * i + 2u], v[4u * i + 3u]);
             if (RESIDUAL) {
-                row = row + vec4(res[(((co % pc.res_c) * h + y) * w + x0) / 4u]);
+                row = row + texelFetch(res_in, int((((co % pc.res_c) * h + y) * w + x0) / 4u));
                 v[4u * i] = row.x;
                 v[4u * i + 1u] = row.y;
                 v[4u * i + 2u] = row.z;
@@ -425,12 +431,19 @@ void main() {
             if (WRITE_OUT) y_out[((co * h + y) * w + x0) / 4u] = STORE4(row);
         }
         if (POOL) {
-            for (uint p = 0u; p < 4u; ++p) {
+            [[unroll]] for (uint p = 0u; p < 4u; ++p) {
                 uint i = 2u * (p / 2u);
                 uint j = 2u * (p % 2u);
                 precise float pooled = ((v[4u * i + j] + v[4u * i + j + 1u]) + (v[4u * i + 4u + j] + v[4u * i + 5u + j])) * 0.25;
-                y_pool[(co * (h / 2u) + y0 / 2u + i / 2u) * (w / 2u) + x0 / 2u + j / 2u] = STORE(pooled);
+                // Pooled row i / 2, pixel 2 q + j / 2 of the quad's 8.
+                pooled4[2u * (i / 2u) + q / 2u][2u * (q % 2u) + j / 2u] = pooled;
             }
+        }
+    }
+    if (POOL) {
+        uint first = (co * (h / 2u) + y0 / 2u) * (w / 2u) + 2u * (t0 % tw);
+        [[unroll]] for (uint g = 0u; g < 4u; ++g) {
+            y_pool[(first + (g / 2u) * (w / 2u)) / 4u + g % 2u] = STORE4(pooled4[g]);
         }
     }
 }

@@ -62,13 +62,17 @@ pub(crate) struct WinogradBindings<'a> {
     pub m: &'a Buffer,
 }
 
+/// The 4-vector view the transforms read a tensor of `precision` through.
+fn tensor_format(precision: Precision) -> TexelFormat {
+    if precision == Precision::F32 {
+        TexelFormat::Rgba32F
+    } else {
+        TexelFormat::Rgba16F
+    }
+}
+
 impl WinogradPipelines {
     pub(crate) fn new(device: &Arc<Device>, precision: Precision) -> Result<Self, NetError> {
-        let input_format = if precision == Precision::F32 {
-            TexelFormat::Rgba32F
-        } else {
-            TexelFormat::Rgba16F
-        };
         let build = |kernel, bindings, texels| {
             ComputePipeline::new(
                 device,
@@ -81,6 +85,7 @@ impl WinogradPipelines {
                 },
             )
         };
+        let input_format = tensor_format(precision);
         Ok(WinogradPipelines {
             device: device.clone(),
             precision,
@@ -119,7 +124,10 @@ impl WinogradPipelines {
             &PipelineDesc {
                 kernel: self.output_kernel(),
                 bindings: 5,
-                texels: vec![(0, TexelFormat::Rgba32F)],
+                texels: vec![
+                    (0, TexelFormat::Rgba32F),
+                    (4, tensor_format(self.precision)),
+                ],
                 push_constant_bytes: PUSH_BYTES,
                 spec: vec![
                     (0, SpecValue::Bool(v.pool)),
