@@ -26,7 +26,7 @@ use crate::kernels::Kernel;
 pub const CHANNELS_PER_INVOCATION: u32 = 4;
 
 /// The default Winograd threshold: layers of 32 x 32 pixels and more (64 tiles, one GEMM
-/// workgroup of 16 lanes; at 256 x 256 LFSN-Direct's five 32 x 32 layers take 37-51 ms with
+/// workgroup of 8 lanes; at 256 x 256 LFSN-Direct's five 32 x 32 layers take 37-51 ms with
 /// Winograd against 94-117 ms direct, `LFSN_WINOGRAD=64` against `=256` in `lfsn profile`).
 /// Below, the GEMM's columns would be mostly padding.
 pub const WINOGRAD_MIN_TILES: usize = 64;

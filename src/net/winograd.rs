@@ -62,8 +62,8 @@ pub fn scratch_bytes(c: &Conv, rows: usize) -> u64 {
 
 /// Whether Winograd can run layer `c` at `precision`: f32 arithmetic (f16 arithmetic keeps the
 /// direct kernel: F(4x4)'s transforms lose too much in f16), input channels in blocks of 8 and
-/// output channels in blocks of 16 (the GEMM's), a width in whole groups of 4 tiles and a height
-/// in whole tiles (the output transform takes 4 adjacent tiles of a row at a time; a layer deep in a
+/// output channels in blocks of 8 (the GEMM's), a width in whole groups of 4 tiles and a height
+/// in whole tiles (both transforms take 4 adjacent tiles of a row at a time; a layer deep in a
 /// network whose width is a multiple of 16 need not be one: 272 gives 34 at the fourth level), at
 /// least `min_tiles` tiles (below, the padded GEMM columns waste more than Winograd saves), and
 /// V and M within one storage binding (`max_binding`) and one texel view (`max_texels`).
