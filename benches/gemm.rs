@@ -48,6 +48,13 @@ fn main() {
     }
     push.extend_from_slice(&[0u8; 8]);
     let mut rows = Vec::new();
+    // LFSN_BENCH_ONLY=NAME: only the blockings whose kernel name contains NAME.
+    let only = std::env::var("LFSN_BENCH_ONLY").unwrap_or_default();
+    // LFSN_BENCH_REPEATS: dispatches per blocking, the best counts (default 4).
+    let repeats: usize = std::env::var("LFSN_BENCH_REPEATS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(4);
     for (kernel, cols, co, v_format) in [
         (Kernel::WinogradGemmT4c8, 4, 8, TexelFormat::R32F),
         (Kernel::WinogradGemmT4c8f, 4, 8, TexelFormat::R32F),
@@ -56,10 +63,18 @@ fn main() {
         (Kernel::WinogradGemmT4c8v, 4, 8, TexelFormat::Rgba32F),
         (Kernel::WinogradGemmT4c16v, 4, 16, TexelFormat::Rgba32F),
         (Kernel::WinogradGemmT8c8v, 8, 8, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT8c8s, 8, 8, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT4c16s, 4, 16, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT4c32s, 4, 32, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT8c16s, 8, 16, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT4c8s, 4, 8, TexelFormat::Rgba32F),
         (Kernel::WinogradGemmT8c4v, 8, 4, TexelFormat::Rgba32F),
         (Kernel::WinogradGemmT16c4v, 16, 4, TexelFormat::Rgba32F),
         (Kernel::WinogradGemmT16c8v, 16, 8, TexelFormat::Rgba32F),
     ] {
+        if !kernel.name().contains(&only) {
+            continue;
+        }
         let pipeline = ComputePipeline::new(
             &device,
             &PipelineDesc {
@@ -74,7 +89,7 @@ fn main() {
         .unwrap();
         let groups = [cout / co, columns / (64 * cols), positions];
         let mut best = f64::INFINITY;
-        for _ in 0..4 {
+        for _ in 0..repeats {
             commands
                 .begin()
                 .unwrap()

@@ -1,5 +1,5 @@
 #version 460
-// variants: in=STAGE:0 in_up=STAGE:0,UPSAMPLE:1 gemm_t4c8=STAGE:1,COLS:4,CO:8 gemm_t4c8f=STAGE:1,COLS:4,CO:8,UFETCH:1 gemm_t2c16f=STAGE:1,COLS:2,CO:16,UFETCH:1 gemm_t4c4f=STAGE:1,COLS:4,CO:4,UFETCH:1 gemm_t4c8v=STAGE:1,COLS:4,CO:8,UFETCH:1,VEC4:1 gemm_t4c16v=STAGE:1,COLS:4,CO:16,UFETCH:1,VEC4:1 gemm_t8c8v=STAGE:1,COLS:8,CO:8,UFETCH:1,VEC4:1 gemm_t8c4v=STAGE:1,COLS:8,CO:4,UFETCH:1,VEC4:1 gemm_t16c4v=STAGE:1,COLS:16,CO:4,UFETCH:1,VEC4:1 gemm_t16c8v=STAGE:1,COLS:16,CO:8,UFETCH:1,VEC4:1 out_f32=STAGE:2,PREC:0 out_f16=STAGE:2,PREC:1
+// variants: in=STAGE:0 in_up=STAGE:0,UPSAMPLE:1 gemm_t4c8=STAGE:1,COLS:4,CO:8 gemm_t4c8f=STAGE:1,COLS:4,CO:8,UFETCH:1 gemm_t2c16f=STAGE:1,COLS:2,CO:16,UFETCH:1 gemm_t4c4f=STAGE:1,COLS:4,CO:4,UFETCH:1 gemm_t4c8v=STAGE:1,COLS:4,CO:8,UFETCH:1,VEC4:1 gemm_t4c16v=STAGE:1,COLS:4,CO:16,UFETCH:1,VEC4:1 gemm_t8c8v=STAGE:1,COLS:8,CO:8,UFETCH:1,VEC4:1 gemm_t8c8s=STAGE:1,COLS:8,CO:8,SHUF:1,VEC4:1 gemm_t4c16s=STAGE:1,COLS:4,CO:16,SHUF:1,VEC4:1 gemm_t4c32s=STAGE:1,COLS:4,CO:32,SHUF:1,VEC4:1 gemm_t8c16s=STAGE:1,COLS:8,CO:16,SHUF:1,VEC4:1 gemm_t4c8s=STAGE:1,COLS:4,CO:8,SHUF:1,VEC4:1 gemm_t8c4v=STAGE:1,COLS:8,CO:4,UFETCH:1,VEC4:1 gemm_t16c4v=STAGE:1,COLS:16,CO:4,UFETCH:1,VEC4:1 gemm_t16c8v=STAGE:1,COLS:16,CO:8,UFETCH:1,VEC4:1 out_f32=STAGE:2,PREC:0 out_f16=STAGE:2,PREC:1
 //
 // Winograd F(4x4, 3x3) for the wide layers of the LFSN networks (src/net/winograd.rs chooses
 // them): the same fused conv3x3 + bias + ReLU (+ pooling, residual, upsampled input) as
@@ -34,6 +34,12 @@
 #endif
 #ifndef VEC4
 #define VEC4 0
+#endif
+#ifndef SHUF
+#define SHUF 0
+#endif
+#if SHUF
+#extension GL_KHR_shader_subgroup_shuffle : require
 #endif
 
 #if PREC != 0
@@ -258,13 +264,16 @@ void main() {
 // position xi. UFETCH=0 shares U the way conv3x3.comp shares its weights instead: per 8 input
 // channels each lane fetches one 4-vector and subgroupBroadcast hands them round. On lavapipe
 // that is 1.6x slower (a broadcast is a loop over the lanes there, a fetch one gather; the
-// multiply-adds cost little beside either): benches/gemm.rs compares the blockings, the engine
-// runs gemm_t8c8v (4 fetches per input channel for 64 multiply-adds; 31 GFLOP/s on an AVX2
-// lavapipe against gemm_t4c16v's 24 and gemm_t16c8v's 27, 1.06x gemm_t4c16v on an AVX-512 one),
-// in workgroups of 64 lanes down to 8 so that a small layer's tiles fill them. Reading U from a
-// uniform block does not help: lavapipe 22.3 loads it with one scalar load and a broadcast only
-// at compile-time offsets, and the fully unrolled input-channel loop that needs spills (14
-// GFLOP/s).
+// multiply-adds cost little beside either). SHUF shares U the same way through subgroupShuffle,
+// which lavapipe runs without that loop: per 8 input channels CO / 4 fetches, then a shuffle per
+// value. benches/gemm.rs compares the blockings; the engine runs gemm_t4c16s (per input channel
+// one V fetch and 16 shuffled weights for 64 multiply-adds: 33.7-34.2 GFLOP/s on an AVX2
+// lavapipe against 27.1-29.0 for gemm_t8c8v with U fetched, 21.4-23.2 for gemm_t4c16v, 27.6-29.2
+// for gemm_t8c8s, 28.3 for gemm_t4c32s), in workgroups of 64 lanes down to 8 so that a small
+// layer's tiles fill them; it needs subgroups of at least 8 lanes (lanes 8 and up fetch what
+// nobody reads). Reading U from a uniform block does not help: lavapipe 22.3 loads it with one
+// scalar load and a broadcast only at compile-time offsets, and the fully unrolled
+// input-channel loop that needs spills (14 GFLOP/s).
 // VEC4 (COLS a multiple of 4): a lane's columns are adjacent, so one fetch through an RGBA32F
 // view of V brings 4 and one vec4 store per output channel writes 4 of M (a store is a loop over
 // the lanes on lavapipe, a fetch one gather): with COLS = 4 1 V fetch per input channel instead
@@ -318,6 +327,8 @@ void main() {
             [[unroll]] for (int j = 0; j < CO / 4; ++j) {
 #if UFETCH
                 vec4 w = texelFetch(u_in, int(ubase + j * pc.cin + ci0 + k));
+#elif SHUF
+                vec4 w = subgroupShuffle(a[j], k);
 #else
                 vec4 w = subgroupBroadcast(a[j], k);
 #endif

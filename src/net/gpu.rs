@@ -271,13 +271,14 @@ impl GpuNet {
             .iter()
             .map(|c| match tuning.winograd_min_tiles {
                 Some(min)
-                    if winograd::suits(
-                        c,
-                        precision,
-                        min,
-                        limit,
-                        caps.limits.max_texel_buffer_elements.into(),
-                    ) =>
+                    if caps.subgroup_size as usize >= winograd::GEMM_SHARED_CHANNELS
+                        && winograd::suits(
+                            c,
+                            precision,
+                            min,
+                            limit,
+                            caps.limits.max_texel_buffer_elements.into(),
+                        ) =>
                 {
                     Algo::Winograd
                 }

@@ -19,13 +19,16 @@ use super::precision::Precision;
 pub const TILE: usize = 4;
 /// Positions of the transformed 6 x 6 tile.
 pub const POSITIONS: usize = 36;
-/// Columns (tiles) one GEMM invocation covers (kernels/winograd.comp gemm_t8c8v).
-pub const GEMM_COLUMNS: usize = 8;
+/// Columns (tiles) one GEMM invocation covers (kernels/winograd.comp gemm_t4c16s).
+pub const GEMM_COLUMNS: usize = 4;
 /// The GEMM's workgroup widths (invocations), widest first.
 pub const GEMM_LANE_WIDTHS: [usize; 4] = [64, 32, 16, 8];
+/// Input channels whose weights the GEMM's subgroup shares by shuffles: one per lane, so the
+/// GEMM needs subgroups of at least this many lanes.
+pub const GEMM_SHARED_CHANNELS: usize = 8;
 /// Invocations per GEMM workgroup: the widest whose columns the layer's tiles fill, so that a
-/// 64 x 64 layer's 256 tiles are not padded to a 64-lane workgroup's 512 columns nor a 32 x 32
-/// layer's 64 to 128 (8 lanes at the least: one lavapipe subgroup).
+/// 32 x 32 layer's 64 tiles are not padded to a 64-lane workgroup's 256 columns (8 lanes at the
+/// least: one lavapipe subgroup).
 pub fn gemm_lanes(tile_count: usize) -> usize {
     GEMM_LANE_WIDTHS
         .into_iter()
@@ -34,8 +37,8 @@ pub fn gemm_lanes(tile_count: usize) -> usize {
 }
 /// Adjacent tiles of a row the output transform takes per invocation.
 pub const TRANSFORM_TILES: usize = 4;
-/// Output channels per GEMM invocation (gemm_t8c8v).
-pub const GEMM_OUT_CHANNELS: usize = 8;
+/// Output channels per GEMM invocation (gemm_t4c16s).
+pub const GEMM_OUT_CHANNELS: usize = 16;
 /// Input channels the GEMM steps through at a time.
 pub const CHANNEL_BLOCK: usize = 8;
 
@@ -62,7 +65,7 @@ pub fn scratch_bytes(c: &Conv, rows: usize) -> u64 {
 
 /// Whether Winograd can run layer `c` at `precision`: f32 arithmetic (f16 arithmetic keeps the
 /// direct kernel: F(4x4)'s transforms lose too much in f16), input channels in blocks of 8 and
-/// output channels in blocks of 8 (the GEMM's), a width in whole groups of 4 tiles and a height
+/// output channels in blocks of 16 (the GEMM's), a width in whole groups of 4 tiles and a height
 /// in whole tiles (both transforms take 4 adjacent tiles of a row at a time; a layer deep in a
 /// network whose width is a multiple of 16 need not be one: 272 gives 34 at the fourth level), at
 /// least `min_tiles` tiles (below, the padded GEMM columns waste more than Winograd saves), and
