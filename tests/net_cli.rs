@@ -105,8 +105,8 @@ fn init_weights_synth_from_inputs_and_profile() {
         } else {
             Precision::F16
         };
-        // 20 convolutions, the three at 32 x 32 Winograd.
-        assert_eq!(dispatches(Model::Direct, 32, 0, prec), 26);
+        // 20 convolutions, the eight at 32 x 32 and 16 x 16 Winograd.
+        assert_eq!(dispatches(Model::Direct, 32, 0, prec), 36);
         assert_eq!(v["kernels"], dispatches(Model::Direct, 32, 0, prec));
         assert!(v["timings"]["synth_gpu_ms"].as_f64().unwrap() > 0.0);
         for name in [

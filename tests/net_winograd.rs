@@ -134,11 +134,19 @@ fn the_wide_layers_take_winograd_and_the_rest_stay_direct() {
         .filter(|c| winograd_suits(c, Precision::F32, WINOGRAD_MIN_TILES, limit, texels))
         .map(|c| c.name.as_str())
         .collect();
-    // Every layer of 32 x 32 pixels and more, the 16-channel first conv included.
-    assert_eq!(chosen.len(), 18, "{chosen:?}");
+    // Every layer of 16 x 16 pixels and more, the 16-channel first conv included: all 20 here.
+    assert_eq!(chosen.len(), 20, "{chosen:?}");
     assert!(chosen.contains(&"render.dec1.conv3"));
-    assert!(chosen.contains(&"render.enc4.conv1"));
-    assert!(!chosen.contains(&"render.dec4.conv1"));
+    assert!(chosen.contains(&"render.dec4.conv1"));
+    // At 128 x 128 the 8 x 8 layers (4 tiles) stay direct.
+    let small = Graph::new(Model::Direct, 128, 128, 0).unwrap();
+    let direct: Vec<&str> = small
+        .convs
+        .iter()
+        .filter(|c| !winograd_suits(c, Precision::F32, WINOGRAD_MIN_TILES, limit, texels))
+        .map(|c| c.name.as_str())
+        .collect();
+    assert_eq!(direct, ["render.dec4.conv1", "render.dec4.conv2"]);
     for c in &g.convs {
         assert!(!winograd_suits(c, Precision::F16Arith, 1, limit, texels));
     }

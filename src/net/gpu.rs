@@ -25,11 +25,12 @@ use crate::kernels::Kernel;
 /// Output channels one invocation of conv3x3.comp computes (it divides every layer's).
 pub const CHANNELS_PER_INVOCATION: u32 = 4;
 
-/// The default Winograd threshold: layers of 32 x 32 pixels and more (64 tiles, one GEMM
-/// workgroup of 8 lanes; at 256 x 256 LFSN-Direct's five 32 x 32 layers take 37-51 ms with
-/// Winograd against 94-117 ms direct, `LFSN_WINOGRAD=64` against `=256` in `lfsn profile`).
-/// Below, the GEMM's columns would be mostly padding.
-pub const WINOGRAD_MIN_TILES: usize = 64;
+/// The default Winograd threshold: layers of 16 x 16 pixels and more (16 tiles, half of one
+/// 8-lane GEMM workgroup's columns; at 256 x 256 LFSN-Direct's two 16 x 16 layers of 256
+/// channels take 11.2 ms in Winograd against 18.8-18.9 ms direct, and LFSN-Direct 128 144-156 ms
+/// against 159-162, `lfsn profile` with `LFSN_WINOGRAD=16` against `=64`, two rounds). Below,
+/// the GEMM's columns would be mostly padding.
+pub const WINOGRAD_MIN_TILES: usize = 16;
 
 /// Tile sizes of the conv kernel (specialization constants) and where Winograd takes over,
 /// per device kind.
