@@ -1,8 +1,10 @@
 //! The batched GEMM of Winograd F(4x4, 3x3) (the middle stage of kernels/winograd.comp) at the
 //! shape of LFSN's widest layer (decoder 1's third conv at 256 x 256: 36 positions, 128 x 128
-//! channels, 4096 tiles), GFLOP/s for each per-lane blocking (columns x output channels), best
-//! of 4 dispatches, next to the f32 multiply-add ceiling: which blocking the engine uses
-//! (`src/net/winograd_gpu.rs`). `cargo bench --bench gemm`.
+//! channels, 4096 tiles), GFLOP/s for each per-lane blocking (columns x output channels; `f`/`v`
+//! U fetched by every lane, `s` shared by subgroup shuffles), best of LFSN_BENCH_REPEATS
+//! dispatches (default 4), next to the f32 multiply-add ceiling: which blocking the engine uses
+//! (`src/net/winograd_gpu.rs`). `cargo bench --bench gemm` (LFSN_BENCH_ONLY=NAME: only the
+//! blockings whose kernel name contains NAME).
 
 use lfsn::gpu::{
     Buffer, BufferUsage, Commands, ComputePipeline, PipelineDesc, SpecValue, TexelFormat, Timeline,
