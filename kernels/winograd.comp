@@ -45,11 +45,11 @@
 #if PREC != 0
 #extension GL_EXT_shader_16bit_storage : require
 #extension GL_EXT_shader_explicit_arithmetic_types_float16 : require
-#define ST float16_t
-#define STORE(v) float16_t(clamp((v), -65504.0, 65504.0))
+#define ST4 f16vec4
+#define STORE4(v) f16vec4(clamp((v), -65504.0, 65504.0))
 #else
-#define ST float
-#define STORE(v) (v)
+#define ST4 vec4
+#define STORE4(v) (v)
 #endif
 
 #if STAGE == 1
@@ -369,13 +369,6 @@ layout(constant_id = 3) const bool RELU = true;
 // the lanes, a texel fetch one gather.
 layout(set = 0, binding = 0) uniform samplerBuffer m_in;  // [xi][co][t], 4-vectors of t
 layout(std430, set = 0, binding = 1) readonly buffer Bias { float bias[]; };
-#if PREC != 0
-#define ST4 f16vec4
-#define STORE4(v) f16vec4(clamp((v), -65504.0, 65504.0))
-#else
-#define ST4 vec4
-#define STORE4(v) (v)
-#endif
 layout(std430, set = 0, binding = 2) writeonly buffer Out { ST4 y_out[]; };
 layout(std430, set = 0, binding = 3) writeonly buffer Pooled { ST4 y_pool[]; };
 layout(set = 0, binding = 4) uniform samplerBuffer res_in;  // 4-vectors of pixels

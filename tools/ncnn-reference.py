@@ -48,7 +48,7 @@ class Graph:
 
     def text(self):
         # Route every multiply-read blob through a Split.
-        lines, count = [], {}
+        lines = []
         splits = {b: n for b, n in self.readers.items() if n > 1}
         taken = {b: 0 for b in splits}
         for kind, name, ins, outs, params in self.layers:
