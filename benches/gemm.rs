@@ -73,6 +73,14 @@ fn main() {
         (Kernel::WinogradGemmT8c4v, 8, 4, TexelFormat::Rgba32F),
         (Kernel::WinogradGemmT16c4v, 16, 4, TexelFormat::Rgba32F),
         (Kernel::WinogradGemmT16c8v, 16, 8, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT4c16k, 4, 16, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT4c32k, 4, 32, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT8c16k, 8, 16, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT8c8k, 8, 8, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT4c8k, 4, 8, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT8c4k, 8, 4, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT16c4k, 16, 4, TexelFormat::Rgba32F),
+        (Kernel::WinogradGemmT16c8k, 16, 8, TexelFormat::Rgba32F),
     ] {
         if !kernel.name().contains(&only) {
             continue;

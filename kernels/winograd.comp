@@ -1,5 +1,5 @@
 #version 460
-// variants: in=STAGE:0 in_up=STAGE:0,UPSAMPLE:1 gemm_t4c8=STAGE:1,COLS:4,CO:8 gemm_t4c8f=STAGE:1,COLS:4,CO:8,UFETCH:1 gemm_t2c16f=STAGE:1,COLS:2,CO:16,UFETCH:1 gemm_t4c4f=STAGE:1,COLS:4,CO:4,UFETCH:1 gemm_t4c8v=STAGE:1,COLS:4,CO:8,UFETCH:1,VEC4:1 gemm_t4c16v=STAGE:1,COLS:4,CO:16,UFETCH:1,VEC4:1 gemm_t8c8v=STAGE:1,COLS:8,CO:8,UFETCH:1,VEC4:1 gemm_t8c8s=STAGE:1,COLS:8,CO:8,SHUF:1,VEC4:1 gemm_t4c16s=STAGE:1,COLS:4,CO:16,SHUF:1,VEC4:1 gemm_t4c32s=STAGE:1,COLS:4,CO:32,SHUF:1,VEC4:1 gemm_t8c16s=STAGE:1,COLS:8,CO:16,SHUF:1,VEC4:1 gemm_t4c8s=STAGE:1,COLS:4,CO:8,SHUF:1,VEC4:1 gemm_t8c4v=STAGE:1,COLS:8,CO:4,UFETCH:1,VEC4:1 gemm_t16c4v=STAGE:1,COLS:16,CO:4,UFETCH:1,VEC4:1 gemm_t16c8v=STAGE:1,COLS:16,CO:8,UFETCH:1,VEC4:1 out_f32=STAGE:2,PREC:0 out_f16=STAGE:2,PREC:1
+// variants: in=STAGE:0 in_up=STAGE:0,UPSAMPLE:1 gemm_t4c8=STAGE:1,COLS:4,CO:8 gemm_t4c8f=STAGE:1,COLS:4,CO:8,UFETCH:1 gemm_t2c16f=STAGE:1,COLS:2,CO:16,UFETCH:1 gemm_t4c4f=STAGE:1,COLS:4,CO:4,UFETCH:1 gemm_t4c8v=STAGE:1,COLS:4,CO:8,UFETCH:1,VEC4:1 gemm_t4c16v=STAGE:1,COLS:4,CO:16,UFETCH:1,VEC4:1 gemm_t8c8v=STAGE:1,COLS:8,CO:8,UFETCH:1,VEC4:1 gemm_t8c8s=STAGE:1,COLS:8,CO:8,SHUF:1,VEC4:1 gemm_t4c16s=STAGE:1,COLS:4,CO:16,SHUF:1,VEC4:1 gemm_t4c32s=STAGE:1,COLS:4,CO:32,SHUF:1,VEC4:1 gemm_t8c16s=STAGE:1,COLS:8,CO:16,SHUF:1,VEC4:1 gemm_t4c8s=STAGE:1,COLS:4,CO:8,SHUF:1,VEC4:1 gemm_t8c4v=STAGE:1,COLS:8,CO:4,UFETCH:1,VEC4:1 gemm_t16c4v=STAGE:1,COLS:16,CO:4,UFETCH:1,VEC4:1 gemm_t16c8v=STAGE:1,COLS:16,CO:8,UFETCH:1,VEC4:1 gemm_t4c16k=STAGE:1,COLS:4,CO:16,SHUF:1,VEC4:1,KINNER:1 gemm_t4c32k=STAGE:1,COLS:4,CO:32,SHUF:1,VEC4:1,KINNER:1 gemm_t8c16k=STAGE:1,COLS:8,CO:16,SHUF:1,VEC4:1,KINNER:1 gemm_t8c8k=STAGE:1,COLS:8,CO:8,SHUF:1,VEC4:1,KINNER:1 gemm_t4c8k=STAGE:1,COLS:4,CO:8,SHUF:1,VEC4:1,KINNER:1 gemm_t8c4k=STAGE:1,COLS:8,CO:4,SHUF:1,VEC4:1,KINNER:1 gemm_t16c4k=STAGE:1,COLS:16,CO:4,SHUF:1,VEC4:1,KINNER:1 gemm_t16c8k=STAGE:1,COLS:16,CO:8,SHUF:1,VEC4:1,KINNER:1 out_f32=STAGE:2,PREC:0 out_f16=STAGE:2,PREC:1
 //
 // Winograd F(4x4, 3x3) for the wide layers of the LFSN networks (src/net/winograd.rs chooses
 // them): the same fused conv3x3 + bias + ReLU (+ pooling, residual, upsampled input) as
@@ -37,6 +37,9 @@
 #endif
 #ifndef SHUF
 #define SHUF 0
+#endif
+#ifndef KINNER
+#define KINNER 0
 #endif
 #if SHUF
 #extension GL_KHR_shader_subgroup_shuffle : require
@@ -266,12 +269,19 @@ void main() {
 // that is 1.6x slower (a broadcast is a loop over the lanes there, a fetch one gather; the
 // multiply-adds cost little beside either). SHUF shares U the same way through subgroupShuffle,
 // which lavapipe runs without that loop: per 8 input channels CO / 4 fetches, then a shuffle per
-// value. benches/gemm.rs compares the blockings; the engine runs gemm_t4c16s (per input channel
-// one V fetch and 16 shuffled weights for 64 multiply-adds: 33.7-34.2 GFLOP/s on an AVX2
-// lavapipe against 27.1-29.0 for gemm_t8c8v with U fetched, 21.4-23.2 for gemm_t4c16v, 27.6-29.2
-// for gemm_t8c8s, 28.3 for gemm_t4c32s), in workgroups of 64 lanes down to 8 so that a small
-// layer's tiles fill them; it needs subgroups of at least 8 lanes (lanes 8 and up fetch what
-// nobody reads). Reading U from a uniform block does not help: lavapipe 22.3 loads it with one
+// value. KINNER (with SHUF) reorders the 8 channels' work accumulator by accumulator: V of the
+// 8 channels first, then per 4 output channels their 8 shuffled weights, then per accumulator
+// its 8 updates in a row. The sums are the same (ci upwards per accumulator); but where the
+// channel-major order keeps all COLS x CO accumulators live at every step (64 spill out of 16
+// AVX2 registers: a load and a store per multiply-add), this one keeps one accumulator's 4
+// lanes in registers for 8 steps and reads the weights and V from the stack as operands.
+// benches/gemm.rs compares the blockings; the engine runs gemm_t4c16k (per input channel one V
+// fetch and 16 shuffled weights for 64 multiply-adds: 43.7-45.8 GFLOP/s on an AVX2 lavapipe
+// against 35.1-35.2 for gemm_t4c16s, the same blocking channel-major; 46.8-47.7 for gemm_t8c8k,
+// within noise of it over the network and with twice the column padding on small layers;
+// 27.1-29.0 for gemm_t8c8v with U fetched, 21.4-23.2 for gemm_t4c16v), in workgroups of 64
+// lanes down to 8 so that a small layer's tiles fill them; it needs subgroups of at least 8
+// lanes (lanes 8 and up fetch what nobody reads). Reading U from a uniform block does not help: lavapipe 22.3 loads it with one
 // scalar load and a broadcast only at compile-time offsets, and the fully unrolled
 // input-channel loop that needs spills (14 GFLOP/s).
 // VEC4 (COLS a multiple of 4): a lane's columns are adjacent, so one fetch through an RGBA32F
@@ -309,6 +319,25 @@ void main() {
             a[j] = texelFetch(u_in, int(ubase + j * pc.cin + ci0 + gl_SubgroupInvocationID));
         }
 #endif
+#if KINNER
+        float bk[8][COLS];
+        [[unroll]] for (uint k = 0u; k < 8u; ++k) {
+            [[unroll]] for (int i = 0; i < COLS / 4; ++i) {
+                vec4 b4 = texelFetch(v_in, int((vbase + (ci0 + k) * pc.tiles_p) / 4u) + i);
+                bk[k][4 * i] = b4.x;
+                bk[k][4 * i + 1] = b4.y;
+                bk[k][4 * i + 2] = b4.z;
+                bk[k][4 * i + 3] = b4.w;
+            }
+        }
+        [[unroll]] for (int j = 0; j < CO / 4; ++j) {
+            vec4 w[8];
+            [[unroll]] for (uint k = 0u; k < 8u; ++k) w[k] = subgroupShuffle(a[j], k);
+            [[unroll]] for (int i = 0; i < COLS; ++i) {
+                [[unroll]] for (uint k = 0u; k < 8u; ++k) acc[i][j] = acc[i][j] + w[k] * bk[k][i];
+            }
+        }
+#else
         [[unroll]] for (uint k = 0u; k < 8u; ++k) {
             float b[COLS];
 #if VEC4
@@ -335,6 +364,7 @@ void main() {
                 [[unroll]] for (int i = 0; i < COLS; ++i) acc[i][j] = acc[i][j] + w * b[i];
             }
         }
+#endif
     }
 #if VEC4
     [[unroll]] for (uint q = 0u; q < CO; ++q) {

@@ -179,7 +179,7 @@ fn init_weights_synth_from_inputs_and_profile() {
     assert_eq!(
         kernels
             .iter()
-            .filter(|k| k["kernel"] == "winograd_gemm_t4c16s")
+            .filter(|k| k["kernel"] == "winograd_gemm_t4c16k")
             .count(),
         winograd
     );

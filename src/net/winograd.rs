@@ -19,7 +19,7 @@ use super::precision::Precision;
 pub const TILE: usize = 4;
 /// Positions of the transformed 6 x 6 tile.
 pub const POSITIONS: usize = 36;
-/// Columns (tiles) one GEMM invocation covers (kernels/winograd.comp gemm_t4c16s).
+/// Columns (tiles) one GEMM invocation covers (kernels/winograd.comp gemm_t4c16k).
 pub const GEMM_COLUMNS: usize = 4;
 /// The GEMM's workgroup widths (invocations), widest first.
 pub const GEMM_LANE_WIDTHS: [usize; 4] = [64, 32, 16, 8];
@@ -37,7 +37,7 @@ pub fn gemm_lanes(tile_count: usize) -> usize {
 }
 /// Adjacent tiles of a row the output transform takes per invocation.
 pub const TRANSFORM_TILES: usize = 4;
-/// Output channels per GEMM invocation (gemm_t4c16s).
+/// Output channels per GEMM invocation (gemm_t4c16k).
 pub const GEMM_OUT_CHANNELS: usize = 16;
 /// Input channels the GEMM steps through at a time.
 pub const CHANNEL_BLOCK: usize = 8;

@@ -21,7 +21,7 @@ const PUSH_BYTES: u32 = 40;
 const GEMM_LANES_ID: u32 = 8;
 /// The GEMM's blocking: GEMM_COLUMNS x GEMM_OUT_CHANNELS per invocation (benches/gemm.rs
 /// compares the blockings).
-const GEMM_KERNEL: Kernel = Kernel::WinogradGemmT4c16s;
+const GEMM_KERNEL: Kernel = Kernel::WinogradGemmT4c16k;
 
 /// U [36][cout][cin] as the GEMM stage reads it: 4-vectors of output channels,
 /// [36][cout / 4][cin][4].
