@@ -424,7 +424,10 @@ void main() {
     if (t0 >= tiles) return;
     float b = bias[co];
     vec4 m4[36];
-    for (uint k = 0u; k < 36u; ++k) {
+    // Unrolled: left a loop (too long for NIR to unroll), m4[k] is a dynamically indexed local
+    // array, which lavapipe writes lane by lane (a masked scalar store per lane and component):
+    // that took half this stage's time.
+    [[unroll]] for (uint k = 0u; k < 36u; ++k) {
         m4[k] = texelFetch(m_in, int(((k * pc.cout + co) * pc.tiles_p + t0) / 4u));
     }
     uint h = pc.height;
