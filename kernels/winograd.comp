@@ -75,6 +75,15 @@ layout(push_constant) uniform Push {
     float up_sx;
 } pc;
 
+// V[xi][ci][t] is stored in blocks of 32 columns, each block's input channels one after the
+// other: [xi][t / 32][ci][t % 32]. A GEMM subgroup's columns then lie in one block (or, with
+// more than 8 lanes, in adjacent ones), so the rows it reads channel after channel are
+// contiguous, not a row of the whole layer apart (a page or more on a wide layer, which the
+// CPU's prefetchers do not follow). Tp is a multiple of 32 (src/net/winograd.rs tiles).
+uint v_index(uint xi, uint ci, uint t) {
+    return ((xi * (pc.tiles_p / 32u) + t / 32u) * pc.cin + ci) * 32u + t % 32u;
+}
+
 #if STAGE == 0
 // An invocation transforms 4 adjacent tiles of a row (the quad tx0 .. tx0 + 3 of tile row ty):
 // the input comes through a 4-vector view (RGBA32F, or RGBA16F with f16 storage), so the quad's
@@ -209,12 +218,13 @@ void load_block(uint ci, uint ty, uint tx0, out float blk[108]) {
 #endif
 
 void main() {
-    uint t0 = 4u * gl_GlobalInvocationID.x;
-    uint ci = gl_WorkGroupID.y;
+    // A workgroup: one 32-column block of V (8 quads) x 8 input channels, so that its stores
+    // at each position fill 8 x 32 consecutive values of V's layout (v_index), and the next
+    // workgroup (x: the next 8 channels) the 8 x 32 after them.
+    uint t0 = 32u * gl_WorkGroupID.y + 4u * (gl_LocalInvocationID.x % 8u);
+    uint ci = 8u * gl_WorkGroupID.x + gl_LocalInvocationID.x / 8u;
     uint tw = pc.width / 4u;
     uint tiles = tw * (pc.height / 4u);
-    // The last workgroup may reach past the padded columns.
-    if (t0 >= pc.tiles_p) return;
     vec4 v[36];
     if (t0 < tiles) {
         uint ty = t0 / tw;
@@ -254,7 +264,7 @@ void main() {
         // Padding columns of the GEMM: zeros.
         [[unroll]] for (int k = 0; k < 36; ++k) v[k] = vec4(0.0);
     }
-    [[unroll]] for (uint k = 0u; k < 36u; ++k) v_out[((k * pc.cin + ci) * pc.tiles_p + t0) / 4u] = v[k];
+    [[unroll]] for (uint k = 0u; k < 36u; ++k) v_out[v_index(k, ci, t0) / 4u] = v[k];
 }
 #endif
 
@@ -310,7 +320,8 @@ void main() {
         [[unroll]] for (int j = 0; j < CO / 4; ++j) acc[i][j] = vec4(0.0);
     }
     uint ubase = (xi * (pc.cout / 4u) + (CO / 4) * cb) * pc.cin;
-    uint vbase = xi * pc.cin * pc.tiles_p + t0;
+    // V of channel ci for a lane's (adjacent, VEC4) columns: vbase + 32 ci.
+    uint vbase = v_index(xi, 0u, t0);
     for (uint ci0 = 0u; ci0 < pc.cin; ci0 += 8u) {
 #if !UFETCH
         // Lanes 8 and up (subgroups wider than 8) fetch what nobody reads: harmless.
@@ -323,7 +334,7 @@ void main() {
         float bk[8][COLS];
         [[unroll]] for (uint k = 0u; k < 8u; ++k) {
             [[unroll]] for (int i = 0; i < COLS / 4; ++i) {
-                vec4 b4 = texelFetch(v_in, int((vbase + (ci0 + k) * pc.tiles_p) / 4u) + i);
+                vec4 b4 = texelFetch(v_in, int((vbase + 32u * (ci0 + k)) / 4u) + i);
                 bk[k][4 * i] = b4.x;
                 bk[k][4 * i + 1] = b4.y;
                 bk[k][4 * i + 2] = b4.z;
@@ -342,7 +353,7 @@ void main() {
             float b[COLS];
 #if VEC4
             [[unroll]] for (int i = 0; i < COLS / 4; ++i) {
-                vec4 b4 = texelFetch(v_in, int((vbase + (ci0 + k) * pc.tiles_p) / 4u) + i);
+                vec4 b4 = texelFetch(v_in, int((vbase + 32u * (ci0 + k)) / 4u) + i);
                 b[4 * i] = b4.x;
                 b[4 * i + 1] = b4.y;
                 b[4 * i + 2] = b4.z;
@@ -350,7 +361,7 @@ void main() {
             }
 #else
             [[unroll]] for (int i = 0; i < COLS; ++i) {
-                b[i] = texelFetch(v_in, int(vbase + (ci0 + k) * pc.tiles_p + gl_WorkGroupSize.x * i)).x;
+                b[i] = texelFetch(v_in, int(v_index(xi, ci0 + k, t0 + gl_WorkGroupSize.x * i))).x;
             }
 #endif
             [[unroll]] for (int j = 0; j < CO / 4; ++j) {

@@ -52,6 +52,11 @@ pub enum Algo {
     Winograd,
 }
 
+/// Columns of V's blocks (kernels/winograd.comp v_index): the GEMM's padded columns come in
+/// whole blocks (`tiles`: at least 8 lanes of 4 columns).
+pub const V_BLOCK: usize = 32;
+const _: () = assert!(GEMM_COLUMNS * GEMM_LANE_WIDTHS[GEMM_LANE_WIDTHS.len() - 1] % V_BLOCK == 0);
+
 /// Tiles of a layer and the GEMM columns, padded to whole workgroups of the GEMM.
 pub fn tiles(c: &Conv) -> (usize, usize) {
     let t = (c.height / TILE) * (c.width / TILE);

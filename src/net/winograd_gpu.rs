@@ -181,7 +181,7 @@ impl WinogradPipelines {
             .ok_or_else(unprepared)?;
         let gemm = self.gemm.get(&lanes).ok_or_else(unprepared)?;
         let push = conv_push(c, src, res_c, tp);
-        // An invocation of either transform takes TRANSFORM_TILES adjacent tiles.
+        // An invocation of the output transform takes TRANSFORM_TILES adjacent tiles.
         let columns = ((tp / TRANSFORM_TILES) as u32).div_ceil(TRANSFORM_GROUP);
         let input = if v.upsample {
             &self.input_up
@@ -189,7 +189,17 @@ impl WinogradPipelines {
             &self.input
         };
         cmds.timestamp(stamps, first);
-        cmds.dispatch(input, &[b.input, b.v], &push, [columns, c.cin as u32, 1])?;
+        // The input transform's workgroups: 8 input channels (x) x a block of V_BLOCK columns.
+        cmds.dispatch(
+            input,
+            &[b.input, b.v],
+            &push,
+            [
+                (c.cin / winograd::CHANNEL_BLOCK) as u32,
+                (tp / winograd::V_BLOCK) as u32,
+                1,
+            ],
+        )?;
         cmds.barrier().timestamp(stamps, first + 1);
         cmds.timestamp(stamps, first + 2);
         cmds.dispatch(
