@@ -6,7 +6,8 @@
 // conv3x3.comp with 36 multiplies per 16 outputs and input channel instead of 144, in three
 // dispatches over 4 x 4 output tiles t (numbered row by row, T of them, padded to Tp columns):
 //   STAGE 0  input transform: V[xi][ci][t] = (B^T d B)[xi] of the tile's 6 x 6 input window d
-//            (zero padding; with UPSAMPLE the window is sampled from the half-size tensor);
+//            (zero padding; with UPSAMPLE the window is sampled from the half-size tensor),
+//            stored in blocks of 32 columns (v_index);
 //   STAGE 1  batched GEMM: M[xi][co][t] = sum over ci of U[xi][co][ci] * V[xi][ci][t], with
 //            U = G g G^T the weights' transform (computed once on the host);
 //   STAGE 2  output transform: y = A^T M A + bias, ReLU, residual, stores and 2x2 pooling.
@@ -287,7 +288,8 @@ void main() {
 // lanes in registers for 8 steps and reads the weights and V from the stack as operands.
 // benches/gemm.rs compares the blockings; the engine runs gemm_t4c16k (per input channel one V
 // fetch and 16 shuffled weights for 64 multiply-adds: 43.7-45.8 GFLOP/s on an AVX2 lavapipe
-// against 35.1-35.2 for gemm_t4c16s, the same blocking channel-major; 46.8-47.7 for gemm_t8c8k,
+// with V unblocked, 49.4-52.3 blocked (v_index), against 35.1-35.2 for gemm_t4c16s, the same
+// blocking channel-major; with V unblocked 46.8-47.7 for gemm_t8c8k,
 // within noise of it over the network and with twice the column padding on small layers;
 // 27.1-29.0 for gemm_t8c8v with U fetched, 21.4-23.2 for gemm_t4c16v), in workgroups of 64
 // lanes down to 8 so that a small layer's tiles fill them; it needs subgroups of at least 8
