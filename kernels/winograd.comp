@@ -76,13 +76,16 @@ layout(push_constant) uniform Push {
     float up_sx;
 } pc;
 
-// V[xi][ci][t] is stored in blocks of 32 columns, each block's input channels one after the
-// other: [xi][t / 32][ci][t % 32]. A GEMM subgroup's columns then lie in one block (or, with
-// more than 8 lanes, in adjacent ones), so the rows it reads channel after channel are
-// contiguous, not a row of the whole layer apart (a page or more on a wide layer, which the
-// CPU's prefetchers do not follow). Tp is a multiple of 32 (src/net/winograd.rs tiles).
+// V[xi][ci][t] is stored in blocks of 8 input channels x 32 columns, each block's channels one
+// after the other, the blocks of 8 channels column block after column block:
+// [xi][ci / 8][t / 32][ci % 8][t % 32]. A GEMM subgroup's columns then lie in one block (or,
+// with more than 8 lanes, in adjacent ones), so its reads of 8 channels are contiguous, not a
+// row of the whole layer apart (a page or more on a wide layer, which the CPU's prefetchers do
+// not follow); the input transform's workgroups (8 channels x one block, the next workgroup the
+// next block) read their 8 input planes along the rows and store runs of V that continue each
+// other. Tp is a multiple of 32 (src/net/winograd.rs tiles).
 uint v_index(uint xi, uint ci, uint t) {
-    return ((xi * (pc.tiles_p / 32u) + t / 32u) * pc.cin + ci) * 32u + t % 32u;
+    return (((xi * (pc.cin / 8u) + ci / 8u) * (pc.tiles_p / 32u) + t / 32u) * 8u + ci % 8u) * 32u + t % 32u;
 }
 
 #if STAGE == 0
@@ -219,11 +222,11 @@ void load_block(uint ci, uint ty, uint tx0, out float blk[108]) {
 #endif
 
 void main() {
-    // A workgroup: one 32-column block of V (8 quads) x 8 input channels, so that its stores
-    // at each position fill 8 x 32 consecutive values of V's layout (v_index), and the next
-    // workgroup (x: the next 8 channels) the 8 x 32 after them.
-    uint t0 = 32u * gl_WorkGroupID.y + 4u * (gl_LocalInvocationID.x % 8u);
-    uint ci = 8u * gl_WorkGroupID.x + gl_LocalInvocationID.x / 8u;
+    // A workgroup: one 32-column block of V (8 quads, x) x 8 input channels (y), so that its
+    // stores at each position fill 8 x 32 consecutive values of V's layout (v_index), and the
+    // next workgroup the 8 x 32 after them.
+    uint t0 = 32u * gl_WorkGroupID.x + 4u * (gl_LocalInvocationID.x % 8u);
+    uint ci = 8u * gl_WorkGroupID.y + gl_LocalInvocationID.x / 8u;
     uint tw = pc.width / 4u;
     uint tiles = tw * (pc.height / 4u);
     vec4 v[36];
@@ -322,8 +325,10 @@ void main() {
         [[unroll]] for (int j = 0; j < CO / 4; ++j) acc[i][j] = vec4(0.0);
     }
     uint ubase = (xi * (pc.cout / 4u) + (CO / 4) * cb) * pc.cin;
-    // V of channel ci for a lane's (adjacent, VEC4) columns: vbase + 32 ci.
+    // V of channel ci0 + k (ci0 a multiple of 8) for a lane's (adjacent, VEC4) columns:
+    // vbase + ci0 / 8 * vstep + 32 k.
     uint vbase = v_index(xi, 0u, t0);
+    uint vstep = pc.tiles_p * 8u;
     for (uint ci0 = 0u; ci0 < pc.cin; ci0 += 8u) {
 #if !UFETCH
         // Lanes 8 and up (subgroups wider than 8) fetch what nobody reads: harmless.
@@ -336,7 +341,7 @@ void main() {
         float bk[8][COLS];
         [[unroll]] for (uint k = 0u; k < 8u; ++k) {
             [[unroll]] for (int i = 0; i < COLS / 4; ++i) {
-                vec4 b4 = texelFetch(v_in, int((vbase + 32u * (ci0 + k)) / 4u) + i);
+                vec4 b4 = texelFetch(v_in, int((vbase + ci0 / 8u * vstep + 32u * k) / 4u) + i);
                 bk[k][4 * i] = b4.x;
                 bk[k][4 * i + 1] = b4.y;
                 bk[k][4 * i + 2] = b4.z;
@@ -355,7 +360,7 @@ void main() {
             float b[COLS];
 #if VEC4
             [[unroll]] for (int i = 0; i < COLS / 4; ++i) {
-                vec4 b4 = texelFetch(v_in, int((vbase + 32u * (ci0 + k)) / 4u) + i);
+                vec4 b4 = texelFetch(v_in, int((vbase + ci0 / 8u * vstep + 32u * k) / 4u) + i);
                 b[4 * i] = b4.x;
                 b[4 * i + 1] = b4.y;
                 b[4 * i + 2] = b4.z;

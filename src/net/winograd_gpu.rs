@@ -189,14 +189,14 @@ impl WinogradPipelines {
             &self.input
         };
         cmds.timestamp(stamps, first);
-        // The input transform's workgroups: 8 input channels (x) x a block of V_BLOCK columns.
+        // The input transform's workgroups: a block of V_BLOCK columns (x) x 8 input channels.
         cmds.dispatch(
             input,
             &[b.input, b.v],
             &push,
             [
-                (c.cin / winograd::CHANNEL_BLOCK) as u32,
                 (tp / winograd::V_BLOCK) as u32,
+                (c.cin / winograd::CHANNEL_BLOCK) as u32,
                 1,
             ],
         )?;
