@@ -1,10 +1,13 @@
 //! The networks on this device (issue 5): LFSN-Direct and LFSN-ORVI at 256 x 256 and
-//! 128 x 128, ms per synthesis (sum of the kernels' GPU timestamps, median of LFSN_BENCH_RUNS
-//! runs, default 3) for each precision, with the device's plan (Winograd on the wide layers)
-//! and with every conv direct (bit-exact to the direct reference), the effective GFLOP/s (the
-//! direct convolutions' flops over the time), and the device's f32 multiply-add ceiling from
-//! our microbenchmark kernel, to state efficiency.
-//! `cargo bench --bench net` (`LFSN_BENCH_ONLY=fma` runs only the ceiling).
+//! 128 x 128, ms per synthesis (sum of the kernels' GPU timestamps, median and best of
+//! LFSN_BENCH_RUNS runs, default 3) for each precision, with the device's plan (Winograd on the
+//! wide layers) and with every conv direct (bit-exact to the direct reference), the effective
+//! GFLOP/s (the direct convolutions' flops over the median time), and the device's f32
+//! multiply-add ceiling from our microbenchmark kernel, to state efficiency, measured before and
+//! after the networks: on a host shared with other machines a drop between the two says the
+//! run was slowed down.
+//! `cargo bench --bench net` (`LFSN_BENCH_ONLY=fma` runs only the ceiling, any other value only
+//! the rows whose label, e.g. `Direct 256 f32 device`, contains it).
 
 use lfsn::net::{fma_ceiling_gflops, Algo, GpuNet, Graph, Model, Precision, Tuning, Weights};
 
@@ -20,7 +23,8 @@ fn main() {
     let ceiling = fma_ceiling_gflops(&device, 5).expect("fma microbenchmark");
     eprintln!("f32 multiply-add ceiling: {ceiling:.1} GFLOP/s");
     let mut rows = Vec::new();
-    if std::env::var("LFSN_BENCH_ONLY").as_deref() != Ok("fma") {
+    let only = std::env::var("LFSN_BENCH_ONLY").unwrap_or_default();
+    if only != "fma" {
         for model in [Model::Direct, Model::Orvi] {
             for size in [256, 128] {
                 let k = if model == Model::Direct { 0 } else { 16 };
@@ -30,6 +34,8 @@ fn main() {
                 let rvi = (k > 0).then(|| vec![0.25f32; k * size * size]);
                 for precision in Precision::ALL {
                     let tuning = Tuning::for_device(&device);
+                    // Winograd layers of the device's plan (none: its direct plan is the same).
+                    let mut device_winograd = None;
                     for (plan, tuning) in [("device", tuning), ("direct", tuning.direct_only())] {
                         let Ok(mut net) = GpuNet::with_tuning(
                             &device,
@@ -42,12 +48,12 @@ fn main() {
                             continue;
                         };
                         let winograd = net.algos().iter().filter(|a| **a == Algo::Winograd).count();
-                        if plan == "direct"
-                            && rows
-                                .last()
-                                .is_some_and(|r: &serde_json::Value| r["winograd_layers"] == 0)
-                        {
-                            // The device's plan was already all-direct.
+                        if plan == "direct" && device_winograd == Some(0) {
+                            continue;
+                        }
+                        device_winograd.get_or_insert(winograd);
+                        let label = format!("{model:?} {size} {} {plan}", precision.name());
+                        if !label.contains(&only) {
                             continue;
                         }
                         net.run(&corners, rvi.as_deref()).expect("warm-up");
@@ -57,25 +63,28 @@ fn main() {
                                 k.iter().map(|t| t.ms).sum()
                             })
                             .collect();
+                        let best = t.iter().copied().fold(f64::INFINITY, f64::min);
                         let ms = median(t);
                         let gflops = graph.flops() as f64 / ms / 1e6;
                         eprintln!(
-                            "{model:?} {size} {} {plan} ({winograd} Winograd layers): {ms:.1} ms, {gflops:.1} effective GFLOP/s",
-                            precision.name()
+                            "{label} ({winograd} Winograd layers): {ms:.1} ms (best {best:.1}), {gflops:.1} effective GFLOP/s"
                         );
                         rows.push(serde_json::json!({
                             "model": model, "size": size, "precision": precision, "plan": plan,
-                            "winograd_layers": winograd, "ms": ms, "gflops": gflops,
-                            "efficiency": gflops / ceiling,
+                            "winograd_layers": winograd, "ms": ms, "best_ms": best,
+                            "gflops": gflops, "efficiency": gflops / ceiling,
                         }));
                     }
                 }
             }
         }
     }
+    let ceiling_after = fma_ceiling_gflops(&device, 5).expect("fma microbenchmark");
+    eprintln!("f32 multiply-add ceiling after: {ceiling_after:.1} GFLOP/s");
     let report = serde_json::json!({
         "bench": "net", "device": device.caps().name, "runs": runs,
-        "fma_ceiling_gflops": ceiling, "results": rows,
+        "fma_ceiling_gflops": ceiling, "fma_ceiling_after_gflops": ceiling_after,
+        "results": rows,
     });
     println!("{}", serde_json::to_string_pretty(&report).unwrap());
 }
