@@ -7,7 +7,7 @@
 // dispatches over 4 x 4 output tiles t (numbered row by row, T of them, padded to Tp columns):
 //   STAGE 0  input transform: V[xi][ci][t] = (B^T d B)[xi] of the tile's 6 x 6 input window d
 //            (zero padding; with UPSAMPLE the window is sampled from the half-size tensor),
-//            stored in blocks of 32 columns (v_index);
+//            stored in blocks of 8 channels x 32 columns (v_index);
 //   STAGE 1  batched GEMM: M[xi][co][t] = sum over ci of U[xi][co][ci] * V[xi][ci][t], with
 //            U = G g G^T the weights' transform (computed once on the host);
 //   STAGE 2  output transform: y = A^T M A + bias, ReLU, residual, stores and 2x2 pooling.
@@ -296,9 +296,9 @@ void main() {
 // within noise of it over the network and with twice the column padding on small layers;
 // 27.1-29.0 for gemm_t8c8v with U fetched, 21.4-23.2 for gemm_t4c16v), in workgroups of 64
 // lanes down to 8 so that a small layer's tiles fill them; it needs subgroups of at least 8
-// lanes (lanes 8 and up fetch what nobody reads). Reading U from a uniform block does not help: lavapipe 22.3 loads it with one
-// scalar load and a broadcast only at compile-time offsets, and the fully unrolled
-// input-channel loop that needs spills (14 GFLOP/s).
+// lanes (lanes 8 and up fetch what nobody reads). Reading U from a uniform block does not
+// help: lavapipe 22.3 loads it with one scalar load and a broadcast only at compile-time
+// offsets, and the fully unrolled input-channel loop that needs spills (14 GFLOP/s).
 // VEC4 (COLS a multiple of 4): a lane's columns are adjacent, so one fetch through an RGBA32F
 // view of V brings 4 and one vec4 store per output channel writes 4 of M (a store is a loop over
 // the lanes on lavapipe, a fetch one gather): with COLS = 4 1 V fetch per input channel instead
@@ -326,9 +326,10 @@ void main() {
     }
     uint ubase = (xi * (pc.cout / 4u) + (CO / 4) * cb) * pc.cin;
     // V of channel ci0 + k (ci0 a multiple of 8) for a lane's (adjacent, VEC4) columns:
-    // vbase + ci0 / 8 * vstep + 32 k.
+    // 4-vector i from texel (vbase + ci0 / 8 * vstep + 32 k) / 4 (v_index, incrementally).
     uint vbase = v_index(xi, 0u, t0);
     uint vstep = pc.tiles_p * 8u;
+#define FETCH_V4(ci0, k, i) texelFetch(v_in, int((vbase + (ci0) / 8u * vstep + 32u * (k)) / 4u) + (i))
     for (uint ci0 = 0u; ci0 < pc.cin; ci0 += 8u) {
 #if !UFETCH
         // Lanes 8 and up (subgroups wider than 8) fetch what nobody reads: harmless.
@@ -341,7 +342,7 @@ void main() {
         float bk[8][COLS];
         [[unroll]] for (uint k = 0u; k < 8u; ++k) {
             [[unroll]] for (int i = 0; i < COLS / 4; ++i) {
-                vec4 b4 = texelFetch(v_in, int((vbase + ci0 / 8u * vstep + 32u * k) / 4u) + i);
+                vec4 b4 = FETCH_V4(ci0, k, i);
                 bk[k][4 * i] = b4.x;
                 bk[k][4 * i + 1] = b4.y;
                 bk[k][4 * i + 2] = b4.z;
@@ -360,7 +361,7 @@ void main() {
             float b[COLS];
 #if VEC4
             [[unroll]] for (int i = 0; i < COLS / 4; ++i) {
-                vec4 b4 = texelFetch(v_in, int((vbase + ci0 / 8u * vstep + 32u * k) / 4u) + i);
+                vec4 b4 = FETCH_V4(ci0, k, i);
                 b[4 * i] = b4.x;
                 b[4 * i + 1] = b4.y;
                 b[4 * i + 2] = b4.z;
