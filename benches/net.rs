@@ -36,7 +36,19 @@ fn main() {
                     let tuning = Tuning::for_device(&device);
                     // Winograd layers of the device's plan (none: its direct plan is the same).
                     let mut device_winograd = None;
+                    let label_of =
+                        |plan: &str| format!("{model:?} {size} {} {plan}", precision.name());
                     for (plan, tuning) in [("device", tuning), ("direct", tuning.direct_only())] {
+                        // The device's plan is built for its own row and to tell whether the
+                        // direct row differs from it.
+                        let needed = label_of(plan).contains(&only)
+                            || (plan == "device" && label_of("direct").contains(&only));
+                        if !needed {
+                            continue;
+                        }
+                        if plan == "direct" && device_winograd == Some(0) {
+                            continue;
+                        }
                         let Ok(mut net) = GpuNet::with_tuning(
                             &device,
                             graph.clone(),
@@ -48,11 +60,8 @@ fn main() {
                             continue;
                         };
                         let winograd = net.algos().iter().filter(|a| **a == Algo::Winograd).count();
-                        if plan == "direct" && device_winograd == Some(0) {
-                            continue;
-                        }
                         device_winograd.get_or_insert(winograd);
-                        let label = format!("{model:?} {size} {} {plan}", precision.name());
+                        let label = label_of(plan);
                         if !label.contains(&only) {
                             continue;
                         }
