@@ -9,7 +9,7 @@
 //! `cargo bench --bench net` (`LFSN_BENCH_ONLY=fma` runs only the ceiling, any other value only
 //! the rows whose label, e.g. `Direct 256 f32 device`, contains it).
 
-use lfsn::net::{fma_ceiling_gflops, Algo, GpuNet, Graph, Model, Precision, Tuning, Weights};
+use lfsn::net::{fma_ceiling_gflops, GpuNet, Graph, Model, Precision, Tuning, Weights};
 
 // Shared with the other benchmarks; this one needs no volume.
 #[allow(dead_code)]
@@ -59,7 +59,7 @@ fn main() {
                             eprintln!("{model:?} {precision:?}: not supported here");
                             continue;
                         };
-                        let winograd = net.algos().iter().filter(|a| **a == Algo::Winograd).count();
+                        let winograd = net.algos().iter().filter(|a| a.tile().is_some()).count();
                         device_winograd.get_or_insert(winograd);
                         let label = label_of(plan);
                         if !label.contains(&only) {

@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::process::Output;
 
-use lfsn::net::{winograd_suits, Graph, Model, Precision, WINOGRAD_MIN_TILES};
+use lfsn::net::{winograd_choose, Graph, Model, Precision, WINOGRAD_MIN_TILES, WINOGRAD_TILES};
 
 fn dir() -> PathBuf {
     let d = std::env::temp_dir().join(format!("lfsn-net-cli-{}", std::process::id()));
@@ -34,7 +34,15 @@ fn dispatches(model: Model, size: usize, rvi: usize, precision: Precision) -> us
     g.convs
         .iter()
         .map(|c| {
-            if winograd_suits(c, precision, WINOGRAD_MIN_TILES, u64::MAX, u64::MAX) {
+            let plan = winograd_choose(
+                c,
+                precision,
+                WINOGRAD_TILES,
+                WINOGRAD_MIN_TILES,
+                u64::MAX,
+                u64::MAX,
+            );
+            if plan.tile().is_some() {
                 3
             } else {
                 1

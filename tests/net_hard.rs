@@ -6,8 +6,8 @@ mod common;
 
 use common::{gpu, pseudo_random};
 use lfsn::net::{
-    reference_forward_planned, Algo, F16Model, GpuNet, Graph, Model, Precision, Rounding, Storage,
-    Tuning, Weights, F16_MAX,
+    reference_forward_planned, F16Model, GpuNet, Graph, Model, Precision, Rounding, Storage, Tile,
+    Tuning, Weights, F16_MAX, WINOGRAD_TILES,
 };
 
 /// He weights with small random biases (so an all-zero input still gives a non-trivial output).
@@ -41,7 +41,7 @@ fn run_with(
     let expect = reference_forward_planned(graph, w, corners, rvi, storage, net.algos()).unwrap();
     if tuning.winograd_min_tiles.is_some() && precision != Precision::F16Arith {
         assert!(
-            net.algos().contains(&Algo::Winograd),
+            net.algos().iter().any(|a| a.tile().is_some()),
             "no layer of {}x{} runs Winograd",
             graph.width,
             graph.height
@@ -50,8 +50,8 @@ fn run_with(
     (out, expect)
 }
 
-/// Runs `precision` with every conv direct, and with every conv that can Winograd
-/// (`winograd_min_tiles` 1, so even 16 x 16 layers do); the Winograd run must match its
+/// Runs `precision` with every conv direct, and with every conv that can Winograd (in each
+/// variant; `winograd_min_tiles` 1, so even 16 x 16 layers do); the Winograd runs must match their
 /// reference bit for bit wherever the precision is bit-exact. Returns the direct run's
 /// (vulkan, reference).
 fn both(
@@ -64,12 +64,15 @@ fn both(
 ) -> (Vec<f32>, Vec<f32>) {
     let tuning = Tuning::for_device(&gpu.device);
     if precision != Precision::F16Arith {
-        let everywhere = Tuning {
-            winograd_min_tiles: Some(1),
-            ..tuning
-        };
-        let (a, r) = run_with(gpu, graph, w, corners, rvi, precision, everywhere);
-        assert_identical(&format!("Winograd plan, {precision:?}"), &a, &r);
+        for tiles in [&[Tile::F4], &[Tile::F6]] {
+            let everywhere = Tuning {
+                winograd_min_tiles: Some(1),
+                winograd_tiles: tiles,
+                ..tuning
+            };
+            let (a, r) = run_with(gpu, graph, w, corners, rvi, precision, everywhere);
+            assert_identical(&format!("Winograd {tiles:?} plan, {precision:?}"), &a, &r);
+        }
     }
     run_with(gpu, graph, w, corners, rvi, precision, tuning.direct_only())
 }
@@ -264,6 +267,7 @@ fn workgroup_tiles_fit_small_layers_in_whole_subgroups() {
     let tuning = Tuning {
         local: [8, 4],
         winograd_min_tiles: None,
+        winograd_tiles: WINOGRAD_TILES,
     };
     for (w, h, sg, expect) in [
         (256, 256, 8, [8, 4]),

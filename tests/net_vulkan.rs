@@ -5,7 +5,7 @@ mod common;
 
 use common::{gpu, pseudo_random};
 use lfsn::net::{
-    reference_forward_planned, Algo, GpuNet, Graph, Model, Precision, Storage, Tuning, Weights,
+    reference_forward_planned, GpuNet, Graph, Model, Precision, Storage, Tile, Tuning, Weights,
 };
 
 fn bits_equal(a: &[f32], b: &[f32]) -> usize {
@@ -46,11 +46,18 @@ fn networks_match_the_reference() {
         let corners = pseudo_random(16 * px, 1, 0.0, 1.0);
         let rvi = (k > 0).then(|| pseudo_random(k * px, 2, -1.0, 1.0));
         let tuning = Tuning::for_device(&gpu.device);
-        // Every conv direct, and every conv that can (even 16 x 16 layers) Winograd.
+        // Every conv direct, and every conv that can (even 16 x 16 layers) Winograd, in the
+        // variant with less work (F(4x4) at these sizes) and in F(6x6) (partial tiles at every
+        // size here).
         let plans = [
             tuning.direct_only(),
             Tuning {
                 winograd_min_tiles: Some(1),
+                ..tuning
+            },
+            Tuning {
+                winograd_min_tiles: Some(1),
+                winograd_tiles: &[Tile::F6],
                 ..tuning
             },
         ];
@@ -62,7 +69,7 @@ fn networks_match_the_reference() {
                 GpuNet::with_tuning(&gpu.device, graph.clone(), &weights, precision, tuning)
                     .unwrap();
             let (out, timings) = net.run(&corners, rvi.as_deref()).unwrap();
-            let winograd = net.algos().iter().filter(|a| **a == Algo::Winograd).count();
+            let winograd = net.algos().iter().filter(|a| a.tile().is_some()).count();
             assert_eq!(timings.len(), graph.convs.len() + 2 * winograd);
             assert_eq!(winograd > 0, tuning.winograd_min_tiles.is_some());
             let storage = match net.f16_model() {

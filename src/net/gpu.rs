@@ -13,7 +13,7 @@ use super::precision::Precision;
 use super::probe::probe_f16;
 use super::reference::upsample_scale;
 use super::weights::Weights;
-use super::winograd::{self, Algo};
+use super::winograd::{self, Algo, Tile};
 use super::winograd_gpu::{self, WinogradBindings, WinogradPipelines};
 use super::NetError;
 use crate::gpu::{
@@ -38,15 +38,22 @@ pub const WINOGRAD_MIN_TILES: usize = 16;
 pub struct Tuning {
     /// Workgroup tile (x, y) in blocks of 2 x 4 pixels.
     pub local: [u32; 2],
-    /// Layers of at least this many 4 x 4 tiles run Winograd F(4x4, 3x3) where they suit it
-    /// (`winograd::suits`); None: every layer direct.
+    /// Layers of at least this many 4 x 4 tiles' worth of pixels run Winograd where it suits
+    /// them (`winograd::suits`); None: every layer direct.
     pub winograd_min_tiles: Option<usize>,
+    /// The Winograd variants a layer may take: of those that suit it, the one with the least
+    /// GEMM work (`winograd::choose`).
+    pub winograd_tiles: &'static [Tile],
 }
+
+/// Both Winograd variants, F(4x4) first (it wins ties).
+pub const WINOGRAD_TILES: &[Tile] = &[Tile::F4, Tile::F6];
 
 impl Tuning {
     /// Measured on lavapipe (CPU drivers); a real GPU gets larger workgroups (and the same
-    /// Winograd threshold, not measured there). `LFSN_CONV_LOCAL=X,Y` overrides the workgroup
-    /// and `LFSN_WINOGRAD=off|N` the threshold (for tuning on a new device, and to compare).
+    /// Winograd threshold, not measured there). `LFSN_CONV_LOCAL=X,Y` overrides the workgroup,
+    /// `LFSN_WINOGRAD=off|N` the threshold and `LFSN_WINOGRAD_TILE=4|6` keeps Winograd to one
+    /// variant (for tuning on a new device, and to compare).
     pub fn for_device(device: &Device) -> Self {
         let local = if device.caps().device_type == ash::vk::PhysicalDeviceType::CPU {
             [8, 4]
@@ -56,6 +63,7 @@ impl Tuning {
         let mut t = Tuning {
             local,
             winograd_min_tiles: Some(WINOGRAD_MIN_TILES),
+            winograd_tiles: WINOGRAD_TILES,
         };
         if let Some([x, y]) = std::env::var("LFSN_CONV_LOCAL").ok().and_then(|v| {
             let p: Vec<u32> = v.split(',').filter_map(|t| t.trim().parse().ok()).collect();
@@ -77,6 +85,17 @@ impl Tuning {
                     });
                 }
             },
+            None => {}
+        }
+        match std::env::var("LFSN_WINOGRAD_TILE").ok().as_deref() {
+            Some("4") => t.winograd_tiles = &[Tile::F4],
+            Some("6") => t.winograd_tiles = &[Tile::F6],
+            Some(n) => {
+                static WARNED: std::sync::Once = std::sync::Once::new();
+                WARNED.call_once(|| {
+                    eprintln!("lfsn: LFSN_WINOGRAD_TILE={n:?} is neither 4 nor 6; ignored")
+                });
+            }
             None => {}
         }
         t
@@ -271,17 +290,15 @@ impl GpuNet {
             .convs
             .iter()
             .map(|c| match tuning.winograd_min_tiles {
-                Some(min)
-                    if caps.subgroup_size as usize >= winograd::GEMM_SHARED_CHANNELS
-                        && winograd::suits(
-                            c,
-                            precision,
-                            min,
-                            limit,
-                            caps.limits.max_texel_buffer_elements.into(),
-                        ) =>
-                {
-                    Algo::Winograd
+                Some(min) if caps.subgroup_size as usize >= winograd::GEMM_SHARED_CHANNELS => {
+                    winograd::choose(
+                        c,
+                        precision,
+                        tuning.winograd_tiles,
+                        min,
+                        limit,
+                        caps.limits.max_texel_buffer_elements.into(),
+                    )
                 }
                 _ => Algo::Direct,
             })
@@ -290,11 +307,10 @@ impl GpuNet {
             .convs
             .iter()
             .zip(&algos)
-            .filter(|(_, a)| **a == Algo::Winograd)
-            .map(|(c, _)| c);
+            .filter_map(|(c, a)| a.tile().map(|t| (c, t)));
         let (winograd, scratch) = match winograd::scratch_sizes(winograd_convs) {
             Some((v, m)) => (
-                Some(WinogradPipelines::new(device, precision)?),
+                Some(WinogradPipelines::new(device, precision)),
                 Some((
                     Buffer::new(device, "winograd V", v, BufferUsage::Storage)?,
                     Buffer::new(device, "winograd M", m, BufferUsage::Storage)?,
@@ -365,15 +381,15 @@ impl GpuNet {
         let ocb = CHANNELS_PER_INVOCATION as usize;
         for (c, algo) in self.graph.convs.iter().zip(&self.algos) {
             let (w, b) = weights.conv(&c.name)?;
-            let wt = match algo {
-                Algo::Direct => self.upload(&c.name, &self.encode(&reorder(c, w, ocb)))?,
-                Algo::Winograd => {
+            let wt = match algo.tile() {
+                None => self.upload(&c.name, &self.encode(&reorder(c, w, ocb)))?,
+                Some(tile) => {
                     // U from the weights as the device stores them, like the reference's.
                     let stored: Vec<f32> = match self.f16 {
                         None => w.to_vec(),
                         Some(m) => w.iter().map(|x| m.round_trip(*x)).collect(),
                     };
-                    let u = winograd::transform_weights(&stored, c.cout, c.cin);
+                    let u = winograd::transform_weights(tile, &stored, c.cout, c.cin);
                     let u = winograd_gpu::gemm_weights(&u, c.cout, c.cin);
                     self.upload(&c.name, bytemuck::cast_slice(&u))?
                 }
@@ -382,8 +398,8 @@ impl GpuNet {
             self.params.push((wt, bias));
         }
         for (c, algo) in self.graph.convs.iter().zip(&self.algos) {
-            match (algo, self.winograd.as_mut()) {
-                (Algo::Winograd, Some(w)) => w.prepare(c)?,
+            match (algo.tile(), self.winograd.as_mut()) {
+                (Some(tile), Some(w)) => w.prepare(c, tile)?,
                 _ => self.pipelines.prepare(Variant::of(c), true, c)?,
             }
         }
@@ -462,11 +478,12 @@ impl GpuNet {
         let t = self.stamps.read_ns(self.stamps_used())?;
         let mut timings = Vec::new();
         for (c, algo) in g.convs.iter().zip(&self.algos) {
-            let stages: Vec<(&'static str, u64, u64)> = match (algo, &self.winograd) {
-                (Algo::Winograd, Some(w)) => {
+            let stages: Vec<(&'static str, u64, u64)> = match (algo.tile(), &self.winograd) {
+                (Some(tile), Some(w)) => {
                     let input_len = g.tensors[c.input.tensor()].len();
-                    let costs = winograd_gpu::stage_costs(c, input_len, self.precision.bytes());
-                    w.kernels(Variant::of(c))
+                    let costs =
+                        winograd_gpu::stage_costs(c, tile, input_len, self.precision.bytes());
+                    w.kernels(Variant::of(c), tile)
                         .iter()
                         .zip(costs)
                         .map(|(k, (flops, bytes))| (k.name(), flops, bytes))
@@ -539,8 +556,8 @@ impl GpuNet {
             let opt = |t: Option<usize>| t.map_or(&self.unused, |id| &self.tensors[id]);
             let src = &g.tensors[c.input.tensor()];
             let input = &self.tensors[c.input.tensor()];
-            match (self.algos[k], &self.winograd, &self.scratch) {
-                (Algo::Winograd, Some(w), Some((vs, ms))) => {
+            match (self.algos[k].tile(), &self.winograd, &self.scratch) {
+                (Some(tile), Some(w), Some((vs, ms))) => {
                     let b = WinogradBindings {
                         input,
                         weights: &self.params[k].0,
@@ -551,7 +568,7 @@ impl GpuNet {
                         v: vs,
                         m: ms,
                     };
-                    w.record(cmds, (&self.stamps, stamp), c, src, res_c, &b)?;
+                    w.record(cmds, (&self.stamps, stamp), c, tile, src, res_c, &b)?;
                     stamp += 6;
                 }
                 _ => {
@@ -646,10 +663,7 @@ impl GpuNet {
 fn stamps_for(algos: &[Algo]) -> u32 {
     algos
         .iter()
-        .map(|a| match a {
-            Algo::Direct => 2,
-            Algo::Winograd => 6,
-        })
+        .map(|a| if a.tile().is_some() { 6 } else { 2 })
         .sum()
 }
 

@@ -17,6 +17,7 @@ pub use activity::OutputActivity;
 pub use f16::{F16Model, Rounding, F16_MAX};
 pub use gpu::{
     fastest_precision, fma_ceiling_gflops, GpuNet, KernelTiming, Tuning, WINOGRAD_MIN_TILES,
+    WINOGRAD_TILES,
 };
 pub(crate) use gpu::{record_conv, ConvPipelines, Variant as ConvVariant};
 pub use graph::{
@@ -33,8 +34,8 @@ pub use reference::{
 };
 pub use weights::{expected_shapes, WeightType, Weights};
 pub use winograd::{
-    conv as winograd_conv, extra_bytes as winograd_extra_bytes, suits as winograd_suits,
-    transform_weights as winograd_weights, Algo,
+    choose as winograd_choose, conv as winograd_conv, extra_bytes as winograd_extra_bytes,
+    suits as winograd_suits, transform_weights as winograd_weights, Algo, Tile,
 };
 
 /// Errors of the network stage.

@@ -234,11 +234,11 @@ pub fn forward_tensors(
                 graph.tensors[r].channels,
             )
         });
-        let (mut out, pooled) = match algo {
-            Algo::Direct => conv(c, &input, &w, b, residual, true),
-            Algo::Winograd => {
-                let u = winograd::transform_weights(&w, c.cout, c.cin);
-                winograd::conv(c, &input, &u, b, residual, true)
+        let (mut out, pooled) = match algo.tile() {
+            None => conv(c, &input, &w, b, residual, true),
+            Some(tile) => {
+                let u = winograd::transform_weights(tile, &w, c.cout, c.cin);
+                winograd::conv(c, tile, &input, &u, b, residual, true)
             }
         };
         if let (Some(id), Some(mut p)) = (c.pool, pooled) {

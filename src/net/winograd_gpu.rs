@@ -1,6 +1,7 @@
-//! Winograd F(4x4, 3x3) on Vulkan: the three dispatches of kernels/winograd.comp (input
-//! transform, batched GEMM, output transform with the fused epilogue) for one convolution, and
-//! the weights' layout they read. The arithmetic is src/net/winograd.rs's.
+//! Winograd F(4x4, 3x3) and F(6x6, 3x3) on Vulkan: the three dispatches (input transform,
+//! batched GEMM, output transform with the fused epilogue) for one convolution, the transforms
+//! from kernels/winograd.comp or kernels/winograd6.comp and the GEMM from winograd.comp for
+//! both, and the weights' layout they read. The arithmetic is src/net/winograd.rs's.
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -8,14 +9,14 @@ use std::sync::Arc;
 use super::gpu::{conv_push, Variant};
 use super::graph::{Conv, TensorDesc};
 use super::precision::Precision;
-use super::winograd::{self, GEMM_COLUMNS, GEMM_OUT_CHANNELS, POSITIONS, TRANSFORM_TILES};
+use super::winograd::{self, Tile, GEMM_COLUMNS, GEMM_OUT_CHANNELS, TRANSFORM_TILES};
 use super::NetError;
 use crate::gpu::{Buffer, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, TexelFormat};
 use crate::kernels::Kernel;
 
-/// Invocations per workgroup of the transform stages (kernels/winograd.comp).
+/// Invocations per workgroup of the transform stages (kernels/winograd.comp, winograd6.comp).
 const TRANSFORM_GROUP: u32 = 64;
-/// Bytes of the push constants (the struct of kernels/winograd.comp).
+/// Bytes of the push constants (the struct of kernels/winograd.comp and winograd6.comp).
 const PUSH_BYTES: u32 = 40;
 /// The GEMM stage's specialization constant for its workgroup width (kernels/winograd.comp).
 const GEMM_LANES_ID: u32 = 8;
@@ -23,11 +24,11 @@ const GEMM_LANES_ID: u32 = 8;
 /// compares the blockings).
 const GEMM_KERNEL: Kernel = Kernel::WinogradGemmT4c16k;
 
-/// U [36][cout][cin] as the GEMM stage reads it: 4-vectors of output channels,
-/// [36][cout / 4][cin][4].
+/// U [positions][cout][cin] as the GEMM stage reads it: 4-vectors of output channels,
+/// [positions][cout / 4][cin][4].
 pub fn gemm_weights(u: &[f32], cout: usize, cin: usize) -> Vec<f32> {
     let mut out = vec![0.0f32; u.len()];
-    for xi in 0..POSITIONS {
+    for xi in 0..u.len() / (cout * cin) {
         for co in 0..cout {
             for ci in 0..cin {
                 out[((xi * (cout / 4) + co / 4) * cin + ci) * 4 + co % 4] =
@@ -38,15 +39,15 @@ pub fn gemm_weights(u: &[f32], cout: usize, cin: usize) -> Vec<f32> {
     out
 }
 
-/// The pipelines of the three stages at one precision: the output stage per epilogue.
+/// The pipelines of the three stages at one precision: the input transform per variant and
+/// upsampling, the GEMM per workgroup width, the output stage per variant and epilogue.
 pub(crate) struct WinogradPipelines {
     device: Arc<Device>,
     precision: Precision,
-    input: ComputePipeline,
-    input_up: ComputePipeline,
+    input: HashMap<(Tile, bool), ComputePipeline>,
     /// The GEMM per workgroup width (`winograd::gemm_lanes`).
     gemm: HashMap<usize, ComputePipeline>,
-    output: HashMap<(bool, bool, bool), ComputePipeline>,
+    output: HashMap<(Tile, bool, bool, bool), ComputePipeline>,
 }
 
 /// The buffers one Winograd convolution reads and writes.
@@ -72,34 +73,35 @@ fn tensor_format(precision: Precision) -> TexelFormat {
 }
 
 impl WinogradPipelines {
-    pub(crate) fn new(device: &Arc<Device>, precision: Precision) -> Result<Self, NetError> {
-        let build = |kernel, bindings, texels| {
-            ComputePipeline::new(
-                device,
+    pub(crate) fn new(device: &Arc<Device>, precision: Precision) -> Self {
+        WinogradPipelines {
+            device: device.clone(),
+            precision,
+            input: HashMap::new(),
+            gemm: HashMap::new(),
+            output: HashMap::new(),
+        }
+    }
+
+    /// Builds the stages of `c` in variant `tile` (its input transform, the GEMM for its
+    /// workgroup width, the output stage for its epilogue) unless they exist.
+    pub(crate) fn prepare(&mut self, c: &Conv, tile: Tile) -> Result<(), NetError> {
+        let v = Variant::of(c);
+        let input_key = (tile, v.upsample);
+        if !self.input.contains_key(&input_key) {
+            let pipeline = ComputePipeline::new(
+                &self.device,
                 &PipelineDesc {
-                    kernel,
-                    bindings,
-                    texels,
+                    kernel: input_kernel(tile, v.upsample),
+                    bindings: 2,
+                    texels: vec![(0, tensor_format(self.precision))],
                     push_constant_bytes: PUSH_BYTES,
                     spec: vec![],
                 },
-            )
-        };
-        let input_format = tensor_format(precision);
-        Ok(WinogradPipelines {
-            device: device.clone(),
-            precision,
-            input: build(Kernel::WinogradIn, 2, vec![(0, input_format)])?,
-            input_up: build(Kernel::WinogradInUp, 2, vec![(0, input_format)])?,
-            gemm: HashMap::new(),
-            output: HashMap::new(),
-        })
-    }
-
-    /// Builds the GEMM for `c`'s workgroup width and the output stage for its epilogue unless
-    /// they exist.
-    pub(crate) fn prepare(&mut self, c: &Conv) -> Result<(), NetError> {
-        let lanes = winograd::gemm_lanes(winograd::tiles(c).0);
+            )?;
+            self.input.insert(input_key, pipeline);
+        }
+        let lanes = winograd::gemm_lanes(winograd::tiles(c, tile).0);
         if let std::collections::hash_map::Entry::Vacant(e) = self.gemm.entry(lanes) {
             // V through an RGBA32F view: the GEMM fetches 4 adjacent columns at once. Its
             // workgroup width is a specialization constant.
@@ -114,15 +116,14 @@ impl WinogradPipelines {
                 },
             )?);
         }
-        let v = Variant::of(c);
-        let key = (v.pool, v.residual, v.write_out);
+        let key = (tile, v.pool, v.residual, v.write_out);
         if self.output.contains_key(&key) {
             return Ok(());
         }
         let pipeline = ComputePipeline::new(
             &self.device,
             &PipelineDesc {
-                kernel: self.output_kernel(),
+                kernel: self.output_kernel(tile),
                 bindings: 5,
                 texels: vec![
                     (0, TexelFormat::Rgba32F),
@@ -141,53 +142,52 @@ impl WinogradPipelines {
         Ok(())
     }
 
-    fn output_kernel(&self) -> Kernel {
-        if self.precision == Precision::F32 {
-            Kernel::WinogradOutF32
-        } else {
-            Kernel::WinogradOutF16
+    fn output_kernel(&self, tile: Tile) -> Kernel {
+        match (tile, self.precision == Precision::F32) {
+            (Tile::F4, true) => Kernel::WinogradOutF32,
+            (Tile::F4, false) => Kernel::WinogradOutF16,
+            (Tile::F6, true) => Kernel::Winograd6OutF32,
+            (Tile::F6, false) => Kernel::Winograd6OutF16,
         }
     }
 
-    /// The kernels of the three stages for `v`, in recording order.
-    pub(crate) fn kernels(&self, v: Variant) -> [Kernel; 3] {
-        let input = if v.upsample {
-            Kernel::WinogradInUp
-        } else {
-            Kernel::WinogradIn
-        };
-        [input, GEMM_KERNEL, self.output_kernel()]
+    /// The kernels of the three stages for `v` in variant `tile`, in recording order.
+    pub(crate) fn kernels(&self, v: Variant, tile: Tile) -> [Kernel; 3] {
+        [
+            input_kernel(tile, v.upsample),
+            GEMM_KERNEL,
+            self.output_kernel(tile),
+        ]
     }
 
-    /// Records the three dispatches of `c` (input `src`, `res_c` residual channels), with a
-    /// barrier after each and timestamps `first`..`first + 6` of `stamps` around them.
+    /// Records the three dispatches of `c` in variant `tile` (input `src`, `res_c` residual
+    /// channels), with a barrier after each and timestamps `first`..`first + 6` of `stamps`
+    /// around them.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn record(
         &self,
         cmds: &mut Commands,
         (stamps, first): (&crate::gpu::TimestampPool, u32),
         c: &Conv,
+        tile: Tile,
         src: &TensorDesc,
         res_c: usize,
         b: &WinogradBindings,
     ) -> Result<(), NetError> {
         let v = Variant::of(c);
-        let (t, tp) = winograd::tiles(c);
+        let (t, tp) = winograd::tiles(c, tile);
         let lanes = winograd::gemm_lanes(t);
         let unprepared =
             || NetError::Invalid(format!("{}: no Winograd pipeline was prepared", c.name));
+        let input = self.input.get(&(tile, v.upsample)).ok_or_else(unprepared)?;
         let output = self
             .output
-            .get(&(v.pool, v.residual, v.write_out))
+            .get(&(tile, v.pool, v.residual, v.write_out))
             .ok_or_else(unprepared)?;
         let gemm = self.gemm.get(&lanes).ok_or_else(unprepared)?;
         let push = conv_push(c, src, res_c, tp);
-        // An invocation of the output transform takes TRANSFORM_TILES adjacent tiles.
+        // An invocation of the output transform takes TRANSFORM_TILES tiles.
         let columns = ((tp / TRANSFORM_TILES) as u32).div_ceil(TRANSFORM_GROUP);
-        let input = if v.upsample {
-            &self.input_up
-        } else {
-            &self.input
-        };
         cmds.timestamp(stamps, first);
         // The input transform's workgroups: a block of V_BLOCK columns (x) x 8 input channels.
         cmds.dispatch(
@@ -209,7 +209,7 @@ impl WinogradPipelines {
             [
                 (c.cout / GEMM_OUT_CHANNELS) as u32,
                 (tp / (GEMM_COLUMNS * lanes)) as u32,
-                POSITIONS as u32,
+                tile.positions() as u32,
             ],
         )?;
         cmds.barrier().timestamp(stamps, first + 3);
@@ -225,27 +225,44 @@ impl WinogradPipelines {
     }
 }
 
-/// Per stage of a Winograd convolution: (flops, bytes read and written), for the profile. The
-/// transforms' flops are their additions and multiplies as kernels/winograd.comp does them (24
-/// per 1-D input transform, 12 times per tile and input channel; 13 per 1-D output transform,
-/// 10 times per tile and output channel, plus bias and ReLU per output), storage of `e` bytes.
-pub fn stage_costs(c: &Conv, input_len: usize, e: u64) -> [(u64, u64); 3] {
-    let (t, tp) = winograd::tiles(c);
+/// The input transform of variant `tile`, reading the layer's input or (`upsample`) its
+/// half-size source.
+fn input_kernel(tile: Tile, upsample: bool) -> Kernel {
+    match (tile, upsample) {
+        (Tile::F4, false) => Kernel::WinogradIn,
+        (Tile::F4, true) => Kernel::WinogradInUp,
+        (Tile::F6, false) => Kernel::Winograd6In,
+        (Tile::F6, true) => Kernel::Winograd6InUp,
+    }
+}
+
+/// Per stage of a Winograd convolution in variant `tile`: (flops, bytes read and written), for
+/// the profile. The transforms' flops are their additions and multiplies as the kernels do them
+/// (F(4x4): 24 per 1-D input transform, 12 times per tile and input channel, 13 per 1-D output
+/// transform, 10 times per tile and output channel; F(6x6): 38, 16 times, and 30, 14 times;
+/// plus bias and ReLU per output), storage of `e` bytes.
+pub fn stage_costs(c: &Conv, tile: Tile, input_len: usize, e: u64) -> [(u64, u64); 3] {
+    let (t, tp) = winograd::tiles(c, tile);
     let (t, tp) = (t as u64, tp as u64);
     let (cin, cout) = (c.cin as u64, c.cout as u64);
-    let v_bytes = POSITIONS as u64 * cin * tp * 4;
-    let m_bytes = POSITIONS as u64 * cout * tp * 4;
+    let positions = tile.positions() as u64;
+    let (bt_flops, at_flops) = match tile {
+        Tile::F4 => (12 * 24, 10 * 13),
+        Tile::F6 => (16 * 38, 14 * 30),
+    };
+    let v_bytes = positions * cin * tp * 4;
+    let m_bytes = positions * cout * tp * 4;
     let out = cout * (c.height * c.width) as u64;
     let mut out_bytes = m_bytes + cout * 4;
     out_bytes += if c.output.is_some() { out * e } else { 0 };
     out_bytes += if c.pool.is_some() { out / 4 * e } else { 0 };
     out_bytes += if c.residual.is_some() { out * e } else { 0 };
     [
-        (12 * 24 * t * cin, input_len as u64 * e + v_bytes),
+        (bt_flops * t * cin, input_len as u64 * e + v_bytes),
         (
-            2 * POSITIONS as u64 * cin * cout * tp,
-            v_bytes + POSITIONS as u64 * cin * cout * 4 + m_bytes,
+            2 * positions * cin * cout * tp,
+            v_bytes + positions * cin * cout * 4 + m_bytes,
         ),
-        (10 * 13 * t * cout + 2 * out, out_bytes),
+        (at_flops * t * cout + 2 * out, out_bytes),
     ]
 }
