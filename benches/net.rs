@@ -1,7 +1,8 @@
 //! The networks on this device (issue 5): LFSN-Direct and LFSN-ORVI at 256 x 256 and
 //! 128 x 128, ms per synthesis (sum of the kernels' GPU timestamps, median and best of
 //! LFSN_BENCH_RUNS runs, default 3) for each precision, with the device's plan (Winograd on the
-//! wide layers) and with every conv direct (bit-exact to the direct reference), the effective
+//! wide layers), with both Winograd variants by work where the device's plan keeps to one
+//! (`both`), and with every conv direct (bit-exact to the direct reference), the effective
 //! GFLOP/s (the direct convolutions' flops over the median time), and the device's f32
 //! multiply-add ceiling from our microbenchmark kernel, to state efficiency, measured before and
 //! after the networks: on a host shared with other machines a drop between the two says the
@@ -9,7 +10,9 @@
 //! `cargo bench --bench net` (`LFSN_BENCH_ONLY=fma` runs only the ceiling, any other value only
 //! the rows whose label, e.g. `Direct 256 f32 device`, contains it).
 
-use lfsn::net::{fma_ceiling_gflops, GpuNet, Graph, Model, Precision, Tuning, Weights};
+use lfsn::net::{
+    fma_ceiling_gflops, GpuNet, Graph, Model, Precision, Tuning, Weights, WINOGRAD_TILES,
+};
 
 // Shared with the other benchmarks; this one needs no volume.
 #[allow(dead_code)]
@@ -38,7 +41,21 @@ fn main() {
                     let mut device_winograd = None;
                     let label_of =
                         |plan: &str| format!("{model:?} {size} {} {plan}", precision.name());
-                    for (plan, tuning) in [("device", tuning), ("direct", tuning.direct_only())] {
+                    // `both`: the two Winograd variants by work (F(6x6) where it has less),
+                    // where the device's plan keeps to one.
+                    let device_tiles = tuning.winograd_tiles;
+                    let both = Tuning {
+                        winograd_tiles: WINOGRAD_TILES,
+                        ..tuning
+                    };
+                    for (plan, tuning) in [
+                        ("device", tuning),
+                        ("both", both),
+                        ("direct", tuning.direct_only()),
+                    ] {
+                        if plan == "both" && device_tiles == WINOGRAD_TILES {
+                            continue;
+                        }
                         // The device's plan is built for its own row and to tell whether the
                         // direct row differs from it.
                         let needed = label_of(plan).contains(&only)

@@ -133,7 +133,7 @@ float lerp_exact(float a, float b, float f) {
 // column), which hold both tiles' 6 samples (from offset 2 + 3 q' for even k, 4 + 3 q' for
 // odd); each source row interpolated at the 8 window columns, then each window row between its
 // two source rows, top + fy * (bottom - top), the reference's order; zero outside the image.
-void load_pair(uint ci, uint ty, uint tx, int q0, inout vec4 d[64]) {
+void load_pair(uint ci, bool live, uint ty, uint tx, int q0, inout vec4 d[64]) {
     uint k = tx / 2u;
     uint plane = ci * pc.in_h;
     int groups = int(pc.in_w / 4u);
@@ -170,8 +170,8 @@ void load_pair(uint ci, uint ty, uint tx, int q0, inout vec4 d[64]) {
             float b1 = pick6(h1[j], h1[8 + j], h1[16 + j], h1[24 + j], h1[32 + j], h1[40 + j], ry.hi[i]);
             float v0 = lerp_exact(a0, b0, ry.f[i]);
             float v1 = lerp_exact(a1, b1, ry.f[i]);
-            d[8 * i + j][q0] = ry.inside[i] && rx0.inside[j] ? v0 : 0.0;
-            d[8 * i + j][q0 + 1] = ry.inside[i] && rx1.inside[j] ? v1 : 0.0;
+            d[8 * i + j][q0] = live && ry.inside[i] && rx0.inside[j] ? v0 : 0.0;
+            d[8 * i + j][q0 + 1] = live && ry.inside[i] && rx1.inside[j] ? v1 : 0.0;
         }
     }
 }
@@ -179,13 +179,13 @@ void load_pair(uint ci, uint ty, uint tx, int q0, inout vec4 d[64]) {
 // Pair (ty, tx, tx + 1)'s 8 x 14 window (rows 6 ty - 1 .., columns 6 tx - 1 ..) into
 // components q0 and q0 + 1 of d: per row the 5 groups from pixel 6 tx - 4, zero outside the
 // image.
-void load_pair(uint ci, uint ty, uint tx, int q0, inout vec4 d[64]) {
+void load_pair(uint ci, bool live, uint ty, uint tx, int q0, inout vec4 d[64]) {
     uint plane = ci * pc.height;
     int groups = int(pc.width / 4u);
     int x_first = int(6u * tx) - 4;
     [[unroll]] for (int i = 0; i < 8; ++i) {
         int y = int(6u * ty) - 1 + i;
-        bool yin = y >= 0 && y < int(pc.height);
+        bool yin = live && y >= 0 && y < int(pc.height);
         int yc = clamp(y, 0, int(pc.height) - 1);
         vec4 g[5];
         [[unroll]] for (int e = 0; e < 5; ++e) g[e] = fetch_group(plane, yc, x_first / 4 + e, groups);
@@ -208,11 +208,10 @@ void main() {
     uint tw = tiles_wide();
     uint tiles = tile_count();
     vec4 d[64];
-    [[unroll]] for (int k = 0; k < 64; ++k) d[k] = vec4(0.0);
-    // Pairs past the last tile (the GEMM's padding columns) stay zero.
+    // Pairs past the last tile (the GEMM's padding columns) load zeros (a mask, not a branch).
     [[unroll]] for (int p = 0; p < 2; ++p) {
         uint t = t0 + 2u * uint(p);
-        if (t < tiles) load_pair(ci, t / tw, t % tw, 2 * p, d);
+        load_pair(ci, t < tiles, t / tw, t % tw, 2 * p, d);
     }
     // Down the columns, then along the rows.
     BT8_COL(0); BT8_COL(1); BT8_COL(2); BT8_COL(3);

@@ -52,18 +52,23 @@ pub const WINOGRAD_TILES: &[Tile] = &[Tile::F4, Tile::F6];
 impl Tuning {
     /// Measured on lavapipe (CPU drivers); a real GPU gets larger workgroups (and the same
     /// Winograd threshold, not measured there). `LFSN_CONV_LOCAL=X,Y` overrides the workgroup,
-    /// `LFSN_WINOGRAD=off|N` the threshold and `LFSN_WINOGRAD_TILE=4|6` keeps Winograd to one
-    /// variant (for tuning on a new device, and to compare).
+    /// `LFSN_WINOGRAD=off|N` the threshold and `LFSN_WINOGRAD_TILE=4|6|both` the Winograd
+    /// variants (for tuning on a new device, and to compare).
     pub fn for_device(device: &Device) -> Self {
-        let local = if device.caps().device_type == ash::vk::PhysicalDeviceType::CPU {
-            [8, 4]
-        } else {
-            [16, 8]
-        };
+        let cpu = device.caps().device_type == ash::vk::PhysicalDeviceType::CPU;
+        let local = if cpu { [8, 4] } else { [16, 8] };
+        // On lavapipe F(6x6)'s GEMMs are 8% faster than F(4x4)'s at 128 x 128 and up, but its
+        // transforms are slower by more (the 8 x 8 transforms' extra arithmetic, and a 2x
+        // heavier input transform per tile than its work explains): LFSN-Direct 256 f32 takes
+        // 396 against 431 ms with it (best of 8 alternating runs: GEMMs 263.1 -> 242.8 ms,
+        // input transforms 40.3 -> 56.0, upsampling ones 48.6 -> 67.3, output transforms 43.5 ->
+        // 64.8; benches/net.rs rows `device` and `both`). A real GPU keeps both, by work (not
+        // measured there).
+        let winograd_tiles: &'static [Tile] = if cpu { &[Tile::F4] } else { WINOGRAD_TILES };
         let mut t = Tuning {
             local,
             winograd_min_tiles: Some(WINOGRAD_MIN_TILES),
-            winograd_tiles: WINOGRAD_TILES,
+            winograd_tiles,
         };
         if let Some([x, y]) = std::env::var("LFSN_CONV_LOCAL").ok().and_then(|v| {
             let p: Vec<u32> = v.split(',').filter_map(|t| t.trim().parse().ok()).collect();
@@ -90,10 +95,11 @@ impl Tuning {
         match std::env::var("LFSN_WINOGRAD_TILE").ok().as_deref() {
             Some("4") => t.winograd_tiles = &[Tile::F4],
             Some("6") => t.winograd_tiles = &[Tile::F6],
+            Some("both") => t.winograd_tiles = WINOGRAD_TILES,
             Some(n) => {
                 static WARNED: std::sync::Once = std::sync::Once::new();
                 WARNED.call_once(|| {
-                    eprintln!("lfsn: LFSN_WINOGRAD_TILE={n:?} is neither 4 nor 6; ignored")
+                    eprintln!("lfsn: LFSN_WINOGRAD_TILE={n:?} is not 4, 6 or both; ignored")
                 });
             }
             None => {}

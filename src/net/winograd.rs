@@ -197,27 +197,30 @@ pub fn scratch_sizes<'a>(convs: impl Iterator<Item = (&'a Conv, Tile)>) -> Optio
         .reduce(|a, b| (a.0.max(b.0), a.1.max(b.1)))
 }
 
-/// Device bytes Winograd adds to a network at most (every layer of `min_tiles` tiles or more
-/// taking the variant `choose` gives it from both): V and M for the largest layer, and U's
-/// positions per weight where there were 9.
+/// Device bytes Winograd adds to a network at most, whichever variant each layer of
+/// `min_tiles` tiles or more takes (the device's tuning decides): V and M for the largest
+/// layer in either variant, and per layer U's positions per weight where there were 9, in the
+/// larger variant that suits it.
 pub fn extra_bytes(graph: &super::graph::Graph, min_tiles: usize) -> u64 {
-    let chosen = || {
-        graph.convs.iter().filter_map(move |c| {
-            choose(
-                c,
-                Precision::F32,
-                &[Tile::F4, Tile::F6],
-                min_tiles,
-                u64::MAX,
-                u64::MAX,
-            )
-            .tile()
-            .map(|t| (c, t))
+    fn variants(c: &Conv, min_tiles: usize) -> impl Iterator<Item = Tile> + '_ {
+        [Tile::F4, Tile::F6]
+            .into_iter()
+            .filter(move |&t| suits(c, Precision::F32, t, min_tiles, u64::MAX, u64::MAX))
+    }
+    let all = graph
+        .convs
+        .iter()
+        .flat_map(|c| variants(c, min_tiles).map(move |t| (c, t)));
+    let (v, m) = scratch_sizes(all).unwrap_or((0, 0));
+    let u: u64 = graph
+        .convs
+        .iter()
+        .map(|c| {
+            variants(c, min_tiles)
+                .map(|t| ((t.positions() - 9) * c.cin * c.cout * 4) as u64)
+                .max()
+                .unwrap_or(0)
         })
-    };
-    let (v, m) = scratch_sizes(chosen()).unwrap_or((0, 0));
-    let u: u64 = chosen()
-        .map(|(c, t)| ((t.positions() - 9) * c.cin * c.cout * 4) as u64)
         .sum();
     v + m + u
 }
@@ -329,13 +332,15 @@ fn at6(m: [f32; 8]) -> [f32; 6] {
     ]
 }
 
+/// The first M values of `a`, zeros past its N.
+fn resize<const N: usize, const M: usize>(a: [f32; N]) -> [f32; M] {
+    std::array::from_fn(|i| if i < N { a[i] } else { 0.0 })
+}
+
 /// The input transform's 1-D step of `tile` on the first `tile.window()` values.
 fn bt(tile: Tile, d: [f32; 8]) -> [f32; 8] {
     match tile {
-        Tile::F4 => {
-            let r = bt6(std::array::from_fn(|i| d[i]));
-            std::array::from_fn(|i| if i < 6 { r[i] } else { 0.0 })
-        }
+        Tile::F4 => resize(bt6(resize(d))),
         Tile::F6 => bt8(d),
     }
 }
@@ -343,10 +348,7 @@ fn bt(tile: Tile, d: [f32; 8]) -> [f32; 8] {
 /// The output transform's 1-D step of `tile`: `tile.window()` values to `tile.side()`.
 fn at(tile: Tile, m: [f32; 8]) -> [f32; 6] {
     match tile {
-        Tile::F4 => {
-            let r = at4(std::array::from_fn(|i| m[i]));
-            std::array::from_fn(|i| if i < 4 { r[i] } else { 0.0 })
-        }
+        Tile::F4 => resize(at4(resize(m))),
         Tile::F6 => at6(m),
     }
 }
