@@ -71,8 +71,7 @@ layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
 // 6 x 18 window takes 36 fetches instead of 4 x 36 single pixels, and V is stored a 4-vector of
 // the quad's tiles at a time (4 x fewer stores: a store is a loop over the lanes on lavapipe).
 // Every value is computed as a tile alone would compute it.
-layout(set = 0, binding = 0) uniform samplerBuffer x_in;  // 4-vectors of pixels
-layout(std430, set = 0, binding = 1) writeonly buffer V { vec4 v_out[]; };
+// The input (x_in), V and fetch4: include/winograd_common.glsl.
 
 // B^T applied to 6 values.
 void bt6(in float d[6], out float r[6]) {
@@ -83,12 +82,6 @@ void bt6(in float d[6], out float r[6]) {
     precise float r4 = (d[4] - d[2]) - 2.0 * (d[3] - d[1]);
     precise float r5 = (4.0 * d[1] - 5.0 * d[3]) + d[5];
     r[0] = r0; r[1] = r1; r[2] = r2; r[3] = r3; r[4] = r4; r[5] = r5;
-}
-
-// Pixels 4 g .. 4 g + 3 of row y of a plane `groups` 4-vectors wide (g clamped into the row: a
-// group outside it is fetched only for pixels the caller masks or does not use).
-vec4 fetch4(uint plane, int y, int g, int groups) {
-    return texelFetch(x_in, int((plane + uint(y)) * uint(groups)) + clamp(g, 0, groups - 1));
 }
 
 #if UPSAMPLE

@@ -55,8 +55,7 @@ uint tile_count() {
 }
 
 #if STAGE == 0
-layout(set = 0, binding = 0) uniform samplerBuffer x_in;  // 4-vectors of pixels
-layout(std430, set = 0, binding = 1) writeonly buffer V { vec4 v_out[]; };
+// The input (x_in), V and fetch4: include/winograd_common.glsl.
 
 // B^T applied to 8 values (4 tiles at a time): the rows of the points 1 and -1, 1/2 and -1/2,
 // 2 and -2 share their even and odd parts.
@@ -81,12 +80,6 @@ void bt8(inout vec4 d0, inout vec4 d1, inout vec4 d2, inout vec4 d3, inout vec4 
 
 #define BT8_COL(j) bt8(d[j], d[8 + j], d[16 + j], d[24 + j], d[32 + j], d[40 + j], d[48 + j], d[56 + j])
 #define BT8_ROW(i) bt8(d[8 * i], d[8 * i + 1], d[8 * i + 2], d[8 * i + 3], d[8 * i + 4], d[8 * i + 5], d[8 * i + 6], d[8 * i + 7])
-
-// 4-vector g of row y of a plane `groups` 4-vectors wide, g clamped into the row (a group
-// outside it is fetched only for pixels the caller masks or does not use).
-vec4 fetch_group(uint plane, int y, int g, int groups) {
-    return texelFetch(x_in, int((plane + uint(y)) * uint(groups)) + clamp(g, 0, groups - 1));
-}
 
 #if UPSAMPLE
 // align_corners: output position p samples source position s = p * step, between lo =
@@ -148,7 +141,7 @@ void load_pair(uint ci, bool live, uint ty, uint tx, int q0, inout vec4 d[64]) {
     [[unroll]] for (int r = 0; r < 6; ++r) {
         int row = clamp(3 * int(ty) - 2 + r, 0, int(pc.in_h) - 1);
         vec4 g[4];
-        [[unroll]] for (int e = 0; e < 4; ++e) g[e] = fetch_group(plane, row, g0 + e, groups);
+        [[unroll]] for (int e = 0; e < 4; ++e) g[e] = fetch4(plane, row, g0 + e, groups);
         float c[9];
         [[unroll]] for (int e = 0; e < 9; ++e) {
             c[e] = odd ? g[(e + 4) / 4][(e + 4) % 4] : g[(e + 2) / 4][(e + 2) % 4];
@@ -188,7 +181,7 @@ void load_pair(uint ci, bool live, uint ty, uint tx, int q0, inout vec4 d[64]) {
         bool yin = live && y >= 0 && y < int(pc.height);
         int yc = clamp(y, 0, int(pc.height) - 1);
         vec4 g[5];
-        [[unroll]] for (int e = 0; e < 5; ++e) g[e] = fetch_group(plane, yc, x_first / 4 + e, groups);
+        [[unroll]] for (int e = 0; e < 5; ++e) g[e] = fetch4(plane, yc, x_first / 4 + e, groups);
         [[unroll]] for (int j = 0; j < 8; ++j) {
             // Tile tx's column j is pixel 3 + j of the groups, tile tx + 1's 9 + j.
             int x0 = x_first + 3 + j;

@@ -1,6 +1,6 @@
-// The push constants and V's layout that kernels/winograd.comp and kernels/winograd6.comp
-// share (src/net/gpu.rs conv_push writes the constants; the GEMM of winograd.comp reads the V
-// that either file's input transform writes).
+// The push constants, V's layout and the input transform's bindings and fetch that
+// kernels/winograd.comp and kernels/winograd6.comp share (src/net/gpu.rs conv_push writes the
+// constants; the GEMM of winograd.comp reads the V that either file's input transform writes).
 
 layout(push_constant) uniform Push {
     uint cin;
@@ -26,3 +26,14 @@ layout(push_constant) uniform Push {
 uint v_index(uint xi, uint ci, uint t) {
     return (((xi * (pc.cin / 8u) + ci / 8u) * (pc.tiles_p / 32u) + t / 32u) * 8u + ci % 8u) * 32u + t % 32u;
 }
+
+#if STAGE == 0
+layout(set = 0, binding = 0) uniform samplerBuffer x_in;  // 4-vectors of pixels
+layout(std430, set = 0, binding = 1) writeonly buffer V { vec4 v_out[]; };
+
+// Pixels 4 g .. 4 g + 3 of row y of a plane `groups` 4-vectors wide (g clamped into the row: a
+// group outside it is fetched only for pixels the caller masks or does not use).
+vec4 fetch4(uint plane, int y, int g, int groups) {
+    return texelFetch(x_in, int((plane + uint(y)) * uint(groups)) + clamp(g, 0, groups - 1));
+}
+#endif

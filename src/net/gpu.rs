@@ -47,7 +47,7 @@ pub struct Tuning {
 }
 
 /// Both Winograd variants, F(4x4) first (it wins ties).
-pub const WINOGRAD_TILES: &[Tile] = &[Tile::F4, Tile::F6];
+pub const WINOGRAD_TILES: &[Tile] = &Tile::ALL;
 
 impl Tuning {
     /// Measured on lavapipe (CPU drivers); a real GPU gets larger workgroups (and the same
@@ -58,12 +58,12 @@ impl Tuning {
         let cpu = device.caps().device_type == ash::vk::PhysicalDeviceType::CPU;
         let local = if cpu { [8, 4] } else { [16, 8] };
         // On lavapipe F(6x6)'s GEMMs are 8% faster than F(4x4)'s at 128 x 128 and up, but its
-        // transforms are slower by more (the 8 x 8 transforms' extra arithmetic, and a 2x
-        // heavier input transform per tile than its work explains): LFSN-Direct 256 f32 takes
-        // 396 against 431 ms with it (best of 8 alternating runs: GEMMs 263.1 -> 242.8 ms,
-        // input transforms 40.3 -> 56.0, upsampling ones 48.6 -> 67.3, output transforms 43.5 ->
-        // 64.8; benches/net.rs rows `device` and `both`). A real GPU keeps both, by work (not
-        // measured there).
+        // transforms are slower by more (the output transform's 8 x 8 arithmetic, and an input
+        // transform 1.4x F(4x4)'s for the same work per pixel): LFSN-Direct 256 f32 takes 396
+        // against 431 ms with it (best of 8 runs alternating in one process: GEMMs 263.1 ->
+        // 242.8 ms, input transforms 40.3 -> 56.0, upsampling ones 48.6 -> 67.3, output
+        // transforms 43.5 -> 64.8; benches/net.rs rows `device` and `both` compare the same,
+        // one after the other). A real GPU keeps both, by work (not measured there).
         let winograd_tiles: &'static [Tile] = if cpu { &[Tile::F4] } else { WINOGRAD_TILES };
         let mut t = Tuning {
             local,

@@ -28,6 +28,9 @@ pub enum Tile {
 }
 
 impl Tile {
+    /// Both variants, F(4x4) first (`choose` prefers it on ties).
+    pub const ALL: [Tile; 2] = [Tile::F4, Tile::F6];
+
     /// Output tile side.
     pub const fn side(self) -> usize {
         match self {
@@ -203,7 +206,7 @@ pub fn scratch_sizes<'a>(convs: impl Iterator<Item = (&'a Conv, Tile)>) -> Optio
 /// larger variant that suits it.
 pub fn extra_bytes(graph: &super::graph::Graph, min_tiles: usize) -> u64 {
     fn variants(c: &Conv, min_tiles: usize) -> impl Iterator<Item = Tile> + '_ {
-        [Tile::F4, Tile::F6]
+        Tile::ALL
             .into_iter()
             .filter(move |&t| suits(c, Precision::F32, t, min_tiles, u64::MAX, u64::MAX))
     }
