@@ -59,6 +59,9 @@
 #if STAGE == 1
 // The GEMM's workgroup width: 64, or 16 for small layers (src/net/winograd.rs gemm_lanes).
 layout(local_size_x_id = 8, local_size_y = 1, local_size_z = 1) in;
+#elif STAGE == 0
+// 8 quads x 4 channel pairs.
+layout(local_size_x = 32, local_size_y = 1, local_size_z = 1) in;
 #else
 layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
 #endif
@@ -68,9 +71,10 @@ layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
 #if STAGE == 0
 // An invocation transforms 4 adjacent tiles of a row (the quad tx0 .. tx0 + 3 of tile row ty):
 // the input comes through a 4-vector view (RGBA32F, or RGBA16F with f16 storage), so the quad's
-// 6 x 18 window takes 36 fetches instead of 4 x 36 single pixels, and V is stored a 4-vector of
-// the quad's tiles at a time (4 x fewer stores: a store is a loop over the lanes on lavapipe).
-// Every value is computed as a tile alone would compute it.
+// 6 x 18 window takes 36 fetches instead of 4 x 36 single pixels, and V is stored the quad's 4
+// tiles in 2 channels at a time, one u64vec4 (8 x fewer stores: a store is a loop over the
+// lanes on lavapipe, its cost per lane and component; benches/stores.rs). Every value is
+// computed as a tile alone would compute it.
 // The input (x_in), V and fetch4: include/winograd_common.glsl.
 
 // B^T applied to 6 values.
@@ -191,54 +195,64 @@ void load_block(uint ci, uint ty, uint tx0, out float blk[108]) {
 }
 #endif
 
+// V of channel ci for the quad from tile tx0 of tile row ty, a 4-vector of the 4 tiles per
+// position.
+void transform_quad(uint ci, uint ty, uint tx0, out vec4 v[36]) {
+#if UPSAMPLE
+    vec4 src[16];
+    load_source(ci, ty, tx0, src);
+#else
+    float blk[108];
+    load_block(ci, ty, tx0, blk);
+#endif
+    [[unroll]] for (int q = 0; q < 4; ++q) {
+        float d[36];
+#if UPSAMPLE
+        load_window(src, ty, tx0, q, d);
+#else
+        [[unroll]] for (int i = 0; i < 6; ++i) {
+            [[unroll]] for (int j = 0; j < 6; ++j) d[6 * i + j] = blk[18 * i + 4 * q + j];
+        }
+#endif
+        // Down the columns, then along the rows (plain loops: glslang's [[unroll]] here loses
+        // the transforms' precise, and LLVM then fuses multiply-adds).
+        float col[6];
+        float r[6];
+        for (int j = 0; j < 6; ++j) {
+            for (int i = 0; i < 6; ++i) col[i] = d[6 * i + j];
+            bt6(col, r);
+            for (int i = 0; i < 6; ++i) d[6 * i + j] = r[i];
+        }
+        for (int i = 0; i < 6; ++i) {
+            for (int j = 0; j < 6; ++j) col[j] = d[6 * i + j];
+            bt6(col, r);
+            for (int j = 0; j < 6; ++j) v[6 * i + j][q] = r[j];
+        }
+    }
+}
+
 void main() {
-    // A workgroup: one 32-column block of V (8 quads, x) x 8 input channels (y), so that its
-    // stores at each position fill 8 x 32 consecutive values of V's layout (v_index), and the
-    // next workgroup the 8 x 32 after them.
+    // A workgroup: one 32-column block of V (8 quads, x) x 8 input channels (y, 4 pairs of
+    // them), so that its stores at each position fill 8 x 32 consecutive values of V's layout
+    // (v_index), and the next workgroup the 8 x 32 after them. A lane transforms its quad in
+    // two channels and stores both at once (store_v).
     uint t0 = 32u * gl_WorkGroupID.x + 4u * (gl_LocalInvocationID.x % 8u);
-    uint ci = 8u * gl_WorkGroupID.y + gl_LocalInvocationID.x / 8u;
+    uint ci = 8u * gl_WorkGroupID.y + 2u * (gl_LocalInvocationID.x / 8u);
     uint tw = pc.width / 4u;
     uint tiles = tw * (pc.height / 4u);
-    vec4 v[36];
+    vec4 v0[36];
+    vec4 v1[36];
     if (t0 < tiles) {
-        uint ty = t0 / tw;
-        uint tx0 = t0 % tw;
-#if UPSAMPLE
-        vec4 src[16];
-        load_source(ci, ty, tx0, src);
-#else
-        float blk[108];
-        load_block(ci, ty, tx0, blk);
-#endif
-        [[unroll]] for (int q = 0; q < 4; ++q) {
-            float d[36];
-#if UPSAMPLE
-            load_window(src, ty, tx0, q, d);
-#else
-            [[unroll]] for (int i = 0; i < 6; ++i) {
-                [[unroll]] for (int j = 0; j < 6; ++j) d[6 * i + j] = blk[18 * i + 4 * q + j];
-            }
-#endif
-            // Down the columns, then along the rows (plain loops: glslang's [[unroll]] here loses
-            // the transforms' precise, and LLVM then fuses multiply-adds).
-            float col[6];
-            float r[6];
-            for (int j = 0; j < 6; ++j) {
-                for (int i = 0; i < 6; ++i) col[i] = d[6 * i + j];
-                bt6(col, r);
-                for (int i = 0; i < 6; ++i) d[6 * i + j] = r[i];
-            }
-            for (int i = 0; i < 6; ++i) {
-                for (int j = 0; j < 6; ++j) col[j] = d[6 * i + j];
-                bt6(col, r);
-                for (int j = 0; j < 6; ++j) v[6 * i + j][q] = r[j];
-            }
-        }
+        transform_quad(ci, t0 / tw, t0 % tw, v0);
+        transform_quad(ci + 1u, t0 / tw, t0 % tw, v1);
     } else {
         // Padding columns of the GEMM: zeros.
-        [[unroll]] for (int k = 0; k < 36; ++k) v[k] = vec4(0.0);
+        [[unroll]] for (int k = 0; k < 36; ++k) {
+            v0[k] = vec4(0.0);
+            v1[k] = vec4(0.0);
+        }
     }
-    [[unroll]] for (uint k = 0u; k < 36u; ++k) v_out[v_index(k, ci, t0) / 4u] = v[k];
+    [[unroll]] for (uint k = 0u; k < 36u; ++k) store_v(k, ci, t0, v0[k], v1[k]);
 }
 #endif
 
@@ -274,7 +288,7 @@ void main() {
 // the lanes on lavapipe, a fetch one gather): with COLS = 4 1 V fetch per input channel instead
 // of 4, and a quarter of the stores. The sums are the same (ci upwards from 0 per column), so is
 // the reference.
-layout(set = 0, binding = 0) uniform samplerBuffer v_in;  // [xi][ci][t] (VEC4: 4-vectors of t)
+layout(set = 0, binding = 0) uniform samplerBuffer v_in;  // v_index (VEC4: 4-vectors of t)
 layout(set = 0, binding = 1) uniform samplerBuffer u_in;  // [xi][co / 4][ci], 4-vectors
 #if VEC4
 layout(std430, set = 0, binding = 2) writeonly buffer M { vec4 m_out[]; };
@@ -296,10 +310,11 @@ void main() {
     }
     uint ubase = (xi * (pc.cout / 4u) + (CO / 4) * cb) * pc.cin;
     // V of channel ci0 + k (ci0 a multiple of 8) for a lane's (adjacent, VEC4) columns:
-    // 4-vector i from texel (vbase + ci0 / 8 * vstep + 32 k) / 4 (v_index, incrementally).
+    // 4-vector i from texel (vbase + ci0 / 8 * vstep + 64 (k / 2) + 4 (k % 2)) / 4 + 2 i
+    // (v_index, incrementally).
     uint vbase = v_index(xi, 0u, t0);
     uint vstep = pc.tiles_p * 8u;
-#define FETCH_V4(ci0, k, i) texelFetch(v_in, int((vbase + (ci0) / 8u * vstep + 32u * (k)) / 4u) + (i))
+#define FETCH_V4(ci0, k, i) texelFetch(v_in, int((vbase + (ci0) / 8u * vstep + 64u * ((k) / 2u) + 4u * ((k) % 2u)) / 4u) + 2 * (i))
     for (uint ci0 = 0u; ci0 < pc.cin; ci0 += 8u) {
 #if !UFETCH
         // Lanes 8 and up (subgroups wider than 8) fetch what nobody reads: harmless.

@@ -41,7 +41,12 @@
 #define STORE(v) (v)
 #endif
 
+#if STAGE == 0
+// 8 invocations of 4 tiles x 4 channel pairs.
+layout(local_size_x = 32, local_size_y = 1, local_size_z = 1) in;
+#else
 layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
+#endif
 
 #include "winograd_common.glsl"
 
@@ -193,14 +198,10 @@ void load_pair(uint ci, bool live, uint ty, uint tx, int q0, inout vec4 d[64]) {
 }
 #endif
 
-void main() {
-    // A workgroup: one 32-column block of V (8 invocations of 4 tiles, x) x 8 input channels
-    // (y), as winograd.comp's input transform.
-    uint t0 = 32u * gl_WorkGroupID.x + 4u * (gl_LocalInvocationID.x % 8u);
-    uint ci = 8u * gl_WorkGroupID.y + gl_LocalInvocationID.x / 8u;
+// V of channel ci for the 4 tiles from t0, a 4-vector of them per position.
+void transform_tiles(uint ci, uint t0, out vec4 d[64]) {
     uint tw = tiles_wide();
     uint tiles = tile_count();
-    vec4 d[64];
     // Pairs past the last tile (the GEMM's padding columns) load zeros (a mask, not a branch).
     [[unroll]] for (int p = 0; p < 2; ++p) {
         uint t = t0 + 2u * uint(p);
@@ -211,7 +212,19 @@ void main() {
     BT8_COL(4); BT8_COL(5); BT8_COL(6); BT8_COL(7);
     BT8_ROW(0); BT8_ROW(1); BT8_ROW(2); BT8_ROW(3);
     BT8_ROW(4); BT8_ROW(5); BT8_ROW(6); BT8_ROW(7);
-    [[unroll]] for (uint k = 0u; k < 64u; ++k) v_out[v_index(k, ci, t0) / 4u] = d[k];
+}
+
+void main() {
+    // A workgroup: one 32-column block of V (8 invocations of 4 tiles, x) x 8 input channels
+    // (y, 4 pairs of them), as winograd.comp's input transform: a lane transforms its 4 tiles in
+    // two channels and stores both at once.
+    uint t0 = 32u * gl_WorkGroupID.x + 4u * (gl_LocalInvocationID.x % 8u);
+    uint ci = 8u * gl_WorkGroupID.y + 2u * (gl_LocalInvocationID.x / 8u);
+    vec4 d0[64];
+    vec4 d1[64];
+    transform_tiles(ci, t0, d0);
+    transform_tiles(ci + 1u, t0, d1);
+    [[unroll]] for (uint k = 0u; k < 64u; ++k) store_v(k, ci, t0, d0[k], d1[k]);
 }
 #endif
 

@@ -15,21 +15,39 @@ layout(push_constant) uniform Push {
     float up_sx;
 } pc;
 
-// V[xi][ci][t] is stored in blocks of 8 input channels x 32 columns, each block's channels one
-// after the other, the blocks of 8 channels column block after column block:
-// [xi][ci / 8][t / 32][ci % 8][t % 32]. A GEMM subgroup's columns then lie in one block (or,
-// with more than 8 lanes, in adjacent ones), so its reads of 8 channels are contiguous, not a
-// row of the whole layer apart (a page or more on a wide layer, which the CPU's prefetchers do
-// not follow); the input transform's workgroups (8 channels x one block, the next workgroup the
-// next block) read their 8 input planes along the rows and store runs of V that continue each
-// other. Tp is a multiple of 32 (src/net/winograd.rs tiles).
+// V[xi][ci][t] is stored in blocks of 8 input channels x 32 columns, the blocks of 8 channels
+// column block after column block, and in a block the channels in pairs with a pair's 4-column
+// groups side by side: [xi][ci / 8][t / 32][ci % 8 / 2][t % 32 / 4][ci % 2][t % 4]. A GEMM
+// subgroup's columns then lie in one block (or, with more than 8 lanes, in adjacent ones), so
+// its reads of 8 channels are 1 KB in one piece, not a row of the whole layer apart (a page or
+// more on a wide layer, which the CPU's prefetchers do not follow); the input transform's
+// workgroups (8 channels x one block, the next workgroup the next block) read their 8 input
+// planes along the rows and store runs of V that continue each other, a lane's 4 columns of 2
+// channels (8 floats) in one store: on lavapipe a store is a loop over the lanes, and a u64vec4
+// store moves 32 bytes a lane per iteration against a vec4's 16. Tp is a multiple of 32
+// (src/net/winograd.rs tiles).
 uint v_index(uint xi, uint ci, uint t) {
-    return (((xi * (pc.cin / 8u) + ci / 8u) * (pc.tiles_p / 32u) + t / 32u) * 8u + ci % 8u) * 32u + t % 32u;
+    uint block = (xi * (pc.cin / 8u) + ci / 8u) * (pc.tiles_p / 32u) + t / 32u;
+    return (((block * 4u + ci % 8u / 2u) * 8u + t % 32u / 4u) * 2u + ci % 2u) * 4u + t % 4u;
 }
 
 #if STAGE == 0
 layout(set = 0, binding = 0) uniform samplerBuffer x_in;  // 4-vectors of pixels
-layout(std430, set = 0, binding = 1) writeonly buffer V { vec4 v_out[]; };
+#extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
+layout(std430, set = 0, binding = 1) writeonly buffer V { u64vec4 v_out[]; };
+
+// Two 4-vectors' bits as one u64vec4: a's then b's, in memory order.
+u64vec4 pack8(vec4 a, vec4 b) {
+    uvec4 x = floatBitsToUint(a);
+    uvec4 y = floatBitsToUint(b);
+    return u64vec4(packUint2x32(x.xy), packUint2x32(x.zw), packUint2x32(y.xy), packUint2x32(y.zw));
+}
+
+// V at position xi of channels ci (even: a) and ci + 1 (b) for the 4 columns from t0 (a
+// multiple of 4).
+void store_v(uint xi, uint ci, uint t0, vec4 a, vec4 b) {
+    v_out[v_index(xi, ci, t0) / 8u] = pack8(a, b);
+}
 
 // Pixels 4 g .. 4 g + 3 of row y of a plane `groups` 4-vectors wide (g clamped into the row: a
 // group outside it is fetched only for pixels the caller masks or does not use).

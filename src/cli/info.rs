@@ -38,6 +38,11 @@ pub fn run(args: InfoArgs) -> Result<(), CliError> {
             .map(|f| format!(" (networks fall back to {f})"))
             .unwrap_or_default()
     );
+    println!(
+        "int64             {}{}",
+        r.shader_int64,
+        if r.shader_int64 { "" } else { " (networks run no Winograd layer)" }
+    );
     println!("timeline sem.     {}", r.timeline_semaphores);
     for (i, h) in r.heaps.iter().enumerate() {
         println!(

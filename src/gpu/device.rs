@@ -29,6 +29,9 @@ pub struct Capabilities {
     pub subgroup_in_compute: bool,
     /// Granted features (enabled on the logical device).
     pub shader_float16: bool,
+    /// 64-bit integers in shaders: the Winograd kernels store 8 floats a lane as a u64vec4
+    /// (on lavapipe a store is a loop over the lanes, so wider stores cost less per byte).
+    pub shader_int64: bool,
     pub storage_buffer_16bit: bool,
     pub subgroup_size_control: bool,
     pub timeline_semaphores: bool,
@@ -267,6 +270,7 @@ impl Device {
             )
         };
         let props = props2.properties;
+        let shader_int64 = feats2.features.shader_int64 == vk::TRUE;
         let has_ext = |name: &CStr| {
             exts.iter()
                 .any(|e| e.extension_name_as_c_str().is_ok_and(|n| n == name))
@@ -301,7 +305,9 @@ impl Device {
         let queues = [vk::DeviceQueueCreateInfo::default()
             .queue_family_index(queue_family)
             .queue_priorities(&priorities)];
+        let want10 = vk::PhysicalDeviceFeatures::default().shader_int64(shader_int64);
         let mut info = vk::DeviceCreateInfo::default()
+            .enabled_features(&want10)
             .queue_create_infos(&queues)
             .enabled_extension_names(&ext_names)
             .push_next(&mut want11)
@@ -351,6 +357,7 @@ impl Device {
                 .supported_stages
                 .contains(vk::ShaderStageFlags::COMPUTE),
             shader_float16: have12.shader_float16 == vk::TRUE,
+            shader_int64,
             storage_buffer_16bit: have11.storage_buffer16_bit_access == vk::TRUE,
             subgroup_size_control,
             timeline_semaphores: true,

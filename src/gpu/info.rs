@@ -28,6 +28,9 @@ pub struct DeviceReport {
     pub subgroup_size_control: bool,
     pub shader_float16: bool,
     pub storage_buffer_16bit: bool,
+    /// 64-bit integers in shaders, which the Winograd kernels need (without them every layer
+    /// runs the direct convolution).
+    pub shader_int64: bool,
     pub timeline_semaphores: bool,
     /// What the network kernels will compute in when f16 is missing: "f32".
     pub f16_fallback: Option<&'static str>,
@@ -76,6 +79,7 @@ impl DeviceReport {
             subgroup_size_control: c.subgroup_size_control,
             shader_float16: c.shader_float16,
             storage_buffer_16bit: c.storage_buffer_16bit,
+            shader_int64: c.shader_int64,
             timeline_semaphores: c.timeline_semaphores,
             f16_fallback: (!c.shader_float16 || !c.storage_buffer_16bit).then_some("f32"),
             validation: device.instance().validating(),

@@ -296,7 +296,11 @@ impl GpuNet {
             .convs
             .iter()
             .map(|c| match tuning.winograd_min_tiles {
-                Some(min) if caps.subgroup_size as usize >= winograd::GEMM_SHARED_CHANNELS => {
+                // The GEMM shares weights across 8 lanes; the transforms store u64vec4s.
+                Some(min)
+                    if caps.subgroup_size as usize >= winograd::GEMM_SHARED_CHANNELS
+                        && caps.shader_int64 =>
+                {
                     winograd::choose(
                         c,
                         precision,
