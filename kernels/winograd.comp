@@ -47,13 +47,8 @@
 #endif
 
 #if PREC != 0
-#extension GL_EXT_shader_16bit_storage : require
 #extension GL_EXT_shader_explicit_arithmetic_types_float16 : require
-#define ST4 f16vec4
 #define STORE4(v) f16vec4(clamp((v), -65504.0, 65504.0))
-#else
-#define ST4 vec4
-#define STORE4(v) (v)
 #endif
 
 #if STAGE == 1
@@ -291,7 +286,7 @@ void main() {
 layout(set = 0, binding = 0) uniform samplerBuffer v_in;  // v_index (VEC4: 4-vectors of t)
 layout(set = 0, binding = 1) uniform samplerBuffer u_in;  // [xi][co / 4][ci], 4-vectors
 #if VEC4
-layout(std430, set = 0, binding = 2) writeonly buffer M { vec4 m_out[]; };
+layout(std430, set = 0, binding = 2) writeonly buffer M { u64vec4 m_out[]; };
 #else
 layout(std430, set = 0, binding = 2) writeonly buffer M { float m_out[]; };
 #endif
@@ -371,19 +366,22 @@ void main() {
 #endif
     }
 #if VEC4
-    [[unroll]] for (uint q = 0u; q < CO; ++q) {
+    // Per pair of output channels and 4 columns one u64vec4 (m_index).
+    [[unroll]] for (uint q = 0u; q < CO; q += 2u) {
         uint co = CO * cb + q;
         [[unroll]] for (int i = 0; i < COLS / 4; ++i) {
-            m_out[((xi * pc.cout + co) * pc.tiles_p + t0) / 4u + i] =
-                vec4(acc[4 * i][q / 4u][q % 4u], acc[4 * i + 1][q / 4u][q % 4u],
-                     acc[4 * i + 2][q / 4u][q % 4u], acc[4 * i + 3][q / 4u][q % 4u]);
+            vec4 even = vec4(acc[4 * i][q / 4u][q % 4u], acc[4 * i + 1][q / 4u][q % 4u],
+                             acc[4 * i + 2][q / 4u][q % 4u], acc[4 * i + 3][q / 4u][q % 4u]);
+            vec4 odd = vec4(acc[4 * i][q / 4u][q % 4u + 1u], acc[4 * i + 1][q / 4u][q % 4u + 1u],
+                            acc[4 * i + 2][q / 4u][q % 4u + 1u], acc[4 * i + 3][q / 4u][q % 4u + 1u]);
+            m_out[m_index(xi, co, t0 + 4u * uint(i)) / 8u] = pack8(even, odd);
         }
     }
 #else
     [[unroll]] for (int i = 0; i < COLS; ++i) {
         [[unroll]] for (uint q = 0u; q < CO; ++q) {
             uint co = CO * cb + q;
-            m_out[(xi * pc.cout + co) * pc.tiles_p + t0 + gl_WorkGroupSize.x * i] = acc[i][q / 4u][q % 4u];
+            m_out[m_index(xi, co, t0 + gl_WorkGroupSize.x * i)] = acc[i][q / 4u][q % 4u];
         }
     }
 #endif
@@ -397,15 +395,48 @@ layout(constant_id = 2) const bool WRITE_OUT = true;
 layout(constant_id = 3) const bool RELU = true;
 
 // An invocation does 4 adjacent tiles: M fetched through an RGBA32F view (4 tiles a texel), the
-// outputs stored a tile row (4 pixels) per vec4, the pooled outputs a pooled row of the 4 tiles
-// (8 pixels) per 2 vec4, the residual fetched through a 4-vector view (RGBA32F, or RGBA16F with
+// outputs stored a row of the 4 tiles at a time, the pooled outputs a pooled row of the 4 tiles
+// at a time, the residual fetched through a 4-vector view (RGBA32F, or RGBA16F with
 // f16 storage), the bias loaded once: on lavapipe a storage-buffer load or store is a loop over
 // the lanes, a texel fetch one gather.
-layout(set = 0, binding = 0) uniform samplerBuffer m_in;  // [xi][co][t], 4-vectors of t
+layout(set = 0, binding = 0) uniform samplerBuffer m_in;  // m_index, 4-vectors of t
 layout(std430, set = 0, binding = 1) readonly buffer Bias { float bias[]; };
-layout(std430, set = 0, binding = 2) writeonly buffer Out { ST4 y_out[]; };
-layout(std430, set = 0, binding = 3) writeonly buffer Pooled { ST4 y_pool[]; };
+// A row of the 4 tiles (16 pixels) and a pooled row (8 pixels) go out in u64vec4 stores (f32: 2
+// and 1, f16: 1 and a u64vec2), as store_v's do.
+layout(std430, set = 0, binding = 2) writeonly buffer Out { u64vec4 y_out[]; };
+#if PREC != 0
+layout(std430, set = 0, binding = 3) writeonly buffer Pooled { u64vec2 y_pool[]; };
+#else
+layout(std430, set = 0, binding = 3) writeonly buffer Pooled { u64vec4 y_pool[]; };
+#endif
 layout(set = 0, binding = 4) uniform samplerBuffer res_in;  // 4-vectors of pixels
+
+#if PREC != 0
+// A 4-vector stored as f16 (STORE4), as the bits of one 64-bit word.
+uint64_t bits16(vec4 v) {
+    f16vec4 h = STORE4(v);
+    return packUint2x32(uvec2(packFloat2x16(h.xy), packFloat2x16(h.zw)));
+}
+#endif
+
+// Pixels 16 e .. 16 e + 15 of the output (16 e: the first of a quad's row) from 4 4-vectors.
+void store_row(uint e, vec4 r0, vec4 r1, vec4 r2, vec4 r3) {
+#if PREC != 0
+    y_out[e] = u64vec4(bits16(r0), bits16(r1), bits16(r2), bits16(r3));
+#else
+    y_out[2u * e] = pack8(r0, r1);
+    y_out[2u * e + 1u] = pack8(r2, r3);
+#endif
+}
+
+// Pixels 8 e .. 8 e + 7 of the pooled output from 2 4-vectors.
+void store_pooled(uint e, vec4 p0, vec4 p1) {
+#if PREC != 0
+    y_pool[e] = u64vec2(bits16(p0), bits16(p1));
+#else
+    y_pool[e] = pack8(p0, p1);
+#endif
+}
 
 // A^T applied to 6 values.
 void at4(in float m[6], out float r[4]) {
@@ -421,8 +452,10 @@ void at4(in float m[6], out float r[4]) {
 }
 
 void main() {
-    uint t0 = 4u * gl_GlobalInvocationID.x;
-    uint co = gl_WorkGroupID.y;
+    // Workgroups: x the group of columns x 2 + co % 2, y co / 2, so that the two channels of a
+    // pair, whose M lies in the same lines (m_index), follow each other.
+    uint t0 = 4u * ((gl_WorkGroupID.x / 2u) * gl_WorkGroupSize.x + gl_LocalInvocationID.x);
+    uint co = 2u * gl_WorkGroupID.y + gl_WorkGroupID.x % 2u;
     uint tw = pc.width / 4u;
     uint tiles = tw * (pc.height / 4u);
     if (t0 >= tiles) return;
@@ -432,15 +465,16 @@ void main() {
     // array, which lavapipe writes lane by lane (a masked scalar store per lane and component):
     // that took half this stage's time.
     [[unroll]] for (uint k = 0u; k < 36u; ++k) {
-        m4[k] = texelFetch(m_in, int(((k * pc.cout + co) * pc.tiles_p + t0) / 4u));
+        m4[k] = texelFetch(m_in, int(m_index(k, co, t0) / 4u));
     }
     uint h = pc.height;
     uint w = pc.width;
     uint y0 = 4u * (t0 / tw);
-    // The quad's pooled outputs: 2 rows of 8, [row][4-vector].
+    uint x0 = 4u * (t0 % tw);
+    // The quad's outputs, [row][tile], and pooled outputs, 2 rows of 8, [row][4-vector].
+    vec4 rows[16];
     vec4 pooled4[4];
     [[unroll]] for (uint q = 0u; q < 4u; ++q) {
-        uint x0 = 4u * ((t0 + q) % tw);
         // Down the columns (6 x 6 -> 4 x 6), then along the rows (-> 4 x 4).
         float col[6];
         float r[4];
@@ -459,17 +493,18 @@ void main() {
                 v[4 * i + j] = RELU ? (a > 0.0 ? a : 0.0) : a;
             }
         }
-        for (uint i = 0u; i < 4u; ++i) {
-            uint y = y0 + i;
+        [[unroll]] for (uint i = 0u; i < 4u; ++i) {
             precise vec4 row = vec4(v[4u * i], v[4u * i + 1u], v[4u * i + 2u], v[4u * i + 3u]);
             if (RESIDUAL) {
-                row = row + texelFetch(res_in, int((((co % pc.res_c) * h + y) * w + x0) / 4u));
+                uint y = y0 + i;
+                uint x = x0 + 4u * q;
+                row = row + texelFetch(res_in, int((((co % pc.res_c) * h + y) * w + x) / 4u));
                 v[4u * i] = row.x;
                 v[4u * i + 1u] = row.y;
                 v[4u * i + 2u] = row.z;
                 v[4u * i + 3u] = row.w;
             }
-            if (WRITE_OUT) y_out[((co * h + y) * w + x0) / 4u] = STORE4(row);
+            rows[4u * i + q] = row;
         }
         if (POOL) {
             [[unroll]] for (uint p = 0u; p < 4u; ++p) {
@@ -481,10 +516,16 @@ void main() {
             }
         }
     }
+    if (WRITE_OUT) {
+        [[unroll]] for (uint i = 0u; i < 4u; ++i) {
+            store_row(((co * h + y0 + i) * w + x0) / 16u, rows[4u * i], rows[4u * i + 1u],
+                      rows[4u * i + 2u], rows[4u * i + 3u]);
+        }
+    }
     if (POOL) {
-        uint first = (co * (h / 2u) + y0 / 2u) * (w / 2u) + 2u * (t0 % tw);
-        [[unroll]] for (uint g = 0u; g < 4u; ++g) {
-            y_pool[(first + (g / 2u) * (w / 2u)) / 4u + g % 2u] = STORE4(pooled4[g]);
+        uint first = (co * (h / 2u) + y0 / 2u) * (w / 2u) + x0 / 2u;
+        [[unroll]] for (uint g = 0u; g < 2u; ++g) {
+            store_pooled((first + g * (w / 2u)) / 8u, pooled4[2u * g], pooled4[2u * g + 1u]);
         }
     }
 }

@@ -238,7 +238,7 @@ layout(constant_id = 3) const bool RELU = true;
 // at a time (a pair's row is 3 of them), the pooled outputs a pair of pixels at a time (a pair's
 // pooled row, 6 pixels from an even column), the residual fetched through a 4-vector view
 // (RGBA32F, or RGBA16F with f16 storage).
-layout(set = 0, binding = 0) uniform samplerBuffer m_in;  // [xi][co][t], 4-vectors of t
+layout(set = 0, binding = 0) uniform samplerBuffer m_in;  // m_index, 4-vectors of t
 layout(std430, set = 0, binding = 1) readonly buffer Bias { float bias[]; };
 layout(std430, set = 0, binding = 2) writeonly buffer Out { ST4 y_out[]; };
 layout(std430, set = 0, binding = 3) writeonly buffer Pooled { ST2 y_pool[]; };
@@ -308,13 +308,15 @@ void emit_row(uint co, uint i, uint t0, uint tw, uint tiles, float b, vec4 o[6],
 }
 
 void main() {
-    uint t0 = 4u * gl_GlobalInvocationID.x;
-    uint co = gl_WorkGroupID.y;
+    // Workgroups as winograd.comp's output transform: x the group of columns x 2 + co % 2.
+    uint t0 = 4u * ((gl_WorkGroupID.x / 2u) * gl_WorkGroupSize.x + gl_LocalInvocationID.x);
+    uint co = 2u * gl_WorkGroupID.y + gl_WorkGroupID.x % 2u;
     uint tw = tiles_wide();
     uint tiles = tile_count();
     if (t0 >= tiles) return;
     float b = bias[co];
-    uint mbase = (co * pc.tiles_p + t0) / 4u;
+    // m_index(k, co, t0) / 4, one position (cout x Tp values) per k.
+    uint mbase = m_index(0u, co, t0) / 4u;
     uint mstep = pc.cout * pc.tiles_p / 4u;
     // Down the columns (8 x 8 -> 6 x 8), then along the rows, each row stored as it is done.
     vec4 mid[48];

@@ -1,6 +1,9 @@
-// The push constants, V's layout and the input transform's bindings and fetch that
+// The push constants, the layouts of V and M, and the input transform's bindings and fetch that
 // kernels/winograd.comp and kernels/winograd6.comp share (src/net/gpu.rs conv_push writes the
-// constants; the GEMM of winograd.comp reads the V that either file's input transform writes).
+// constants; the GEMM of winograd.comp reads the V that either file's input transform writes,
+// and either file's output transform the M it writes).
+
+#extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 
 layout(push_constant) uniform Push {
     uint cin;
@@ -31,10 +34,13 @@ uint v_index(uint xi, uint ci, uint t) {
     return (((block * 4u + ci % 8u / 2u) * 8u + t % 32u / 4u) * 2u + ci % 2u) * 4u + t % 4u;
 }
 
-#if STAGE == 0
-layout(set = 0, binding = 0) uniform samplerBuffer x_in;  // 4-vectors of pixels
-#extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
-layout(std430, set = 0, binding = 1) writeonly buffer V { u64vec4 v_out[]; };
+// M[xi][co][t] is stored in pairs of output channels with a pair's 4-column groups side by side,
+// [xi][co / 2][t / 4][co % 2][t % 4], so that the GEMM stores a lane's 4 columns of 2 channels
+// in one u64vec4 (store_v's reason) and the output transform fetches a channel's 4 columns as
+// one 4-vector.
+uint m_index(uint xi, uint co, uint t) {
+    return (((xi * (pc.cout / 2u) + co / 2u) * (pc.tiles_p / 4u) + t / 4u) * 2u + co % 2u) * 4u + t % 4u;
+}
 
 // Two 4-vectors' bits as one u64vec4: a's then b's, in memory order.
 u64vec4 pack8(vec4 a, vec4 b) {
@@ -42,6 +48,10 @@ u64vec4 pack8(vec4 a, vec4 b) {
     uvec4 y = floatBitsToUint(b);
     return u64vec4(packUint2x32(x.xy), packUint2x32(x.zw), packUint2x32(y.xy), packUint2x32(y.zw));
 }
+
+#if STAGE == 0
+layout(set = 0, binding = 0) uniform samplerBuffer x_in;  // 4-vectors of pixels
+layout(std430, set = 0, binding = 1) writeonly buffer V { u64vec4 v_out[]; };
 
 // V at position xi of channels ci (even: a) and ci + 1 (b) for the 4 columns from t0 (a
 // multiple of 4).

@@ -41,7 +41,11 @@ pub fn run(args: InfoArgs) -> Result<(), CliError> {
     println!(
         "int64             {}{}",
         r.shader_int64,
-        if r.shader_int64 { "" } else { " (networks run no Winograd layer)" }
+        if r.shader_int64 {
+            ""
+        } else {
+            " (networks run no Winograd layer)"
+        }
     );
     println!("timeline sem.     {}", r.timeline_semaphores);
     for (i, h) in r.heaps.iter().enumerate() {

@@ -218,7 +218,8 @@ impl WinogradPipelines {
             output,
             &[b.m, b.bias, b.output, b.pooled, b.residual],
             &push,
-            [columns, c.cout as u32, 1],
+            // x: the column groups x the 2 channels of a pair of M, y: the pairs.
+            [2 * columns, c.cout as u32 / 2, 1],
         )?;
         cmds.barrier().timestamp(stamps, first + 5);
         Ok(())
