@@ -2,7 +2,7 @@
 //! shape of LFSN's widest layer (decoder 1's third conv at 256 x 256: 36 positions, 128 x 128
 //! channels, 4096 tiles), GFLOP/s for each per-lane blocking (columns x output channels; `f`/`v`
 //! U fetched by every lane, `s` shared by subgroup shuffles), best of LFSN_BENCH_REPEATS
-//! dispatches (default 4), next to the f32 multiply-add ceiling: which blocking the engine uses
+//! rounds over all blockings (default 4), next to the f32 multiply-add ceiling: which blocking the engine uses
 //! (`src/net/winograd_gpu.rs`). `cargo bench --bench gemm` (LFSN_BENCH_ONLY=NAME: only the
 //! blockings whose kernel name contains NAME).
 
@@ -50,6 +50,7 @@ fn main() {
     }
     push.extend_from_slice(&[0u8; 8]);
     let mut rows = Vec::new();
+    let mut blockings = Vec::new();
     // LFSN_BENCH_ONLY=NAME: only the blockings whose kernel name contains NAME.
     let only = std::env::var("LFSN_BENCH_ONLY").unwrap_or_default();
     // LFSN_BENCH_REPEATS: dispatches per blocking, the best counts (default 4).
@@ -98,21 +99,28 @@ fn main() {
         )
         .unwrap();
         let groups = [cout / co, columns / (64 * cols), positions];
-        let mut best = f64::INFINITY;
-        for _ in 0..repeats {
+        blockings.push((kernel, cols, co, pipeline, groups));
+    }
+    // Round by round over all blockings, so that a spell of load on this shared host slows
+    // every blocking alike rather than a few: the best of the rounds counts.
+    let mut best = vec![f64::INFINITY; blockings.len()];
+    for _ in 0..repeats {
+        for ((_, _, _, pipeline, groups), best) in blockings.iter().zip(&mut best) {
             commands
                 .begin()
                 .unwrap()
                 .reset_timestamps(&stamps)
                 .timestamp(&stamps, 0)
-                .dispatch(&pipeline, &[&v, &u, &m], &push, groups)
+                .dispatch(pipeline, &[&v, &u, &m], &push, *groups)
                 .unwrap()
                 .timestamp(&stamps, 1);
             commands.submit_and_wait(&mut timeline).unwrap();
             let t = stamps.read_ns(2).unwrap();
-            best = best.min(t[1] - t[0]);
+            *best = best.min(t[1] - t[0]);
         }
-        let flops = 2.0 * f64::from(positions * cin * cout) * f64::from(columns);
+    }
+    let flops = 2.0 * f64::from(positions * cin * cout) * f64::from(columns);
+    for ((kernel, cols, co, _, _), best) in blockings.iter().zip(best) {
         let gflops = flops / best;
         eprintln!(
             "{}: {:.2} ms, {gflops:.1} GFLOP/s",
