@@ -1,5 +1,5 @@
 #version 460
-// variants: in=STAGE:0 in_up=STAGE:0,UPSAMPLE:1 gemm_t4c8=STAGE:1,COLS:4,CO:8 gemm_t4c8f=STAGE:1,COLS:4,CO:8,UFETCH:1 gemm_t2c16f=STAGE:1,COLS:2,CO:16,UFETCH:1 gemm_t4c4f=STAGE:1,COLS:4,CO:4,UFETCH:1 gemm_t4c8v=STAGE:1,COLS:4,CO:8,UFETCH:1,VEC4:1 gemm_t4c16v=STAGE:1,COLS:4,CO:16,UFETCH:1,VEC4:1 gemm_t8c8v=STAGE:1,COLS:8,CO:8,UFETCH:1,VEC4:1 gemm_t8c8s=STAGE:1,COLS:8,CO:8,SHUF:1,VEC4:1 gemm_t4c16s=STAGE:1,COLS:4,CO:16,SHUF:1,VEC4:1 gemm_t4c32s=STAGE:1,COLS:4,CO:32,SHUF:1,VEC4:1 gemm_t8c16s=STAGE:1,COLS:8,CO:16,SHUF:1,VEC4:1 gemm_t4c8s=STAGE:1,COLS:4,CO:8,SHUF:1,VEC4:1 gemm_t8c4v=STAGE:1,COLS:8,CO:4,UFETCH:1,VEC4:1 gemm_t16c4v=STAGE:1,COLS:16,CO:4,UFETCH:1,VEC4:1 gemm_t16c8v=STAGE:1,COLS:16,CO:8,UFETCH:1,VEC4:1 gemm_t4c16k=STAGE:1,COLS:4,CO:16,SHUF:1,VEC4:1,KINNER:1 gemm_t4c32k=STAGE:1,COLS:4,CO:32,SHUF:1,VEC4:1,KINNER:1 gemm_t8c16k=STAGE:1,COLS:8,CO:16,SHUF:1,VEC4:1,KINNER:1 gemm_t8c8k=STAGE:1,COLS:8,CO:8,SHUF:1,VEC4:1,KINNER:1 gemm_t4c8k=STAGE:1,COLS:4,CO:8,SHUF:1,VEC4:1,KINNER:1 gemm_t8c4k=STAGE:1,COLS:8,CO:4,SHUF:1,VEC4:1,KINNER:1 gemm_t16c4k=STAGE:1,COLS:16,CO:4,SHUF:1,VEC4:1,KINNER:1 gemm_t16c8k=STAGE:1,COLS:16,CO:8,SHUF:1,VEC4:1,KINNER:1 out_f32=STAGE:2,PREC:0 out_f16=STAGE:2,PREC:1
+// variants: in=STAGE:0 in_up=STAGE:0,UPSAMPLE:1 in_c1=STAGE:0,LANE_CHANNELS:1 in_up_c1=STAGE:0,UPSAMPLE:1,LANE_CHANNELS:1 gemm_t4c8=STAGE:1,COLS:4,CO:8 gemm_t4c8f=STAGE:1,COLS:4,CO:8,UFETCH:1 gemm_t2c16f=STAGE:1,COLS:2,CO:16,UFETCH:1 gemm_t4c4f=STAGE:1,COLS:4,CO:4,UFETCH:1 gemm_t4c8v=STAGE:1,COLS:4,CO:8,UFETCH:1,VEC4:1 gemm_t4c16v=STAGE:1,COLS:4,CO:16,UFETCH:1,VEC4:1 gemm_t8c8v=STAGE:1,COLS:8,CO:8,UFETCH:1,VEC4:1 gemm_t8c8s=STAGE:1,COLS:8,CO:8,SHUF:1,VEC4:1 gemm_t4c16s=STAGE:1,COLS:4,CO:16,SHUF:1,VEC4:1 gemm_t4c32s=STAGE:1,COLS:4,CO:32,SHUF:1,VEC4:1 gemm_t8c16s=STAGE:1,COLS:8,CO:16,SHUF:1,VEC4:1 gemm_t4c8s=STAGE:1,COLS:4,CO:8,SHUF:1,VEC4:1 gemm_t8c4v=STAGE:1,COLS:8,CO:4,UFETCH:1,VEC4:1 gemm_t16c4v=STAGE:1,COLS:16,CO:4,UFETCH:1,VEC4:1 gemm_t16c8v=STAGE:1,COLS:16,CO:8,UFETCH:1,VEC4:1 gemm_t4c16k=STAGE:1,COLS:4,CO:16,SHUF:1,VEC4:1,KINNER:1 gemm_t4c32k=STAGE:1,COLS:4,CO:32,SHUF:1,VEC4:1,KINNER:1 gemm_t8c16k=STAGE:1,COLS:8,CO:16,SHUF:1,VEC4:1,KINNER:1 gemm_t8c8k=STAGE:1,COLS:8,CO:8,SHUF:1,VEC4:1,KINNER:1 gemm_t4c8k=STAGE:1,COLS:4,CO:8,SHUF:1,VEC4:1,KINNER:1 gemm_t8c4k=STAGE:1,COLS:8,CO:4,SHUF:1,VEC4:1,KINNER:1 gemm_t16c4k=STAGE:1,COLS:16,CO:4,SHUF:1,VEC4:1,KINNER:1 gemm_t16c8k=STAGE:1,COLS:16,CO:8,SHUF:1,VEC4:1,KINNER:1 out_f32=STAGE:2,PREC:0 out_f16=STAGE:2,PREC:1
 //
 // Winograd F(4x4, 3x3) for the wide layers of the LFSN networks (src/net/winograd.rs chooses
 // them): the same fused conv3x3 + bias + ReLU (+ pooling, residual, upsampled input) as
@@ -26,6 +26,9 @@
 
 #ifndef UPSAMPLE
 #define UPSAMPLE 0
+#endif
+#ifndef LANE_CHANNELS
+#define LANE_CHANNELS 2
 #endif
 #ifndef UFETCH
 #define UFETCH 0
@@ -55,8 +58,8 @@
 // The GEMM's workgroup width: 64, or 16 for small layers (src/net/winograd.rs gemm_lanes).
 layout(local_size_x_id = 8, local_size_y = 1, local_size_z = 1) in;
 #elif STAGE == 0
-// 8 quads x 4 channel pairs.
-layout(local_size_x = 32, local_size_y = 1, local_size_z = 1) in;
+// 8 quads x 8 input channels, LANE_CHANNELS of them a lane.
+layout(local_size_x = 64 / LANE_CHANNELS, local_size_y = 1, local_size_z = 1) in;
 #else
 layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
 #endif
@@ -227,27 +230,40 @@ void transform_quad(uint ci, uint ty, uint tx0, out vec4 v[36]) {
 }
 
 void main() {
-    // A workgroup: one 32-column block of V (8 quads, x) x 8 input channels (y, 4 pairs of
-    // them), so that its stores at each position fill 8 x 32 consecutive values of V's layout
-    // (v_index), and the next workgroup the 8 x 32 after them. A lane transforms its quad in
-    // two channels and stores both at once (store_v).
+    // A workgroup: one 32-column block of V (8 quads, x) x 8 input channels (y), so that its stores at each position fill 8 x 32 consecutive values of V's layout
+    // (v_index), and the next workgroup the 8 x 32 after them. With LANE_CHANNELS = 2 a lane
+    // transforms its quad in two channels and stores both at once (store_v), with 1 in one
+    // channel (half the live values).
     uint t0 = 32u * gl_WorkGroupID.x + 4u * (gl_LocalInvocationID.x % 8u);
-    uint ci = 8u * gl_WorkGroupID.y + 2u * (gl_LocalInvocationID.x / 8u);
+    uint ci = 8u * gl_WorkGroupID.y + LANE_CHANNELS * (gl_LocalInvocationID.x / 8u);
     uint tw = pc.width / 4u;
-    uint tiles = tw * (pc.height / 4u);
-    vec4 v0[36];
-    vec4 v1[36];
-    if (t0 < tiles) {
-        transform_quad(ci, t0 / tw, t0 % tw, v0);
-        transform_quad(ci + 1u, t0 / tw, t0 % tw, v1);
+    // Both channels under one branch, written out: a loop over the lane's channels indexing an
+    // array by channel, or a branch per channel, made the upsampling transform 10% slower
+    // (lavapipe runs a divergent branch's stores masked, and writes a dynamically indexed local
+    // array lane by lane).
+    vec4 a[36];
+#if LANE_CHANNELS == 2
+    vec4 b[36];
+#endif
+    if (t0 < tw * (pc.height / 4u)) {
+        transform_quad(ci, t0 / tw, t0 % tw, a);
+#if LANE_CHANNELS == 2
+        transform_quad(ci + 1u, t0 / tw, t0 % tw, b);
+#endif
     } else {
         // Padding columns of the GEMM: zeros.
         [[unroll]] for (int k = 0; k < 36; ++k) {
-            v0[k] = vec4(0.0);
-            v1[k] = vec4(0.0);
+            a[k] = vec4(0.0);
+#if LANE_CHANNELS == 2
+            b[k] = vec4(0.0);
+#endif
         }
     }
-    [[unroll]] for (uint k = 0u; k < 36u; ++k) store_v(k, ci, t0, v0[k], v1[k]);
+#if LANE_CHANNELS == 2
+    [[unroll]] for (uint k = 0u; k < 36u; ++k) store_v(k, ci, t0, a[k], b[k]);
+#else
+    [[unroll]] for (uint k = 0u; k < 36u; ++k) store_v(k, ci, t0, a[k]);
+#endif
 }
 #endif
 

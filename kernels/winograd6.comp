@@ -1,5 +1,5 @@
 #version 460
-// variants: in=STAGE:0 in_up=STAGE:0,UPSAMPLE:1 out_f32=STAGE:2,PREC:0 out_f16=STAGE:2,PREC:1
+// variants: in=STAGE:0 in_up=STAGE:0,UPSAMPLE:1 in_c1=STAGE:0,LANE_CHANNELS:1 in_up_c1=STAGE:0,UPSAMPLE:1,LANE_CHANNELS:1 out_f32=STAGE:2,PREC:0 out_f16=STAGE:2,PREC:1
 //
 // Winograd F(6x6, 3x3)'s transforms (src/net/winograd.rs chooses the layers): the input
 // transform V = B^T d B of 8 x 8 windows and the output transform y = A^T M A + bias with the
@@ -41,9 +41,12 @@
 #define STORE(v) (v)
 #endif
 
+#ifndef LANE_CHANNELS
+#define LANE_CHANNELS 2
+#endif
 #if STAGE == 0
-// 8 invocations of 4 tiles x 4 channel pairs.
-layout(local_size_x = 32, local_size_y = 1, local_size_z = 1) in;
+// 8 invocations of 4 tiles x 8 input channels, LANE_CHANNELS of them an invocation.
+layout(local_size_x = 64 / LANE_CHANNELS, local_size_y = 1, local_size_z = 1) in;
 #else
 layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
 #endif
@@ -216,15 +219,20 @@ void transform_tiles(uint ci, uint t0, out vec4 d[64]) {
 
 void main() {
     // A workgroup: one 32-column block of V (8 invocations of 4 tiles, x) x 8 input channels
-    // (y, 4 pairs of them), as winograd.comp's input transform: a lane transforms its 4 tiles in
-    // two channels and stores both at once.
+    // (y), as winograd.comp's input transform: a lane transforms its 4 tiles in LANE_CHANNELS
+    // channels and stores them at once.
     uint t0 = 32u * gl_WorkGroupID.x + 4u * (gl_LocalInvocationID.x % 8u);
-    uint ci = 8u * gl_WorkGroupID.y + 2u * (gl_LocalInvocationID.x / 8u);
-    vec4 d0[64];
-    vec4 d1[64];
-    transform_tiles(ci, t0, d0);
-    transform_tiles(ci + 1u, t0, d1);
-    [[unroll]] for (uint k = 0u; k < 64u; ++k) store_v(k, ci, t0, d0[k], d1[k]);
+    uint ci = 8u * gl_WorkGroupID.y + LANE_CHANNELS * (gl_LocalInvocationID.x / 8u);
+    // Written out, as winograd.comp's.
+    vec4 a[64];
+    transform_tiles(ci, t0, a);
+#if LANE_CHANNELS == 2
+    vec4 b[64];
+    transform_tiles(ci + 1u, t0, b);
+    [[unroll]] for (uint k = 0u; k < 64u; ++k) store_v(k, ci, t0, a[k], b[k]);
+#else
+    [[unroll]] for (uint k = 0u; k < 64u; ++k) store_v(k, ci, t0, a[k]);
+#endif
 }
 #endif
 

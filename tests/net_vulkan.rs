@@ -48,16 +48,20 @@ fn networks_match_the_reference() {
         let tuning = Tuning::for_device(&gpu.device);
         // Every conv direct, and every conv that can (even 16 x 16 layers) Winograd, in the
         // variant with less work (F(4x4) at these sizes) and in F(6x6) (partial tiles at every
-        // size here).
+        // size here), both with the input transform's other lane width (the device's own runs
+        // in net_hard and direct_256_matches_the_reference).
+        let other_lane_channels = 3 - tuning.winograd_lane_channels;
         let plans = [
             tuning.direct_only(),
             Tuning {
                 winograd_min_tiles: Some(1),
+                winograd_lane_channels: other_lane_channels,
                 ..tuning
             },
             Tuning {
                 winograd_min_tiles: Some(1),
                 winograd_tiles: &[Tile::F6],
+                winograd_lane_channels: other_lane_channels,
                 ..tuning
             },
         ];

@@ -51,6 +51,7 @@ u64vec4 pack8(vec4 a, vec4 b) {
 
 #if STAGE == 0
 layout(set = 0, binding = 0) uniform samplerBuffer x_in;  // 4-vectors of pixels
+#if LANE_CHANNELS == 2
 layout(std430, set = 0, binding = 1) writeonly buffer V { u64vec4 v_out[]; };
 
 // V at position xi of channels ci (even: a) and ci + 1 (b) for the 4 columns from t0 (a
@@ -58,6 +59,15 @@ layout(std430, set = 0, binding = 1) writeonly buffer V { u64vec4 v_out[]; };
 void store_v(uint xi, uint ci, uint t0, vec4 a, vec4 b) {
     v_out[v_index(xi, ci, t0) / 8u] = pack8(a, b);
 }
+#else
+layout(std430, set = 0, binding = 1) writeonly buffer V { u64vec2 v_out[]; };
+
+// V at position xi of channel ci for the 4 columns from t0 (a multiple of 4).
+void store_v(uint xi, uint ci, uint t0, vec4 a) {
+    uvec4 x = floatBitsToUint(a);
+    v_out[v_index(xi, ci, t0) / 4u] = u64vec2(packUint2x32(x.xy), packUint2x32(x.zw));
+}
+#endif
 
 // Pixels 4 g .. 4 g + 3 of row y of a plane `groups` 4-vectors wide (g clamped into the row: a
 // group outside it is fetched only for pixels the caller masks or does not use).

@@ -44,6 +44,9 @@ pub struct Tuning {
     /// The Winograd variants a layer may take: of those that suit it, the one with the least
     /// GEMM work (`winograd::choose`).
     pub winograd_tiles: &'static [Tile],
+    /// Input channels a lane of the Winograd input transform takes (1 or 2): 2 store 8
+    /// floats at once, 1 holds half the live values.
+    pub winograd_lane_channels: u32,
 }
 
 /// Both Winograd variants, F(4x4) first (it wins ties).
@@ -65,10 +68,17 @@ impl Tuning {
         // transforms 43.5 -> 64.8; benches/net.rs rows `device` and `both` compare the same,
         // one after the other). A real GPU keeps both, by work (not measured there).
         let winograd_tiles: &'static [Tile] = if cpu { &[Tile::F4] } else { WINOGRAD_TILES };
+        // On lavapipe a store is a loop over the lanes whose cost is per lane and component:
+        // two channels a lane store 8 floats at once (benches/stores.rs), which took
+        // LFSN-Direct 256's input transforms from 49.5 to 29.4 ms. On a GPU the 72 (F(6x6):
+        // 128) live 4-vectors of two channels would spill out of a thread's registers: one
+        // channel there (not measured).
+        let winograd_lane_channels = if cpu { 2 } else { 1 };
         let mut t = Tuning {
             local,
             winograd_min_tiles: Some(WINOGRAD_MIN_TILES),
             winograd_tiles,
+            winograd_lane_channels,
         };
         if let Some([x, y]) = std::env::var("LFSN_CONV_LOCAL").ok().and_then(|v| {
             let p: Vec<u32> = v.split(',').filter_map(|t| t.trim().parse().ok()).collect();
@@ -90,6 +100,17 @@ impl Tuning {
                     });
                 }
             },
+            None => {}
+        }
+        match std::env::var("LFSN_WINOGRAD_LANE_CHANNELS").ok().as_deref() {
+            Some("1") => t.winograd_lane_channels = 1,
+            Some("2") => t.winograd_lane_channels = 2,
+            Some(n) => {
+                static WARNED: std::sync::Once = std::sync::Once::new();
+                WARNED.call_once(|| {
+                    eprintln!("lfsn: LFSN_WINOGRAD_LANE_CHANNELS={n:?} is not 1 or 2; ignored")
+                });
+            }
             None => {}
         }
         match std::env::var("LFSN_WINOGRAD_TILE").ok().as_deref() {
@@ -320,7 +341,11 @@ impl GpuNet {
             .filter_map(|(c, a)| a.tile().map(|t| (c, t)));
         let (winograd, scratch) = match winograd::scratch_sizes(winograd_convs) {
             Some((v, m)) => (
-                Some(WinogradPipelines::new(device, precision)),
+                Some(WinogradPipelines::new(
+                    device,
+                    precision,
+                    tuning.winograd_lane_channels,
+                )),
                 Some((
                     Buffer::new(device, "winograd V", v, BufferUsage::Storage)?,
                     Buffer::new(device, "winograd M", m, BufferUsage::Storage)?,
