@@ -61,12 +61,13 @@ impl Tuning {
         let cpu = device.caps().device_type == ash::vk::PhysicalDeviceType::CPU;
         let local = if cpu { [8, 4] } else { [16, 8] };
         // On lavapipe F(6x6)'s GEMMs are 8% faster than F(4x4)'s at 128 x 128 and up, but its
-        // transforms are slower by more (the output transform's 8 x 8 arithmetic, and an input
-        // transform 1.4x F(4x4)'s for the same work per pixel): LFSN-Direct 256 f32 takes 396
-        // against 431 ms with it (best of 8 runs alternating in one process: GEMMs 263.1 ->
-        // 242.8 ms, input transforms 40.3 -> 56.0, upsampling ones 48.6 -> 67.3, output
-        // transforms 43.5 -> 64.8; benches/net.rs rows `device` and `both` compare the same,
-        // one after the other). A real GPU keeps both, by work (not measured there).
+        // transforms are slower by more (the output transform's 8 x 8 arithmetic and 4-vector
+        // stores, and an input transform slower than F(4x4)'s for the same work per pixel):
+        // LFSN-Direct 256 f32 takes 367.5 against 396.9 ms with it (best of 6 runs alternating
+        // in one process: GEMMs 259.0 -> 239.2 ms, input transforms 30.9 -> 35.7, upsampling
+        // ones 34.9 -> 41.9, output transforms 41.9 -> 62.5; benches/net.rs rows `device` and
+        // `both` compare the same, one after the other). A real GPU keeps both, by work (not
+        // measured there).
         let winograd_tiles: &'static [Tile] = if cpu { &[Tile::F4] } else { WINOGRAD_TILES };
         // On lavapipe a store is a loop over the lanes whose cost is per lane and component:
         // two channels a lane store 8 floats at once (benches/stores.rs), which took
