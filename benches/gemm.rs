@@ -2,8 +2,8 @@
 //! shape of LFSN's widest layer (decoder 1's third conv at 256 x 256: 36 positions, 128 x 128
 //! channels, 4096 tiles), GFLOP/s for each per-lane blocking (columns x output channels; `f`/`v`
 //! U fetched by every lane, `s` shared by subgroup shuffles), best of LFSN_BENCH_REPEATS
-//! rounds over all blockings (default 4), next to the f32 multiply-add ceiling: which blocking the engine uses
-//! (`src/net/winograd_gpu.rs`). `cargo bench --bench gemm` (LFSN_BENCH_ONLY=NAME: only the
+//! rounds over all blockings (default 4), next to the f32 multiply-add ceiling: which blocking
+//! the engine uses (`src/net/winograd_gpu.rs`). `cargo bench --bench gemm` (LFSN_BENCH_ONLY=NAME: only the
 //! blockings whose kernel name contains NAME).
 
 use lfsn::gpu::{

@@ -230,10 +230,11 @@ void transform_quad(uint ci, uint ty, uint tx0, out vec4 v[36]) {
 }
 
 void main() {
-    // A workgroup: one 32-column block of V (8 quads, x) x 8 input channels (y), so that its stores at each position fill 8 x 32 consecutive values of V's layout
-    // (v_index), and the next workgroup the 8 x 32 after them. With LANE_CHANNELS = 2 a lane
-    // transforms its quad in two channels and stores both at once (store_v), with 1 in one
-    // channel (half the live values).
+    // A workgroup: one 32-column block of V (8 quads, x) x 8 input channels (y), so that its
+    // stores at each position fill 8 x 32 consecutive values of V's layout (v_index), and the
+    // next workgroup the 8 x 32 after them. With LANE_CHANNELS = 2 a lane transforms its quad
+    // in two channels and stores both at once (store_v), with 1 in one channel (half the live
+    // values).
     uint t0 = 32u * gl_WorkGroupID.x + 4u * (gl_LocalInvocationID.x % 8u);
     uint ci = 8u * gl_WorkGroupID.y + LANE_CHANNELS * (gl_LocalInvocationID.x / 8u);
     uint tw = pc.width / 4u;
@@ -383,14 +384,12 @@ void main() {
     }
 #if VEC4
     // Per pair of output channels and 4 columns one u64vec4 (m_index).
+#define ACC4(i, q) vec4(acc[4 * (i)][(q) / 4u][(q) % 4u], acc[4 * (i) + 1][(q) / 4u][(q) % 4u], \
+                        acc[4 * (i) + 2][(q) / 4u][(q) % 4u], acc[4 * (i) + 3][(q) / 4u][(q) % 4u])
     [[unroll]] for (uint q = 0u; q < CO; q += 2u) {
         uint co = CO * cb + q;
         [[unroll]] for (int i = 0; i < COLS / 4; ++i) {
-            vec4 even = vec4(acc[4 * i][q / 4u][q % 4u], acc[4 * i + 1][q / 4u][q % 4u],
-                             acc[4 * i + 2][q / 4u][q % 4u], acc[4 * i + 3][q / 4u][q % 4u]);
-            vec4 odd = vec4(acc[4 * i][q / 4u][q % 4u + 1u], acc[4 * i + 1][q / 4u][q % 4u + 1u],
-                            acc[4 * i + 2][q / 4u][q % 4u + 1u], acc[4 * i + 3][q / 4u][q % 4u + 1u]);
-            m_out[m_index(xi, co, t0 + 4u * uint(i)) / 8u] = pack8(even, odd);
+            m_out[m_index(xi, co, t0 + 4u * uint(i)) / 8u] = pack8(ACC4(i, q), ACC4(i, q + 1u));
         }
     }
 #else

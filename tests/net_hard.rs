@@ -268,7 +268,7 @@ fn workgroup_tiles_fit_small_layers_in_whole_subgroups() {
         local: [8, 4],
         winograd_min_tiles: None,
         winograd_tiles: WINOGRAD_TILES,
-        winograd_lane_channels: 2,
+        winograd_channel_pairs: true,
     };
     for (w, h, sg, expect) in [
         (256, 256, 8, [8, 4]),

@@ -50,18 +50,17 @@ fn networks_match_the_reference() {
         // variant with less work (F(4x4) at these sizes) and in F(6x6) (partial tiles at every
         // size here), both with the input transform's other lane width (the device's own runs
         // in net_hard and direct_256_matches_the_reference).
-        let other_lane_channels = 3 - tuning.winograd_lane_channels;
         let plans = [
             tuning.direct_only(),
             Tuning {
                 winograd_min_tiles: Some(1),
-                winograd_lane_channels: other_lane_channels,
+                winograd_channel_pairs: !tuning.winograd_channel_pairs,
                 ..tuning
             },
             Tuning {
                 winograd_min_tiles: Some(1),
                 winograd_tiles: &[Tile::F6],
-                winograd_lane_channels: other_lane_channels,
+                winograd_channel_pairs: !tuning.winograd_channel_pairs,
                 ..tuning
             },
         ];

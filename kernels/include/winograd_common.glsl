@@ -42,11 +42,15 @@ uint m_index(uint xi, uint co, uint t) {
     return (((xi * (pc.cout / 2u) + co / 2u) * (pc.tiles_p / 4u) + t / 4u) * 2u + co % 2u) * 4u + t % 4u;
 }
 
+// A 4-vector's bits as one u64vec2, in memory order.
+u64vec2 pack4(vec4 a) {
+    uvec4 x = floatBitsToUint(a);
+    return u64vec2(packUint2x32(x.xy), packUint2x32(x.zw));
+}
+
 // Two 4-vectors' bits as one u64vec4: a's then b's, in memory order.
 u64vec4 pack8(vec4 a, vec4 b) {
-    uvec4 x = floatBitsToUint(a);
-    uvec4 y = floatBitsToUint(b);
-    return u64vec4(packUint2x32(x.xy), packUint2x32(x.zw), packUint2x32(y.xy), packUint2x32(y.zw));
+    return u64vec4(pack4(a), pack4(b));
 }
 
 #if STAGE == 0
@@ -64,8 +68,7 @@ layout(std430, set = 0, binding = 1) writeonly buffer V { u64vec2 v_out[]; };
 
 // V at position xi of channel ci for the 4 columns from t0 (a multiple of 4).
 void store_v(uint xi, uint ci, uint t0, vec4 a) {
-    uvec4 x = floatBitsToUint(a);
-    v_out[v_index(xi, ci, t0) / 4u] = u64vec2(packUint2x32(x.xy), packUint2x32(x.zw));
+    v_out[v_index(xi, ci, t0) / 4u] = pack4(a);
 }
 #endif
 

@@ -44,9 +44,9 @@ pub struct Tuning {
     /// The Winograd variants a layer may take: of those that suit it, the one with the least
     /// GEMM work (`winograd::choose`).
     pub winograd_tiles: &'static [Tile],
-    /// Input channels a lane of the Winograd input transform takes (1 or 2): 2 store 8
-    /// floats at once, 1 holds half the live values.
-    pub winograd_lane_channels: u32,
+    /// A lane of the Winograd input transform takes a pair of input channels (storing 8
+    /// floats at once) rather than one (half the live values).
+    pub winograd_channel_pairs: bool,
 }
 
 /// Both Winograd variants, F(4x4) first (it wins ties).
@@ -74,12 +74,12 @@ impl Tuning {
         // LFSN-Direct 256's input transforms from 49.5 to 29.4 ms. On a GPU the 72 (F(6x6):
         // 128) live 4-vectors of two channels would spill out of a thread's registers: one
         // channel there (not measured).
-        let winograd_lane_channels = if cpu { 2 } else { 1 };
+        let winograd_channel_pairs = cpu;
         let mut t = Tuning {
             local,
             winograd_min_tiles: Some(WINOGRAD_MIN_TILES),
             winograd_tiles,
-            winograd_lane_channels,
+            winograd_channel_pairs,
         };
         if let Some([x, y]) = std::env::var("LFSN_CONV_LOCAL").ok().and_then(|v| {
             let p: Vec<u32> = v.split(',').filter_map(|t| t.trim().parse().ok()).collect();
@@ -104,8 +104,8 @@ impl Tuning {
             None => {}
         }
         match std::env::var("LFSN_WINOGRAD_LANE_CHANNELS").ok().as_deref() {
-            Some("1") => t.winograd_lane_channels = 1,
-            Some("2") => t.winograd_lane_channels = 2,
+            Some("1") => t.winograd_channel_pairs = false,
+            Some("2") => t.winograd_channel_pairs = true,
             Some(n) => {
                 static WARNED: std::sync::Once = std::sync::Once::new();
                 WARNED.call_once(|| {
@@ -345,7 +345,7 @@ impl GpuNet {
                 Some(WinogradPipelines::new(
                     device,
                     precision,
-                    tuning.winograd_lane_channels,
+                    tuning.winograd_channel_pairs,
                 )),
                 Some((
                     Buffer::new(device, "winograd V", v, BufferUsage::Storage)?,

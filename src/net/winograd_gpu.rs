@@ -44,8 +44,8 @@ pub fn gemm_weights(u: &[f32], cout: usize, cin: usize) -> Vec<f32> {
 pub(crate) struct WinogradPipelines {
     device: Arc<Device>,
     precision: Precision,
-    /// Input channels per input-transform lane (`Tuning::winograd_lane_channels`).
-    lane_channels: u32,
+    /// Input-transform lanes take channel pairs (`Tuning::winograd_channel_pairs`).
+    channel_pairs: bool,
     input: HashMap<(Tile, bool), ComputePipeline>,
     /// The GEMM per workgroup width (`winograd::gemm_lanes`).
     gemm: HashMap<usize, ComputePipeline>,
@@ -75,11 +75,11 @@ fn tensor_format(precision: Precision) -> TexelFormat {
 }
 
 impl WinogradPipelines {
-    pub(crate) fn new(device: &Arc<Device>, precision: Precision, lane_channels: u32) -> Self {
+    pub(crate) fn new(device: &Arc<Device>, precision: Precision, channel_pairs: bool) -> Self {
         WinogradPipelines {
             device: device.clone(),
             precision,
-            lane_channels,
+            channel_pairs,
             input: HashMap::new(),
             gemm: HashMap::new(),
             output: HashMap::new(),
@@ -95,7 +95,7 @@ impl WinogradPipelines {
             let pipeline = ComputePipeline::new(
                 &self.device,
                 &PipelineDesc {
-                    kernel: input_kernel(tile, v.upsample, self.lane_channels),
+                    kernel: input_kernel(tile, v.upsample, self.channel_pairs),
                     bindings: 2,
                     texels: vec![(0, tensor_format(self.precision))],
                     push_constant_bytes: PUSH_BYTES,
@@ -157,7 +157,7 @@ impl WinogradPipelines {
     /// The kernels of the three stages for `v` in variant `tile`, in recording order.
     pub(crate) fn kernels(&self, v: Variant, tile: Tile) -> [Kernel; 3] {
         [
-            input_kernel(tile, v.upsample, self.lane_channels),
+            input_kernel(tile, v.upsample, self.channel_pairs),
             GEMM_KERNEL,
             self.output_kernel(tile),
         ]
@@ -230,17 +230,17 @@ impl WinogradPipelines {
 }
 
 /// The input transform of variant `tile`, reading the layer's input or (`upsample`) its
-/// half-size source, `lane_channels` (1, else 2) input channels a lane.
-fn input_kernel(tile: Tile, upsample: bool, lane_channels: u32) -> Kernel {
-    match (tile, upsample, lane_channels == 1) {
-        (Tile::F4, false, false) => Kernel::WinogradIn,
-        (Tile::F4, true, false) => Kernel::WinogradInUp,
-        (Tile::F4, false, true) => Kernel::WinogradInC1,
-        (Tile::F4, true, true) => Kernel::WinogradInUpC1,
-        (Tile::F6, false, false) => Kernel::Winograd6In,
-        (Tile::F6, true, false) => Kernel::Winograd6InUp,
-        (Tile::F6, false, true) => Kernel::Winograd6InC1,
-        (Tile::F6, true, true) => Kernel::Winograd6InUpC1,
+/// half-size source, a pair of input channels a lane (`channel_pairs`) or one.
+fn input_kernel(tile: Tile, upsample: bool, channel_pairs: bool) -> Kernel {
+    match (tile, upsample, channel_pairs) {
+        (Tile::F4, false, true) => Kernel::WinogradIn,
+        (Tile::F4, true, true) => Kernel::WinogradInUp,
+        (Tile::F4, false, false) => Kernel::WinogradInC1,
+        (Tile::F4, true, false) => Kernel::WinogradInUpC1,
+        (Tile::F6, false, true) => Kernel::Winograd6In,
+        (Tile::F6, true, true) => Kernel::Winograd6InUp,
+        (Tile::F6, false, false) => Kernel::Winograd6InC1,
+        (Tile::F6, true, false) => Kernel::Winograd6InUpC1,
     }
 }
 
