@@ -49,6 +49,29 @@ pub struct Tuning {
     pub winograd_channel_pairs: bool,
 }
 
+/// The value environment variable `name` picks among `choices` (its spelling, the value); an
+/// unset variable gives None, any other spelling None and a warning, said once per process
+/// (`warned`), however many networks are built.
+fn env_choice<T: Copy>(
+    name: &str,
+    choices: &[(&str, T)],
+    warned: &'static std::sync::Once,
+) -> Option<T> {
+    let value = std::env::var(name).ok()?;
+    let found = choices.iter().find(|(spelling, _)| *spelling == value);
+    if found.is_none() {
+        let names: Vec<&str> = choices.iter().map(|(spelling, _)| *spelling).collect();
+        let (last, rest) = names.split_last()?;
+        let allowed = if rest.is_empty() {
+            last.to_string()
+        } else {
+            format!("{} or {last}", rest.join(", "))
+        };
+        warned.call_once(|| eprintln!("lfsn: {name}={value:?} is not {allowed}; ignored"));
+    }
+    found.map(|(_, v)| *v)
+}
+
 /// Both Winograd variants, F(4x4) first (it wins ties).
 pub const WINOGRAD_TILES: &[Tile] = &Tile::ALL;
 
@@ -103,28 +126,19 @@ impl Tuning {
             },
             None => {}
         }
-        match std::env::var("LFSN_WINOGRAD_LANE_CHANNELS").ok().as_deref() {
-            Some("1") => t.winograd_channel_pairs = false,
-            Some("2") => t.winograd_channel_pairs = true,
-            Some(n) => {
-                static WARNED: std::sync::Once = std::sync::Once::new();
-                WARNED.call_once(|| {
-                    eprintln!("lfsn: LFSN_WINOGRAD_LANE_CHANNELS={n:?} is not 1 or 2; ignored")
-                });
-            }
-            None => {}
+        static LANE_WARNED: std::sync::Once = std::sync::Once::new();
+        let lanes = [("1", false), ("2", true)];
+        if let Some(pairs) = env_choice("LFSN_WINOGRAD_LANE_CHANNELS", &lanes, &LANE_WARNED) {
+            t.winograd_channel_pairs = pairs;
         }
-        match std::env::var("LFSN_WINOGRAD_TILE").ok().as_deref() {
-            Some("4") => t.winograd_tiles = &[Tile::F4],
-            Some("6") => t.winograd_tiles = &[Tile::F6],
-            Some("both") => t.winograd_tiles = WINOGRAD_TILES,
-            Some(n) => {
-                static WARNED: std::sync::Once = std::sync::Once::new();
-                WARNED.call_once(|| {
-                    eprintln!("lfsn: LFSN_WINOGRAD_TILE={n:?} is not 4, 6 or both; ignored")
-                });
-            }
-            None => {}
+        static TILE_WARNED: std::sync::Once = std::sync::Once::new();
+        let tiles: [(&str, &'static [Tile]); 3] = [
+            ("4", &[Tile::F4]),
+            ("6", &[Tile::F6]),
+            ("both", WINOGRAD_TILES),
+        ];
+        if let Some(tiles) = env_choice("LFSN_WINOGRAD_TILE", &tiles, &TILE_WARNED) {
+            t.winograd_tiles = tiles;
         }
         t
     }
