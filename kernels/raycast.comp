@@ -18,6 +18,16 @@
 // Effects are specialization constants, so a scene pays only for those it uses: clipping planes
 // (12), Blinn-Phong shading (13), an isosurface (14) and global illumination (15).
 //
+// Layered rendering (16): a ray's samples are split by depth into P.layers.z slabs bounded by
+// planes parallel to the image plane, spaced evenly in inverse depth, and each slab is
+// composited front to back on its own into its own output image (layer k of view v at
+// out_rgba[(v * layers + k) * height * width + pixel]; the host zero-fills them). A sample at
+// ray parameter t has depth t / len (len: the length of the unnormalised direction, whose
+// forward component is 1), so its slab is floor((1/z_near - len / t) * layers_per_inverse_mm).
+// The slab index only grows along a ray. Early termination is per layer: a slab whose alpha
+// reaches the threshold stops, and the march jumps to the first sample of the next slab, which
+// another view may see past the front that hides it here.
+//
 // Isosurface: sample i crosses the surface when it and sample i-1 (both evaluated, unclipped)
 // lie on different sides of the isovalue (s >= iso); the crossing is bisected 10 times
 // (ISO_BISECTIONS in march.rs), shaded, and composited before sample i. With skipping, the
@@ -33,6 +43,7 @@ layout(constant_id = 12) const uint CLIP_PLANES = 0u; // 0..4
 layout(constant_id = 13) const bool SHADING = false;   // Blinn-Phong from central differences
 layout(constant_id = 14) const bool ISO = false;       // isosurface by bisection
 layout(constant_id = 15) const bool GI = false;        // shadows and ambient occlusion
+layout(constant_id = 16) const bool LAYERED = false;   // one output image per depth slab
 const uint NO_PREV = 0xffffffffu;
 const uint DONE = 0xffffffffu;
 const float BIG = 3.0e38;
@@ -64,6 +75,7 @@ layout(std430, set = 0, binding = 10) readonly buffer Params {
     vec4 iso_color;    // straight RGB
     uvec4 illum;       // xyz: illumination grid dims, w: voxels per grid step
     vec4 illum_scale;  // x: 1 / voxels per grid step
+    vec4 layers;       // x: 1 / depth of the near plane (1/mm), y: slabs per 1/mm, z: slabs, w: 1/mm per slab
     ViewParams views[36];
 } P;
 layout(std430, set = 0, binding = 11) buffer Out { vec4 out_rgba[]; };
@@ -75,6 +87,8 @@ layout(std430, set = 0, binding = 13) readonly buffer Occupied { uint occ_lo[3];
 // Illumination volume (illumination.comp): per grid point, unorm16 transmittance towards the
 // light (low half) and ambient occlusion (high half).
 layout(std430, set = 0, binding = 14) readonly buffer Illum { uint illum[]; };
+// Layered rendering: per ray, the slab being composited (kept between dispatches).
+layout(std430, set = 0, binding = 15) buffer LayerState { uint layer_state[]; };
 
 #include "sampling.glsl"
 
@@ -124,6 +138,20 @@ uint first_sample_at(float t_min, float jitter) {
     if (i > 0u && sample_t(i - 1u, jitter) >= t_min) i -= 1u;
     if (sample_t(i, jitter) < t_min) i += 1u;
     return i;
+}
+
+// The depth slab of the sample at ray parameter t (see the header).
+uint layer_of(float t, float len) {
+    precise float x = (P.layers.x - len / t) * P.layers.y;
+    float last = P.layers.z - 1.0;
+    return x < 1.0 ? 0u : (x >= last ? uint(last) : uint(x));
+}
+
+// The ray parameter of the front face of slab k.
+float layer_start(uint k, float len) {
+    precise float wk = P.layers.x - float(k) * P.layers.w;
+    precise float t = len / wk;
+    return t;
 }
 
 bool is_empty(ivec3 c) {
@@ -304,6 +332,11 @@ void main() {
         jitter = float(h >> 8u) * (1.0 / 16777216.0);
     }
 
+    // Layer k of this ray is stored at out_rgba[base + k * view_px]; without layers, k = 0.
+    uint n_layers = LAYERED ? uint(P.layers.z) : 1u;
+    uint view_px = width * height;
+    uint base = gid.z * n_layers * view_px + gid.y * width + gid.x;
+    uint cur_k = 0u;
     vec4 acc;
     uint i;
     uint prev_bits = NO_PREV;
@@ -311,7 +344,10 @@ void main() {
         acc = vec4(0.0);
         i = t_exit > t_enter ? first_sample_at(t_enter, jitter) : DONE;
     } else {
-        acc = out_rgba[pix];
+        if (LAYERED) {
+            cur_k = layer_state[pix];
+        }
+        acc = out_rgba[base + cur_k * view_px];
         uvec2 st = state[pix];
         i = st.x;
         prev_bits = st.y;
@@ -379,6 +415,14 @@ void main() {
             prev_bits = NO_PREV;
             continue;
         }
+        if (LAYERED) {
+            uint k = layer_of(t, len);
+            if (k > cur_k) {
+                out_rgba[base + cur_k * view_px] = acc;
+                acc = vec4(0.0);
+                cur_k = k;
+            }
+        }
         float value = sample_volume(p);
         if (ISO) {
             bool above = value >= iso;
@@ -400,7 +444,15 @@ void main() {
         acc = vec4(rgb, alpha);
         i += 1u;
         if (acc.a >= ert) {
-            done = true;
+            if (!LAYERED || cur_k + 1u >= n_layers) {
+                done = true;
+            } else {
+                out_rgba[base + cur_k * view_px] = acc;
+                acc = vec4(0.0);
+                cur_k += 1u;
+                i = max(i, first_sample_at(layer_start(cur_k, len), jitter));
+                prev_bits = NO_PREV;
+            }
         }
     }
     if (!ISO || !crossing) {
@@ -422,12 +474,23 @@ void main() {
     precise float alpha = acc.a + w;
     acc = vec4(c, alpha);
     if (acc.a >= ert) {
-        done = true;
-        break;
+        if (!LAYERED || cur_k + 1u >= n_layers) {
+            done = true;
+            break;
+        }
+        out_rgba[base + cur_k * view_px] = acc;
+        acc = vec4(0.0);
+        cur_k += 1u;
+        i = max(i, first_sample_at(layer_start(cur_k, len), jitter));
+        prev_bits = NO_PREV;
+        continue;
     }
     // Sample i is marched again; with itself as the previous value it brackets no crossing.
     prev_bits = floatBitsToUint(cross_value);
     }
-    out_rgba[pix] = acc;
+    out_rgba[base + cur_k * view_px] = acc;
     state[pix] = uvec2(done ? DONE : i, prev_bits);
+    if (LAYERED) {
+        layer_state[pix] = cur_k;
+    }
 }

@@ -13,6 +13,7 @@ pub mod ffi;
 pub mod fsio;
 pub mod gpu;
 pub mod kernels;
+pub mod layered;
 pub mod lightfield;
 pub mod net;
 pub mod parallel;

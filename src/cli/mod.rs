@@ -41,6 +41,8 @@ pub enum CliError {
     Dataset(#[from] crate::dataset::DatasetError),
     #[error(transparent)]
     Train(#[from] crate::train::TrainError),
+    #[error(transparent)]
+    Layered(#[from] crate::layered::LayeredError),
 }
 
 #[derive(Parser, Debug)]
@@ -69,7 +71,8 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Write He-initialised network weights (for tests and benchmarks).
     InitWeights(init_weights::InitWeightsArgs),
-    /// Synthesise a light field: render the 4 corners, run the network, write the 36 views.
+    /// Synthesise a light field: render the sources, synthesise the other views (the network,
+    /// bilinear blending, or layered reprojection), write the 36 views.
     Synth(synth::SynthArgs),
     /// Per-kernel GPU time, GFLOP/s and GB/s of a network, and a trace of one run.
     Profile(profile::ProfileArgs),

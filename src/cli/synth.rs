@@ -1,7 +1,9 @@
-//! `lfsn synth`: the whole light field from the network. With `--scene`, the 4 corners are ray
-//! cast and the ranked volume images computed when the model needs them; with `--inputs`,
-//! tensors `corners` [4, H, W, 4] and `rvi` [K, H, W] come from a file. The 32 other views are
-//! synthesised and the 36-view light field written.
+//! `lfsn synth`: the whole light field. `--method lfsn` (the network): with `--scene`, the 4
+//! corners are ray cast and the ranked volume images computed when the model needs them; with
+//! `--inputs`, tensors `corners` [4, H, W, 4] and `rvi` [K, H, W] come from a file.
+//! `--method bilinear` blends the 4 corners by grid position. `--method layers` ray casts the
+//! sources in depth layers and reprojects them into every other view. The 36-view light field is
+//! written.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -11,14 +13,16 @@ use clap::{Args, ValueEnum};
 
 use super::profile::parse_precision;
 use super::{open_device, print_json, CliError};
+use crate::eval::bilinear_view;
 use crate::gpu::Device;
+use crate::layered::{LayeredSettings, LayeredSynth};
 use crate::lightfield::LightField;
 use crate::net::{
     fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision,
     Storage, Weights,
 };
 use crate::rank::{ranked_images, GpuRanker};
-use crate::render::{inner_views, Raycaster, CORNERS};
+use crate::render::{inner_views, Raycaster, CORNERS, VIEWS};
 use crate::scene::Scene;
 use crate::volume::DeviceVolume;
 
@@ -30,11 +34,30 @@ pub enum SynthBackend {
     Reference,
 }
 
+/// How the views between the sources are made.
+#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
+pub enum Method {
+    /// The LFSN network (needs --weights).
+    Lfsn,
+    /// The 4 corners blended bilinearly by grid position.
+    Bilinear,
+    /// The sources ray cast in depth layers, reprojected into every view (needs --scene).
+    Layers,
+}
+
 #[derive(Args, Debug)]
 pub struct SynthArgs {
-    /// Network weights (safetensors).
-    #[arg(long)]
-    weights: PathBuf,
+    #[arg(long, value_enum, default_value_t = Method::Lfsn)]
+    method: Method,
+    /// Network weights (safetensors), for --method lfsn.
+    #[arg(long, required_if_eq("method", "lfsn"))]
+    weights: Option<PathBuf>,
+    /// Depth layers per source view, for --method layers (1..=128).
+    #[arg(long, default_value_t = 16)]
+    layers: u32,
+    /// Source views for --method layers: grid indices (row-major, 0..36), comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = CORNERS.to_vec())]
+    sources: Vec<usize>,
     /// A scene (TOML file or built-in name) whose 4 corners are rendered.
     #[arg(long, conflicts_with = "inputs", required_unless_present = "inputs")]
     scene: Option<String>,
@@ -191,11 +214,9 @@ fn render_inputs(
     })
 }
 
-pub fn run(a: SynthArgs) -> Result<(), CliError> {
-    let t_start = Instant::now();
-    let weights = Weights::open(&a.weights)?;
+fn open_backend(backend: SynthBackend) -> Result<(Option<Arc<Device>>, Option<String>), CliError> {
     let mut note = None;
-    let device = match a.backend {
+    let device = match backend {
         SynthBackend::Reference => None,
         SynthBackend::Vulkan => Some(open_device()?),
         SynthBackend::Auto => match open_device() {
@@ -211,6 +232,122 @@ pub fn run(a: SynthArgs) -> Result<(), CliError> {
     if let Some(n) = &note {
         eprintln!("lfsn: note: {n}");
     }
+    Ok((device, note))
+}
+
+pub fn run(a: SynthArgs) -> Result<(), CliError> {
+    match a.method {
+        Method::Lfsn => run_network(a),
+        Method::Bilinear | Method::Layers => run_geometric(a),
+    }
+}
+
+/// Bilinear blending or layered synthesis of a scene's light field.
+fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
+    let t_start = Instant::now();
+    if a.weights.is_some() || a.precision.is_some() || a.inputs.is_some() {
+        return Err(CliError::Usage(format!(
+            "--weights, --precision and --inputs belong to --method lfsn, not {:?}",
+            a.method
+        )));
+    }
+    let Some(spec) = &a.scene else {
+        return Err(CliError::Usage("give --scene".into()));
+    };
+    let (device, note) = open_backend(a.backend)?;
+    let scene = Scene::open(spec)?;
+    let volume = Arc::new(scene.load_volume()?);
+    let rig = scene.rig_for(volume.extent_mm());
+    let raycaster = match &device {
+        Some(d) => Raycaster::vulkan(d, &volume)?,
+        None => Raycaster::reference(volume.clone()),
+    };
+    let mut lf = LightField::from_views(rig.width, rig.height, &[], &[]);
+    let targets: Vec<usize> = (0..VIEWS).collect();
+    let (timings, method) = if a.method == Method::Layers {
+        if let Some(v) = a.sources.iter().find(|&&v| v >= VIEWS) {
+            return Err(CliError::Usage(format!(
+                "--sources: view {v} is not a grid index 0..{VIEWS}"
+            )));
+        }
+        let settings = LayeredSettings {
+            layers: a.layers,
+            sources: a.sources.clone(),
+        };
+        let mut synth = LayeredSynth::new(raycaster, device.as_ref())?;
+        let out = synth.synthesise(&rig, &scene.march, &scene.tf, &settings, &targets)?;
+        for (i, v) in out.views.into_iter().enumerate() {
+            lf.views[i] = Some(v);
+        }
+        (
+            serde_json::to_value(out.timings).unwrap_or_default(),
+            serde_json::json!({
+                "name": "layers",
+                "layers": a.layers,
+                "sources": a.sources,
+                "planes": out.planes,
+            }),
+        )
+    } else {
+        let mut raycaster = raycaster;
+        let t0 = Instant::now();
+        let (pixels, _) = raycaster.render(&rig, &CORNERS, &scene.march, &scene.tf)?;
+        let render_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let px = (rig.width * rig.height) as usize;
+        let c: Vec<&[[f32; 4]]> = pixels.chunks(px).collect();
+        let t1 = Instant::now();
+        for v in 0..VIEWS {
+            lf.views[v] = Some(match CORNERS.iter().position(|&k| k == v) {
+                Some(k) => c[k].to_vec(),
+                None => bilinear_view([c[0], c[1], c[2], c[3]], v),
+            });
+        }
+        (
+            serde_json::json!({
+                "render_ms": render_ms,
+                "blend_ms": t1.elapsed().as_secs_f64() * 1e3,
+            }),
+            serde_json::json!({ "name": "bilinear" }),
+        )
+    };
+    let mut summary = serde_json::json!({
+        "backend": if device.is_some() { "vulkan" } else { "reference" },
+        "note": note,
+        "method": method,
+        "inputs": scene.name,
+        "width": rig.width,
+        "height": rig.height,
+        "timings": timings,
+    });
+    lf.write_dir(&a.out, &summary)?;
+    if let Some(d) = &a.dump {
+        lf.dump(d)?;
+    }
+    summary["timings"]["wall_ms"] = serde_json::json!(t_start.elapsed().as_secs_f64() * 1e3);
+    if a.json {
+        print_json(&summary);
+    } else {
+        eprintln!(
+            "{} on {}x{}: {:.1} ms -> {}",
+            method["name"].as_str().unwrap_or(""),
+            rig.width,
+            rig.height,
+            t_start.elapsed().as_secs_f64() * 1e3,
+            a.out.display()
+        );
+    }
+    Ok(())
+}
+
+/// The network's light field.
+fn run_network(a: SynthArgs) -> Result<(), CliError> {
+    let t_start = Instant::now();
+    let weights_path = a
+        .weights
+        .clone()
+        .ok_or_else(|| CliError::Usage("--method lfsn needs --weights".into()))?;
+    let weights = Weights::open(&weights_path)?;
+    let (device, note) = open_backend(a.backend)?;
     let inputs = match (&a.scene, &a.inputs) {
         (Some(spec), _) => render_inputs(spec, &weights, device.as_ref())?,
         (None, Some(path)) => read_inputs(path, &weights)?,
@@ -258,7 +395,8 @@ pub fn run(a: SynthArgs) -> Result<(), CliError> {
     let mut summary = serde_json::json!({
         "backend": if device.is_some() { "vulkan" } else { "reference" },
         "note": note,
-        "weights": a.weights,
+        "method": { "name": "lfsn" },
+        "weights": weights_path,
         "model": weights.model,
         "inputs": inputs.source,
         "precision": precision,

@@ -224,6 +224,8 @@ pub struct RaycastParams {
     pub illum: [u32; 4],
     /// x: 1 / voxels per grid step.
     pub illum_scale: [f32; 4],
+    /// Layered rendering (`LayerPlanes::params`); zero otherwise.
+    pub layers: [f32; 4],
     pub views: [ViewParams; VIEWS],
 }
 
@@ -351,6 +353,7 @@ impl RaycastParams {
                 illum.factor,
             ],
             illum_scale: [1.0 / illum.factor as f32, 0.0, 0.0, 0.0],
+            layers: [0.0; 4],
             views: view_params,
         }
     }

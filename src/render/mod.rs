@@ -3,6 +3,7 @@
 
 mod illumination;
 mod illumination_gpu;
+mod layers;
 mod march;
 mod raycast_gpu;
 mod raycast_ref;
@@ -13,6 +14,7 @@ mod staging;
 mod tf;
 
 pub use illumination::{IllumGrid, IllumParams};
+pub use layers::{LayerPlanes, OccupiedBox, MAX_LAYERS};
 pub use march::{
     ClipPlane, GlobalIllumination, Isosurface, MarchSettings, RaycastParams, Shading, ViewParams,
     VolumeShape, ISO_BISECTIONS, ITERATION_BUDGET, MAX_CLIP_PLANES,

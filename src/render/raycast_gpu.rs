@@ -7,6 +7,7 @@ use std::sync::Arc;
 
 use super::illumination::{illum_table, IllumKey, IllumParams};
 use super::illumination_gpu::IlluminationPass;
+use super::layers::{LayerPlanes, OccupiedBox};
 use super::march::{MarchSettings, RaycastParams, VolumeShape};
 use super::rig::Rig;
 use super::staging::stage;
@@ -19,7 +20,7 @@ use crate::gpu::{
 use crate::kernels::Kernel;
 use crate::volume::{DeviceVolume, Volume, MAX_CHUNKS};
 
-/// Workgroup of the ray caster: 8 x 8 pixels (x fastest, so a subgroup is a row of pixels).
+/// Workgroup of the ray caster: 16 x 4 pixels (x fastest, so a subgroup is a row of pixels).
 const LOCAL: [u32; 2] = [16, 4];
 
 /// Device timings of one render, ms.
@@ -59,6 +60,8 @@ pub struct GpuRaycaster {
     params: Buffer,
     staging: Buffer,
     out: Option<(Buffer, Buffer, Buffer)>,
+    /// Per ray, the slab a layered render is compositing (bound, unused, otherwise too).
+    layer_state: Option<Buffer>,
     timeline: Timeline,
     stamps: TimestampPool,
 }
@@ -73,11 +76,13 @@ struct Variant {
     shading: bool,
     iso: bool,
     gi: bool,
+    layered: bool,
 }
 
 impl Variant {
-    fn of(march: &MarchSettings) -> Self {
+    fn of(march: &MarchSettings, layered: bool) -> Self {
         Variant {
+            layered,
             skip: march.skip,
             clips: RaycastParams::clip_count(march),
             shading: march.shading.is_some(),
@@ -127,6 +132,7 @@ impl GpuRaycaster {
                 BufferUsage::Upload,
             )?,
             out: None,
+            layer_state: None,
             commands: Commands::new(device)?,
             timeline: Timeline::new(device)?,
             stamps: TimestampPool::new(device, STAMPS)?,
@@ -149,10 +155,11 @@ impl GpuRaycaster {
                 (13, SpecValue::Bool(v.shading)),
                 (14, SpecValue::Bool(v.iso)),
                 (15, SpecValue::Bool(v.gi)),
+                (16, SpecValue::Bool(v.layered)),
             ];
             let desc = PipelineDesc {
                 kernel,
-                bindings: MAX_CHUNKS as u32 + 7,
+                bindings: MAX_CHUNKS as u32 + 8,
                 texels: vec![],
                 push_constant_bytes: 4,
                 spec,
@@ -197,9 +204,26 @@ impl GpuRaycaster {
 
     /// Most views one dispatch may render at this size without an output binding above the
     /// device's storage-binding limit.
-    fn batch_views(&self, rig: &Rig) -> usize {
-        let per_view = u64::from(rig.width) * u64::from(rig.height) * 16;
+    fn batch_views(&self, rig: &Rig, layers: u32) -> usize {
+        let per_view = u64::from(rig.width) * u64::from(rig.height) * 16 * u64::from(layers);
         ((self.device.caps().max_binding_bytes() / per_view) as usize).clamp(1, super::rig::VIEWS)
+    }
+
+    fn ensure_layer_state(&mut self, rays: u64) -> Result<(), RenderError> {
+        if self
+            .layer_state
+            .as_ref()
+            .is_none_or(|b| b.size() < rays * 4)
+        {
+            self.layer_state = None;
+            self.layer_state = Some(Buffer::new(
+                &self.device,
+                "raycast layer state",
+                rays * 4,
+                BufferUsage::Storage,
+            )?);
+        }
+        Ok(())
     }
 
     fn ensure_out(&mut self, bytes: u64) -> Result<(), RenderError> {
@@ -241,14 +265,111 @@ impl GpuRaycaster {
         if march.gi.is_some() {
             timings.illumination_ms = self.update_illumination(rig, march, tf)?;
         }
-        for batch in views.chunks(self.batch_views(rig)) {
-            let t = self.render_batch(rig, batch, march, &packed, &mut pixels)?;
+        for batch in views.chunks(self.batch_views(rig, 1)) {
+            let t = self.render_batch(rig, batch, march, &packed, None, &mut pixels)?;
             timings.classify_ms += t.classify_ms;
             timings.raycast_ms += t.raycast_ms;
             timings.readback_ms += t.readback_ms;
             timings.dispatches += t.dispatches;
         }
         Ok((pixels, timings))
+    }
+
+    /// Renders `views` of `rig` in `count` depth layers (see `LayerPlanes`): premultiplied RGBA,
+    /// views x count x height x width, and the slabs used.
+    pub fn render_layers(
+        &mut self,
+        rig: &Rig,
+        views: &[usize],
+        march: &MarchSettings,
+        tf: &TransferFunction,
+        count: u32,
+    ) -> Result<(Vec<[f32; 4]>, LayerPlanes, GpuTimings), RenderError> {
+        let (packed, planes, mut timings) = self.prepare_layers(rig, march, tf, count)?;
+        let layer_px = u64::from(rig.width) * u64::from(rig.height) * u64::from(count);
+        let total = usize::try_from(layer_px * views.len() as u64).unwrap_or(usize::MAX);
+        let mut pixels = super::pixel_buffer(total)?;
+        for batch in views.chunks(self.batch_views(rig, count)) {
+            let t = self.render_batch(rig, batch, march, &packed, Some(planes), &mut pixels)?;
+            timings.classify_ms += t.classify_ms;
+            timings.raycast_ms += t.raycast_ms;
+            timings.readback_ms += t.readback_ms;
+            timings.dispatches += t.dispatches;
+        }
+        Ok((pixels, planes, timings))
+    }
+
+    /// As `render_layers`, leaving the layers in `output()` ([view][layer][y][x]) for a kernel
+    /// that reads them there; every view must fit one storage binding.
+    pub fn render_layers_on_device(
+        &mut self,
+        rig: &Rig,
+        views: &[usize],
+        march: &MarchSettings,
+        tf: &TransferFunction,
+        count: u32,
+    ) -> Result<(LayerPlanes, GpuTimings), RenderError> {
+        let (packed, planes, mut timings) = self.prepare_layers(rig, march, tf, count)?;
+        if views.len() > self.batch_views(rig, count) {
+            return Err(RenderError::Invalid(format!(
+                "{} views of {count} layers of {}x{} do not fit one storage binding ({} bytes): use fewer layers or sources",
+                views.len(),
+                rig.width,
+                rig.height,
+                self.device.caps().max_binding_bytes()
+            )));
+        }
+        timings.dispatches = self.record_batch(rig, views, march, &packed, Some(planes), false)?;
+        self.commands.submit_and_wait(&mut self.timeline)?;
+        let t = self.stamps.read_ns(STAMPS)?;
+        timings.classify_ms = (t[1] - t[0]) / 1e6;
+        timings.raycast_ms = (t[2] - t[1]) / 1e6;
+        Ok((planes, timings))
+    }
+
+    /// Checks the settings, packs the table, computes the illumination volume when needed and
+    /// the slabs of `count` layers over the occupied cells.
+    fn prepare_layers(
+        &mut self,
+        rig: &Rig,
+        march: &MarchSettings,
+        tf: &TransferFunction,
+        count: u32,
+    ) -> Result<(Vec<[u32; 4]>, LayerPlanes, GpuTimings), RenderError> {
+        rig.validate().map_err(RenderError::Invalid)?;
+        march.validate().map_err(RenderError::Invalid)?;
+        let packed = pack_table(&tf.table(march.step_voxels));
+        let occupied = self.occupied_box(rig, march, &packed)?;
+        let planes = LayerPlanes::new(self.shape(), rig, occupied, count)?;
+        let layer_bytes = u64::from(rig.width) * u64::from(rig.height) * u64::from(count) * 16;
+        if layer_bytes > self.device.caps().max_binding_bytes() {
+            return Err(RenderError::Invalid(format!(
+                "{count} layers of {}x{} take {layer_bytes} bytes, more than one storage binding holds ({}): use fewer layers",
+                rig.width,
+                rig.height,
+                self.device.caps().max_binding_bytes()
+            )));
+        }
+        let mut timings = GpuTimings::default();
+        if march.gi.is_some() {
+            timings.illumination_ms = self.update_illumination(rig, march, tf)?;
+        }
+        Ok((packed, planes, timings))
+    }
+
+    /// The box of macro cells that are not empty under `march` and the table: a batch of no
+    /// views runs the classification alone.
+    fn occupied_box(
+        &mut self,
+        rig: &Rig,
+        march: &MarchSettings,
+        packed: &[[u32; 4]],
+    ) -> Result<OccupiedBox, RenderError> {
+        self.record_batch(rig, &[], march, packed, None, false)?;
+        self.commands.submit_and_wait(&mut self.timeline)?;
+        let bytes = read_buffer(&self.device, &self.occupied)?;
+        let w: &[u32] = bytemuck::cast_slice(&bytes[..24]);
+        Ok(([w[0], w[1], w[2]], [w[3], w[4], w[5]]))
     }
 
     /// Recomputes the illumination volume when the light, transfer function or clipping changed.
@@ -294,7 +415,7 @@ impl GpuRaycaster {
     ) -> Result<u64, RenderError> {
         rig.validate().map_err(RenderError::Invalid)?;
         march.validate().map_err(RenderError::Invalid)?;
-        if views.len() > self.batch_views(rig) {
+        if views.len() > self.batch_views(rig, 1) {
             return Err(RenderError::Invalid(format!(
                 "{} views of {}x{} do not fit one storage binding",
                 views.len(),
@@ -306,7 +427,7 @@ impl GpuRaycaster {
             self.update_illumination(rig, march, tf)?;
         }
         let packed = pack_table(&tf.table(march.step_voxels));
-        self.record_batch(rig, views, march, &packed, false)?;
+        self.record_batch(rig, views, march, &packed, None, false)?;
         Ok(self.commands.submit(&[], signal)?)
     }
 
@@ -321,10 +442,14 @@ impl GpuRaycaster {
         views: &[usize],
         march: &MarchSettings,
         packed: &[[u32; 4]],
+        layers: Option<LayerPlanes>,
         pixels: &mut Vec<[f32; 4]>,
     ) -> Result<GpuTimings, RenderError> {
-        let n_px = views.len() as u64 * u64::from(rig.width) * u64::from(rig.height);
-        let passes = self.record_batch(rig, views, march, packed, true)?;
+        let n_px = views.len() as u64
+            * u64::from(rig.width)
+            * u64::from(rig.height)
+            * u64::from(layers.map_or(1, |l| l.count));
+        let passes = self.record_batch(rig, views, march, packed, layers, true)?;
         self.commands.submit_and_wait(&mut self.timeline)?;
 
         let t = self.stamps.read_ns(STAMPS)?;
@@ -350,15 +475,21 @@ impl GpuRaycaster {
         views: &[usize],
         march: &MarchSettings,
         packed: &[[u32; 4]],
+        layers: Option<LayerPlanes>,
         readback: bool,
     ) -> Result<u32, RenderError> {
         self.commands.wait_pending()?;
-        let n_px = views.len() as u64 * u64::from(rig.width) * u64::from(rig.height);
+        let rays = views.len() as u64 * u64::from(rig.width) * u64::from(rig.height);
+        let n_px = rays * u64::from(layers.map_or(1, |l| l.count));
         self.ensure_out(n_px * 16)?;
-        let variant = Variant::of(march);
+        self.ensure_layer_state(rays)?;
+        let variant = Variant::of(march, layers.is_some());
         self.ensure_pipeline(variant)?;
         let mut params = RaycastParams::new(self.shape(), rig, views, march);
         params.control[0] = self.iteration_budget;
+        if let Some(l) = layers {
+            params.layers = l.params();
+        }
         let dv = &self.volume;
 
         let staged = stage(
@@ -391,6 +522,7 @@ impl GpuRaycaster {
             state,
             &self.occupied,
             illum,
+            self.layer_state.as_ref().unwrap(),
         ]);
         let groups = [
             rig.width.div_ceil(LOCAL[0]),
@@ -415,7 +547,11 @@ impl GpuRaycaster {
             )?
             .barrier()
             .timestamp(&self.stamps, 1);
-        for pass in 0..passes {
+        if layers.is_some() {
+            // Slabs a ray never reaches stay transparent.
+            cmds.fill(out, 0, n_px * 16, 0).barrier();
+        }
+        for pass in 0..passes * u32::from(!views.is_empty()) {
             let first = u32::from(pass == 0);
             if pass > 0 {
                 cmds.barrier();

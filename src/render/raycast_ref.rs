@@ -154,6 +154,27 @@ impl Ray<'_> {
         (lo + hi) * 0.5
     }
 
+    /// The depth slab of the sample at `t`, as the kernel's `layer_of`.
+    fn layer_of(&self, t: f32, len: f32) -> u32 {
+        let l = self.p.layers;
+        let x = (l[0] - len / t) * l[1];
+        let last = l[2] - 1.0;
+        if x < 1.0 {
+            0
+        } else if x >= last {
+            last as u32
+        } else {
+            x as u32
+        }
+    }
+
+    /// The ray parameter of slab k's front face, as the kernel's `layer_start`.
+    fn layer_start(&self, k: u32, len: f32) -> f32 {
+        let l = self.p.layers;
+        let wk = l[0] - k as f32 * l[3];
+        len / wk
+    }
+
     fn cell_of(&self, p: V3) -> [i32; 3] {
         [0, 1, 2].map(|a| ((p[a] / CELL).floor() as i32).clamp(0, self.p.cells[a] as i32 - 1))
     }
@@ -181,14 +202,47 @@ pub fn render_view(params: &RaycastParams, frame: RefFrame, slot: usize, out: &m
     let occupied = frame.skip.then(|| occupied_cells(params, frame.empty));
     crate::parallel::for_each_chunk(out, w, |y, row| {
         for (x, px) in row.iter_mut().enumerate() {
-            *px = render_pixel(params, frame, occupied, slot, x as u32, y as u32);
+            render_pixel(
+                params,
+                frame,
+                occupied,
+                slot,
+                [x as u32, y as u32],
+                std::slice::from_mut(px),
+            );
         }
     });
     debug_assert_eq!(out.len(), w * h);
 }
 
+/// Renders slot `slot` of `params` in `params.layers[2]` depth layers into `out`: layer k of the
+/// view at `out[k * width * height..]`, each premultiplied RGBA composited from its slab's front.
+pub fn render_view_layers(
+    params: &RaycastParams,
+    frame: RefFrame,
+    slot: usize,
+    out: &mut [[f32; 4]],
+) {
+    let (w, h) = (params.image[0] as usize, params.image[1] as usize);
+    let n = params.layers[2] as usize;
+    debug_assert_eq!(out.len(), w * h * n);
+    let occupied = frame.skip.then(|| occupied_cells(params, frame.empty));
+    // Rows of pixels, each pixel's layers side by side; then scattered to layer-major order.
+    let mut rows = vec![[0.0f32; 4]; w * h * n];
+    crate::parallel::for_each_chunk(&mut rows, w * n, |y, row| {
+        for (x, px) in row.chunks_mut(n).enumerate() {
+            render_pixel(params, frame, occupied, slot, [x as u32, y as u32], px);
+        }
+    });
+    for (pix, layers) in rows.chunks(n).enumerate() {
+        for (k, v) in layers.iter().enumerate() {
+            out[k * w * h + pix] = *v;
+        }
+    }
+}
+
 /// The box (lo, hi) of cells that are not empty; lo > hi on an axis when every cell is empty.
-fn occupied_cells(p: &RaycastParams, empty: &[u32]) -> ([u32; 3], [u32; 3]) {
+pub(crate) fn occupied_cells(p: &RaycastParams, empty: &[u32]) -> ([u32; 3], [u32; 3]) {
     let (mut lo, mut hi) = ([u32::MAX; 3], [0u32; 3]);
     let [cx, cy, _] = [p.cells[0], p.cells[1], p.cells[2]];
     for (c, _) in empty.iter().enumerate().filter(|(_, e)| **e == 0) {
@@ -203,14 +257,15 @@ fn occupied_cells(p: &RaycastParams, empty: &[u32]) -> ([u32; 3], [u32; 3]) {
 }
 
 /// With `occupied` (skipping on), rays are clipped to the box of cells that are not empty.
+/// `out` holds the pixel's layers (one without layered rendering), zero on entry.
 fn render_pixel(
     p: &RaycastParams,
     frame: RefFrame,
     occupied: Option<([u32; 3], [u32; 3])>,
     slot: usize,
-    x: u32,
-    y: u32,
-) -> [f32; 4] {
+    [x, y]: [u32; 2],
+    out: &mut [[f32; 4]],
+) {
     let view = &p.views[slot];
     let u = ((x as f32 + 0.5) * p.lens[2] - 1.0) * p.lens[0] + view.shift[0];
     let v = (1.0 - (y as f32 + 0.5) * p.lens[3]) * p.lens[1] + view.shift[1];
@@ -294,8 +349,11 @@ fn render_pixel(
     };
     let mut acc = [0.0f32; 4];
     if t_exit <= t_enter {
-        return acc;
+        return;
     }
+    let layered = out.len() > 1;
+    let n_layers = out.len() as u32;
+    let mut cur_k = 0u32;
     let mut i = ray.first_sample_at(t_enter);
     // The value of the previous sample, while it can bracket an isosurface crossing.
     let mut prev: Option<f32> = None;
@@ -353,6 +411,14 @@ fn render_pixel(
             prev = None;
             continue;
         }
+        if layered {
+            let k = ray.layer_of(t, len);
+            if k > cur_k {
+                out[cur_k as usize] = acc;
+                acc = [0.0; 4];
+                cur_k = k;
+            }
+        }
         let value = ray.sample_volume(pos);
         if let Some(iso) = iso {
             let above = value >= iso;
@@ -368,7 +434,15 @@ fn render_pixel(
                     acc[3] + w,
                 ];
                 if acc[3] >= ert {
-                    break;
+                    if !layered || cur_k + 1 >= n_layers {
+                        break;
+                    }
+                    out[cur_k as usize] = acc;
+                    acc = [0.0; 4];
+                    cur_k += 1;
+                    i = i.max(ray.first_sample_at(ray.layer_start(cur_k, len)));
+                    prev = None;
+                    continue;
                 }
             }
             prev = Some(value);
@@ -387,8 +461,15 @@ fn render_pixel(
         ];
         i += 1;
         if acc[3] >= ert {
-            break;
+            if !layered || cur_k + 1 >= n_layers {
+                break;
+            }
+            out[cur_k as usize] = acc;
+            acc = [0.0; 4];
+            cur_k += 1;
+            i = i.max(ray.first_sample_at(ray.layer_start(cur_k, len)));
+            prev = None;
         }
     }
-    acc
+    out[cur_k as usize] = acc;
 }

@@ -6,14 +6,18 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::illumination::{illum_table, illumination_volume, IllumKey, IllumParams};
+use super::layers::LayerPlanes;
 use super::march::{MarchSettings, RaycastParams, VolumeShape};
 use super::raycast_gpu::GpuRaycaster;
-use super::raycast_ref::{render_view, RefFrame};
+use super::raycast_ref::{occupied_cells, render_view, render_view_layers, RefFrame};
 use super::rig::Rig;
 use super::tf::{pack_table, table_scale, TransferFunction};
 use super::RenderError;
 use crate::gpu::Device;
 use crate::volume::{CellGrid, Volume};
+
+/// Pixels, the slabs of a layered render, and the timings.
+type AnyRender = (Vec<[f32; 4]>, Option<LayerPlanes>, RenderTimings);
 
 /// Where rendering runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -120,6 +124,14 @@ impl Raycaster {
         }
     }
 
+    /// The Vulkan ray caster, where this is one.
+    pub fn gpu(&mut self) -> Option<&mut GpuRaycaster> {
+        match self {
+            Raycaster::Vulkan(gpu) => Some(gpu),
+            Raycaster::Reference { .. } => None,
+        }
+    }
+
     pub fn backend(&self) -> Backend {
         match self {
             Raycaster::Vulkan(_) => Backend::Vulkan,
@@ -136,15 +148,51 @@ impl Raycaster {
         march: &MarchSettings,
         tf: &TransferFunction,
     ) -> Result<(Vec<[f32; 4]>, RenderTimings), RenderError> {
+        let (px, _, t) = self.render_any(rig, views, march, tf, None)?;
+        Ok((px, t))
+    }
+
+    /// Renders `views` of `rig` in `count` depth layers (`LayerPlanes`): premultiplied RGBA,
+    /// views x count x height x width (layer k of a view composited from its slab's front
+    /// face), and the slabs.
+    pub fn render_layers(
+        &mut self,
+        rig: &Rig,
+        views: &[usize],
+        march: &MarchSettings,
+        tf: &TransferFunction,
+        count: u32,
+    ) -> Result<(Vec<[f32; 4]>, LayerPlanes, RenderTimings), RenderError> {
+        let (px, planes, t) = self.render_any(rig, views, march, tf, Some(count))?;
+        Ok((px, planes.expect("layered render returns its planes"), t))
+    }
+
+    fn render_any(
+        &mut self,
+        rig: &Rig,
+        views: &[usize],
+        march: &MarchSettings,
+        tf: &TransferFunction,
+        layers: Option<u32>,
+    ) -> Result<AnyRender, RenderError> {
         if views.is_empty() || views.iter().any(|&v| v >= super::rig::VIEWS) {
             return Err(RenderError::Invalid(format!(
                 "views {views:?} must be grid indices 0..36"
             )));
         }
         let start = Instant::now();
-        let (pixels, mut t) = match self {
+        let (pixels, planes, mut t) = match self {
             Raycaster::Vulkan(gpu) => {
-                let (px, g) = gpu.render(rig, views, march, tf)?;
+                let (px, planes, g) = match layers {
+                    None => {
+                        let (px, g) = gpu.render(rig, views, march, tf)?;
+                        (px, None, g)
+                    }
+                    Some(count) => {
+                        let (px, planes, g) = gpu.render_layers(rig, views, march, tf, count)?;
+                        (px, Some(planes), g)
+                    }
+                };
                 let t = RenderTimings {
                     macrocell_build_ms: gpu.volume().build_ms,
                     classify_ms: g.classify_ms,
@@ -153,7 +201,7 @@ impl Raycaster {
                     dispatches: g.dispatches,
                     ..Default::default()
                 };
-                (px, t)
+                (px, planes, t)
             }
             Raycaster::Reference {
                 volume,
@@ -169,10 +217,24 @@ impl Raycaster {
                     spacing: volume.spacing,
                     chunk_slices: volume.dims[2],
                 };
-                let params = RaycastParams::new(shape, rig, views, march);
+                let mut params = RaycastParams::new(shape, rig, views, march);
                 let c0 = Instant::now();
                 let empty = grid.classify(&table, table_scale(), march.iso.map(|_| params.iso[0]));
                 let classify_ms = c0.elapsed().as_secs_f64() * 1e3;
+                let planes = match layers {
+                    Some(count) => Some(LayerPlanes::new(
+                        shape,
+                        rig,
+                        occupied_cells(&params, &empty),
+                        count,
+                    )?),
+                    None => None,
+                };
+                if let Some(p) = planes {
+                    params.layers = p.params();
+                }
+                let per_view =
+                    (rig.width * rig.height) as usize * planes.map_or(1, |p| p.count as usize);
                 let illumination_ms = if march.gi.is_some() {
                     illumination.update(IllumParams::new(shape, &params, march), tf, volume)
                 } else {
@@ -188,12 +250,15 @@ impl Raycaster {
                         .map(|(_, v)| v.as_slice()),
                     skip: march.skip,
                 };
-                let n = (rig.width * rig.height) as usize;
-                let mut px = super::pixel_buffer(n * views.len())?;
-                px.resize(n * views.len(), [0.0; 4]);
+                let total = per_view.saturating_mul(views.len());
+                let mut px = super::pixel_buffer(total)?;
+                px.resize(total, [0.0; 4]);
                 let r0 = Instant::now();
-                for (slot, out) in px.chunks_mut(n).enumerate() {
-                    render_view(&params, frame, slot, out);
+                for (slot, out) in px.chunks_mut(per_view).enumerate() {
+                    match planes {
+                        Some(_) => render_view_layers(&params, frame, slot, out),
+                        None => render_view(&params, frame, slot, out),
+                    }
                 }
                 let t = RenderTimings {
                     macrocell_build_ms: *build_ms,
@@ -203,11 +268,11 @@ impl Raycaster {
                     dispatches: 0,
                     ..Default::default()
                 };
-                (px, t)
+                (px, planes, t)
             }
         };
         t.ms_per_view = t.raycast_ms / views.len() as f64;
         t.wall_ms = start.elapsed().as_secs_f64() * 1e3;
-        Ok((pixels, t))
+        Ok((pixels, planes, t))
     }
 }

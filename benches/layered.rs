@@ -1,0 +1,152 @@
+//! Layered synthesis against ray casting, in one run on one device: for each scene and size, the
+//! whole light field (sources ray cast in layers, reprojection, read-back) against ray casting
+//! all 36 views, with the accuracy of the 32 inner views (mean and worst PSNR, mean SSIM) over
+//! layer counts and source sets, and the Pareto front of time against mean PSNR.
+//! `cargo bench --bench layered` (LFSN_BENCH_RUNS timed runs per row, default 3, the median
+//! reported; LFSN_BENCH_SIZES, default "128,256"; LFSN_BENCH_LAYERS, default "4,8,16,32";
+//! LFSN_BENCH_SCENES, default "mni-head,mni-gi").
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use lfsn::eval::{psnr, ssim};
+use lfsn::layered::{LayeredSettings, LayeredSynth};
+use lfsn::render::{inner_views, Raycaster, CORNERS, VIEWS};
+use lfsn::scene::Scene;
+
+#[path = "common.rs"]
+#[allow(dead_code)]
+mod common;
+
+fn list<T: std::str::FromStr>(var: &str, default: &str) -> Vec<T> {
+    std::env::var(var)
+        .unwrap_or_else(|_| default.into())
+        .split(',')
+        .filter_map(|s| s.trim().parse().ok())
+        .collect()
+}
+
+fn main() {
+    let runs = common::runs(3);
+    let sizes: Vec<u32> = list("LFSN_BENCH_SIZES", "128,256");
+    let layer_counts: Vec<u32> = list("LFSN_BENCH_LAYERS", "4,8,16,32");
+    let scene_names: Vec<String> = list("LFSN_BENCH_SCENES", "mni-head,mni-gi");
+    std::env::set_var(
+        "LFSN_DATA_DIR",
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
+    );
+    let device = lfsn::cli::open_device().expect("a Vulkan device");
+    let source_sets: [(&str, Vec<usize>); 2] = [
+        ("corners", CORNERS.to_vec()),
+        ("corners + inner 4", vec![0, 5, 30, 35, 14, 15, 20, 21]),
+    ];
+    let mut scenes = Vec::new();
+    for name in &scene_names {
+        let scene = Scene::open(name).expect("scene");
+        let volume = Arc::new(scene.load_volume().expect("volume"));
+        let mut synth =
+            LayeredSynth::new(Raycaster::vulkan(&device, &volume).unwrap(), Some(&device)).unwrap();
+        for &size in &sizes {
+            let mut rig = scene.rig_for(volume.extent_mm());
+            (rig.width, rig.height) = (size, size);
+            let px = (size * size) as usize;
+            let all: Vec<usize> = (0..VIEWS).collect();
+            let inner: Vec<usize> = inner_views().collect();
+            let rc = synth.raycaster();
+            rc.render(&rig, &CORNERS, &scene.march, &scene.tf)
+                .expect("warm-up");
+            let mut full = Vec::new();
+            let mut truth = Vec::new();
+            for _ in 0..runs {
+                let t = Instant::now();
+                truth = rc.render(&rig, &all, &scene.march, &scene.tf).unwrap().0;
+                full.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+            let full_ms = common::median(full);
+            let mut rows = vec![serde_json::json!({
+                "method": "ray cast all 36 views", "ms": full_ms, "speedup": 1.0,
+            })];
+            for (set_name, sources) in &source_sets {
+                for &layers in &layer_counts {
+                    let settings = LayeredSettings {
+                        layers,
+                        sources: sources.clone(),
+                    };
+                    let mut times = Vec::new();
+                    let mut render = Vec::new();
+                    let mut reproject = Vec::new();
+                    let mut out = None;
+                    for run in 0..=runs {
+                        let t = Instant::now();
+                        let o = match synth.synthesise(
+                            &rig,
+                            &scene.march,
+                            &scene.tf,
+                            &settings,
+                            &inner,
+                        ) {
+                            Ok(o) => o,
+                            Err(e) => {
+                                eprintln!("{name} {size} {set_name} {layers}: {e}");
+                                break;
+                            }
+                        };
+                        // The first run is a warm-up: it builds the layered pipelines.
+                        if run > 0 {
+                            times.push(t.elapsed().as_secs_f64() * 1e3);
+                            render.push(o.timings.render_ms);
+                            reproject.push(o.timings.reproject_ms);
+                        }
+                        out = Some(o);
+                    }
+                    let Some(out) = out.filter(|_| !times.is_empty()) else {
+                        continue;
+                    };
+                    let (mut sum_p, mut worst, mut sum_s) = (0.0, f64::INFINITY, 0.0);
+                    for (v, img) in inner.iter().zip(&out.views) {
+                        let want = &truth[v * px..(v + 1) * px];
+                        let p = psnr(img, want).min(100.0);
+                        sum_p += p;
+                        worst = f64::min(worst, p);
+                        sum_s += ssim(img, want, size as usize, size as usize).unwrap_or(0.0);
+                    }
+                    let ms = common::median(times);
+                    let row = serde_json::json!({
+                        "method": format!("layers, {set_name}"), "layers": layers, "sources": sources,
+                        "ms": ms, "render_ms": common::median(render), "reproject_ms": common::median(reproject),
+                        "speedup": full_ms / ms,
+                        "psnr_db_mean": sum_p / inner.len() as f64, "psnr_db_worst": worst,
+                        "ssim_mean": sum_s / inner.len() as f64,
+                    });
+                    eprintln!("{name} {size}: {row}");
+                    rows.push(row);
+                }
+            }
+            // Pareto front: no other row is both faster and more accurate.
+            let front: Vec<usize> = (1..rows.len())
+                .filter(|&i| {
+                    let (t, q) = (
+                        rows[i]["ms"].as_f64().unwrap(),
+                        rows[i]["psnr_db_mean"].as_f64().unwrap(),
+                    );
+                    !(1..rows.len()).any(|j| {
+                        let (tj, qj) = (
+                            rows[j]["ms"].as_f64().unwrap(),
+                            rows[j]["psnr_db_mean"].as_f64().unwrap(),
+                        );
+                        j != i && tj <= t && qj >= q && (tj < t || qj > q)
+                    })
+                })
+                .collect();
+            for i in front {
+                rows[i]["pareto"] = serde_json::json!(true);
+            }
+            scenes.push(
+                serde_json::json!({ "scene": name, "size": size, "runs": runs, "results": rows }),
+            );
+        }
+    }
+    let report =
+        serde_json::json!({ "bench": "layered", "device": device.caps().name, "scenes": scenes });
+    println!("{}", serde_json::to_string_pretty(&report).unwrap());
+}

@@ -1,0 +1,32 @@
+//! Layered synthesis: the source views are ray cast in depth layers (slabs parallel to the image
+//! plane, even in inverse depth), and every other view is composited front to back from those
+//! layers, each shifted by its own parallax. Unlike one disparity per pixel, this holds for
+//! translucent pixels that mix many depths: each slab moves on its own.
+//!
+//! `taps` holds the geometry (where a layer lands in a target, how sources are weighted),
+//! `reproject_ref` the Rust twin of `kernels/reproject.comp`, `tiles` the twin of
+//! `kernels/layer_tiles.comp` (which tiles hold anything), `reproject_gpu` their driver, and
+//! `synthesis` the whole light field from a ray caster.
+
+mod reproject_gpu;
+mod reproject_ref;
+mod synthesis;
+mod taps;
+mod tiles;
+
+pub use reproject_gpu::{GpuReprojector, ReprojectTimings};
+pub use reproject_ref::{reproject, reproject_pixel};
+pub use synthesis::{LayeredSettings, LayeredSynth, LayeredTimings, LayeredViews};
+pub use taps::{source_weights, Reprojection, Tap, FALLBACK_WEIGHT};
+pub use tiles::{layer_tile_flags, tile_counts, TILE};
+
+/// Errors of layered synthesis.
+#[derive(Debug, thiserror::Error)]
+pub enum LayeredError {
+    #[error("{0}")]
+    Invalid(String),
+    #[error(transparent)]
+    Render(#[from] crate::render::RenderError),
+    #[error(transparent)]
+    Gpu(#[from] crate::gpu::GpuError),
+}

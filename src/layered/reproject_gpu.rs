@@ -1,0 +1,263 @@
+//! The reprojection kernel (`kernels/reproject.comp`) on Vulkan: the sources' layers, read as
+//! texels, into every target view, after `kernels/layer_tiles.comp` has flagged the layers'
+//! tiles that hold anything.
+
+use std::sync::Arc;
+
+use bytemuck::{Pod, Zeroable};
+
+use super::taps::Reprojection;
+use super::tiles::{tile_counts, TILE};
+use crate::gpu::{
+    read_buffer, upload_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, GpuError,
+    PipelineDesc, SpecValue, TexelFormat, Timeline, TimestampPool,
+};
+use crate::kernels::Kernel;
+
+/// Workgroup: a row of 16 pixels by 4 (x fastest, as the ray caster).
+const LOCAL: [u32; 2] = [16, 4];
+
+/// The reprojection kernel's push constants.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+struct Push {
+    width: u32,
+    height: u32,
+    layer_count: u32,
+    sources: u32,
+    targets: u32,
+    early_termination: f32,
+    tiles_x: u32,
+    tiles_y: u32,
+}
+
+/// The tile kernel's push constants.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+struct TilePush {
+    width: u32,
+    height: u32,
+    tiles_x: u32,
+    tiles_y: u32,
+    images: u32,
+}
+
+/// Device times of one reprojection, ms.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct ReprojectTimings {
+    pub tiles_ms: f64,
+    pub reproject_ms: f64,
+}
+
+/// The reprojection pipelines bound to a device.
+pub struct GpuReprojector {
+    /// First, so it is dropped first: its Drop waits for the queue before the buffers go.
+    commands: Commands,
+    device: Arc<Device>,
+    pipeline: ComputePipeline,
+    tiles: ComputePipeline,
+    timeline: Timeline,
+    stamps: TimestampPool,
+}
+
+impl GpuReprojector {
+    pub fn new(device: &Arc<Device>) -> Result<Self, GpuError> {
+        let pipeline = ComputePipeline::new(
+            device,
+            &PipelineDesc {
+                kernel: Kernel::Reproject,
+                bindings: 5,
+                texels: vec![
+                    (0, TexelFormat::Rgba32F),
+                    (1, TexelFormat::Rgba32F),
+                    (2, TexelFormat::R32F),
+                    (3, TexelFormat::R32F),
+                ],
+                push_constant_bytes: std::mem::size_of::<Push>() as u32,
+                spec: vec![(0, SpecValue::U32(LOCAL[0])), (1, SpecValue::U32(LOCAL[1]))],
+            },
+        )?;
+        let tiles = ComputePipeline::new(
+            device,
+            &PipelineDesc {
+                kernel: Kernel::LayerTiles,
+                bindings: 2,
+                texels: vec![(0, TexelFormat::Rgba32F)],
+                push_constant_bytes: std::mem::size_of::<TilePush>() as u32,
+                spec: vec![],
+            },
+        )?;
+        Ok(GpuReprojector {
+            commands: Commands::new(device)?,
+            timeline: Timeline::new(device)?,
+            stamps: TimestampPool::new(device, 3)?,
+            device: device.clone(),
+            pipeline,
+            tiles,
+        })
+    }
+
+    /// The target views of `r` from `layers` ([source][layer][y][x] RGBA f32, on the device):
+    /// targets x height x width, and the kernels' device times.
+    pub fn run(
+        &mut self,
+        r: &Reprojection,
+        layers: &Buffer,
+        early_termination: f32,
+    ) -> Result<(Vec<[f32; 4]>, ReprojectTimings), GpuError> {
+        let (out, timings) = self.run_on_device(r, layers, early_termination)?;
+        let bytes = read_buffer(&self.device, &out)?;
+        let n = r.targets.len() * (r.width * r.height) as usize;
+        Ok((
+            bytemuck::cast_slice::<u8, [f32; 4]>(&bytes)[..n].to_vec(),
+            timings,
+        ))
+    }
+
+    /// As `run`, leaving the views on the device.
+    pub fn run_on_device(
+        &mut self,
+        r: &Reprojection,
+        layers: &Buffer,
+        early_termination: f32,
+    ) -> Result<(Buffer, ReprojectTimings), GpuError> {
+        let px = u64::from(r.width) * u64::from(r.height);
+        let images = r.sources.len() * r.layers as usize;
+        let layer_bytes = px * images as u64 * 16;
+        if layers.size() < layer_bytes {
+            return Err(GpuError::Limit(format!(
+                "reprojection reads {layer_bytes} bytes of layers from a buffer of {}",
+                layers.size()
+            )));
+        }
+        let max_texels = u64::from(self.device.caps().limits.max_texel_buffer_elements);
+        if layers.size() / 16 > max_texels {
+            return Err(GpuError::Limit(format!(
+                "{} sources x {} layers of {}x{} are more texels than the device reads in one texel buffer ({max_texels}): use fewer layers or a smaller size",
+                r.sources.len(), r.layers, r.width, r.height
+            )));
+        }
+        let tap_texels: Vec<[f32; 4]> = r
+            .taps
+            .iter()
+            .map(|t| [t.offset[0] as f32, t.offset[1] as f32, t.frac[0], t.frac[1]])
+            .collect();
+        let taps = upload_buffer(
+            &self.device,
+            "reproject taps",
+            bytemuck::cast_slice(&tap_texels),
+        )?;
+        let weights = upload_buffer(
+            &self.device,
+            "reproject weights",
+            bytemuck::cast_slice(&r.weights),
+        )?;
+        let [tiles_x, tiles_y] = tile_counts(r.width as usize, r.height as usize);
+        let flags = Buffer::new(
+            &self.device,
+            "layer tile flags",
+            (images * tiles_x * tiles_y * 4) as u64,
+            BufferUsage::Storage,
+        )?;
+        let out = Buffer::new(
+            &self.device,
+            "reprojected views",
+            px * r.targets.len() as u64 * 16,
+            BufferUsage::Storage,
+        )?;
+        let push = Push {
+            width: r.width,
+            height: r.height,
+            layer_count: r.layers,
+            sources: r.sources.len() as u32,
+            targets: r.targets.len() as u32,
+            early_termination,
+            tiles_x: tiles_x as u32,
+            tiles_y: tiles_y as u32,
+        };
+        let tile_push = TilePush {
+            width: r.width,
+            height: r.height,
+            tiles_x: tiles_x as u32,
+            tiles_y: tiles_y as u32,
+            images: images as u32,
+        };
+        let tile_groups = [
+            (tiles_x as u32).div_ceil(TILE as u32),
+            (tiles_y as u32).div_ceil(TILE as u32),
+            images as u32,
+        ];
+        let groups = [
+            r.width.div_ceil(LOCAL[0]),
+            r.height.div_ceil(LOCAL[1]),
+            r.targets.len() as u32,
+        ];
+        let cmds = self.commands.begin()?;
+        cmds.reset_timestamps(&self.stamps)
+            .timestamp(&self.stamps, 0)
+            .dispatch(
+                &self.tiles,
+                &[layers, &flags],
+                bytemuck::bytes_of(&tile_push),
+                tile_groups,
+            )?
+            .barrier()
+            .timestamp(&self.stamps, 1)
+            .dispatch(
+                &self.pipeline,
+                &[layers, &taps, &weights, &flags, &out],
+                bytemuck::bytes_of(&push),
+                groups,
+            )?
+            .timestamp(&self.stamps, 2);
+        self.commands.submit_and_wait(&mut self.timeline)?;
+        let t = self.stamps.read_ns(3)?;
+        Ok((
+            out,
+            ReprojectTimings {
+                tiles_ms: (t[1] - t[0]) / 1e6,
+                reproject_ms: (t[2] - t[1]) / 1e6,
+            },
+        ))
+    }
+
+    /// The tile flags of `images` layer images of `width` x `height` on the device (for tests
+    /// against `layer_tile_flags`).
+    pub fn tile_flags(
+        &mut self,
+        layers: &Buffer,
+        width: u32,
+        height: u32,
+        images: u32,
+    ) -> Result<Vec<f32>, GpuError> {
+        let [tiles_x, tiles_y] = tile_counts(width as usize, height as usize);
+        let n = images as usize * tiles_x * tiles_y;
+        let flags = Buffer::new(
+            &self.device,
+            "layer tile flags",
+            (n * 4) as u64,
+            BufferUsage::Storage,
+        )?;
+        let push = TilePush {
+            width,
+            height,
+            tiles_x: tiles_x as u32,
+            tiles_y: tiles_y as u32,
+            images,
+        };
+        let groups = [
+            (tiles_x as u32).div_ceil(TILE as u32),
+            (tiles_y as u32).div_ceil(TILE as u32),
+            images,
+        ];
+        self.commands.begin()?.dispatch(
+            &self.tiles,
+            &[layers, &flags],
+            bytemuck::bytes_of(&push),
+            groups,
+        )?;
+        self.commands.submit_and_wait(&mut self.timeline)?;
+        let bytes = read_buffer(&self.device, &flags)?;
+        Ok(bytemuck::cast_slice::<u8, f32>(&bytes)[..n].to_vec())
+    }
+}

@@ -1,0 +1,135 @@
+//! A light field by layered synthesis: the sources ray cast in layers, the targets reprojected.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::reproject_gpu::GpuReprojector;
+use super::reproject_ref::reproject;
+use super::taps::Reprojection;
+use super::LayeredError;
+use crate::gpu::Device;
+use crate::render::{LayerPlanes, MarchSettings, Raycaster, Rig, TransferFunction, CORNERS};
+
+/// How a light field is synthesised from layers.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LayeredSettings {
+    /// Depth layers per source view.
+    pub layers: u32,
+    /// The source views (grid indices) that are ray cast in layers.
+    pub sources: Vec<usize>,
+}
+
+impl Default for LayeredSettings {
+    fn default() -> Self {
+        LayeredSettings {
+            layers: 16,
+            sources: CORNERS.to_vec(),
+        }
+    }
+}
+
+/// Where the time of one layered light field went, ms.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct LayeredTimings {
+    /// Ray casting the sources' layers (wall time; on Vulkan the layers stay on the device).
+    pub render_ms: f64,
+    /// The layered ray caster's device time (0 on the reference backend).
+    pub raycast_gpu_ms: f64,
+    /// Reprojecting the targets (wall time, read-back of the views included).
+    pub reproject_ms: f64,
+    /// The tile flags' and the reprojection kernel's device time (0 on the reference backend).
+    pub tiles_gpu_ms: f64,
+    pub reproject_gpu_ms: f64,
+    /// The whole light field, wall time.
+    pub total_ms: f64,
+}
+
+/// The synthesised views.
+#[derive(Debug, Clone)]
+pub struct LayeredViews {
+    /// [target][pixel], in the order of the targets asked for.
+    pub views: Vec<Vec<[f32; 4]>>,
+    pub planes: LayerPlanes,
+    pub timings: LayeredTimings,
+}
+
+/// A ray caster and a reprojector on the same backend.
+pub struct LayeredSynth {
+    raycaster: Raycaster,
+    reprojector: Option<GpuReprojector>,
+}
+
+impl LayeredSynth {
+    /// Layered synthesis with `raycaster`; the reprojection runs on `device` when given, else on
+    /// the reference.
+    pub fn new(raycaster: Raycaster, device: Option<&Arc<Device>>) -> Result<Self, LayeredError> {
+        let reprojector = match (&raycaster, device) {
+            (Raycaster::Vulkan(_), Some(d)) => Some(GpuReprojector::new(d)?),
+            _ => None,
+        };
+        Ok(LayeredSynth {
+            raycaster,
+            reprojector,
+        })
+    }
+
+    pub fn raycaster(&mut self) -> &mut Raycaster {
+        &mut self.raycaster
+    }
+
+    /// The views `targets` of `rig`, from `settings.sources` ray cast in `settings.layers`
+    /// layers. A target that is a source is its own layers composited.
+    pub fn synthesise(
+        &mut self,
+        rig: &Rig,
+        march: &MarchSettings,
+        tf: &TransferFunction,
+        settings: &LayeredSettings,
+        targets: &[usize],
+    ) -> Result<LayeredViews, LayeredError> {
+        if targets.is_empty() {
+            return Err(LayeredError::Invalid(
+                "no target views to synthesise".into(),
+            ));
+        }
+        let start = Instant::now();
+        let mut t = LayeredTimings::default();
+        let (sources, layers) = (&settings.sources, settings.layers);
+        let flat = match (self.raycaster.gpu(), &mut self.reprojector) {
+            (Some(gpu), Some(reprojector)) => {
+                let (planes, g) = gpu.render_layers_on_device(rig, sources, march, tf, layers)?;
+                t.render_ms = start.elapsed().as_secs_f64() * 1e3;
+                t.raycast_gpu_ms = g.classify_ms + g.raycast_ms;
+                let r = Reprojection::new(rig, &planes, sources, targets)
+                    .map_err(LayeredError::Invalid)?;
+                let input = gpu.output().ok_or_else(|| {
+                    LayeredError::Invalid("the layered render left no output".into())
+                })?;
+                let (views, k) = reprojector.run(&r, input, march.early_termination)?;
+                t.tiles_gpu_ms = k.tiles_ms;
+                t.reproject_gpu_ms = k.reproject_ms;
+                (views, planes)
+            }
+            _ => {
+                let (l, planes, _) = self
+                    .raycaster
+                    .render_layers(rig, sources, march, tf, layers)?;
+                t.render_ms = start.elapsed().as_secs_f64() * 1e3;
+                let r = Reprojection::new(rig, &planes, sources, targets)
+                    .map_err(LayeredError::Invalid)?;
+                (reproject(&r, &l, march.early_termination), planes)
+            }
+        };
+        let (flat, planes) = flat;
+        t.total_ms = start.elapsed().as_secs_f64() * 1e3;
+        t.reproject_ms = t.total_ms - t.render_ms;
+        let px = (rig.width * rig.height) as usize;
+        Ok(LayeredViews {
+            views: flat.chunks(px).map(<[[f32; 4]]>::to_vec).collect(),
+            planes,
+            timings: t,
+        })
+    }
+}

@@ -1,0 +1,160 @@
+//! Where each source's layers land in each target view: per (target, source, layer) a constant
+//! 2-D shift, and per (target, source) a blending weight.
+//!
+//! The rig's cameras share one image plane and one orientation, so a plane parallel to it moves
+//! between two views by a pure translation: a point at inverse depth w seen by a camera at
+//! (dx, dy) on the rig (mm along right and up) moves by (dx_t - dx_s) (c - w) width / (2 tan_x)
+//! pixels to the right and (dy_t - dy_s) (c - w) height / (2 tan_y) pixels up, where c is the
+//! inverse convergence distance (0 for parallel frusta). A layer is taken to lie at its slab's
+//! middle in inverse depth.
+
+use bytemuck::{Pod, Zeroable};
+
+use crate::render::{LayerPlanes, Rig, GRID, VIEWS};
+
+/// Weight every source keeps besides its own, so that a target pixel that the main sources do
+/// not cover at the frame edge still takes what another source sees there.
+pub const FALLBACK_WEIGHT: f32 = 1.0 / 1_048_576.0;
+
+/// One layer of one source in one target: target pixel (x, y) reads the source's layer at
+/// (x + offset.x + frac.x, y + offset.y + frac.y), bilinearly; frac in [0, 1).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct Tap {
+    pub offset: [i32; 2],
+    pub frac: [f32; 2],
+}
+
+/// The taps and weights of reprojecting `sources`' layers into `targets`.
+#[derive(Debug, Clone)]
+pub struct Reprojection {
+    pub width: u32,
+    pub height: u32,
+    pub layers: u32,
+    pub sources: Vec<usize>,
+    pub targets: Vec<usize>,
+    /// [target][source][layer]
+    pub taps: Vec<Tap>,
+    /// [target][source]
+    pub weights: Vec<f32>,
+}
+
+/// Camera `index`'s offset on the rig from its centre, mm along (right, up).
+fn rig_offset(rig: &Rig, index: usize) -> [f64; 2] {
+    let b = rig.basis();
+    let centre = -b.forward * rig.distance;
+    let d = rig.camera(index).origin - centre;
+    [f64::from(d.dot(b.right)), f64::from(d.dot(b.up))]
+}
+
+/// Splits a shift into an integer part and a fraction in [0, 1) as f32.
+fn split(shift: f64) -> (i32, f32) {
+    let whole = shift.floor();
+    let frac = (shift - whole) as f32;
+    if frac >= 1.0 {
+        (whole as i32 + 1, 0.0)
+    } else {
+        (whole as i32, frac)
+    }
+}
+
+/// The blending weights of `sources` for `target`: only the source itself when the target is a
+/// source; bilinear in grid position when the sources are the four corners of a rectangle of the
+/// grid that holds the target; otherwise inverse squared grid distance. Every source but an exact
+/// match also keeps `FALLBACK_WEIGHT`.
+pub fn source_weights(sources: &[usize], target: usize) -> Vec<f32> {
+    if let Some(i) = sources.iter().position(|&s| s == target) {
+        return (0..sources.len()).map(|j| f32::from(j == i)).collect();
+    }
+    let pos = |v: usize| [(v / GRID) as f64, (v % GRID) as f64];
+    let [r, c] = pos(target);
+    let rows: Vec<f64> = sources.iter().map(|&s| pos(s)[0]).collect();
+    let cols: Vec<f64> = sources.iter().map(|&s| pos(s)[1]).collect();
+    let (r0, r1) = (
+        rows.iter().cloned().fold(f64::INFINITY, f64::min),
+        rows.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+    );
+    let (c0, c1) = (
+        cols.iter().cloned().fold(f64::INFINITY, f64::min),
+        cols.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+    );
+    let corners = sources.len() == 4
+        && r1 > r0
+        && c1 > c0
+        && (0..4).all(|i| (rows[i] == r0 || rows[i] == r1) && (cols[i] == c0 || cols[i] == c1))
+        && (0..4).all(|i| (0..i).all(|j| sources[i] != sources[j]))
+        && (r0..=r1).contains(&r)
+        && (c0..=c1).contains(&c);
+    let raw: Vec<f64> = (0..sources.len())
+        .map(|i| {
+            if corners {
+                let a = (c - c0) / (c1 - c0);
+                let b = (r - r0) / (r1 - r0);
+                let wa = if cols[i] == c0 { 1.0 - a } else { a };
+                let wb = if rows[i] == r0 { 1.0 - b } else { b };
+                wa * wb
+            } else {
+                1.0 / ((rows[i] - r).powi(2) + (cols[i] - c).powi(2))
+            }
+        })
+        .collect();
+    let total: f64 = raw.iter().sum();
+    raw.iter()
+        .map(|w| (w / total) as f32 + FALLBACK_WEIGHT)
+        .collect()
+}
+
+impl Reprojection {
+    /// The taps of `sources`' layers (slabs `planes`) into `targets`, all views of `rig`.
+    pub fn new(
+        rig: &Rig,
+        planes: &LayerPlanes,
+        sources: &[usize],
+        targets: &[usize],
+    ) -> Result<Self, String> {
+        if sources.is_empty() {
+            return Err("layered synthesis needs at least one source view".into());
+        }
+        if let Some(v) = sources.iter().chain(targets).find(|&&v| v >= VIEWS) {
+            return Err(format!("view {v} is not a grid index 0..{VIEWS}"));
+        }
+        let [tx, ty] = rig.tan_half();
+        let (w, h) = (f64::from(rig.width), f64::from(rig.height));
+        let conv = rig.convergence.map_or(0.0, |f| 1.0 / f64::from(f));
+        let mut taps = Vec::with_capacity(targets.len() * sources.len() * planes.count as usize);
+        let mut weights = Vec::with_capacity(targets.len() * sources.len());
+        for &t in targets {
+            let ot = rig_offset(rig, t);
+            weights.extend(source_weights(sources, t));
+            for &s in sources {
+                let os = rig_offset(rig, s);
+                for k in 0..planes.count {
+                    let parallax = conv - planes.inverse_depth(k);
+                    // Target pixel x shows what the source shows at x minus the shift.
+                    let right = (ot[0] - os[0]) * parallax * w / (2.0 * f64::from(tx));
+                    let down = -(ot[1] - os[1]) * parallax * h / (2.0 * f64::from(ty));
+                    let (ox, fx) = split(-right);
+                    let (oy, fy) = split(-down);
+                    taps.push(Tap {
+                        offset: [ox, oy],
+                        frac: [fx, fy],
+                    });
+                }
+            }
+        }
+        Ok(Reprojection {
+            width: rig.width,
+            height: rig.height,
+            layers: planes.count,
+            sources: sources.to_vec(),
+            targets: targets.to_vec(),
+            taps,
+            weights,
+        })
+    }
+
+    /// The tap of `source` (slot in `sources`) and `layer` in target slot `target`.
+    pub fn tap(&self, target: usize, source: usize, layer: usize) -> Tap {
+        self.taps[(target * self.sources.len() + source) * self.layers as usize + layer]
+    }
+}

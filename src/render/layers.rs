@@ -1,0 +1,101 @@
+//! Depth layers of layered rendering: slabs bounded by planes parallel to the rig's image plane,
+//! from the nearest to the farthest corner of the box of non-empty macro cells, spaced evenly in
+//! inverse depth so that every slab has the same parallax between two views.
+//!
+//! Depth is measured along the rig's forward axis from the plane the cameras lie on, so it is the
+//! same for every camera of the rig.
+
+use serde::Serialize;
+
+use super::march::VolumeShape;
+use super::rig::Rig;
+use super::RenderError;
+use crate::volume::CELL_SIZE;
+
+/// Most layers one render may ask for.
+pub const MAX_LAYERS: u32 = 128;
+
+/// The slabs of one layered render.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LayerPlanes {
+    pub count: u32,
+    /// 1 / depth (1/mm) of the near plane (the front face of slab 0).
+    pub inv_near: f32,
+    /// 1 / depth of the far plane (the back face of the last slab).
+    pub inv_far: f32,
+}
+
+/// The box (lo, hi) of cells that are not empty; lo > hi on an axis when every cell is empty.
+pub type OccupiedBox = ([u32; 3], [u32; 3]);
+
+impl LayerPlanes {
+    /// The slabs for `count` layers over `occupied` (the whole volume when nothing is occupied).
+    /// A camera plane that cuts the box is an error: slabs need every sample in front of it.
+    pub fn new(
+        shape: VolumeShape,
+        rig: &Rig,
+        occupied: OccupiedBox,
+        count: u32,
+    ) -> Result<Self, RenderError> {
+        if !(1..=MAX_LAYERS).contains(&count) {
+            return Err(RenderError::Invalid(format!(
+                "layer count {count} must be 1..={MAX_LAYERS}"
+            )));
+        }
+        let (occ_lo, occ_hi) = occupied;
+        let any = (0..3).all(|a| occ_lo[a] <= occ_hi[a]);
+        let cells = shape.dims.map(|d| d.div_ceil(CELL_SIZE) as u32);
+        // The box the kernel clips rays to, in voxel coordinates.
+        let (mut lo, mut hi) = ([0f64; 3], [0f64; 3]);
+        for a in 0..3 {
+            lo[a] = -0.5;
+            hi[a] = shape.dims[a] as f64 - 0.5;
+            if any && occ_lo[a] > 0 {
+                lo[a] = f64::from(occ_lo[a]) * CELL_SIZE as f64;
+            }
+            if any && occ_hi[a] + 1 < cells[a] {
+                hi[a] = f64::from(occ_hi[a] + 1) * CELL_SIZE as f64;
+            }
+        }
+        let f = rig.basis().forward;
+        let forward = [f64::from(f.x), f64::from(f.y), f64::from(f.z)];
+        let (mut near, mut far) = (f64::INFINITY, f64::NEG_INFINITY);
+        for corner in 0..8 {
+            let depth: f64 = (0..3)
+                .map(|a| {
+                    let v = if corner >> a & 1 == 0 { lo[a] } else { hi[a] };
+                    let centre = (shape.dims[a] as f64 - 1.0) * 0.5;
+                    (v - centre) * f64::from(shape.spacing[a]) * forward[a]
+                })
+                .sum::<f64>()
+                + f64::from(rig.distance);
+            near = near.min(depth);
+            far = far.max(depth);
+        }
+        if near <= 1e-3 * far.abs().max(1.0) {
+            return Err(RenderError::Invalid(format!(
+                "the cameras' plane cuts the volume (nearest occupied depth {near:.2} mm, farthest {far:.2} mm): layered rendering needs the whole volume in front of the cameras; move the rig back"
+            )));
+        }
+        Ok(LayerPlanes {
+            count,
+            inv_near: (1.0 / near) as f32,
+            inv_far: (1.0 / far) as f32,
+        })
+    }
+
+    /// The kernel's `P.layers`: 1/z_near, slabs per unit of inverse depth, slabs, inverse depth
+    /// per slab.
+    pub fn params(&self) -> [f32; 4] {
+        let span = self.inv_near - self.inv_far;
+        let n = self.count as f32;
+        [self.inv_near, n / span, n, span / n]
+    }
+
+    /// The inverse depth (1/mm) of slab k's middle, where its content is taken to lie when it is
+    /// moved to another view.
+    pub fn inverse_depth(&self, k: u32) -> f64 {
+        let span = f64::from(self.inv_near) - f64::from(self.inv_far);
+        f64::from(self.inv_near) - (f64::from(k) + 0.5) * span / f64::from(self.count)
+    }
+}

@@ -1,0 +1,520 @@
+//! Layered synthesis: the layered ray caster against its reference twin, the layers composited
+//! back into the source view, the reprojection kernel against its twin (bit-exact), accuracy
+//! floors against ray casting the inner views, and the hard cases.
+
+mod common;
+
+use std::sync::Arc;
+
+use common::{assert_close, diff, gpu, Gpu};
+use lfsn::eval::psnr;
+use lfsn::layered::{
+    layer_tile_flags, reproject, GpuReprojector, LayeredSettings, LayeredSynth, Reprojection,
+};
+use lfsn::render::{
+    inner_views, ClipPlane, GpuRaycaster, MarchSettings, Raycaster, Rig, TransferFunction, CORNERS,
+    MAX_CLIP_PLANES,
+};
+use lfsn::scene::Scene;
+use lfsn::volume::{Volume, Window};
+
+/// Composites one view's layers (layer-major) front to back.
+fn composite(layers: &[[f32; 4]], px: usize) -> Vec<[f32; 4]> {
+    let n = layers.len() / px;
+    (0..px)
+        .map(|p| {
+            let mut acc = [0.0f32; 4];
+            for k in 0..n {
+                let l = layers[k * px + p];
+                let keep = 1.0 - acc[3];
+                for c in 0..4 {
+                    acc[c] += keep * l[c];
+                }
+            }
+            acc
+        })
+        .collect()
+}
+
+fn head_phantom() -> Arc<Volume> {
+    Arc::new(Volume::open("phantom:head:64", Window::Range).expect("head phantom"))
+}
+
+fn scene_at(name: &str, size: u32) -> (Scene, Arc<Volume>, Rig) {
+    let scene = Scene::open(name).expect("scene");
+    let volume = Arc::new(scene.load_volume().expect("volume"));
+    let mut rig = scene.rig_for(volume.extent_mm());
+    rig.width = size;
+    rig.height = size;
+    (scene, volume, rig)
+}
+
+#[test]
+fn layered_render_matches_reference_across_dispatches() {
+    let gpu = gpu();
+    let volume = head_phantom();
+    let tf = TransferFunction::preset("phantom").unwrap();
+    let base = Rig::framing(volume.extent_mm(), 48);
+    let rig = Rig {
+        azimuth_deg: 30.0,
+        elevation_deg: 20.0,
+        convergence: Some(base.distance),
+        ..base
+    };
+    let shaded = MarchSettings {
+        shading: Some(Default::default()),
+        ..Default::default()
+    };
+    for (what, march, layers) in [
+        ("unshaded, 8 layers", MarchSettings::default(), 8),
+        ("shaded, 5 layers", shaded, 5),
+        (
+            "no skipping, 3 layers",
+            MarchSettings {
+                skip: false,
+                ..Default::default()
+            },
+            3,
+        ),
+    ] {
+        let mut rf = Raycaster::reference(volume.clone());
+        let (b, pb, _) = rf
+            .render_layers(&rig, &CORNERS, &march, &tf, layers)
+            .unwrap();
+        for budget in [16384, 7] {
+            let mut vk = GpuRaycaster::new(&gpu.device, &volume, None).unwrap();
+            vk.set_iteration_budget(budget).unwrap();
+            let (a, pa, _) = vk
+                .render_layers(&rig, &CORNERS, &march, &tf, layers)
+                .unwrap();
+            assert_eq!(pa, pb, "{what}: the slabs differ");
+            assert_close(&format!("{what}, budget {budget}"), diff(&a, &b));
+        }
+        let px = (rig.width * rig.height) as usize;
+        let visible = b
+            .chunks(px)
+            .filter(|l| l.iter().any(|p| p[3] > 0.0))
+            .count();
+        assert!(
+            visible >= 2 * 4,
+            "{what}: only {visible} non-empty layers of {}",
+            4 * layers
+        );
+    }
+    gpu.finish();
+}
+
+/// Compositing a view's layers gives the view back: within float rounding without early
+/// termination, and within 1 - threshold (what the plain ray leaves unmarched) with it.
+#[test]
+fn recomposited_layers_give_back_the_view() {
+    let volume = head_phantom();
+    let tf = TransferFunction::preset("phantom").unwrap();
+    let rig = Rig::framing(volume.extent_mm(), 40);
+    let px = (rig.width * rig.height) as usize;
+    let mut rf = Raycaster::reference(volume.clone());
+    for (ert, bound) in [(1.0f32, 2e-6f32), (0.99, 0.01 + 2e-6), (0.9, 0.1 + 2e-6)] {
+        let march = MarchSettings {
+            early_termination: ert,
+            ..Default::default()
+        };
+        let (plain, _) = rf.render(&rig, &[0, 14], &march, &tf).unwrap();
+        for layers in [1, 4, 16] {
+            let (l, _, _) = rf
+                .render_layers(&rig, &[0, 14], &march, &tf, layers)
+                .unwrap();
+            for v in 0..2 {
+                let back = composite(
+                    &l[v * layers as usize * px..(v + 1) * layers as usize * px],
+                    px,
+                );
+                let d = diff(&back, &plain[v * px..(v + 1) * px]);
+                assert!(
+                    d.max_abs <= bound,
+                    "threshold {ert}, {layers} layers, view {v}: {d:?}"
+                );
+                if layers == 1 && ert == 1.0 {
+                    assert_eq!(d.identical, 1.0, "one layer is the plain ray: {d:?}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn reprojection_kernel_is_bit_exact_against_its_twin() {
+    let gpu = gpu();
+    let volume = head_phantom();
+    let tf = TransferFunction::preset("phantom").unwrap();
+    let base = Rig::framing(volume.extent_mm(), 37);
+    let rigs = [
+        base.clone(),
+        Rig {
+            width: 45,
+            height: 29,
+            spacing: base.spacing * 6.0,
+            convergence: Some(base.distance * 0.8),
+            azimuth_deg: 100.0,
+            ..base
+        },
+    ];
+    let mut rf = Raycaster::reference(volume.clone());
+    let mut gr = GpuReprojector::new(&gpu.device).unwrap();
+    let all: Vec<usize> = (0..36).collect();
+    for rig in &rigs {
+        for (sources, layers) in [(CORNERS.to_vec(), 6u32), (vec![7, 10, 25, 28, 14], 3)] {
+            let march = MarchSettings::default();
+            let (l, planes, _) = rf
+                .render_layers(rig, &sources, &march, &tf, layers)
+                .unwrap();
+            let r = Reprojection::new(rig, &planes, &sources, &all).unwrap();
+            let buf =
+                lfsn::gpu::upload_buffer(&gpu.device, "layers", bytemuck::cast_slice(&l)).unwrap();
+            let images = (sources.len() as u32) * layers;
+            let flags = gr.tile_flags(&buf, rig.width, rig.height, images).unwrap();
+            let want_flags =
+                layer_tile_flags(&l, rig.width as usize, rig.height as usize, images as usize);
+            assert_eq!(
+                flags, want_flags,
+                "tile flags, {sources:?}, {layers} layers"
+            );
+            assert!(
+                want_flags.contains(&0.0) && want_flags.contains(&1.0),
+                "tile flags all alike"
+            );
+            for ert in [0.99f32, 1.0] {
+                let want = reproject(&r, &l, ert);
+                let (got, _) = gr.run(&r, &buf, ert).unwrap();
+                let d = diff(&got, &want);
+                assert_eq!(
+                    d.identical, 1.0,
+                    "{sources:?}, {layers} layers, {}x{}: {d:?}",
+                    rig.width, rig.height
+                );
+            }
+        }
+    }
+    drop(gr);
+    gpu.finish();
+}
+
+/// Mean and worst PSNR of the 32 inner views synthesised from the corners, against ray casting
+/// them with the same settings.
+fn inner_psnr(
+    gpu: &Gpu,
+    volume: &Arc<Volume>,
+    rig: &Rig,
+    march: &MarchSettings,
+    tf: &TransferFunction,
+    layers: u32,
+) -> (f64, f64) {
+    let targets: Vec<usize> = inner_views().collect();
+    let mut truth = Raycaster::vulkan(&gpu.device, volume).unwrap();
+    let (want, _) = truth.render(rig, &targets, march, tf).unwrap();
+    let mut synth = LayeredSynth::new(
+        Raycaster::vulkan(&gpu.device, volume).unwrap(),
+        Some(&gpu.device),
+    )
+    .unwrap();
+    let settings = LayeredSettings {
+        layers,
+        ..Default::default()
+    };
+    let got = synth
+        .synthesise(rig, march, tf, &settings, &targets)
+        .unwrap();
+    let px = (rig.width * rig.height) as usize;
+    let scores: Vec<f64> = got
+        .views
+        .iter()
+        .zip(want.chunks(px))
+        .map(|(a, b)| psnr(a, b).min(100.0))
+        .collect();
+    let mean = scores.iter().sum::<f64>() / scores.len() as f64;
+    (mean, scores.iter().cloned().fold(f64::INFINITY, f64::min))
+}
+
+/// Accuracy floors at 64 x 64, 16 layers, set from measurement with a margin of 1.5 dB
+/// (measured: phantom-head 28.31 / 27.02 dB mean / worst, mni-head 31.76 / 29.97, mni-gi
+/// 26.88 / 25.36). At this size the views alias the volume and resampling dominates the error.
+#[test]
+fn layered_synthesis_meets_psnr_floors() {
+    let gpu = gpu();
+    for (scene, floor_mean, floor_worst) in [
+        ("phantom-head", 26.8, 25.5),
+        ("mni-head", 30.2, 28.4),
+        ("mni-gi", 25.3, 23.8),
+    ] {
+        let (s, volume, rig) = scene_at(scene, 64);
+        let (mean, worst) = inner_psnr(&gpu, &volume, &rig, &s.march, &s.tf, 16);
+        eprintln!("{scene}: mean {mean:.2} dB, worst {worst:.2} dB");
+        assert!(
+            mean >= floor_mean && worst >= floor_worst,
+            "{scene}: mean {mean:.2} dB, worst {worst:.2} dB"
+        );
+    }
+    gpu.finish();
+}
+
+/// A transfer function that shows only values above 0.5, bright and nearly opaque.
+fn bright_tf() -> TransferFunction {
+    common::tf_points(&[
+        (0.0, [0.0, 0.0, 0.0, 0.0]),
+        (0.45, [0.0, 0.0, 0.0, 0.0]),
+        (0.55, [1.0, 0.9, 0.6, 0.9]),
+        (1.0, [1.0, 0.9, 0.6, 0.9]),
+    ])
+}
+
+/// A small bright sphere (radius 1.2 voxels) in an empty 40^3 volume: every synthesised view
+/// shows it where ray casting does.
+#[test]
+fn one_voxel_sphere_lands_at_its_ray_cast_place() {
+    let gpu = gpu();
+    let c = [27.0f32, 13.0, 21.0];
+    let volume = Arc::new(
+        Volume::from_fn([40, 40, 40], [1.0; 3], "sphere", |x, y, z| {
+            let d2 =
+                (x as f32 - c[0]).powi(2) + (y as f32 - c[1]).powi(2) + (z as f32 - c[2]).powi(2);
+            if d2 <= 1.44 {
+                1.0
+            } else {
+                0.0
+            }
+        })
+        .unwrap(),
+    );
+    let tf = bright_tf();
+    let base = Rig::framing(volume.extent_mm(), 64);
+    let rig = Rig {
+        spacing: base.spacing * 3.0,
+        azimuth_deg: 25.0,
+        elevation_deg: 10.0,
+        ..base
+    };
+    let march = MarchSettings::default();
+    let targets: Vec<usize> = inner_views().collect();
+    let (want, _) = Raycaster::vulkan(&gpu.device, &volume)
+        .unwrap()
+        .render(&rig, &targets, &march, &tf)
+        .unwrap();
+    let mut synth = LayeredSynth::new(
+        Raycaster::vulkan(&gpu.device, &volume).unwrap(),
+        Some(&gpu.device),
+    )
+    .unwrap();
+    let got = synth
+        .synthesise(&rig, &march, &tf, &LayeredSettings::default(), &targets)
+        .unwrap();
+    let px = (rig.width * rig.height) as usize;
+    let centroid = |img: &[[f32; 4]]| {
+        let (mut sx, mut sy, mut sw) = (0.0f64, 0.0f64, 0.0f64);
+        for (i, p) in img.iter().enumerate() {
+            let a = f64::from(p[3]);
+            sx += a * (i % rig.width as usize) as f64;
+            sy += a * (i / rig.width as usize) as f64;
+            sw += a;
+        }
+        (sx / sw, sy / sw, sw)
+    };
+    for (v, (a, b)) in got.views.iter().zip(want.chunks(px)).enumerate() {
+        let (ax, ay, aw) = centroid(a);
+        let (bx, by, bw) = centroid(b);
+        assert!(
+            bw > 1.0,
+            "view {v}: the sphere is not visible in the ray-cast view"
+        );
+        let off = ((ax - bx).powi(2) + (ay - by).powi(2)).sqrt();
+        // The ray caster aliases a sphere this small (its coverage in the ray-cast views varies
+        // 2x from view to view) and bilinear resampling spreads it; its place must hold.
+        assert!(
+            off <= 0.4,
+            "view {}: the sphere moved {off:.3} px",
+            targets[v]
+        );
+        let ratio = aw / bw;
+        assert!(
+            (0.5..=2.5).contains(&ratio),
+            "view {}: coverage {aw:.2} against {bw:.2}",
+            targets[v]
+        );
+        let worst = a
+            .iter()
+            .zip(b)
+            .flat_map(|(p, q)| (0..4).map(move |c| (p[c] - q[c]).abs()))
+            .fold(0.0f32, f32::max);
+        assert!(
+            worst <= 0.7,
+            "view {}: a sphere pixel is off by {worst:.3}",
+            targets[v]
+        );
+    }
+    gpu.finish();
+}
+
+/// Nothing to show (an empty volume, or a clipping plane that removes everything): every view is
+/// transparent, on both backends.
+#[test]
+fn empty_scenes_synthesise_transparent_views() {
+    let gpu = gpu();
+    let empty =
+        Arc::new(Volume::from_fn([24, 20, 16], [1.0, 1.2, 2.0], "empty", |_, _, _| 0.0).unwrap());
+    let head = head_phantom();
+    let mut clip = [None; MAX_CLIP_PLANES];
+    clip[0] = Some(ClipPlane {
+        normal: [1.0, 0.0, 0.0],
+        offset: -1.0e4,
+    });
+    let clipped = MarchSettings {
+        clip,
+        ..Default::default()
+    };
+    let cases = [
+        ("empty volume", empty, MarchSettings::default(), bright_tf()),
+        (
+            "clipped away",
+            head,
+            clipped,
+            TransferFunction::preset("phantom").unwrap(),
+        ),
+    ];
+    let all: Vec<usize> = (0..36).collect();
+    for (what, volume, march, tf) in cases {
+        let rig = Rig::framing(volume.extent_mm(), 24);
+        for device in [Some(&gpu.device), None] {
+            let rc = match device {
+                Some(d) => Raycaster::vulkan(d, &volume).unwrap(),
+                None => Raycaster::reference(volume.clone()),
+            };
+            let mut synth = LayeredSynth::new(rc, device).unwrap();
+            let out = synth
+                .synthesise(&rig, &march, &tf, &LayeredSettings::default(), &all)
+                .unwrap_or_else(|e| panic!("{what}: {e}"));
+            assert!(
+                out.views.iter().flatten().all(|p| *p == [0.0; 4]),
+                "{what}: a view is not transparent"
+            );
+        }
+    }
+    gpu.finish();
+}
+
+/// One layer, more layers than the volume has voxels in depth, and a convergence plane all
+/// synthesise finite views close to ray casting; a camera inside the volume is a clear error.
+#[test]
+fn layer_counts_convergence_and_cameras_inside() {
+    let gpu = gpu();
+    let volume = head_phantom();
+    let tf = TransferFunction::preset("phantom").unwrap();
+    let march = MarchSettings::default();
+    let base = Rig::framing(volume.extent_mm(), 48);
+    let converged = Rig {
+        convergence: Some(base.distance),
+        spacing: base.spacing * 2.0,
+        ..base.clone()
+    };
+    // Ten times the spacing: parallax, not resampling, dominates the error (measured: 1 layer
+    // 23.4 dB, 16 layers 28.5 dB; at the framing's spacing both ~33 dB, bilinear resampling's).
+    let wide = Rig {
+        spacing: base.spacing * 10.0,
+        ..base.clone()
+    };
+    let depth_voxels = *volume.dims.iter().max().unwrap() as u32;
+    let mut results = Vec::new();
+    for (what, rig, layers) in [
+        ("1 layer, wide rig", &wide, 1),
+        ("16 layers, wide rig", &wide, 16),
+        (
+            "more layers than voxels in depth",
+            &base,
+            depth_voxels.min(128),
+        ),
+        ("convergence plane", &converged, 16),
+    ] {
+        let (mean, worst) = inner_psnr(&gpu, &volume, rig, &march, &tf, layers);
+        eprintln!("{what}: mean {mean:.2} dB, worst {worst:.2} dB");
+        assert!(mean.is_finite() && worst.is_finite(), "{what}");
+        results.push((what, mean, worst));
+    }
+    let (_, one, _) = results[0];
+    let (_, sixteen, _) = results[1];
+    assert!(
+        sixteen > one + 3.0,
+        "16 layers ({sixteen:.2} dB) should beat 1 ({one:.2} dB)"
+    );
+    let inside = Rig {
+        distance: 1.0,
+        ..base
+    };
+    let mut synth = LayeredSynth::new(
+        Raycaster::vulkan(&gpu.device, &volume).unwrap(),
+        Some(&gpu.device),
+    )
+    .unwrap();
+    let err = synth
+        .synthesise(&inside, &march, &tf, &LayeredSettings::default(), &[14])
+        .expect_err("a camera inside the volume is an error");
+    assert!(err.to_string().contains("cuts the volume"), "{err}");
+    let err = synth
+        .synthesise(
+            &base,
+            &march,
+            &tf,
+            &LayeredSettings {
+                layers: 0,
+                ..Default::default()
+            },
+            &[14],
+        )
+        .expect_err("0 layers is an error");
+    assert!(err.to_string().contains("layer count"), "{err}");
+    drop(synth);
+    gpu.finish();
+}
+
+/// Where no source sees a target pixel at any layer (a very wide rig), the pixel stays
+/// transparent, and the rest stays finite.
+#[test]
+fn pixels_no_source_covers_are_transparent() {
+    let volume = head_phantom();
+    let tf = TransferFunction::preset("phantom").unwrap();
+    let base = Rig::framing(volume.extent_mm(), 32);
+    let rig = Rig {
+        spacing: base.distance * 0.3,
+        ..base
+    };
+    let march = MarchSettings::default();
+    let mut rf = Raycaster::reference(volume.clone());
+    let (l, planes, _) = rf.render_layers(&rig, &CORNERS, &march, &tf, 8).unwrap();
+    let targets = [2usize, 12, 17, 33];
+    let r = Reprojection::new(&rig, &planes, &CORNERS, &targets).unwrap();
+    let out = reproject(&r, &l, 1.0);
+    let (w, h) = (rig.width as i32, rig.height as i32);
+    let mut uncovered = 0;
+    for (t, view) in out.chunks((w * h) as usize).enumerate() {
+        for (i, p) in view.iter().enumerate() {
+            assert!(p.iter().all(|c| c.is_finite()), "non-finite pixel");
+            let (x, y) = (i as i32 % w, i as i32 / w);
+            let covered = (0..4).any(|s| {
+                (0..8).any(|k| {
+                    let tap = r.tap(t, s, k);
+                    let sx = (x + tap.offset[0]) as f32 + tap.frac[0];
+                    let sy = (y + tap.offset[1]) as f32 + tap.frac[1];
+                    sx >= -0.5 && sx <= w as f32 - 0.5 && sy >= -0.5 && sy <= h as f32 - 0.5
+                })
+            });
+            if !covered {
+                uncovered += 1;
+                assert_eq!(
+                    *p, [0.0; 4],
+                    "target {}: uncovered pixel ({x}, {y}) is not transparent",
+                    targets[t]
+                );
+            }
+        }
+    }
+    assert!(
+        uncovered > 0,
+        "the rig is not wide enough to leave pixels uncovered"
+    );
+}
