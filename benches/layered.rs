@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use lfsn::eval::{psnr, ssim};
 use lfsn::layered::{LayeredSettings, LayeredSynth};
-use lfsn::render::{inner_views, Raycaster, CORNERS, VIEWS};
+use lfsn::render::{inner_views, LayerTermination, Raycaster, CORNERS, VIEWS};
 use lfsn::scene::Scene;
 
 #[path = "common.rs"]
@@ -66,15 +66,25 @@ fn main() {
             let mut rows = vec![serde_json::json!({
                 "method": "ray cast all 36 views", "ms": full_ms, "speedup": 1.0,
             })];
+            let mut configs = Vec::new();
             for (set_name, sources) in &source_sets {
                 for &layers in &layer_counts {
+                    for termination in [LayerTermination::PerLayer, LayerTermination::Ray] {
+                        configs.push((*set_name, sources.clone(), layers, termination));
+                    }
+                }
+            }
+            {
+                for (set_name, sources, layers, termination) in configs {
                     let settings = LayeredSettings {
                         layers,
                         sources: sources.clone(),
+                        termination,
                     };
                     let mut times = Vec::new();
                     let mut render = Vec::new();
                     let mut reproject = Vec::new();
+                    let mut kernels = Vec::new();
                     let mut out = None;
                     for run in 0..=runs {
                         let t = Instant::now();
@@ -96,6 +106,7 @@ fn main() {
                             times.push(t.elapsed().as_secs_f64() * 1e3);
                             render.push(o.timings.render_ms);
                             reproject.push(o.timings.reproject_ms);
+                            kernels.push(o.timings);
                         }
                         out = Some(o);
                     }
@@ -103,7 +114,13 @@ fn main() {
                         continue;
                     };
                     let (mut sum_p, mut worst, mut sum_s) = (0.0, f64::INFINITY, 0.0);
-                    for (v, img) in inner.iter().zip(&out.views) {
+                    // Views that are sources are not synthesised: only the others are scored.
+                    let scored: Vec<(&usize, &Vec<[f32; 4]>)> = inner
+                        .iter()
+                        .zip(&out.views)
+                        .filter(|(v, _)| !sources.contains(v))
+                        .collect();
+                    for &(v, img) in &scored {
                         let want = &truth[v * px..(v + 1) * px];
                         let p = psnr(img, want).min(100.0);
                         sum_p += p;
@@ -114,9 +131,13 @@ fn main() {
                     let row = serde_json::json!({
                         "method": format!("layers, {set_name}"), "layers": layers, "sources": sources,
                         "ms": ms, "render_ms": common::median(render), "reproject_ms": common::median(reproject),
+                        "device_ms": kernels.last().map(|k| serde_json::json!({
+                            "layered_raycast": k.raycast_gpu_ms, "tiles": k.tiles_gpu_ms, "reproject": k.reproject_gpu_ms,
+                        })),
                         "speedup": full_ms / ms,
-                        "psnr_db_mean": sum_p / inner.len() as f64, "psnr_db_worst": worst,
-                        "ssim_mean": sum_s / inner.len() as f64,
+                        "psnr_db_mean": sum_p / scored.len() as f64, "psnr_db_worst": worst,
+                        "ssim_mean": sum_s / scored.len() as f64, "views_scored": scored.len(),
+                        "termination": termination,
                     });
                     eprintln!("{name} {size}: {row}");
                     rows.push(row);

@@ -24,9 +24,11 @@
 // out_rgba[(v * layers + k) * height * width + pixel]; the host zero-fills them). A sample at
 // ray parameter t has depth t / len (len: the length of the unnormalised direction, whose
 // forward component is 1), so its slab is floor((1/z_near - len / t) * layers_per_inverse_mm).
-// The slab index only grows along a ray. Early termination is per layer: a slab whose alpha
-// reaches the threshold stops, and the march jumps to the first sample of the next slab, which
-// another view may see past the front that hides it here.
+// The slab index only grows along a ray. Early termination is per layer by default: a slab whose
+// alpha reaches the threshold stops, and the march jumps to the first sample of the next slab,
+// which another view may see past the front that hides it here. With P.layer_control.x set the
+// ray stops as the plain one does, once the layers composited so far reach the threshold; the
+// slabs behind stay empty.
 //
 // Isosurface: sample i crosses the surface when it and sample i-1 (both evaluated, unclipped)
 // lie on different sides of the isovalue (s >= iso); the crossing is bisected 10 times
@@ -76,6 +78,7 @@ layout(std430, set = 0, binding = 10) readonly buffer Params {
     uvec4 illum;       // xyz: illumination grid dims, w: voxels per grid step
     vec4 illum_scale;  // x: 1 / voxels per grid step
     vec4 layers;       // x: 1 / depth of the near plane (1/mm), y: slabs per 1/mm, z: slabs, w: 1/mm per slab
+    uvec4 layer_control; // x: 1 to terminate the ray rather than the slab
     ViewParams views[36];
 } P;
 layout(std430, set = 0, binding = 11) buffer Out { vec4 out_rgba[]; };
@@ -87,8 +90,9 @@ layout(std430, set = 0, binding = 13) readonly buffer Occupied { uint occ_lo[3];
 // Illumination volume (illumination.comp): per grid point, unorm16 transmittance towards the
 // light (low half) and ambient occlusion (high half).
 layout(std430, set = 0, binding = 14) readonly buffer Illum { uint illum[]; };
-// Layered rendering: per ray, the slab being composited (kept between dispatches).
-layout(std430, set = 0, binding = 15) buffer LayerState { uint layer_state[]; };
+// Layered rendering: per ray, the slab being composited and the alpha of the slabs in front of
+// it (kept between dispatches).
+layout(std430, set = 0, binding = 15) buffer LayerState { uvec2 layer_state[]; };
 
 #include "sampling.glsl"
 
@@ -337,6 +341,8 @@ void main() {
     uint view_px = width * height;
     uint base = gid.z * n_layers * view_px + gid.y * width + gid.x;
     uint cur_k = 0u;
+    float a_front = 0.0;
+    bool ray_termination = LAYERED && P.layer_control.x != 0u;
     vec4 acc;
     uint i;
     uint prev_bits = NO_PREV;
@@ -345,7 +351,9 @@ void main() {
         i = t_exit > t_enter ? first_sample_at(t_enter, jitter) : DONE;
     } else {
         if (LAYERED) {
-            cur_k = layer_state[pix];
+            uvec2 ls = layer_state[pix];
+            cur_k = ls.x;
+            a_front = uintBitsToFloat(ls.y);
         }
         acc = out_rgba[base + cur_k * view_px];
         uvec2 st = state[pix];
@@ -419,6 +427,8 @@ void main() {
             uint k = layer_of(t, len);
             if (k > cur_k) {
                 out_rgba[base + cur_k * view_px] = acc;
+                precise float af = a_front + (1.0 - a_front) * acc.a;
+                a_front = af;
                 acc = vec4(0.0);
                 cur_k = k;
             }
@@ -443,7 +453,12 @@ void main() {
         precise float alpha = acc.a + w;
         acc = vec4(rgb, alpha);
         i += 1u;
-        if (acc.a >= ert) {
+        if (ray_termination) {
+            precise float total = a_front + (1.0 - a_front) * acc.a;
+            if (total >= ert) {
+                done = true;
+            }
+        } else if (acc.a >= ert) {
             if (!LAYERED || cur_k + 1u >= n_layers) {
                 done = true;
             } else {
@@ -473,7 +488,13 @@ void main() {
     precise vec3 c = acc.rgb + w * rgb;
     precise float alpha = acc.a + w;
     acc = vec4(c, alpha);
-    if (acc.a >= ert) {
+    if (ray_termination) {
+        precise float total = a_front + (1.0 - a_front) * acc.a;
+        if (total >= ert) {
+            done = true;
+            break;
+        }
+    } else if (acc.a >= ert) {
         if (!LAYERED || cur_k + 1u >= n_layers) {
             done = true;
             break;
@@ -491,6 +512,6 @@ void main() {
     out_rgba[base + cur_k * view_px] = acc;
     state[pix] = uvec2(done ? DONE : i, prev_bits);
     if (LAYERED) {
-        layer_state[pix] = cur_k;
+        layer_state[pix] = uvec2(cur_k, floatBitsToUint(a_front));
     }
 }

@@ -5,6 +5,9 @@
 // sources that cover the pixel are blended by their weights; the blended layer is composited
 // under what lies in front of it, until the alpha reaches the early-termination threshold.
 //
+// An invocation takes 4 neighbouring pixels of a row: they share each layer's tap, weight and tile
+// flags, and their bilinear footprints share a 5 x 2 block of texels.
+//
 // Arithmetic contract with the Rust reference (src/layered/reproject_ref.rs): every float result
 // is `precise` and computed in the order written here, so the views match bit for bit wherever
 // the arithmetic is ours; the one operation Vulkan does not fix exactly is the division by the
@@ -23,7 +26,9 @@ layout(set = 0, binding = 1) uniform samplerBuffer taps;
 // [target][source]
 layout(set = 0, binding = 2) uniform samplerBuffer weights;
 // [source][layer][tile y][tile x]: 0 where a footprint with its top-left texel in the tile reads
-// only zeros (layer_tiles.comp); such a footprint adds exactly zero, so its fetches are skipped.
+// only zeros (layer_tiles.comp). A block whose first and last columns' tiles are both 0 reads
+// only zeros (the block spans at most the next tile, whose flag covers the rest), adds exactly
+// zero, and its fetches are skipped.
 layout(set = 0, binding = 3) uniform samplerBuffer tile_flags;
 // [target][y][x]
 layout(std430, set = 0, binding = 4) writeonly buffer Out { vec4 out_rgba[]; };
@@ -39,62 +44,118 @@ layout(push_constant) uniform Push {
     uint tiles_y;
 } pc;
 
+const uint PIX = 4u;
+
+// One pixel's share of one source's layer: a bilinear sample of the texels (a, b on the upper
+// row, c, d below), blended by weight where the sample lies on the source's frame.
+void take(float sx, float sy, float xmax, float ymax, vec2 frac, float wt, vec4 a, vec4 b,
+          vec4 c, vec4 d, inout vec4 sum, inout float wsum) {
+    if (sx < -0.5 || sx > xmax || sy < -0.5 || sy > ymax) {
+        return;
+    }
+    precise vec4 top = a + frac.x * (b - a);
+    precise vec4 bot = c + frac.x * (d - c);
+    precise vec4 v = top + frac.y * (bot - top);
+    precise vec4 sum2 = sum + wt * v;
+    precise float wsum2 = wsum + wt;
+    sum = sum2;
+    wsum = wsum2;
+}
+
+// The weight alone, where the sample lies on the frame but reads only zeros.
+void take_zero(float sx, float sy, float xmax, float ymax, float wt, inout float wsum) {
+    if (sx < -0.5 || sx > xmax || sy < -0.5 || sy > ymax) {
+        return;
+    }
+    precise float wsum2 = wsum + wt;
+    wsum = wsum2;
+}
+
+// Composites a blended layer under the pixel's accumulation (once it is not yet opaque).
+void composite(vec4 sum, float wsum, inout vec4 acc, inout bool done) {
+    if (done || !(wsum > 0.0)) {
+        return;
+    }
+    precise float keep = 1.0 - acc.a;
+    precise vec4 acc2 = acc + keep * (sum / wsum);
+    acc = acc2;
+    if (acc.a >= pc.early_termination) {
+        done = true;
+    }
+}
+
+vec4 fetch(int base, int x, int y) {
+    return texelFetch(layers, base + y * int(pc.width) + x);
+}
+
 void main() {
     uvec3 gid = gl_GlobalInvocationID;
-    if (gid.x >= pc.width || gid.y >= pc.height || gid.z >= pc.targets) return;
+    uint px0 = gid.x * PIX;
+    if (px0 >= pc.width || gid.y >= pc.height || gid.z >= pc.targets) return;
     int w = int(pc.width);
     int h = int(pc.height);
     float xmax = float(pc.width) - 0.5;
     float ymax = float(pc.height) - 0.5;
     uint px = pc.width * pc.height;
     uint t = gid.z;
-    vec4 acc = vec4(0.0);
+    vec4 acc0 = vec4(0.0), acc1 = vec4(0.0), acc2 = vec4(0.0), acc3 = vec4(0.0);
+    bool done0 = false, done1 = false, done2 = false, done3 = false;
     for (uint k = 0u; k < pc.layer_count; ++k) {
-        vec4 sum = vec4(0.0);
-        float wsum = 0.0;
+        vec4 sum0 = vec4(0.0), sum1 = vec4(0.0), sum2 = vec4(0.0), sum3 = vec4(0.0);
+        float ws0 = 0.0, ws1 = 0.0, ws2 = 0.0, ws3 = 0.0;
         for (uint s = 0u; s < pc.sources; ++s) {
             vec4 tap = texelFetch(taps, int((t * pc.sources + s) * pc.layer_count + k));
             vec2 frac = tap.zw;
-            int x0 = int(gid.x) + int(tap.x);
+            int x0 = int(px0) + int(tap.x);
             int y0 = int(gid.y) + int(tap.y);
-            precise float sx = float(x0) + frac.x;
             precise float sy = float(y0) + frac.y;
-            if (sx < -0.5 || sx > xmax || sy < -0.5 || sy > ymax) {
+            precise float sx0 = float(x0) + frac.x;
+            precise float sx1 = float(x0 + 1) + frac.x;
+            precise float sx2 = float(x0 + 2) + frac.x;
+            precise float sx3 = float(x0 + 3) + frac.x;
+            if (sy < -0.5 || sy > ymax || sx3 < -0.5 || sx0 > xmax) {
                 continue;
             }
             float wt = texelFetch(weights, int(t * pc.sources + s)).x;
-            int xa = clamp(x0, 0, w - 1);
-            int xb = clamp(x0 + 1, 0, w - 1);
+            int c0 = clamp(x0, 0, w - 1);
+            int c1 = clamp(x0 + 1, 0, w - 1);
+            int c2 = clamp(x0 + 2, 0, w - 1);
+            int c3 = clamp(x0 + 3, 0, w - 1);
+            int c4 = clamp(x0 + 4, 0, w - 1);
             int ya = clamp(y0, 0, h - 1);
             int yb = clamp(y0 + 1, 0, h - 1);
             uint image = s * pc.layer_count + k;
-            uint tile = (image * pc.tiles_y + uint(ya / TILE)) * pc.tiles_x + uint(xa / TILE);
-            if (texelFetch(tile_flags, int(tile)).x == 0.0) {
-                precise float wsum0 = wsum + wt;
-                wsum = wsum0;
+            uint row = (image * pc.tiles_y + uint(ya / TILE)) * pc.tiles_x;
+            bool empty = texelFetch(tile_flags, int(row + uint(c0 / TILE))).x == 0.0
+                && texelFetch(tile_flags, int(row + uint(c4 / TILE))).x == 0.0;
+            if (empty) {
+                take_zero(sx0, sy, xmax, ymax, wt, ws0);
+                take_zero(sx1, sy, xmax, ymax, wt, ws1);
+                take_zero(sx2, sy, xmax, ymax, wt, ws2);
+                take_zero(sx3, sy, xmax, ymax, wt, ws3);
                 continue;
             }
             int base = int(image * px);
-            vec4 t00 = texelFetch(layers, base + ya * w + xa);
-            vec4 t10 = texelFetch(layers, base + ya * w + xb);
-            vec4 t01 = texelFetch(layers, base + yb * w + xa);
-            vec4 t11 = texelFetch(layers, base + yb * w + xb);
-            precise vec4 top = t00 + frac.x * (t10 - t00);
-            precise vec4 bot = t01 + frac.x * (t11 - t01);
-            precise vec4 v = top + frac.y * (bot - top);
-            precise vec4 sum2 = sum + wt * v;
-            precise float wsum2 = wsum + wt;
-            sum = sum2;
-            wsum = wsum2;
+            vec4 a0 = fetch(base, c0, ya), a1 = fetch(base, c1, ya), a2 = fetch(base, c2, ya);
+            vec4 a3 = fetch(base, c3, ya), a4 = fetch(base, c4, ya);
+            vec4 b0 = fetch(base, c0, yb), b1 = fetch(base, c1, yb), b2 = fetch(base, c2, yb);
+            vec4 b3 = fetch(base, c3, yb), b4 = fetch(base, c4, yb);
+            take(sx0, sy, xmax, ymax, frac, wt, a0, a1, b0, b1, sum0, ws0);
+            take(sx1, sy, xmax, ymax, frac, wt, a1, a2, b1, b2, sum1, ws1);
+            take(sx2, sy, xmax, ymax, frac, wt, a2, a3, b2, b3, sum2, ws2);
+            take(sx3, sy, xmax, ymax, frac, wt, a3, a4, b3, b4, sum3, ws3);
         }
-        if (wsum > 0.0) {
-            precise float keep = 1.0 - acc.a;
-            precise vec4 acc2 = acc + keep * (sum / wsum);
-            acc = acc2;
-            if (acc.a >= pc.early_termination) {
-                break;
-            }
+        composite(sum0, ws0, acc0, done0);
+        composite(sum1, ws1, acc1, done1);
+        composite(sum2, ws2, acc2, done2);
+        composite(sum3, ws3, acc3, done3);
+        if (done0 && done1 && done2 && done3) {
+            break;
         }
     }
-    out_rgba[(t * pc.height + gid.y) * pc.width + gid.x] = acc;
+    uint o = (t * pc.height + gid.y) * pc.width + px0;
+    out_rgba[o] = acc0;
+    if (px0 + 1u < pc.width) out_rgba[o + 1u] = acc1;
+    if (px0 + 2u < pc.width) out_rgba[o + 2u] = acc2;
+    if (px0 + 3u < pc.width) out_rgba[o + 3u] = acc3;
 }

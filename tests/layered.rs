@@ -12,8 +12,9 @@ use lfsn::layered::{
     layer_tile_flags, reproject, GpuReprojector, LayeredSettings, LayeredSynth, Reprojection,
 };
 use lfsn::render::{
-    inner_views, ClipPlane, GpuRaycaster, MarchSettings, Raycaster, Rig, TransferFunction, CORNERS,
-    MAX_CLIP_PLANES,
+    inner_views, ClipPlane, GpuRaycaster,
+    LayerTermination::{PerLayer, Ray},
+    MarchSettings, Raycaster, Rig, TransferFunction, CORNERS, MAX_CLIP_PLANES,
 };
 use lfsn::scene::Scene;
 use lfsn::volume::{Volume, Window};
@@ -65,7 +66,7 @@ fn layered_render_matches_reference_across_dispatches() {
         shading: Some(Default::default()),
         ..Default::default()
     };
-    for (what, march, layers) in [
+    for (what, march, layers, termination) in [
         ("unshaded, 8 layers", MarchSettings::default(), 8),
         ("shaded, 5 layers", shaded, 5),
         (
@@ -76,16 +77,27 @@ fn layered_render_matches_reference_across_dispatches() {
             },
             3,
         ),
-    ] {
+    ]
+    .map(|(w, m, l)| (w, m, l, PerLayer))
+    .into_iter()
+    .chain([
+        (
+            "ray termination, 6 layers",
+            MarchSettings::default(),
+            6,
+            Ray,
+        ),
+        ("shaded, ray termination, 4 layers", shaded, 4, Ray),
+    ]) {
         let mut rf = Raycaster::reference(volume.clone());
         let (b, pb, _) = rf
-            .render_layers(&rig, &CORNERS, &march, &tf, layers)
+            .render_layers(&rig, &CORNERS, &march, &tf, layers, termination)
             .unwrap();
         for budget in [16384, 7] {
             let mut vk = GpuRaycaster::new(&gpu.device, &volume, None).unwrap();
             vk.set_iteration_budget(budget).unwrap();
             let (a, pa, _) = vk
-                .render_layers(&rig, &CORNERS, &march, &tf, layers)
+                .render_layers(&rig, &CORNERS, &march, &tf, layers, termination)
                 .unwrap();
             assert_eq!(pa, pb, "{what}: the slabs differ");
             assert_close(&format!("{what}, budget {budget}"), diff(&a, &b));
@@ -105,7 +117,8 @@ fn layered_render_matches_reference_across_dispatches() {
 }
 
 /// Compositing a view's layers gives the view back: within float rounding without early
-/// termination, and within 1 - threshold (what the plain ray leaves unmarched) with it.
+/// termination or with ray termination, and within 1 - threshold (what the plain ray leaves
+/// unmarched) with per-layer termination.
 #[test]
 fn recomposited_layers_give_back_the_view() {
     let volume = head_phantom();
@@ -119,10 +132,13 @@ fn recomposited_layers_give_back_the_view() {
             ..Default::default()
         };
         let (plain, _) = rf.render(&rig, &[0, 14], &march, &tf).unwrap();
-        for layers in [1, 4, 16] {
+        for (layers, termination) in [(1, PerLayer), (4, PerLayer), (16, PerLayer), (16, Ray)] {
             let (l, _, _) = rf
-                .render_layers(&rig, &[0, 14], &march, &tf, layers)
+                .render_layers(&rig, &[0, 14], &march, &tf, layers, termination)
                 .unwrap();
+            // Ray termination stops where the plain ray stops, up to the rounding of the
+            // composited alpha at the threshold.
+            let bound = if termination == Ray { 2e-6 } else { bound };
             for v in 0..2 {
                 let back = composite(
                     &l[v * layers as usize * px..(v + 1) * layers as usize * px],
@@ -131,7 +147,7 @@ fn recomposited_layers_give_back_the_view() {
                 let d = diff(&back, &plain[v * px..(v + 1) * px]);
                 assert!(
                     d.max_abs <= bound,
-                    "threshold {ert}, {layers} layers, view {v}: {d:?}"
+                    "threshold {ert}, {layers} layers, {termination:?}, view {v}: {d:?}"
                 );
                 if layers == 1 && ert == 1.0 {
                     assert_eq!(d.identical, 1.0, "one layer is the plain ray: {d:?}");
@@ -165,7 +181,7 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
         for (sources, layers) in [(CORNERS.to_vec(), 6u32), (vec![7, 10, 25, 28, 14], 3)] {
             let march = MarchSettings::default();
             let (l, planes, _) = rf
-                .render_layers(rig, &sources, &march, &tf, layers)
+                .render_layers(rig, &sources, &march, &tf, layers, PerLayer)
                 .unwrap();
             let r = Reprojection::new(rig, &planes, &sources, &all).unwrap();
             let buf =
@@ -485,7 +501,9 @@ fn pixels_no_source_covers_are_transparent() {
     };
     let march = MarchSettings::default();
     let mut rf = Raycaster::reference(volume.clone());
-    let (l, planes, _) = rf.render_layers(&rig, &CORNERS, &march, &tf, 8).unwrap();
+    let (l, planes, _) = rf
+        .render_layers(&rig, &CORNERS, &march, &tf, 8, PerLayer)
+        .unwrap();
     let targets = [2usize, 12, 17, 33];
     let r = Reprojection::new(&rig, &planes, &CORNERS, &targets).unwrap();
     let out = reproject(&r, &l, 1.0);

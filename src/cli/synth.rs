@@ -22,7 +22,7 @@ use crate::net::{
     Storage, Weights,
 };
 use crate::rank::{ranked_images, GpuRanker};
-use crate::render::{inner_views, Raycaster, CORNERS, VIEWS};
+use crate::render::{inner_views, LayerTermination, Raycaster, CORNERS, VIEWS};
 use crate::scene::Scene;
 use crate::volume::DeviceVolume;
 
@@ -45,6 +45,24 @@ pub enum Method {
     Layers,
 }
 
+/// Early termination in layered sources (see `LayerTermination`).
+#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
+pub enum TerminationArg {
+    /// A slab stops at the threshold; the ray goes on into the next slab.
+    PerLayer,
+    /// The ray stops at the threshold, as a plain one; the slabs behind stay empty.
+    Ray,
+}
+
+impl From<TerminationArg> for LayerTermination {
+    fn from(t: TerminationArg) -> Self {
+        match t {
+            TerminationArg::PerLayer => LayerTermination::PerLayer,
+            TerminationArg::Ray => LayerTermination::Ray,
+        }
+    }
+}
+
 #[derive(Args, Debug)]
 pub struct SynthArgs {
     #[arg(long, value_enum, default_value_t = Method::Lfsn)]
@@ -58,6 +76,9 @@ pub struct SynthArgs {
     /// Source views for --method layers: grid indices (row-major, 0..36), comma-separated.
     #[arg(long, value_delimiter = ',', default_values_t = CORNERS.to_vec())]
     sources: Vec<usize>,
+    /// Early termination in the layered sources, for --method layers.
+    #[arg(long, value_enum, default_value_t = TerminationArg::PerLayer)]
+    termination: TerminationArg,
     /// A scene (TOML file or built-in name) whose 4 corners are rendered.
     #[arg(long, conflicts_with = "inputs", required_unless_present = "inputs")]
     scene: Option<String>,
@@ -273,6 +294,7 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
         let settings = LayeredSettings {
             layers: a.layers,
             sources: a.sources.clone(),
+            termination: a.termination.into(),
         };
         let mut synth = LayeredSynth::new(raycaster, device.as_ref())?;
         let out = synth.synthesise(&rig, &scene.march, &scene.tf, &settings, &targets)?;
@@ -285,6 +307,7 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
                 "name": "layers",
                 "layers": a.layers,
                 "sources": a.sources,
+                "termination": LayerTermination::from(a.termination),
                 "planes": out.planes,
             }),
         )

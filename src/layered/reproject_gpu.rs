@@ -14,8 +14,11 @@ use crate::gpu::{
 };
 use crate::kernels::Kernel;
 
-/// Workgroup: a row of 16 pixels by 4 (x fastest, as the ray caster).
-const LOCAL: [u32; 2] = [16, 4];
+/// Workgroup: 8 invocations of 4 pixels across (a subgroup of lavapipe's takes a row of 32
+/// pixels) by 8 rows.
+const LOCAL: [u32; 2] = [8, 8];
+/// Pixels of a row one invocation takes.
+const PIX: u32 = 4;
 
 /// The reprojection kernel's push constants.
 #[repr(C)]
@@ -188,7 +191,7 @@ impl GpuReprojector {
             images as u32,
         ];
         let groups = [
-            r.width.div_ceil(LOCAL[0]),
+            r.width.div_ceil(LOCAL[0] * PIX),
             r.height.div_ceil(LOCAL[1]),
             r.targets.len() as u32,
         ];

@@ -10,7 +10,9 @@ use super::reproject_ref::reproject;
 use super::taps::Reprojection;
 use super::LayeredError;
 use crate::gpu::Device;
-use crate::render::{LayerPlanes, MarchSettings, Raycaster, Rig, TransferFunction, CORNERS};
+use crate::render::{
+    LayerPlanes, LayerTermination, MarchSettings, Raycaster, Rig, TransferFunction, CORNERS,
+};
 
 /// How a light field is synthesised from layers.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -19,6 +21,8 @@ pub struct LayeredSettings {
     pub layers: u32,
     /// The source views (grid indices) that are ray cast in layers.
     pub sources: Vec<usize>,
+    /// Early termination in the sources' layers.
+    pub termination: LayerTermination,
 }
 
 impl Default for LayeredSettings {
@@ -26,6 +30,7 @@ impl Default for LayeredSettings {
         LayeredSettings {
             layers: 16,
             sources: CORNERS.to_vec(),
+            termination: LayerTermination::PerLayer,
         }
     }
 }
@@ -96,10 +101,11 @@ impl LayeredSynth {
         }
         let start = Instant::now();
         let mut t = LayeredTimings::default();
-        let (sources, layers) = (&settings.sources, settings.layers);
+        let (sources, layers, term) = (&settings.sources, settings.layers, settings.termination);
         let flat = match (self.raycaster.gpu(), &mut self.reprojector) {
             (Some(gpu), Some(reprojector)) => {
-                let (planes, g) = gpu.render_layers_on_device(rig, sources, march, tf, layers)?;
+                let (planes, g) =
+                    gpu.render_layers_on_device(rig, sources, march, tf, layers, term)?;
                 t.render_ms = start.elapsed().as_secs_f64() * 1e3;
                 t.raycast_gpu_ms = g.classify_ms + g.raycast_ms;
                 let r = Reprojection::new(rig, &planes, sources, targets)
@@ -115,7 +121,7 @@ impl LayeredSynth {
             _ => {
                 let (l, planes, _) = self
                     .raycaster
-                    .render_layers(rig, sources, march, tf, layers)?;
+                    .render_layers(rig, sources, march, tf, layers, term)?;
                 t.render_ms = start.elapsed().as_secs_f64() * 1e3;
                 let r = Reprojection::new(rig, &planes, sources, targets)
                     .map_err(LayeredError::Invalid)?;

@@ -15,10 +15,24 @@ use crate::volume::CELL_SIZE;
 /// Most layers one render may ask for.
 pub const MAX_LAYERS: u32 = 128;
 
+/// How early termination works in a layered render.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LayerTermination {
+    /// A slab stops when its own alpha reaches the threshold; the march goes on in the next slab,
+    /// so every slab is complete whatever lies in front of it (what other views may see).
+    #[default]
+    PerLayer,
+    /// The ray stops, as a plain one does, when the slabs so far reach the threshold; the slabs
+    /// behind stay empty.
+    Ray,
+}
+
 /// The slabs of one layered render.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct LayerPlanes {
     pub count: u32,
+    pub termination: LayerTermination,
     /// 1 / depth (1/mm) of the near plane (the front face of slab 0).
     pub inv_near: f32,
     /// 1 / depth of the far plane (the back face of the last slab).
@@ -36,6 +50,7 @@ impl LayerPlanes {
         rig: &Rig,
         occupied: OccupiedBox,
         count: u32,
+        termination: LayerTermination,
     ) -> Result<Self, RenderError> {
         if !(1..=MAX_LAYERS).contains(&count) {
             return Err(RenderError::Invalid(format!(
@@ -79,6 +94,7 @@ impl LayerPlanes {
         }
         Ok(LayerPlanes {
             count,
+            termination,
             inv_near: (1.0 / near) as f32,
             inv_far: (1.0 / far) as f32,
         })
@@ -90,6 +106,16 @@ impl LayerPlanes {
         let span = self.inv_near - self.inv_far;
         let n = self.count as f32;
         [self.inv_near, n / span, n, span / n]
+    }
+
+    /// The kernel's `P.layer_control`.
+    pub fn control(&self) -> [u32; 4] {
+        [
+            u32::from(self.termination == LayerTermination::Ray),
+            0,
+            0,
+            0,
+        ]
     }
 
     /// The inverse depth (1/mm) of slab k's middle, where its content is taken to lie when it is

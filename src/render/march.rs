@@ -226,6 +226,8 @@ pub struct RaycastParams {
     pub illum_scale: [f32; 4],
     /// Layered rendering (`LayerPlanes::params`); zero otherwise.
     pub layers: [f32; 4],
+    /// Layered rendering: x = 1 to terminate the ray (not the slab) at the threshold.
+    pub layers_control: [u32; 4],
     pub views: [ViewParams; VIEWS],
 }
 
@@ -354,6 +356,7 @@ impl RaycastParams {
             ],
             illum_scale: [1.0 / illum.factor as f32, 0.0, 0.0, 0.0],
             layers: [0.0; 4],
+            layers_control: [0; 4],
             views: view_params,
         }
     }

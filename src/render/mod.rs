@@ -14,7 +14,7 @@ mod staging;
 mod tf;
 
 pub use illumination::{IllumGrid, IllumParams};
-pub use layers::{LayerPlanes, OccupiedBox, MAX_LAYERS};
+pub use layers::{LayerPlanes, LayerTermination, OccupiedBox, MAX_LAYERS};
 pub use march::{
     ClipPlane, GlobalIllumination, Isosurface, MarchSettings, RaycastParams, Shading, ViewParams,
     VolumeShape, ISO_BISECTIONS, ITERATION_BUDGET, MAX_CLIP_PLANES,

@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use super::illumination::{illum_table, IllumKey, IllumParams};
 use super::illumination_gpu::IlluminationPass;
-use super::layers::{LayerPlanes, OccupiedBox};
+use super::layers::{LayerPlanes, LayerTermination, OccupiedBox};
 use super::march::{MarchSettings, RaycastParams, VolumeShape};
 use super::rig::Rig;
 use super::staging::stage;
@@ -213,13 +213,13 @@ impl GpuRaycaster {
         if self
             .layer_state
             .as_ref()
-            .is_none_or(|b| b.size() < rays * 4)
+            .is_none_or(|b| b.size() < rays * 8)
         {
             self.layer_state = None;
             self.layer_state = Some(Buffer::new(
                 &self.device,
                 "raycast layer state",
-                rays * 4,
+                rays * 8,
                 BufferUsage::Storage,
             )?);
         }
@@ -284,8 +284,10 @@ impl GpuRaycaster {
         march: &MarchSettings,
         tf: &TransferFunction,
         count: u32,
+        termination: LayerTermination,
     ) -> Result<(Vec<[f32; 4]>, LayerPlanes, GpuTimings), RenderError> {
-        let (packed, planes, mut timings) = self.prepare_layers(rig, march, tf, count)?;
+        let (packed, planes, mut timings) =
+            self.prepare_layers(rig, march, tf, count, termination)?;
         let layer_px = u64::from(rig.width) * u64::from(rig.height) * u64::from(count);
         let total = usize::try_from(layer_px * views.len() as u64).unwrap_or(usize::MAX);
         let mut pixels = super::pixel_buffer(total)?;
@@ -308,8 +310,10 @@ impl GpuRaycaster {
         march: &MarchSettings,
         tf: &TransferFunction,
         count: u32,
+        termination: LayerTermination,
     ) -> Result<(LayerPlanes, GpuTimings), RenderError> {
-        let (packed, planes, mut timings) = self.prepare_layers(rig, march, tf, count)?;
+        let (packed, planes, mut timings) =
+            self.prepare_layers(rig, march, tf, count, termination)?;
         if views.len() > self.batch_views(rig, count) {
             return Err(RenderError::Invalid(format!(
                 "{} views of {count} layers of {}x{} do not fit one storage binding ({} bytes): use fewer layers or sources",
@@ -335,12 +339,13 @@ impl GpuRaycaster {
         march: &MarchSettings,
         tf: &TransferFunction,
         count: u32,
+        termination: LayerTermination,
     ) -> Result<(Vec<[u32; 4]>, LayerPlanes, GpuTimings), RenderError> {
         rig.validate().map_err(RenderError::Invalid)?;
         march.validate().map_err(RenderError::Invalid)?;
         let packed = pack_table(&tf.table(march.step_voxels));
         let occupied = self.occupied_box(rig, march, &packed)?;
-        let planes = LayerPlanes::new(self.shape(), rig, occupied, count)?;
+        let planes = LayerPlanes::new(self.shape(), rig, occupied, count, termination)?;
         let layer_bytes = u64::from(rig.width) * u64::from(rig.height) * u64::from(count) * 16;
         if layer_bytes > self.device.caps().max_binding_bytes() {
             return Err(RenderError::Invalid(format!(
@@ -489,6 +494,7 @@ impl GpuRaycaster {
         params.control[0] = self.iteration_budget;
         if let Some(l) = layers {
             params.layers = l.params();
+            params.layers_control = l.control();
         }
         let dv = &self.volume;
 

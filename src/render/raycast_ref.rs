@@ -352,8 +352,10 @@ fn render_pixel(
         return;
     }
     let layered = out.len() > 1;
+    let ray_termination = layered && p.layers_control[0] != 0;
     let n_layers = out.len() as u32;
     let mut cur_k = 0u32;
+    let mut a_front = 0.0f32;
     let mut i = ray.first_sample_at(t_enter);
     // The value of the previous sample, while it can bracket an isosurface crossing.
     let mut prev: Option<f32> = None;
@@ -415,6 +417,7 @@ fn render_pixel(
             let k = ray.layer_of(t, len);
             if k > cur_k {
                 out[cur_k as usize] = acc;
+                a_front += (1.0 - a_front) * acc[3];
                 acc = [0.0; 4];
                 cur_k = k;
             }
@@ -433,7 +436,11 @@ fn render_pixel(
                     acc[2] + w * rgb[2],
                     acc[3] + w,
                 ];
-                if acc[3] >= ert {
+                if ray_termination {
+                    if a_front + (1.0 - a_front) * acc[3] >= ert {
+                        break;
+                    }
+                } else if acc[3] >= ert {
                     if !layered || cur_k + 1 >= n_layers {
                         break;
                     }
@@ -460,7 +467,11 @@ fn render_pixel(
             acc[3] + w,
         ];
         i += 1;
-        if acc[3] >= ert {
+        if ray_termination {
+            if a_front + (1.0 - a_front) * acc[3] >= ert {
+                break;
+            }
+        } else if acc[3] >= ert {
             if !layered || cur_k + 1 >= n_layers {
                 break;
             }

@@ -6,7 +6,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::illumination::{illum_table, illumination_volume, IllumKey, IllumParams};
-use super::layers::LayerPlanes;
+use super::layers::{LayerPlanes, LayerTermination};
 use super::march::{MarchSettings, RaycastParams, VolumeShape};
 use super::raycast_gpu::GpuRaycaster;
 use super::raycast_ref::{occupied_cells, render_view, render_view_layers, RefFrame};
@@ -162,8 +162,9 @@ impl Raycaster {
         march: &MarchSettings,
         tf: &TransferFunction,
         count: u32,
+        termination: LayerTermination,
     ) -> Result<(Vec<[f32; 4]>, LayerPlanes, RenderTimings), RenderError> {
-        let (px, planes, t) = self.render_any(rig, views, march, tf, Some(count))?;
+        let (px, planes, t) = self.render_any(rig, views, march, tf, Some((count, termination)))?;
         Ok((px, planes.expect("layered render returns its planes"), t))
     }
 
@@ -173,7 +174,7 @@ impl Raycaster {
         views: &[usize],
         march: &MarchSettings,
         tf: &TransferFunction,
-        layers: Option<u32>,
+        layers: Option<(u32, LayerTermination)>,
     ) -> Result<AnyRender, RenderError> {
         if views.is_empty() || views.iter().any(|&v| v >= super::rig::VIEWS) {
             return Err(RenderError::Invalid(format!(
@@ -188,8 +189,9 @@ impl Raycaster {
                         let (px, g) = gpu.render(rig, views, march, tf)?;
                         (px, None, g)
                     }
-                    Some(count) => {
-                        let (px, planes, g) = gpu.render_layers(rig, views, march, tf, count)?;
+                    Some((count, termination)) => {
+                        let (px, planes, g) =
+                            gpu.render_layers(rig, views, march, tf, count, termination)?;
                         (px, Some(planes), g)
                     }
                 };
@@ -222,16 +224,18 @@ impl Raycaster {
                 let empty = grid.classify(&table, table_scale(), march.iso.map(|_| params.iso[0]));
                 let classify_ms = c0.elapsed().as_secs_f64() * 1e3;
                 let planes = match layers {
-                    Some(count) => Some(LayerPlanes::new(
+                    Some((count, termination)) => Some(LayerPlanes::new(
                         shape,
                         rig,
                         occupied_cells(&params, &empty),
                         count,
+                        termination,
                     )?),
                     None => None,
                 };
                 if let Some(p) = planes {
                     params.layers = p.params();
+                    params.layers_control = p.control();
                 }
                 let per_view =
                     (rig.width * rig.height) as usize * planes.map_or(1, |p| p.count as usize);
