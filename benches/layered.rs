@@ -4,14 +4,17 @@
 //! layer counts and source sets, and the Pareto front of time against mean PSNR.
 //! `cargo bench --bench layered` (LFSN_BENCH_RUNS timed runs per row, default 3, the median
 //! reported; LFSN_BENCH_SIZES, default "128,256"; LFSN_BENCH_LAYERS, default "4,8,16,32";
-//! LFSN_BENCH_SCENES, default "mni-head,mni-gi").
+//! LFSN_BENCH_SCENES, default "mni-head,mni-gi"; LFSN_BENCH_EFFECTS=1 adds each effect alone;
+//! LFSN_BENCH_CORNERS_ONLY=1 leaves out the 8-source set).
 
 use std::sync::Arc;
 use std::time::Instant;
 
 use lfsn::eval::{psnr, ssim};
 use lfsn::layered::{LayeredSettings, LayeredSynth};
-use lfsn::render::{inner_views, LayerTermination, Raycaster, CORNERS, VIEWS};
+use lfsn::render::{
+    inner_views, LayerTermination, MarchSettings, Raycaster, CORNERS, MAX_CLIP_PLANES, VIEWS,
+};
 use lfsn::scene::Scene;
 
 #[path = "common.rs"]
@@ -24,6 +27,60 @@ fn list<T: std::str::FromStr>(var: &str, default: &str) -> Vec<T> {
         .split(',')
         .filter_map(|s| s.trim().parse().ok())
         .collect()
+}
+
+/// The scene's own settings; with LFSN_BENCH_EFFECTS=1, also none of its effects and each
+/// effect alone, to tell what each one costs in accuracy.
+fn effect_variants(full: &MarchSettings) -> Vec<(String, MarchSettings)> {
+    let mut out = vec![("all of the scene's".to_string(), *full)];
+    if std::env::var("LFSN_BENCH_EFFECTS").is_err() {
+        return out;
+    }
+    let none = MarchSettings {
+        clip: [None; MAX_CLIP_PLANES],
+        shading: None,
+        iso: None,
+        gi: None,
+        ..*full
+    };
+    out.push(("none".into(), none));
+    if full.clip.iter().any(Option::is_some) {
+        out.push((
+            "clipping".into(),
+            MarchSettings {
+                clip: full.clip,
+                ..none
+            },
+        ));
+    }
+    if full.shading.is_some() {
+        out.push((
+            "shading".into(),
+            MarchSettings {
+                shading: full.shading,
+                ..none
+            },
+        ));
+    }
+    if full.iso.is_some() {
+        out.push((
+            "isosurface".into(),
+            MarchSettings {
+                iso: full.iso,
+                ..none
+            },
+        ));
+    }
+    if full.gi.is_some() {
+        out.push((
+            "global illumination".into(),
+            MarchSettings {
+                gi: full.gi,
+                ..none
+            },
+        ));
+    }
+    out
 }
 
 fn main() {
@@ -44,127 +101,124 @@ fn main() {
     for name in &scene_names {
         let scene = Scene::open(name).expect("scene");
         let volume = Arc::new(scene.load_volume().expect("volume"));
-        let mut synth =
-            LayeredSynth::new(Raycaster::vulkan(&device, &volume).unwrap(), Some(&device)).unwrap();
-        for &size in &sizes {
-            let mut rig = scene.rig_for(volume.extent_mm());
-            (rig.width, rig.height) = (size, size);
-            let px = (size * size) as usize;
-            let all: Vec<usize> = (0..VIEWS).collect();
-            let inner: Vec<usize> = inner_views().collect();
-            let rc = synth.raycaster();
-            rc.render(&rig, &CORNERS, &scene.march, &scene.tf)
-                .expect("warm-up");
-            let mut full = Vec::new();
-            let mut truth = Vec::new();
-            for _ in 0..runs {
-                let t = Instant::now();
-                truth = rc.render(&rig, &all, &scene.march, &scene.tf).unwrap().0;
-                full.push(t.elapsed().as_secs_f64() * 1e3);
-            }
-            let full_ms = common::median(full);
-            let mut rows = vec![serde_json::json!({
-                "method": "ray cast all 36 views", "ms": full_ms, "speedup": 1.0,
-            })];
-            let mut configs = Vec::new();
-            for (set_name, sources) in &source_sets {
-                for &layers in &layer_counts {
-                    for termination in [LayerTermination::PerLayer, LayerTermination::Ray] {
-                        configs.push((*set_name, sources.clone(), layers, termination));
-                    }
+        let mut rc = Raycaster::vulkan(&device, &volume).unwrap();
+        let mut synth = LayeredSynth::new(Some(&device)).unwrap();
+        for (effects, march) in effect_variants(&scene.march) {
+            for &size in &sizes {
+                let mut rig = scene.rig_for(volume.extent_mm());
+                (rig.width, rig.height) = (size, size);
+                let px = (size * size) as usize;
+                let all: Vec<usize> = (0..VIEWS).collect();
+                let inner: Vec<usize> = inner_views().collect();
+                rc.render(&rig, &CORNERS, &march, &scene.tf)
+                    .expect("warm-up");
+                let mut full = Vec::new();
+                let mut truth = Vec::new();
+                for _ in 0..runs {
+                    let t = Instant::now();
+                    truth = rc.render(&rig, &all, &march, &scene.tf).unwrap().0;
+                    full.push(t.elapsed().as_secs_f64() * 1e3);
                 }
-            }
-            {
-                for (set_name, sources, layers, termination) in configs {
-                    let settings = LayeredSettings {
-                        layers,
-                        sources: sources.clone(),
-                        termination,
-                    };
-                    let mut times = Vec::new();
-                    let mut render = Vec::new();
-                    let mut reproject = Vec::new();
-                    let mut kernels = Vec::new();
-                    let mut out = None;
-                    for run in 0..=runs {
-                        let t = Instant::now();
-                        let o = match synth.synthesise(
-                            &rig,
-                            &scene.march,
-                            &scene.tf,
-                            &settings,
-                            &inner,
-                        ) {
-                            Ok(o) => o,
-                            Err(e) => {
-                                eprintln!("{name} {size} {set_name} {layers}: {e}");
-                                break;
-                            }
-                        };
-                        // The first run is a warm-up: it builds the layered pipelines.
-                        if run > 0 {
-                            times.push(t.elapsed().as_secs_f64() * 1e3);
-                            render.push(o.timings.render_ms);
-                            reproject.push(o.timings.reproject_ms);
-                            kernels.push(o.timings);
+                let full_ms = common::median(full);
+                let mut rows = vec![serde_json::json!({
+                    "method": "ray cast all 36 views", "ms": full_ms, "speedup": 1.0,
+                })];
+                let mut configs = Vec::new();
+                let only_corners = std::env::var("LFSN_BENCH_CORNERS_ONLY").is_ok();
+                for (set_name, sources) in source_sets.iter().take(if only_corners { 1 } else { 2 })
+                {
+                    for &layers in &layer_counts {
+                        for termination in [LayerTermination::PerLayer, LayerTermination::Ray] {
+                            configs.push((*set_name, sources.clone(), layers, termination));
                         }
-                        out = Some(o);
                     }
-                    let Some(out) = out.filter(|_| !times.is_empty()) else {
-                        continue;
-                    };
-                    let (mut sum_p, mut worst, mut sum_s) = (0.0, f64::INFINITY, 0.0);
-                    // Views that are sources are not synthesised: only the others are scored.
-                    let scored: Vec<(&usize, &Vec<[f32; 4]>)> = inner
-                        .iter()
-                        .zip(&out.views)
-                        .filter(|(v, _)| !sources.contains(v))
-                        .collect();
-                    for &(v, img) in &scored {
-                        let want = &truth[v * px..(v + 1) * px];
-                        let p = psnr(img, want).min(100.0);
-                        sum_p += p;
-                        worst = f64::min(worst, p);
-                        sum_s += ssim(img, want, size as usize, size as usize).unwrap_or(0.0);
-                    }
-                    let ms = common::median(times);
-                    let row = serde_json::json!({
-                        "method": format!("layers, {set_name}"), "layers": layers, "sources": sources,
-                        "ms": ms, "render_ms": common::median(render), "reproject_ms": common::median(reproject),
-                        "device_ms": kernels.last().map(|k| serde_json::json!({
-                            "layered_raycast": k.raycast_gpu_ms, "tiles": k.tiles_gpu_ms, "reproject": k.reproject_gpu_ms,
-                        })),
-                        "speedup": full_ms / ms,
-                        "psnr_db_mean": sum_p / scored.len() as f64, "psnr_db_worst": worst,
-                        "ssim_mean": sum_s / scored.len() as f64, "views_scored": scored.len(),
-                        "termination": termination,
-                    });
-                    eprintln!("{name} {size}: {row}");
-                    rows.push(row);
                 }
-            }
-            // Pareto front: no other row is both faster and more accurate.
-            let front: Vec<usize> = (1..rows.len())
-                .filter(|&i| {
-                    let (t, q) = (
-                        rows[i]["ms"].as_f64().unwrap(),
-                        rows[i]["psnr_db_mean"].as_f64().unwrap(),
-                    );
-                    !(1..rows.len()).any(|j| {
-                        let (tj, qj) = (
-                            rows[j]["ms"].as_f64().unwrap(),
-                            rows[j]["psnr_db_mean"].as_f64().unwrap(),
+                {
+                    for (set_name, sources, layers, termination) in configs {
+                        let settings = LayeredSettings {
+                            layers,
+                            sources: sources.clone(),
+                            termination,
+                        };
+                        let mut times = Vec::new();
+                        let mut render = Vec::new();
+                        let mut reproject = Vec::new();
+                        let mut kernels = Vec::new();
+                        let mut out = None;
+                        for run in 0..=runs {
+                            let t = Instant::now();
+                            let o = match synth
+                                .synthesise(&mut rc, &rig, &march, &scene.tf, &settings, &inner)
+                            {
+                                Ok(o) => o,
+                                Err(e) => {
+                                    eprintln!("{name} {size} {set_name} {layers}: {e}");
+                                    break;
+                                }
+                            };
+                            // The first run is a warm-up: it builds the layered pipelines.
+                            if run > 0 {
+                                times.push(t.elapsed().as_secs_f64() * 1e3);
+                                render.push(o.timings.render_ms);
+                                reproject.push(o.timings.reproject_ms);
+                                kernels.push(o.timings);
+                            }
+                            out = Some(o);
+                        }
+                        let Some(out) = out.filter(|_| !times.is_empty()) else {
+                            continue;
+                        };
+                        let (mut sum_p, mut worst, mut sum_s) = (0.0, f64::INFINITY, 0.0);
+                        // Views that are sources are not synthesised: only the others are scored.
+                        let scored: Vec<(&usize, &Vec<[f32; 4]>)> = inner
+                            .iter()
+                            .zip(&out.views)
+                            .filter(|(v, _)| !sources.contains(v))
+                            .collect();
+                        for &(v, img) in &scored {
+                            let want = &truth[v * px..(v + 1) * px];
+                            let p = psnr(img, want).min(100.0);
+                            sum_p += p;
+                            worst = f64::min(worst, p);
+                            sum_s += ssim(img, want, size as usize, size as usize).unwrap_or(0.0);
+                        }
+                        let ms = common::median(times);
+                        let row = serde_json::json!({
+                            "method": format!("layers, {set_name}"), "layers": layers, "sources": sources,
+                            "ms": ms, "render_ms": common::median(render), "reproject_ms": common::median(reproject),
+                            "device_ms": kernels.last().map(|k| serde_json::json!({
+                                "layered_raycast": k.raycast_gpu_ms, "tiles": k.tiles_gpu_ms, "reproject": k.reproject_gpu_ms,
+                            })),
+                            "speedup": full_ms / ms,
+                            "psnr_db_mean": sum_p / scored.len() as f64, "psnr_db_worst": worst,
+                            "ssim_mean": sum_s / scored.len() as f64, "views_scored": scored.len(),
+                            "termination": termination,
+                        });
+                        eprintln!("{name} {size} ({effects}): {row}");
+                        rows.push(row);
+                    }
+                }
+                // Pareto front: no other row is both faster and more accurate.
+                let front: Vec<usize> = (1..rows.len())
+                    .filter(|&i| {
+                        let (t, q) = (
+                            rows[i]["ms"].as_f64().unwrap(),
+                            rows[i]["psnr_db_mean"].as_f64().unwrap(),
                         );
-                        j != i && tj <= t && qj >= q && (tj < t || qj > q)
+                        !(1..rows.len()).any(|j| {
+                            let (tj, qj) = (
+                                rows[j]["ms"].as_f64().unwrap(),
+                                rows[j]["psnr_db_mean"].as_f64().unwrap(),
+                            );
+                            j != i && tj <= t && qj >= q && (tj < t || qj > q)
+                        })
                     })
-                })
-                .collect();
-            for i in front {
-                rows[i]["pareto"] = serde_json::json!(true);
+                    .collect();
+                for i in front {
+                    rows[i]["pareto"] = serde_json::json!(true);
+                }
+                scenes.push(serde_json::json!({ "scene": name, "effects": effects, "size": size, "runs": runs, "results": rows }));
             }
-            scenes.push(
-                serde_json::json!({ "scene": name, "size": size, "runs": runs, "results": rows }),
-            );
         }
     }
     let report =

@@ -1,6 +1,7 @@
-//! What a light field costs (issue 7, the paper's Table 4 on our scenes): per light field on this
+//! What a light field costs (the paper's Table 4 on our scenes): per light field on this
 //! device, in one run, ray casting all 36 views against the 4 corners plus synthesis (each
-//! variant and precision) and against the 4 corners plus bilinear blending; mean and standard
+//! variant and precision), against the 4 corners plus bilinear blending, and against layered
+//! synthesis; mean and standard
 //! deviation over test placements, and the speed-up ratios. Network times do not depend on the
 //! weights' values, so He-initialised weights stand in for trained ones here.
 //! `cargo bench --bench realtime` (LFSN_BENCH_RUNS placements per scene, default 4;
@@ -11,6 +12,7 @@ use std::time::Instant;
 
 use lfsn::dataset::camera_placement;
 use lfsn::eval::bilinear_view;
+use lfsn::layered::{LayeredSettings, LayeredSynth};
 use lfsn::net::{prepare_corners, GpuNet, Graph, Model, Precision, Weights};
 use lfsn::rank::ranked_images;
 use lfsn::render::{inner_views, Raycaster, CORNERS, VIEWS};
@@ -81,6 +83,32 @@ fn main() {
             serde_json::json!({ "method": "ray cast all 36 views", "ms_mean": full_m, "ms_std": full_s, "speedup": 1.0 }),
             serde_json::json!({ "method": "4 corners + bilinear blending", "ms_mean": c_m + b_m, "ms_std": b_s, "speedup": full_m / (c_m + b_m) }),
         ];
+        // Layered synthesis (default settings) of the 32 inner views at the same placements,
+        // after a warm-up that builds its pipelines.
+        let mut layered = LayeredSynth::new(Some(&device)).unwrap();
+        let settings = LayeredSettings::default();
+        let inner: Vec<usize> = inner_views().collect();
+        layered
+            .synthesise(&mut rc, &rig, &scene.march, &scene.tf, &settings, &inner)
+            .unwrap();
+        let mut layered_ms = Vec::new();
+        for i in 0..poses {
+            let p = camera_placement(7, i, framing);
+            let mut r = rig.clone();
+            r.azimuth_deg = p.azimuth_deg;
+            r.elevation_deg = p.elevation_deg;
+            r.distance = p.distance_mm;
+            let t = Instant::now();
+            layered
+                .synthesise(&mut rc, &r, &scene.march, &scene.tf, &settings, &inner)
+                .unwrap();
+            layered_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        let (l_m, l_s) = mean_std(&layered_ms);
+        rows.push(serde_json::json!({
+            "method": format!("4 corners in {} layers + reprojection ({:?} termination)", settings.layers, settings.termination),
+            "ms_mean": l_m, "ms_std": l_s, "speedup": full_m / l_m,
+        }));
         let mut rank = scene.rank;
         rank.size = size as usize;
         for model in [Model::Direct, Model::Orvi, Model::Ervi] {

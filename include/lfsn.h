@@ -134,6 +134,16 @@ enum LfsnStatus lfsn_estimate_memory(const char *scene, const char *weights, uin
 enum LfsnStatus lfsn_engine_load_weights(struct LfsnEngine *engine, const char *path);
 
 /**
+ * Chooses layered synthesis: frames are then made from the 4 corners ray cast in `layers`
+ * depth layers (1..=128) and reprojected into every view; 0 goes back to the network (or to ray
+ * casting every view when no weights are loaded).
+ *
+ * # Safety
+ * `engine` is a live handle.
+ */
+enum LfsnStatus lfsn_engine_set_layers(struct LfsnEngine *engine, uint32_t layers);
+
+/**
  * Moves the camera rig: azimuth and elevation in degrees, distance in mm.
  *
  * # Safety

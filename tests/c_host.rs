@@ -123,6 +123,13 @@ fn c_host_renders_and_synthesises() {
     );
     assert!(stdout.contains("frame 32x32, 147456 floats"), "{stdout}");
     assert!(stdout.contains("validation messages: 0"), "{stdout}");
+    let corner_diff: f64 = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("layered: corner differs by "))
+        .and_then(|l| l.split(',').next())
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no layered line: {stdout}"));
+    assert!(corner_diff <= 1e-5, "layered corner differs by {corner_diff}: {stdout}");
 
     // The same frame from the Rust API.
     let mut engine = lfsn::engine::Engine::new(lfsn::engine::EngineConfig {

@@ -227,17 +227,15 @@ fn inner_psnr(
     let targets: Vec<usize> = inner_views().collect();
     let mut truth = Raycaster::vulkan(&gpu.device, volume).unwrap();
     let (want, _) = truth.render(rig, &targets, march, tf).unwrap();
-    let mut synth = LayeredSynth::new(
-        Raycaster::vulkan(&gpu.device, volume).unwrap(),
-        Some(&gpu.device),
-    )
-    .unwrap();
+    let mut rc = Raycaster::vulkan(&gpu.device, volume).unwrap();
+    let mut synth = LayeredSynth::new(Some(&gpu.device)).unwrap();
     let settings = LayeredSettings {
         layers,
+        termination: PerLayer,
         ..Default::default()
     };
     let got = synth
-        .synthesise(rig, march, tf, &settings, &targets)
+        .synthesise(&mut rc, rig, march, tf, &settings, &targets)
         .unwrap();
     let px = (rig.width * rig.height) as usize;
     let scores: Vec<f64> = got
@@ -250,7 +248,7 @@ fn inner_psnr(
     (mean, scores.iter().cloned().fold(f64::INFINITY, f64::min))
 }
 
-/// Accuracy floors at 64 x 64, 16 layers, set from measurement with a margin of 1.5 dB
+/// Accuracy floors at 64 x 64, 16 layers with per-layer termination, set from measurement with a margin of 1.5 dB
 /// (measured: phantom-head 28.31 / 27.02 dB mean / worst, mni-head 31.76 / 29.97, mni-gi
 /// 26.88 / 25.36). At this size the views alias the volume and resampling dominates the error.
 #[test]
@@ -314,13 +312,17 @@ fn one_voxel_sphere_lands_at_its_ray_cast_place() {
         .unwrap()
         .render(&rig, &targets, &march, &tf)
         .unwrap();
-    let mut synth = LayeredSynth::new(
-        Raycaster::vulkan(&gpu.device, &volume).unwrap(),
-        Some(&gpu.device),
-    )
-    .unwrap();
+    let mut rc = Raycaster::vulkan(&gpu.device, &volume).unwrap();
+    let mut synth = LayeredSynth::new(Some(&gpu.device)).unwrap();
     let got = synth
-        .synthesise(&rig, &march, &tf, &LayeredSettings::default(), &targets)
+        .synthesise(
+            &mut rc,
+            &rig,
+            &march,
+            &tf,
+            &LayeredSettings::default(),
+            &targets,
+        )
         .unwrap();
     let px = (rig.width * rig.height) as usize;
     let centroid = |img: &[[f32; 4]]| {
@@ -398,13 +400,20 @@ fn empty_scenes_synthesise_transparent_views() {
     for (what, volume, march, tf) in cases {
         let rig = Rig::framing(volume.extent_mm(), 24);
         for device in [Some(&gpu.device), None] {
-            let rc = match device {
+            let mut rc = match device {
                 Some(d) => Raycaster::vulkan(d, &volume).unwrap(),
                 None => Raycaster::reference(volume.clone()),
             };
-            let mut synth = LayeredSynth::new(rc, device).unwrap();
+            let mut synth = LayeredSynth::new(device).unwrap();
             let out = synth
-                .synthesise(&rig, &march, &tf, &LayeredSettings::default(), &all)
+                .synthesise(
+                    &mut rc,
+                    &rig,
+                    &march,
+                    &tf,
+                    &LayeredSettings::default(),
+                    &all,
+                )
                 .unwrap_or_else(|e| panic!("{what}: {e}"));
             assert!(
                 out.views.iter().flatten().all(|p| *p == [0.0; 4]),
@@ -462,17 +471,22 @@ fn layer_counts_convergence_and_cameras_inside() {
         distance: 1.0,
         ..base
     };
-    let mut synth = LayeredSynth::new(
-        Raycaster::vulkan(&gpu.device, &volume).unwrap(),
-        Some(&gpu.device),
-    )
-    .unwrap();
+    let mut rc = Raycaster::vulkan(&gpu.device, &volume).unwrap();
+    let mut synth = LayeredSynth::new(Some(&gpu.device)).unwrap();
     let err = synth
-        .synthesise(&inside, &march, &tf, &LayeredSettings::default(), &[14])
+        .synthesise(
+            &mut rc,
+            &inside,
+            &march,
+            &tf,
+            &LayeredSettings::default(),
+            &[14],
+        )
         .expect_err("a camera inside the volume is an error");
     assert!(err.to_string().contains("cuts the volume"), "{err}");
     let err = synth
         .synthesise(
+            &mut rc,
             &base,
             &march,
             &tf,

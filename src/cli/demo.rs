@@ -14,6 +14,7 @@ use super::tradeoff::{named_weights, sweep_and_write};
 use super::{open_device, print_json, CliError};
 use crate::eval::{bilinear_view, MetricSums, ViewMetrics};
 use crate::fsio::atomic_write;
+use crate::layered::{LayeredSettings, LayeredSynth};
 use crate::lightfield::LightField;
 use crate::net::{
     fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision,
@@ -25,6 +26,8 @@ use crate::tradeoff::Sweep;
 
 /// The size the shipped phantom model was trained at.
 pub const DEMO_SIZE: u32 = 64;
+/// Depth layers of the demo's layered synthesis.
+const DEMO_LAYERS: u32 = 8;
 /// The shipped model, relative to the repository.
 pub const DEMO_MODEL: &str = "models/phantom-head-direct.safetensors";
 
@@ -190,6 +193,21 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
     }
     let (psnr, ssim) = score(&views, &truth, size)?;
     let (bil_psnr, bil_ssim) = score(&blended, &truth, size)?;
+    // Layered synthesis from the same corners' layers, after a warm-up run.
+    let settings = LayeredSettings {
+        layers: DEMO_LAYERS,
+        ..Default::default()
+    };
+    let inner: Vec<usize> = inner_views().collect();
+    let mut layered = LayeredSynth::new(device.as_ref())?;
+    layered.synthesise(&mut rc, &rig, &scene.march, &scene.tf, &settings, &inner)?;
+    let out = layered.synthesise(&mut rc, &rig, &scene.march, &scene.tf, &settings, &inner)?;
+    let layers_ms = out.timings.total_ms;
+    let mut layer_views = views.clone();
+    for (img, &v) in out.views.into_iter().zip(&inner) {
+        layer_views[v] = img;
+    }
+    let (lay_psnr, lay_ssim) = score(&layer_views, &truth, size)?;
 
     std::fs::create_dir_all(&a.out)
         .map_err(|e| CliError::Usage(format!("{}: {e}", a.out.display())))?;
@@ -197,6 +215,11 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
     let lf = LightField::from_views(DEMO_SIZE, DEMO_SIZE, &all, &flat);
     let meta = serde_json::json!({ "scene": scene.name, "weights": weights_path, "corners": CORNERS, "synthesised": inner_views().collect::<Vec<_>>() });
     lf.write_dir(&a.out.join("lightfield"), &meta)?;
+    let layers_lf = LightField::from_views(DEMO_SIZE, DEMO_SIZE, &all, &layer_views.concat());
+    layers_lf.write_dir(
+        &a.out.join("layers"),
+        &serde_json::json!({ "scene": scene.name, "method": "layers", "settings": settings }),
+    )?;
     let truth_lf = LightField::from_views(DEMO_SIZE, DEMO_SIZE, &all, &full);
     truth_lf.write_dir(
         &a.out.join("raycast"),
@@ -205,6 +228,7 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
     for (name, src) in [
         ("mosaic.png", a.out.join("lightfield/mosaic.png")),
         ("raycast_mosaic.png", a.out.join("raycast/mosaic.png")),
+        ("layers_mosaic.png", a.out.join("layers/mosaic.png")),
     ] {
         let bytes =
             std::fs::read(&src).map_err(|e| CliError::Usage(format!("{}: {e}", src.display())))?;
@@ -232,6 +256,8 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
         "ms": { "ray_cast_36": full_ms, "ray_cast_4_corners": corners_ms, "synthesis": synth_ms },
         "synthesis": { "psnr_db": psnr, "ssim": ssim },
         "bilinear_blending": { "psnr_db": bil_psnr, "ssim": bil_ssim },
+        "layers": { "layers": DEMO_LAYERS, "psnr_db": lay_psnr, "ssim": lay_ssim, "ms": layers_ms,
+                    "speedup_over_ray_casting": full_ms / layers_ms },
         "speedup_over_ray_casting": speedup,
         "tradeoff_points": points.len(), "out": a.out, "total_s": started.elapsed().as_secs_f64(),
     });
@@ -267,7 +293,11 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
         println!("  corners + synthesis is {speedup:.2}x the speed of ray casting all 36");
         println!("  synthesised views: PSNR {psnr:.2} dB, SSIM {ssim:.4}");
         println!("  bilinear blending: PSNR {bil_psnr:.2} dB, SSIM {bil_ssim:.4}");
-        println!("  wrote {}/: lightfield/, mosaic.png, raycast_mosaic.png, error.png, tradeoff.png/.csv/.md, summary.json ({:.0} s)", a.out.display(), started.elapsed().as_secs_f64());
+        println!(
+            "  layered synthesis ({DEMO_LAYERS} layers from the corners): PSNR {lay_psnr:.2} dB, SSIM {lay_ssim:.4}, {layers_ms:.1} ms ({:.2}x ray casting all 36)",
+            full_ms / layers_ms
+        );
+        println!("  wrote {}/: lightfield/, layers/, mosaic.png, raycast_mosaic.png, layers_mosaic.png, error.png, tradeoff.png/.csv/.md, summary.json ({:.0} s)", a.out.display(), started.elapsed().as_secs_f64());
     }
     Ok(())
 }

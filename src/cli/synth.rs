@@ -71,13 +71,13 @@ pub struct SynthArgs {
     #[arg(long, required_if_eq("method", "lfsn"))]
     weights: Option<PathBuf>,
     /// Depth layers per source view, for --method layers (1..=128).
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = 8)]
     layers: u32,
     /// Source views for --method layers: grid indices (row-major, 0..36), comma-separated.
     #[arg(long, value_delimiter = ',', default_values_t = CORNERS.to_vec())]
     sources: Vec<usize>,
     /// Early termination in the layered sources, for --method layers.
-    #[arg(long, value_enum, default_value_t = TerminationArg::PerLayer)]
+    #[arg(long, value_enum, default_value_t = TerminationArg::Ray)]
     termination: TerminationArg,
     /// A scene (TOML file or built-in name) whose 4 corners are rendered.
     #[arg(long, conflicts_with = "inputs", required_unless_present = "inputs")]
@@ -279,7 +279,7 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
     let scene = Scene::open(spec)?;
     let volume = Arc::new(scene.load_volume()?);
     let rig = scene.rig_for(volume.extent_mm());
-    let raycaster = match &device {
+    let mut raycaster = match &device {
         Some(d) => Raycaster::vulkan(d, &volume)?,
         None => Raycaster::reference(volume.clone()),
     };
@@ -296,8 +296,15 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
             sources: a.sources.clone(),
             termination: a.termination.into(),
         };
-        let mut synth = LayeredSynth::new(raycaster, device.as_ref())?;
-        let out = synth.synthesise(&rig, &scene.march, &scene.tf, &settings, &targets)?;
+        let mut synth = LayeredSynth::new(device.as_ref())?;
+        let out = synth.synthesise(
+            &mut raycaster,
+            &rig,
+            &scene.march,
+            &scene.tf,
+            &settings,
+            &targets,
+        )?;
         for (i, v) in out.views.into_iter().enumerate() {
             lf.views[i] = Some(v);
         }
@@ -312,7 +319,6 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
             }),
         )
     } else {
-        let mut raycaster = raycaster;
         let t0 = Instant::now();
         let (pixels, _) = raycaster.render(&rig, &CORNERS, &scene.march, &scene.tf)?;
         let render_ms = t0.elapsed().as_secs_f64() * 1e3;

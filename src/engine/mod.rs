@@ -13,6 +13,7 @@ use std::time::Instant;
 pub use memory::MemoryEstimate;
 
 use crate::gpu::{Device, DevicePreference, Instance, Validation};
+use crate::layered::{LayeredSettings, LayeredSynth};
 use crate::net::{
     finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision, Storage, Weights,
 };
@@ -45,6 +46,16 @@ impl From<crate::render::RenderError> for EngineError {
         match e {
             crate::render::RenderError::Invalid(m) => EngineError::InvalidArgument(m),
             other => EngineError::Device(other.to_string()),
+        }
+    }
+}
+
+impl From<crate::layered::LayeredError> for EngineError {
+    fn from(e: crate::layered::LayeredError) -> Self {
+        match e {
+            crate::layered::LayeredError::Invalid(m) => EngineError::InvalidArgument(m),
+            crate::layered::LayeredError::Render(r) => r.into(),
+            crate::layered::LayeredError::Gpu(g) => g.into(),
         }
     }
 }
@@ -116,6 +127,8 @@ pub struct Engine {
     loaded: Option<Loaded>,
     weights: Option<Weights>,
     net: Option<GpuNet>,
+    /// Layered synthesis, when the host chose it: it takes precedence over the network.
+    layered: Option<(LayeredSynth, LayeredSettings)>,
 }
 
 impl Engine {
@@ -151,6 +164,7 @@ impl Engine {
             loaded: None,
             weights: None,
             net: None,
+            layered: None,
         })
     }
 
@@ -244,6 +258,29 @@ impl Engine {
         Ok(())
     }
 
+    /// Synthesise frames by layered reprojection from the 4 corners in `layers` depth layers
+    /// (1..=128; the sources' own views are their layers composited), or with None go back to
+    /// the network (or ray casting every view when no weights are loaded).
+    pub fn set_layered(&mut self, layers: Option<u32>) -> Result<(), EngineError> {
+        self.layered = match layers {
+            None => None,
+            Some(n) if !(1..=crate::render::MAX_LAYERS).contains(&n) => {
+                return Err(EngineError::InvalidArgument(format!(
+                    "layer count {n} must be 1..={}",
+                    crate::render::MAX_LAYERS
+                )))
+            }
+            Some(n) => Some((
+                LayeredSynth::new(self.device.as_ref())?,
+                LayeredSettings {
+                    layers: n,
+                    ..Default::default()
+                },
+            )),
+        };
+        Ok(())
+    }
+
     /// The device memory the loaded scene and weights need (None before a scene is loaded).
     pub fn memory_estimate(&self) -> Option<MemoryEstimate> {
         self.loaded
@@ -325,6 +362,25 @@ impl Engine {
             let (w, h) = self.frame_size()?;
             (w * h) as usize
         };
+        if let Some((synth, settings)) = &mut self.layered {
+            let l = self.loaded.as_mut().unwrap();
+            let all: Vec<usize> = (0..VIEWS).collect();
+            let lv = synth.synthesise(
+                &mut l.raycaster,
+                &l.rig,
+                &l.scene.march,
+                &l.scene.tf,
+                settings,
+                &all,
+            )?;
+            for (v, view) in lv.views.iter().enumerate() {
+                out[v * px * 4..(v + 1) * px * 4].copy_from_slice(bytemuck::cast_slice(view));
+            }
+            t.render_ms = lv.timings.render_ms;
+            t.synth_ms = lv.timings.reproject_ms;
+            t.total_ms = start.elapsed().as_secs_f64() * 1e3;
+            return Ok(t);
+        }
         if self.weights.is_none() {
             let l = self.loaded.as_mut().unwrap();
             let all: Vec<usize> = (0..VIEWS).collect();

@@ -275,6 +275,24 @@ pub unsafe extern "C" fn lfsn_engine_load_weights(
     })
 }
 
+/// Chooses layered synthesis: frames are then made from the 4 corners ray cast in `layers`
+/// depth layers (1..=128) and reprojected into every view; 0 goes back to the network (or to ray
+/// casting every view when no weights are loaded).
+///
+/// # Safety
+/// `engine` is a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_set_layers(
+    engine: *mut LfsnEngine,
+    layers: u32,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine)? };
+        e.set_layered((layers > 0).then_some(layers))
+    })
+}
+
 /// Moves the camera rig: azimuth and elevation in degrees, distance in mm.
 ///
 /// # Safety

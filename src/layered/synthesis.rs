@@ -14,7 +14,9 @@ use crate::render::{
     LayerPlanes, LayerTermination, MarchSettings, Raycaster, Rig, TransferFunction, CORNERS,
 };
 
-/// How a light field is synthesised from layers.
+/// How a light field is synthesised from layers. The defaults (8 layers from the 4 corners, ray
+/// termination) are the cheapest settings within 0.5 dB of the best measured on the 6 x 6 rig
+/// (docs/layered.md).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LayeredSettings {
     /// Depth layers per source view.
@@ -28,9 +30,9 @@ pub struct LayeredSettings {
 impl Default for LayeredSettings {
     fn default() -> Self {
         LayeredSettings {
-            layers: 16,
+            layers: 8,
             sources: CORNERS.to_vec(),
-            termination: LayerTermination::PerLayer,
+            termination: LayerTermination::Ray,
         }
     }
 }
@@ -60,34 +62,25 @@ pub struct LayeredViews {
     pub timings: LayeredTimings,
 }
 
-/// A ray caster and a reprojector on the same backend.
+/// The reprojector of layered synthesis; the ray caster is the caller's.
 pub struct LayeredSynth {
-    raycaster: Raycaster,
     reprojector: Option<GpuReprojector>,
 }
 
 impl LayeredSynth {
-    /// Layered synthesis with `raycaster`; the reprojection runs on `device` when given, else on
-    /// the reference.
-    pub fn new(raycaster: Raycaster, device: Option<&Arc<Device>>) -> Result<Self, LayeredError> {
-        let reprojector = match (&raycaster, device) {
-            (Raycaster::Vulkan(_), Some(d)) => Some(GpuReprojector::new(d)?),
-            _ => None,
-        };
+    /// Layered synthesis reprojecting on `device` when given (with a Vulkan ray caster the
+    /// layers then stay on the device), else on the reference.
+    pub fn new(device: Option<&Arc<Device>>) -> Result<Self, LayeredError> {
         Ok(LayeredSynth {
-            raycaster,
-            reprojector,
+            reprojector: device.map(GpuReprojector::new).transpose()?,
         })
-    }
-
-    pub fn raycaster(&mut self) -> &mut Raycaster {
-        &mut self.raycaster
     }
 
     /// The views `targets` of `rig`, from `settings.sources` ray cast in `settings.layers`
     /// layers. A target that is a source is its own layers composited.
     pub fn synthesise(
         &mut self,
+        raycaster: &mut Raycaster,
         rig: &Rig,
         march: &MarchSettings,
         tf: &TransferFunction,
@@ -102,7 +95,7 @@ impl LayeredSynth {
         let start = Instant::now();
         let mut t = LayeredTimings::default();
         let (sources, layers, term) = (&settings.sources, settings.layers, settings.termination);
-        let flat = match (self.raycaster.gpu(), &mut self.reprojector) {
+        let flat = match (raycaster.gpu(), &mut self.reprojector) {
             (Some(gpu), Some(reprojector)) => {
                 let (planes, g) =
                     gpu.render_layers_on_device(rig, sources, march, tf, layers, term)?;
@@ -119,9 +112,8 @@ impl LayeredSynth {
                 (views, planes)
             }
             _ => {
-                let (l, planes, _) = self
-                    .raycaster
-                    .render_layers(rig, sources, march, tf, layers, term)?;
+                let (l, planes, _) =
+                    raycaster.render_layers(rig, sources, march, tf, layers, term)?;
                 t.render_ms = start.elapsed().as_secs_f64() * 1e3;
                 let r = Reprojection::new(rig, &planes, sources, targets)
                     .map_err(LayeredError::Invalid)?;

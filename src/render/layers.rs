@@ -21,10 +21,10 @@ pub const MAX_LAYERS: u32 = 128;
 pub enum LayerTermination {
     /// A slab stops when its own alpha reaches the threshold; the march goes on in the next slab,
     /// so every slab is complete whatever lies in front of it (what other views may see).
-    #[default]
     PerLayer,
     /// The ray stops, as a plain one does, when the slabs so far reach the threshold; the slabs
     /// behind stay empty.
+    #[default]
     Ray,
 }
 

@@ -6,6 +6,7 @@
  * 36 views are ray cast). Prints the frame size, the memory estimate and the mean alpha of the
  * corner and of a synthesised view; with OUT, writes the raw frame (36 x H x W x RGBA f32).
  * Also checks that bad calls fail cleanly. Exit status 0 on success. */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -95,6 +96,24 @@ int main(int argc, char **argv) {
         if (!f || fwrite(frame, sizeof(float), floats, f) != floats) return 1;
         fclose(f);
     }
+    /* Layered synthesis: a bad layer count is reported; with 8 layers a corner is its own layers
+     * composited, which gives the ray-cast corner back up to float rounding. */
+    if (lfsn_engine_set_layers(engine, 100000) != LFSN_STATUS_INVALID_ARGUMENT) {
+        fprintf(stderr, "host: a bad layer count was not reported\n");
+        return 1;
+    }
+    float *layered = malloc(floats * sizeof(float));
+    if (!layered) return 1;
+    if ((s = lfsn_engine_set_layers(engine, 8)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_layers", s);
+    if ((s = lfsn_engine_render(engine, layered, floats)) != LFSN_STATUS_OK) return fail("lfsn_engine_render (layers)", s);
+    double corner_diff = 0.0;
+    for (size_t i = 0; i < 4 * pixels; ++i) {
+        double d = fabs((double)layered[i] - (double)frame[i]);
+        if (d > corner_diff) corner_diff = d;
+    }
+    printf("layered: corner differs by %.3e, mean alpha view 1 %.6f\n", corner_diff, mean_alpha(layered + 4 * pixels, pixels));
+    if ((s = lfsn_engine_set_layers(engine, 0)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_layers (off)", s);
+    free(layered);
     uint32_t messages = 0;
     if ((s = lfsn_engine_validation_messages(engine, &messages)) != LFSN_STATUS_OK) return fail("lfsn_engine_validation_messages", s);
     printf("validation messages: %u\n", messages);
