@@ -129,7 +129,10 @@ fn c_host_renders_and_synthesises() {
         .and_then(|l| l.split(',').next())
         .and_then(|v| v.trim().parse().ok())
         .unwrap_or_else(|| panic!("no layered line: {stdout}"));
-    assert!(corner_diff <= 1e-5, "layered corner differs by {corner_diff}: {stdout}");
+    assert!(
+        corner_diff <= 1e-5,
+        "layered corner differs by {corner_diff}: {stdout}"
+    );
 
     // The same frame from the Rust API.
     let mut engine = lfsn::engine::Engine::new(lfsn::engine::EngineConfig {

@@ -97,8 +97,9 @@ fn tradeoff_sweeps_scores_and_plots() {
         "--json",
     ]));
     let pts = v["points"].as_array().unwrap();
-    // Per size: ray cast, bilinear, the network; then step 2 and skipping off at 32.
-    assert_eq!(pts.len(), 8, "{pts:?}");
+    // Per size: ray cast, bilinear, the network, layers 4 and 8 (the default); then step 2 and
+    // skipping off at 32.
+    assert_eq!(pts.len(), 12, "{pts:?}");
     let find = |method: &str, size: u64, step: f64, skip: bool| {
         pts.iter()
             .find(|p| {
@@ -116,6 +117,12 @@ fn tradeoff_sweeps_scores_and_plots() {
         "a finer step is closer to the truth"
     );
     assert!(psnr(fine) > psnr(find("bilinear", 32, 0.5, true)));
+    let layers = find("layers 8", 32, 0.5, true);
+    assert!(
+        psnr(layers) > psnr(find("bilinear", 32, 0.5, true)) + 3.0,
+        "layered synthesis ({} dB) should beat bilinear blending",
+        psnr(layers)
+    );
     assert!(
         psnr(fine) > psnr(find("ray cast 36", 16, 0.5, true)),
         "a smaller image loses detail"
@@ -159,9 +166,19 @@ fn demo_writes_its_pictures_and_summary() {
         "{v}"
     );
     assert!(v["speedup_over_ray_casting"].as_f64().unwrap() > 0.0);
+    // Layered synthesis beats the network and bilinear blending on the demo's scene.
+    let layers = v["layers"]["psnr_db"].as_f64().unwrap();
+    assert!(
+        layers > v["synthesis"]["psnr_db"].as_f64().unwrap()
+            && layers > v["bilinear_blending"]["psnr_db"].as_f64().unwrap(),
+        "{v}"
+    );
+    assert!(v["layers"]["ms"].as_f64().unwrap() > 0.0, "{v}");
     for f in [
         "mosaic.png",
         "raycast_mosaic.png",
+        "layers_mosaic.png",
+        "layers/view_02_03.png",
         "error.png",
         "tradeoff.png",
         "summary.json",

@@ -245,6 +245,7 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
         steps_voxels: vec![scene.march.step_voxels, 1.0, 0.25],
         early_terminations: vec![scene.march.early_termination, 0.9],
         precisions: vec![precision],
+        layers: vec![DEMO_LAYERS],
         placements: 1,
     };
     let points = sweep_and_write(&scene, device.as_ref(), &networks, &sweep, &a.out)?;

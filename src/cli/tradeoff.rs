@@ -25,6 +25,15 @@ fn list<T: std::str::FromStr>(s: &str) -> Result<Vec<T>, String> {
         .collect()
 }
 
+/// As `list`, where "" is no values.
+fn optional_list(s: &str) -> Result<Vec<u32>, String> {
+    if s.trim().is_empty() {
+        Ok(Vec::new())
+    } else {
+        list(s)
+    }
+}
+
 fn precisions(s: &str) -> Result<Vec<Precision>, String> {
     s.split(',').map(|t| parse_precision(t.trim())).collect()
 }
@@ -52,6 +61,9 @@ pub struct TradeoffArgs {
     /// Network precisions [default: f32 and the device's fastest].
     #[arg(long, value_parser = precisions)]
     precisions: Option<std::vec::Vec<Precision>>,
+    /// Depth layers of layered synthesis, one point each ("" for none).
+    #[arg(long, value_parser = optional_list, default_value = "4,8")]
+    layers: std::vec::Vec<u32>,
     /// Camera placements averaged over.
     #[arg(long, default_value_t = 3)]
     placements: usize,
@@ -139,6 +151,7 @@ pub fn run(a: TradeoffArgs) -> Result<(), CliError> {
         steps_voxels: a.steps.clone(),
         early_terminations: a.terminations.clone(),
         precisions,
+        layers: a.layers.clone(),
         placements: a.placements,
     };
     let points = sweep_and_write(&scene, device.as_ref(), &networks, &sweep, &a.out)?;

@@ -169,10 +169,14 @@ where
     X: plotters::coord::ranged1d::Ranged<ValueType = f64>
         + plotters::coord::ranged1d::ValueFormatter<f64>,
 {
+    // Few x labels without decimals: a log axis otherwise labels every minor tick, and the
+    // labels of 700, 800, 900, 1000 run into each other.
     chart
         .configure_mesh()
         .x_desc(&p.x_label)
         .y_desc(&p.y_label)
+        .x_labels(6)
+        .x_label_formatter(&|v| format!("{v:.0}"))
         .draw()
         .map_err(|e| e.to_string())?;
     for (i, s) in p.series.iter().enumerate() {

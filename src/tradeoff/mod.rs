@@ -14,6 +14,7 @@ use serde::Serialize;
 use crate::dataset::camera_placement;
 use crate::eval::{bilinear_view, MetricSums, ViewMetrics};
 use crate::gpu::Device;
+use crate::layered::{LayeredSettings, LayeredSynth};
 use crate::net::{
     finish_views, prepare_corners, reference_forward, upsample_scale, upsample_source, GpuNet,
     Graph, Precision, Storage, Weights,
@@ -35,6 +36,8 @@ pub enum TradeoffError {
     Net(#[from] crate::net::NetError),
     #[error(transparent)]
     Plot(#[from] crate::plot::PlotError),
+    #[error(transparent)]
+    Layered(#[from] crate::layered::LayeredError),
 }
 
 /// The knob values a sweep visits; each is varied on its own around the first value of the
@@ -46,6 +49,9 @@ pub struct Sweep {
     pub steps_voxels: Vec<f32>,
     pub early_terminations: Vec<f32>,
     pub precisions: Vec<Precision>,
+    /// Depth layers of layered synthesis (from the 4 corners, the default termination); empty:
+    /// no layered points.
+    pub layers: Vec<u32>,
     /// Camera placements averaged over.
     pub placements: usize,
 }
@@ -53,7 +59,7 @@ pub struct Sweep {
 /// One measured configuration.
 #[derive(Debug, Clone, Serialize)]
 pub struct Point {
-    /// `ray cast 36`, `bilinear`, or `LFSN-<model>`.
+    /// `ray cast 36`, `bilinear`, `LFSN-<model>` or `layers <S>`.
     pub method: String,
     pub size: u32,
     pub step_voxels: f32,
@@ -84,6 +90,7 @@ enum Method<'a> {
     Full,
     Bilinear,
     Network(&'a str, &'a Weights, Precision),
+    Layers(u32),
 }
 
 /// Bilinear resampling of an RGBA image to `to` x `to` (align_corners), to score a smaller
@@ -142,6 +149,9 @@ fn configurations<'a>(
             for &p in &sweep.precisions {
                 out.push((Method::Network(name, w, p), size, base));
             }
+        }
+        for &l in &sweep.layers {
+            out.push((Method::Layers(l), size, base));
         }
     }
     for &s in &sweep.steps_voxels[1..] {
@@ -220,6 +230,7 @@ pub fn run(
         Some(d) => Raycaster::vulkan(d, &volume)?,
         None => Raycaster::reference(volume.clone()),
     };
+    let mut layered = LayeredSynth::new(device)?;
     let size0 = sweep.sizes[0];
     let base_rig = {
         let mut r = scene.rig_for(volume.extent_mm());
@@ -292,8 +303,36 @@ pub fn run(
             if pi == 0 {
                 render(&mut raycaster, &rig, &CORNERS, march, scene)?;
             }
+            if let (Method::Layers(l), 0) = (method, pi) {
+                let settings = LayeredSettings {
+                    layers: *l,
+                    ..Default::default()
+                };
+                let inner: Vec<usize> = inner_views().collect();
+                layered.synthesise(&mut raycaster, &rig, march, &scene.tf, &settings, &inner)?;
+            }
             let t = Instant::now();
             let views: Vec<Vec<[f32; 4]>> = match method {
+                Method::Layers(l) => {
+                    let settings = LayeredSettings {
+                        layers: *l,
+                        ..Default::default()
+                    };
+                    let inner: Vec<usize> = inner_views().collect();
+                    let out = layered.synthesise(
+                        &mut raycaster,
+                        &rig,
+                        march,
+                        &scene.tf,
+                        &settings,
+                        &inner,
+                    )?;
+                    let mut full = vec![Vec::new(); VIEWS];
+                    for (img, v) in out.views.into_iter().zip(inner_views()) {
+                        full[v] = img;
+                    }
+                    full
+                }
                 Method::Full => render(&mut raycaster, &rig, &all, march, scene)?
                     .chunks(px)
                     .map(<[_]>::to_vec)
@@ -359,6 +398,7 @@ pub fn run(
             Method::Full => ("ray cast 36".to_string(), None),
             Method::Bilinear => ("bilinear".to_string(), None),
             Method::Network(name, _, p) => (name.to_string(), Some(*p)),
+            Method::Layers(l) => (format!("layers {l}"), None),
         };
         points.push(Point {
             method: name,
@@ -447,10 +487,11 @@ pub fn plot(path: &Path, points: &[Point], title: &str) -> Result<(), TradeoffEr
             .map(|p| (p.ms_per_light_field, get(p)))
             .collect();
         front.sort_by(|a, b| a.0.total_cmp(&b.0));
+        // A line only: the points on it keep their method's colour.
         series.push(Series {
             label: "Pareto front".into(),
             points: front,
-            mark: Mark::LinePoints,
+            mark: Mark::Line,
             emphasis: true,
         });
         Panel {
