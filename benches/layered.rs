@@ -5,13 +5,14 @@
 //! `cargo bench --bench layered` (LFSN_BENCH_RUNS timed runs per row, default 3, the median
 //! reported; LFSN_BENCH_SIZES, default "128,256"; LFSN_BENCH_LAYERS, default "4,8,16,32";
 //! LFSN_BENCH_SCENES, default "mni-head,mni-gi"; LFSN_BENCH_EFFECTS=1 adds each effect alone;
-//! LFSN_BENCH_CORNERS_ONLY=1 leaves out the 8-source set).
+//! LFSN_BENCH_CORNERS_ONLY=1 leaves out the 8-source set; LFSN_BENCH_TERMINATIONS, default
+//! "per-layer,ray"; LFSN_BENCH_INTERPOLATIONS, default "bilinear,cubic").
 
 use std::sync::Arc;
 use std::time::Instant;
 
 use lfsn::eval::{psnr, ssim};
-use lfsn::layered::{LayeredSettings, LayeredSynth};
+use lfsn::layered::{Interpolation, LayeredSettings, LayeredSynth};
 use lfsn::render::{
     inner_views, LayerTermination, MarchSettings, Raycaster, CORNERS, MAX_CLIP_PLANES, VIEWS,
 };
@@ -92,6 +93,28 @@ fn main() {
         "LFSN_DATA_DIR",
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
     );
+    let terminations: Vec<LayerTermination> =
+        list::<String>("LFSN_BENCH_TERMINATIONS", "per-layer,ray")
+            .iter()
+            .map(|t| {
+                if t == "ray" {
+                    LayerTermination::Ray
+                } else {
+                    LayerTermination::PerLayer
+                }
+            })
+            .collect();
+    let interpolations: Vec<Interpolation> =
+        list::<String>("LFSN_BENCH_INTERPOLATIONS", "bilinear,cubic")
+            .iter()
+            .map(|t| {
+                if t == "cubic" {
+                    Interpolation::CatmullRom
+                } else {
+                    Interpolation::Bilinear
+                }
+            })
+            .collect();
     let device = lfsn::cli::open_device().expect("a Vulkan device");
     let source_sets: [(&str, Vec<usize>); 2] = [
         ("corners", CORNERS.to_vec()),
@@ -128,17 +151,26 @@ fn main() {
                 for (set_name, sources) in source_sets.iter().take(if only_corners { 1 } else { 2 })
                 {
                     for &layers in &layer_counts {
-                        for termination in [LayerTermination::PerLayer, LayerTermination::Ray] {
-                            configs.push((*set_name, sources.clone(), layers, termination));
+                        for &termination in &terminations {
+                            for &interpolation in &interpolations {
+                                configs.push((
+                                    *set_name,
+                                    sources.clone(),
+                                    layers,
+                                    termination,
+                                    interpolation,
+                                ));
+                            }
                         }
                     }
                 }
                 {
-                    for (set_name, sources, layers, termination) in configs {
+                    for (set_name, sources, layers, termination, interpolation) in configs {
                         let settings = LayeredSettings {
                             layers,
                             sources: sources.clone(),
                             termination,
+                            interpolation,
                         };
                         let mut times = Vec::new();
                         let mut render = Vec::new();
@@ -192,7 +224,7 @@ fn main() {
                             "speedup": full_ms / ms,
                             "psnr_db_mean": sum_p / scored.len() as f64, "psnr_db_worst": worst,
                             "ssim_mean": sum_s / scored.len() as f64, "views_scored": scored.len(),
-                            "termination": termination,
+                            "termination": termination, "interpolation": interpolation,
                         });
                         eprintln!("{name} {size} ({effects}): {row}");
                         rows.push(row);

@@ -14,6 +14,8 @@
 // weight sum.
 
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z = 1) in;
+// Catmull-Rom (4 x 4 texels, weights from the host) instead of bilinear resampling.
+layout(constant_id = 2) const bool CUBIC = false;
 
 const int TILE = 8;
 
@@ -21,7 +23,8 @@ const int TILE = 8;
 // the lanes.
 // [source][layer][y][x], premultiplied RGBA.
 layout(set = 0, binding = 0) uniform samplerBuffer layers;
-// [target][source][layer]: integer offset x, y (exact in f32), fraction x, y.
+// [target][source][layer]: integer offset x, y (exact in f32), fraction x, y; with CUBIC two more
+// texels follow each: the Catmull-Rom weights along x and along y.
 layout(set = 0, binding = 1) uniform samplerBuffer taps;
 // [target][source]
 layout(set = 0, binding = 2) uniform samplerBuffer weights;
@@ -88,6 +91,31 @@ vec4 fetch(int base, int x, int y) {
     return texelFetch(layers, base + y * int(pc.width) + x);
 }
 
+// One row of a Catmull-Rom footprint.
+vec4 hrow(vec4 a, vec4 b, vec4 c, vec4 d, vec4 wx) {
+    precise vec4 v = wx.x * a + wx.y * b + wx.z * c + wx.w * d;
+    return v;
+}
+
+// The Catmull-Rom sample from its four rows, clamped to [0, 1] and to premultiplied colour.
+vec4 vcubic(vec4 h0, vec4 h1, vec4 h2, vec4 h3, vec4 wy) {
+    precise vec4 v = wy.x * h0 + wy.y * h1 + wy.z * h2 + wy.w * h3;
+    v = clamp(v, vec4(0.0), vec4(1.0));
+    return vec4(min(v.rgb, vec3(v.a)), v.a);
+}
+
+// A sample's share, where it lies on the source's frame.
+void take_value(float sx, float sy, float xmax, float ymax, float wt, vec4 v, inout vec4 sum,
+                inout float wsum) {
+    if (sx < -0.5 || sx > xmax || sy < -0.5 || sy > ymax) {
+        return;
+    }
+    precise vec4 sum2 = sum + wt * v;
+    precise float wsum2 = wsum + wt;
+    sum = sum2;
+    wsum = wsum2;
+}
+
 void main() {
     uvec3 gid = gl_GlobalInvocationID;
     uint px0 = gid.x * PIX;
@@ -104,7 +132,8 @@ void main() {
         vec4 sum0 = vec4(0.0), sum1 = vec4(0.0), sum2 = vec4(0.0), sum3 = vec4(0.0);
         float ws0 = 0.0, ws1 = 0.0, ws2 = 0.0, ws3 = 0.0;
         for (uint s = 0u; s < pc.sources; ++s) {
-            vec4 tap = texelFetch(taps, int((t * pc.sources + s) * pc.layer_count + k));
+            int tap_index = int((t * pc.sources + s) * pc.layer_count + k) * (CUBIC ? 3 : 1);
+            vec4 tap = texelFetch(taps, tap_index);
             vec2 frac = tap.zw;
             int x0 = int(px0) + int(tap.x);
             int y0 = int(gid.y) + int(tap.y);
@@ -133,6 +162,35 @@ void main() {
                 take_zero(sx1, sy, xmax, ymax, wt, ws1);
                 take_zero(sx2, sy, xmax, ymax, wt, ws2);
                 take_zero(sx3, sy, xmax, ymax, wt, ws3);
+                continue;
+            }
+            if (CUBIC) {
+                vec4 wx = texelFetch(taps, tap_index + 1);
+                vec4 wy = texelFetch(taps, tap_index + 2);
+                int base = int(image * px);
+                int k0 = clamp(x0 + -1, 0, w - 1);
+                int k1 = clamp(x0 + 0, 0, w - 1);
+                int k2 = clamp(x0 + 1, 0, w - 1);
+                int k3 = clamp(x0 + 2, 0, w - 1);
+                int k4 = clamp(x0 + 3, 0, w - 1);
+                int k5 = clamp(x0 + 4, 0, w - 1);
+                int k6 = clamp(x0 + 5, 0, w - 1);
+                int row0 = clamp(y0 + -1, 0, h - 1);
+                int row1 = clamp(y0 + 0, 0, h - 1);
+                int row2 = clamp(y0 + 1, 0, h - 1);
+                int row3 = clamp(y0 + 2, 0, h - 1);
+                vec4 r00 = fetch(base, k0, row0), r01 = fetch(base, k1, row0), r02 = fetch(base, k2, row0), r03 = fetch(base, k3, row0), r04 = fetch(base, k4, row0), r05 = fetch(base, k5, row0), r06 = fetch(base, k6, row0);
+                vec4 r10 = fetch(base, k0, row1), r11 = fetch(base, k1, row1), r12 = fetch(base, k2, row1), r13 = fetch(base, k3, row1), r14 = fetch(base, k4, row1), r15 = fetch(base, k5, row1), r16 = fetch(base, k6, row1);
+                vec4 r20 = fetch(base, k0, row2), r21 = fetch(base, k1, row2), r22 = fetch(base, k2, row2), r23 = fetch(base, k3, row2), r24 = fetch(base, k4, row2), r25 = fetch(base, k5, row2), r26 = fetch(base, k6, row2);
+                vec4 r30 = fetch(base, k0, row3), r31 = fetch(base, k1, row3), r32 = fetch(base, k2, row3), r33 = fetch(base, k3, row3), r34 = fetch(base, k4, row3), r35 = fetch(base, k5, row3), r36 = fetch(base, k6, row3);
+                vec4 v0 = vcubic(hrow(r00, r01, r02, r03, wx), hrow(r10, r11, r12, r13, wx), hrow(r20, r21, r22, r23, wx), hrow(r30, r31, r32, r33, wx), wy);
+                vec4 v1 = vcubic(hrow(r01, r02, r03, r04, wx), hrow(r11, r12, r13, r14, wx), hrow(r21, r22, r23, r24, wx), hrow(r31, r32, r33, r34, wx), wy);
+                vec4 v2 = vcubic(hrow(r02, r03, r04, r05, wx), hrow(r12, r13, r14, r15, wx), hrow(r22, r23, r24, r25, wx), hrow(r32, r33, r34, r35, wx), wy);
+                vec4 v3 = vcubic(hrow(r03, r04, r05, r06, wx), hrow(r13, r14, r15, r16, wx), hrow(r23, r24, r25, r26, wx), hrow(r33, r34, r35, r36, wx), wy);
+                take_value(sx0, sy, xmax, ymax, wt, v0, sum0, ws0);
+                take_value(sx1, sy, xmax, ymax, wt, v1, sum1, ws1);
+                take_value(sx2, sy, xmax, ymax, wt, v2, sum2, ws2);
+                take_value(sx3, sy, xmax, ymax, wt, v3, sum3, ws3);
                 continue;
             }
             int base = int(image * px);

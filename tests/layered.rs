@@ -9,7 +9,9 @@ use std::sync::Arc;
 use common::{assert_close, diff, gpu, Gpu};
 use lfsn::eval::psnr;
 use lfsn::layered::{
-    layer_tile_flags, reproject, GpuReprojector, LayeredSettings, LayeredSynth, Reprojection,
+    layer_tile_flags, reproject, tile_margins, GpuReprojector,
+    Interpolation::{self, Bilinear, CatmullRom},
+    LayeredSettings, LayeredSynth, Reprojection,
 };
 use lfsn::render::{
     inner_views, ClipPlane, GpuRaycaster,
@@ -183,30 +185,39 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
             let (l, planes, _) = rf
                 .render_layers(rig, &sources, &march, &tf, layers, PerLayer)
                 .unwrap();
-            let r = Reprojection::new(rig, &planes, &sources, &all).unwrap();
             let buf =
                 lfsn::gpu::upload_buffer(&gpu.device, "layers", bytemuck::cast_slice(&l)).unwrap();
             let images = (sources.len() as u32) * layers;
-            let flags = gr.tile_flags(&buf, rig.width, rig.height, images).unwrap();
-            let want_flags =
-                layer_tile_flags(&l, rig.width as usize, rig.height as usize, images as usize);
-            assert_eq!(
-                flags, want_flags,
-                "tile flags, {sources:?}, {layers} layers"
-            );
-            assert!(
-                want_flags.contains(&0.0) && want_flags.contains(&1.0),
-                "tile flags all alike"
-            );
-            for ert in [0.99f32, 1.0] {
-                let want = reproject(&r, &l, ert);
-                let (got, _) = gr.run(&r, &buf, ert).unwrap();
-                let d = diff(&got, &want);
-                assert_eq!(
-                    d.identical, 1.0,
-                    "{sources:?}, {layers} layers, {}x{}: {d:?}",
-                    rig.width, rig.height
+            for interpolation in [Bilinear, CatmullRom] {
+                let r = Reprojection::new(rig, &planes, &sources, &all, interpolation).unwrap();
+                let flags = gr
+                    .tile_flags(&buf, [rig.width, rig.height], images, interpolation)
+                    .unwrap();
+                let want_flags = layer_tile_flags(
+                    &l,
+                    rig.width as usize,
+                    rig.height as usize,
+                    images as usize,
+                    tile_margins(interpolation),
                 );
+                assert_eq!(
+                    flags, want_flags,
+                    "tile flags, {sources:?}, {layers} layers, {interpolation:?}"
+                );
+                assert!(
+                    want_flags.contains(&0.0) && want_flags.contains(&1.0),
+                    "tile flags all alike"
+                );
+                for ert in [0.99f32, 1.0] {
+                    let want = reproject(&r, &l, ert);
+                    let (got, _) = gr.run(&r, &buf, ert).unwrap();
+                    let d = diff(&got, &want);
+                    assert_eq!(
+                        d.identical, 1.0,
+                        "{sources:?}, {layers} layers, {interpolation:?}, {}x{}: {d:?}",
+                        rig.width, rig.height
+                    );
+                }
             }
         }
     }
@@ -223,6 +234,7 @@ fn inner_psnr(
     march: &MarchSettings,
     tf: &TransferFunction,
     layers: u32,
+    interpolation: Interpolation,
 ) -> (f64, f64) {
     let targets: Vec<usize> = inner_views().collect();
     let mut truth = Raycaster::vulkan(&gpu.device, volume).unwrap();
@@ -232,6 +244,7 @@ fn inner_psnr(
     let settings = LayeredSettings {
         layers,
         termination: PerLayer,
+        interpolation,
         ..Default::default()
     };
     let got = synth
@@ -248,23 +261,35 @@ fn inner_psnr(
     (mean, scores.iter().cloned().fold(f64::INFINITY, f64::min))
 }
 
-/// Accuracy floors at 64 x 64, 16 layers with per-layer termination, set from measurement with a margin of 1.5 dB
-/// (measured: phantom-head 28.31 / 27.02 dB mean / worst, mni-head 31.76 / 29.97, mni-gi
-/// 26.88 / 25.36). At this size the views alias the volume and resampling dominates the error.
+/// Accuracy floors at 64 x 64, 16 layers with per-layer termination, set from measurement with a
+/// margin of 1.5 dB (measured, mean / worst: bilinear phantom-head 28.31 / 27.02 dB, mni-head
+/// 31.76 / 29.97, mni-gi 26.88 / 25.36; Catmull-Rom 28.58 / 27.62, 32.19 / 30.66, 27.15 /
+/// 25.67). At this size the views alias the volume and resampling dominates the error.
 #[test]
 fn layered_synthesis_meets_psnr_floors() {
     let gpu = gpu();
-    for (scene, floor_mean, floor_worst) in [
-        ("phantom-head", 26.8, 25.5),
-        ("mni-head", 30.2, 28.4),
-        ("mni-gi", 25.3, 23.8),
+    // (scene, bilinear mean and worst floor, Catmull-Rom mean and worst floor)
+    for (scene, bilinear, cubic) in [
+        ("phantom-head", [26.8, 25.5], [27.0, 26.1]),
+        ("mni-head", [30.2, 28.4], [30.6, 29.1]),
+        ("mni-gi", [25.3, 23.8], [25.6, 24.1]),
     ] {
         let (s, volume, rig) = scene_at(scene, 64);
-        let (mean, worst) = inner_psnr(&gpu, &volume, &rig, &s.march, &s.tf, 16);
+        let (mean, worst) = inner_psnr(&gpu, &volume, &rig, &s.march, &s.tf, 16, Bilinear);
         eprintln!("{scene}: mean {mean:.2} dB, worst {worst:.2} dB");
+        let (c_mean, c_worst) = inner_psnr(&gpu, &volume, &rig, &s.march, &s.tf, 16, CatmullRom);
+        eprintln!("{scene}, Catmull-Rom: mean {c_mean:.2} dB, worst {c_worst:.2} dB");
         assert!(
-            mean >= floor_mean && worst >= floor_worst,
+            mean >= bilinear[0] && worst >= bilinear[1],
             "{scene}: mean {mean:.2} dB, worst {worst:.2} dB"
+        );
+        assert!(
+            c_mean >= cubic[0] && c_worst >= cubic[1],
+            "{scene}, Catmull-Rom: mean {c_mean:.2} dB, worst {c_worst:.2} dB"
+        );
+        assert!(
+            c_mean > mean,
+            "{scene}: Catmull-Rom {c_mean:.2} dB, bilinear {mean:.2} dB"
         );
     }
     gpu.finish();
@@ -456,7 +481,7 @@ fn layer_counts_convergence_and_cameras_inside() {
         ),
         ("convergence plane", &converged, 16),
     ] {
-        let (mean, worst) = inner_psnr(&gpu, &volume, rig, &march, &tf, layers);
+        let (mean, worst) = inner_psnr(&gpu, &volume, rig, &march, &tf, layers, Bilinear);
         eprintln!("{what}: mean {mean:.2} dB, worst {worst:.2} dB");
         assert!(mean.is_finite() && worst.is_finite(), "{what}");
         results.push((what, mean, worst));
@@ -519,7 +544,7 @@ fn pixels_no_source_covers_are_transparent() {
         .render_layers(&rig, &CORNERS, &march, &tf, 8, PerLayer)
         .unwrap();
     let targets = [2usize, 12, 17, 33];
-    let r = Reprojection::new(&rig, &planes, &CORNERS, &targets).unwrap();
+    let r = Reprojection::new(&rig, &planes, &CORNERS, &targets, Bilinear).unwrap();
     let out = reproject(&r, &l, 1.0);
     let (w, h) = (rig.width as i32, rig.height as i32);
     let mut uncovered = 0;

@@ -15,7 +15,7 @@ use super::profile::parse_precision;
 use super::{open_device, print_json, CliError};
 use crate::eval::bilinear_view;
 use crate::gpu::Device;
-use crate::layered::{LayeredSettings, LayeredSynth};
+use crate::layered::{Interpolation, LayeredSettings, LayeredSynth};
 use crate::lightfield::LightField;
 use crate::net::{
     fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision,
@@ -76,6 +76,10 @@ pub struct SynthArgs {
     /// Source views for --method layers: grid indices (row-major, 0..36), comma-separated.
     #[arg(long, value_delimiter = ',', default_values_t = CORNERS.to_vec())]
     sources: Vec<usize>,
+    /// Resample the shifted layers bilinearly (2 x 2 texels) instead of with Catmull-Rom (4 x 4),
+    /// for --method layers: faster, less sharp.
+    #[arg(long)]
+    bilinear_layers: bool,
     /// Early termination in the layered sources, for --method layers.
     #[arg(long, value_enum, default_value_t = TerminationArg::Ray)]
     termination: TerminationArg,
@@ -295,6 +299,11 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
             layers: a.layers,
             sources: a.sources.clone(),
             termination: a.termination.into(),
+            interpolation: if a.bilinear_layers {
+                Interpolation::Bilinear
+            } else {
+                Interpolation::CatmullRom
+            },
         };
         let mut synth = LayeredSynth::new(device.as_ref())?;
         let out = synth.synthesise(
@@ -315,6 +324,7 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
                 "layers": a.layers,
                 "sources": a.sources,
                 "termination": LayerTermination::from(a.termination),
+                "interpolation": settings.interpolation,
                 "planes": out.planes,
             }),
         )

@@ -17,8 +17,8 @@ mod tiles;
 pub use reproject_gpu::{GpuReprojector, ReprojectTimings};
 pub use reproject_ref::{reproject, reproject_pixel};
 pub use synthesis::{LayeredSettings, LayeredSynth, LayeredTimings, LayeredViews};
-pub use taps::{source_weights, Reprojection, Tap, FALLBACK_WEIGHT};
-pub use tiles::{layer_tile_flags, tile_counts, TILE};
+pub use taps::{catmull_rom, source_weights, Interpolation, Reprojection, Tap, FALLBACK_WEIGHT};
+pub use tiles::{layer_tile_flags, tile_counts, tile_margins, TILE};
 
 /// Errors of layered synthesis.
 #[derive(Debug, thiserror::Error)]

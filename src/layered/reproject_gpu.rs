@@ -6,8 +6,8 @@ use std::sync::Arc;
 
 use bytemuck::{Pod, Zeroable};
 
-use super::taps::Reprojection;
-use super::tiles::{tile_counts, TILE};
+use super::taps::{catmull_rom, Interpolation, Reprojection};
+use super::tiles::{tile_counts, tile_margins, TILE};
 use crate::gpu::{
     read_buffer, upload_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, GpuError,
     PipelineDesc, SpecValue, TexelFormat, Timeline, TimestampPool,
@@ -43,6 +43,8 @@ struct TilePush {
     tiles_x: u32,
     tiles_y: u32,
     images: u32,
+    before: u32,
+    after: u32,
 }
 
 /// Device times of one reprojection, ms.
@@ -57,7 +59,8 @@ pub struct GpuReprojector {
     /// First, so it is dropped first: its Drop waits for the queue before the buffers go.
     commands: Commands,
     device: Arc<Device>,
-    pipeline: ComputePipeline,
+    bilinear: ComputePipeline,
+    cubic: ComputePipeline,
     tiles: ComputePipeline,
     timeline: Timeline,
     stamps: TimestampPool,
@@ -65,21 +68,28 @@ pub struct GpuReprojector {
 
 impl GpuReprojector {
     pub fn new(device: &Arc<Device>) -> Result<Self, GpuError> {
-        let pipeline = ComputePipeline::new(
-            device,
-            &PipelineDesc {
-                kernel: Kernel::Reproject,
-                bindings: 5,
-                texels: vec![
-                    (0, TexelFormat::Rgba32F),
-                    (1, TexelFormat::Rgba32F),
-                    (2, TexelFormat::R32F),
-                    (3, TexelFormat::R32F),
-                ],
-                push_constant_bytes: std::mem::size_of::<Push>() as u32,
-                spec: vec![(0, SpecValue::U32(LOCAL[0])), (1, SpecValue::U32(LOCAL[1]))],
-            },
-        )?;
+        let reproject = |cubic: bool| {
+            ComputePipeline::new(
+                device,
+                &PipelineDesc {
+                    kernel: Kernel::Reproject,
+                    bindings: 5,
+                    texels: vec![
+                        (0, TexelFormat::Rgba32F),
+                        (1, TexelFormat::Rgba32F),
+                        (2, TexelFormat::R32F),
+                        (3, TexelFormat::R32F),
+                    ],
+                    push_constant_bytes: std::mem::size_of::<Push>() as u32,
+                    spec: vec![
+                        (0, SpecValue::U32(LOCAL[0])),
+                        (1, SpecValue::U32(LOCAL[1])),
+                        (2, SpecValue::Bool(cubic)),
+                    ],
+                },
+            )
+        };
+        let (bilinear, cubic) = (reproject(false)?, reproject(true)?);
         let tiles = ComputePipeline::new(
             device,
             &PipelineDesc {
@@ -95,7 +105,8 @@ impl GpuReprojector {
             timeline: Timeline::new(device)?,
             stamps: TimestampPool::new(device, 3)?,
             device: device.clone(),
-            pipeline,
+            bilinear,
+            cubic,
             tiles,
         })
     }
@@ -140,11 +151,15 @@ impl GpuReprojector {
                 r.sources.len(), r.layers, r.width, r.height
             )));
         }
-        let tap_texels: Vec<[f32; 4]> = r
-            .taps
-            .iter()
-            .map(|t| [t.offset[0] as f32, t.offset[1] as f32, t.frac[0], t.frac[1]])
-            .collect();
+        let cubic = r.interpolation == Interpolation::CatmullRom;
+        let mut tap_texels: Vec<[f32; 4]> = Vec::with_capacity(r.taps.len() * 3);
+        for t in &r.taps {
+            tap_texels.push([t.offset[0] as f32, t.offset[1] as f32, t.frac[0], t.frac[1]]);
+            if cubic {
+                tap_texels.push(catmull_rom(t.frac[0]));
+                tap_texels.push(catmull_rom(t.frac[1]));
+            }
+        }
         let taps = upload_buffer(
             &self.device,
             "reproject taps",
@@ -178,12 +193,15 @@ impl GpuReprojector {
             tiles_x: tiles_x as u32,
             tiles_y: tiles_y as u32,
         };
+        let [before, after] = tile_margins(r.interpolation);
         let tile_push = TilePush {
             width: r.width,
             height: r.height,
             tiles_x: tiles_x as u32,
             tiles_y: tiles_y as u32,
             images: images as u32,
+            before: before as u32,
+            after: after as u32,
         };
         let tile_groups = [
             (tiles_x as u32).div_ceil(TILE as u32),
@@ -207,7 +225,7 @@ impl GpuReprojector {
             .barrier()
             .timestamp(&self.stamps, 1)
             .dispatch(
-                &self.pipeline,
+                if cubic { &self.cubic } else { &self.bilinear },
                 &[layers, &taps, &weights, &flags, &out],
                 bytemuck::bytes_of(&push),
                 groups,
@@ -224,15 +242,16 @@ impl GpuReprojector {
         ))
     }
 
-    /// The tile flags of `images` layer images of `width` x `height` on the device (for tests
-    /// against `layer_tile_flags`).
+    /// The tile flags of `images` layer images of `width` x `height` on the device, for
+    /// `interpolation`'s footprints (for tests against `layer_tile_flags`).
     pub fn tile_flags(
         &mut self,
         layers: &Buffer,
-        width: u32,
-        height: u32,
+        [width, height]: [u32; 2],
         images: u32,
+        interpolation: Interpolation,
     ) -> Result<Vec<f32>, GpuError> {
+        let [before, after] = tile_margins(interpolation);
         let [tiles_x, tiles_y] = tile_counts(width as usize, height as usize);
         let n = images as usize * tiles_x * tiles_y;
         let flags = Buffer::new(
@@ -247,6 +266,8 @@ impl GpuReprojector {
             tiles_x: tiles_x as u32,
             tiles_y: tiles_y as u32,
             images,
+            before: before as u32,
+            after: after as u32,
         };
         let groups = [
             (tiles_x as u32).div_ceil(TILE as u32),

@@ -2,7 +2,7 @@
 //! order (f32, no fused multiply-add), so its views match the kernel's bit for bit wherever the
 //! arithmetic is ours to fix (all of it but one division per layer).
 
-use super::taps::Reprojection;
+use super::taps::{catmull_rom, Interpolation, Reprojection};
 
 /// Whether a sample at (sx, sy) lies on the source's frame: within half a pixel of its pixel
 /// centres, as the kernel's test.
@@ -39,16 +39,41 @@ pub fn reproject_pixel(
             }
             let cx = |v: i32| v.clamp(0, w as i32 - 1) as usize;
             let cy = |v: i32| v.clamp(0, h as i32 - 1) as usize;
-            let (xa, xb, ya, yb) = (cx(x0), cx(x0 + 1), cy(y0), cy(y0 + 1));
             let base = (s * n + k) * px;
             let at = |xx: usize, yy: usize| layers[base + yy * w as usize + xx];
-            let (t00, t10, t01, t11) = (at(xa, ya), at(xb, ya), at(xa, yb), at(xb, yb));
             let wt = r.weights[target * sources + s];
+            let v = match r.interpolation {
+                Interpolation::Bilinear => {
+                    let (xa, xb, ya, yb) = (cx(x0), cx(x0 + 1), cy(y0), cy(y0 + 1));
+                    let (t00, t10, t01, t11) = (at(xa, ya), at(xb, ya), at(xa, yb), at(xb, yb));
+                    [0, 1, 2, 3].map(|c| {
+                        let top = t00[c] + fx * (t10[c] - t00[c]);
+                        let bot = t01[c] + fx * (t11[c] - t01[c]);
+                        top + fy * (bot - top)
+                    })
+                }
+                Interpolation::CatmullRom => {
+                    let (wx, wy) = (catmull_rom(fx), catmull_rom(fy));
+                    let row = |yy: i32| {
+                        let t = [-1, 0, 1, 2].map(|d| at(cx(x0 + d), cy(yy)));
+                        [0, 1, 2, 3].map(|c| {
+                            wx[0] * t[0][c] + wx[1] * t[1][c] + wx[2] * t[2][c] + wx[3] * t[3][c]
+                        })
+                    };
+                    let rows = [-1, 0, 1, 2].map(|d| row(y0 + d));
+                    let v = [0, 1, 2, 3].map(|c| {
+                        let v = wy[0] * rows[0][c]
+                            + wy[1] * rows[1][c]
+                            + wy[2] * rows[2][c]
+                            + wy[3] * rows[3][c];
+                        v.clamp(0.0, 1.0)
+                    });
+                    // Premultiplied: no channel above the alpha.
+                    [v[0].min(v[3]), v[1].min(v[3]), v[2].min(v[3]), v[3]]
+                }
+            };
             for c in 0..4 {
-                let top = t00[c] + fx * (t10[c] - t00[c]);
-                let bot = t01[c] + fx * (t11[c] - t01[c]);
-                let v = top + fy * (bot - top);
-                sum[c] += wt * v;
+                sum[c] += wt * v[c];
             }
             wsum += wt;
         }

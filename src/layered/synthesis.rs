@@ -7,7 +7,7 @@ use serde::Serialize;
 
 use super::reproject_gpu::GpuReprojector;
 use super::reproject_ref::reproject;
-use super::taps::Reprojection;
+use super::taps::{Interpolation, Reprojection};
 use super::LayeredError;
 use crate::gpu::Device;
 use crate::render::{
@@ -15,8 +15,8 @@ use crate::render::{
 };
 
 /// How a light field is synthesised from layers. The defaults (8 layers from the 4 corners, ray
-/// termination) are the cheapest settings within 0.5 dB of the best measured on the 6 x 6 rig
-/// (docs/layered.md).
+/// termination, Catmull-Rom) are the cheapest settings within 0.5 dB of the best measured on the
+/// 6 x 6 rig (docs/layered.md).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LayeredSettings {
     /// Depth layers per source view.
@@ -25,6 +25,8 @@ pub struct LayeredSettings {
     pub sources: Vec<usize>,
     /// Early termination in the sources' layers.
     pub termination: LayerTermination,
+    /// How the shifted layers are resampled.
+    pub interpolation: Interpolation,
 }
 
 impl Default for LayeredSettings {
@@ -33,6 +35,7 @@ impl Default for LayeredSettings {
             layers: 8,
             sources: CORNERS.to_vec(),
             termination: LayerTermination::Ray,
+            interpolation: Interpolation::CatmullRom,
         }
     }
 }
@@ -101,7 +104,7 @@ impl LayeredSynth {
                     gpu.render_layers_on_device(rig, sources, march, tf, layers, term)?;
                 t.render_ms = start.elapsed().as_secs_f64() * 1e3;
                 t.raycast_gpu_ms = g.classify_ms + g.raycast_ms;
-                let r = Reprojection::new(rig, &planes, sources, targets)
+                let r = Reprojection::new(rig, &planes, sources, targets, settings.interpolation)
                     .map_err(LayeredError::Invalid)?;
                 let input = gpu.output().ok_or_else(|| {
                     LayeredError::Invalid("the layered render left no output".into())
@@ -115,7 +118,7 @@ impl LayeredSynth {
                 let (l, planes, _) =
                     raycaster.render_layers(rig, sources, march, tf, layers, term)?;
                 t.render_ms = start.elapsed().as_secs_f64() * 1e3;
-                let r = Reprojection::new(rig, &planes, sources, targets)
+                let r = Reprojection::new(rig, &planes, sources, targets, settings.interpolation)
                     .map_err(LayeredError::Invalid)?;
                 (reproject(&r, &l, march.early_termination), planes)
             }

@@ -25,11 +25,37 @@ pub struct Tap {
     pub frac: [f32; 2],
 }
 
+/// How a shifted layer is resampled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Interpolation {
+    /// 2 x 2 texels.
+    Bilinear,
+    /// Catmull-Rom, 4 x 4 texels: sharper, at about 3x the reprojection's texel reads.
+    #[default]
+    CatmullRom,
+}
+
+/// The Catmull-Rom weights of the texels at -1, 0, 1, 2 for a sample at fraction `t`, rounded
+/// once to f32 (the kernel and its twin use these values).
+pub fn catmull_rom(t: f32) -> [f32; 4] {
+    let t = f64::from(t);
+    let (t2, t3) = (t * t, t * t * t);
+    [
+        0.5 * (-t3 + 2.0 * t2 - t),
+        0.5 * (3.0 * t3 - 5.0 * t2 + 2.0),
+        0.5 * (-3.0 * t3 + 4.0 * t2 + t),
+        0.5 * (t3 - t2),
+    ]
+    .map(|w| w as f32)
+}
+
 /// The taps and weights of reprojecting `sources`' layers into `targets`.
 #[derive(Debug, Clone)]
 pub struct Reprojection {
     pub width: u32,
     pub height: u32,
+    pub interpolation: Interpolation,
     pub layers: u32,
     pub sources: Vec<usize>,
     pub targets: Vec<usize>,
@@ -111,6 +137,7 @@ impl Reprojection {
         planes: &LayerPlanes,
         sources: &[usize],
         targets: &[usize],
+        interpolation: Interpolation,
     ) -> Result<Self, String> {
         if sources.is_empty() {
             return Err("layered synthesis needs at least one source view".into());
@@ -145,6 +172,7 @@ impl Reprojection {
         Ok(Reprojection {
             width: rig.width,
             height: rig.height,
+            interpolation,
             layers: planes.count,
             sources: sources.to_vec(),
             targets: targets.to_vec(),

@@ -3,6 +3,8 @@
 //! footprints that read only zeros. Skipping changes no result: a footprint of zeros adds exactly
 //! zero to the blend (its weight still counts).
 
+use super::taps::Interpolation;
+
 /// Tile side, pixels.
 pub const TILE: usize = 8;
 
@@ -11,17 +13,35 @@ pub fn tile_counts(w: usize, h: usize) -> [usize; 2] {
     [w.div_ceil(TILE), h.div_ceil(TILE)]
 }
 
+/// The texels a tile's flag covers before its corner and after its end: bilinear footprints
+/// reach 1 texel right and down of their top-left texel, Catmull-Rom ones 1 before and 2 after.
+pub fn tile_margins(interpolation: Interpolation) -> [usize; 2] {
+    match interpolation {
+        Interpolation::Bilinear => [0, 1],
+        Interpolation::CatmullRom => [1, 2],
+    }
+}
+
 /// Per layer image (`images` of `w` x `h`, back to back) and tile: 1.0 when any pixel of the
-/// (TILE + 1)-square block from the tile's corner, clamped to the image, is non-zero; else 0.0.
-pub fn layer_tile_flags(layers: &[[f32; 4]], w: usize, h: usize, images: usize) -> Vec<f32> {
+/// block from `margins[0]` before the tile's corner to `margins[1]` after its end, clamped to the
+/// image, is non-zero; else 0.0.
+pub fn layer_tile_flags(
+    layers: &[[f32; 4]],
+    w: usize,
+    h: usize,
+    images: usize,
+    margins: [usize; 2],
+) -> Vec<f32> {
     let [tx, ty] = tile_counts(w, h);
     let mut flags = vec![0.0f32; images * tx * ty];
     for (i, f) in flags.iter_mut().enumerate() {
         let (img, t) = (i / (tx * ty), i % (tx * ty));
         let (x0, y0) = ((t % tx) * TILE, (t / tx) * TILE);
         let base = img * w * h;
-        let set = (y0..=(y0 + TILE).min(h - 1))
-            .any(|y| (x0..=(x0 + TILE).min(w - 1)).any(|x| layers[base + y * w + x] != [0.0; 4]));
+        let [before, after] = margins;
+        let xs = x0.saturating_sub(before)..=(x0 + TILE - 1 + after).min(w - 1);
+        let set = (y0.saturating_sub(before)..=(y0 + TILE - 1 + after).min(h - 1))
+            .any(|y| xs.clone().any(|x| layers[base + y * w + x] != [0.0; 4]));
         *f = f32::from(u8::from(set));
     }
     flags
