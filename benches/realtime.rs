@@ -106,7 +106,10 @@ fn main() {
         }
         let (l_m, l_s) = mean_std(&layered_ms);
         rows.push(serde_json::json!({
-            "method": format!("4 corners in {} layers + reprojection ({:?} termination)", settings.layers, settings.termination),
+            "method": format!(
+                "4 corners in {} layers + reprojection ({:?} termination, {:?})",
+                settings.layers, settings.termination, settings.interpolation
+            ),
             "ms_mean": l_m, "ms_std": l_s, "speedup": full_m / l_m,
         }));
         let mut rank = scene.rank;
