@@ -15,12 +15,23 @@ use lfsn::eval::bilinear_view;
 use lfsn::layered::{LayeredSettings, LayeredSynth};
 use lfsn::net::{prepare_corners, GpuNet, Graph, Model, Precision, Weights};
 use lfsn::rank::ranked_images;
-use lfsn::render::{inner_views, Raycaster, CORNERS, VIEWS};
+use lfsn::render::{inner_views, Raycaster, Rig, CORNERS, VIEWS};
 use lfsn::scene::Scene;
 
 #[path = "common.rs"]
 #[allow(dead_code)]
 mod common;
+
+/// Test placement `i` of the rig (the data sets' camera placements, seed 7).
+fn placed(rig: &Rig, i: usize, framing: f32) -> Rig {
+    let p = camera_placement(7, i, framing);
+    Rig {
+        azimuth_deg: p.azimuth_deg,
+        elevation_deg: p.elevation_deg,
+        distance: p.distance_mm,
+        ..rig.clone()
+    }
+}
 
 fn mean_std(v: &[f64]) -> (f64, f64) {
     let m = v.iter().sum::<f64>() / v.len() as f64;
@@ -57,11 +68,7 @@ fn main() {
         let mut blend_ms = Vec::new();
         let mut corner_sets = Vec::new();
         for i in 0..poses {
-            let p = camera_placement(7, i, framing);
-            let mut r = rig.clone();
-            r.azimuth_deg = p.azimuth_deg;
-            r.elevation_deg = p.elevation_deg;
-            r.distance = p.distance_mm;
+            let r = placed(&rig, i, framing);
             let t = Instant::now();
             rc.render(&r, &all, &scene.march, &scene.tf).unwrap();
             full.push(t.elapsed().as_secs_f64() * 1e3);
@@ -93,11 +100,7 @@ fn main() {
             .unwrap();
         let mut layered_ms = Vec::new();
         for i in 0..poses {
-            let p = camera_placement(7, i, framing);
-            let mut r = rig.clone();
-            r.azimuth_deg = p.azimuth_deg;
-            r.elevation_deg = p.elevation_deg;
-            r.distance = p.distance_mm;
+            let r = placed(&rig, i, framing);
             let t = Instant::now();
             layered
                 .synthesise(&mut rc, &r, &scene.march, &scene.tf, &settings, &inner)

@@ -19,6 +19,63 @@ fn hash(mut x: u32) -> u32 {
     x
 }
 
+/// A ray's depth layers (one without layered rendering): the slab being composited and the
+/// alpha of those in front, as the kernel's `cur_k` and `a_front`.
+struct Layers<'o> {
+    out: &'o mut [[f32; 4]],
+    cur_k: u32,
+    a_front: f32,
+    ray_termination: bool,
+}
+
+/// What a ray does after a composite.
+enum Next {
+    March,
+    Stop,
+    /// Go on at the front face of this slab (per-layer termination).
+    Jump(u32),
+}
+
+impl Layers<'_> {
+    fn layered(&self) -> bool {
+        self.out.len() > 1
+    }
+
+    /// Stores the slab being composited and starts slab k, when the sample lies beyond it.
+    fn enter(&mut self, k: u32, acc: &mut [f32; 4]) {
+        if k > self.cur_k {
+            self.out[self.cur_k as usize] = *acc;
+            self.a_front += (1.0 - self.a_front) * acc[3];
+            *acc = [0.0; 4];
+            self.cur_k = k;
+        }
+    }
+
+    /// Early termination after a composite: the ray's (ray termination, or no layers) or the
+    /// slab's, which then moves on to the next slab.
+    fn after_composite(&mut self, acc: &mut [f32; 4], ert: f32) -> Next {
+        if self.ray_termination {
+            if self.a_front + (1.0 - self.a_front) * acc[3] >= ert {
+                return Next::Stop;
+            }
+        } else if acc[3] >= ert {
+            if !self.layered() || self.cur_k as usize + 1 >= self.out.len() {
+                return Next::Stop;
+            }
+            self.out[self.cur_k as usize] = *acc;
+            *acc = [0.0; 4];
+            self.cur_k += 1;
+            return Next::Jump(self.cur_k);
+        }
+        Next::March
+    }
+
+    /// Stores the last slab.
+    fn finish(self, acc: [f32; 4]) {
+        self.out[self.cur_k as usize] = acc;
+    }
+}
+
 /// What a reference render reads besides its parameter block.
 #[derive(Clone, Copy)]
 pub struct RefFrame<'a> {
@@ -352,10 +409,12 @@ fn render_pixel(
         return;
     }
     let layered = out.len() > 1;
-    let ray_termination = layered && p.layers_control[0] != 0;
-    let n_layers = out.len() as u32;
-    let mut cur_k = 0u32;
-    let mut a_front = 0.0f32;
+    let mut layers = Layers {
+        ray_termination: layered && p.layers_control[0] != 0,
+        out,
+        cur_k: 0,
+        a_front: 0.0,
+    };
     let mut i = ray.first_sample_at(t_enter);
     // The value of the previous sample, while it can bracket an isosurface crossing.
     let mut prev: Option<f32> = None;
@@ -414,13 +473,7 @@ fn render_pixel(
             continue;
         }
         if layered {
-            let k = ray.layer_of(t, len);
-            if k > cur_k {
-                out[cur_k as usize] = acc;
-                a_front += (1.0 - a_front) * acc[3];
-                acc = [0.0; 4];
-                cur_k = k;
-            }
+            layers.enter(ray.layer_of(t, len), &mut acc);
         }
         let value = ray.sample_volume(pos);
         if let Some(iso) = iso {
@@ -436,20 +489,14 @@ fn render_pixel(
                     acc[2] + w * rgb[2],
                     acc[3] + w,
                 ];
-                if ray_termination {
-                    if a_front + (1.0 - a_front) * acc[3] >= ert {
-                        break;
+                match layers.after_composite(&mut acc, ert) {
+                    Next::Stop => break,
+                    Next::Jump(k) => {
+                        i = i.max(ray.first_sample_at(ray.layer_start(k, len)));
+                        prev = None;
+                        continue;
                     }
-                } else if acc[3] >= ert {
-                    if !layered || cur_k + 1 >= n_layers {
-                        break;
-                    }
-                    out[cur_k as usize] = acc;
-                    acc = [0.0; 4];
-                    cur_k += 1;
-                    i = i.max(ray.first_sample_at(ray.layer_start(cur_k, len)));
-                    prev = None;
-                    continue;
+                    Next::March => {}
                 }
             }
             prev = Some(value);
@@ -467,20 +514,14 @@ fn render_pixel(
             acc[3] + w,
         ];
         i += 1;
-        if ray_termination {
-            if a_front + (1.0 - a_front) * acc[3] >= ert {
-                break;
+        match layers.after_composite(&mut acc, ert) {
+            Next::Stop => break,
+            Next::Jump(k) => {
+                i = i.max(ray.first_sample_at(ray.layer_start(k, len)));
+                prev = None;
             }
-        } else if acc[3] >= ert {
-            if !layered || cur_k + 1 >= n_layers {
-                break;
-            }
-            out[cur_k as usize] = acc;
-            acc = [0.0; 4];
-            cur_k += 1;
-            i = i.max(ray.first_sample_at(ray.layer_start(cur_k, len)));
-            prev = None;
+            Next::March => {}
         }
     }
-    out[cur_k as usize] = acc;
+    layers.finish(acc);
 }
