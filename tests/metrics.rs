@@ -137,6 +137,8 @@ fn eval_reports_network_and_baseline() {
         data.to_str().unwrap(),
         "--precision",
         "f32",
+        "--layers",
+        "4",
         "--out",
         out.to_str().unwrap(),
         "--json",
@@ -145,7 +147,11 @@ fn eval_reports_network_and_baseline() {
     let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     assert_eq!(v["test_light_fields"], 1);
     assert_eq!(v["per_view"].as_array().unwrap().len(), 32);
-    for k in ["network", "bilinear"] {
+    // Layered synthesis, re-rendered from the data set's scene at the light field's placement.
+    let psnr = |k: &str| v[k]["psnr_db"].as_f64().unwrap();
+    assert!(psnr("layers") > psnr("bilinear"), "{v}");
+    assert!(v["per_view"][0]["layers"]["ssim"].as_f64().is_some(), "{v}");
+    for k in ["network", "bilinear", "layers"] {
         let s = v[k]["ssim"].as_f64().unwrap();
         assert!((-1.0..=1.0).contains(&s), "{k} ssim {s}");
         assert!(v[k]["mse"].as_f64().unwrap() >= 0.0);

@@ -9,14 +9,20 @@ use clap::Args;
 
 use super::profile::parse_precision;
 use super::{open_device, print_json, CliError};
-use crate::dataset::{light_fields, Manifest};
+use std::sync::Arc;
+
+use crate::dataset::{light_fields, Manifest, Placement};
 use crate::eval::{bilinear_view, map_mean, GpuSsim, MetricSums, ViewMetrics};
 use crate::fsio::atomic_write;
+use crate::gpu::Device;
+use crate::layered::{LayeredSettings, LayeredSynth};
 use crate::net::{
     fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph,
     OutputActivity, Precision, Storage, Weights,
 };
 use crate::render::{inner_views, CORNERS, GRID, VIEWS};
+use crate::render::{ClipPlane, Raycaster, Rig, MAX_CLIP_PLANES};
+use crate::scene::Scene;
 
 /// Test light fields over which the last convolutions' dead output channels are counted (on
 /// the reference path: a second forward pass each).
@@ -35,12 +41,80 @@ pub struct EvalArgs {
     /// Run the network on the reference backend.
     #[arg(long)]
     reference: bool,
+    /// Also score layered synthesis in this many layers from the corners (its defaults otherwise),
+    /// ray cast from the data set's scene at each test light field's placement.
+    #[arg(long)]
+    layers: Option<u32>,
     /// Where the per-view table and the error mosaic go.
     #[arg(long, default_value = "eval-out")]
     out: PathBuf,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
+}
+
+/// Layered synthesis of a data set's test light fields: the corners ray cast in layers from the
+/// data set's scene at each light field's placement (camera and inspection plane), as the data
+/// set was rendered.
+struct LayeredEval {
+    scene: Scene,
+    raycaster: Raycaster,
+    synth: LayeredSynth,
+    rig: Rig,
+    settings: LayeredSettings,
+    ms: f64,
+}
+
+impl LayeredEval {
+    fn new(
+        manifest: &Manifest,
+        device: Option<&Arc<Device>>,
+        layers: u32,
+    ) -> Result<Self, CliError> {
+        let scene = Scene::open(&manifest.scene)?;
+        let volume = Arc::new(scene.load_volume()?);
+        let raycaster = match device {
+            Some(d) => Raycaster::vulkan(d, &volume)?,
+            None => Raycaster::reference(volume.clone()),
+        };
+        let mut rig = scene.rig_for(volume.extent_mm());
+        (rig.width, rig.height) = (manifest.size, manifest.size);
+        Ok(LayeredEval {
+            scene,
+            raycaster,
+            synth: LayeredSynth::new(device)?,
+            rig,
+            settings: LayeredSettings {
+                layers,
+                ..Default::default()
+            },
+            ms: 0.0,
+        })
+    }
+
+    /// The 32 inner views of the light field at `p`.
+    fn inner(&mut self, p: &Placement) -> Result<Vec<Vec<[f32; 4]>>, CliError> {
+        let rig = Rig {
+            azimuth_deg: p.azimuth_deg,
+            elevation_deg: p.elevation_deg,
+            distance: p.distance_mm,
+            ..self.rig.clone()
+        };
+        let mut march = self.scene.march;
+        march.clip = [None; MAX_CLIP_PLANES];
+        march.clip[0] = p.clip.map(|(normal, offset)| ClipPlane { normal, offset });
+        let inner: Vec<usize> = inner_views().collect();
+        let out = self.synth.synthesise(
+            &mut self.raycaster,
+            &rig,
+            &march,
+            &self.scene.tf,
+            &self.settings,
+            &inner,
+        )?;
+        self.ms += out.timings.total_ms;
+        Ok(out.views)
+    }
 }
 
 /// The means of `s` as JSON: ssim, psnr_db, mse.
@@ -98,6 +172,12 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         Some(d) => Some(GpuNet::new(d, graph.clone(), &weights, precision)?),
         None => None,
     };
+    let mut layered = match a.layers {
+        Some(n) => Some(LayeredEval::new(&manifest, device.as_ref(), n)?),
+        None => None,
+    };
+    let mut per_view_lay = vec![MetricSums::default(); VIEWS];
+    let mut all_lay = MetricSums::default();
     let mut per_view_net = vec![MetricSums::default(); VIEWS];
     let mut per_view_bil = vec![MetricSums::default(); VIEWS];
     let (mut all_net, mut all_bil) = (MetricSums::default(), MetricSums::default());
@@ -125,6 +205,15 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
             activity.add(&graph, &weights, &input, rvi)?;
         }
         let synthesised = finish_views(&output, &weights, px);
+        if let Some(l) = layered.as_mut() {
+            let views = l.inner(&field.shard.placements[field.index])?;
+            for (img, v) in views.iter().zip(inner_views()) {
+                if let Some(m) = metrics(img, view(v))? {
+                    per_view_lay[v].add(m);
+                    all_lay.add(m);
+                }
+            }
+        }
         for (img, v) in synthesised.iter().zip(inner_views()) {
             let truth = view(v);
             let m = metrics(img, truth)?.unwrap_or(ViewMetrics {
@@ -168,7 +257,11 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
             b["psnr_db"].as_f64().unwrap_or(0.0),
             b["mse"].as_f64().unwrap_or(0.0)
         ));
-        rows.push(serde_json::json!({ "view": v, "network": n, "bilinear": b }));
+        let mut row = serde_json::json!({ "view": v, "network": n, "bilinear": b });
+        if layered.is_some() {
+            row["layers"] = json_of(&per_view_lay[v]);
+        }
+        rows.push(row);
     }
     let table = a.out.join("per_view.csv");
     atomic_write(&table, csv.as_bytes())
@@ -207,6 +300,12 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         "dead_output_channels": dead_json, "activity_light_fields": activity.inputs(),
         "total_ms": start.elapsed().as_secs_f64() * 1e3,
     });
+    let mut summary = summary;
+    if let Some(l) = &layered {
+        summary["layers"] = json_of(&all_lay);
+        summary["layers"]["settings"] = serde_json::to_value(&l.settings).unwrap_or_default();
+        summary["layers"]["ms_per_light_field"] = serde_json::json!(l.ms / test_fields as f64);
+    }
     if a.json {
         print_json(&summary);
     } else {
@@ -219,6 +318,14 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
             summary["bilinear"]["psnr_db"].as_f64().unwrap_or(0.0),
             a.out.display()
         );
+        if layered.is_some() {
+            eprintln!(
+                "layered synthesis ({} layers): SSIM {:.4} PSNR {:.2} dB",
+                a.layers.unwrap_or(0),
+                summary["layers"]["ssim"].as_f64().unwrap_or(0.0),
+                summary["layers"]["psnr_db"].as_f64().unwrap_or(0.0),
+            );
+        }
         for (conv, ch) in &dead {
             eprintln!(
                 "{conv}: {} of the output channels dead over the first {} test light fields {ch:?}",
