@@ -47,6 +47,36 @@ struct TilePush {
     after: u32,
 }
 
+/// The tile kernel's push constants and workgroups for `images` layer images of
+/// `width` x `height`, and the bytes of flags it writes.
+fn tile_job(
+    [width, height]: [u32; 2],
+    images: u32,
+    interpolation: Interpolation,
+) -> (TilePush, [u32; 3], u64) {
+    let [before, after] = tile_margins(interpolation);
+    let [tiles_x, tiles_y] = tile_counts(width as usize, height as usize);
+    let push = TilePush {
+        width,
+        height,
+        tiles_x: tiles_x as u32,
+        tiles_y: tiles_y as u32,
+        images,
+        before: before as u32,
+        after: after as u32,
+    };
+    let groups = [
+        (tiles_x as u32).div_ceil(TILE as u32),
+        (tiles_y as u32).div_ceil(TILE as u32),
+        images,
+    ];
+    (
+        push,
+        groups,
+        u64::from(images) * (tiles_x * tiles_y * 4) as u64,
+    )
+}
+
 /// Device times of one reprojection, ms.
 #[derive(Debug, Clone, Copy, Default, serde::Serialize)]
 pub struct ReprojectTimings {
@@ -119,7 +149,7 @@ impl GpuReprojector {
         layers: &Buffer,
         early_termination: f32,
     ) -> Result<(Vec<[f32; 4]>, ReprojectTimings), GpuError> {
-        let (out, timings) = self.run_on_device(r, layers, early_termination)?;
+        let (out, timings) = self.dispatch(r, layers, early_termination)?;
         let bytes = read_buffer(&self.device, &out)?;
         let n = r.targets.len() * (r.width * r.height) as usize;
         Ok((
@@ -128,8 +158,8 @@ impl GpuReprojector {
         ))
     }
 
-    /// As `run`, leaving the views on the device.
-    pub fn run_on_device(
+    /// `run`'s kernels, leaving the views on the device.
+    fn dispatch(
         &mut self,
         r: &Reprojection,
         layers: &Buffer,
@@ -170,11 +200,12 @@ impl GpuReprojector {
             "reproject weights",
             bytemuck::cast_slice(&r.weights),
         )?;
-        let [tiles_x, tiles_y] = tile_counts(r.width as usize, r.height as usize);
+        let (tile_push, tile_groups, flag_bytes) =
+            tile_job([r.width, r.height], images as u32, r.interpolation);
         let flags = Buffer::new(
             &self.device,
             "layer tile flags",
-            (images * tiles_x * tiles_y * 4) as u64,
+            flag_bytes,
             BufferUsage::Storage,
         )?;
         let out = Buffer::new(
@@ -190,24 +221,9 @@ impl GpuReprojector {
             sources: r.sources.len() as u32,
             targets: r.targets.len() as u32,
             early_termination,
-            tiles_x: tiles_x as u32,
-            tiles_y: tiles_y as u32,
+            tiles_x: tile_push.tiles_x,
+            tiles_y: tile_push.tiles_y,
         };
-        let [before, after] = tile_margins(r.interpolation);
-        let tile_push = TilePush {
-            width: r.width,
-            height: r.height,
-            tiles_x: tiles_x as u32,
-            tiles_y: tiles_y as u32,
-            images: images as u32,
-            before: before as u32,
-            after: after as u32,
-        };
-        let tile_groups = [
-            (tiles_x as u32).div_ceil(TILE as u32),
-            (tiles_y as u32).div_ceil(TILE as u32),
-            images as u32,
-        ];
         let groups = [
             r.width.div_ceil(LOCAL[0] * PIX),
             r.height.div_ceil(LOCAL[1]),
@@ -251,29 +267,14 @@ impl GpuReprojector {
         images: u32,
         interpolation: Interpolation,
     ) -> Result<Vec<f32>, GpuError> {
-        let [before, after] = tile_margins(interpolation);
-        let [tiles_x, tiles_y] = tile_counts(width as usize, height as usize);
-        let n = images as usize * tiles_x * tiles_y;
+        let (push, groups, bytes) = tile_job([width, height], images, interpolation);
+        let n = (bytes / 4) as usize;
         let flags = Buffer::new(
             &self.device,
             "layer tile flags",
-            (n * 4) as u64,
+            bytes,
             BufferUsage::Storage,
         )?;
-        let push = TilePush {
-            width,
-            height,
-            tiles_x: tiles_x as u32,
-            tiles_y: tiles_y as u32,
-            images,
-            before: before as u32,
-            after: after as u32,
-        };
-        let groups = [
-            (tiles_x as u32).div_ceil(TILE as u32),
-            (tiles_y as u32).div_ceil(TILE as u32),
-            images,
-        ];
         self.commands.begin()?.dispatch(
             &self.tiles,
             &[layers, &flags],

@@ -98,7 +98,7 @@ impl LayeredSynth {
         let start = Instant::now();
         let mut t = LayeredTimings::default();
         let (sources, layers, term) = (&settings.sources, settings.layers, settings.termination);
-        let flat = match (raycaster.gpu(), &mut self.reprojector) {
+        let (flat, planes) = match (raycaster.gpu(), &mut self.reprojector) {
             (Some(gpu), Some(reprojector)) => {
                 let (planes, g) =
                     gpu.render_layers_on_device(rig, sources, march, tf, layers, term)?;
@@ -123,7 +123,6 @@ impl LayeredSynth {
                 (reproject(&r, &l, march.early_termination), planes)
             }
         };
-        let (flat, planes) = flat;
         t.total_ms = start.elapsed().as_secs_f64() * 1e3;
         t.reproject_ms = t.total_ms - t.render_ms;
         let px = (rig.width * rig.height) as usize;

@@ -255,18 +255,45 @@ impl GpuRaycaster {
         march: &MarchSettings,
         tf: &TransferFunction,
     ) -> Result<(Vec<[f32; 4]>, GpuTimings), RenderError> {
+        let (packed, timings) = self.prepare(rig, march, tf)?;
+        self.render_batches(rig, views, march, &packed, None, timings)
+    }
+
+    /// Checks the settings, packs the device table (once for every batch) and computes the
+    /// illumination volume when the frame needs it.
+    fn prepare(
+        &mut self,
+        rig: &Rig,
+        march: &MarchSettings,
+        tf: &TransferFunction,
+    ) -> Result<(Vec<[u32; 4]>, GpuTimings), RenderError> {
         rig.validate().map_err(RenderError::Invalid)?;
         march.validate().map_err(RenderError::Invalid)?;
-        // The device table, packed once for every batch.
         let packed = pack_table(&tf.table(march.step_voxels));
-        let mut pixels =
-            super::pixel_buffer(views.len() * rig.width as usize * rig.height as usize)?;
         let mut timings = GpuTimings::default();
         if march.gi.is_some() {
             timings.illumination_ms = self.update_illumination(rig, march, tf)?;
         }
-        for batch in views.chunks(self.batch_views(rig, 1)) {
-            let t = self.render_batch(rig, batch, march, &packed, None, &mut pixels)?;
+        Ok((packed, timings))
+    }
+
+    /// Renders `views` in as many batches as the storage binding needs, `layers` of them each
+    /// when given, and reads them back; adds the batches' times to `timings`.
+    fn render_batches(
+        &mut self,
+        rig: &Rig,
+        views: &[usize],
+        march: &MarchSettings,
+        packed: &[[u32; 4]],
+        layers: Option<LayerPlanes>,
+        mut timings: GpuTimings,
+    ) -> Result<(Vec<[f32; 4]>, GpuTimings), RenderError> {
+        let count = layers.map_or(1, |l| l.count);
+        let per_view = u64::from(rig.width) * u64::from(rig.height) * u64::from(count);
+        let total = usize::try_from(per_view * views.len() as u64).unwrap_or(usize::MAX);
+        let mut pixels = super::pixel_buffer(total)?;
+        for batch in views.chunks(self.batch_views(rig, count)) {
+            let t = self.render_batch(rig, batch, march, packed, layers, &mut pixels)?;
             timings.classify_ms += t.classify_ms;
             timings.raycast_ms += t.raycast_ms;
             timings.readback_ms += t.readback_ms;
@@ -286,18 +313,9 @@ impl GpuRaycaster {
         count: u32,
         termination: LayerTermination,
     ) -> Result<(Vec<[f32; 4]>, LayerPlanes, GpuTimings), RenderError> {
-        let (packed, planes, mut timings) =
-            self.prepare_layers(rig, march, tf, count, termination)?;
-        let layer_px = u64::from(rig.width) * u64::from(rig.height) * u64::from(count);
-        let total = usize::try_from(layer_px * views.len() as u64).unwrap_or(usize::MAX);
-        let mut pixels = super::pixel_buffer(total)?;
-        for batch in views.chunks(self.batch_views(rig, count)) {
-            let t = self.render_batch(rig, batch, march, &packed, Some(planes), &mut pixels)?;
-            timings.classify_ms += t.classify_ms;
-            timings.raycast_ms += t.raycast_ms;
-            timings.readback_ms += t.readback_ms;
-            timings.dispatches += t.dispatches;
-        }
+        let (packed, planes, timings) = self.prepare_layers(rig, march, tf, count, termination)?;
+        let (pixels, timings) =
+            self.render_batches(rig, views, march, &packed, Some(planes), timings)?;
         Ok((pixels, planes, timings))
     }
 
@@ -331,8 +349,7 @@ impl GpuRaycaster {
         Ok((planes, timings))
     }
 
-    /// Checks the settings, packs the table, computes the illumination volume when needed and
-    /// the slabs of `count` layers over the occupied cells.
+    /// `prepare`, then the slabs of `count` layers over the occupied cells.
     fn prepare_layers(
         &mut self,
         rig: &Rig,
@@ -341,9 +358,7 @@ impl GpuRaycaster {
         count: u32,
         termination: LayerTermination,
     ) -> Result<(Vec<[u32; 4]>, LayerPlanes, GpuTimings), RenderError> {
-        rig.validate().map_err(RenderError::Invalid)?;
-        march.validate().map_err(RenderError::Invalid)?;
-        let packed = pack_table(&tf.table(march.step_voxels));
+        let (packed, timings) = self.prepare(rig, march, tf)?;
         let occupied = self.occupied_box(rig, march, &packed)?;
         let planes = LayerPlanes::new(self.shape(), rig, occupied, count, termination)?;
         let layer_bytes = u64::from(rig.width) * u64::from(rig.height) * u64::from(count) * 16;
@@ -354,10 +369,6 @@ impl GpuRaycaster {
                 rig.height,
                 self.device.caps().max_binding_bytes()
             )));
-        }
-        let mut timings = GpuTimings::default();
-        if march.gi.is_some() {
-            timings.illumination_ms = self.update_illumination(rig, march, tf)?;
         }
         Ok((packed, planes, timings))
     }
