@@ -30,6 +30,11 @@
 // ray stops as the plain one does, once the layers composited so far reach the threshold; the
 // slabs behind stay empty.
 //
+// Pixel lists (17): instead of whole views, the dispatch casts the rays of a list of pixels
+// (probes, re-rendered tiles), each entry (view slot, y << 16 | x); ray r of the list is written
+// to out_rgba[r]. A listed pixel runs the same arithmetic as in a whole view, so it is
+// bit-identical to that view's pixel.
+//
 // Isosurface: sample i crosses the surface when it and sample i-1 (both evaluated, unclipped)
 // lie on different sides of the isovalue (s >= iso); the crossing is bisected 10 times
 // (ISO_BISECTIONS in march.rs), shaded, and composited before sample i. With skipping, the
@@ -46,6 +51,7 @@ layout(constant_id = 13) const bool SHADING = false;   // Blinn-Phong from centr
 layout(constant_id = 14) const bool ISO = false;       // isosurface by bisection
 layout(constant_id = 15) const bool GI = false;        // shadows and ambient occlusion
 layout(constant_id = 16) const bool LAYERED = false;   // one output image per depth slab
+layout(constant_id = 17) const bool PIXEL_LIST = false; // rays of listed pixels, not whole views
 const uint NO_PREV = 0xffffffffu;
 const uint DONE = 0xffffffffu;
 const float BIG = 3.0e38;
@@ -93,6 +99,8 @@ layout(std430, set = 0, binding = 14) readonly buffer Illum { uint illum[]; };
 // Layered rendering: per ray, the slab being composited and the alpha of the slabs in front of
 // it (kept between dispatches).
 layout(std430, set = 0, binding = 15) buffer LayerState { uvec2 layer_state[]; };
+// Pixel lists: per ray, (view slot, y << 16 | x); P.image.z is the number of entries.
+layout(std430, set = 0, binding = 16) readonly buffer PixelList { uvec2 pixel_list[]; };
 
 #include "sampling.glsl"
 
@@ -266,11 +274,25 @@ void bisect(inout float lo, inout float hi, bool prev_above, vec3 o, vec3 d, flo
 }
 
 void main() {
-    uvec3 gid = gl_GlobalInvocationID;
     uint width = P.image.x;
     uint height = P.image.y;
-    if (gid.x >= width || gid.y >= height || gid.z >= P.image.z) return;
-    uint pix = (gid.z * height + gid.y) * width + gid.x;
+    // This ray's pixel (px, py) of view slot `slot`, and its index `pix` in the output.
+    uint px, py, slot, pix;
+    if (PIXEL_LIST) {
+        pix = gl_WorkGroupID.x * (gl_WorkGroupSize.x * gl_WorkGroupSize.y) + gl_LocalInvocationIndex;
+        if (pix >= P.image.z) return;
+        uvec2 e = pixel_list[pix];
+        slot = e.x;
+        px = e.y & 0xffffu;
+        py = e.y >> 16u;
+    } else {
+        uvec3 gid = gl_GlobalInvocationID;
+        if (gid.x >= width || gid.y >= height || gid.z >= P.image.z) return;
+        px = gid.x;
+        py = gid.y;
+        slot = gid.z;
+        pix = (slot * height + py) * width + px;
+    }
     if (pc.first_pass == 0u && state[pix].x == DONE) return;
     g_dims = P.dims.xyz;
     g_chunk_slices = P.dims.w;
@@ -280,9 +302,9 @@ void main() {
     g_inv_dt = P.march.y;
     g_scale = P.march.w;
 
-    ViewParams view = P.views[gid.z];
-    precise float u = ((float(gid.x) + 0.5) * P.lens.z - 1.0) * P.lens.x + view.shift.x;
-    precise float v = (1.0 - (float(gid.y) + 0.5) * P.lens.w) * P.lens.y + view.shift.y;
+    ViewParams view = P.views[slot];
+    precise float u = ((float(px) + 0.5) * P.lens.z - 1.0) * P.lens.x + view.shift.x;
+    precise float v = (1.0 - (float(py) + 0.5) * P.lens.w) * P.lens.y + view.shift.y;
     precise vec3 dw = P.forward.xyz + u * P.right.xyz + v * P.up.xyz;
     precise float len2 = dw.x * dw.x + dw.y * dw.y + dw.z * dw.z;
     precise float len = sqrt(len2);
@@ -332,14 +354,14 @@ void main() {
 
     float jitter = 0.0;
     if (P.control.y != 0u) {
-        uint h = hash(hash(hash(P.image.w) ^ floatBitsToUint(view.shift.z)) ^ (gid.y * width + gid.x));
+        uint h = hash(hash(hash(P.image.w) ^ floatBitsToUint(view.shift.z)) ^ (py * width + px));
         jitter = float(h >> 8u) * (1.0 / 16777216.0);
     }
 
     // Layer k of this ray is stored at out_rgba[base + k * view_px]; without layers, k = 0.
     uint n_layers = LAYERED ? uint(P.layers.z) : 1u;
     uint view_px = width * height;
-    uint base = gid.z * n_layers * view_px + gid.y * width + gid.x;
+    uint base = PIXEL_LIST ? pix : slot * n_layers * view_px + py * width + px;
     uint cur_k = 0u;
     float a_front = 0.0;
     bool ray_termination = LAYERED && P.layer_control.x != 0u;

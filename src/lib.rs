@@ -5,6 +5,7 @@
 //! its reference), [`rank`] (ranked volume images), [`net`] (the LFSN networks), [`scene`] (scene files), [`dataset`] (light-field data sets), [`eval`] (metrics),
 //! [`engine`] (the API for embedding hosts) and [`ffi`] (its C ABI), [`lightfield`] (output files), [`cli`] (the `lfsn` command).
 
+pub mod bound;
 pub mod cli;
 pub mod dataset;
 pub mod engine;

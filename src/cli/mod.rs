@@ -43,6 +43,8 @@ pub enum CliError {
     Train(#[from] crate::train::TrainError),
     #[error(transparent)]
     Layered(#[from] crate::layered::LayeredError),
+    #[error(transparent)]
+    Bound(#[from] crate::bound::BoundError),
 }
 
 #[derive(Parser, Debug)]

@@ -62,11 +62,70 @@ pub struct GpuRaycaster {
     out: Option<(Buffer, Buffer, Buffer)>,
     /// Per ray, the slab a layered render is compositing (bound, unused, otherwise too).
     layer_state: Option<Buffer>,
+    /// The pixels of a pixel-list render, (view, y << 16 | x) per ray, host-visible and bound
+    /// as it is (bound, unused, for whole views too).
+    pixel_list: Option<Buffer>,
     timeline: Timeline,
     stamps: TimestampPool,
 }
 
 const STAMPS: u32 = 4;
+
+/// Most workgroups one pixel-list dispatch may have along x (the guaranteed minimum of
+/// maxComputeWorkGroupCount).
+const MAX_LIST_GROUPS: usize = 65_535;
+
+/// One pixel of a pixel-list render: grid view (0..36) and position.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct RayPixel {
+    pub view: usize,
+    pub x: u32,
+    pub y: u32,
+}
+
+/// Checks that every listed pixel lies in a view of `rig`.
+pub(crate) fn check_pixels(rig: &Rig, pixels: &[RayPixel]) -> Result<(), RenderError> {
+    match pixels
+        .iter()
+        .find(|p| p.view >= super::rig::VIEWS || p.x >= rig.width || p.y >= rig.height)
+    {
+        Some(p) => Err(RenderError::Invalid(format!(
+            "pixel ({}, {}) of view {} lies outside the {} views of {}x{}",
+            p.x,
+            p.y,
+            p.view,
+            super::rig::VIEWS,
+            rig.width,
+            rig.height
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// What one batch casts: whole views (in depth layers when given), or the rays of the first
+/// `count` entries of the pixel-list buffer.
+#[derive(Clone, Copy)]
+enum Rays<'a> {
+    Views(&'a [usize], Option<LayerPlanes>),
+    List(u32),
+}
+
+impl Rays<'_> {
+    fn rays(&self, rig: &Rig) -> u64 {
+        match self {
+            Rays::Views(v, _) => v.len() as u64 * u64::from(rig.width) * u64::from(rig.height),
+            Rays::List(count) => u64::from(*count),
+        }
+    }
+
+    /// Output pixels: a ray's layers each, one per ray otherwise.
+    fn outputs(&self, rig: &Rig) -> u64 {
+        match self {
+            Rays::Views(_, Some(l)) => self.rays(rig) * u64::from(l.count),
+            _ => self.rays(rig),
+        }
+    }
+}
 
 /// The effects compiled into a ray-caster pipeline (its specialization constants).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -77,12 +136,14 @@ struct Variant {
     iso: bool,
     gi: bool,
     layered: bool,
+    pixel_list: bool,
 }
 
 impl Variant {
-    fn of(march: &MarchSettings, layered: bool) -> Self {
+    fn of(march: &MarchSettings, rays: &Rays) -> Self {
         Variant {
-            layered,
+            layered: matches!(rays, Rays::Views(_, Some(_))),
+            pixel_list: matches!(rays, Rays::List(_)),
             skip: march.skip,
             clips: RaycastParams::clip_count(march),
             shading: march.shading.is_some(),
@@ -133,6 +194,7 @@ impl GpuRaycaster {
             )?,
             out: None,
             layer_state: None,
+            pixel_list: None,
             commands: Commands::new(device)?,
             timeline: Timeline::new(device)?,
             stamps: TimestampPool::new(device, STAMPS)?,
@@ -156,10 +218,11 @@ impl GpuRaycaster {
                 (14, SpecValue::Bool(v.iso)),
                 (15, SpecValue::Bool(v.gi)),
                 (16, SpecValue::Bool(v.layered)),
+                (17, SpecValue::Bool(v.pixel_list)),
             ];
             let desc = PipelineDesc {
                 kernel,
-                bindings: MAX_CHUNKS as u32 + 8,
+                bindings: MAX_CHUNKS as u32 + 9,
                 texels: vec![],
                 push_constant_bytes: 4,
                 spec,
@@ -293,7 +356,8 @@ impl GpuRaycaster {
         let total = usize::try_from(per_view * views.len() as u64).unwrap_or(usize::MAX);
         let mut pixels = super::pixel_buffer(total)?;
         for batch in views.chunks(self.batch_views(rig, count)) {
-            let t = self.render_batch(rig, batch, march, packed, layers, &mut pixels)?;
+            let t =
+                self.render_batch(rig, Rays::Views(batch, layers), march, packed, &mut pixels)?;
             timings.classify_ms += t.classify_ms;
             timings.raycast_ms += t.raycast_ms;
             timings.readback_ms += t.readback_ms;
@@ -341,7 +405,8 @@ impl GpuRaycaster {
                 self.device.caps().max_binding_bytes()
             )));
         }
-        timings.dispatches = self.record_batch(rig, views, march, &packed, Some(planes), false)?;
+        timings.dispatches =
+            self.record_batch(rig, Rays::Views(views, Some(planes)), march, &packed, false)?;
         self.commands.submit_and_wait(&mut self.timeline)?;
         let t = self.stamps.read_ns(STAMPS)?;
         timings.classify_ms = (t[1] - t[0]) / 1e6;
@@ -381,7 +446,7 @@ impl GpuRaycaster {
         march: &MarchSettings,
         packed: &[[u32; 4]],
     ) -> Result<OccupiedBox, RenderError> {
-        self.record_batch(rig, &[], march, packed, None, false)?;
+        self.record_batch(rig, Rays::Views(&[], None), march, packed, false)?;
         self.commands.submit_and_wait(&mut self.timeline)?;
         let bytes = read_buffer(&self.device, &self.occupied)?;
         let w: &[u32] = bytemuck::cast_slice(&bytes[..24]);
@@ -443,7 +508,7 @@ impl GpuRaycaster {
             self.update_illumination(rig, march, tf)?;
         }
         let packed = pack_table(&tf.table(march.step_voxels));
-        self.record_batch(rig, views, march, &packed, None, false)?;
+        self.record_batch(rig, Rays::Views(views, None), march, &packed, false)?;
         Ok(self.commands.submit(&[], signal)?)
     }
 
@@ -455,17 +520,13 @@ impl GpuRaycaster {
     fn render_batch(
         &mut self,
         rig: &Rig,
-        views: &[usize],
+        rays: Rays,
         march: &MarchSettings,
         packed: &[[u32; 4]],
-        layers: Option<LayerPlanes>,
         pixels: &mut Vec<[f32; 4]>,
     ) -> Result<GpuTimings, RenderError> {
-        let n_px = views.len() as u64
-            * u64::from(rig.width)
-            * u64::from(rig.height)
-            * u64::from(layers.map_or(1, |l| l.count));
-        let passes = self.record_batch(rig, views, march, packed, layers, true)?;
+        let n_px = rays.outputs(rig);
+        let passes = self.record_batch(rig, rays, march, packed, true)?;
         self.commands.submit_and_wait(&mut self.timeline)?;
 
         let t = self.stamps.read_ns(STAMPS)?;
@@ -483,30 +544,105 @@ impl GpuRaycaster {
         })
     }
 
+    /// Casts the rays of `pixels` (grid view, x, y) of `rig`: premultiplied RGBA, one per entry
+    /// in its order, each bit-identical to that pixel of the whole view.
+    pub fn render_pixels(
+        &mut self,
+        rig: &Rig,
+        pixels: &[RayPixel],
+        march: &MarchSettings,
+        tf: &TransferFunction,
+    ) -> Result<(Vec<[f32; 4]>, GpuTimings), RenderError> {
+        check_pixels(rig, pixels)?;
+        let (packed, mut timings) = self.prepare(rig, march, tf)?;
+        let mut out = super::pixel_buffer(pixels.len())?;
+        let per_batch = ((self.device.caps().max_binding_bytes() / 16) as usize)
+            .min(MAX_LIST_GROUPS * (LOCAL[0] * LOCAL[1]) as usize);
+        for batch in pixels.chunks(per_batch) {
+            self.write_pixel_list(batch)?;
+            let t = self.render_batch(
+                rig,
+                Rays::List(batch.len() as u32),
+                march,
+                &packed,
+                &mut out,
+            )?;
+            timings.classify_ms += t.classify_ms;
+            timings.raycast_ms += t.raycast_ms;
+            timings.readback_ms += t.readback_ms;
+            timings.dispatches += t.dispatches;
+        }
+        Ok((out, timings))
+    }
+
+    /// Writes `pixels` into the pixel-list buffer (after the last submission that read it).
+    fn write_pixel_list(&mut self, pixels: &[RayPixel]) -> Result<(), RenderError> {
+        self.commands.wait_pending()?;
+        let bytes = (pixels.len() as u64 * 8).max(8);
+        if self.pixel_list.as_ref().is_none_or(|b| b.size() < bytes) {
+            self.pixel_list = None;
+            self.pixel_list = Some(Buffer::new(
+                &self.device,
+                "raycast pixel list",
+                bytes,
+                BufferUsage::Upload,
+            )?);
+        }
+        let map = self
+            .pixel_list
+            .as_mut()
+            .unwrap()
+            .mapped_mut()
+            .ok_or_else(|| RenderError::Invalid("upload memory is not host-visible".into()))?;
+        for (dst, p) in map.chunks_exact_mut(8).zip(pixels) {
+            dst[..4].copy_from_slice(&(p.view as u32).to_le_bytes());
+            dst[4..].copy_from_slice(&(p.y << 16 | p.x).to_le_bytes());
+        }
+        Ok(())
+    }
+
     /// Records one batch into the command buffer (begun here, after its last submission has
     /// finished, so the staging memory is free); returns the ray-caster dispatches.
     fn record_batch(
         &mut self,
         rig: &Rig,
-        views: &[usize],
+        rays: Rays,
         march: &MarchSettings,
         packed: &[[u32; 4]],
-        layers: Option<LayerPlanes>,
         readback: bool,
     ) -> Result<u32, RenderError> {
         self.commands.wait_pending()?;
-        let rays = views.len() as u64 * u64::from(rig.width) * u64::from(rig.height);
-        let n_px = rays * u64::from(layers.map_or(1, |l| l.count));
+        let ray_count = rays.rays(rig);
+        let n_px = rays.outputs(rig);
         self.ensure_out(n_px * 16)?;
-        self.ensure_layer_state(rays)?;
-        let variant = Variant::of(march, layers.is_some());
+        self.ensure_layer_state(ray_count)?;
+        if self.pixel_list.is_none() {
+            self.write_pixel_list(&[])?;
+        }
+        let variant = Variant::of(march, &rays);
         self.ensure_pipeline(variant)?;
+        let all_views: Vec<usize> = (0..super::rig::VIEWS).collect();
+        let (views, layers) = match rays {
+            Rays::Views(views, layers) => (views, layers),
+            Rays::List(_) => (&all_views[..], None),
+        };
         let mut params = RaycastParams::new(self.shape(), rig, views, march);
         params.control[0] = self.iteration_budget;
         if let Some(l) = layers {
             params.layers = l.params();
             params.layers_control = l.control();
         }
+        let groups = match rays {
+            Rays::Views(views, _) => [
+                rig.width.div_ceil(LOCAL[0]),
+                rig.height.div_ceil(LOCAL[1]),
+                views.len() as u32,
+            ],
+            Rays::List(count) => {
+                params.image[2] = count;
+                [count.div_ceil(LOCAL[0] * LOCAL[1]), 1, 1]
+            }
+        };
         let dv = &self.volume;
 
         let staged = stage(
@@ -540,12 +676,8 @@ impl GpuRaycaster {
             &self.occupied,
             illum,
             self.layer_state.as_ref().unwrap(),
+            self.pixel_list.as_ref().unwrap(),
         ]);
-        let groups = [
-            rig.width.div_ceil(LOCAL[0]),
-            rig.height.div_ceil(LOCAL[1]),
-            views.len() as u32,
-        ];
         let passes = params.passes();
 
         let cmds = self.commands.begin()?;
@@ -568,7 +700,7 @@ impl GpuRaycaster {
             // Slabs a ray never reaches stay transparent.
             cmds.fill(out, 0, n_px * 16, 0).barrier();
         }
-        for pass in 0..passes * u32::from(!views.is_empty()) {
+        for pass in 0..passes * u32::from(ray_count > 0) {
             let first = u32::from(pass == 0);
             if pass > 0 {
                 cmds.barrier();

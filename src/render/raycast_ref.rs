@@ -3,6 +3,7 @@
 //! bit for bit wherever the arithmetic is ours to fix. It is also the CPU backend.
 
 use super::march::{RaycastParams, ISO_BISECTIONS};
+use super::raycast_gpu::RayPixel;
 use super::sampling::{clipped, lookup, trilinear, V3};
 use crate::rank::INV_U16_MAX;
 use crate::volume::{Volume, CELL_SIZE};
@@ -271,6 +272,33 @@ pub fn render_view(params: &RaycastParams, frame: RefFrame, slot: usize, out: &m
     });
     debug_assert_eq!(out.len(), w * h);
 }
+
+/// Casts the rays of `pixels` into `out` (one premultiplied RGBA each), as the kernel's pixel
+/// lists do: `params` holds the views in grid order, so a pixel's view is its slot.
+pub fn render_pixels(
+    params: &RaycastParams,
+    frame: RefFrame,
+    pixels: &[RayPixel],
+    out: &mut [[f32; 4]],
+) {
+    debug_assert_eq!(out.len(), pixels.len());
+    let occupied = frame.skip.then(|| occupied_cells(params, frame.empty));
+    crate::parallel::for_each_chunk(out, PIXEL_CHUNK, |c, chunk| {
+        for (px, p) in chunk.iter_mut().zip(&pixels[c * PIXEL_CHUNK..]) {
+            render_pixel(
+                params,
+                frame,
+                occupied,
+                p.view,
+                [p.x, p.y],
+                std::slice::from_mut(px),
+            );
+        }
+    });
+}
+
+/// Listed pixels per parallel work item.
+const PIXEL_CHUNK: usize = 64;
 
 /// Renders slot `slot` of `params` in `params.layers[2]` depth layers into `out`: layer k of the
 /// view at `out[k * width * height..]`, each premultiplied RGBA composited from its slab's front.

@@ -9,15 +9,38 @@ use super::illumination::{illum_table, illumination_volume, IllumKey, IllumParam
 use super::layers::{LayerPlanes, LayerTermination};
 use super::march::{MarchSettings, RaycastParams, VolumeShape};
 use super::raycast_gpu::GpuRaycaster;
-use super::raycast_ref::{occupied_cells, render_view, render_view_layers, RefFrame};
+use super::raycast_gpu::{check_pixels, RayPixel};
+use super::raycast_ref::{
+    occupied_cells, render_pixels, render_view, render_view_layers, RefFrame,
+};
 use super::rig::Rig;
 use super::tf::{pack_table, table_scale, TransferFunction};
 use super::RenderError;
 use crate::gpu::Device;
 use crate::volume::{CellGrid, Volume};
 
+/// Every grid view in order: a pixel list's views, so that a pixel's slot is its view.
+const ALL_VIEWS: [usize; super::rig::VIEWS] = {
+    let mut v = [0; super::rig::VIEWS];
+    let mut i = 0;
+    while i < v.len() {
+        v[i] = i;
+        i += 1;
+    }
+    v
+};
+
 /// Pixels, the slabs of a layered render, and the timings.
 type AnyRender = (Vec<[f32; 4]>, Option<LayerPlanes>, RenderTimings);
+
+/// What one render casts.
+#[derive(Clone, Copy)]
+enum Job<'a> {
+    /// Whole views (grid indices), in (layers, termination) when given.
+    Views(&'a [usize], Option<(u32, LayerTermination)>),
+    /// The rays of single pixels.
+    Pixels(&'a [RayPixel]),
+}
 
 /// Where rendering runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -148,7 +171,21 @@ impl Raycaster {
         march: &MarchSettings,
         tf: &TransferFunction,
     ) -> Result<(Vec<[f32; 4]>, RenderTimings), RenderError> {
-        let (px, _, t) = self.render_any(rig, views, march, tf, None)?;
+        let (px, _, t) = self.render_any(rig, Job::Views(views, None), march, tf)?;
+        Ok((px, t))
+    }
+
+    /// Casts the rays of `pixels` alone (probes, re-rendered tiles): premultiplied RGBA, one per
+    /// entry in its order, each bit-identical to that pixel of the whole view. `ms_per_view` is
+    /// the time per view's worth of rays (width x height), to set against a whole view's.
+    pub fn render_pixels(
+        &mut self,
+        rig: &Rig,
+        pixels: &[RayPixel],
+        march: &MarchSettings,
+        tf: &TransferFunction,
+    ) -> Result<(Vec<[f32; 4]>, RenderTimings), RenderError> {
+        let (px, _, t) = self.render_any(rig, Job::Pixels(pixels), march, tf)?;
         Ok((px, t))
     }
 
@@ -164,32 +201,47 @@ impl Raycaster {
         count: u32,
         termination: LayerTermination,
     ) -> Result<(Vec<[f32; 4]>, LayerPlanes, RenderTimings), RenderError> {
-        let (px, planes, t) = self.render_any(rig, views, march, tf, Some((count, termination)))?;
+        let (px, planes, t) = self.render_any(
+            rig,
+            Job::Views(views, Some((count, termination))),
+            march,
+            tf,
+        )?;
         Ok((px, planes.expect("layered render returns its planes"), t))
     }
 
     fn render_any(
         &mut self,
         rig: &Rig,
-        views: &[usize],
+        job: Job,
         march: &MarchSettings,
         tf: &TransferFunction,
-        layers: Option<(u32, LayerTermination)>,
     ) -> Result<AnyRender, RenderError> {
+        let (views, layers, listed): (&[usize], _, _) = match job {
+            Job::Views(views, layers) => (views, layers, None),
+            Job::Pixels(p) => (&ALL_VIEWS, None, Some(p)),
+        };
         if views.is_empty() || views.iter().any(|&v| v >= super::rig::VIEWS) {
             return Err(RenderError::Invalid(format!(
                 "views {views:?} must be grid indices 0..36"
             )));
         }
+        if let Some(p) = listed {
+            check_pixels(rig, p)?;
+        }
         let start = Instant::now();
         let (pixels, planes, mut t) = match self {
             Raycaster::Vulkan(gpu) => {
-                let (px, planes, g) = match layers {
-                    None => {
+                let (px, planes, g) = match (layers, listed) {
+                    (_, Some(p)) => {
+                        let (px, g) = gpu.render_pixels(rig, p, march, tf)?;
+                        (px, None, g)
+                    }
+                    (None, None) => {
                         let (px, g) = gpu.render(rig, views, march, tf)?;
                         (px, None, g)
                     }
-                    Some((count, termination)) => {
+                    (Some((count, termination)), None) => {
                         let (px, planes, g) =
                             gpu.render_layers(rig, views, march, tf, count, termination)?;
                         (px, Some(planes), g)
@@ -254,14 +306,18 @@ impl Raycaster {
                         .map(|(_, v)| v.as_slice()),
                     skip: march.skip,
                 };
-                let total = per_view.saturating_mul(views.len());
+                let total = listed.map_or(per_view.saturating_mul(views.len()), <[_]>::len);
                 let mut px = super::pixel_buffer(total)?;
                 px.resize(total, [0.0; 4]);
                 let r0 = Instant::now();
-                for (slot, out) in px.chunks_mut(per_view).enumerate() {
-                    match planes {
-                        Some(_) => render_view_layers(&params, frame, slot, out),
-                        None => render_view(&params, frame, slot, out),
+                if let Some(p) = listed {
+                    render_pixels(&params, frame, p, &mut px);
+                } else {
+                    for (slot, out) in px.chunks_mut(per_view).enumerate() {
+                        match planes {
+                            Some(_) => render_view_layers(&params, frame, slot, out),
+                            None => render_view(&params, frame, slot, out),
+                        }
                     }
                 }
                 let t = RenderTimings {
@@ -275,7 +331,10 @@ impl Raycaster {
                 (px, planes, t)
             }
         };
-        t.ms_per_view = t.raycast_ms / views.len() as f64;
+        t.ms_per_view = match listed {
+            Some(p) => t.raycast_ms * f64::from(rig.width * rig.height) / p.len().max(1) as f64,
+            None => t.raycast_ms / views.len() as f64,
+        };
         t.wall_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok((pixels, planes, t))
     }

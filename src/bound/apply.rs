@@ -1,0 +1,275 @@
+//! Bounding the synthesised views of one light field: probes, estimates, re-rendering.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::estimate::{ProbeError, ProbeSample};
+use super::probes::{probe_pixels, ProbePattern};
+use super::select::{select_tiles, tile_of, ErrorBound, Selection, TileGrid};
+use super::BoundError;
+use crate::render::{MarchSettings, RayPixel, Raycaster, Rig, TransferFunction, VIEWS};
+
+/// How synthesised views are checked, and what they must meet.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct BoundSettings {
+    /// What every view must meet; None: the probes only estimate the error.
+    pub bound: Option<ErrorBound>,
+    pub probes: ProbePattern,
+    /// Side of the square tiles that are ray cast where the probes break the bound, pixels.
+    pub tile: u32,
+    /// A view with more than this share of its tiles failing is ray cast whole (a whole view
+    /// is cheaper per ray than a list of pixels).
+    pub whole_view_share: f64,
+}
+
+impl Default for BoundSettings {
+    fn default() -> Self {
+        BoundSettings {
+            bound: None,
+            probes: ProbePattern::default(),
+            tile: 16,
+            whole_view_share: 0.5,
+        }
+    }
+}
+
+impl BoundSettings {
+    pub fn validate(&self) -> Result<(), String> {
+        self.probes.validate()?;
+        if let Some(b) = &self.bound {
+            b.validate()?;
+        }
+        if !(1..=4096).contains(&self.tile) {
+            return Err(format!("tile {} must be 1..=4096 pixels", self.tile));
+        }
+        if !(self.whole_view_share > 0.0 && self.whole_view_share <= 1.0) {
+            return Err(format!(
+                "whole-view share {} must be in (0, 1]",
+                self.whole_view_share
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What was ray cast of a view.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Rerendered {
+    Nothing,
+    Tiles,
+    View,
+}
+
+/// One view's probes and what they caused.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ViewReport {
+    pub view: usize,
+    /// The synthesised view's error at its probes.
+    pub probe_error: ProbeError,
+    /// The returned view's error at the same probes.
+    pub after: ProbeError,
+    /// Whether the returned view meets the bound at its probes (true without a bound).
+    pub meets_bound: bool,
+    pub rerendered: Rerendered,
+    /// The tiles ray cast (row-major indices of `tile` x `tile` tiles).
+    pub tiles: Vec<usize>,
+    pub rerendered_pixels: u64,
+}
+
+/// Where the bound's time went, ms of host wall time.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct BoundTimings {
+    pub probes_ms: f64,
+    pub select_ms: f64,
+    pub rerender_ms: f64,
+    pub total_ms: f64,
+    pub probe_rays: u64,
+    pub rerendered_rays: u64,
+}
+
+/// The bound's account of one light field.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BoundReport {
+    pub settings: BoundSettings,
+    pub views: Vec<ViewReport>,
+    /// Views ray cast whole, and tiles ray cast in the others.
+    pub rerendered_views: usize,
+    pub rerendered_tiles: usize,
+    /// Views whose probes still break the bound (none when re-rendering ran).
+    pub failing_views: usize,
+    pub timings: BoundTimings,
+}
+
+/// Probes `views` ((grid index, premultiplied RGBA width x height) of views synthesised for
+/// `rig`), and where `settings.bound` is given and broken, ray casts their tiles or the whole
+/// view into them with `march` and `tf`, as the view would have been ray cast.
+pub fn bound_views(
+    raycaster: &mut Raycaster,
+    rig: &Rig,
+    march: &MarchSettings,
+    tf: &TransferFunction,
+    views: &mut [(usize, &mut [[f32; 4]])],
+    settings: &BoundSettings,
+) -> Result<BoundReport, BoundError> {
+    let start = Instant::now();
+    settings.validate().map_err(BoundError::Invalid)?;
+    let (w, h) = (rig.width, rig.height);
+    let px = (w as usize) * (h as usize);
+    let mut seen = [false; VIEWS];
+    for (v, img) in views.iter() {
+        if *v >= VIEWS || std::mem::replace(&mut seen[*v], true) {
+            return Err(BoundError::Invalid(format!(
+                "view {v} is not a grid index 0..{VIEWS} given once"
+            )));
+        }
+        if img.len() != px {
+            return Err(BoundError::Invalid(format!(
+                "view {v} has {} pixels, the rig's views {w}x{h}",
+                img.len()
+            )));
+        }
+    }
+    let grid = TileGrid {
+        tile: settings.tile,
+        width: w,
+        height: h,
+    };
+
+    let probes: Vec<Vec<RayPixel>> = views
+        .iter()
+        .map(|(v, _)| probe_pixels(w, h, *v, settings.probes))
+        .collect();
+    let all: Vec<RayPixel> = probes.concat();
+    let t0 = Instant::now();
+    let truth = if all.is_empty() {
+        Vec::new()
+    } else {
+        raycaster.render_pixels(rig, &all, march, tf)?.0
+    };
+    let probes_ms = t0.elapsed().as_secs_f64() * 1e3;
+
+    let t1 = Instant::now();
+    let sample = |img: &[[f32; 4]], p: &RayPixel, t: [f32; 4]| {
+        ProbeSample::of(img[(p.y * w + p.x) as usize], t)
+    };
+    let mut reports = Vec::with_capacity(views.len());
+    let mut selections = Vec::with_capacity(views.len());
+    let mut at = 0;
+    for ((v, img), list) in views.iter().zip(&probes) {
+        let truth = &truth[at..at + list.len()];
+        at += list.len();
+        let samples: Vec<(usize, ProbeSample)> = list
+            .iter()
+            .zip(truth)
+            .map(|(p, &t)| (tile_of(&grid, p.x, p.y), sample(img, p, t)))
+            .collect();
+        let before = ProbeError::of(samples.iter().map(|s| s.1));
+        let selection = match &settings.bound {
+            Some(b) => select_tiles(&grid, &samples, b, settings.whole_view_share),
+            None => Selection::Nothing,
+        };
+        reports.push(ViewReport {
+            view: *v,
+            probe_error: before,
+            after: before,
+            meets_bound: settings.bound.is_none_or(|b| b.holds(&before)),
+            rerendered: Rerendered::Nothing,
+            tiles: Vec::new(),
+            rerendered_pixels: 0,
+        });
+        selections.push(selection);
+    }
+    let select_ms = t1.elapsed().as_secs_f64() * 1e3;
+
+    // Tiles as one pixel list; whole views as one render.
+    let t2 = Instant::now();
+    let mut tile_pixels = Vec::new();
+    let mut whole = Vec::new();
+    for (k, sel) in selections.iter().enumerate() {
+        let v = views[k].0;
+        match sel {
+            Selection::Nothing => {}
+            Selection::View => whole.push(k),
+            Selection::Tiles(tiles) => {
+                for &t in tiles {
+                    let ([x0, x1], [y0, y1]) = grid.rect(t);
+                    for y in y0..y1 {
+                        tile_pixels.extend((x0..x1).map(|x| RayPixel { view: v, x, y }));
+                    }
+                }
+            }
+        }
+    }
+    if !tile_pixels.is_empty() {
+        let (rays, _) = raycaster.render_pixels(rig, &tile_pixels, march, tf)?;
+        let slot: Vec<Option<usize>> = {
+            let mut s = vec![None; VIEWS];
+            for (k, (v, _)) in views.iter().enumerate() {
+                s[*v] = Some(k);
+            }
+            s
+        };
+        for (p, c) in tile_pixels.iter().zip(rays) {
+            if let Some(k) = slot[p.view] {
+                views[k].1[(p.y * w + p.x) as usize] = c;
+            }
+        }
+    }
+    if !whole.is_empty() {
+        let grid_views: Vec<usize> = whole.iter().map(|&k| views[k].0).collect();
+        let (rays, _) = raycaster.render(rig, &grid_views, march, tf)?;
+        for (&k, img) in whole.iter().zip(rays.chunks(px)) {
+            views[k].1.copy_from_slice(img);
+        }
+    }
+    let rerender_ms = t2.elapsed().as_secs_f64() * 1e3;
+
+    // The returned views at their probes, measured again.
+    let mut at = 0;
+    for (((_, img), list), (report, sel)) in views
+        .iter()
+        .zip(&probes)
+        .zip(reports.iter_mut().zip(selections))
+    {
+        let truth = &truth[at..at + list.len()];
+        at += list.len();
+        report.after = ProbeError::of(list.iter().zip(truth).map(|(p, &t)| sample(img, p, t)));
+        report.meets_bound = settings.bound.is_none_or(|b| b.holds(&report.after));
+        match sel {
+            Selection::Nothing => {}
+            Selection::View => {
+                report.rerendered = Rerendered::View;
+                report.rerendered_pixels = px as u64;
+            }
+            Selection::Tiles(tiles) => {
+                report.rerendered = Rerendered::Tiles;
+                report.rerendered_pixels = tiles
+                    .iter()
+                    .map(|&t| {
+                        let ([x0, x1], [y0, y1]) = grid.rect(t);
+                        u64::from((x1 - x0) * (y1 - y0))
+                    })
+                    .sum();
+                report.tiles = tiles;
+            }
+        }
+    }
+    let count = |r: Rerendered| reports.iter().filter(|v| v.rerendered == r).count();
+    Ok(BoundReport {
+        settings: *settings,
+        rerendered_views: count(Rerendered::View),
+        rerendered_tiles: reports.iter().map(|r| r.tiles.len()).sum(),
+        failing_views: reports.iter().filter(|r| !r.meets_bound).count(),
+        timings: BoundTimings {
+            probes_ms,
+            select_ms,
+            rerender_ms,
+            total_ms: start.elapsed().as_secs_f64() * 1e3,
+            probe_rays: all.len() as u64,
+            rerendered_rays: tile_pixels.len() as u64 + (whole.len() * px) as u64,
+        },
+        views: reports,
+    })
+}

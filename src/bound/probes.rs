@@ -1,0 +1,58 @@
+//! Where the probe rays go: one pixel in every block of `block` x `block` pixels (blocks cut by
+//! the frame edge too), at a seeded random place in its block. Stratification spreads the probes
+//! over the whole view; the jitter keeps a regular structure from hiding between them.
+
+use serde::Serialize;
+
+use crate::render::RayPixel;
+use crate::rng::SplitMix64;
+
+/// The largest probe block (one probe in 4,096 pixels).
+pub const MAX_PROBE_BLOCK: u32 = 64;
+
+/// One probe per `block` x `block` pixels, placed by `seed`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct ProbePattern {
+    pub block: u32,
+    pub seed: u64,
+}
+
+impl Default for ProbePattern {
+    fn default() -> Self {
+        ProbePattern { block: 8, seed: 0 }
+    }
+}
+
+impl ProbePattern {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=MAX_PROBE_BLOCK).contains(&self.block) {
+            return Err(format!(
+                "probe block {} must be 1..={MAX_PROBE_BLOCK} pixels (one probe per block x block)",
+                self.block
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The probes of grid view `view` of a `width` x `height` view, block by block in row order.
+pub fn probe_pixels(width: u32, height: u32, view: usize, pattern: ProbePattern) -> Vec<RayPixel> {
+    let s = pattern.block.max(1);
+    let (bx, by) = (width.div_ceil(s), height.div_ceil(s));
+    let mut out = Vec::with_capacity((bx * by) as usize);
+    for j in 0..by {
+        for i in 0..bx {
+            let block = u64::from(j * bx + i);
+            let stream = (view as u64) << 40 | block;
+            let mut rng = SplitMix64::stream(pattern.seed, stream);
+            let (w, h) = (s.min(width - i * s), s.min(height - j * s));
+            let r = rng.next_u64();
+            out.push(RayPixel {
+                view,
+                x: i * s + (r % u64::from(w)) as u32,
+                y: j * s + ((r >> 32) % u64::from(h)) as u32,
+            });
+        }
+    }
+    out
+}

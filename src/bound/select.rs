@@ -1,0 +1,158 @@
+//! The bound, and which tiles of a view its probes say must be ray cast.
+
+use serde::Serialize;
+
+use super::estimate::{ProbeError, ProbeSample};
+
+/// What a synthesised view must meet: a PSNR floor over the view and/or a largest error of any
+/// R, G or B value, in 8-bit units. Both are judged on the view's probes.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct ErrorBound {
+    pub min_psnr_db: Option<f64>,
+    pub max_error: Option<f64>,
+}
+
+impl ErrorBound {
+    /// Parses `40dB` (a PSNR floor), `8` (the largest per-channel error) or both, comma-separated
+    /// (`40dB,8`).
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let mut b = ErrorBound::default();
+        for part in text.split(',').map(str::trim) {
+            let lower = part.to_ascii_lowercase();
+            if let Some(db) = lower.strip_suffix("db") {
+                let v: f64 = db.trim().parse().map_err(|_| {
+                    format!("bound {part:?}: a PSNR floor is a number of dB, as in 40dB")
+                })?;
+                if b.min_psnr_db.replace(v).is_some() {
+                    return Err(format!("bound {text:?} gives two PSNR floors"));
+                }
+            } else {
+                let v: f64 = part.parse().map_err(|_| {
+                    format!("bound {part:?}: give a PSNR floor (40dB), a largest per-channel error in 8-bit units (8), or both (40dB,8)")
+                })?;
+                if b.max_error.replace(v).is_some() {
+                    return Err(format!("bound {text:?} gives two largest errors"));
+                }
+            }
+        }
+        b.validate()?;
+        Ok(b)
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if let Some(p) = self.min_psnr_db {
+            if !(p.is_finite() && p > 0.0 && p <= 100.0) {
+                return Err(format!("PSNR floor {p} dB must be in (0, 100]"));
+            }
+        }
+        if let Some(e) = self.max_error {
+            if !(e.is_finite() && (0.0..=255.0).contains(&e)) {
+                return Err(format!(
+                    "largest error {e} must be 0..=255 (8-bit units of R, G and B)"
+                ));
+            }
+        }
+        if self.min_psnr_db.is_none() && self.max_error.is_none() {
+            return Err("a bound needs a PSNR floor, a largest error or both".into());
+        }
+        Ok(())
+    }
+
+    /// The largest mean squared error the PSNR floor allows.
+    pub fn max_mse(&self) -> Option<f64> {
+        self.min_psnr_db
+            .map(|p| 255.0f64 * 255.0 / 10f64.powf(p / 10.0))
+    }
+
+    /// Whether probes with these statistics meet the bound.
+    pub fn holds(&self, e: &ProbeError) -> bool {
+        self.max_mse().is_none_or(|m| e.mse <= m) && self.max_error.is_none_or(|m| e.max <= m)
+    }
+}
+
+/// A view cut into square tiles of `tile` pixels (cut by the frame edge), in row order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TileGrid {
+    pub tile: u32,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl TileGrid {
+    pub fn cols(&self) -> u32 {
+        self.width.div_ceil(self.tile)
+    }
+
+    pub fn count(&self) -> usize {
+        (self.cols() * self.height.div_ceil(self.tile)) as usize
+    }
+
+    /// The pixels of tile `t`: x0..x1, y0..y1.
+    pub fn rect(&self, t: usize) -> ([u32; 2], [u32; 2]) {
+        let (i, j) = (t as u32 % self.cols(), t as u32 / self.cols());
+        let x = [i * self.tile, ((i + 1) * self.tile).min(self.width)];
+        let y = [j * self.tile, ((j + 1) * self.tile).min(self.height)];
+        (x, y)
+    }
+}
+
+/// The tile that holds pixel (x, y).
+pub fn tile_of(grid: &TileGrid, x: u32, y: u32) -> usize {
+    ((y / grid.tile) * grid.cols() + x / grid.tile) as usize
+}
+
+/// What is ray cast of one view.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Selection {
+    Nothing,
+    /// These tiles (ascending).
+    Tiles(Vec<usize>),
+    /// The whole view (more than the whole-view share of its tiles failed).
+    View,
+}
+
+/// The tiles to ray cast so that the view's probes meet `bound`: every tile holding a probe
+/// above the largest error, then, while the probes' mean squared error (counting a ray-cast
+/// tile's probes as exact) is above the PSNR floor's, the remaining tiles by their probes'
+/// squared error, largest first. More than `whole_view_share` of the tiles: the whole view.
+/// `samples` are (tile, probe error) per probe.
+pub fn select_tiles(
+    grid: &TileGrid,
+    samples: &[(usize, ProbeSample)],
+    bound: &ErrorBound,
+    whole_view_share: f64,
+) -> Selection {
+    if samples.is_empty() {
+        return Selection::Nothing;
+    }
+    let tiles = grid.count();
+    let mut sse = vec![0.0f64; tiles];
+    let mut chosen = vec![false; tiles];
+    for &(t, s) in samples {
+        sse[t] += s.squared;
+        if bound.max_error.is_some_and(|m| s.max > m) {
+            chosen[t] = true;
+        }
+    }
+    if let Some(max_mse) = bound.max_mse() {
+        let budget = max_mse * (3 * samples.len()) as f64;
+        let mut left: f64 = (0..tiles).filter(|&t| !chosen[t]).map(|t| sse[t]).sum();
+        let mut order: Vec<usize> = (0..tiles).filter(|&t| !chosen[t]).collect();
+        order.sort_by(|&a, &b| sse[b].total_cmp(&sse[a]).then(a.cmp(&b)));
+        for t in order {
+            if left <= budget {
+                break;
+            }
+            chosen[t] = true;
+            left -= sse[t];
+        }
+    }
+    let picked: Vec<usize> = (0..tiles).filter(|&t| chosen[t]).collect();
+    if picked.is_empty() {
+        Selection::Nothing
+    } else if picked.len() as f64 > whole_view_share * tiles as f64 {
+        Selection::View
+    } else {
+        Selection::Tiles(picked)
+    }
+}
