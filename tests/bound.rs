@@ -70,7 +70,7 @@ fn random_pixels(rig: &Rig, n: usize, seed: u64) -> Vec<RayPixel> {
             y: (rng.next_u64() % u64::from(rig.height)) as u32,
         })
         .collect();
-    out.extend_from_slice(&out[..n / 10].to_vec());
+    out.extend_from_within(..n / 10);
     out
 }
 
@@ -225,44 +225,400 @@ fn tiles_are_chosen_largest_error_first() {
         height: 48,
     };
     assert_eq!(grid.count(), 12);
-    // 12 probes, one a tile; total squared error 3 * 12 * mse.
-    let mut samples: Vec<(usize, ProbeSample)> = (0..12).map(|t| (t, sample(3.0, 1.0))).collect();
+    // One probe a tile, 4 pixels into it, of a pattern of 8 x 8 blocks.
+    let at = |t: u32| [t % 4 * 16 + 4, t / 4 * 16 + 4];
+    let mut samples: Vec<([u32; 2], ProbeSample)> =
+        (0..12).map(|t| (at(t), sample(3.0, 1.0))).collect();
     samples[5].1 = sample(300.0, 12.0);
     samples[7].1 = sample(150.0, 9.0);
-    // A floor the probes meet: nothing.
-    let loose = ErrorBound {
-        min_psnr_db: Some(10.0),
+    let floor = |p: f64| ErrorBound {
+        min_psnr_db: Some(p),
         max_error: None,
     };
+    // A floor the probes meet: nothing.
     assert_eq!(
-        select_tiles(&grid, &samples, &loose, 0.5),
+        select_tiles(&grid, 8, &samples, &floor(10.0), 0.5),
         Selection::Nothing
     );
-    // mse budget 255^2 / 10^(p/10): pick 5, then 7, then stop where the rest fits.
-    let rest = 3.0 * 10.0 / 36.0; // mse once 5 and 7 are exact
-    let floor = 10.0 * (255.0f64 * 255.0 / (rest * 1.01)).log10();
-    let b = ErrorBound {
-        min_psnr_db: Some(floor),
-        max_error: None,
-    };
+    // Once 5 and 7 are exact the rest has mse 3 * 10 / 36: a floor just under it picks them,
+    // largest first, and stops.
+    let rest = 3.0 * 10.0 / 36.0;
+    let just = 10.0 * (255.0f64 * 255.0 / (rest * 1.01)).log10();
     assert_eq!(
-        select_tiles(&grid, &samples, &b, 0.5),
+        select_tiles(&grid, 8, &samples, &floor(just), 0.5),
         Selection::Tiles(vec![5, 7])
     );
-    // The largest error picks every tile with a probe above it, whatever the floor.
-    let b = ErrorBound {
+    // Only 5 fails a floor that 7's error fits in.
+    let with7 = (3.0 * 10.0 + 150.0) / 36.0;
+    let f = 10.0 * (255.0f64 * 255.0 / (with7 * 1.01)).log10();
+    assert_eq!(
+        select_tiles(&grid, 8, &samples, &floor(f), 0.5),
+        Selection::Tiles(vec![5])
+    );
+    // A probe above the largest error condemns the tiles its block and their neighbours meet:
+    // the probe of tile 5 lies in block (2, 2), whose neighbours reach into tiles 0, 1, 4, 5.
+    let max8 = ErrorBound {
         min_psnr_db: None,
         max_error: Some(8.0),
     };
-    assert_eq!(
-        select_tiles(&grid, &samples, &b, 0.5),
-        Selection::Tiles(vec![5, 7])
-    );
-    // A floor no tile set but all meets: the whole view.
-    let b = ErrorBound {
-        min_psnr_db: Some(99.0),
-        max_error: None,
+    let max10 = ErrorBound {
+        max_error: Some(10.0),
+        ..max8
     };
-    assert_eq!(select_tiles(&grid, &samples, &b, 0.5), Selection::View);
-    assert_eq!(select_tiles(&grid, &[], &b, 0.5), Selection::Nothing);
+    assert_eq!(
+        select_tiles(&grid, 8, &samples, &max10, 0.5),
+        Selection::Tiles(vec![0, 1, 4, 5])
+    );
+    assert_eq!(
+        select_tiles(&grid, 8, &samples, &max8, 1.0),
+        Selection::Tiles(vec![0, 1, 2, 3, 4, 5, 6, 7])
+    );
+    // More than the whole-view share: the whole view; a floor only the whole view meets too.
+    assert_eq!(
+        select_tiles(&grid, 8, &samples, &max8, 0.5),
+        Selection::View
+    );
+    assert_eq!(
+        select_tiles(&grid, 8, &samples, &floor(99.0), 0.5),
+        Selection::View
+    );
+    assert_eq!(
+        select_tiles(&grid, 8, &[], &floor(99.0), 0.5),
+        Selection::Nothing
+    );
+}
+
+/// A faint head-sized ellipsoid of soft tissue with a bright tumour (radius 2.5 voxels) off its
+/// centre, or without the tumour.
+fn tumour_volume(with_tumour: bool) -> Arc<Volume> {
+    let t = [33.0f32, 17.0, 30.0];
+    Arc::new(
+        Volume::from_fn([48, 48, 48], [1.0; 3], "tumour", |x, y, z| {
+            let p = [x as f32, y as f32, z as f32];
+            let d2 = |c: [f32; 3], r: [f32; 3]| {
+                (0..3).map(|a| ((p[a] - c[a]) / r[a]).powi(2)).sum::<f32>()
+            };
+            if with_tumour && d2(t, [2.5; 3]) <= 1.0 {
+                1.0
+            } else if d2([23.5; 3], [20.0, 22.0, 18.0]) <= 1.0 {
+                0.3
+            } else {
+                0.0
+            }
+        })
+        .unwrap(),
+    )
+}
+
+fn tumour_tf() -> TransferFunction {
+    common::tf_points(&[
+        (0.0, [0.0, 0.0, 0.0, 0.0]),
+        (0.2, [0.0, 0.0, 0.0, 0.0]),
+        (0.3, [0.5, 0.5, 0.6, 0.03]),
+        (0.4, [0.0, 0.0, 0.0, 0.0]),
+        (0.8, [0.0, 0.0, 0.0, 0.0]),
+        (0.9, [1.0, 0.95, 0.3, 0.95]),
+        (1.0, [1.0, 0.95, 0.3, 0.95]),
+    ])
+}
+
+/// The largest per-channel error (8-bit units) of `img` over the tumour's footprint: the pixels
+/// where the ray-cast view with the tumour differs from the one without by more than 32.
+fn footprint_error(img: &[[f32; 4]], truth: &[[f32; 4]], clean: &[[f32; 4]]) -> (f64, usize) {
+    let e = |a: &[f32; 4], b: &[f32; 4]| {
+        (0..3)
+            .map(|c| (f64::from(a[c]) - f64::from(b[c])).abs() * 255.0)
+            .fold(0.0, f64::max)
+    };
+    let mut worst = 0.0f64;
+    let mut n = 0;
+    for ((s, t), c) in img.iter().zip(truth).zip(clean) {
+        if e(t, c) > 32.0 {
+            n += 1;
+            worst = worst.max(e(s, t));
+        }
+    }
+    (worst, n)
+}
+
+/// The tumour case: bilinear blending and the network misplace or blur a small bright
+/// structure; with a largest-error bound every returned view shows it within the bound.
+#[test]
+fn bound_restores_a_small_bright_tumour() {
+    let gpu = gpu();
+    let (volume, clean_volume) = (tumour_volume(true), tumour_volume(false));
+    let tf = tumour_tf();
+    let base = Rig::framing(volume.extent_mm(), 64);
+    let rig = Rig {
+        spacing: base.spacing * 3.0,
+        azimuth_deg: 20.0,
+        elevation_deg: 10.0,
+        ..base
+    };
+    let march = MarchSettings::default();
+    let all: Vec<usize> = (0..VIEWS).collect();
+    let mut rc = Raycaster::vulkan(&gpu.device, &volume).unwrap();
+    let (truth, _) = rc.render(&rig, &all, &march, &tf).unwrap();
+    let (clean, _) = Raycaster::vulkan(&gpu.device, &clean_volume)
+        .unwrap()
+        .render(&rig, &all, &march, &tf)
+        .unwrap();
+    let px = (rig.width * rig.height) as usize;
+    let view = |img: &[[f32; 4]], v: usize| img[v * px..(v + 1) * px].to_vec();
+    let corners: Vec<Vec<[f32; 4]>> = CORNERS.iter().map(|&c| view(&truth, c)).collect();
+    let c: Vec<&[[f32; 4]]> = corners.iter().map(Vec::as_slice).collect();
+    let bilinear: Vec<Vec<[f32; 4]>> = inner_views()
+        .map(|v| bilinear_view([c[0], c[1], c[2], c[3]], v))
+        .collect();
+    let weights = lfsn::net::Weights::open(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/models/phantom-head-direct.safetensors"
+    )))
+    .unwrap();
+    let graph = lfsn::net::Graph::new(weights.model, 64, 64, weights.rvi_count).unwrap();
+    let input = lfsn::net::prepare_corners(&c, &weights, px);
+    let precision = lfsn::net::fastest_precision(&gpu.device).unwrap();
+    let mut net = lfsn::net::GpuNet::new(&gpu.device, graph, &weights, precision).unwrap();
+    let network = lfsn::net::finish_views(&net.run(&input, None).unwrap().0, &weights, px);
+    let bound = ErrorBound {
+        min_psnr_db: None,
+        max_error: Some(16.0),
+    };
+    let settings = lfsn::bound::BoundSettings {
+        bound: Some(bound),
+        probes: ProbePattern { block: 2, seed: 1 },
+        tile: 8,
+        ..Default::default()
+    };
+    for (name, synthesised) in [("bilinear", bilinear), ("network", network)] {
+        let targets: Vec<usize> = inner_views().collect();
+        let before: Vec<(f64, usize)> = synthesised
+            .iter()
+            .zip(&targets)
+            .map(|(img, &v)| footprint_error(img, &view(&truth, v), &view(&clean, v)))
+            .collect();
+        let mut views = synthesised.clone();
+        let mut list: Vec<(usize, &mut [[f32; 4]])> = targets
+            .iter()
+            .copied()
+            .zip(views.iter_mut().map(Vec::as_mut_slice))
+            .collect();
+        let report = bound_views(&mut rc, &rig, &march, &tf, &mut list, &settings).unwrap();
+        let after: Vec<(f64, usize)> = views
+            .iter()
+            .zip(&targets)
+            .map(|(img, &v)| footprint_error(img, &view(&truth, v), &view(&clean, v)))
+            .collect();
+        let worst_before = before.iter().map(|b| b.0).fold(0.0, f64::max);
+        let worst_after = after.iter().map(|b| b.0).fold(0.0, f64::max);
+        let worst_psnr = views
+            .iter()
+            .zip(&targets)
+            .map(|(img, &v)| psnr(img, &view(&truth, v)))
+            .fold(f64::INFINITY, f64::min);
+        eprintln!(
+            "{name}: tumour error up to {worst_before:.1} -> {worst_after:.1}; worst view {worst_psnr:.1} dB; {} views and {} tiles ray cast",
+            report.rerendered_views, report.rerendered_tiles
+        );
+        assert!(
+            before.iter().all(|b| b.1 >= 4),
+            "{name}: the tumour is not visible in every ray-cast view: {before:?}"
+        );
+        assert!(
+            worst_before > 100.0,
+            "{name}: without the bound the tumour is not missed ({worst_before:.1}): the case tests nothing"
+        );
+        for (v, a) in targets.iter().zip(&after) {
+            assert!(
+                a.0 <= 16.0,
+                "{name}: view {v} shows the tumour {:.1} off with the bound",
+                a.0
+            );
+        }
+        assert!(report
+            .views
+            .iter()
+            .all(|r| r.meets_bound && r.after.max <= 16.0));
+    }
+    gpu.finish();
+}
+
+/// The bound end to end on bilinear blending of the head phantom, on both backends: estimates
+/// at the probes as measured directly; ray-cast tiles bit-identical to ray casting; every other
+/// pixel untouched; every view meets the bound at its probes; without a bound nothing changes.
+#[test]
+fn bound_replaces_failing_tiles_with_ray_cast_pixels() {
+    let gpu = gpu();
+    let volume = head(64);
+    let tf = TransferFunction::preset("phantom").unwrap();
+    let rig = Rig::framing(volume.extent_mm(), 48);
+    let march = MarchSettings::default();
+    let all: Vec<usize> = (0..VIEWS).collect();
+    let targets: Vec<usize> = inner_views().collect();
+    let px = (rig.width * rig.height) as usize;
+    for backend in ["vulkan", "reference"] {
+        let mut rc = match backend {
+            "vulkan" => Raycaster::vulkan(&gpu.device, &volume).unwrap(),
+            _ => Raycaster::reference(volume.clone()),
+        };
+        let (truth, _) = rc.render(&rig, &all, &march, &tf).unwrap();
+        let c: Vec<&[[f32; 4]]> = CORNERS
+            .iter()
+            .map(|&v| &truth[v * px..(v + 1) * px])
+            .collect();
+        let blended: Vec<Vec<[f32; 4]>> = targets
+            .iter()
+            .map(|&v| bilinear_view([c[0], c[1], c[2], c[3]], v))
+            .collect();
+        let run = |rc: &mut Raycaster, bound: Option<ErrorBound>| {
+            let mut views = blended.clone();
+            let mut list: Vec<(usize, &mut [[f32; 4]])> = targets
+                .iter()
+                .copied()
+                .zip(views.iter_mut().map(Vec::as_mut_slice))
+                .collect();
+            let settings = lfsn::bound::BoundSettings {
+                bound,
+                tile: 12,
+                ..Default::default()
+            };
+            let report = bound_views(rc, &rig, &march, &tf, &mut list, &settings).unwrap();
+            (views, report)
+        };
+        // Probes alone: nothing changes; the estimate is the probes' error.
+        let (same, report) = run(&mut rc, None);
+        assert_eq!(same, blended);
+        assert_eq!(report.rerendered_views + report.rerendered_tiles, 0);
+        for (r, img) in report.views.iter().zip(&blended) {
+            let probes = probe_pixels(rig.width, rig.height, r.view, ProbePattern::default());
+            assert_eq!(r.probe_error.probes, probes.len());
+            let sq: f64 = probes
+                .iter()
+                .map(|p| {
+                    let i = (p.y * rig.width + p.x) as usize;
+                    ProbeSample::of(img[i], truth[r.view * px + i]).squared
+                })
+                .sum();
+            let mse = sq / (3 * probes.len()) as f64;
+            assert!(
+                (r.probe_error.mse - mse).abs() <= 1e-9 * mse.max(1.0),
+                "view {}",
+                r.view
+            );
+            assert_eq!(r.after, r.probe_error);
+        }
+        let worst_estimate = report
+            .views
+            .iter()
+            .map(|r| r.probe_error.psnr_db)
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            worst_estimate < 30.0,
+            "bilinear blending looks too good: {worst_estimate}"
+        );
+        // A floor of 35 dB: tiles and whole views are ray cast.
+        let bound = ErrorBound {
+            min_psnr_db: Some(35.0),
+            max_error: None,
+        };
+        let (bounded, report) = run(&mut rc, Some(bound));
+        assert!(report.rerendered_tiles > 0, "{backend}: no tile ray cast");
+        assert_eq!(report.failing_views, 0);
+        for ((r, img), old) in report.views.iter().zip(&bounded).zip(&blended) {
+            let t = &truth[r.view * px..(r.view + 1) * px];
+            assert!(r.meets_bound && r.after.psnr_db >= 35.0, "{backend}: {r:?}");
+            let grid = TileGrid {
+                tile: 12,
+                width: rig.width,
+                height: rig.height,
+            };
+            let mut redone = vec![r.rerendered == Rerendered::View; px];
+            for &tile in &r.tiles {
+                let ([x0, x1], [y0, y1]) = grid.rect(tile);
+                for y in y0..y1 {
+                    for x in x0..x1 {
+                        redone[(y * rig.width + x) as usize] = true;
+                    }
+                }
+            }
+            let n = redone.iter().filter(|&&d| d).count() as u64;
+            assert_eq!(n, r.rerendered_pixels);
+            for i in 0..px {
+                let want = if redone[i] { t[i] } else { old[i] };
+                assert_eq!(img[i], want, "{backend}: view {} pixel {i}", r.view);
+            }
+        }
+    }
+    gpu.finish();
+}
+
+/// Bad calls name the problem; an empty volume's exact synthesis needs nothing ray cast.
+#[test]
+fn bound_rejects_bad_calls_and_passes_exact_views() {
+    let volume = Arc::new(Volume::from_fn([16, 16, 16], [1.0; 3], "empty", |_, _, _| 0.0).unwrap());
+    let tf = TransferFunction::preset("phantom").unwrap();
+    let rig = Rig::framing(volume.extent_mm(), 16);
+    let march = MarchSettings::default();
+    let mut rc = Raycaster::reference(volume);
+    let strict = lfsn::bound::BoundSettings {
+        bound: Some(ErrorBound {
+            min_psnr_db: Some(99.0),
+            max_error: Some(0.0),
+        }),
+        probes: ProbePattern { block: 1, seed: 0 },
+        ..Default::default()
+    };
+    let mut a = vec![[0.0f32; 4]; 256];
+    let mut b = vec![[0.0f32; 4]; 256];
+    let r = bound_views(
+        &mut rc,
+        &rig,
+        &march,
+        &tf,
+        &mut [(7, &mut a), (8, &mut b)],
+        &strict,
+    )
+    .unwrap();
+    assert_eq!(r.rerendered_views + r.rerendered_tiles, 0);
+    assert!(r
+        .views
+        .iter()
+        .all(|v| v.probe_error.probes == 256 && v.probe_error.psnr_db == 100.0));
+    let ok = [(7, 256)];
+    for (what, shape, settings) in [
+        ("pixels", &[(7, 255)][..], strict),
+        ("given once", &[(7, 256), (7, 256)][..], strict),
+        ("grid index", &[(36, 256)][..], strict),
+        (
+            "tile",
+            &ok[..],
+            lfsn::bound::BoundSettings { tile: 0, ..strict },
+        ),
+        (
+            "probe block",
+            &ok[..],
+            lfsn::bound::BoundSettings {
+                probes: ProbePattern { block: 0, seed: 0 },
+                ..strict
+            },
+        ),
+        (
+            "share",
+            &ok[..],
+            lfsn::bound::BoundSettings {
+                whole_view_share: 0.0,
+                ..strict
+            },
+        ),
+    ] {
+        let mut images: Vec<Vec<[f32; 4]>> =
+            shape.iter().map(|&(_, n)| vec![[0.0; 4]; n]).collect();
+        let mut views: Vec<(usize, &mut [[f32; 4]])> = shape
+            .iter()
+            .zip(images.iter_mut())
+            .map(|(&(v, _), img)| (v, img.as_mut_slice()))
+            .collect();
+        let e = bound_views(&mut rc, &rig, &march, &tf, &mut views, &settings).unwrap_err();
+        assert!(e.to_string().contains(what), "{what}: {e}");
+    }
 }

@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use super::estimate::{ProbeError, ProbeSample};
 use super::probes::{probe_pixels, ProbePattern};
-use super::select::{select_tiles, tile_of, ErrorBound, Selection, TileGrid};
+use super::select::{select_tiles, ErrorBound, Selection, TileGrid};
 use super::BoundError;
 use crate::render::{MarchSettings, RayPixel, Raycaster, Rig, TransferFunction, VIEWS};
 
@@ -160,14 +160,20 @@ pub fn bound_views(
     for ((v, img), list) in views.iter().zip(&probes) {
         let truth = &truth[at..at + list.len()];
         at += list.len();
-        let samples: Vec<(usize, ProbeSample)> = list
+        let samples: Vec<([u32; 2], ProbeSample)> = list
             .iter()
             .zip(truth)
-            .map(|(p, &t)| (tile_of(&grid, p.x, p.y), sample(img, p, t)))
+            .map(|(p, &t)| ([p.x, p.y], sample(img, p, t)))
             .collect();
         let before = ProbeError::of(samples.iter().map(|s| s.1));
         let selection = match &settings.bound {
-            Some(b) => select_tiles(&grid, &samples, b, settings.whole_view_share),
+            Some(b) => select_tiles(
+                &grid,
+                settings.probes.block,
+                &samples,
+                b,
+                settings.whole_view_share,
+            ),
             None => Selection::Nothing,
         };
         reports.push(ViewReport {

@@ -111,14 +111,17 @@ pub enum Selection {
     View,
 }
 
-/// The tiles to ray cast so that the view's probes meet `bound`: every tile holding a probe
-/// above the largest error, then, while the probes' mean squared error (counting a ray-cast
-/// tile's probes as exact) is above the PSNR floor's, the remaining tiles by their probes'
-/// squared error, largest first. More than `whole_view_share` of the tiles: the whole view.
-/// `samples` are (tile, probe error) per probe.
+/// The tiles to ray cast so that the view's probes meet `bound`. A probe above the largest error
+/// condemns every tile that meets its probe block or the 8 blocks around it: an error seen at
+/// one probe may reach as far as the next probes, which did not see it. Then, while the probes'
+/// mean squared error (counting a ray-cast tile's probes as exact) is above the PSNR floor's,
+/// the remaining tiles go by their probes' squared error, largest first. More than
+/// `whole_view_share` of the tiles: the whole view. `samples` are (x, y, error) per probe of
+/// the pattern of `block` x `block` pixels.
 pub fn select_tiles(
     grid: &TileGrid,
-    samples: &[(usize, ProbeSample)],
+    block: u32,
+    samples: &[([u32; 2], ProbeSample)],
     bound: &ErrorBound,
     whole_view_share: f64,
 ) -> Selection {
@@ -128,10 +131,18 @@ pub fn select_tiles(
     let tiles = grid.count();
     let mut sse = vec![0.0f64; tiles];
     let mut chosen = vec![false; tiles];
-    for &(t, s) in samples {
-        sse[t] += s.squared;
+    for &([x, y], s) in samples {
+        sse[tile_of(grid, x, y)] += s.squared;
         if bound.max_error.is_some_and(|m| s.max > m) {
-            chosen[t] = true;
+            let lo = |v: u32| (v / block).saturating_sub(1) * block;
+            let hi = |v: u32, n: u32| ((v / block + 2) * block).min(n) - 1;
+            let (x0, x1) = (lo(x) / grid.tile, hi(x, grid.width) / grid.tile);
+            let (y0, y1) = (lo(y) / grid.tile, hi(y, grid.height) / grid.tile);
+            for ty in y0..=y1 {
+                for tx in x0..=x1 {
+                    chosen[(ty * grid.cols() + tx) as usize] = true;
+                }
+            }
         }
     }
     if let Some(max_mse) = bound.max_mse() {
