@@ -622,3 +622,126 @@ fn bound_rejects_bad_calls_and_passes_exact_views() {
         assert!(e.to_string().contains(what), "{what}: {e}");
     }
 }
+
+/// `synth --max-error` for every method: the light field's JSON reports each synthesised view's
+/// probe error, what was ray cast and the time; bad bounds and --inputs are refused by name.
+#[test]
+fn synth_reports_and_meets_the_bound() {
+    let dir = common::scratch_dir("bound", "synth");
+    let scene = dir.join("small.toml");
+    std::fs::write(
+        &scene,
+        "[volume]\nsource = \"phantom:head:48\"\n[rig]\nsize = 32\n",
+    )
+    .unwrap();
+    let scene = scene.to_str().unwrap();
+    let weights = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/models/phantom-head-direct.safetensors"
+    );
+    for (method, extra) in [
+        ("bilinear", vec![]),
+        ("layers", vec!["--layers", "4"]),
+        ("lfsn", vec!["--weights", weights]),
+    ] {
+        let out = dir.join(method);
+        let mut args = vec![
+            "synth",
+            "--method",
+            method,
+            "--scene",
+            scene,
+            "--max-error",
+            "40dB,48",
+            "--probe-block",
+            "4",
+            "--bound-tile",
+            "8",
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ];
+        args.extend(extra);
+        let o = common::lfsn_output(&args);
+        assert!(
+            o.status.success(),
+            "{method}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let v = common::json_of(&o);
+        let file: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("lightfield.json")).unwrap())
+                .unwrap();
+        assert_eq!(
+            file["bound"], v["bound"],
+            "{method}: the file's report differs"
+        );
+        let b = &v["bound"];
+        let views = b["views"].as_array().unwrap();
+        // Layers synthesise every view but the 4 corner sources; the others the 32 inner views.
+        assert_eq!(views.len(), 32, "{method}");
+        assert_eq!(b["settings"]["bound"]["min_psnr_db"], 40.0);
+        assert_eq!(b["settings"]["probes"]["block"], 4);
+        for r in views {
+            assert_eq!(r["probe_error"]["probes"], 64, "{method}: {r}");
+            assert_eq!(r["meets_bound"], true, "{method}: {r}");
+            assert!(
+                r["after"]["psnr_db"].as_f64().unwrap() >= 40.0,
+                "{method}: {r}"
+            );
+            assert!(r["after"]["max"].as_f64().unwrap() <= 48.0, "{method}: {r}");
+            assert!(["nothing", "tiles", "view"].contains(&r["rerendered"].as_str().unwrap()));
+        }
+        let t = &b["timings"];
+        assert!(t["probes_ms"].as_f64().unwrap() > 0.0 && t["probe_rays"] == 32 * 64);
+        assert!(t["total_ms"].as_f64().unwrap() >= t["rerender_ms"].as_f64().unwrap());
+        if method != "layers" {
+            assert!(
+                b["rerendered_tiles"].as_u64().unwrap() + b["rerendered_views"].as_u64().unwrap()
+                    > 0,
+                "{method}: nothing ray cast"
+            );
+        }
+    }
+    // A bare number is the largest per-channel error.
+    let out = dir.join("bare");
+    let o = common::lfsn_output(&[
+        "synth",
+        "--method",
+        "bilinear",
+        "--scene",
+        scene,
+        "--max-error",
+        "40",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.success() && err.contains("bound largest error 40"),
+        "{err}"
+    );
+    for (args, want) in [
+        (vec!["--max-error", "forty"], "PSNR floor"),
+        (vec!["--max-error", "300"], "0..=255"),
+        (vec!["--probe-block", "0"], "probe block"),
+        (vec!["--max-error", "40dB", "--bound-tile", "0"], "tile"),
+    ] {
+        let mut all = vec!["synth", "--method", "bilinear", "--scene", scene];
+        all.extend(args.iter().copied());
+        let o = common::lfsn_output(&all);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(want), "{args:?}: {err}");
+    }
+    let o = common::lfsn_output(&[
+        "synth",
+        "--weights",
+        weights,
+        "--inputs",
+        "/nonexistent.safetensors",
+        "--max-error",
+        "40dB",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("need --scene"), "{err}");
+}

@@ -13,6 +13,7 @@ use clap::{Args, ValueEnum};
 
 use super::profile::parse_precision;
 use super::{open_device, print_json, CliError};
+use crate::bound::{bound_views, BoundReport, BoundSettings, ErrorBound, ProbePattern, ViewReport};
 use crate::eval::bilinear_view;
 use crate::gpu::Device;
 use crate::layered::{Interpolation, LayeredSettings, LayeredSynth};
@@ -22,7 +23,7 @@ use crate::net::{
     Storage, Weights,
 };
 use crate::rank::{ranked_images, GpuRanker};
-use crate::render::{inner_views, LayerTermination, Raycaster, CORNERS, VIEWS};
+use crate::render::{inner_views, LayerTermination, Raycaster, Rig, CORNERS, VIEWS};
 use crate::scene::Scene;
 use crate::volume::DeviceVolume;
 
@@ -101,9 +102,101 @@ pub struct SynthArgs {
     /// Also write the raw views as a safetensors tensor `views` [36, H, W, 4].
     #[arg(long)]
     dump: Option<PathBuf>,
+    /// Ray cast what breaks this bound: a PSNR floor (`40dB`), a largest per-channel error in
+    /// 8-bit units (`8`), or both (`40dB,8`), judged at each synthesised view's probe rays.
+    #[arg(long, value_parser = ErrorBound::parse)]
+    max_error: Option<ErrorBound>,
+    /// One probe ray per N x N pixels of every synthesised view [default: 8 with --max-error;
+    /// given alone, the probes only estimate each view's error].
+    #[arg(long)]
+    probe_block: Option<u32>,
+    /// Seed of the probes' places within their blocks.
+    #[arg(long, default_value_t = 0)]
+    probe_seed: u64,
+    /// Side of the square tiles ray cast where the probes break the bound, pixels.
+    #[arg(long, default_value_t = 16)]
+    bound_tile: u32,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
+}
+
+impl SynthArgs {
+    /// The probes and bound asked for; None when neither --max-error nor --probe-block is given.
+    fn bound_settings(&self) -> Result<Option<BoundSettings>, CliError> {
+        if self.max_error.is_none() && self.probe_block.is_none() {
+            return Ok(None);
+        }
+        let defaults = BoundSettings::default();
+        let s = BoundSettings {
+            bound: self.max_error,
+            probes: ProbePattern {
+                block: self.probe_block.unwrap_or(defaults.probes.block),
+                seed: self.probe_seed,
+            },
+            tile: self.bound_tile,
+            ..defaults
+        };
+        s.validate().map_err(CliError::Usage)?;
+        Ok(Some(s))
+    }
+}
+
+/// Probes the `synthesised` views of `lf` and, under a bound, ray casts what breaks it.
+fn bound_light_field(
+    settings: &BoundSettings,
+    raycaster: &mut Raycaster,
+    scene: &Scene,
+    rig: &Rig,
+    lf: &mut LightField,
+    synthesised: &[usize],
+) -> Result<BoundReport, CliError> {
+    let mut views: Vec<(usize, &mut [[f32; 4]])> = lf
+        .views
+        .iter_mut()
+        .enumerate()
+        .filter(|(v, _)| synthesised.contains(v))
+        .filter_map(|(v, img)| img.as_mut().map(|i| (v, i.as_mut_slice())))
+        .collect();
+    Ok(bound_views(
+        raycaster,
+        rig,
+        &scene.march,
+        &scene.tf,
+        &mut views,
+        settings,
+    )?)
+}
+
+/// One line on what the bound did.
+fn bound_line(r: &BoundReport) -> String {
+    let worst = |f: fn(&ViewReport) -> f64| r.views.iter().map(f).fold(f64::INFINITY, f64::min);
+    let what = match &r.settings.bound {
+        Some(b) => format!(
+            "bound {}: {} views and {} tiles ray cast ({} rays, {:.1} ms); ",
+            [
+                b.min_psnr_db.map(|p| format!("{p} dB")),
+                b.max_error.map(|e| format!("largest error {e}")),
+            ]
+            .into_iter()
+            .flatten()
+            .collect::<Vec<_>>()
+            .join(", "),
+            r.rerendered_views,
+            r.rerendered_tiles,
+            r.timings.rerendered_rays,
+            r.timings.rerender_ms
+        ),
+        None => String::new(),
+    };
+    format!(
+        "{what}probes 1 in {} px ({} rays, {:.1} ms): worst view {:.2} dB at its probes, {:.2} dB returned",
+        r.settings.probes.block * r.settings.probes.block,
+        r.timings.probe_rays,
+        r.timings.probes_ms,
+        worst(|v| v.probe_error.psnr_db),
+        worst(|v| v.after.psnr_db)
+    )
 }
 
 /// The network's inputs as images: 4 corner views and the ranked volume images.
@@ -115,6 +208,8 @@ struct Inputs {
     render_ms: f64,
     rank_ms: f64,
     source: String,
+    /// The scene, its rig and ray caster, when the corners were ray cast from a scene.
+    scene: Option<(Scene, Rig, Raycaster)>,
 }
 
 fn tensor_f32(
@@ -189,6 +284,7 @@ fn read_inputs(path: &Path, weights: &Weights) -> Result<Inputs, CliError> {
         render_ms: 0.0,
         rank_ms: 0.0,
         source: path.display().to_string(),
+        scene: None,
     })
 }
 
@@ -235,7 +331,8 @@ fn render_inputs(
         rvi,
         render_ms,
         rank_ms: t1.elapsed().as_secs_f64() * 1e3,
-        source: scene.name,
+        source: scene.name.clone(),
+        scene: Some((scene, rig, raycaster)),
     })
 }
 
@@ -279,6 +376,7 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
     let Some(spec) = &a.scene else {
         return Err(CliError::Usage("give --scene".into()));
     };
+    let bound = a.bound_settings()?;
     let (device, note) = open_backend(a.backend)?;
     let scene = Scene::open(spec)?;
     let volume = Arc::new(scene.load_volume()?);
@@ -349,6 +447,21 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
             serde_json::json!({ "name": "bilinear" }),
         )
     };
+    let synthesised: Vec<usize> = match a.method {
+        Method::Layers => (0..VIEWS).filter(|v| !a.sources.contains(v)).collect(),
+        _ => inner_views().collect(),
+    };
+    let report = match &bound {
+        Some(b) => Some(bound_light_field(
+            b,
+            &mut raycaster,
+            &scene,
+            &rig,
+            &mut lf,
+            &synthesised,
+        )?),
+        None => None,
+    };
     let mut summary = serde_json::json!({
         "backend": if device.is_some() { "vulkan" } else { "reference" },
         "note": note,
@@ -357,6 +470,7 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
         "width": rig.width,
         "height": rig.height,
         "timings": timings,
+        "bound": report,
     });
     lf.write_dir(&a.out, &summary)?;
     if let Some(d) = &a.dump {
@@ -374,6 +488,9 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
             t_start.elapsed().as_secs_f64() * 1e3,
             a.out.display()
         );
+        if let Some(r) = &report {
+            eprintln!("{}", bound_line(r));
+        }
     }
     Ok(())
 }
@@ -386,8 +503,14 @@ fn run_network(a: SynthArgs) -> Result<(), CliError> {
         .clone()
         .ok_or_else(|| CliError::Usage("--method lfsn needs --weights".into()))?;
     let weights = Weights::open(&weights_path)?;
+    let bound = a.bound_settings()?;
+    if bound.is_some() && a.scene.is_none() {
+        return Err(CliError::Usage(
+            "--max-error and --probe-block ray cast probes: they need --scene, not --inputs".into(),
+        ));
+    }
     let (device, note) = open_backend(a.backend)?;
-    let inputs = match (&a.scene, &a.inputs) {
+    let mut inputs = match (&a.scene, &a.inputs) {
         (Some(spec), _) => render_inputs(spec, &weights, device.as_ref())?,
         (None, Some(path)) => read_inputs(path, &weights)?,
         (None, None) => return Err(CliError::Usage("give --scene or --inputs".into())),
@@ -430,6 +553,15 @@ fn run_network(a: SynthArgs) -> Result<(), CliError> {
     for (view, i) in synthesised.into_iter().zip(inner_views()) {
         lf.views[i] = Some(view);
     }
+    let report = match (&bound, inputs.scene.as_mut()) {
+        (Some(b), Some((scene, rig, raycaster))) => {
+            let inner: Vec<usize> = inner_views().collect();
+            Some(bound_light_field(
+                b, raycaster, scene, rig, &mut lf, &inner,
+            )?)
+        }
+        _ => None,
+    };
     let t_write = Instant::now();
     let mut summary = serde_json::json!({
         "backend": if device.is_some() { "vulkan" } else { "reference" },
@@ -448,6 +580,7 @@ fn run_network(a: SynthArgs) -> Result<(), CliError> {
             "synth_ms": synth_ms,
             "synth_gpu_ms": gpu_ms,
         },
+        "bound": report,
     });
     lf.write_dir(&a.out, &summary)?;
     if let Some(d) = &a.dump {
@@ -469,6 +602,9 @@ fn run_network(a: SynthArgs) -> Result<(), CliError> {
             synth_ms,
             a.out.display()
         );
+        if let Some(r) = &report {
+            eprintln!("{}", bound_line(r));
+        }
     }
     Ok(())
 }
