@@ -36,6 +36,15 @@
 #define LFSN_PRECISION_F16_ARITH 3
 
 /**
+ * What the bound did to a view (`LfsnBoundView::rerendered`).
+ */
+#define LFSN_RERENDERED_NOTHING 0
+
+#define LFSN_RERENDERED_TILES 1
+
+#define LFSN_RERENDERED_VIEW 2
+
+/**
  * Result of every call.
  */
 typedef enum LfsnStatus {
@@ -66,6 +75,65 @@ typedef enum LfsnStatus {
  * An engine (opaque to C).
  */
 typedef struct LfsnEngine LfsnEngine;
+
+/**
+ * The last frame's bound, over its synthesised views.
+ */
+typedef struct LfsnBoundFrame {
+  /**
+   * Views synthesised and probed.
+   */
+  uint32_t views_probed;
+  /**
+   * Views ray cast whole, and tiles ray cast in the others.
+   */
+  uint32_t views_rerendered;
+  uint32_t tiles_rerendered;
+  /**
+   * Views whose probes still break the bound (0 when a bound is set).
+   */
+  uint32_t failing_views;
+  /**
+   * Side of the tiles, pixels.
+   */
+  uint32_t tile;
+  uint64_t probe_rays;
+  uint64_t rerendered_rays;
+  double probes_ms;
+  double rerender_ms;
+  double total_ms;
+} LfsnBoundFrame;
+
+/**
+ * One view of the last frame under the bound. Errors are of R, G and B in 8-bit units.
+ */
+typedef struct LfsnBoundView {
+  /**
+   * 1 when the view was synthesised and probed; 0 for a ray-cast view (the rest is 0).
+   */
+  uint32_t probed;
+  /**
+   * One of LFSN_RERENDERED_*.
+   */
+  uint32_t rerendered;
+  uint32_t tiles;
+  /**
+   * 1 when the returned view meets the bound at its probes (always without a bound).
+   */
+  uint32_t meets_bound;
+  uint64_t rerendered_pixels;
+  uint64_t probes;
+  /**
+   * The synthesised view at its probes.
+   */
+  double probe_psnr_db;
+  double probe_max_error;
+  /**
+   * The returned view at the same probes.
+   */
+  double after_psnr_db;
+  double after_max_error;
+} LfsnBoundView;
 
 #ifdef __cplusplus
 extern "C" {
@@ -142,6 +210,47 @@ enum LfsnStatus lfsn_engine_load_weights(struct LfsnEngine *engine, const char *
  * `engine` is a live handle.
  */
 enum LfsnStatus lfsn_engine_set_layers(struct LfsnEngine *engine, uint32_t layers);
+
+/**
+ * Probes every synthesised view of each frame with one ray per `probe_block` x `probe_block`
+ * pixels (placed by `seed`) and ray casts the `tile` x `tile` tiles (or whole views) whose
+ * probes break the bound: a PSNR floor `min_psnr_db` (0 for none) and/or a largest per-channel
+ * error `max_error` in 8-bit units (negative for none). With neither, the probes only estimate.
+ * `probe_block` 0 turns probing off; `tile` 0 takes the default (16).
+ *
+ * # Safety
+ * `engine` is a live handle.
+ */
+enum LfsnStatus lfsn_engine_set_bound(struct LfsnEngine *engine,
+                                      double min_psnr_db,
+                                      double max_error,
+                                      uint32_t probe_block,
+                                      uint32_t tile,
+                                      uint64_t seed);
+
+/**
+ * What the bound did in the last frame.
+ *
+ * # Safety
+ * `engine` is a live handle; `out` is writable.
+ */
+enum LfsnStatus lfsn_engine_bound_frame(struct LfsnEngine *engine, struct LfsnBoundFrame *out);
+
+/**
+ * View `view` (grid index 0..36) of the last frame under the bound; with `tiles` non-null, up
+ * to `capacity` of the indices of its ray-cast tiles (row-major, `tile` x `tile` pixels) are
+ * written there. `*count` (when non-null) is told how many tiles there are.
+ *
+ * # Safety
+ * `engine` is a live handle; `out` is writable; `tiles` is null or holds `capacity` writable
+ * u32; `count` is null or writable.
+ */
+enum LfsnStatus lfsn_engine_bound_view(struct LfsnEngine *engine,
+                                       uint32_t view,
+                                       struct LfsnBoundView *out,
+                                       uint32_t *tiles,
+                                       size_t capacity,
+                                       size_t *count);
 
 /**
  * Moves the camera rig: azimuth and elevation in degrees, distance in mm.

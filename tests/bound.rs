@@ -745,3 +745,79 @@ fn synth_reports_and_meets_the_bound() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("need --scene"), "{err}");
 }
+
+/// The engine: the bound is a setting; each frame reports which views and tiles were ray cast,
+/// and a ray-cast frame (no weights, no layers) has nothing to probe.
+#[test]
+fn engine_bounds_every_frame_and_reports_it() {
+    use lfsn::engine::{Engine, EngineConfig};
+    let dir = common::scratch_dir("bound", "engine");
+    let scene = dir.join("small.toml");
+    std::fs::write(
+        &scene,
+        "[volume]\nsource = \"phantom:head:48\"\n[rig]\nsize = 32\n",
+    )
+    .unwrap();
+    let mut e = Engine::new(EngineConfig::default()).unwrap();
+    e.load_scene(scene.to_str().unwrap()).unwrap();
+    let mut truth = vec![0.0f32; e.frame_len().unwrap()];
+    e.render_frame(&mut truth).unwrap();
+    assert!(e.last_bound_report().is_none());
+    let strict = lfsn::bound::BoundSettings {
+        bound: Some(ErrorBound {
+            min_psnr_db: Some(45.0),
+            max_error: Some(4.0),
+        }),
+        probes: ProbePattern { block: 4, seed: 3 },
+        tile: 8,
+        ..Default::default()
+    };
+    e.set_bound(Some(strict)).unwrap();
+    let mut frame = vec![0.0f32; truth.len()];
+    let t = e.render_frame(&mut frame).unwrap();
+    assert_eq!(
+        e.last_bound_report().unwrap().views.len(),
+        0,
+        "a ray-cast frame was probed"
+    );
+    assert_eq!(frame, truth);
+    assert!(t.bound_ms >= 0.0);
+    e.load_weights(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/models/phantom-head-direct.safetensors"
+    )))
+    .unwrap();
+    for layered in [None, Some(4)] {
+        e.set_layered(layered).unwrap();
+        let t = e.render_frame(&mut frame).unwrap();
+        let r = e.last_bound_report().unwrap();
+        assert_eq!(r.views.len(), 32, "{layered:?}");
+        assert_eq!(r.failing_views, 0, "{layered:?}");
+        assert!(t.bound_ms > 0.0 && t.total_ms >= t.bound_ms);
+        let px = 32 * 32 * 4;
+        for v in &r.views {
+            assert!(v.meets_bound && v.after.max <= 4.0, "{layered:?}: {v:?}");
+            if v.rerendered == Rerendered::View {
+                assert_eq!(
+                    frame[v.view * px..(v.view + 1) * px],
+                    truth[v.view * px..(v.view + 1) * px]
+                );
+            }
+        }
+        if layered.is_none() {
+            assert!(
+                r.rerendered_tiles + r.rerendered_views > 0,
+                "the network met 45 dB everywhere?"
+            );
+        }
+    }
+    let bad = lfsn::bound::BoundSettings { tile: 0, ..strict };
+    assert!(e
+        .set_bound(Some(bad))
+        .unwrap_err()
+        .to_string()
+        .contains("tile"));
+    e.set_bound(None).unwrap();
+    e.render_frame(&mut frame).unwrap();
+    assert!(e.last_bound_report().is_none());
+}

@@ -134,6 +134,19 @@ fn c_host_renders_and_synthesises() {
         "layered corner differs by {corner_diff}: {stdout}"
     );
 
+    let bound = stdout
+        .lines()
+        .find(|l| l.starts_with("bound: "))
+        .unwrap_or_else(|| panic!("no bound line: {stdout}"));
+    assert!(
+        bound.contains("32 views probed") && bound.contains("0 failing"),
+        "{bound}"
+    );
+    assert!(
+        !bound.contains("0 views and 0 tiles"),
+        "a 60 dB bound ray cast nothing: {bound}"
+    );
+
     // The same frame from the Rust API.
     let mut engine = lfsn::engine::Engine::new(lfsn::engine::EngineConfig {
         precision: Some(lfsn::net::Precision::F16),

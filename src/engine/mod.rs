@@ -12,6 +12,7 @@ use std::time::Instant;
 
 pub use memory::MemoryEstimate;
 
+use crate::bound::{bound_views, BoundReport, BoundSettings};
 use crate::gpu::{Device, DevicePreference, Instance, Validation};
 use crate::layered::{LayeredSettings, LayeredSynth};
 use crate::net::{
@@ -56,6 +57,15 @@ impl From<crate::layered::LayeredError> for EngineError {
             crate::layered::LayeredError::Invalid(m) => EngineError::InvalidArgument(m),
             crate::layered::LayeredError::Render(r) => r.into(),
             crate::layered::LayeredError::Gpu(g) => g.into(),
+        }
+    }
+}
+
+impl From<crate::bound::BoundError> for EngineError {
+    fn from(e: crate::bound::BoundError) -> Self {
+        match e {
+            crate::bound::BoundError::Invalid(m) => EngineError::InvalidArgument(m),
+            crate::bound::BoundError::Render(r) => r.into(),
         }
     }
 }
@@ -106,6 +116,8 @@ pub struct FrameTimings {
     pub render_ms: f64,
     pub rank_ms: f64,
     pub synth_ms: f64,
+    /// Probes and the ray casting of what broke the bound (0 without a bound).
+    pub bound_ms: f64,
     pub total_ms: f64,
 }
 
@@ -129,6 +141,10 @@ pub struct Engine {
     net: Option<GpuNet>,
     /// Layered synthesis, when the host chose it: it takes precedence over the network.
     layered: Option<(LayeredSynth, LayeredSettings)>,
+    /// Probes and the error bound of synthesised views, when the host set them.
+    bound: Option<BoundSettings>,
+    /// What the bound did in the last frame.
+    bound_report: Option<BoundReport>,
 }
 
 impl Engine {
@@ -165,6 +181,8 @@ impl Engine {
             weights: None,
             net: None,
             layered: None,
+            bound: None,
+            bound_report: None,
         })
     }
 
@@ -281,6 +299,23 @@ impl Engine {
         Ok(())
     }
 
+    /// Probes every synthesised view of each frame (`settings.bound` None: estimates only) and
+    /// ray casts the tiles or views that break the bound; None turns probing off.
+    pub fn set_bound(&mut self, settings: Option<BoundSettings>) -> Result<(), EngineError> {
+        if let Some(s) = &settings {
+            s.validate().map_err(EngineError::InvalidArgument)?;
+        }
+        self.bound = settings;
+        self.bound_report = None;
+        Ok(())
+    }
+
+    /// What the bound did in the last frame: per synthesised view its probe error and what was
+    /// ray cast (None without probes, or before the first frame with them).
+    pub fn last_bound_report(&self) -> Option<&BoundReport> {
+        self.bound_report.as_ref()
+    }
+
     /// The device memory the loaded scene and weights need (None before a scene is loaded).
     pub fn memory_estimate(&self) -> Option<MemoryEstimate> {
         self.loaded
@@ -349,6 +384,39 @@ impl Engine {
     /// premultiplied RGBA f32): the 4 corners ray cast, the other 32 synthesised when weights
     /// are loaded, else ray cast too.
     pub fn render_frame(&mut self, out: &mut [f32]) -> Result<FrameTimings, EngineError> {
+        self.bound_report = None;
+        let start = Instant::now();
+        let (mut t, synthesised) = self.synthesise_frame(out)?;
+        if let Some(settings) = self.bound {
+            let t0 = Instant::now();
+            let l = self.loaded.as_mut().unwrap();
+            let px = (l.rig.width * l.rig.height) as usize;
+            let pixels: &mut [[f32; 4]] = bytemuck::cast_slice_mut(out);
+            let mut views: Vec<(usize, &mut [[f32; 4]])> = pixels
+                .chunks_mut(px)
+                .enumerate()
+                .filter(|(v, _)| synthesised.contains(v))
+                .collect();
+            let report = bound_views(
+                &mut l.raycaster,
+                &l.rig,
+                &l.scene.march,
+                &l.scene.tf,
+                &mut views,
+                &settings,
+            )?;
+            self.bound_report = Some(report);
+            t.bound_ms = t0.elapsed().as_secs_f64() * 1e3;
+        }
+        t.total_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(t)
+    }
+
+    /// A frame without the bound, and the views that were synthesised rather than ray cast.
+    fn synthesise_frame(
+        &mut self,
+        out: &mut [f32],
+    ) -> Result<(FrameTimings, Vec<usize>), EngineError> {
         let need = self.frame_len()?;
         if out.len() != need {
             return Err(EngineError::InvalidArgument(format!(
@@ -378,8 +446,8 @@ impl Engine {
             }
             t.render_ms = lv.timings.render_ms;
             t.synth_ms = lv.timings.reproject_ms;
-            t.total_ms = start.elapsed().as_secs_f64() * 1e3;
-            return Ok(t);
+            let sources = &settings.sources;
+            return Ok((t, (0..VIEWS).filter(|v| !sources.contains(v)).collect()));
         }
         if self.weights.is_none() {
             let l = self.loaded.as_mut().unwrap();
@@ -389,8 +457,7 @@ impl Engine {
                 .render(&l.rig, &all, &l.scene.march, &l.scene.tf)?;
             out.copy_from_slice(bytemuck::cast_slice(&pixels));
             t.render_ms = start.elapsed().as_secs_f64() * 1e3;
-            t.total_ms = t.render_ms;
-            return Ok(t);
+            return Ok((t, Vec::new()));
         }
         let l = self.loaded.as_mut().unwrap();
         let (corners, _) = l
@@ -457,7 +524,6 @@ impl Engine {
         for (view, v) in synthesised.iter().zip(inner_views()) {
             place(v, view);
         }
-        t.total_ms = start.elapsed().as_secs_f64() * 1e3;
-        Ok(t)
+        Ok((t, inner_views().collect()))
     }
 }

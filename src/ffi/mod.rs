@@ -11,6 +11,7 @@ use std::cell::RefCell;
 use std::ffi::{c_char, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
+use crate::bound::{BoundReport, BoundSettings, ErrorBound, ProbePattern, Rerendered};
 use crate::engine::{Engine, EngineBackend, EngineConfig, EngineError};
 use crate::net::Precision;
 
@@ -290,6 +291,204 @@ pub unsafe extern "C" fn lfsn_engine_set_layers(
         // SAFETY: per the function's contract.
         let e = unsafe { self::engine(engine)? };
         e.set_layered((layers > 0).then_some(layers))
+    })
+}
+
+/// What the bound did to a view (`LfsnBoundView::rerendered`).
+pub const LFSN_RERENDERED_NOTHING: u32 = 0;
+pub const LFSN_RERENDERED_TILES: u32 = 1;
+pub const LFSN_RERENDERED_VIEW: u32 = 2;
+
+/// The last frame's bound, over its synthesised views.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LfsnBoundFrame {
+    /// Views synthesised and probed.
+    pub views_probed: u32,
+    /// Views ray cast whole, and tiles ray cast in the others.
+    pub views_rerendered: u32,
+    pub tiles_rerendered: u32,
+    /// Views whose probes still break the bound (0 when a bound is set).
+    pub failing_views: u32,
+    /// Side of the tiles, pixels.
+    pub tile: u32,
+    pub probe_rays: u64,
+    pub rerendered_rays: u64,
+    pub probes_ms: f64,
+    pub rerender_ms: f64,
+    pub total_ms: f64,
+}
+
+/// One view of the last frame under the bound. Errors are of R, G and B in 8-bit units.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LfsnBoundView {
+    /// 1 when the view was synthesised and probed; 0 for a ray-cast view (the rest is 0).
+    pub probed: u32,
+    /// One of LFSN_RERENDERED_*.
+    pub rerendered: u32,
+    pub tiles: u32,
+    /// 1 when the returned view meets the bound at its probes (always without a bound).
+    pub meets_bound: u32,
+    pub rerendered_pixels: u64,
+    pub probes: u64,
+    /// The synthesised view at its probes.
+    pub probe_psnr_db: f64,
+    pub probe_max_error: f64,
+    /// The returned view at the same probes.
+    pub after_psnr_db: f64,
+    pub after_max_error: f64,
+}
+
+/// Probes every synthesised view of each frame with one ray per `probe_block` x `probe_block`
+/// pixels (placed by `seed`) and ray casts the `tile` x `tile` tiles (or whole views) whose
+/// probes break the bound: a PSNR floor `min_psnr_db` (0 for none) and/or a largest per-channel
+/// error `max_error` in 8-bit units (negative for none). With neither, the probes only estimate.
+/// `probe_block` 0 turns probing off; `tile` 0 takes the default (16).
+///
+/// # Safety
+/// `engine` is a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_set_bound(
+    engine: *mut LfsnEngine,
+    min_psnr_db: f64,
+    max_error: f64,
+    probe_block: u32,
+    tile: u32,
+    seed: u64,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine)? };
+        if probe_block == 0 {
+            return e.set_bound(None);
+        }
+        let floor = (min_psnr_db != 0.0).then_some(min_psnr_db);
+        let largest = (max_error >= 0.0 || max_error.is_nan()).then_some(max_error);
+        let defaults = BoundSettings::default();
+        e.set_bound(Some(BoundSettings {
+            bound: (floor.is_some() || largest.is_some()).then_some(ErrorBound {
+                min_psnr_db: floor,
+                max_error: largest,
+            }),
+            probes: ProbePattern {
+                block: probe_block,
+                seed,
+            },
+            tile: if tile == 0 { defaults.tile } else { tile },
+            ..defaults
+        }))
+    })
+}
+
+/// The last frame's report.
+fn bound_report(e: &Engine) -> Result<&BoundReport, EngineError> {
+    e.last_bound_report().ok_or_else(|| {
+        EngineError::InvalidArgument(
+            "no frame has been rendered with probes (lfsn_engine_set_bound, then lfsn_engine_render)"
+                .into(),
+        )
+    })
+}
+
+/// What the bound did in the last frame.
+///
+/// # Safety
+/// `engine` is a live handle; `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_bound_frame(
+    engine: *mut LfsnEngine,
+    out: *mut LfsnBoundFrame,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine) }?;
+        if out.is_null() {
+            return Err(null("out"));
+        }
+        let r = bound_report(e)?;
+        let f = LfsnBoundFrame {
+            views_probed: r.views.len() as u32,
+            views_rerendered: r.rerendered_views as u32,
+            tiles_rerendered: r.rerendered_tiles as u32,
+            failing_views: r.failing_views as u32,
+            tile: r.settings.tile,
+            probe_rays: r.timings.probe_rays,
+            rerendered_rays: r.timings.rerendered_rays,
+            probes_ms: r.timings.probes_ms,
+            rerender_ms: r.timings.rerender_ms,
+            total_ms: r.timings.total_ms,
+        };
+        // SAFETY: checked non-null above.
+        unsafe { *out = f };
+        Ok(())
+    })
+}
+
+/// View `view` (grid index 0..36) of the last frame under the bound; with `tiles` non-null, up
+/// to `capacity` of the indices of its ray-cast tiles (row-major, `tile` x `tile` pixels) are
+/// written there. `*count` (when non-null) is told how many tiles there are.
+///
+/// # Safety
+/// `engine` is a live handle; `out` is writable; `tiles` is null or holds `capacity` writable
+/// u32; `count` is null or writable.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_bound_view(
+    engine: *mut LfsnEngine,
+    view: u32,
+    out: *mut LfsnBoundView,
+    tiles: *mut u32,
+    capacity: usize,
+    count: *mut usize,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine) }?;
+        if out.is_null() {
+            return Err(null("out"));
+        }
+        if view as usize >= crate::render::VIEWS {
+            return Err(EngineError::InvalidArgument(format!(
+                "view {view} is not a grid index 0..36"
+            )));
+        }
+        let r = bound_report(e)?;
+        let (v, list) = match r.views.iter().find(|v| v.view == view as usize) {
+            None => (LfsnBoundView::default(), &[][..]),
+            Some(v) => (
+                LfsnBoundView {
+                    probed: 1,
+                    rerendered: match v.rerendered {
+                        Rerendered::Nothing => LFSN_RERENDERED_NOTHING,
+                        Rerendered::Tiles => LFSN_RERENDERED_TILES,
+                        Rerendered::View => LFSN_RERENDERED_VIEW,
+                    },
+                    tiles: v.tiles.len() as u32,
+                    meets_bound: u32::from(v.meets_bound),
+                    rerendered_pixels: v.rerendered_pixels,
+                    probes: v.probe_error.probes as u64,
+                    probe_psnr_db: v.probe_error.psnr_db,
+                    probe_max_error: v.probe_error.max,
+                    after_psnr_db: v.after.psnr_db,
+                    after_max_error: v.after.max,
+                },
+                &v.tiles[..],
+            ),
+        };
+        // SAFETY: checked non-null above; `tiles` holds `capacity` u32 and `count` is writable
+        // when non-null, per the contract.
+        unsafe {
+            *out = v;
+            if !tiles.is_null() {
+                for (k, &t) in list.iter().take(capacity).enumerate() {
+                    *tiles.add(k) = t as u32;
+                }
+            }
+            if !count.is_null() {
+                *count = list.len();
+            }
+        }
+        Ok(())
     })
 }
 

@@ -112,6 +112,37 @@ int main(int argc, char **argv) {
         if (d > corner_diff) corner_diff = d;
     }
     printf("layered: corner differs by %.3e, mean alpha view 1 %.6f\n", corner_diff, mean_alpha(layered + 4 * pixels, pixels));
+    /* The error bound on layered frames: a bad bound is reported; under a strict one every
+     * synthesised view is probed and meets it at its probes, and the host learns what was ray
+     * cast, view by view and tile by tile. */
+    if (lfsn_engine_set_bound(engine, 500.0, -1.0, 8, 16, 0) != LFSN_STATUS_INVALID_ARGUMENT) {
+        fprintf(stderr, "host: a bad bound was not reported\n");
+        return 1;
+    }
+    LfsnBoundFrame bf;
+    if (lfsn_engine_bound_frame(engine, &bf) != LFSN_STATUS_INVALID_ARGUMENT) {
+        fprintf(stderr, "host: a bound report before any probed frame was not refused\n");
+        return 1;
+    }
+    if ((s = lfsn_engine_set_bound(engine, 60.0, 1.0, 4, 8, 7)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_bound", s);
+    if ((s = lfsn_engine_render(engine, layered, floats)) != LFSN_STATUS_OK) return fail("lfsn_engine_render (bound)", s);
+    if ((s = lfsn_engine_bound_frame(engine, &bf)) != LFSN_STATUS_OK) return fail("lfsn_engine_bound_frame", s);
+    uint32_t tiles_seen = 0, failing = 0;
+    for (uint32_t v = 0; v < 36; ++v) {
+        LfsnBoundView bv;
+        uint32_t tiles[4096];
+        size_t count = 0;
+        if ((s = lfsn_engine_bound_view(engine, v, &bv, tiles, 4096, &count)) != LFSN_STATUS_OK) return fail("lfsn_engine_bound_view", s);
+        if (bv.probed && !bv.meets_bound) failing += 1;
+        if (bv.rerendered == LFSN_RERENDERED_TILES) tiles_seen += (uint32_t)count;
+    }
+    printf("bound: %u views probed, %u views and %u tiles ray cast, %u failing, %llu probe rays\n", bf.views_probed,
+           bf.views_rerendered, bf.tiles_rerendered, failing, (unsigned long long)bf.probe_rays);
+    if (bf.views_probed != 32 || failing != 0 || tiles_seen != bf.tiles_rerendered || bf.failing_views != 0) {
+        fprintf(stderr, "host: the bound's report does not add up\n");
+        return 1;
+    }
+    if ((s = lfsn_engine_set_bound(engine, 0.0, -1.0, 0, 0, 0)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_bound (off)", s);
     if ((s = lfsn_engine_set_layers(engine, 0)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_layers (off)", s);
     free(layered);
     uint32_t messages = 0;
