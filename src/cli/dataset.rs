@@ -32,6 +32,10 @@ pub struct DatasetArgs {
     /// Render on the reference backend instead of Vulkan.
     #[arg(long)]
     reference: bool,
+    /// Write only the shards of the test split (the last 20%): the same light fields as the
+    /// whole data set's, for `eval`, in a fifth of the time.
+    #[arg(long)]
+    test_only: bool,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -63,6 +67,7 @@ pub fn run(a: DatasetArgs) -> Result<(), CliError> {
         a.count,
         a.size,
         a.seed,
+        a.test_only,
         &a.out,
         &mut raycaster_for,
         &mut progress,

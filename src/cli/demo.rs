@@ -12,6 +12,7 @@ use clap::Args;
 
 use super::tradeoff::{named_weights, sweep_and_write};
 use super::{open_device, print_json, CliError};
+use crate::bound::{bound_views, BoundReport, BoundSettings, ErrorBound, ProbePattern};
 use crate::eval::{bilinear_view, MetricSums, ViewMetrics};
 use crate::fsio::atomic_write;
 use crate::layered::{LayeredSettings, LayeredSynth};
@@ -28,6 +29,10 @@ use crate::tradeoff::Sweep;
 pub const DEMO_SIZE: u32 = 64;
 /// Depth layers of the demo's layered synthesis.
 const DEMO_LAYERS: u32 = 8;
+/// The error bound the demo holds the network's and the layers' views to (40 dB at their
+/// probes, one probe per 8 x 8 pixels).
+const DEMO_BOUND_DB: f64 = 40.0;
+const DEMO_PROBE_BLOCK: u32 = 8;
 /// The shipped model, relative to the repository.
 pub const DEMO_MODEL: &str = "models/phantom-head-direct.safetensors";
 
@@ -56,6 +61,15 @@ fn shipped_model() -> PathBuf {
 }
 
 /// Mean PSNR and SSIM of the 32 inner views of `views` against `truth` (36 views each).
+/// What the bound did to one method's views, for summary.json.
+fn bound_json(r: &BoundReport, base_ms: f64, psnr: f64, ssim: f64, full_ms: f64) -> serde_json::Value {
+    serde_json::json!({
+        "rerendered_views": r.rerendered_views, "rerendered_tiles": r.rerendered_tiles,
+        "ms": r.timings, "psnr_db": psnr, "ssim": ssim,
+        "speedup_over_ray_casting": full_ms / (base_ms + r.timings.total_ms),
+    })
+}
+
 fn score(
     views: &[Vec<[f32; 4]>],
     truth: &[Vec<[f32; 4]>],
@@ -208,6 +222,35 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
         layer_views[v] = img;
     }
     let (lay_psnr, lay_ssim) = score(&layer_views, &truth, size)?;
+    // Both held to the demo's bound: probes, and ray casting what breaks it (the pixel-list
+    // pipeline compiled before anything is timed).
+    let one = [crate::render::RayPixel { view: 0, x: 0, y: 0 }];
+    rc.render_pixels(&rig, &one, &scene.march, &scene.tf)?;
+    let bound = BoundSettings {
+        bound: Some(ErrorBound {
+            min_psnr_db: Some(DEMO_BOUND_DB),
+            max_error: None,
+        }),
+        probes: ProbePattern {
+            block: DEMO_PROBE_BLOCK,
+            seed: 0,
+        },
+        ..Default::default()
+    };
+    let mut bounded = |views: &[Vec<[f32; 4]>]| -> Result<_, CliError> {
+        let mut out = views.to_vec();
+        let mut list: Vec<(usize, &mut [[f32; 4]])> = out
+            .iter_mut()
+            .enumerate()
+            .filter(|(v, _)| !CORNERS.contains(v))
+            .map(|(v, img)| (v, img.as_mut_slice()))
+            .collect();
+        let report = bound_views(&mut rc, &rig, &scene.march, &scene.tf, &mut list, &bound)?;
+        let (p, s) = score(&out, &truth, size)?;
+        Ok((out, report, p, s))
+    };
+    let (_, net_bound, net_b_psnr, net_b_ssim) = bounded(&views)?;
+    let (bounded_layers, lay_bound, lay_b_psnr, lay_b_ssim) = bounded(&layer_views)?;
 
     std::fs::create_dir_all(&a.out)
         .map_err(|e| CliError::Usage(format!("{}: {e}", a.out.display())))?;
@@ -219,6 +262,11 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
     layers_lf.write_dir(
         &a.out.join("layers"),
         &serde_json::json!({ "scene": scene.name, "method": "layers", "settings": settings }),
+    )?;
+    let bounded_lf = LightField::from_views(DEMO_SIZE, DEMO_SIZE, &all, &bounded_layers.concat());
+    bounded_lf.write_dir(
+        &a.out.join("layers-bounded"),
+        &serde_json::json!({ "scene": scene.name, "method": "layers", "settings": settings, "bound": lay_bound }),
     )?;
     let truth_lf = LightField::from_views(DEMO_SIZE, DEMO_SIZE, &all, &full);
     truth_lf.write_dir(
@@ -246,6 +294,7 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
         early_terminations: vec![scene.march.early_termination, 0.9],
         precisions: vec![precision],
         layers: vec![DEMO_LAYERS],
+        bounds: vec![bound],
         placements: 1,
     };
     let points = sweep_and_write(&scene, device.as_ref(), &networks, &sweep, &a.out)?;
@@ -259,6 +308,11 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
         "bilinear_blending": { "psnr_db": bil_psnr, "ssim": bil_ssim },
         "layers": { "layers": DEMO_LAYERS, "psnr_db": lay_psnr, "ssim": lay_ssim, "ms": layers_ms,
                     "speedup_over_ray_casting": full_ms / layers_ms },
+        "bound": {
+            "settings": bound,
+            "network": bound_json(&net_bound, synth_ms + corners_ms, net_b_psnr, net_b_ssim, full_ms),
+            "layers": bound_json(&lay_bound, layers_ms, lay_b_psnr, lay_b_ssim, full_ms),
+        },
         "speedup_over_ray_casting": speedup,
         "tradeoff_points": points.len(), "out": a.out, "total_s": started.elapsed().as_secs_f64(),
     });
@@ -298,7 +352,21 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
             "  layered synthesis ({DEMO_LAYERS} layers from the corners): PSNR {lay_psnr:.2} dB, SSIM {lay_ssim:.4}, {layers_ms:.1} ms ({:.2}x ray casting all 36)",
             full_ms / layers_ms
         );
-        println!("  wrote {}/: lightfield/, layers/, mosaic.png, raycast_mosaic.png, layers_mosaic.png, error.png, tradeoff.png/.csv/.md, summary.json ({:.0} s)", a.out.display(), started.elapsed().as_secs_f64());
+        for (name, r, base_ms, p, q) in [
+            ("network", &net_bound, synth_ms + corners_ms, net_b_psnr, net_b_ssim),
+            ("layers", &lay_bound, layers_ms, lay_b_psnr, lay_b_ssim),
+        ] {
+            println!(
+                "  {name} held to {DEMO_BOUND_DB} dB (1 probe per {DEMO_PROBE_BLOCK}x{DEMO_PROBE_BLOCK} px): {} views and {} tiles ray cast, +{:.1} ms (probes {:.1}, ray casting {:.1}); PSNR {p:.2} dB, SSIM {q:.4}, {:.2}x ray casting all 36",
+                r.rerendered_views,
+                r.rerendered_tiles,
+                r.timings.total_ms,
+                r.timings.probes_ms,
+                r.timings.rerender_ms,
+                full_ms / (base_ms + r.timings.total_ms)
+            );
+        }
+        println!("  wrote {}/: lightfield/, layers/, layers-bounded/, mosaic.png, raycast_mosaic.png, layers_mosaic.png, error.png, tradeoff.png/.csv/.md, summary.json ({:.0} s)", a.out.display(), started.elapsed().as_secs_f64());
     }
     Ok(())
 }

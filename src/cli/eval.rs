@@ -2,7 +2,7 @@
 //! view and averaged over the 32, next to the baseline of blending the 4 corners bilinearly;
 //! writes a per-view table and a mosaic of mean absolute errors.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::Args;
@@ -11,17 +11,22 @@ use super::profile::parse_precision;
 use super::{open_device, print_json, CliError};
 use std::sync::Arc;
 
+use crate::bound::{bound_views, BoundReport, BoundSettings, ErrorBound, ProbePattern};
 use crate::dataset::{light_fields, Manifest, Placement};
-use crate::eval::{bilinear_view, map_mean, GpuSsim, MetricSums, ViewMetrics};
+use crate::eval::{
+    bilinear_view, calibrate, map_mean, max_error, psnr, CalibrationPoint, GpuSsim, MetricSums,
+    ViewMetrics,
+};
 use crate::fsio::atomic_write;
 use crate::gpu::Device;
+use crate::plot::{Mark, Panel, Series};
 use crate::layered::{LayeredSettings, LayeredSynth};
 use crate::net::{
     fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph,
     OutputActivity, Precision, Storage, Weights,
 };
 use crate::render::{inner_views, CORNERS, GRID, VIEWS};
-use crate::render::{ClipPlane, Raycaster, Rig, MAX_CLIP_PLANES};
+use crate::render::{ClipPlane, MarchSettings, Raycaster, Rig, MAX_CLIP_PLANES};
 use crate::scene::Scene;
 
 /// Test light fields over which the last convolutions' dead output channels are counted (on
@@ -45,6 +50,19 @@ pub struct EvalArgs {
     /// ray cast from the data set's scene at each test light field's placement.
     #[arg(long)]
     layers: Option<u32>,
+    /// Calibrate probe rays: for each method, each synthesised view's probe estimate at these
+    /// probe blocks (one probe per N x N pixels, comma-separated) beside its true error;
+    /// writes calibration.csv and calibration.png.
+    #[arg(long, value_delimiter = ',')]
+    probe_blocks: Vec<u32>,
+    /// Bound every method's views (see `synth --max-error`) with the first probe block (8
+    /// without --probe-blocks) and score what is returned; the calibration's miss rates are
+    /// counted at its PSNR floor (40 dB without one).
+    #[arg(long, value_parser = ErrorBound::parse)]
+    max_error: Option<ErrorBound>,
+    /// Side of the tiles the bound ray casts, pixels.
+    #[arg(long, default_value_t = 16)]
+    bound_tile: u32,
     /// Where the per-view table and the error mosaic go.
     #[arg(long, default_value = "eval-out")]
     out: PathBuf,
@@ -53,23 +71,22 @@ pub struct EvalArgs {
     json: bool,
 }
 
-/// Layered synthesis of a data set's test light fields: the corners ray cast in layers from the
-/// data set's scene at each light field's placement (camera and inspection plane), as the data
-/// set was rendered.
-struct LayeredEval {
+/// The data set's scene ray cast at each test light field's placement (camera and inspection
+/// plane), as the data set was rendered: for layered synthesis and for probe rays.
+struct PlacedScene {
     scene: Scene,
     raycaster: Raycaster,
-    synth: LayeredSynth,
     rig: Rig,
-    settings: LayeredSettings,
-    ms: f64,
+    /// Layered synthesis, when asked for, and its ms over all light fields.
+    layered: Option<(LayeredSynth, LayeredSettings)>,
+    layered_ms: f64,
 }
 
-impl LayeredEval {
+impl PlacedScene {
     fn new(
         manifest: &Manifest,
         device: Option<&Arc<Device>>,
-        layers: u32,
+        layers: Option<u32>,
     ) -> Result<Self, CliError> {
         let scene = Scene::open(&manifest.scene)?;
         let volume = Arc::new(scene.load_volume()?);
@@ -79,21 +96,27 @@ impl LayeredEval {
         };
         let mut rig = scene.rig_for(volume.extent_mm());
         (rig.width, rig.height) = (manifest.size, manifest.size);
-        Ok(LayeredEval {
+        let layered = match layers {
+            Some(n) => Some((
+                LayeredSynth::new(device)?,
+                LayeredSettings {
+                    layers: n,
+                    ..Default::default()
+                },
+            )),
+            None => None,
+        };
+        Ok(PlacedScene {
             scene,
             raycaster,
-            synth: LayeredSynth::new(device)?,
             rig,
-            settings: LayeredSettings {
-                layers,
-                ..Default::default()
-            },
-            ms: 0.0,
+            layered,
+            layered_ms: 0.0,
         })
     }
 
-    /// The 32 inner views of the light field at `p`.
-    fn inner(&mut self, p: &Placement) -> Result<Vec<Vec<[f32; 4]>>, CliError> {
+    /// The rig and march of the light field at `p`.
+    fn at(&self, p: &Placement) -> (Rig, MarchSettings) {
         let rig = Rig {
             azimuth_deg: p.azimuth_deg,
             elevation_deg: p.elevation_deg,
@@ -103,18 +126,69 @@ impl LayeredEval {
         let mut march = self.scene.march;
         march.clip = [None; MAX_CLIP_PLANES];
         march.clip[0] = p.clip.map(|(normal, offset)| ClipPlane { normal, offset });
+        (rig, march)
+    }
+
+    /// The 32 inner views of the light field at `p`, by layered synthesis, and their ms.
+    fn layered_inner(&mut self, p: &Placement) -> Result<(Vec<Vec<[f32; 4]>>, f64), CliError> {
+        let (rig, march) = self.at(p);
+        let (synth, settings) = self
+            .layered
+            .as_mut()
+            .expect("layered synthesis was asked for");
         let inner: Vec<usize> = inner_views().collect();
-        let out = self.synth.synthesise(
+        let out = synth.synthesise(
             &mut self.raycaster,
             &rig,
             &march,
             &self.scene.tf,
-            &self.settings,
+            settings,
             &inner,
         )?;
-        self.ms += out.timings.total_ms;
-        Ok(out.views)
+        self.layered_ms += out.timings.total_ms;
+        Ok((out.views, out.timings.total_ms))
     }
+
+    /// Probes (and with `settings.bound`, bounds) the 32 inner `views` of the light field at `p`.
+    fn bound(
+        &mut self,
+        p: &Placement,
+        views: &mut [Vec<[f32; 4]>],
+        settings: &BoundSettings,
+    ) -> Result<BoundReport, CliError> {
+        let (rig, march) = self.at(p);
+        let mut list: Vec<(usize, &mut [[f32; 4]])> = inner_views()
+            .zip(views.iter_mut().map(Vec::as_mut_slice))
+            .collect();
+        Ok(bound_views(
+            &mut self.raycaster,
+            &rig,
+            &march,
+            &self.scene.tf,
+            &mut list,
+            settings,
+        )?)
+    }
+}
+
+/// One method's views under the bound, over the test light fields.
+#[derive(Default, serde::Serialize)]
+struct Bounded {
+    views: usize,
+    /// True PSNR (all pixels) of the returned views.
+    mean_psnr_db: f64,
+    worst_psnr_db: f64,
+    /// Views below the floor in truth after the bound (misses), and 2 dB or more below it.
+    below_floor: usize,
+    below_floor_by_2db: usize,
+    rerendered_views: usize,
+    rerendered_tiles: usize,
+    /// Mean ms per light field: the unbounded synthesis, the probes, the choice of tiles and
+    /// the ray casting of what broke the bound.
+    synth_ms: f64,
+    probes_ms: f64,
+    select_ms: f64,
+    rerender_ms: f64,
 }
 
 /// The means of `s` as JSON: ssim, psnr_db, mse.
@@ -172,10 +246,41 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         Some(d) => Some(GpuNet::new(d, graph.clone(), &weights, precision)?),
         None => None,
     };
-    let mut layered = match a.layers {
-        Some(n) => Some(LayeredEval::new(&manifest, device.as_ref(), n)?),
-        None => None,
+    let probing = !a.probe_blocks.is_empty() || a.max_error.is_some();
+    let mut placed = if a.layers.is_some() || probing {
+        Some(PlacedScene::new(&manifest, device.as_ref(), a.layers)?)
+    } else {
+        None
     };
+    let layered = a.layers.is_some();
+    let defaults = BoundSettings::default();
+    let bound_settings = a.max_error.map(|b| BoundSettings {
+        bound: Some(b),
+        probes: ProbePattern {
+            block: a.probe_blocks.first().copied().unwrap_or(defaults.probes.block),
+            seed: 0,
+        },
+        tile: a.bound_tile,
+        ..defaults
+    });
+    for block in &a.probe_blocks {
+        ProbePattern {
+            block: *block,
+            seed: 0,
+        }
+        .validate()
+        .map_err(CliError::Usage)?;
+    }
+    if let Some(b) = &bound_settings {
+        b.validate().map_err(CliError::Usage)?;
+    }
+    let floor_db = a.max_error.and_then(|b| b.min_psnr_db).unwrap_or(40.0);
+    let mut points: Vec<CalibrationPoint> = Vec::new();
+    let mut bounded: Vec<(&'static str, Bounded)> = ["network", "bilinear", "layers"]
+        .into_iter()
+        .filter(|m| *m != "layers" || layered)
+        .map(|m| (m, Bounded::default()))
+        .collect();
     let mut per_view_lay = vec![MetricSums::default(); VIEWS];
     let mut all_lay = MetricSums::default();
     let mut per_view_net = vec![MetricSums::default(); VIEWS];
@@ -191,6 +296,7 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         let corners: Vec<&[[f32; 4]]> = CORNERS.iter().map(|&c| view(c)).collect();
         let input = prepare_corners(&corners, &weights, px);
         let rvi = weights.model.rvi_order().map(|o| field.rvi(o));
+        let t_net = Instant::now();
         let output = match net.as_mut() {
             Some(n) => n.run(&input, rvi)?.0,
             None => reference_forward(
@@ -205,12 +311,67 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
             activity.add(&graph, &weights, &input, rvi)?;
         }
         let synthesised = finish_views(&output, &weights, px);
-        if let Some(l) = layered.as_mut() {
-            let views = l.inner(&field.shard.placements[field.index])?;
+        let net_ms = t_net.elapsed().as_secs_f64() * 1e3;
+        let placement = field.placement();
+        let t_blend = Instant::now();
+        let blended: Vec<Vec<[f32; 4]>> = inner_views()
+            .map(|v| bilinear_view([corners[0], corners[1], corners[2], corners[3]], v))
+            .collect();
+        let blend_ms = t_blend.elapsed().as_secs_f64() * 1e3;
+        let mut methods = vec![
+            ("network", synthesised.clone(), net_ms),
+            ("bilinear", blended, blend_ms),
+        ];
+        if layered {
+            let l = placed.as_mut().expect("a placed scene for layers");
+            let (views, ms) = l.layered_inner(placement)?;
             for (img, v) in views.iter().zip(inner_views()) {
                 if let Some(m) = metrics(img, view(v))? {
                     per_view_lay[v].add(m);
                     all_lay.add(m);
+                }
+            }
+            methods.push(("layers", views, ms));
+        }
+        if let Some(l) = placed.as_mut().filter(|_| probing) {
+            for (name, views, synth_ms) in &mut methods {
+                for &block in &a.probe_blocks {
+                    let settings = BoundSettings {
+                        bound: None,
+                        probes: ProbePattern { block, seed: 0 },
+                        ..defaults
+                    };
+                    let r = l.bound(placement, views, &settings)?;
+                    for ((rep, img), v) in r.views.iter().zip(views.iter()).zip(inner_views()) {
+                        points.push(CalibrationPoint {
+                            method: name.to_string(),
+                            light_field: placement.index,
+                            view: v,
+                            block,
+                            true_psnr_db: psnr(img, view(v)),
+                            true_max: max_error(img, view(v)),
+                            probe_psnr_db: rep.probe_error.psnr_db,
+                            probe_max: rep.probe_error.max,
+                        });
+                    }
+                }
+                if let Some(settings) = &bound_settings {
+                    let r = l.bound(placement, views, settings)?;
+                    let b = &mut bounded.iter_mut().find(|(m, _)| m == name).unwrap().1;
+                    for (img, v) in views.iter().zip(inner_views()) {
+                        let p = psnr(img, view(v)).min(100.0);
+                        b.views += 1;
+                        b.mean_psnr_db += p;
+                        b.worst_psnr_db = if b.views == 1 { p } else { b.worst_psnr_db.min(p) };
+                        b.below_floor += usize::from(p < floor_db);
+                        b.below_floor_by_2db += usize::from(p < floor_db - 2.0);
+                    }
+                    b.rerendered_views += r.rerendered_views;
+                    b.rerendered_tiles += r.rerendered_tiles;
+                    b.synth_ms += *synth_ms;
+                    b.probes_ms += r.timings.probes_ms;
+                    b.select_ms += r.timings.select_ms;
+                    b.rerender_ms += r.timings.rerender_ms;
                 }
             }
         }
@@ -258,7 +419,7 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
             b["mse"].as_f64().unwrap_or(0.0)
         ));
         let mut row = serde_json::json!({ "view": v, "network": n, "bilinear": b });
-        if layered.is_some() {
+        if layered {
             row["layers"] = json_of(&per_view_lay[v]);
         }
         rows.push(row);
@@ -301,10 +462,40 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         "total_ms": start.elapsed().as_secs_f64() * 1e3,
     });
     let mut summary = summary;
-    if let Some(l) = &layered {
+    if let Some((l, (_, settings))) = placed
+        .as_ref()
+        .and_then(|l| l.layered.as_ref().map(|s| (l, s)))
+    {
         summary["layers"] = json_of(&all_lay);
-        summary["layers"]["settings"] = serde_json::to_value(&l.settings).unwrap_or_default();
-        summary["layers"]["ms_per_light_field"] = serde_json::json!(l.ms / test_fields as f64);
+        summary["layers"]["settings"] = serde_json::to_value(settings).unwrap_or_default();
+        summary["layers"]["ms_per_light_field"] =
+            serde_json::json!(l.layered_ms / test_fields as f64);
+    }
+    if !points.is_empty() {
+        write_calibration(&a.out, &points)?;
+        summary["calibration"] =
+            serde_json::to_value(calibrate(&points, floor_db)).unwrap_or_default();
+    }
+    if let Some(settings) = &bound_settings {
+        let n = test_fields as f64;
+        for (_, b) in &mut bounded {
+            b.mean_psnr_db /= b.views.max(1) as f64;
+            for ms in [
+                &mut b.synth_ms,
+                &mut b.probes_ms,
+                &mut b.select_ms,
+                &mut b.rerender_ms,
+            ] {
+                *ms /= n;
+            }
+        }
+        let mut by_method = serde_json::Map::new();
+        for (m, b) in &bounded {
+            by_method.insert(m.to_string(), serde_json::to_value(b).unwrap_or_default());
+        }
+        summary["bounded"] = serde_json::json!({
+            "settings": settings, "floor_db": floor_db, "methods": by_method,
+        });
     }
     if a.json {
         print_json(&summary);
@@ -318,7 +509,14 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
             summary["bilinear"]["psnr_db"].as_f64().unwrap_or(0.0),
             a.out.display()
         );
-        if layered.is_some() {
+        for (m, b) in bounded.iter().filter(|_| bound_settings.is_some()) {
+            eprintln!(
+                "{m} under the bound: worst view {:.2} dB, {} of {} views below {floor_db} dB; {} views and {} tiles ray cast; ms per light field: synthesis {:.1}, probes {:.1}, ray casting {:.1}",
+                b.worst_psnr_db, b.below_floor, b.views, b.rerendered_views, b.rerendered_tiles,
+                b.synth_ms, b.probes_ms, b.rerender_ms
+            );
+        }
+        if layered {
             eprintln!(
                 "layered synthesis ({} layers): SSIM {:.4} PSNR {:.2} dB",
                 a.layers.unwrap_or(0),
@@ -335,4 +533,77 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         }
     }
     Ok(())
+}
+
+/// calibration.csv (every point) and calibration.png (probe PSNR against true PSNR, a panel
+/// per probe block, a series per method, the diagonal in black).
+fn write_calibration(out: &Path, points: &[CalibrationPoint]) -> Result<(), CliError> {
+    let mut csv = String::from(
+        "method,light_field,view,block,true_psnr_db,probe_psnr_db,true_max,probe_max\n",
+    );
+    for p in points {
+        csv.push_str(&format!(
+            "{},{},{},{},{:.4},{:.4},{:.3},{:.3}\n",
+            p.method,
+            p.light_field,
+            p.view,
+            p.block,
+            p.true_psnr_db.min(100.0),
+            p.probe_psnr_db,
+            p.true_max,
+            p.probe_max
+        ));
+    }
+    let path = out.join("calibration.csv");
+    atomic_write(&path, csv.as_bytes())
+        .map_err(|e| CliError::Usage(format!("{}: {e}", path.display())))?;
+    let mut blocks: Vec<u32> = points.iter().map(|p| p.block).collect();
+    blocks.dedup();
+    blocks.sort_unstable();
+    blocks.dedup();
+    let mut methods: Vec<&str> = Vec::new();
+    for p in points {
+        if !methods.contains(&p.method.as_str()) {
+            methods.push(&p.method);
+        }
+    }
+    let panels: Vec<Panel> = blocks
+        .iter()
+        .map(|&block| {
+            let mut series: Vec<Series> = methods
+                .iter()
+                .map(|m| Series {
+                    label: m.to_string(),
+                    points: points
+                        .iter()
+                        .filter(|p| p.block == block && p.method == *m)
+                        .map(|p| (p.true_psnr_db.min(100.0), p.probe_psnr_db))
+                        .collect(),
+                    mark: Mark::Points,
+                    emphasis: false,
+                })
+                .collect();
+            let (lo, hi) = points
+                .iter()
+                .filter(|p| p.block == block)
+                .map(|p| p.true_psnr_db.min(100.0))
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+            series.push(Series {
+                label: "estimate = truth".into(),
+                points: vec![(lo, lo), (hi, hi)],
+                mark: Mark::Line,
+                emphasis: true,
+            });
+            Panel {
+                title: format!("probe estimate against truth, 1 probe per {block}x{block} pixels"),
+                x_label: "true PSNR over all pixels (dB)".into(),
+                y_label: "PSNR at the probes (dB)".into(),
+                log_x: false,
+                series,
+            }
+        })
+        .collect();
+    let png = out.join("calibration.png");
+    crate::plot::write_png(&png, &panels, 900, 420 * panels.len() as u32)
+        .map_err(|e| CliError::Usage(e.to_string()))
 }

@@ -9,6 +9,7 @@ use clap::Args;
 
 use super::profile::parse_precision;
 use super::{open_device, print_json, CliError};
+use crate::bound::{BoundSettings, ErrorBound, ProbePattern};
 use crate::fsio::atomic_write;
 use crate::gpu::Device;
 use crate::net::{fastest_precision, Precision, Weights};
@@ -64,6 +65,13 @@ pub struct TradeoffArgs {
     /// Depth layers of layered synthesis, one point each ("" for none).
     #[arg(long, value_parser = optional_list, default_value = "4,8")]
     layers: std::vec::Vec<u32>,
+    /// Error bounds (see `synth --max-error`; repeatable) held by bilinear blending, each
+    /// network and layered synthesis at the first size, one point per bound and probe block.
+    #[arg(long = "bound", value_parser = ErrorBound::parse, default_value = "40dB")]
+    bounds: std::vec::Vec<ErrorBound>,
+    /// Probe blocks of the bound points (one probe per N x N pixels; "" for no bound points).
+    #[arg(long, value_parser = optional_list, default_value = "4,8")]
+    bound_probe_blocks: std::vec::Vec<u32>,
     /// Camera placements averaged over.
     #[arg(long, default_value_t = 3)]
     placements: usize,
@@ -73,6 +81,20 @@ pub struct TradeoffArgs {
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
+}
+
+/// Every bound with every probe block.
+pub fn bound_points(bounds: &[ErrorBound], blocks: &[u32]) -> Vec<BoundSettings> {
+    bounds
+        .iter()
+        .flat_map(|b| {
+            blocks.iter().map(move |&block| BoundSettings {
+                bound: Some(*b),
+                probes: ProbePattern { block, seed: 0 },
+                ..BoundSettings::default()
+            })
+        })
+        .collect()
 }
 
 /// Loads each weights file under its stem's name.
@@ -152,6 +174,7 @@ pub fn run(a: TradeoffArgs) -> Result<(), CliError> {
         early_terminations: a.terminations.clone(),
         precisions,
         layers: a.layers.clone(),
+        bounds: bound_points(&a.bounds, &a.bound_probe_blocks),
         placements: a.placements,
     };
     let points = sweep_and_write(&scene, device.as_ref(), &networks, &sweep, &a.out)?;

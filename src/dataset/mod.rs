@@ -132,12 +132,17 @@ fn clipped_volume(volume: &Volume, plane: Option<([f32; 3], f32)>) -> Volume {
     out
 }
 
-/// Generates (or completes) the data set; `progress` is told each finished light field.
+/// Generates (or completes) the data set; `progress` is told each finished light field. With
+/// `test_only`, only the shards holding test light fields are written (the same light fields
+/// as in the whole data set: a light field depends only on the seed and its index), and the
+/// manifest lists those alone.
+#[allow(clippy::too_many_arguments)]
 pub fn generate(
     scene_spec: &str,
     count: usize,
     size: u32,
     seed: u64,
+    test_only: bool,
     out: &Path,
     raycaster_for: &mut dyn FnMut(&Arc<Volume>) -> Result<Raycaster, DatasetError>,
     progress: &mut dyn FnMut(usize, usize),
@@ -171,11 +176,17 @@ pub fn generate(
     let content = Content::of(&volume, &scene.tf);
     let shards = count.div_ceil(SHARD_LIGHT_FIELDS);
     let mut names = Vec::with_capacity(shards);
+    let train = (count as f64 * TRAIN_FRACTION).round() as usize;
     let mut done = 0;
     for s in 0..shards {
         let name = format!("shard_{s:05}.safetensors");
         let path = out.join(&name);
         let range = s * SHARD_LIGHT_FIELDS..((s + 1) * SHARD_LIGHT_FIELDS).min(count);
+        if test_only && range.end <= train {
+            done += range.len();
+            progress(done, count);
+            continue;
+        }
         let placements: Vec<Placement> = range
             .clone()
             .map(|i| placement(seed, i, count, &content, framing))
@@ -228,7 +239,7 @@ pub fn generate(
         size,
         rvi_count: k,
         seed,
-        train: (count as f64 * TRAIN_FRACTION).round() as usize,
+        train,
         shards: names,
     };
     let text = serde_json::to_string_pretty(&manifest).unwrap_or_default();

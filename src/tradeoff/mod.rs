@@ -11,6 +11,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use crate::bound::{bound_views, BoundSettings};
 use crate::dataset::camera_placement;
 use crate::eval::{bilinear_view, MetricSums, ViewMetrics};
 use crate::gpu::Device;
@@ -38,6 +39,8 @@ pub enum TradeoffError {
     Plot(#[from] crate::plot::PlotError),
     #[error(transparent)]
     Layered(#[from] crate::layered::LayeredError),
+    #[error(transparent)]
+    Bound(#[from] crate::bound::BoundError),
 }
 
 /// The knob values a sweep visits; each is varied on its own around the first value of the
@@ -52,6 +55,9 @@ pub struct Sweep {
     /// Depth layers of layered synthesis (from the 4 corners, the default termination); empty:
     /// no layered points.
     pub layers: Vec<u32>,
+    /// Error bounds (each with its probes) applied to bilinear blending, each network at the
+    /// first precision and layered synthesis at the first layer count, at the first size.
+    pub bounds: Vec<BoundSettings>,
     /// Camera placements averaged over.
     pub placements: usize,
 }
@@ -70,6 +76,11 @@ pub struct Point {
     pub ms_per_light_field: f64,
     pub psnr_db: f64,
     pub ssim: f64,
+    /// The error bound the views were held to, if any.
+    pub bound: Option<BoundSettings>,
+    /// Views ray cast whole and tiles ray cast by the bound, per light field.
+    pub rerendered_views: f64,
+    pub rerendered_tiles: f64,
     /// On the PSNR-against-time Pareto front.
     pub pareto: bool,
 }
@@ -131,27 +142,40 @@ pub fn mark_pareto(points: &mut [Point]) {
     }
 }
 
-/// The sweep's configurations: (method, size, march settings).
+/// One configuration: method, size, march settings and the bound, if any.
+type Configuration<'a> = (Method<'a>, u32, MarchSettings, Option<BoundSettings>);
+
+/// The sweep's configurations.
 fn configurations<'a>(
     base: &MarchSettings,
     sweep: &Sweep,
     networks: &'a [(String, Weights)],
-) -> Vec<(Method<'a>, u32, MarchSettings)> {
+) -> Vec<Configuration<'a>> {
     let size0 = sweep.sizes[0];
     let mut base = *base;
     base.step_voxels = sweep.steps_voxels[0];
     base.early_termination = sweep.early_terminations[0];
     let mut out = Vec::new();
     for &size in &sweep.sizes {
-        out.push((Method::Full, size, base));
-        out.push((Method::Bilinear, size, base));
+        out.push((Method::Full, size, base, None));
+        out.push((Method::Bilinear, size, base, None));
         for (name, w) in networks {
             for &p in &sweep.precisions {
-                out.push((Method::Network(name, w, p), size, base));
+                out.push((Method::Network(name, w, p), size, base, None));
             }
         }
         for &l in &sweep.layers {
-            out.push((Method::Layers(l), size, base));
+            out.push((Method::Layers(l), size, base, None));
+        }
+    }
+    let mut synthesis = vec![Method::Bilinear];
+    if let Some(&p) = sweep.precisions.first() {
+        synthesis.extend(networks.iter().map(|(name, w)| Method::Network(name, w, p)));
+    }
+    synthesis.extend(sweep.layers.first().map(|&l| Method::Layers(l)));
+    for b in &sweep.bounds {
+        for m in &synthesis {
+            out.push((*m, size0, base, Some(*b)));
         }
     }
     for &s in &sweep.steps_voxels[1..] {
@@ -162,6 +186,7 @@ fn configurations<'a>(
                 step_voxels: s,
                 ..base
             },
+            None,
         ));
     }
     for &t in &sweep.early_terminations[1..] {
@@ -172,6 +197,7 @@ fn configurations<'a>(
                 early_termination: t,
                 ..base
             },
+            None,
         ));
     }
     out.push((
@@ -181,6 +207,7 @@ fn configurations<'a>(
             skip: !base.skip,
             ..base
         },
+        None,
     ));
     out
 }
@@ -268,7 +295,10 @@ pub fn run(
     let configs = configurations(&scene.march, sweep, networks);
     let mut points = Vec::with_capacity(configs.len());
     let mut rvi_cache: std::collections::HashMap<(String, u32), Vec<f32>> = Default::default();
-    for (n, (method, size, march)) in configs.iter().enumerate() {
+    for b in &sweep.bounds {
+        b.validate().map_err(TradeoffError::Invalid)?;
+    }
+    for (n, (method, size, march, bound)) in configs.iter().enumerate() {
         let s = *size as usize;
         let px = s * s;
         let mut runner = match method {
@@ -293,6 +323,7 @@ pub fn run(
             }
         }
         let (mut ms, mut quality) = (0.0, MetricSums::default());
+        let (mut rerendered_views, mut rerendered_tiles) = (0usize, 0usize);
         for (pi, (rig, truth)) in rigs.iter().zip(&truths).enumerate() {
             let rig = Rig {
                 width: *size,
@@ -302,6 +333,11 @@ pub fn run(
             // A warm-up first, so pipeline compiles do not count.
             if pi == 0 {
                 render(&mut raycaster, &rig, &CORNERS, march, scene)?;
+            }
+            // The pixel-list pipeline the bound uses, compiled before the timing.
+            if let (Some(_), 0) = (bound, pi) {
+                let one = [crate::render::RayPixel { view: 0, x: 0, y: 0 }];
+                raycaster.render_pixels(&rig, &one, march, &scene.tf)?;
             }
             if let (Method::Layers(l), 0) = (method, pi) {
                 let settings = LayeredSettings {
@@ -375,6 +411,18 @@ pub fn run(
                     full
                 }
             };
+            let mut views = views;
+            if let Some(b) = bound {
+                let mut list: Vec<(usize, &mut [[f32; 4]])> = views
+                    .iter_mut()
+                    .enumerate()
+                    .filter(|(v, img)| !img.is_empty() && !CORNERS.contains(v))
+                    .map(|(v, img)| (v, img.as_mut_slice()))
+                    .collect();
+                let r = bound_views(&mut raycaster, &rig, march, &scene.tf, &mut list, b)?;
+                rerendered_views += r.rerendered_views;
+                rerendered_tiles += r.rerendered_tiles;
+            }
             ms += t.elapsed().as_secs_f64() * 1e3;
             let t_px = (size0 * size0) as usize;
             for v in inner_views() {
@@ -400,6 +448,10 @@ pub fn run(
             Method::Network(name, _, p) => (name.to_string(), Some(*p)),
             Method::Layers(l) => (format!("layers {l}"), None),
         };
+        let name = match bound {
+            Some(b) => format!("{name} + {}", bound_label(b)),
+            None => name,
+        };
         points.push(Point {
             method: name,
             size: *size,
@@ -410,12 +462,26 @@ pub fn run(
             ms_per_light_field: ms / runs,
             psnr_db: quality.psnr_db,
             ssim: quality.ssim,
+            bound: *bound,
+            rerendered_views: rerendered_views as f64 / runs,
+            rerendered_tiles: rerendered_tiles as f64 / runs,
             pareto: false,
         });
         progress(n + 1, configs.len());
     }
     mark_pareto(&mut points);
     Ok(points)
+}
+
+/// A bound as a method suffix: `bound 40dB 1/64`.
+pub fn bound_label(b: &BoundSettings) -> String {
+    let mut parts = vec!["bound".to_string()];
+    if let Some(e) = &b.bound {
+        parts.extend(e.min_psnr_db.map(|p| format!("{p}dB")));
+        parts.extend(e.max_error.map(|m| format!("max {m}")));
+    }
+    parts.push(format!("1/{}", b.probes.block * b.probes.block));
+    parts.join(" ")
 }
 
 /// The points as CSV and as a Markdown table.
