@@ -237,7 +237,7 @@ fn tiles_are_chosen_largest_error_first() {
     };
     // A floor the probes meet: nothing.
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &floor(10.0), 0.5),
+        select_tiles(&grid, 8, &samples, &floor(10.0), 0.0, 0.0, 0.5),
         Selection::Nothing
     );
     // Once 5 and 7 are exact the rest has mse 3 * 10 / 36: a floor just under it picks them,
@@ -245,14 +245,14 @@ fn tiles_are_chosen_largest_error_first() {
     let rest = 3.0 * 10.0 / 36.0;
     let just = 10.0 * (255.0f64 * 255.0 / (rest * 1.01)).log10();
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &floor(just), 0.5),
+        select_tiles(&grid, 8, &samples, &floor(just), 0.0, 0.0, 0.5),
         Selection::Tiles(vec![5, 7])
     );
     // Only 5 fails a floor that 7's error fits in.
     let with7 = (3.0 * 10.0 + 150.0) / 36.0;
     let f = 10.0 * (255.0f64 * 255.0 / (with7 * 1.01)).log10();
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &floor(f), 0.5),
+        select_tiles(&grid, 8, &samples, &floor(f), 0.0, 0.0, 0.5),
         Selection::Tiles(vec![5])
     );
     // A probe above the largest error condemns the tiles its block and their neighbours meet:
@@ -266,24 +266,56 @@ fn tiles_are_chosen_largest_error_first() {
         ..max8
     };
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &max10, 0.5),
+        select_tiles(&grid, 8, &samples, &max10, 0.0, 0.0, 0.5),
         Selection::Tiles(vec![0, 1, 4, 5])
     );
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &max8, 1.0),
+        select_tiles(&grid, 8, &samples, &max8, 0.0, 0.0, 1.0),
         Selection::Tiles(vec![0, 1, 2, 3, 4, 5, 6, 7])
     );
     // More than the whole-view share: the whole view; a floor only the whole view meets too.
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &max8, 0.5),
+        select_tiles(&grid, 8, &samples, &max8, 0.0, 0.0, 0.5),
         Selection::View
     );
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &floor(99.0), 0.5),
+        select_tiles(&grid, 8, &samples, &floor(99.0), 0.0, 0.0, 0.5),
         Selection::View
     );
     assert_eq!(
-        select_tiles(&grid, 8, &[], &floor(99.0), 0.5),
+        select_tiles(&grid, 8, &[], &floor(99.0), 0.0, 0.0, 0.5),
+        Selection::Nothing
+    );
+    // The confidence bound asks for more than the estimate: two standard errors of the ten
+    // remaining probes (all equal, so none) change nothing; uneven ones do.
+    assert_eq!(
+        select_tiles(&grid, 8, &samples, &floor(just), 2.0, 0.0, 0.5),
+        Selection::Tiles(vec![5, 7])
+    );
+    let mut uneven = samples.clone();
+    uneven[0].1 = sample(0.0, 0.0);
+    uneven[1].1 = sample(6.0, 1.5);
+    assert_eq!(
+        select_tiles(&grid, 8, &uneven, &floor(just), 0.0, 0.0, 0.5),
+        Selection::Tiles(vec![5, 7])
+    );
+    assert_eq!(
+        select_tiles(&grid, 8, &uneven, &floor(just), 2.0, 0.0, 1.0),
+        Selection::Tiles(vec![1, 5, 7])
+    );
+    // A defect: under a floor whose root mean square error is 255 / 10^(60/20) = 0.255, a probe
+    // 4 times above it condemns its neighbourhood as a largest error would.
+    let mut defect = samples.clone();
+    for s in defect.iter_mut() {
+        s.1 = sample(0.0, 0.0);
+    }
+    defect[5].1 = sample(12.0, 2.0);
+    assert_eq!(
+        select_tiles(&grid, 8, &defect, &floor(60.0), 0.0, 4.0, 1.0),
+        Selection::Tiles(vec![0, 1, 4, 5])
+    );
+    assert_eq!(
+        select_tiles(&grid, 8, &defect, &floor(20.0), 0.0, 4.0, 1.0),
         Selection::Nothing
     );
 }

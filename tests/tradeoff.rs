@@ -97,9 +97,10 @@ fn tradeoff_sweeps_scores_and_plots() {
         "--json",
     ]));
     let pts = v["points"].as_array().unwrap();
-    // Per size: ray cast, bilinear, the network, layers 4 and 8 (the default); then step 2 and
-    // skipping off at 32.
-    assert_eq!(pts.len(), 12, "{pts:?}");
+    // Per size: ray cast, bilinear, the network, layers 4 and 8 (the default); at 32 the bound
+    // (40 dB, the default) at probe blocks 4 and 8 for bilinear, the network and layers 4; then
+    // step 2 and skipping off at 32.
+    assert_eq!(pts.len(), 18, "{pts:?}");
     let find = |method: &str, size: u64, step: f64, skip: bool| {
         pts.iter()
             .find(|p| {
@@ -127,6 +128,20 @@ fn tradeoff_sweeps_scores_and_plots() {
         psnr(fine) > psnr(find("ray cast 36", 16, 0.5, true)),
         "a smaller image loses detail"
     );
+    // A bound lifts every method to its floor's neighbourhood, and costs time.
+    for (method, bounded) in [
+        ("bilinear", "bilinear + bound 40dB 1/16"),
+        ("layers 4", "layers 4 + bound 40dB 1/64"),
+        ("he", "he + bound 40dB 1/16"),
+    ] {
+        let (plain, b) = (find(method, 32, 0.5, true), find(bounded, 32, 0.5, true));
+        assert!(psnr(b) > psnr(plain), "{bounded}: {b}");
+        assert!(
+            b["rerendered_views"].as_f64().unwrap() + b["rerendered_tiles"].as_f64().unwrap() > 0.0,
+            "{bounded}: nothing ray cast"
+        );
+        assert_eq!(b["bound"]["bound"]["min_psnr_db"], 40.0);
+    }
     // Skipping is exact: the same image.
     assert_eq!(psnr(fine), psnr(find("ray cast 36", 32, 0.5, false)));
     assert!(pts.iter().any(|p| p["pareto"] == true));
@@ -174,11 +189,26 @@ fn demo_writes_its_pictures_and_summary() {
         "{v}"
     );
     assert!(v["layers"]["ms"].as_f64().unwrap() > 0.0, "{v}");
+    // Held to 40 dB at their probes, both come closer to ray casting, and say what it cost.
+    for m in ["network", "layers"] {
+        let b = &v["bound"][m];
+        let before = if m == "layers" {
+            layers
+        } else {
+            v["synthesis"]["psnr_db"].as_f64().unwrap()
+        };
+        assert!(b["psnr_db"].as_f64().unwrap() > before, "{m}: {b}");
+        assert!(b["ms"]["total_ms"].as_f64().unwrap() > 0.0, "{m}: {b}");
+        assert!(
+            b["rerendered_views"].as_u64().unwrap() + b["rerendered_tiles"].as_u64().unwrap() > 0
+        );
+    }
     for f in [
         "mosaic.png",
         "raycast_mosaic.png",
         "layers_mosaic.png",
         "layers/view_02_03.png",
+        "layers-bounded/view_02_03.png",
         "error.png",
         "tradeoff.png",
         "summary.json",

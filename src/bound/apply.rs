@@ -4,9 +4,9 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::estimate::{ProbeError, ProbeSample};
+use super::estimate::{ProbeError, ProbeSample, SampleSums};
 use super::probes::{probe_pixels, ProbePattern};
-use super::select::{select_tiles, ErrorBound, Selection, TileGrid};
+use super::select::{select_tiles, tile_of, ErrorBound, Selection, TileGrid};
 use super::BoundError;
 use crate::render::{MarchSettings, RayPixel, Raycaster, Rig, TransferFunction, VIEWS};
 
@@ -21,6 +21,12 @@ pub struct BoundSettings {
     /// A view with more than this share of its tiles failing is ray cast whole (a whole view
     /// is cheaper per ray than a list of pixels).
     pub whole_view_share: f64,
+    /// Standard errors added to the probes' mean squared error before it is held to the PSNR
+    /// floor (0: the estimate itself).
+    pub confidence_z: f64,
+    /// Under a PSNR floor, a probe more than this many times the floor's root mean square error
+    /// off has its neighbourhood ray cast, as a largest error would (0: off).
+    pub defect_multiple: f64,
 }
 
 impl Default for BoundSettings {
@@ -30,6 +36,8 @@ impl Default for BoundSettings {
             probes: ProbePattern::default(),
             tile: 16,
             whole_view_share: 0.5,
+            confidence_z: 2.0,
+            defect_multiple: 4.0,
         }
     }
 }
@@ -42,6 +50,18 @@ impl BoundSettings {
         }
         if !(1..=4096).contains(&self.tile) {
             return Err(format!("tile {} must be 1..=4096 pixels", self.tile));
+        }
+        if !(self.confidence_z.is_finite() && (0.0..=10.0).contains(&self.confidence_z)) {
+            return Err(format!(
+                "confidence {} must be 0..=10 standard errors",
+                self.confidence_z
+            ));
+        }
+        if !(self.defect_multiple.is_finite() && self.defect_multiple >= 0.0) {
+            return Err(format!(
+                "defect multiple {} must be finite and not negative",
+                self.defect_multiple
+            ));
         }
         if !(self.whole_view_share > 0.0 && self.whole_view_share <= 1.0) {
             return Err(format!(
@@ -165,13 +185,15 @@ pub fn bound_views(
             .zip(truth)
             .map(|(p, &t)| ([p.x, p.y], sample(img, p, t)))
             .collect();
-        let before = ProbeError::of(samples.iter().map(|s| s.1));
+        let before = ProbeError::of_samples(samples.iter().map(|s| s.1), settings.confidence_z);
         let selection = match &settings.bound {
             Some(b) => select_tiles(
                 &grid,
                 settings.probes.block,
                 &samples,
                 b,
+                settings.confidence_z,
+                settings.defect_multiple,
                 settings.whole_view_share,
             ),
             None => Selection::Nothing,
@@ -241,8 +263,21 @@ pub fn bound_views(
     {
         let truth = &truth[at..at + list.len()];
         at += list.len();
-        report.after = ProbeError::of(list.iter().zip(truth).map(|(p, &t)| sample(img, p, t)));
-        report.meets_bound = settings.bound.is_none_or(|b| b.holds(&report.after));
+        let redone = |p: &RayPixel| match &sel {
+            Selection::Nothing => false,
+            Selection::View => true,
+            Selection::Tiles(t) => t.binary_search(&tile_of(&grid, p.x, p.y)).is_ok(),
+        };
+        let mut rest = SampleSums::default();
+        let mut max = 0.0f64;
+        for (p, &t) in list.iter().zip(truth) {
+            let s = sample(img, p, t);
+            max = max.max(s.max);
+            if !redone(p) {
+                rest.add(s.squared);
+            }
+        }
+        let share = |pixels: u64| 1.0 - pixels as f64 / px as f64;
         match sel {
             Selection::Nothing => {}
             Selection::View => {
@@ -261,6 +296,14 @@ pub fn bound_views(
                 report.tiles = tiles;
             }
         }
+        report.after = ProbeError::of(
+            &rest,
+            share(report.rerendered_pixels),
+            settings.confidence_z,
+            list.len(),
+            max,
+        );
+        report.meets_bound = settings.bound.is_none_or(|b| b.holds(&report.after));
     }
     let count = |r: Rerendered| reports.iter().filter(|v| v.rerendered == r).count();
     Ok(BoundReport {

@@ -21,36 +21,91 @@ impl ProbeSample {
     }
 }
 
-/// Statistics of a set of probes.
+/// A view's error at its probes. The view's pixels fall in two parts: those ray cast by the
+/// bound (known exactly) and the rest, of which the probes there are a sample. The mean squared
+/// error is estimated from that sample, scaled by the share of the view it stands for; its upper
+/// confidence bound adds `z` standard errors of the sample mean.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct ProbeError {
     pub probes: usize,
-    /// Mean of the per-channel squared errors.
+    /// Estimated mean of the per-channel squared errors over the view.
     pub mse: f64,
     /// Root of `mse`.
     pub rms: f64,
-    /// The largest per-channel error.
+    /// The largest per-channel error at a probe.
     pub max: f64,
     /// PSNR from `mse` (100 dB when every probe is exact, as `eval` counts identical views).
     pub psnr_db: f64,
+    /// The upper confidence bound of the mean squared error, and the PSNR from it.
+    pub mse_high: f64,
+    pub psnr_low_db: f64,
+}
+
+/// Running sums of the probes that sample a view's pixels not ray cast.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SampleSums {
+    pub n: usize,
+    pub sum: f64,
+    pub sum_sq: f64,
+}
+
+impl SampleSums {
+    pub fn add(&mut self, squared: f64) {
+        self.n += 1;
+        self.sum += squared;
+        self.sum_sq += squared * squared;
+    }
+
+    pub fn remove(&mut self, other: &SampleSums) {
+        self.n -= other.n;
+        self.sum -= other.sum;
+        self.sum_sq -= other.sum_sq;
+    }
+
+    /// (estimate, upper confidence bound) of the view's mean squared error, when these probes
+    /// sample `share` of its pixels and the rest are exact.
+    pub fn mse(&self, share: f64, z: f64) -> (f64, f64) {
+        if self.n == 0 {
+            return (0.0, 0.0);
+        }
+        let n = self.n as f64;
+        let mean = self.sum / n;
+        let var = if self.n > 1 {
+            ((self.sum_sq - self.sum * mean) / (n - 1.0)).max(0.0)
+        } else {
+            0.0
+        };
+        let high = mean + z * (var / n).sqrt();
+        (share * mean / 3.0, share * high / 3.0)
+    }
 }
 
 impl ProbeError {
-    pub fn of(samples: impl IntoIterator<Item = ProbeSample>) -> Self {
-        let (mut n, mut sum, mut max) = (0usize, 0.0f64, 0.0f64);
-        for s in samples {
-            n += 1;
-            sum += s.squared;
-            max = max.max(s.max);
-        }
-        let mse = if n == 0 { 0.0 } else { sum / (3 * n) as f64 };
+    /// The error of a view whose probes not in ray-cast pixels have errors `samples`, those
+    /// probes sampling `share` of its pixels; `all_probes` counts every probe, `max` is the
+    /// largest error at any.
+    pub fn of(samples: &SampleSums, share: f64, z: f64, all_probes: usize, max: f64) -> Self {
+        let (mse, mse_high) = samples.mse(share, z);
         ProbeError {
-            probes: n,
+            probes: all_probes,
             mse,
             rms: mse.sqrt(),
             max,
             psnr_db: psnr_of_mse(mse),
+            mse_high,
+            psnr_low_db: psnr_of_mse(mse_high),
         }
+    }
+
+    /// A view's error from all its probes, nothing ray cast.
+    pub fn of_samples(samples: impl IntoIterator<Item = ProbeSample>, z: f64) -> Self {
+        let mut sums = SampleSums::default();
+        let mut max = 0.0f64;
+        for s in samples {
+            sums.add(s.squared);
+            max = max.max(s.max);
+        }
+        Self::of(&sums, 1.0, z, sums.n, max)
     }
 }
 

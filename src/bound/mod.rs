@@ -9,7 +9,7 @@ mod probes;
 mod select;
 
 pub use apply::{bound_views, BoundReport, BoundSettings, BoundTimings, Rerendered, ViewReport};
-pub use estimate::{ProbeError, ProbeSample};
+pub use estimate::{psnr_of_mse, ProbeError, ProbeSample, SampleSums};
 pub use probes::{probe_pixels, ProbePattern, MAX_PROBE_BLOCK};
 pub use select::{select_tiles, tile_of, ErrorBound, Selection, TileGrid};
 

@@ -2,7 +2,7 @@
 
 use serde::Serialize;
 
-use super::estimate::{ProbeError, ProbeSample};
+use super::estimate::{ProbeError, ProbeSample, SampleSums};
 
 /// What a synthesised view must meet: a PSNR floor over the view and/or a largest error of any
 /// R, G or B value, in 8-bit units. Both are judged on the view's probes.
@@ -64,9 +64,10 @@ impl ErrorBound {
             .map(|p| 255.0f64 * 255.0 / 10f64.powf(p / 10.0))
     }
 
-    /// Whether probes with these statistics meet the bound.
+    /// Whether probes with these statistics meet the bound: the upper confidence bound of the
+    /// mean squared error within the floor's, and no probe above the largest error.
     pub fn holds(&self, e: &ProbeError) -> bool {
-        self.max_mse().is_none_or(|m| e.mse <= m) && self.max_error.is_none_or(|m| e.max <= m)
+        self.max_mse().is_none_or(|m| e.mse_high <= m) && self.max_error.is_none_or(|m| e.max <= m)
     }
 }
 
@@ -112,28 +113,42 @@ pub enum Selection {
 }
 
 /// The tiles to ray cast so that the view's probes meet `bound`. A probe above the largest error
+/// (or, under a PSNR floor, above `defect_multiple` times the floor's root mean square error)
 /// condemns every tile that meets its probe block or the 8 blocks around it: an error seen at
-/// one probe may reach as far as the next probes, which did not see it. Then, while the probes'
-/// mean squared error (counting a ray-cast tile's probes as exact) is above the PSNR floor's,
-/// the remaining tiles go by their probes' squared error, largest first. More than
-/// `whole_view_share` of the tiles: the whole view. `samples` are (x, y, error) per probe of
-/// the pattern of `block` x `block` pixels.
+/// one probe may reach as far as the next probes, which did not see it. Then, while the upper
+/// confidence bound (`z` standard errors) of the view's mean squared error, estimated from the
+/// probes outside condemned tiles, is above the PSNR floor's, the remaining tiles go by their
+/// probes' squared error, largest first. More than `whole_view_share` of the tiles: the whole
+/// view. `samples` are (x, y, error) per probe of the pattern of `block` x `block` pixels.
 pub fn select_tiles(
     grid: &TileGrid,
     block: u32,
     samples: &[([u32; 2], ProbeSample)],
     bound: &ErrorBound,
+    z: f64,
+    defect_multiple: f64,
     whole_view_share: f64,
 ) -> Selection {
     if samples.is_empty() {
         return Selection::Nothing;
     }
     let tiles = grid.count();
-    let mut sse = vec![0.0f64; tiles];
+    let mut per_tile = vec![SampleSums::default(); tiles];
     let mut chosen = vec![false; tiles];
+    // Under a PSNR floor, a probe far above the floor's root mean square error marks a local
+    // defect (an edge in the wrong place) whose extent the probes cannot see: it is treated as
+    // breaking a largest error.
+    let defect = bound
+        .max_mse()
+        .filter(|_| defect_multiple > 0.0)
+        .map(|m| defect_multiple * m.sqrt());
+    let largest = match (bound.max_error, defect) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    };
     for &([x, y], s) in samples {
-        sse[tile_of(grid, x, y)] += s.squared;
-        if bound.max_error.is_some_and(|m| s.max > m) {
+        per_tile[tile_of(grid, x, y)].add(s.squared);
+        if largest.is_some_and(|m| s.max > m) {
             let lo = |v: u32| (v / block).saturating_sub(1) * block;
             let hi = |v: u32, n: u32| ((v / block + 2) * block).min(n) - 1;
             let (x0, x1) = (lo(x) / grid.tile, hi(x, grid.width) / grid.tile);
@@ -146,16 +161,28 @@ pub fn select_tiles(
         }
     }
     if let Some(max_mse) = bound.max_mse() {
-        let budget = max_mse * (3 * samples.len()) as f64;
-        let mut left: f64 = (0..tiles).filter(|&t| !chosen[t]).map(|t| sse[t]).sum();
+        let area = |t: usize| {
+            let ([x0, x1], [y0, y1]) = grid.rect(t);
+            f64::from((x1 - x0) * (y1 - y0))
+        };
+        let total = f64::from(grid.width) * f64::from(grid.height);
+        let mut rest = SampleSums::default();
+        let mut rest_px = 0.0;
+        for t in (0..tiles).filter(|&t| !chosen[t]) {
+            rest.n += per_tile[t].n;
+            rest.sum += per_tile[t].sum;
+            rest.sum_sq += per_tile[t].sum_sq;
+            rest_px += area(t);
+        }
         let mut order: Vec<usize> = (0..tiles).filter(|&t| !chosen[t]).collect();
-        order.sort_by(|&a, &b| sse[b].total_cmp(&sse[a]).then(a.cmp(&b)));
+        order.sort_by(|&a, &b| per_tile[b].sum.total_cmp(&per_tile[a].sum).then(a.cmp(&b)));
         for t in order {
-            if left <= budget {
+            if rest.mse(rest_px / total, z).1 <= max_mse {
                 break;
             }
             chosen[t] = true;
-            left -= sse[t];
+            rest.remove(&per_tile[t]);
+            rest_px -= area(t);
         }
     }
     let picked: Vec<usize> = (0..tiles).filter(|&t| chosen[t]).collect();

@@ -62,7 +62,13 @@ fn shipped_model() -> PathBuf {
 
 /// Mean PSNR and SSIM of the 32 inner views of `views` against `truth` (36 views each).
 /// What the bound did to one method's views, for summary.json.
-fn bound_json(r: &BoundReport, base_ms: f64, psnr: f64, ssim: f64, full_ms: f64) -> serde_json::Value {
+fn bound_json(
+    r: &BoundReport,
+    base_ms: f64,
+    psnr: f64,
+    ssim: f64,
+    full_ms: f64,
+) -> serde_json::Value {
     serde_json::json!({
         "rerendered_views": r.rerendered_views, "rerendered_tiles": r.rerendered_tiles,
         "ms": r.timings, "psnr_db": psnr, "ssim": ssim,
@@ -224,7 +230,11 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
     let (lay_psnr, lay_ssim) = score(&layer_views, &truth, size)?;
     // Both held to the demo's bound: probes, and ray casting what breaks it (the pixel-list
     // pipeline compiled before anything is timed).
-    let one = [crate::render::RayPixel { view: 0, x: 0, y: 0 }];
+    let one = [crate::render::RayPixel {
+        view: 0,
+        x: 0,
+        y: 0,
+    }];
     rc.render_pixels(&rig, &one, &scene.march, &scene.tf)?;
     let bound = BoundSettings {
         bound: Some(ErrorBound {
@@ -353,7 +363,13 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
             full_ms / layers_ms
         );
         for (name, r, base_ms, p, q) in [
-            ("network", &net_bound, synth_ms + corners_ms, net_b_psnr, net_b_ssim),
+            (
+                "network",
+                &net_bound,
+                synth_ms + corners_ms,
+                net_b_psnr,
+                net_b_ssim,
+            ),
             ("layers", &lay_bound, layers_ms, lay_b_psnr, lay_b_ssim),
         ] {
             println!(

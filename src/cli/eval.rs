@@ -19,12 +19,12 @@ use crate::eval::{
 };
 use crate::fsio::atomic_write;
 use crate::gpu::Device;
-use crate::plot::{Mark, Panel, Series};
 use crate::layered::{LayeredSettings, LayeredSynth};
 use crate::net::{
     fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph,
     OutputActivity, Precision, Storage, Weights,
 };
+use crate::plot::{Mark, Panel, Series};
 use crate::render::{inner_views, CORNERS, GRID, VIEWS};
 use crate::render::{ClipPlane, MarchSettings, Raycaster, Rig, MAX_CLIP_PLANES};
 use crate::scene::Scene;
@@ -257,7 +257,11 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
     let bound_settings = a.max_error.map(|b| BoundSettings {
         bound: Some(b),
         probes: ProbePattern {
-            block: a.probe_blocks.first().copied().unwrap_or(defaults.probes.block),
+            block: a
+                .probe_blocks
+                .first()
+                .copied()
+                .unwrap_or(defaults.probes.block),
             seed: 0,
         },
         tile: a.bound_tile,
@@ -362,7 +366,11 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
                         let p = psnr(img, view(v)).min(100.0);
                         b.views += 1;
                         b.mean_psnr_db += p;
-                        b.worst_psnr_db = if b.views == 1 { p } else { b.worst_psnr_db.min(p) };
+                        b.worst_psnr_db = if b.views == 1 {
+                            p
+                        } else {
+                            b.worst_psnr_db.min(p)
+                        };
                         b.below_floor += usize::from(p < floor_db);
                         b.below_floor_by_2db += usize::from(p < floor_db - 2.0);
                     }
@@ -587,7 +595,9 @@ fn write_calibration(out: &Path, points: &[CalibrationPoint]) -> Result<(), CliE
                 .iter()
                 .filter(|p| p.block == block)
                 .map(|p| p.true_psnr_db.min(100.0))
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                    (a.min(v), b.max(v))
+                });
             series.push(Series {
                 label: "estimate = truth".into(),
                 points: vec![(lo, lo), (hi, hi)],

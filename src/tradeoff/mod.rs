@@ -336,7 +336,11 @@ pub fn run(
             }
             // The pixel-list pipeline the bound uses, compiled before the timing.
             if let (Some(_), 0) = (bound, pi) {
-                let one = [crate::render::RayPixel { view: 0, x: 0, y: 0 }];
+                let one = [crate::render::RayPixel {
+                    view: 0,
+                    x: 0,
+                    y: 0,
+                }];
                 raycaster.render_pixels(&rig, &one, march, &scene.tf)?;
             }
             if let (Method::Layers(l), 0) = (method, pi) {
