@@ -71,6 +71,9 @@ pub struct EvalArgs {
     json: bool,
 }
 
+/// Synthesised views, premultiplied RGBA each.
+type Views = Vec<Vec<[f32; 4]>>;
+
 /// The data set's scene ray cast at each test light field's placement (camera and inspection
 /// plane), as the data set was rendered: for layered synthesis and for probe rays.
 struct PlacedScene {
@@ -130,7 +133,7 @@ impl PlacedScene {
     }
 
     /// The 32 inner views of the light field at `p`, by layered synthesis, and their ms.
-    fn layered_inner(&mut self, p: &Placement) -> Result<(Vec<Vec<[f32; 4]>>, f64), CliError> {
+    fn layered_inner(&mut self, p: &Placement) -> Result<(Views, f64), CliError> {
         let (rig, march) = self.at(p);
         let (synth, settings) = self
             .layered
