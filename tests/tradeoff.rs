@@ -19,6 +19,9 @@ fn point(ms: f64, psnr: f64) -> Point {
         ms_per_light_field: ms,
         psnr_db: psnr,
         ssim: 0.5,
+        bound: None,
+        rerendered_views: 0.0,
+        rerendered_tiles: 0.0,
         pareto: false,
     }
 }
