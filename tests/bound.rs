@@ -237,7 +237,7 @@ fn tiles_are_chosen_largest_error_first() {
     };
     // A floor the probes meet: nothing.
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &floor(10.0), 0.0, 0.0, 0.5),
+        select_tiles(&grid, 8, &samples, &[], &floor(10.0), 0.0, 0.0, 0.5),
         Selection::Nothing
     );
     // Once 5 and 7 are exact the rest has mse 3 * 10 / 36: a floor just under it picks them,
@@ -245,14 +245,14 @@ fn tiles_are_chosen_largest_error_first() {
     let rest = 3.0 * 10.0 / 36.0;
     let just = 10.0 * (255.0f64 * 255.0 / (rest * 1.01)).log10();
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &floor(just), 0.0, 0.0, 0.5),
+        select_tiles(&grid, 8, &samples, &[], &floor(just), 0.0, 0.0, 0.5),
         Selection::Tiles(vec![5, 7])
     );
     // Only 5 fails a floor that 7's error fits in.
     let with7 = (3.0 * 10.0 + 150.0) / 36.0;
     let f = 10.0 * (255.0f64 * 255.0 / (with7 * 1.01)).log10();
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &floor(f), 0.0, 0.0, 0.5),
+        select_tiles(&grid, 8, &samples, &[], &floor(f), 0.0, 0.0, 0.5),
         Selection::Tiles(vec![5])
     );
     // A probe above the largest error condemns the tiles its block and their neighbours meet:
@@ -266,41 +266,41 @@ fn tiles_are_chosen_largest_error_first() {
         ..max8
     };
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &max10, 0.0, 0.0, 0.5),
+        select_tiles(&grid, 8, &samples, &[], &max10, 0.0, 0.0, 0.5),
         Selection::Tiles(vec![0, 1, 4, 5])
     );
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &max8, 0.0, 0.0, 1.0),
+        select_tiles(&grid, 8, &samples, &[], &max8, 0.0, 0.0, 1.0),
         Selection::Tiles(vec![0, 1, 2, 3, 4, 5, 6, 7])
     );
     // More than the whole-view share: the whole view; a floor only the whole view meets too.
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &max8, 0.0, 0.0, 0.5),
+        select_tiles(&grid, 8, &samples, &[], &max8, 0.0, 0.0, 0.5),
         Selection::View
     );
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &floor(99.0), 0.0, 0.0, 0.5),
+        select_tiles(&grid, 8, &samples, &[], &floor(99.0), 0.0, 0.0, 0.5),
         Selection::View
     );
     assert_eq!(
-        select_tiles(&grid, 8, &[], &floor(99.0), 0.0, 0.0, 0.5),
+        select_tiles(&grid, 8, &[], &[], &floor(99.0), 0.0, 0.0, 0.5),
         Selection::Nothing
     );
     // The confidence bound asks for more than the estimate: two standard errors of the ten
     // remaining probes (all equal, so none) change nothing; uneven ones do.
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &floor(just), 2.0, 0.0, 0.5),
+        select_tiles(&grid, 8, &samples, &[], &floor(just), 2.0, 0.0, 0.5),
         Selection::Tiles(vec![5, 7])
     );
     let mut uneven = samples.clone();
     uneven[0].1 = sample(0.0, 0.0);
     uneven[1].1 = sample(6.0, 1.5);
     assert_eq!(
-        select_tiles(&grid, 8, &uneven, &floor(just), 0.0, 0.0, 0.5),
+        select_tiles(&grid, 8, &uneven, &[], &floor(just), 0.0, 0.0, 0.5),
         Selection::Tiles(vec![5, 7])
     );
     assert_eq!(
-        select_tiles(&grid, 8, &uneven, &floor(just), 2.0, 0.0, 1.0),
+        select_tiles(&grid, 8, &uneven, &[], &floor(just), 2.0, 0.0, 1.0),
         Selection::Tiles(vec![1, 5, 7])
     );
     // A defect: under a floor whose root mean square error is 255 / 10^(60/20) = 0.255, a probe
@@ -311,11 +311,11 @@ fn tiles_are_chosen_largest_error_first() {
     }
     defect[5].1 = sample(12.0, 2.0);
     assert_eq!(
-        select_tiles(&grid, 8, &defect, &floor(60.0), 0.0, 4.0, 1.0),
+        select_tiles(&grid, 8, &defect, &[], &floor(60.0), 0.0, 4.0, 1.0),
         Selection::Tiles(vec![0, 1, 4, 5])
     );
     assert_eq!(
-        select_tiles(&grid, 8, &defect, &floor(20.0), 0.0, 4.0, 1.0),
+        select_tiles(&grid, 8, &defect, &[], &floor(20.0), 0.0, 4.0, 1.0),
         Selection::Nothing
     );
 }
@@ -502,23 +502,28 @@ fn bound_replaces_failing_tiles_with_ray_cast_pixels() {
             .iter()
             .map(|&v| bilinear_view([c[0], c[1], c[2], c[3]], v))
             .collect();
-        let run = |rc: &mut Raycaster, bound: Option<ErrorBound>| {
+        let run = |rc: &mut Raycaster, bound: Option<ErrorBound>, plain: bool| {
             let mut views = blended.clone();
             let mut list: Vec<(usize, &mut [[f32; 4]])> = targets
                 .iter()
                 .copied()
                 .zip(views.iter_mut().map(Vec::as_mut_slice))
                 .collect();
+            // `plain`: the probes' estimate alone, no edge probes, no defect rule.
+            let defaults = lfsn::bound::BoundSettings::default();
             let settings = lfsn::bound::BoundSettings {
                 bound,
                 tile: 12,
-                ..Default::default()
+                confidence_z: if plain { 0.0 } else { defaults.confidence_z },
+                defect_multiple: if plain { 0.0 } else { defaults.defect_multiple },
+                edge_probes: !plain,
+                ..defaults
             };
             let report = bound_views(rc, &rig, &march, &tf, &mut list, &settings).unwrap();
             (views, report)
         };
         // Probes alone: nothing changes; the estimate is the probes' error.
-        let (same, report) = run(&mut rc, None);
+        let (same, report) = run(&mut rc, None, true);
         assert_eq!(same, blended);
         assert_eq!(report.rerendered_views + report.rerendered_tiles, 0);
         for (r, img) in report.views.iter().zip(&blended) {
@@ -553,31 +558,36 @@ fn bound_replaces_failing_tiles_with_ray_cast_pixels() {
             min_psnr_db: Some(35.0),
             max_error: None,
         };
-        let (bounded, report) = run(&mut rc, Some(bound));
-        assert!(report.rerendered_tiles > 0, "{backend}: no tile ray cast");
-        assert_eq!(report.failing_views, 0);
-        for ((r, img), old) in report.views.iter().zip(&bounded).zip(&blended) {
-            let t = &truth[r.view * px..(r.view + 1) * px];
-            assert!(r.meets_bound && r.after.psnr_db >= 35.0, "{backend}: {r:?}");
-            let grid = TileGrid {
-                tile: 12,
-                width: rig.width,
-                height: rig.height,
-            };
-            let mut redone = vec![r.rerendered == Rerendered::View; px];
-            for &tile in &r.tiles {
-                let ([x0, x1], [y0, y1]) = grid.rect(tile);
-                for y in y0..y1 {
-                    for x in x0..x1 {
-                        redone[(y * rig.width + x) as usize] = true;
+        for plain in [true, false] {
+            let (bounded, report) = run(&mut rc, Some(bound), plain);
+            if plain {
+                assert!(report.rerendered_tiles > 0, "{backend}: no tile ray cast");
+            }
+            assert!(report.rerendered_tiles + report.rerendered_views > 0);
+            assert_eq!(report.failing_views, 0);
+            for ((r, img), old) in report.views.iter().zip(&bounded).zip(&blended) {
+                let t = &truth[r.view * px..(r.view + 1) * px];
+                assert!(r.meets_bound && r.after.psnr_db >= 35.0, "{backend}: {r:?}");
+                let grid = TileGrid {
+                    tile: 12,
+                    width: rig.width,
+                    height: rig.height,
+                };
+                let mut redone = vec![r.rerendered == Rerendered::View; px];
+                for &tile in &r.tiles {
+                    let ([x0, x1], [y0, y1]) = grid.rect(tile);
+                    for y in y0..y1 {
+                        for x in x0..x1 {
+                            redone[(y * rig.width + x) as usize] = true;
+                        }
                     }
                 }
-            }
-            let n = redone.iter().filter(|&&d| d).count() as u64;
-            assert_eq!(n, r.rerendered_pixels);
-            for i in 0..px {
-                let want = if redone[i] { t[i] } else { old[i] };
-                assert_eq!(img[i], want, "{backend}: view {} pixel {i}", r.view);
+                let n = redone.iter().filter(|&&d| d).count() as u64;
+                assert_eq!(n, r.rerendered_pixels);
+                for i in 0..px {
+                    let want = if redone[i] { t[i] } else { old[i] };
+                    assert_eq!(img[i], want, "{backend}: view {} pixel {i}", r.view);
+                }
             }
         }
     }
@@ -725,7 +735,12 @@ fn synth_reports_and_meets_the_bound() {
             assert!(["nothing", "tiles", "view"].contains(&r["rerendered"].as_str().unwrap()));
         }
         let t = &b["timings"];
-        assert!(t["probes_ms"].as_f64().unwrap() > 0.0 && t["probe_rays"] == 32 * 64);
+        // The stratified probes, and the edge probes on top.
+        let edge: u64 = views
+            .iter()
+            .map(|r| r["edge_probes"].as_u64().unwrap())
+            .sum();
+        assert!(t["probes_ms"].as_f64().unwrap() > 0.0 && t["probe_rays"] == 32 * 64 + edge);
         assert!(t["total_ms"].as_f64().unwrap() >= t["rerender_ms"].as_f64().unwrap());
         if method != "layers" {
             assert!(
@@ -852,4 +867,61 @@ fn engine_bounds_every_frame_and_reports_it() {
     e.set_bound(None).unwrap();
     e.render_frame(&mut frame).unwrap();
     assert!(e.last_bound_report().is_none());
+}
+
+/// Edge probes: one per block that holds an edge of the synthesised view, on it; none in flat
+/// blocks. They judge the largest error (and defects), not the mean squared error.
+#[test]
+fn edge_probes_sit_on_edges_and_judge_the_largest_error() {
+    // A 32 x 16 view, dark left of x = 13, bright from it.
+    let img: Vec<[f32; 4]> = (0..32 * 16)
+        .map(|i| {
+            if i % 32 >= 13 {
+                [0.8, 0.8, 0.8, 1.0]
+            } else {
+                [0.0; 4]
+            }
+        })
+        .collect();
+    let e = lfsn::bound::edge_probes(&img, 32, 16, 4, 8);
+    // Blocks x 8..16 of both rows hold the edge (x 12 and 13 have a gradient); the others are flat.
+    assert_eq!(e.len(), 2, "{e:?}");
+    for p in &e {
+        assert!(
+            p.view == 4 && (12..=13).contains(&p.x) && (8..16).contains(&p.x),
+            "{p:?}"
+        );
+    }
+    assert!(lfsn::bound::edge_probes(&[[0.5; 4]; 64], 8, 8, 0, 4).is_empty());
+    let grid = TileGrid {
+        tile: 8,
+        width: 32,
+        height: 16,
+    };
+    let strata: Vec<([u32; 2], ProbeSample)> = (0..8)
+        .map(|t| ([t % 4 * 8 + 1, t / 4 * 8 + 1], sample(0.0, 0.0)))
+        .collect();
+    let edge = [([13u32, 2u32], sample(3.0 * 100.0 * 100.0, 100.0))];
+    let max50 = ErrorBound {
+        min_psnr_db: None,
+        max_error: Some(50.0),
+    };
+    let floor = ErrorBound {
+        min_psnr_db: Some(30.0),
+        max_error: None,
+    };
+    // Above the largest error: its block (8..16, 0..8) and the blocks around it.
+    assert_eq!(
+        select_tiles(&grid, 8, &strata, &edge, &max50, 0.0, 0.0, 1.0),
+        Selection::Tiles(vec![0, 1, 2, 4, 5, 6])
+    );
+    // Under a floor alone, without the defect rule, the strata are exact: nothing.
+    assert_eq!(
+        select_tiles(&grid, 8, &strata, &edge, &floor, 0.0, 0.0, 1.0),
+        Selection::Nothing
+    );
+    assert_eq!(
+        select_tiles(&grid, 8, &strata, &edge, &floor, 0.0, 4.0, 1.0),
+        Selection::Tiles(vec![0, 1, 2, 4, 5, 6])
+    );
 }

@@ -5,7 +5,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::estimate::{ProbeError, ProbeSample, SampleSums};
-use super::probes::{probe_pixels, ProbePattern};
+use super::probes::{edge_probes, probe_pixels, ProbePattern};
 use super::select::{select_tiles, tile_of, ErrorBound, Selection, TileGrid};
 use super::BoundError;
 use crate::render::{MarchSettings, RayPixel, Raycaster, Rig, TransferFunction, VIEWS};
@@ -27,6 +27,9 @@ pub struct BoundSettings {
     /// Under a PSNR floor, a probe more than this many times the floor's root mean square error
     /// off has its neighbourhood ray cast, as a largest error would (0: off).
     pub defect_multiple: f64,
+    /// Also probe each block's strongest edge in the synthesised view (see `edge_probes`);
+    /// these probes judge the largest error and defects, not the mean squared error.
+    pub edge_probes: bool,
 }
 
 impl Default for BoundSettings {
@@ -38,6 +41,7 @@ impl Default for BoundSettings {
             whole_view_share: 0.5,
             confidence_z: 2.0,
             defect_multiple: 4.0,
+            edge_probes: true,
         }
     }
 }
@@ -86,6 +90,8 @@ pub enum Rerendered {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ViewReport {
     pub view: usize,
+    /// Probes at edges of the synthesised view, besides the stratified ones.
+    pub edge_probes: usize,
     /// The synthesised view's error at its probes.
     pub probe_error: ProbeError,
     /// The returned view's error at the same probes.
@@ -157,11 +163,23 @@ pub fn bound_views(
         height: h,
     };
 
-    let probes: Vec<Vec<RayPixel>> = views
+    // Per view its stratified probes, then its edge probes.
+    let probes: Vec<(Vec<RayPixel>, Vec<RayPixel>)> = views
         .iter()
-        .map(|(v, _)| probe_pixels(w, h, *v, settings.probes))
+        .map(|(v, img)| {
+            let strata = probe_pixels(w, h, *v, settings.probes);
+            let mut edges = Vec::new();
+            if settings.edge_probes {
+                edges = edge_probes(img, w, h, *v, settings.probes.block);
+                edges.retain(|p| !strata.contains(p));
+            }
+            (strata, edges)
+        })
         .collect();
-    let all: Vec<RayPixel> = probes.concat();
+    let all: Vec<RayPixel> = probes
+        .iter()
+        .flat_map(|(s, e)| s.iter().chain(e).copied())
+        .collect();
     let t0 = Instant::now();
     let truth = if all.is_empty() {
         Vec::new()
@@ -177,20 +195,29 @@ pub fn bound_views(
     let mut reports = Vec::with_capacity(views.len());
     let mut selections = Vec::with_capacity(views.len());
     let mut at = 0;
-    for ((v, img), list) in views.iter().zip(&probes) {
+    for ((v, img), (list, edges)) in views.iter().zip(&probes) {
+        let truth_edges = &truth[at + list.len()..at + list.len() + edges.len()];
         let truth = &truth[at..at + list.len()];
-        at += list.len();
-        let samples: Vec<([u32; 2], ProbeSample)> = list
+        at += list.len() + edges.len();
+        let of = |l: &[RayPixel], t: &[[f32; 4]]| -> Vec<([u32; 2], ProbeSample)> {
+            l.iter()
+                .zip(t)
+                .map(|(p, &t)| ([p.x, p.y], sample(img, p, t)))
+                .collect()
+        };
+        let samples = of(list, truth);
+        let edge_samples = of(edges, truth_edges);
+        let mut before = ProbeError::of_samples(samples.iter().map(|s| s.1), settings.confidence_z);
+        before.max = edge_samples
             .iter()
-            .zip(truth)
-            .map(|(p, &t)| ([p.x, p.y], sample(img, p, t)))
-            .collect();
-        let before = ProbeError::of_samples(samples.iter().map(|s| s.1), settings.confidence_z);
+            .map(|s| s.1.max)
+            .fold(before.max, f64::max);
         let selection = match &settings.bound {
             Some(b) => select_tiles(
                 &grid,
                 settings.probes.block,
                 &samples,
+                &edge_samples,
                 b,
                 settings.confidence_z,
                 settings.defect_multiple,
@@ -200,6 +227,7 @@ pub fn bound_views(
         };
         reports.push(ViewReport {
             view: *v,
+            edge_probes: edges.len(),
             probe_error: before,
             after: before,
             meets_bound: settings.bound.is_none_or(|b| b.holds(&before)),
@@ -256,13 +284,14 @@ pub fn bound_views(
 
     // The returned views at their probes, measured again.
     let mut at = 0;
-    for (((_, img), list), (report, sel)) in views
+    for (((_, img), (list, edges)), (report, sel)) in views
         .iter()
         .zip(&probes)
         .zip(reports.iter_mut().zip(selections))
     {
+        let truth_edges = &truth[at + list.len()..at + list.len() + edges.len()];
         let truth = &truth[at..at + list.len()];
-        at += list.len();
+        at += list.len() + edges.len();
         let redone = |p: &RayPixel| match &sel {
             Selection::Nothing => false,
             Selection::View => true,
@@ -276,6 +305,9 @@ pub fn bound_views(
             if !redone(p) {
                 rest.add(s.squared);
             }
+        }
+        for (p, &t) in edges.iter().zip(truth_edges) {
+            max = max.max(sample(img, p, t).max);
         }
         let share = |pixels: u64| 1.0 - pixels as f64 / px as f64;
         match sel {

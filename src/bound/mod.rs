@@ -10,7 +10,7 @@ mod select;
 
 pub use apply::{bound_views, BoundReport, BoundSettings, BoundTimings, Rerendered, ViewReport};
 pub use estimate::{psnr_of_mse, ProbeError, ProbeSample, SampleSums};
-pub use probes::{probe_pixels, ProbePattern, MAX_PROBE_BLOCK};
+pub use probes::{edge_probes, probe_pixels, ProbePattern, EDGE_GRADIENT, MAX_PROBE_BLOCK};
 pub use select::{select_tiles, tile_of, ErrorBound, Selection, TileGrid};
 
 /// Errors of bounding a light field.

@@ -119,11 +119,13 @@ pub enum Selection {
 /// confidence bound (`z` standard errors) of the view's mean squared error, estimated from the
 /// probes outside condemned tiles, is above the PSNR floor's, the remaining tiles go by their
 /// probes' squared error, largest first. More than `whole_view_share` of the tiles: the whole
-/// view. `samples` are (x, y, error) per probe of the pattern of `block` x `block` pixels.
+/// view. `samples` are (x, y, error) per probe of the pattern of `block` x `block` pixels;
+/// `edge_samples` those of the edge probes, which judge only the largest error and defects.
 pub fn select_tiles(
     grid: &TileGrid,
     block: u32,
     samples: &[([u32; 2], ProbeSample)],
+    edge_samples: &[([u32; 2], ProbeSample)],
     bound: &ErrorBound,
     z: f64,
     defect_multiple: f64,
@@ -148,6 +150,8 @@ pub fn select_tiles(
     };
     for &([x, y], s) in samples {
         per_tile[tile_of(grid, x, y)].add(s.squared);
+    }
+    for &([x, y], s) in samples.iter().chain(edge_samples) {
         if largest.is_some_and(|m| s.max > m) {
             let lo = |v: u32| (v / block).saturating_sub(1) * block;
             let hi = |v: u32, n: u32| ((v / block + 2) * block).min(n) - 1;

@@ -116,6 +116,14 @@ pub struct SynthArgs {
     /// Side of the square tiles ray cast where the probes break the bound, pixels.
     #[arg(long, default_value_t = 16)]
     bound_tile: u32,
+    /// Standard errors of the probes' mean added before it is held to a PSNR floor (0: the
+    /// estimate itself).
+    #[arg(long, default_value_t = 2.0)]
+    bound_confidence: f64,
+    /// Under a PSNR floor, a probe this many times the floor's RMS error off has its
+    /// neighbourhood ray cast (0: off).
+    #[arg(long, default_value_t = 4.0)]
+    bound_defect: f64,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -135,6 +143,8 @@ impl SynthArgs {
                 seed: self.probe_seed,
             },
             tile: self.bound_tile,
+            confidence_z: self.bound_confidence,
+            defect_multiple: self.bound_defect,
             ..defaults
         };
         s.validate().map_err(CliError::Usage)?;
