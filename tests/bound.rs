@@ -213,6 +213,25 @@ fn bound_parses_and_rejects() {
     }
 }
 
+/// `select_tiles` with probe blocks of 8 and the given rules.
+fn sel(
+    grid: &TileGrid,
+    samples: &[([u32; 2], ProbeSample)],
+    edges: &[([u32; 2], ProbeSample)],
+    bound: &ErrorBound,
+    confidence_z: f64,
+    defect_multiple: f64,
+    whole_view_share: f64,
+) -> Selection {
+    let rules = lfsn::bound::SelectionRules {
+        block: 8,
+        confidence_z,
+        defect_multiple,
+        whole_view_share,
+    };
+    select_tiles(grid, &rules, samples, edges, bound)
+}
+
 fn sample(squared: f64, max: f64) -> ProbeSample {
     ProbeSample { squared, max }
 }
@@ -237,7 +256,7 @@ fn tiles_are_chosen_largest_error_first() {
     };
     // A floor the probes meet: nothing.
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &[], &floor(10.0), 0.0, 0.0, 0.5),
+        sel(&grid, &samples, &[], &floor(10.0), 0.0, 0.0, 0.5),
         Selection::Nothing
     );
     // Once 5 and 7 are exact the rest has mse 3 * 10 / 36: a floor just under it picks them,
@@ -245,14 +264,14 @@ fn tiles_are_chosen_largest_error_first() {
     let rest = 3.0 * 10.0 / 36.0;
     let just = 10.0 * (255.0f64 * 255.0 / (rest * 1.01)).log10();
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &[], &floor(just), 0.0, 0.0, 0.5),
+        sel(&grid, &samples, &[], &floor(just), 0.0, 0.0, 0.5),
         Selection::Tiles(vec![5, 7])
     );
     // Only 5 fails a floor that 7's error fits in.
     let with7 = (3.0 * 10.0 + 150.0) / 36.0;
     let f = 10.0 * (255.0f64 * 255.0 / (with7 * 1.01)).log10();
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &[], &floor(f), 0.0, 0.0, 0.5),
+        sel(&grid, &samples, &[], &floor(f), 0.0, 0.0, 0.5),
         Selection::Tiles(vec![5])
     );
     // A probe above the largest error condemns the tiles its block and their neighbours meet:
@@ -266,41 +285,41 @@ fn tiles_are_chosen_largest_error_first() {
         ..max8
     };
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &[], &max10, 0.0, 0.0, 0.5),
+        sel(&grid, &samples, &[], &max10, 0.0, 0.0, 0.5),
         Selection::Tiles(vec![0, 1, 4, 5])
     );
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &[], &max8, 0.0, 0.0, 1.0),
+        sel(&grid, &samples, &[], &max8, 0.0, 0.0, 1.0),
         Selection::Tiles(vec![0, 1, 2, 3, 4, 5, 6, 7])
     );
     // More than the whole-view share: the whole view; a floor only the whole view meets too.
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &[], &max8, 0.0, 0.0, 0.5),
+        sel(&grid, &samples, &[], &max8, 0.0, 0.0, 0.5),
         Selection::View
     );
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &[], &floor(99.0), 0.0, 0.0, 0.5),
+        sel(&grid, &samples, &[], &floor(99.0), 0.0, 0.0, 0.5),
         Selection::View
     );
     assert_eq!(
-        select_tiles(&grid, 8, &[], &[], &floor(99.0), 0.0, 0.0, 0.5),
+        sel(&grid, &[], &[], &floor(99.0), 0.0, 0.0, 0.5),
         Selection::Nothing
     );
     // The confidence bound asks for more than the estimate: two standard errors of the ten
     // remaining probes (all equal, so none) change nothing; uneven ones do.
     assert_eq!(
-        select_tiles(&grid, 8, &samples, &[], &floor(just), 2.0, 0.0, 0.5),
+        sel(&grid, &samples, &[], &floor(just), 2.0, 0.0, 0.5),
         Selection::Tiles(vec![5, 7])
     );
     let mut uneven = samples.clone();
     uneven[0].1 = sample(0.0, 0.0);
     uneven[1].1 = sample(6.0, 1.5);
     assert_eq!(
-        select_tiles(&grid, 8, &uneven, &[], &floor(just), 0.0, 0.0, 0.5),
+        sel(&grid, &uneven, &[], &floor(just), 0.0, 0.0, 0.5),
         Selection::Tiles(vec![5, 7])
     );
     assert_eq!(
-        select_tiles(&grid, 8, &uneven, &[], &floor(just), 2.0, 0.0, 1.0),
+        sel(&grid, &uneven, &[], &floor(just), 2.0, 0.0, 1.0),
         Selection::Tiles(vec![1, 5, 7])
     );
     // A defect: under a floor whose root mean square error is 255 / 10^(60/20) = 0.255, a probe
@@ -311,11 +330,11 @@ fn tiles_are_chosen_largest_error_first() {
     }
     defect[5].1 = sample(12.0, 2.0);
     assert_eq!(
-        select_tiles(&grid, 8, &defect, &[], &floor(60.0), 0.0, 4.0, 1.0),
+        sel(&grid, &defect, &[], &floor(60.0), 0.0, 4.0, 1.0),
         Selection::Tiles(vec![0, 1, 4, 5])
     );
     assert_eq!(
-        select_tiles(&grid, 8, &defect, &[], &floor(20.0), 0.0, 4.0, 1.0),
+        sel(&grid, &defect, &[], &floor(20.0), 0.0, 4.0, 1.0),
         Selection::Nothing
     );
 }
@@ -912,16 +931,16 @@ fn edge_probes_sit_on_edges_and_judge_the_largest_error() {
     };
     // Above the largest error: its block (8..16, 0..8) and the blocks around it.
     assert_eq!(
-        select_tiles(&grid, 8, &strata, &edge, &max50, 0.0, 0.0, 1.0),
+        sel(&grid, &strata, &edge, &max50, 0.0, 0.0, 1.0),
         Selection::Tiles(vec![0, 1, 2, 4, 5, 6])
     );
     // Under a floor alone, without the defect rule, the strata are exact: nothing.
     assert_eq!(
-        select_tiles(&grid, 8, &strata, &edge, &floor, 0.0, 0.0, 1.0),
+        sel(&grid, &strata, &edge, &floor, 0.0, 0.0, 1.0),
         Selection::Nothing
     );
     assert_eq!(
-        select_tiles(&grid, 8, &strata, &edge, &floor, 0.0, 4.0, 1.0),
+        sel(&grid, &strata, &edge, &floor, 0.0, 4.0, 1.0),
         Selection::Tiles(vec![0, 1, 2, 4, 5, 6])
     );
 }

@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use super::estimate::{ProbeError, ProbeSample, SampleSums};
 use super::probes::{edge_probes, probe_pixels, ProbePattern};
-use super::select::{select_tiles, tile_of, ErrorBound, Selection, TileGrid};
+use super::select::{select_tiles, tile_of, ErrorBound, Selection, SelectionRules, TileGrid};
 use super::BoundError;
 use crate::render::{MarchSettings, RayPixel, Raycaster, Rig, TransferFunction, VIEWS};
 
@@ -192,6 +192,12 @@ pub fn bound_views(
     let sample = |img: &[[f32; 4]], p: &RayPixel, t: [f32; 4]| {
         ProbeSample::of(img[(p.y * w + p.x) as usize], t)
     };
+    let rules = SelectionRules {
+        block: settings.probes.block,
+        confidence_z: settings.confidence_z,
+        defect_multiple: settings.defect_multiple,
+        whole_view_share: settings.whole_view_share,
+    };
     let mut reports = Vec::with_capacity(views.len());
     let mut selections = Vec::with_capacity(views.len());
     let mut at = 0;
@@ -213,16 +219,7 @@ pub fn bound_views(
             .map(|s| s.1.max)
             .fold(before.max, f64::max);
         let selection = match &settings.bound {
-            Some(b) => select_tiles(
-                &grid,
-                settings.probes.block,
-                &samples,
-                &edge_samples,
-                b,
-                settings.confidence_z,
-                settings.defect_multiple,
-                settings.whole_view_share,
-            ),
+            Some(b) => select_tiles(&grid, &rules, &samples, &edge_samples, b),
             None => Selection::Nothing,
         };
         reports.push(ViewReport {

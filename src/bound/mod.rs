@@ -11,7 +11,7 @@ mod select;
 pub use apply::{bound_views, BoundReport, BoundSettings, BoundTimings, Rerendered, ViewReport};
 pub use estimate::{psnr_of_mse, ProbeError, ProbeSample, SampleSums};
 pub use probes::{edge_probes, probe_pixels, ProbePattern, EDGE_GRADIENT, MAX_PROBE_BLOCK};
-pub use select::{select_tiles, tile_of, ErrorBound, Selection, TileGrid};
+pub use select::{select_tiles, tile_of, ErrorBound, Selection, SelectionRules, TileGrid};
 
 /// Errors of bounding a light field.
 #[derive(Debug, thiserror::Error)]

@@ -112,25 +112,38 @@ pub enum Selection {
     View,
 }
 
+/// How `select_tiles` judges probes (see `BoundSettings` for each).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SelectionRules {
+    /// The probe block, pixels.
+    pub block: u32,
+    pub confidence_z: f64,
+    pub defect_multiple: f64,
+    pub whole_view_share: f64,
+}
+
 /// The tiles to ray cast so that the view's probes meet `bound`. A probe above the largest error
 /// (or, under a PSNR floor, above `defect_multiple` times the floor's root mean square error)
 /// condemns every tile that meets its probe block or the 8 blocks around it: an error seen at
 /// one probe may reach as far as the next probes, which did not see it. Then, while the upper
-/// confidence bound (`z` standard errors) of the view's mean squared error, estimated from the
+/// confidence bound (`confidence_z` standard errors) of the view's mean squared error, estimated from the
 /// probes outside condemned tiles, is above the PSNR floor's, the remaining tiles go by their
 /// probes' squared error, largest first. More than `whole_view_share` of the tiles: the whole
 /// view. `samples` are (x, y, error) per probe of the pattern of `block` x `block` pixels;
 /// `edge_samples` those of the edge probes, which judge only the largest error and defects.
 pub fn select_tiles(
     grid: &TileGrid,
-    block: u32,
+    rules: &SelectionRules,
     samples: &[([u32; 2], ProbeSample)],
     edge_samples: &[([u32; 2], ProbeSample)],
     bound: &ErrorBound,
-    z: f64,
-    defect_multiple: f64,
-    whole_view_share: f64,
 ) -> Selection {
+    let SelectionRules {
+        block,
+        confidence_z: z,
+        defect_multiple,
+        whole_view_share,
+    } = *rules;
     if samples.is_empty() {
         return Selection::Nothing;
     }
