@@ -761,6 +761,16 @@ fn synth_reports_and_meets_the_bound() {
             .sum();
         assert!(t["probes_ms"].as_f64().unwrap() > 0.0 && t["probe_rays"] == 32 * 64 + edge);
         assert!(t["total_ms"].as_f64().unwrap() >= t["rerender_ms"].as_f64().unwrap());
+        // The views' shares of the time add up to the probes' and the ray casting's.
+        let shares: f64 = views.iter().map(|r| r["ms"].as_f64().unwrap()).sum();
+        let (p_ms, r_ms) = (
+            t["probes_ms"].as_f64().unwrap(),
+            t["rerender_ms"].as_f64().unwrap(),
+        );
+        assert!(
+            shares >= p_ms * 0.999 && shares <= (p_ms + r_ms) * 1.001,
+            "{shares} {p_ms} {r_ms}"
+        );
         if method != "layers" {
             assert!(
                 b["rerendered_tiles"].as_u64().unwrap() + b["rerendered_views"].as_u64().unwrap()

@@ -102,6 +102,9 @@ pub struct ViewReport {
     /// The tiles ray cast (row-major indices of `tile` x `tile` tiles).
     pub tiles: Vec<usize>,
     pub rerendered_pixels: u64,
+    /// This view's share of the probing and ray-casting time (they run batched over all
+    /// views), by its rays.
+    pub ms: f64,
 }
 
 /// Where the bound's time went, ms of host wall time.
@@ -231,6 +234,7 @@ pub fn bound_views(
             rerendered: Rerendered::Nothing,
             tiles: Vec::new(),
             rerendered_pixels: 0,
+            ms: 0.0,
         });
         selections.push(selection);
     }
@@ -333,6 +337,14 @@ pub fn bound_views(
             max,
         );
         report.meets_bound = settings.bound.is_none_or(|b| b.holds(&report.after));
+    }
+    let (probe_rays, redone_rays) = (
+        all.len().max(1) as f64,
+        tile_pixels.len() + whole.len() * px,
+    );
+    for (r, (list, edges)) in reports.iter_mut().zip(&probes) {
+        r.ms = probes_ms * (list.len() + edges.len()) as f64 / probe_rays
+            + rerender_ms * r.rerendered_pixels as f64 / redone_rays.max(1) as f64;
     }
     let count = |r: Rerendered| reports.iter().filter(|v| v.rerendered == r).count();
     Ok(BoundReport {
