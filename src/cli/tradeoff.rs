@@ -68,7 +68,7 @@ pub struct TradeoffArgs {
     /// Error bounds (see `synth --max-error`; repeatable) held by bilinear blending, each
     /// network and layered synthesis at the first size, one point per bound and probe block.
     #[arg(long = "bound", value_parser = ErrorBound::parse, default_value = "40dB")]
-    bounds: std::vec::Vec<ErrorBound>,
+    bounds: Vec<ErrorBound>,
     /// Probe blocks of the bound points (one probe per N x N pixels; "" for no bound points).
     #[arg(long, value_parser = optional_list, default_value = "4,8")]
     bound_probe_blocks: std::vec::Vec<u32>,
