@@ -22,13 +22,7 @@ use lfsn::scene::Scene;
 #[allow(dead_code)]
 mod common;
 
-fn list<T: std::str::FromStr>(var: &str, default: &str) -> Vec<T> {
-    std::env::var(var)
-        .unwrap_or_else(|_| default.into())
-        .split(',')
-        .filter_map(|s| s.trim().parse().ok())
-        .collect()
-}
+use common::env_list as list;
 
 type Views = Vec<Vec<[f32; 4]>>;
 

@@ -10,6 +10,15 @@ pub fn runs(default: usize) -> usize {
         .unwrap_or(default)
 }
 
+/// The comma-separated values of environment variable `var`, else of `default`.
+pub fn env_list<T: std::str::FromStr>(var: &str, default: &str) -> Vec<T> {
+    std::env::var(var)
+        .unwrap_or_else(|_| default.into())
+        .split(',')
+        .filter_map(|s| s.trim().parse().ok())
+        .collect()
+}
+
 pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     v[v.len() / 2]

@@ -22,13 +22,7 @@ use lfsn::scene::Scene;
 #[allow(dead_code)]
 mod common;
 
-fn list<T: std::str::FromStr>(var: &str, default: &str) -> Vec<T> {
-    std::env::var(var)
-        .unwrap_or_else(|_| default.into())
-        .split(',')
-        .filter_map(|s| s.trim().parse().ok())
-        .collect()
-}
+use common::env_list as list;
 
 /// The scene's own settings; with LFSN_BENCH_EFFECTS=1, also none of its effects and each
 /// effect alone, to tell what each one costs in accuracy.
