@@ -10,7 +10,9 @@ pub fn runs(default: usize) -> usize {
         .unwrap_or(default)
 }
 
-/// The comma-separated values of environment variable `var`, else of `default`.
+/// The comma-separated values of environment variable `var`, else of `default` (the benches
+/// with lists of knobs use it; the others include this file too).
+#[allow(dead_code)]
 pub fn env_list<T: std::str::FromStr>(var: &str, default: &str) -> Vec<T> {
     std::env::var(var)
         .unwrap_or_else(|_| default.into())
