@@ -6,7 +6,9 @@
 //! `cargo bench --bench bound` (LFSN_BENCH_SCENES, default "mni-head,mni-gi";
 //! LFSN_BENCH_SIZES, default "128,256"; LFSN_BENCH_BLOCKS, probe blocks, default "8,4";
 //! LFSN_BENCH_FLOOR, dB, default 40; LFSN_BENCH_PLACEMENTS, cameras, default 3;
-//! LFSN_BENCH_RUNS, timed runs of the unbounded synthesis, default 3, the median reported).
+//! LFSN_BENCH_METHODS, default "layers 8,bilinear"; LFSN_BENCH_DEFECTS, the defect rule's
+//! multiples, default "4"; LFSN_BENCH_RUNS, timed runs of the unbounded synthesis, default 3,
+//! the median reported).
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -67,6 +69,8 @@ fn main() {
     let blocks: Vec<u32> = list("LFSN_BENCH_BLOCKS", "8,4");
     let placements: usize = list("LFSN_BENCH_PLACEMENTS", "3")[0];
     let runs = common::runs(3);
+    let methods: Vec<String> = list("LFSN_BENCH_METHODS", "layers 8,bilinear");
+    let defects: Vec<f64> = list("LFSN_BENCH_DEFECTS", "4");
     println!("# bound: {} ({floor} dB floor)\n", device.caps().name);
     println!("| scene | size | camera | method | probes | synthesis ms | probes ms | ray casting ms | bounded / unbounded | ray cast 36 / bounded | views + tiles ray cast | worst dB | views < {floor} | views < {} | worst unbounded dB |", floor - 2.0);
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
@@ -104,7 +108,8 @@ fn main() {
                 }];
                 rc.render_pixels(&rig, &one, &scene.march, &scene.tf)
                     .unwrap();
-                for method in ["layers 8", "bilinear"] {
+                for method in &methods {
+                    let method = method.as_str();
                     synthesise(method, &mut rc, &mut layered, &rig, &scene);
                     let mut times = Vec::new();
                     let mut views = Vec::new();
@@ -122,8 +127,12 @@ fn main() {
                             .collect::<Vec<f64>>()
                     };
                     let unbounded = worst(&views).into_iter().fold(f64::INFINITY, f64::min);
-                    for &block in &blocks {
+                    for (&block, &defect) in blocks
+                        .iter()
+                        .flat_map(|b| defects.iter().map(move |d| (b, d)))
+                    {
                         let settings = BoundSettings {
+                            defect_multiple: defect,
                             bound: Some(ErrorBound {
                                 min_psnr_db: Some(floor),
                                 max_error: None,
@@ -147,7 +156,7 @@ fn main() {
                         let p = worst(&bounded);
                         let total = synth_ms + r.timings.total_ms;
                         println!(
-                            "| {scene_name} | {size} | {cam} | {method} | 1/{} | {synth_ms:.1} | {:.1} | {:.1} | {:.2} | {:.2} | {} + {} | {:.2} | {} | {} | {unbounded:.2} |",
+                            "| {scene_name} | {size} | {cam} | {method} | 1/{}, defect {defect} | {synth_ms:.1} | {:.1} | {:.1} | {:.2} | {:.2} | {} + {} | {:.2} | {} | {} | {unbounded:.2} |",
                             block * block,
                             r.timings.probes_ms,
                             r.timings.rerender_ms,
