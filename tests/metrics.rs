@@ -157,6 +157,50 @@ fn eval_reports_network_and_baseline() {
         assert!(v[k]["mse"].as_f64().unwrap() >= 0.0);
     }
     assert!(out.join("per_view.csv").exists() && out.join("mae.png").exists());
+    // The probes' calibration and the bound, per method.
+    let cal = d.join("eval-cal");
+    let (ok, stdout, err) = run(&[
+        "eval",
+        "--weights",
+        w.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--layers",
+        "4",
+        "--probe-blocks",
+        "4,8",
+        "--max-error",
+        "30dB",
+        "--out",
+        cal.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let c: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let stats = c["calibration"].as_array().unwrap();
+    assert_eq!(stats.len(), 6, "3 methods x 2 probe blocks: {stats:?}");
+    for st in stats {
+        assert_eq!(st["views"], 32, "{st}");
+        assert_eq!(st["floor_db"], 30.0);
+        let r = st["psnr_correlation"].as_f64().unwrap();
+        assert!((-1.0..=1.0).contains(&r), "{st}");
+        assert!(st["missed"].as_u64().unwrap() <= st["failing"].as_u64().unwrap());
+    }
+    for m in ["network", "bilinear", "layers"] {
+        let b = &c["bounded"]["methods"][m];
+        assert_eq!(b["views"], 32, "{m}: {b}");
+        // The bound lifts each method at least to what it was.
+        assert!(
+            b["mean_psnr_db"].as_f64().unwrap() >= c[m]["psnr_db"].as_f64().unwrap() - 1e-9,
+            "{m}: {b}"
+        );
+    }
+    let csv = std::fs::read_to_string(cal.join("calibration.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 3 * 2 * 32);
+    assert_eq!(
+        &std::fs::read(cal.join("calibration.png")).unwrap()[1..4],
+        b"PNG"
+    );
     // The dead output channels of the last convolution, over the one test light field.
     assert_eq!(v["activity_light_fields"], 1);
     let dead = v["dead_output_channels"].as_array().unwrap();
