@@ -173,8 +173,11 @@ pub fn bound_views(
             let strata = probe_pixels(w, h, *v, settings.probes);
             let mut edges = Vec::new();
             if settings.edge_probes {
-                edges = edge_probes(img, w, h, *v, settings.probes.block);
-                edges.retain(|p| !strata.contains(p));
+                // Both patterns hold one probe per block, in row order of blocks.
+                let s = settings.probes.block;
+                let cols = w.div_ceil(s);
+                edges = edge_probes(img, w, h, *v, s);
+                edges.retain(|p| strata[((p.y / s) * cols + p.x / s) as usize] != *p);
             }
             (strata, edges)
         })
