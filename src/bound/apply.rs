@@ -322,13 +322,7 @@ pub fn bound_views(
             }
             Selection::Tiles(tiles) => {
                 report.rerendered = Rerendered::Tiles;
-                report.rerendered_pixels = tiles
-                    .iter()
-                    .map(|&t| {
-                        let ([x0, x1], [y0, y1]) = grid.rect(t);
-                        u64::from((x1 - x0) * (y1 - y0))
-                    })
-                    .sum();
+                report.rerendered_pixels = tiles.iter().map(|&t| grid.area(t)).sum();
                 report.tiles = tiles;
             }
         }

@@ -88,6 +88,12 @@ impl TileGrid {
         (self.cols() * self.height.div_ceil(self.tile)) as usize
     }
 
+    /// The pixel count of tile `t` (less than tile^2 where the frame edge cuts it).
+    pub fn area(&self, t: usize) -> u64 {
+        let ([x0, x1], [y0, y1]) = self.rect(t);
+        u64::from((x1 - x0) * (y1 - y0))
+    }
+
     /// The pixels of tile `t`: x0..x1, y0..y1.
     pub fn rect(&self, t: usize) -> ([u32; 2], [u32; 2]) {
         let (i, j) = (t as u32 % self.cols(), t as u32 / self.cols());
@@ -178,10 +184,7 @@ pub fn select_tiles(
         }
     }
     if let Some(max_mse) = bound.max_mse() {
-        let area = |t: usize| {
-            let ([x0, x1], [y0, y1]) = grid.rect(t);
-            f64::from((x1 - x0) * (y1 - y0))
-        };
+        let area = |t: usize| grid.area(t) as f64;
         let total = f64::from(grid.width) * f64::from(grid.height);
         let mut rest = SampleSums::default();
         let mut rest_px = 0.0;
