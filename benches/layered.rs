@@ -5,14 +5,15 @@
 //! `cargo bench --bench layered` (LFSN_BENCH_RUNS timed runs per row, default 3, the median
 //! reported; LFSN_BENCH_SIZES, default "128,256"; LFSN_BENCH_LAYERS, default "4,8,16,32";
 //! LFSN_BENCH_SCENES, default "mni-head,mni-gi"; LFSN_BENCH_EFFECTS=1 adds each effect alone;
-//! LFSN_BENCH_CORNERS_ONLY=1 leaves out the 8-source set; LFSN_BENCH_TERMINATIONS, default
-//! "per-layer,ray"; LFSN_BENCH_INTERPOLATIONS, default "bilinear,cubic").
+//! LFSN_BENCH_SOURCES, source sets as `synth --sources` takes them separated by ';', default
+//! "corners;centre;0,5,30,35,14,15,20,21"; LFSN_BENCH_TERMINATIONS, default "per-layer,ray";
+//! LFSN_BENCH_INTERPOLATIONS, default "bilinear,cubic").
 
 use std::sync::Arc;
 use std::time::Instant;
 
 use lfsn::eval::{psnr, ssim};
-use lfsn::layered::{Interpolation, LayeredSettings, LayeredSynth};
+use lfsn::layered::{Interpolation, LayeredSettings, LayeredSynth, SourceSet};
 use lfsn::render::{
     inner_views, LayerTermination, MarchSettings, Raycaster, CORNERS, MAX_CLIP_PLANES, VIEWS,
 };
@@ -110,10 +111,11 @@ fn main() {
             })
             .collect();
     let device = lfsn::cli::open_device().expect("a Vulkan device");
-    let source_sets: [(&str, Vec<usize>); 2] = [
-        ("corners", CORNERS.to_vec()),
-        ("corners + inner 4", vec![0, 5, 30, 35, 14, 15, 20, 21]),
-    ];
+    let source_sets: Vec<SourceSet> = std::env::var("LFSN_BENCH_SOURCES")
+        .unwrap_or_else(|_| "corners;centre;0,5,30,35,14,15,20,21".into())
+        .split(';')
+        .map(|s| s.parse().expect("LFSN_BENCH_SOURCES"))
+        .collect();
     let mut scenes = Vec::new();
     for name in &scene_names {
         let scene = Scene::open(name).expect("scene");
@@ -141,14 +143,12 @@ fn main() {
                     "method": "ray cast all 36 views", "ms": full_ms, "speedup": 1.0,
                 })];
                 let mut configs = Vec::new();
-                let only_corners = std::env::var("LFSN_BENCH_CORNERS_ONLY").is_ok();
-                for (set_name, sources) in source_sets.iter().take(if only_corners { 1 } else { 2 })
-                {
+                for sources in &source_sets {
                     for &layers in &layer_counts {
                         for &termination in &terminations {
                             for &interpolation in &interpolations {
                                 configs.push((
-                                    *set_name,
+                                    sources.to_string(),
                                     sources.clone(),
                                     layers,
                                     termination,
@@ -199,7 +199,7 @@ fn main() {
                         let scored: Vec<(&usize, &Vec<[f32; 4]>)> = inner
                             .iter()
                             .zip(&out.views)
-                            .filter(|(v, _)| !sources.contains(v))
+                            .filter(|(v, _)| !sources.grid_views().contains(v))
                             .collect();
                         for &(v, img) in &scored {
                             let want = &truth[v * px..(v + 1) * px];
@@ -211,7 +211,7 @@ fn main() {
                         let ms = common::median(times);
                         let row = serde_json::json!({
                             "method": format!("layers, {set_name}"), "layers": layers, "sources": sources,
-                            "ms": ms, "render_ms": common::median(render), "reproject_ms": common::median(reproject),
+                            "source_size": out.source_size, "ms": ms, "render_ms": common::median(render), "reproject_ms": common::median(reproject),
                             "device_ms": kernels.last().map(|k| serde_json::json!({
                                 "layered_raycast": k.raycast_gpu_ms, "tiles": k.tiles_gpu_ms, "reproject": k.reproject_gpu_ms,
                             })),

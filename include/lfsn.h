@@ -212,6 +212,19 @@ enum LfsnStatus lfsn_engine_load_weights(struct LfsnEngine *engine, const char *
 enum LfsnStatus lfsn_engine_set_layers(struct LfsnEngine *engine, uint32_t layers);
 
 /**
+ * The source views of layered synthesis: `count` grid indices (0..36, row-major, none twice) at
+ * `views`, or with `count` 0 (`views` may be null) one camera at the rig's centre whose frustum
+ * is widened to hold every view's. Kept while layered synthesis is off; the default is the 4
+ * corners.
+ *
+ * # Safety
+ * `engine` is a live handle; `views` points to `count` readable integers when `count` > 0.
+ */
+enum LfsnStatus lfsn_engine_set_layer_sources(struct LfsnEngine *engine,
+                                              const uint32_t *views,
+                                              size_t count);
+
+/**
  * Probes every synthesised view of each frame with one ray per `probe_block` x `probe_block`
  * pixels (placed by `seed`) and ray casts the `tile` x `tile` tiles (or whole views) whose
  * probes break the bound: a PSNR floor `min_psnr_db` (0 for none) and/or a largest per-channel

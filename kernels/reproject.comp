@@ -4,6 +4,8 @@
 // parallax for the target (a tap: integer offset and fraction), sampled bilinearly, and the
 // sources that cover the pixel are blended by their weights; the blended layer is composited
 // under what lies in front of it, until the alpha reaches the early-termination threshold.
+// The source frames may be larger than the targets' (the centre camera, widened to hold every
+// view): the taps' offsets include the margin, and clamps and the frame test are the sources'.
 //
 // An invocation takes 4 neighbouring pixels of a row: they share each layer's tap, weight and tile
 // flags, and their bilinear footprints share a 5 x 2 block of texels.
@@ -37,8 +39,10 @@ layout(set = 0, binding = 3) uniform samplerBuffer tile_flags;
 layout(std430, set = 0, binding = 4) writeonly buffer Out { vec4 out_rgba[]; };
 
 layout(push_constant) uniform Push {
-    uint width;
+    uint width;       // target views
     uint height;
+    uint src_width;   // source layers (wider than the targets for a centre camera)
+    uint src_height;
     uint layer_count;
     uint sources;
     uint targets;
@@ -88,7 +92,7 @@ void composite(vec4 sum, float wsum, inout vec4 acc, inout bool done) {
 }
 
 vec4 fetch(int base, int x, int y) {
-    return texelFetch(layers, base + y * int(pc.width) + x);
+    return texelFetch(layers, base + y * int(pc.src_width) + x);
 }
 
 // One row of a Catmull-Rom footprint.
@@ -120,11 +124,12 @@ void main() {
     uvec3 gid = gl_GlobalInvocationID;
     uint px0 = gid.x * PIX;
     if (px0 >= pc.width || gid.y >= pc.height || gid.z >= pc.targets) return;
-    int w = int(pc.width);
-    int h = int(pc.height);
-    float xmax = float(pc.width) - 0.5;
-    float ymax = float(pc.height) - 0.5;
-    uint px = pc.width * pc.height;
+    // Clamps, the frame test and the layer images are the sources'.
+    int w = int(pc.src_width);
+    int h = int(pc.src_height);
+    float xmax = float(pc.src_width) - 0.5;
+    float ymax = float(pc.src_height) - 0.5;
+    uint px = pc.src_width * pc.src_height;
     uint t = gid.z;
     vec4 acc0 = vec4(0.0), acc1 = vec4(0.0), acc2 = vec4(0.0), acc3 = vec4(0.0);
     bool done0 = false, done1 = false, done2 = false, done3 = false;

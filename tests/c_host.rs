@@ -133,6 +133,21 @@ fn c_host_renders_and_synthesises() {
         corner_diff <= 1e-5,
         "layered corner differs by {corner_diff}: {stdout}"
     );
+    // View 1 from the corners and from the centre camera: the same view, so nearly the same
+    // coverage (measured: 0.01521 and 0.014989, 1.5% apart).
+    let alpha = |prefix: &str| -> f64 {
+        stdout
+            .lines()
+            .find_map(|l| l.strip_prefix(prefix))
+            .and_then(|l| l.rsplit(' ').next())
+            .and_then(|v| v.trim().parse().ok())
+            .unwrap_or_else(|| panic!("no '{prefix}' line: {stdout}"))
+    };
+    let (from_corners, from_centre) = (alpha("layered: "), alpha("layered from the centre: "));
+    assert!(
+        from_centre > 0.01 && (from_centre - from_corners).abs() < 0.05 * from_corners,
+        "mean alpha of view 1: {from_corners} from the corners, {from_centre} from the centre"
+    );
 
     let bound = stdout
         .lines()

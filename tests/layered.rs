@@ -11,7 +11,7 @@ use lfsn::eval::psnr;
 use lfsn::layered::{
     layer_tile_flags, reproject, tile_margins, GpuReprojector,
     Interpolation::{self, Bilinear, CatmullRom},
-    LayeredSettings, LayeredSynth, Reprojection,
+    LayeredSettings, LayeredSynth, Reprojection, SourceLayout, SourceSet,
 };
 use lfsn::render::{
     inner_views, ClipPlane, GpuRaycaster,
@@ -180,23 +180,31 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
     let mut gr = GpuReprojector::new(&gpu.device).unwrap();
     let all: Vec<usize> = (0..36).collect();
     for rig in &rigs {
-        for (sources, layers) in [(CORNERS.to_vec(), 6u32), (vec![7, 10, 25, 28, 14], 3)] {
+        let layouts = [
+            (SourceLayout::grid(rig, &CORNERS).unwrap(), 6u32),
+            (SourceLayout::grid(rig, &[7, 10, 25, 28, 14]).unwrap(), 3),
+            (SourceSet::Centre.layout(rig, rf.volume_shape()).unwrap(), 4),
+        ];
+        for (layout, layers) in layouts {
+            let sources = &layout.set;
+            let src = &layout.rig;
             let march = MarchSettings::default();
             let (l, planes, _) = rf
-                .render_layers(rig, &sources, &march, &tf, layers, PerLayer)
+                .render_layers(src, &layout.views, &march, &tf, layers, PerLayer)
                 .unwrap();
             let buf =
                 lfsn::gpu::upload_buffer(&gpu.device, "layers", bytemuck::cast_slice(&l)).unwrap();
-            let images = (sources.len() as u32) * layers;
+            let images = (layout.views.len() as u32) * layers;
             for interpolation in [Bilinear, CatmullRom] {
-                let r = Reprojection::new(rig, &planes, &sources, &all, interpolation).unwrap();
+                let r =
+                    Reprojection::from_layout(rig, &planes, &layout, &all, interpolation).unwrap();
                 let flags = gr
-                    .tile_flags(&buf, [rig.width, rig.height], images, interpolation)
+                    .tile_flags(&buf, [src.width, src.height], images, interpolation)
                     .unwrap();
                 let want_flags = layer_tile_flags(
                     &l,
-                    rig.width as usize,
-                    rig.height as usize,
+                    src.width as usize,
+                    src.height as usize,
                     images as usize,
                     tile_margins(interpolation),
                 );
@@ -574,4 +582,82 @@ fn pixels_no_source_covers_are_transparent() {
         uncovered > 0,
         "the rig is not wide enough to leave pixels uncovered"
     );
+}
+
+/// The centre camera's frame holds every view's footprints: for every target of the grid, layer
+/// and pixel, the Catmull-Rom footprint (one texel before the sample, two after) lies inside it,
+/// with parallel frusta, a convergence plane and a rig three times wider than the default.
+#[test]
+fn centre_camera_frame_holds_every_view() {
+    let volume = head_phantom();
+    let rf = Raycaster::reference(volume.clone());
+    let base = Rig::framing(volume.extent_mm(), 40);
+    let all: Vec<usize> = (0..36).collect();
+    for rig in [
+        base.clone(),
+        Rig {
+            width: 52,
+            height: 30,
+            spacing: base.spacing * 3.0,
+            convergence: Some(base.distance),
+            ..base.clone()
+        },
+    ] {
+        let layout = SourceSet::Centre.layout(&rig, rf.volume_shape()).unwrap();
+        let (sw, sh) = (layout.rig.width as i32, layout.rig.height as i32);
+        assert!(sw > rig.width as i32 && sh > rig.height as i32);
+        // Pixel pitch kept: the same tan per pixel.
+        let ([tx, ty], [sx, sy]) = (rig.tan_half(), layout.rig.tan_half());
+        assert!((sx / sw as f32 - tx / rig.width as f32).abs() < 1e-6 * tx);
+        assert!((sy / sh as f32 - ty / rig.height as f32).abs() < 1e-6 * ty);
+        let planes =
+            lfsn::render::LayerPlanes::new(rf.volume_shape(), &rig, ([1; 3], [0; 3]), 16, PerLayer)
+                .unwrap();
+        let r = Reprojection::from_layout(&rig, &planes, &layout, &all, CatmullRom).unwrap();
+        let (w, h) = (rig.width as i32, rig.height as i32);
+        for t in 0..all.len() {
+            for k in 0..16 {
+                let tap = r.tap(t, 0, k);
+                let (x0, x1) = (tap.offset[0] - 1, w - 1 + tap.offset[0] + 2);
+                let (y0, y1) = (tap.offset[1] - 1, h - 1 + tap.offset[1] + 2);
+                assert!(
+                    x0 >= 0 && y0 >= 0 && x1 < sw && y1 < sh,
+                    "target {t}, layer {k}: footprints x {x0}..={x1}, y {y0}..={y1} of a {sw}x{sh} frame"
+                );
+            }
+        }
+    }
+}
+
+/// The centre camera's pixels line up with every view's: on a rig whose cameras all sit at its
+/// centre (spacing 0) no layer moves, so every synthesised view is the centre camera's layers
+/// composited, cropped by the margin, and gives the ray-cast view back up to the rounding of the
+/// widened frustum's ray directions (measured: 9.1e-6 at most).
+#[test]
+fn centre_camera_lines_up_with_the_views() {
+    let volume = head_phantom();
+    let tf = TransferFunction::preset("phantom").unwrap();
+    let rig = Rig {
+        spacing: 0.0,
+        ..Rig::framing(volume.extent_mm(), 40)
+    };
+    let march = MarchSettings::default();
+    let mut rf = Raycaster::reference(volume.clone());
+    let (plain, _) = rf.render(&rig, &[14], &march, &tf).unwrap();
+    let mut synth = LayeredSynth::new(None).unwrap();
+    for interpolation in [Bilinear, CatmullRom] {
+        let settings = LayeredSettings {
+            layers: 8,
+            sources: SourceSet::Centre,
+            termination: Ray,
+            interpolation,
+        };
+        let got = synth
+            .synthesise(&mut rf, &rig, &march, &tf, &settings, &[14])
+            .unwrap();
+        assert_eq!(got.source_size, [44, 44], "a margin of the footprint alone");
+        let d = diff(&got.views[0], &plain);
+        eprintln!("{interpolation:?}: {d:?}");
+        assert!(d.max_abs <= 1e-4, "{interpolation:?}: {d:?}");
+    }
 }

@@ -15,7 +15,7 @@ use super::{open_device, print_json, CliError};
 use crate::bound::{bound_views, BoundReport, BoundSettings, ErrorBound, ProbePattern};
 use crate::eval::{bilinear_view, MetricSums, ViewMetrics};
 use crate::fsio::atomic_write;
-use crate::layered::{LayeredSettings, LayeredSynth};
+use crate::layered::{LayeredSettings, LayeredSynth, SourceSet};
 use crate::lightfield::LightField;
 use crate::net::{
     fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision,
@@ -304,6 +304,7 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
         early_terminations: vec![scene.march.early_termination, 0.9],
         precisions: vec![precision],
         layers: vec![DEMO_LAYERS],
+        layer_sources: vec![SourceSet::default(), SourceSet::Centre],
         bounds: vec![bound],
         placements: 1,
     };

@@ -16,7 +16,7 @@ use super::{open_device, print_json, CliError};
 use crate::bound::{bound_views, BoundReport, BoundSettings, ErrorBound, ProbePattern, ViewReport};
 use crate::eval::bilinear_view;
 use crate::gpu::Device;
-use crate::layered::{Interpolation, LayeredSettings, LayeredSynth};
+use crate::layered::{Interpolation, LayeredSettings, LayeredSynth, SourceSet};
 use crate::lightfield::LightField;
 use crate::net::{
     fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision,
@@ -74,9 +74,11 @@ pub struct SynthArgs {
     /// Depth layers per source view, for --method layers (1..=128).
     #[arg(long, default_value_t = 8)]
     layers: u32,
-    /// Source views for --method layers: grid indices (row-major, 0..36), comma-separated.
-    #[arg(long, value_delimiter = ',', default_values_t = CORNERS.to_vec())]
-    sources: Vec<usize>,
+    /// Source views for --method layers: grid indices (row-major, 0..36), comma-separated,
+    /// `corners`, or `centre` (one camera at the rig's centre, its frustum widened to hold every
+    /// view's).
+    #[arg(long, default_value = "corners")]
+    sources: SourceSet,
     /// Resample the shifted layers bilinearly (2 x 2 texels) instead of with Catmull-Rom (4 x 4),
     /// for --method layers: faster, less sharp.
     #[arg(long)]
@@ -398,11 +400,6 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
     let mut lf = LightField::from_views(rig.width, rig.height, &[], &[]);
     let targets: Vec<usize> = (0..VIEWS).collect();
     let (timings, method) = if a.method == Method::Layers {
-        if let Some(v) = a.sources.iter().find(|&&v| v >= VIEWS) {
-            return Err(CliError::Usage(format!(
-                "--sources: view {v} is not a grid index 0..{VIEWS}"
-            )));
-        }
         let settings = LayeredSettings {
             layers: a.layers,
             sources: a.sources.clone(),
@@ -434,6 +431,7 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
                 "termination": LayerTermination::from(a.termination),
                 "interpolation": settings.interpolation,
                 "planes": out.planes,
+                "source_size": out.source_size,
             }),
         )
     } else {
@@ -458,7 +456,9 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
         )
     };
     let synthesised: Vec<usize> = match a.method {
-        Method::Layers => (0..VIEWS).filter(|v| !a.sources.contains(v)).collect(),
+        Method::Layers => (0..VIEWS)
+            .filter(|v| !a.sources.grid_views().contains(v))
+            .collect(),
         _ => inner_views().collect(),
     };
     let report = match &bound {

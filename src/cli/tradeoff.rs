@@ -12,6 +12,7 @@ use super::{open_device, print_json, CliError};
 use crate::bound::{BoundSettings, ErrorBound, ProbePattern};
 use crate::fsio::atomic_write;
 use crate::gpu::Device;
+use crate::layered::SourceSet;
 use crate::net::{fastest_precision, Precision, Weights};
 use crate::scene::Scene;
 use crate::tradeoff::{plot, run as sweep_run, tables, Point, Sweep};
@@ -65,6 +66,10 @@ pub struct TradeoffArgs {
     /// Depth layers of layered synthesis, one point each ("" for none).
     #[arg(long, value_parser = optional_list, default_value = "4,8")]
     layers: std::vec::Vec<u32>,
+    /// Source sets of layered synthesis (as `synth --sources` takes them; repeatable), one point
+    /// each per layer count.
+    #[arg(long = "layer-sources", default_values_t = [SourceSet::default(), SourceSet::Centre])]
+    layer_sources: Vec<SourceSet>,
     /// Error bounds (see `synth --max-error`; repeatable) held by bilinear blending, each
     /// network and layered synthesis at the first size, one point per bound and probe block.
     #[arg(long = "bound", value_parser = ErrorBound::parse, default_value = "40dB")]
@@ -174,6 +179,7 @@ pub fn run(a: TradeoffArgs) -> Result<(), CliError> {
         early_terminations: a.terminations.clone(),
         precisions,
         layers: a.layers.clone(),
+        layer_sources: a.layer_sources.clone(),
         bounds: bound_points(&a.bounds, &a.bound_probe_blocks),
         placements: a.placements,
     };

@@ -14,7 +14,7 @@ pub use memory::MemoryEstimate;
 
 use crate::bound::{bound_views, BoundReport, BoundSettings};
 use crate::gpu::{Device, DevicePreference, Instance, Validation};
-use crate::layered::{LayeredSettings, LayeredSynth};
+use crate::layered::{LayeredSettings, LayeredSynth, SourceSet};
 use crate::net::{
     finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision, Storage, Weights,
 };
@@ -141,6 +141,8 @@ pub struct Engine {
     net: Option<GpuNet>,
     /// Layered synthesis, when the host chose it: it takes precedence over the network.
     layered: Option<(LayeredSynth, LayeredSettings)>,
+    /// The source views layered synthesis uses (kept while layered synthesis is off).
+    layer_sources: SourceSet,
     /// Probes and the error bound of synthesised views, when the host set them.
     bound: Option<BoundSettings>,
     /// What the bound did in the last frame.
@@ -181,6 +183,7 @@ impl Engine {
             weights: None,
             net: None,
             layered: None,
+            layer_sources: SourceSet::default(),
             bound: None,
             bound_report: None,
         })
@@ -276,9 +279,10 @@ impl Engine {
         Ok(())
     }
 
-    /// Synthesise frames by layered reprojection from the 4 corners in `layers` depth layers
-    /// (1..=128; the sources' own views are their layers composited), or with None go back to
-    /// the network (or ray casting every view when no weights are loaded).
+    /// Synthesise frames by layered reprojection from the sources (`set_layer_sources`, the 4
+    /// corners by default) in `layers` depth layers (1..=128; grid sources' own views are their
+    /// layers composited), or with None go back to the network (or ray casting every view when
+    /// no weights are loaded).
     pub fn set_layered(&mut self, layers: Option<u32>) -> Result<(), EngineError> {
         self.layered = match layers {
             None => None,
@@ -292,10 +296,22 @@ impl Engine {
                 LayeredSynth::new(self.device.as_ref())?,
                 LayeredSettings {
                     layers: n,
+                    sources: self.layer_sources.clone(),
                     ..Default::default()
                 },
             )),
         };
+        Ok(())
+    }
+
+    /// The source views of layered synthesis: grid views or the centre camera. Checked here
+    /// (indices, repeats); the centre camera's frame is checked against the scene at the frame.
+    pub fn set_layer_sources(&mut self, sources: SourceSet) -> Result<(), EngineError> {
+        sources.validate().map_err(EngineError::InvalidArgument)?;
+        if let Some((_, settings)) = &mut self.layered {
+            settings.sources = sources.clone();
+        }
+        self.layer_sources = sources;
         Ok(())
     }
 
@@ -446,7 +462,7 @@ impl Engine {
             }
             t.render_ms = lv.timings.render_ms;
             t.synth_ms = lv.timings.reproject_ms;
-            let sources = &settings.sources;
+            let sources = settings.sources.grid_views();
             return Ok((t, (0..VIEWS).filter(|v| !sources.contains(v)).collect()));
         }
         if self.weights.is_none() {

@@ -294,6 +294,36 @@ pub unsafe extern "C" fn lfsn_engine_set_layers(
     })
 }
 
+/// The source views of layered synthesis: `count` grid indices (0..36, row-major, none twice) at
+/// `views`, or with `count` 0 (`views` may be null) one camera at the rig's centre whose frustum
+/// is widened to hold every view's. Kept while layered synthesis is off; the default is the 4
+/// corners.
+///
+/// # Safety
+/// `engine` is a live handle; `views` points to `count` readable integers when `count` > 0.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_set_layer_sources(
+    engine: *mut LfsnEngine,
+    views: *const u32,
+    count: usize,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine)? };
+        let sources = if count == 0 {
+            crate::layered::SourceSet::Centre
+        } else {
+            if views.is_null() {
+                return Err(null("views"));
+            }
+            // SAFETY: `views` holds `count` readable integers per the contract.
+            let v = unsafe { std::slice::from_raw_parts(views, count) };
+            crate::layered::SourceSet::Grid(v.iter().map(|&i| i as usize).collect())
+        };
+        e.set_layer_sources(sources)
+    })
+}
+
 /// What the bound did to a view (`LfsnBoundView::rerendered`).
 pub const LFSN_RERENDERED_NOTHING: u32 = 0;
 pub const LFSN_RERENDERED_TILES: u32 = 1;

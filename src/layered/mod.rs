@@ -3,19 +3,22 @@
 //! layers, each shifted by its own parallax. Unlike one disparity per pixel, this holds for
 //! translucent pixels that mix many depths: each slab moves on its own.
 //!
-//! `taps` holds the geometry (where a layer lands in a target, how sources are weighted),
+//! `sources` says which views are ray cast (grid views or a widened centre camera), `taps` holds
+//! the geometry (where a layer lands in a target, how sources are weighted),
 //! `reproject_ref` the Rust twin of `kernels/reproject.comp`, `tiles` the twin of
 //! `kernels/layer_tiles.comp` (which tiles hold anything), `reproject_gpu` their driver, and
 //! `synthesis` the whole light field from a ray caster.
 
 mod reproject_gpu;
 mod reproject_ref;
+mod sources;
 mod synthesis;
 mod taps;
 mod tiles;
 
 pub use reproject_gpu::{GpuReprojector, ReprojectTimings};
 pub use reproject_ref::{reproject, reproject_pixel};
+pub use sources::{rig_offset, SourceLayout, SourceSet};
 pub use synthesis::{LayeredSettings, LayeredSynth, LayeredTimings, LayeredViews};
 pub use taps::{catmull_rom, source_weights, Interpolation, Reprojection, Tap, FALLBACK_WEIGHT};
 pub use tiles::{layer_tile_flags, tile_counts, tile_margins, TILE};

@@ -26,6 +26,8 @@ const PIX: u32 = 4;
 struct Push {
     width: u32,
     height: u32,
+    src_width: u32,
+    src_height: u32,
     layer_count: u32,
     sources: u32,
     targets: u32,
@@ -166,8 +168,9 @@ impl GpuReprojector {
         early_termination: f32,
     ) -> Result<(Buffer, ReprojectTimings), GpuError> {
         let px = u64::from(r.width) * u64::from(r.height);
-        let images = r.sources.len() * r.layers as usize;
-        let layer_bytes = px * images as u64 * 16;
+        let src_px = u64::from(r.source_width) * u64::from(r.source_height);
+        let images = r.source_count * r.layers as usize;
+        let layer_bytes = src_px * images as u64 * 16;
         if layers.size() < layer_bytes {
             return Err(GpuError::Limit(format!(
                 "reprojection reads {layer_bytes} bytes of layers from a buffer of {}",
@@ -178,7 +181,7 @@ impl GpuReprojector {
         if layers.size() / 16 > max_texels {
             return Err(GpuError::Limit(format!(
                 "{} sources x {} layers of {}x{} are more texels than the device reads in one texel buffer ({max_texels}): use fewer layers or a smaller size",
-                r.sources.len(), r.layers, r.width, r.height
+                r.source_count, r.layers, r.source_width, r.source_height
             )));
         }
         let cubic = r.interpolation == Interpolation::CatmullRom;
@@ -200,8 +203,11 @@ impl GpuReprojector {
             "reproject weights",
             bytemuck::cast_slice(&r.weights),
         )?;
-        let (tile_push, tile_groups, flag_bytes) =
-            tile_job([r.width, r.height], images as u32, r.interpolation);
+        let (tile_push, tile_groups, flag_bytes) = tile_job(
+            [r.source_width, r.source_height],
+            images as u32,
+            r.interpolation,
+        );
         let flags = Buffer::new(
             &self.device,
             "layer tile flags",
@@ -217,8 +223,10 @@ impl GpuReprojector {
         let push = Push {
             width: r.width,
             height: r.height,
+            src_width: r.source_width,
+            src_height: r.source_height,
             layer_count: r.layers,
-            sources: r.sources.len() as u32,
+            sources: r.source_count as u32,
             targets: r.targets.len() as u32,
             early_termination,
             tiles_x: tile_push.tiles_x,

@@ -20,9 +20,10 @@ pub fn reproject_pixel(
     y: u32,
     early_termination: f32,
 ) -> [f32; 4] {
-    let (w, h, n) = (r.width, r.height, r.layers as usize);
+    // Source frames: the layers' size, and the range of the clamps and the frame test.
+    let (w, h, n) = (r.source_width, r.source_height, r.layers as usize);
     let px = (w * h) as usize;
-    let sources = r.sources.len();
+    let sources = r.source_count;
     let mut acc = [0.0f32; 4];
     for k in 0..n {
         let mut sum = [0.0f32; 4];
@@ -90,7 +91,8 @@ pub fn reproject_pixel(
     acc
 }
 
-/// Every target view of `r` from `layers` ([source][layer][y][x]): targets x height x width.
+/// Every target view of `r` from `layers` ([source][layer][y][x], each source_width x
+/// source_height): targets x height x width.
 pub fn reproject(r: &Reprojection, layers: &[[f32; 4]], early_termination: f32) -> Vec<[f32; 4]> {
     let (w, h) = (r.width as usize, r.height as usize);
     let mut out = vec![[0.0f32; 4]; r.targets.len() * w * h];

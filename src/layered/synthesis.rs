@@ -7,11 +7,12 @@ use serde::Serialize;
 
 use super::reproject_gpu::GpuReprojector;
 use super::reproject_ref::reproject;
+use super::sources::SourceSet;
 use super::taps::{Interpolation, Reprojection};
 use super::LayeredError;
 use crate::gpu::Device;
 use crate::render::{
-    LayerPlanes, LayerTermination, MarchSettings, Raycaster, Rig, TransferFunction, CORNERS,
+    LayerPlanes, LayerTermination, MarchSettings, Raycaster, Rig, TransferFunction,
 };
 
 /// How a light field is synthesised from layers. The defaults (8 layers from the 4 corners, ray
@@ -21,8 +22,8 @@ use crate::render::{
 pub struct LayeredSettings {
     /// Depth layers per source view.
     pub layers: u32,
-    /// The source views (grid indices) that are ray cast in layers.
-    pub sources: Vec<usize>,
+    /// The source views that are ray cast in layers.
+    pub sources: SourceSet,
     /// Early termination in the sources' layers.
     pub termination: LayerTermination,
     /// How the shifted layers are resampled.
@@ -33,7 +34,7 @@ impl Default for LayeredSettings {
     fn default() -> Self {
         LayeredSettings {
             layers: 8,
-            sources: CORNERS.to_vec(),
+            sources: SourceSet::default(),
             termination: LayerTermination::Ray,
             interpolation: Interpolation::CatmullRom,
         }
@@ -62,6 +63,8 @@ pub struct LayeredViews {
     /// [target][pixel], in the order of the targets asked for.
     pub views: Vec<Vec<[f32; 4]>>,
     pub planes: LayerPlanes,
+    /// The source frames' size (wider than the views' for the centre camera).
+    pub source_size: [u32; 2],
     pub timings: LayeredTimings,
 }
 
@@ -80,7 +83,7 @@ impl LayeredSynth {
     }
 
     /// The views `targets` of `rig`, from `settings.sources` ray cast in `settings.layers`
-    /// layers. A target that is a source is its own layers composited.
+    /// layers. A target that is a grid source is its own layers composited.
     pub fn synthesise(
         &mut self,
         raycaster: &mut Raycaster,
@@ -97,15 +100,26 @@ impl LayeredSynth {
         }
         let start = Instant::now();
         let mut t = LayeredTimings::default();
-        let (sources, layers, term) = (&settings.sources, settings.layers, settings.termination);
+        let (layers, term) = (settings.layers, settings.termination);
+        let layout = settings
+            .sources
+            .layout(rig, raycaster.volume_shape())
+            .map_err(LayeredError::Invalid)?;
+        let (src_rig, sources) = (&layout.rig, layout.views.as_slice());
         let (flat, planes) = match (raycaster.gpu(), &mut self.reprojector) {
             (Some(gpu), Some(reprojector)) => {
                 let (planes, g) =
-                    gpu.render_layers_on_device(rig, sources, march, tf, layers, term)?;
+                    gpu.render_layers_on_device(src_rig, sources, march, tf, layers, term)?;
                 t.render_ms = start.elapsed().as_secs_f64() * 1e3;
                 t.raycast_gpu_ms = g.classify_ms + g.raycast_ms;
-                let r = Reprojection::new(rig, &planes, sources, targets, settings.interpolation)
-                    .map_err(LayeredError::Invalid)?;
+                let r = Reprojection::from_layout(
+                    rig,
+                    &planes,
+                    &layout,
+                    targets,
+                    settings.interpolation,
+                )
+                .map_err(LayeredError::Invalid)?;
                 let input = gpu.output().ok_or_else(|| {
                     LayeredError::Invalid("the layered render left no output".into())
                 })?;
@@ -116,10 +130,16 @@ impl LayeredSynth {
             }
             _ => {
                 let (l, planes, _) =
-                    raycaster.render_layers(rig, sources, march, tf, layers, term)?;
+                    raycaster.render_layers(src_rig, sources, march, tf, layers, term)?;
                 t.render_ms = start.elapsed().as_secs_f64() * 1e3;
-                let r = Reprojection::new(rig, &planes, sources, targets, settings.interpolation)
-                    .map_err(LayeredError::Invalid)?;
+                let r = Reprojection::from_layout(
+                    rig,
+                    &planes,
+                    &layout,
+                    targets,
+                    settings.interpolation,
+                )
+                .map_err(LayeredError::Invalid)?;
                 (reproject(&r, &l, march.early_termination), planes)
             }
         };
@@ -129,6 +149,7 @@ impl LayeredSynth {
         Ok(LayeredViews {
             views: flat.chunks(px).map(<[[f32; 4]]>::to_vec).collect(),
             planes,
+            source_size: [src_rig.width, src_rig.height],
             timings: t,
         })
     }

@@ -10,6 +10,7 @@
 
 use bytemuck::{Pod, Zeroable};
 
+use super::sources::{rig_offset, SourceLayout};
 use crate::render::{LayerPlanes, Rig, GRID, VIEWS};
 
 /// Weight every source keeps besides its own, so that a target pixel that the main sources do
@@ -50,27 +51,23 @@ pub fn catmull_rom(t: f32) -> [f32; 4] {
     .map(|w| w as f32)
 }
 
-/// The taps and weights of reprojecting `sources`' layers into `targets`.
+/// The taps and weights of reprojecting the sources' layers into `targets`.
 #[derive(Debug, Clone)]
 pub struct Reprojection {
+    /// The target views' size.
     pub width: u32,
     pub height: u32,
+    /// The source views' size (wider than the targets' for the centre camera).
+    pub source_width: u32,
+    pub source_height: u32,
     pub interpolation: Interpolation,
     pub layers: u32,
-    pub sources: Vec<usize>,
+    pub source_count: usize,
     pub targets: Vec<usize>,
     /// [target][source][layer]
     pub taps: Vec<Tap>,
     /// [target][source]
     pub weights: Vec<f32>,
-}
-
-/// Camera `index`'s offset on the rig from its centre, mm along (right, up).
-fn rig_offset(rig: &Rig, index: usize) -> [f64; 2] {
-    let b = rig.basis();
-    let centre = -b.forward * rig.distance;
-    let d = rig.camera(index).origin - centre;
-    [f64::from(d.dot(b.right)), f64::from(d.dot(b.up))]
 }
 
 /// Splits a shift into an integer part and a fraction in [0, 1) as f32.
@@ -131,7 +128,8 @@ pub fn source_weights(sources: &[usize], target: usize) -> Vec<f32> {
 }
 
 impl Reprojection {
-    /// The taps of `sources`' layers (slabs `planes`) into `targets`, all views of `rig`.
+    /// The taps of grid views `sources`' layers (slabs `planes`) into `targets`, all views of
+    /// `rig`.
     pub fn new(
         rig: &Rig,
         planes: &LayerPlanes,
@@ -139,22 +137,32 @@ impl Reprojection {
         targets: &[usize],
         interpolation: Interpolation,
     ) -> Result<Self, String> {
-        if sources.is_empty() {
-            return Err("layered synthesis needs at least one source view".into());
-        }
-        if let Some(v) = sources.iter().chain(targets).find(|&&v| v >= VIEWS) {
+        let layout = SourceLayout::grid(rig, sources)?;
+        Self::from_layout(rig, planes, &layout, targets, interpolation)
+    }
+
+    /// The taps of the sources of `layout` (slabs `planes`) into `targets`, views of `rig`.
+    pub fn from_layout(
+        rig: &Rig,
+        planes: &LayerPlanes,
+        layout: &SourceLayout,
+        targets: &[usize],
+        interpolation: Interpolation,
+    ) -> Result<Self, String> {
+        if let Some(v) = targets.iter().find(|&&v| v >= VIEWS) {
             return Err(format!("view {v} is not a grid index 0..{VIEWS}"));
         }
         let [tx, ty] = rig.tan_half();
         let (w, h) = (f64::from(rig.width), f64::from(rig.height));
         let conv = rig.convergence.map_or(0.0, |f| 1.0 / f64::from(f));
-        let mut taps = Vec::with_capacity(targets.len() * sources.len() * planes.count as usize);
-        let mut weights = Vec::with_capacity(targets.len() * sources.len());
+        let n = layout.offsets_mm.len();
+        let mut taps = Vec::with_capacity(targets.len() * n * planes.count as usize);
+        let mut weights = Vec::with_capacity(targets.len() * n);
+        let [mx, my] = layout.margin;
         for &t in targets {
             let ot = rig_offset(rig, t);
-            weights.extend(source_weights(sources, t));
-            for &s in sources {
-                let os = rig_offset(rig, s);
+            weights.extend(layout.weights(t));
+            for os in &layout.offsets_mm {
                 for k in 0..planes.count {
                     let parallax = conv - planes.inverse_depth(k);
                     // Target pixel x shows what the source shows at x minus the shift.
@@ -163,7 +171,7 @@ impl Reprojection {
                     let (ox, fx) = split(-right);
                     let (oy, fy) = split(-down);
                     taps.push(Tap {
-                        offset: [ox, oy],
+                        offset: [ox + mx, oy + my],
                         frac: [fx, fy],
                     });
                 }
@@ -172,9 +180,11 @@ impl Reprojection {
         Ok(Reprojection {
             width: rig.width,
             height: rig.height,
+            source_width: layout.rig.width,
+            source_height: layout.rig.height,
             interpolation,
             layers: planes.count,
-            sources: sources.to_vec(),
+            source_count: n,
             targets: targets.to_vec(),
             taps,
             weights,
@@ -183,6 +193,6 @@ impl Reprojection {
 
     /// The tap of `source` (slot in `sources`) and `layer` in target slot `target`.
     pub fn tap(&self, target: usize, source: usize, layer: usize) -> Tap {
-        self.taps[(target * self.sources.len() + source) * self.layers as usize + layer]
+        self.taps[(target * self.source_count + source) * self.layers as usize + layer]
     }
 }

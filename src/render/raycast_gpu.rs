@@ -475,7 +475,7 @@ impl GpuRaycaster {
             .update(&self.volume, key)
     }
 
-    fn shape(&self) -> VolumeShape {
+    pub fn shape(&self) -> VolumeShape {
         VolumeShape {
             dims: self.volume.dims,
             spacing: self.volume.spacing,

@@ -155,6 +155,18 @@ impl Raycaster {
         }
     }
 
+    /// The volume's dimensions and spacing.
+    pub fn volume_shape(&self) -> VolumeShape {
+        match self {
+            Raycaster::Vulkan(gpu) => gpu.shape(),
+            Raycaster::Reference { volume, .. } => VolumeShape {
+                dims: volume.dims,
+                spacing: volume.spacing,
+                chunk_slices: volume.dims[2],
+            },
+        }
+    }
+
     pub fn backend(&self) -> Backend {
         match self {
             Raycaster::Vulkan(_) => Backend::Vulkan,

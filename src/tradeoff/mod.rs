@@ -15,7 +15,7 @@ use crate::bound::{bound_views, BoundSettings};
 use crate::dataset::camera_placement;
 use crate::eval::{bilinear_view, MetricSums, ViewMetrics};
 use crate::gpu::Device;
-use crate::layered::{LayeredSettings, LayeredSynth};
+use crate::layered::{LayeredSettings, LayeredSynth, SourceSet};
 use crate::net::{
     finish_views, prepare_corners, reference_forward, upsample_scale, upsample_source, GpuNet,
     Graph, Precision, Storage, Weights,
@@ -52,9 +52,10 @@ pub struct Sweep {
     pub steps_voxels: Vec<f32>,
     pub early_terminations: Vec<f32>,
     pub precisions: Vec<Precision>,
-    /// Depth layers of layered synthesis (from the 4 corners, the default termination); empty:
-    /// no layered points.
+    /// Depth layers of layered synthesis (the default termination); empty: no layered points.
     pub layers: Vec<u32>,
+    /// Source sets of layered synthesis, one point each with every layer count.
+    pub layer_sources: Vec<SourceSet>,
     /// Error bounds (each with its probes) applied to bilinear blending, each network at the
     /// first precision and layered synthesis at the first layer count, at the first size.
     pub bounds: Vec<BoundSettings>,
@@ -101,7 +102,7 @@ enum Method<'a> {
     Full,
     Bilinear,
     Network(&'a str, &'a Weights, Precision),
-    Layers(u32),
+    Layers(u32, &'a SourceSet),
 }
 
 /// Bilinear resampling of an RGBA image to `to` x `to` (align_corners), to score a smaller
@@ -148,7 +149,7 @@ type Configuration<'a> = (Method<'a>, u32, MarchSettings, Option<BoundSettings>)
 /// The sweep's configurations.
 fn configurations<'a>(
     base: &MarchSettings,
-    sweep: &Sweep,
+    sweep: &'a Sweep,
     networks: &'a [(String, Weights)],
 ) -> Vec<Configuration<'a>> {
     let size0 = sweep.sizes[0];
@@ -164,15 +165,19 @@ fn configurations<'a>(
                 out.push((Method::Network(name, w, p), size, base, None));
             }
         }
-        for &l in &sweep.layers {
-            out.push((Method::Layers(l), size, base, None));
+        for sources in &sweep.layer_sources {
+            for &l in &sweep.layers {
+                out.push((Method::Layers(l, sources), size, base, None));
+            }
         }
     }
     let mut synthesis = vec![Method::Bilinear];
     if let Some(&p) = sweep.precisions.first() {
         synthesis.extend(networks.iter().map(|(name, w)| Method::Network(name, w, p)));
     }
-    synthesis.extend(sweep.layers.first().map(|&l| Method::Layers(l)));
+    if let (Some(&l), Some(sources)) = (sweep.layers.first(), sweep.layer_sources.first()) {
+        synthesis.push(Method::Layers(l, sources));
+    }
     for b in &sweep.bounds {
         for m in &synthesis {
             out.push((*m, size0, base, Some(*b)));
@@ -343,9 +348,10 @@ pub fn run(
                 }];
                 raycaster.render_pixels(&rig, &one, march, &scene.tf)?;
             }
-            if let (Method::Layers(l), 0) = (method, pi) {
+            if let (Method::Layers(l, sources), 0) = (method, pi) {
                 let settings = LayeredSettings {
                     layers: *l,
+                    sources: (*sources).clone(),
                     ..Default::default()
                 };
                 let inner: Vec<usize> = inner_views().collect();
@@ -353,9 +359,10 @@ pub fn run(
             }
             let t = Instant::now();
             let views: Vec<Vec<[f32; 4]>> = match method {
-                Method::Layers(l) => {
+                Method::Layers(l, sources) => {
                     let settings = LayeredSettings {
                         layers: *l,
+                        sources: (*sources).clone(),
                         ..Default::default()
                     };
                     let inner: Vec<usize> = inner_views().collect();
@@ -450,7 +457,10 @@ pub fn run(
             Method::Full => ("ray cast 36".to_string(), None),
             Method::Bilinear => ("bilinear".to_string(), None),
             Method::Network(name, _, p) => (name.to_string(), Some(*p)),
-            Method::Layers(l) => (format!("layers {l}"), None),
+            Method::Layers(l, SourceSet::Grid(v)) if v.as_slice() == CORNERS => {
+                (format!("layers {l}"), None)
+            }
+            Method::Layers(l, sources) => (format!("layers {l} {sources}"), None),
         };
         let name = match bound {
             Some(b) => format!("{name} + {}", bound_label(b)),

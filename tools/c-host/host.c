@@ -112,6 +112,18 @@ int main(int argc, char **argv) {
         if (d > corner_diff) corner_diff = d;
     }
     printf("layered: corner differs by %.3e, mean alpha view 1 %.6f\n", corner_diff, mean_alpha(layered + 4 * pixels, pixels));
+    /* Sources: a repeated view is reported; from the centre camera view 1 is synthesised too. */
+    const uint32_t twice[2] = {0, 0};
+    if (lfsn_engine_set_layer_sources(engine, twice, 2) != LFSN_STATUS_INVALID_ARGUMENT) {
+        fprintf(stderr, "host: a repeated source view was not reported\n");
+        return 1;
+    }
+    if ((s = lfsn_engine_set_layer_sources(engine, NULL, 0)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_layer_sources (centre)", s);
+    if ((s = lfsn_engine_render(engine, layered, floats)) != LFSN_STATUS_OK) return fail("lfsn_engine_render (centre)", s);
+    printf("layered from the centre: mean alpha view 1 %.6f\n", mean_alpha(layered + 4 * pixels, pixels));
+    const uint32_t corners[4] = {0, 5, 30, 35};
+    if ((s = lfsn_engine_set_layer_sources(engine, corners, 4)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_layer_sources (corners)", s);
+    if ((s = lfsn_engine_render(engine, layered, floats)) != LFSN_STATUS_OK) return fail("lfsn_engine_render (layers)", s);
     /* The error bound on layered frames: a bad bound is reported; under a strict one every
      * synthesised view is probed and meets it at its probes, and the host learns what was ray
      * cast, view by view and tile by tile. */
