@@ -14,7 +14,7 @@
 
 layout(local_size_x = 64) in;
 
-layout(std430, set = 0, binding = 8) readonly buffer Tf { uvec4 tf[]; };
+layout(set = 0, binding = 8) uniform usamplerBuffer tf;
 layout(std430, set = 0, binding = 9) readonly buffer Params {
     uvec4 dims;     // xyz voxels, w = slices per chunk
     uvec4 grid;     // xyz grid points, w = voxels per grid step

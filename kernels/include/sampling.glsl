@@ -1,6 +1,6 @@
 // Trilinear volume samples and transfer-function lookups, shared by the ray caster and the
-// illumination pass. The including file declares `tf` (uvec4 entries: f16 RGBA of an entry and
-// of the next) before including this, after volume.glsl. Every float result is `precise` and
+// illumination pass. The including file declares `tf` (a usamplerBuffer of RGBA32UI entries: f16
+// RGBA of an entry and of the next) before including this, after volume.glsl. Every float result is `precise` and
 // computed in the order the Rust twins (src/render/sampling.rs) follow.
 
 // Trilinear sample (u16 units) at voxel position p, clamped to the edge voxels.
@@ -40,7 +40,7 @@ vec4 lookup(float s, float scale, uint last) {
     precise float x = s * scale;
     uint i = min(uint(x), last);
     precise float f = x - float(i);
-    uvec4 e = tf[i];
+    uvec4 e = texelFetch(tf, int(i));
     vec4 a = vec4(unpackHalf2x16(e.x), unpackHalf2x16(e.y));
     vec4 b = vec4(unpackHalf2x16(e.z), unpackHalf2x16(e.w));
     precise vec4 r = a + f * (b - a);

@@ -2,37 +2,39 @@
 //
 // Voxels are normalised u16 values (0..65535) stored as x-pairs: word (x, y, z) holds voxel x in
 // its low half and voxel min(x + 1, nx - 1) in its high half, so a trilinear sample reads 4 words
-// instead of 8 (on lavapipe every storage load is a per-lane scalar load: loads dominate).
+// instead of 8. The words are read as texels (R32_UINT texel buffers): on lavapipe a texel fetch
+// is one gather, a storage-buffer load a loop over the lanes.
 // A volume larger than one storage binding (maxStorageBufferRange) is split along z into up to 8
 // chunks; chunk k holds slices [k*CHUNK_SLICES, k*CHUNK_SLICES + CHUNK_SLICES] (one slice of
 // overlap), so the 2 z-slices a trilinear sample reads always lie in one chunk.
 
 layout(constant_id = 10) const uint VOLUME_CHUNKS = 1;
 
-layout(std430, set = 0, binding = 0) readonly buffer Volume0 { uint vol0[]; };
-layout(std430, set = 0, binding = 1) readonly buffer Volume1 { uint vol1[]; };
-layout(std430, set = 0, binding = 2) readonly buffer Volume2 { uint vol2[]; };
-layout(std430, set = 0, binding = 3) readonly buffer Volume3 { uint vol3[]; };
-layout(std430, set = 0, binding = 4) readonly buffer Volume4 { uint vol4[]; };
-layout(std430, set = 0, binding = 5) readonly buffer Volume5 { uint vol5[]; };
-layout(std430, set = 0, binding = 6) readonly buffer Volume6 { uint vol6[]; };
-layout(std430, set = 0, binding = 7) readonly buffer Volume7 { uint vol7[]; };
+layout(set = 0, binding = 0) uniform usamplerBuffer vol0;
+layout(set = 0, binding = 1) uniform usamplerBuffer vol1;
+layout(set = 0, binding = 2) uniform usamplerBuffer vol2;
+layout(set = 0, binding = 3) uniform usamplerBuffer vol3;
+layout(set = 0, binding = 4) uniform usamplerBuffer vol4;
+layout(set = 0, binding = 5) uniform usamplerBuffer vol5;
+layout(set = 0, binding = 6) uniform usamplerBuffer vol6;
+layout(set = 0, binding = 7) uniform usamplerBuffer vol7;
 
 const uint VOLUME_BINDINGS = 8u;
 
 uint volume_word(uint chunk, uint word) {
+    int i = int(word);
     if (VOLUME_CHUNKS == 1u) {
-        return vol0[word];
+        return texelFetch(vol0, i).x;
     }
     switch (chunk) {
-        case 0u: return vol0[word];
-        case 1u: return vol1[word];
-        case 2u: return vol2[word];
-        case 3u: return vol3[word];
-        case 4u: return vol4[word];
-        case 5u: return vol5[word];
-        case 6u: return vol6[word];
-        default: return vol7[word];
+        case 0u: return texelFetch(vol0, i).x;
+        case 1u: return texelFetch(vol1, i).x;
+        case 2u: return texelFetch(vol2, i).x;
+        case 3u: return texelFetch(vol3, i).x;
+        case 4u: return texelFetch(vol4, i).x;
+        case 5u: return texelFetch(vol5, i).x;
+        case 6u: return texelFetch(vol6, i).x;
+        default: return texelFetch(vol7, i).x;
     }
 }
 

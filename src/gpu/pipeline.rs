@@ -34,10 +34,21 @@ pub enum TexelFormat {
     R16F,
     Rgba32F,
     Rgba16F,
+    /// `usamplerBuffer`: raw words (volume voxel pairs).
+    R32Ui,
+    /// `usamplerBuffer`: 4 raw words (f16-packed transfer-function entries).
+    Rgba32Ui,
 }
 
 impl TexelFormat {
-    pub const ALL: [TexelFormat; 4] = [Self::R32F, Self::R16F, Self::Rgba32F, Self::Rgba16F];
+    pub const ALL: [TexelFormat; 6] = [
+        Self::R32F,
+        Self::R16F,
+        Self::Rgba32F,
+        Self::Rgba16F,
+        Self::R32Ui,
+        Self::Rgba32Ui,
+    ];
 
     pub(crate) fn vk(self) -> vk::Format {
         match self {
@@ -45,6 +56,8 @@ impl TexelFormat {
             Self::R16F => vk::Format::R16_SFLOAT,
             Self::Rgba32F => vk::Format::R32G32B32A32_SFLOAT,
             Self::Rgba16F => vk::Format::R16G16B16A16_SFLOAT,
+            Self::R32Ui => vk::Format::R32_UINT,
+            Self::Rgba32Ui => vk::Format::R32G32B32A32_UINT,
         }
     }
 
@@ -55,6 +68,8 @@ impl TexelFormat {
             Self::R16F => 2,
             Self::Rgba32F => 16,
             Self::Rgba16F => 8,
+            Self::R32Ui => 4,
+            Self::Rgba32Ui => 16,
         }
     }
 }

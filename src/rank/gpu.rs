@@ -71,7 +71,7 @@ impl GpuRanker {
                 &PipelineDesc {
                     kernel,
                     bindings,
-                    texels: vec![],
+                    texels: crate::volume::volume_texels(),
                     push_constant_bytes: 32,
                     spec: vec![(10, chunks)],
                 },

@@ -8,7 +8,7 @@ use super::staging::stage;
 use super::RenderError;
 use crate::gpu::{
     read_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue,
-    Timeline, TimestampPool,
+    TexelFormat, Timeline, TimestampPool,
 };
 use crate::kernels::Kernel;
 use crate::volume::{DeviceVolume, MAX_CHUNKS};
@@ -34,7 +34,11 @@ impl IlluminationPass {
             &PipelineDesc {
                 kernel: Kernel::Illumination,
                 bindings: MAX_CHUNKS as u32 + 3,
-                texels: vec![],
+                texels: {
+                    let mut t = crate::volume::volume_texels();
+                    t.push((MAX_CHUNKS as u32, TexelFormat::Rgba32Ui));
+                    t
+                },
                 push_constant_bytes: 0,
                 spec: vec![(10, SpecValue::U32(volume.layout.chunks as u32))],
             },

@@ -15,7 +15,7 @@ use super::tf::{pack_table, table_scale, TransferFunction, TABLE_LEN};
 use super::RenderError;
 use crate::gpu::{
     read_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue,
-    Timeline, TimestampPool,
+    TexelFormat, Timeline, TimestampPool,
 };
 use crate::kernels::Kernel;
 use crate::volume::{DeviceVolume, Volume, MAX_CHUNKS};
@@ -223,7 +223,11 @@ impl GpuRaycaster {
             let desc = PipelineDesc {
                 kernel,
                 bindings: MAX_CHUNKS as u32 + 9,
-                texels: vec![],
+                texels: {
+                    let mut t = crate::volume::volume_texels();
+                    t.push((MAX_CHUNKS as u32 + 1, TexelFormat::Rgba32Ui));
+                    t
+                },
                 push_constant_bytes: 4,
                 spec,
             };

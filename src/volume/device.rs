@@ -5,8 +5,8 @@ use std::sync::Arc;
 use super::macrocell::cell_counts;
 use super::{Volume, VolumeError};
 use crate::gpu::{
-    Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, Timeline,
-    TimestampPool,
+    Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, TexelFormat,
+    Timeline, TimestampPool,
 };
 use crate::kernels::Kernel;
 
@@ -126,7 +126,7 @@ impl DeviceVolume {
             &PipelineDesc {
                 kernel: Kernel::MacrocellBuild,
                 bindings: MAX_CHUNKS as u32 + 1,
-                texels: vec![],
+                texels: volume_texels(),
                 push_constant_bytes: MACROCELL_PUSH_BYTES,
                 spec: vec![(10, SpecValue::U32(layout.chunks as u32))],
             },
@@ -166,6 +166,13 @@ impl DeviceVolume {
 pub fn volume_bindings(chunks: &[Buffer]) -> Vec<&Buffer> {
     (0..MAX_CHUNKS)
         .map(|k| &chunks[k.min(chunks.len() - 1)])
+        .collect()
+}
+
+/// The volume bindings' texel format (include/volume.glsl reads the voxel pairs as texels).
+pub fn volume_texels() -> Vec<(u32, TexelFormat)> {
+    (0..MAX_CHUNKS as u32)
+        .map(|b| (b, TexelFormat::R32Ui))
         .collect()
 }
 

@@ -11,7 +11,9 @@ mod phantom;
 use std::path::{Path, PathBuf};
 
 pub(crate) use device::macrocell_push;
-pub use device::{volume_bindings, ChunkLayout, DeviceVolume, MACROCELL_PUSH_BYTES, MAX_CHUNKS};
+pub use device::{
+    volume_bindings, volume_texels, ChunkLayout, DeviceVolume, MACROCELL_PUSH_BYTES, MAX_CHUNKS,
+};
 pub use macrocell::{cell_counts, CellGrid, CELL_SIZE};
 pub use normalise::Window;
 pub use phantom::Phantom;
