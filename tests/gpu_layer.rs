@@ -61,7 +61,7 @@ fn timeline_orders_submissions_and_timestamps_advance() {
         &PipelineDesc {
             kernel: Kernel::MacrocellBuild,
             bindings: 9,
-            texels: vec![],
+            texels: lfsn::volume::volume_texels(),
             push_constant_bytes: lfsn::volume::MACROCELL_PUSH_BYTES,
             spec: vec![(10, SpecValue::U32(2))],
         },
