@@ -1,7 +1,7 @@
 // Trilinear volume samples and transfer-function lookups, shared by the ray caster and the
 // illumination pass. The including file declares `tf` (a usamplerBuffer of RGBA32UI entries: f16
-// RGBA of an entry and of the next) before including this, after volume.glsl. Every float result is `precise` and
-// computed in the order the Rust twins (src/render/sampling.rs) follow.
+// RGBA of an entry and of the next) before including this, after volume.glsl. Every float result
+// is `precise` and computed in the order the Rust twins (src/render/sampling.rs) follow.
 
 // Trilinear sample (u16 units) at voxel position p, clamped to the edge voxels.
 float trilinear(vec3 p, uvec3 dims, uint chunk_slices) {

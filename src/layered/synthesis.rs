@@ -106,20 +106,17 @@ impl LayeredSynth {
             .layout(rig, raycaster.volume_shape())
             .map_err(LayeredError::Invalid)?;
         let (src_rig, sources) = (&layout.rig, layout.views.as_slice());
+        let taps = |planes: &LayerPlanes| {
+            Reprojection::from_layout(rig, planes, &layout, targets, settings.interpolation)
+                .map_err(LayeredError::Invalid)
+        };
         let (flat, planes) = match (raycaster.gpu(), &mut self.reprojector) {
             (Some(gpu), Some(reprojector)) => {
                 let (planes, g) =
                     gpu.render_layers_on_device(src_rig, sources, march, tf, layers, term)?;
                 t.render_ms = start.elapsed().as_secs_f64() * 1e3;
                 t.raycast_gpu_ms = g.classify_ms + g.raycast_ms;
-                let r = Reprojection::from_layout(
-                    rig,
-                    &planes,
-                    &layout,
-                    targets,
-                    settings.interpolation,
-                )
-                .map_err(LayeredError::Invalid)?;
+                let r = taps(&planes)?;
                 let input = gpu.output().ok_or_else(|| {
                     LayeredError::Invalid("the layered render left no output".into())
                 })?;
@@ -132,14 +129,7 @@ impl LayeredSynth {
                 let (l, planes, _) =
                     raycaster.render_layers(src_rig, sources, march, tf, layers, term)?;
                 t.render_ms = start.elapsed().as_secs_f64() * 1e3;
-                let r = Reprojection::from_layout(
-                    rig,
-                    &planes,
-                    &layout,
-                    targets,
-                    settings.interpolation,
-                )
-                .map_err(LayeredError::Invalid)?;
+                let r = taps(&planes)?;
                 (reproject(&r, &l, march.early_termination), planes)
             }
         };

@@ -241,6 +241,7 @@ impl Raycaster {
         if let Some(p) = listed {
             check_pixels(rig, p)?;
         }
+        let shape = self.volume_shape();
         let start = Instant::now();
         let (pixels, planes, mut t) = match self {
             Raycaster::Vulkan(gpu) => {
@@ -278,11 +279,6 @@ impl Raycaster {
                 rig.validate().map_err(RenderError::Invalid)?;
                 march.validate().map_err(RenderError::Invalid)?;
                 let table = tf.table(march.step_voxels);
-                let shape = VolumeShape {
-                    dims: volume.dims,
-                    spacing: volume.spacing,
-                    chunk_slices: volume.dims[2],
-                };
                 let mut params = RaycastParams::new(shape, rig, views, march);
                 let c0 = Instant::now();
                 let empty = grid.classify(&table, table_scale(), march.iso.map(|_| params.iso[0]));
