@@ -97,6 +97,15 @@ fn render_writes_a_light_field() {
             "timings lack {key}: {t}"
         );
     }
+    // One chunk: 4 bytes per voxel (the voxel and its +x neighbour), no padding; per macro cell
+    // of 8^3 voxels its range (8 bytes) and empty flag (4), and the occupied box (24).
+    let m = &v["device_memory"];
+    let voxels = 32u64 * 32 * 32;
+    assert_eq!(m["voxels"], voxels);
+    assert_eq!(m["volume_bytes"], 4 * voxels, "{m}");
+    assert_eq!(m["macro_cell_bytes"], 4 * 4 * 4 * 12 + 24, "{m}");
+    let per_voxel = m["bytes_per_voxel"].as_f64().unwrap();
+    assert!((per_voxel - (4 * voxels + 792) as f64 / voxels as f64).abs() < 1e-12);
     for r in 0..6 {
         for c in 0..6 {
             let p = dir.join(format!("view_{r:02}_{c:02}.png"));

@@ -159,6 +159,8 @@ pub fn run(a: RenderArgs) -> Result<(), CliError> {
     };
     let (pixels, timings) = raycaster.render(&rig, &views, &march, &tf)?;
     let lf = LightField::from_views(rig.width, rig.height, &views, &pixels);
+    // Reference backend: the volume stays in host memory, shared with the caller.
+    let device_memory = raycaster.gpu().map(|g| g.volume_memory());
     let summary = serde_json::json!({
         "backend": raycaster.backend(),
         "scene": scene,
@@ -168,6 +170,7 @@ pub fn run(a: RenderArgs) -> Result<(), CliError> {
         "rig": rig,
         "march": march,
         "views": views,
+        "device_memory": device_memory,
         "timings": {
             "macrocell_build_ms": timings.macrocell_build_ms,
             "classify_ms": timings.classify_ms,

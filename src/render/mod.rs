@@ -19,7 +19,7 @@ pub use march::{
     ClipPlane, GlobalIllumination, Isosurface, MarchSettings, RaycastParams, Shading, ViewParams,
     VolumeShape, ISO_BISECTIONS, ITERATION_BUDGET, MAX_CLIP_PLANES,
 };
-pub use raycast_gpu::{GpuRaycaster, GpuTimings, RayPixel};
+pub use raycast_gpu::{GpuRaycaster, GpuTimings, RayPixel, VolumeMemory};
 pub use raycast_ref::{render_pixels, render_view, RefFrame};
 pub use raycaster::{Backend, Raycaster, RenderTimings};
 pub use rig::{inner_views, Basis, Camera, Rig, CORNERS, GRID, VIEWS};

@@ -5,6 +5,8 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
+use serde::Serialize;
+
 use super::illumination::{illum_table, IllumKey, IllumParams};
 use super::illumination_gpu::IlluminationPass;
 use super::layers::{LayerPlanes, LayerTermination, OccupiedBox};
@@ -74,6 +76,17 @@ const STAMPS: u32 = 4;
 /// Most workgroups one pixel-list dispatch may have along x (the guaranteed minimum of
 /// maxComputeWorkGroupCount).
 const MAX_LIST_GROUPS: usize = 65_535;
+
+/// Device memory held for a volume and its macro cells (the per-cell value ranges, empty flags
+/// and the occupied box), bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct VolumeMemory {
+    pub voxels: u64,
+    /// The voxel pairs, chunk overlaps included.
+    pub volume_bytes: u64,
+    pub macro_cell_bytes: u64,
+    pub bytes_per_voxel: f64,
+}
 
 /// One pixel of a pixel-list render: grid view (0..36) and position.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -267,6 +280,20 @@ impl GpuRaycaster {
     /// The device volume (dims, chunking, macro-cell build time).
     pub fn volume(&self) -> &DeviceVolume {
         &self.volume
+    }
+
+    /// What the device holds for the volume and its macro cells.
+    pub fn volume_memory(&self) -> VolumeMemory {
+        let v = &self.volume;
+        let voxels = (v.dims[0] * v.dims[1] * v.dims[2]) as u64;
+        let volume_bytes = v.chunks.iter().map(Buffer::size).sum();
+        let macro_cell_bytes = v.ranges.size() + self.empty.size() + self.occupied.size();
+        VolumeMemory {
+            voxels,
+            volume_bytes,
+            macro_cell_bytes,
+            bytes_per_voxel: (volume_bytes + macro_cell_bytes) as f64 / voxels as f64,
+        }
     }
 
     /// Most views one dispatch may render at this size without an output binding above the
