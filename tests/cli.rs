@@ -103,9 +103,10 @@ fn render_writes_a_light_field() {
     let voxels = 32u64 * 32 * 32;
     assert_eq!(m["voxels"], voxels);
     assert_eq!(m["volume_bytes"], 4 * voxels, "{m}");
-    assert_eq!(m["macro_cell_bytes"], 4 * 4 * 4 * 12 + 24, "{m}");
+    let cell_bytes = 4u64 * 4 * 4 * 12 + 24;
+    assert_eq!(m["macro_cell_bytes"], cell_bytes, "{m}");
     let per_voxel = m["bytes_per_voxel"].as_f64().unwrap();
-    assert!((per_voxel - (4 * voxels + 792) as f64 / voxels as f64).abs() < 1e-12);
+    assert!((per_voxel - (4 * voxels + cell_bytes) as f64 / voxels as f64).abs() < 1e-12);
     for r in 0..6 {
         for c in 0..6 {
             let p = dir.join(format!("view_{r:02}_{c:02}.png"));

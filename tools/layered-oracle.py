@@ -32,7 +32,7 @@ for goal in (42, 45):
         k = int(np.argmax(rest <= need)) + 1 if v.sum() > need else 0
         shares.append(k / len(v))
     print('oracle %d dB: replace %.2f%% of pixels (max view %.2f%%)' % (goal, 100 * np.mean(shares), 100 * max(shares)))
-# edge flags on the synthesised view: largest |difference| to a 4-neighbour, any channel
+# edge flags on the synthesised view: largest central difference, any of R, G, B
 A = syn[inner].astype(np.float64) * 255
 def grad(X):
     # central differences, as the bound's edge probes
@@ -40,15 +40,6 @@ def grad(X):
     gx = np.abs(P[:, 1:-1, 2:, :3] - P[:, 1:-1, :-2, :3]).max(-1)
     gy = np.abs(P[:, 2:, 1:-1, :3] - P[:, :-2, 1:-1, :3]).max(-1)
     return np.maximum(gx, gy)
-def grad_fwd(X):
-    g = np.zeros(X.shape[:3])
-    for ax in (1, 2):
-        d = np.abs(np.diff(X, axis=ax)).max(-1)
-        if ax == 1:
-            g[:, 1:, :] = np.maximum(g[:, 1:, :], d); g[:, :-1, :] = np.maximum(g[:, :-1, :], d)
-        else:
-            g[:, :, 1:] = np.maximum(g[:, :, 1:], d); g[:, :, :-1] = np.maximum(g[:, :, :-1], d)
-    return g
 g = grad(A)
 def dilate(f):
     P = np.pad(f, ((0, 0), (1, 1), (1, 1)))
