@@ -1,4 +1,4 @@
-//! What each effect costs (issue 3): the MNI volume at 256 x 256, the 4 corner views, ms per view
+//! What each effect costs: the MNI volume at 256 x 256, the 4 corner views, ms per view
 //! (GPU timestamps, median of LFSN_BENCH_RUNS runs, default 5) for plain DVR from a scene file,
 //! the bare ray caster with the same settings, and DVR with each effect alone and all together.
 //! Effects a scene leaves off are not compiled into the kernel it runs (specialization

@@ -1,4 +1,4 @@
-//! The networks on this device (issue 5): LFSN-Direct and LFSN-ORVI at 256 x 256 and
+//! The networks on this device: LFSN-Direct and LFSN-ORVI at 256 x 256 and
 //! 128 x 128, ms per synthesis (sum of the kernels' GPU timestamps, median and best of
 //! LFSN_BENCH_RUNS runs, default 3) for each precision, with the device's plan (Winograd on the
 //! wide layers), with both Winograd variants by work where the device's plan keeps to one

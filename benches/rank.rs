@@ -1,4 +1,4 @@
-//! Ranked-volume-image benchmark of issue 4: the 16 images of the MNI volume (axis z, 256 x 256),
+//! Ranked-volume-image benchmark: the 16 images of the MNI volume (axis z, 256 x 256),
 //! approximate rank pooling on Vulkan (GPU timestamps of the kernels, and wall time including
 //! read-back and resampling) against the CPU reference, and exact rank pooling (RankSVM) on the
 //! CPU; ORVI and ERVI; medians of LFSN_BENCH_RUNS runs (default 5). `cargo bench --bench rank`.

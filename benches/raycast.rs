@@ -1,6 +1,6 @@
-//! Ray-caster benchmark of issue 2: the MNI volume at 256 x 256, step 0.5 voxel, the sparse MRI
+//! Ray-caster benchmark, the peer's job (docs/paper.md): the MNI volume at 256 x 256, step 0.5 voxel, the sparse MRI
 //! transfer function; ms per view with and without empty-space skipping (and their ratio) and
-//! ms per 36-view light field, in one run, for the two framings of SPEC §8 (bounding-sphere
+//! ms per 36-view light field, in one run, for the peer's two framings (bounding-sphere
 //! framing ~690 voxels, and 345 voxels).
 //!
 //! `cargo bench --bench raycast` (set LFSN_BENCH_VOLUME to use another volume, LFSN_BENCH_RUNS

@@ -1,4 +1,4 @@
-//! The frame loop (issue 7): 100 camera poses around the phantom head, LFSN-Direct, frames per
+//! The frame loop: 100 camera poses around the phantom head, LFSN-Direct, frames per
 //! second pipelined (frame N+1's render submitted while frame N synthesises, ordered by
 //! timeline semaphores) and serial, in one run, and a Chrome/Perfetto trace of the pipelined
 //! run in target/timeline-trace.json. `cargo bench --bench timeline` (LFSN_BENCH_SIZE, default

@@ -1,4 +1,4 @@
-//! Training on this device (issue 6): GPU ms per training sample (forward, L1 loss, backward,
+//! Training on this device: GPU ms per training sample (forward, L1 loss, backward,
 //! and the optimiser step per minibatch) for LFSN-Direct and LFSN-ORVI at 32, 64 and 128,
 //! broken down by op kind with the convolutions' GFLOP/s, next to one forward synthesis.
 //! `cargo bench --bench train` (LFSN_BENCH_RUNS minibatches of 4, default 2; LFSN_BENCH_SIZES,

@@ -2,7 +2,7 @@
 // variants: f32=PREC:0 f32_up=PREC:0,UPSAMPLE:1 f16=PREC:1 f16_up=PREC:1,UPSAMPLE:1 f16a=PREC:2 f16a_up=PREC:2,UPSAMPLE:1
 //
 // Fused 3x3 convolution (stride 1, zero padding 1) + bias + ReLU of the LFSN networks, with
-// what SPEC §4 puts around it fused in:
+// what the paper puts around it fused in:
 //   UPSAMPLE=1  the input is the align_corners bilinear x2 upsampling of a half-size tensor,
 //               sampled while loading (the decoders' third conv);
 //   POOL        the output is also written 2x2-average-pooled (the encoders' second conv);

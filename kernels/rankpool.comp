@@ -1,7 +1,7 @@
 #version 460
 // variants: histogram=MODE_HISTOGRAM pool=MODE_POOL
 //
-// Ranked volume images (SPEC §3) on the device.
+// Ranked volume images (docs/paper.md) on the device.
 // histogram: one workgroup per slice along the chosen axis: its 256-bin value histogram
 //            (bin = u16 value >> 8, exact integer counts) and its Shannon entropy in f32 (log2:
 //            within the Vulkan precision of log2; the engine orders slices by the entropy it

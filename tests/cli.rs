@@ -1,4 +1,4 @@
-//! The `lfsn` command's contracts: `info --json`, `render` writing a light field as SPEC §7 says,
+//! The `lfsn` command's contracts: `info --json`, `render` writing a light field as the README says,
 //! `--json` printing exactly one object, and clear errors with a non-zero exit for bad input.
 
 use std::path::PathBuf;

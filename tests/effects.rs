@@ -1,5 +1,5 @@
 //! Isosurfaces and global illumination: the Vulkan kernels against their reference twins, the
-//! hard cases of issue 3, and the rule that the illumination volume is computed only when a
+//! hard cases, and the rule that the illumination volume is computed only when a
 //! frame asks for it and its inputs changed.
 
 mod common;

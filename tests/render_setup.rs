@@ -1,4 +1,4 @@
-//! The rig of SPEC §2 and the transfer functions: geometry, presets, files, opacity correction.
+//! The rig and the transfer functions: geometry, presets, files, opacity correction.
 
 use lfsn::render::{Rig, TransferFunction, CORNERS, GRID, PRESETS, TABLE_LEN};
 

@@ -1,8 +1,7 @@
 #!/usr/bin/env python3
-"""LFSN-Direct and LFSN-ORVI as ncnn graphs (SPEC 4: the same convolutions, pooling, align_corners
-upsampling and tiled residual adds as src/net/graph.rs), timed on ncnn's Vulkan backend: the
-reference point issue 5 states its goal against ("4x faster than ncnn-Vulkan"), measured on the
-machine at hand. Random weights (the time does not depend on them).
+"""LFSN-Direct and LFSN-ORVI as ncnn graphs (the same convolutions, pooling, align_corners
+upsampling and tiled residual adds as src/net/graph.rs), timed on ncnn's Vulkan backend: a reference point for the
+networks' speed, measured on the machine at hand. Random weights (the time does not depend on them).
 
     pip install ncnn numpy
     python3 tools/ncnn-reference.py [--size 256] [--model direct|orvi] [--runs 5]

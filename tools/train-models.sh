@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Produces, or continues, the trained models of issue 6: the data sets (1000 light fields at
+# Produces, or continues, the shipped trained models: the data sets (1000 light fields at
 # 64 x 64 per scene, seed 0) and every model's training, in rounds of a few epochs over all
 # models so each makes progress; every step resumes where an interrupted run stopped (`lfsn
 # dataset` keeps finished shards, `lfsn train --resume` its checkpoint). Run it again to go on.

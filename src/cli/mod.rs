@@ -66,7 +66,7 @@ enum Command {
     Render(render::RenderArgs),
     /// Compute ranked volume images (ORVI/ERVI; approximate or exact rank pooling).
     Rank(rank::RankArgs),
-    /// Generate a light-field data set from a scene (SPEC §5), resumably.
+    /// Generate a light-field data set from a scene (the paper's protocol), resumably.
     Dataset(dataset::DatasetArgs),
     /// SSIM, PSNR and MSE of synthesised views on a data set's test split, against bilinear
     /// blending of the corners.

@@ -1,4 +1,4 @@
-//! Light-field data sets following the paper's protocol (SPEC §5): per light field an
+//! Light-field data sets following the paper's protocol (docs/paper.md): per light field an
 //! inspection clipping plane (several light fields share one), a random placement of the rig
 //! around the volume, all 36 views ray cast, and the ranked volume images of the clipped
 //! volume. The first 80% of light fields train, the last 20% test.

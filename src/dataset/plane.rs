@@ -1,4 +1,4 @@
-//! Inspection clipping planes (SPEC §5: plausible inspection planes, several light fields to a
+//! Inspection clipping planes (the paper's plausible inspection planes, several light fields to a
 //! plane) and the check that a plane leaves something to inspect.
 
 use crate::render::TransferFunction;

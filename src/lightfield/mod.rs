@@ -1,4 +1,4 @@
-//! A light field on disk (SPEC §7): `view_RR_CC.png` (RGBA8), `mosaic.png` (the 6 x 6 grid, row 0
+//! A light field on disk: `view_RR_CC.png` (RGBA8), `mosaic.png` (the 6 x 6 grid, row 0
 //! at the top), `lightfield.json`, and optionally the raw views as a safetensors tensor `views`
 //! [36, H, W, 4]. Every file is written atomically.
 

@@ -1,6 +1,6 @@
-//! The graphs of SPEC §4 (LFSN-Direct, LFSN-ORVI, LFSN-ERVI) as a list of fused 3x3
+//! The paper's graphs (LFSN-Direct, LFSN-ORVI, LFSN-ERVI; docs/paper.md) as a list of fused 3x3
 //! convolutions over named tensors. Every convolution is conv3x3 (stride 1, zero padding 1) +
-//! bias + ReLU; around it the graph fuses what SPEC §4 puts next to it:
+//! bias + ReLU; around it the graph fuses what the paper puts next to it:
 //! - `Input::Upsampled`: the input is the bilinear x2 upsampling (align_corners) of a tensor of
 //!   half the size, sampled while loading (the decoders' third conv);
 //! - `pool`: the output is also written 2x2-average-pooled (the encoders' second conv);

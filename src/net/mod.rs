@@ -1,4 +1,4 @@
-//! The LFSN networks (SPEC §4): the graph, weights, the Vulkan executor with its fused f16/f32
+//! The LFSN networks: the graph, weights, the Vulkan executor with its fused f16/f32
 //! kernels, and the bit-exact Rust reference.
 
 mod activity;

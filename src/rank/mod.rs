@@ -1,4 +1,4 @@
-//! Ranked volume images (SPEC §3): K sub-volumes along an axis, each pooled into one image by
+//! Ranked volume images (docs/paper.md): K sub-volumes along an axis, each pooled into one image by
 //! approximate rank pooling (ORVI: slices in axis order; ERVI: in ascending slice entropy) or by
 //! the exact RankSVM of the paper's eq. 1-2, min-max scaled to [-1, 1] and resampled to the light
 //! field's size. `ranked_images` is the Rust reference path; [`GpuRanker`] the Vulkan one.

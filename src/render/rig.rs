@@ -1,4 +1,4 @@
-//! The light-field camera rig of SPEC §2: a planar 6 x 6 grid of pinhole cameras with parallel
+//! The light-field camera rig of the paper (docs/paper.md): a planar 6 x 6 grid of pinhole cameras with parallel
 //! optical axes, a fixed spacing, one up vector and field of view, and an optional convergence
 //! plane that shears each frustum towards a common point.
 

@@ -60,7 +60,7 @@ impl TransferFunction {
     /// A preset by name.
     pub fn preset(name: &str) -> Option<Self> {
         let points = match name {
-            // The sparse MRI function of the benchmark (SPEC §8): opacity 0 at 40/255 rising to
+            // The sparse MRI function of the peer benchmark (docs/paper.md): opacity 0 at 40/255 rising to
             // 0.05 at 255, grey 0.3 to white.
             "mri-sparse" => vec![
                 cp(0.0, 0.3, 0.3, 0.3, 0.0),

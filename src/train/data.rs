@@ -65,7 +65,7 @@ impl TrainingData {
 
     /// The normalisation (shift, scale) per RGBA channel from every view of the training
     /// split: the scale is the standard deviation; the shift is one standard deviation below
-    /// the smallest value, not the mean. The network's output is never negative (SPEC §4 ends
+    /// the smallest value, not the mean. The network's output is never negative (the network ends
     /// on a ReLU plus ReLU'd skips): with the mean as shift nothing darker than the mean could
     /// come out, and with the minimum the background's exact zeros sit on the ReLUs' edge,
     /// where the loss pushed output channels into staying 0 (31 of 128 over the demo's light

@@ -1,4 +1,4 @@
-//! Training the LFSN networks on the engine's kernels (SPEC §4): the step as a plan of ops
+//! Training the LFSN networks on the engine's kernels: the step as a plan of ops
 //! (forward with the ReLU outputs kept, L1 loss on the 32 synthesised views, backward of every
 //! op), run on Vulkan (`GpuTrainer`) with a bit-exact Rust twin (`reference`), Adamax on f32
 //! master weights, and the loop over a data set with checkpoints, evaluation and a curve.
