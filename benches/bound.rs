@@ -60,9 +60,11 @@ fn synthesise(
 }
 
 fn main() {
+    // The environment's device and tuning, never the validation layer (it would time itself).
+    let settings = lfsn::cli::settings();
     let device = lfsn::gpu::Device::new(
         lfsn::gpu::Instance::new(lfsn::gpu::Validation::Off).expect("Vulkan instance"),
-        &lfsn::gpu::DevicePreference::from_env(),
+        settings,
     )
     .expect("a Vulkan device");
     let floor: f64 = list("LFSN_BENCH_FLOOR", "40")[0];
@@ -75,7 +77,7 @@ fn main() {
     println!("| scene | size | camera | method | probes | synthesis ms | probes ms | ray casting ms | bounded / unbounded | ray cast 36 / bounded | views + tiles ray cast | worst dB | views < {floor} | views < {} | worst unbounded dB |", floor - 2.0);
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for scene_name in list::<String>("LFSN_BENCH_SCENES", "mni-head,mni-gi") {
-        let scene = Scene::open(&scene_name).expect("scene");
+        let scene = Scene::open(&scene_name, &common::data_dir()).expect("scene");
         let volume = Arc::new(scene.load_volume().expect("volume"));
         let mut rc = Raycaster::vulkan(&device, &volume).expect("ray caster");
         let mut layered = LayeredSynth::new(Some(&device)).expect("layered synthesis");

@@ -26,6 +26,12 @@ pub fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// Where the built-in MNI scenes find their volume (LFSN_DATA_DIR, else ../shared/data).
+#[allow(dead_code)]
+pub fn data_dir() -> std::path::PathBuf {
+    lfsn::cli::settings().data_dir.clone()
+}
+
 /// LFSN_BENCH_VOLUME, else the MNI volume; exits with the error when it cannot be read.
 pub fn volume() -> Volume {
     let path = std::env::var("LFSN_BENCH_VOLUME")

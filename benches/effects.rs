@@ -27,7 +27,7 @@ fn main() {
     let scene_path = dir.join("plain.toml");
     let abs = std::fs::canonicalize(path).expect("the MNI volume");
     std::fs::write(&scene_path, format!("[volume]\nsource = {:?}\n[transfer_function]\npreset = \"mri-brain\"\n[rig]\nsize = 256\n", abs.display().to_string())).unwrap();
-    let scene = Scene::open(scene_path.to_str().unwrap()).expect("scene");
+    let scene = Scene::open(scene_path.to_str().unwrap(), &common::data_dir()).expect("scene");
     let volume = Arc::new(scene.load_volume().expect("volume"));
     let bare_volume = Arc::new(common::volume());
     let device = lfsn::cli::open_device().expect("a Vulkan device");

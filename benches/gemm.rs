@@ -3,7 +3,7 @@
 //! channels, 4096 tiles), GFLOP/s for each per-lane blocking (columns x output channels; `f`/`v`
 //! U fetched by every lane, `s` shared by subgroup shuffles), best of LFSN_BENCH_REPEATS
 //! rounds over all blockings (default 4), next to the f32 multiply-add ceiling: which blocking
-//! the engine uses (`src/net/winograd_gpu.rs`). `cargo bench --bench gemm` (LFSN_BENCH_ONLY=NAME: only the
+//! the engine uses (`src/net/winograd_gpu.rs`). `cargo bench --features bench-kernels --bench gemm` (LFSN_BENCH_ONLY=NAME: only the
 //! blockings whose kernel name contains NAME).
 
 use lfsn::gpu::{
@@ -42,13 +42,20 @@ fn main() {
     let stamps = TimestampPool::new(&device, 2).unwrap();
     let mut commands = Commands::new(&device).unwrap();
     let mut timeline = Timeline::new(&device).unwrap();
-    // The push constants of kernels/winograd.comp: cin, cout, (size and upsampling unused
-    // here), Tp.
-    let mut push = Vec::new();
-    for x in [cin, cout, 256, 256, 256, 256, 1, columns] {
-        push.extend_from_slice(&x.to_le_bytes());
-    }
-    push.extend_from_slice(&[0u8; 8]);
+    // The Winograd kernels' push constants (sizes and upsampling unused by the GEMM).
+    let push = lfsn::net::ConvPush {
+        cin,
+        cout,
+        height: 256,
+        width: 256,
+        in_h: 256,
+        in_w: 256,
+        res_c: 1,
+        tiles_p: columns,
+        up_sy: 0.0,
+        up_sx: 0.0,
+    };
+    let push = bytemuck::bytes_of(&push);
     let mut rows = Vec::new();
     let mut blockings = Vec::new();
     // LFSN_BENCH_ONLY=NAME: only the blockings whose kernel name contains NAME.
@@ -92,9 +99,11 @@ fn main() {
                 kernel,
                 bindings: 3,
                 texels: vec![(0, v_format), (1, TexelFormat::Rgba32F)],
-                push_constant_bytes: 40,
                 // The workgroup width (kernels/winograd.comp GEMM stage): 64 lanes.
-                spec: vec![(8, SpecValue::U32(64))],
+                spec: vec![(
+                    lfsn::kernels::spec_id::WINOGRAD_GEMM_LANES,
+                    SpecValue::U32(64),
+                )],
             },
         )
         .unwrap();
@@ -111,7 +120,7 @@ fn main() {
                 .unwrap()
                 .reset_timestamps(&stamps)
                 .timestamp(&stamps, 0)
-                .dispatch(pipeline, &[&v, &u, &m], &push, *groups)
+                .dispatch(pipeline, &[&v, &u, &m], push, *groups)
                 .unwrap()
                 .timestamp(&stamps, 1);
             commands.submit_and_wait(&mut timeline).unwrap();

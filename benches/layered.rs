@@ -84,10 +84,6 @@ fn main() {
     let sizes: Vec<u32> = list("LFSN_BENCH_SIZES", "128,256");
     let layer_counts: Vec<u32> = list("LFSN_BENCH_LAYERS", "4,8,16,32");
     let scene_names: Vec<String> = list("LFSN_BENCH_SCENES", "mni-head,mni-gi");
-    std::env::set_var(
-        "LFSN_DATA_DIR",
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
-    );
     let terminations: Vec<LayerTermination> =
         list::<String>("LFSN_BENCH_TERMINATIONS", "per-layer,ray")
             .iter()
@@ -118,7 +114,7 @@ fn main() {
         .collect();
     let mut scenes = Vec::new();
     for name in &scene_names {
-        let scene = Scene::open(name).expect("scene");
+        let scene = Scene::open(name, &common::data_dir()).expect("scene");
         let volume = Arc::new(scene.load_volume().expect("volume"));
         let mut rc = Raycaster::vulkan(&device, &volume).unwrap();
         let mut synth = LayeredSynth::new(Some(&device)).unwrap();

@@ -46,14 +46,10 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(128);
-    std::env::set_var(
-        "LFSN_DATA_DIR",
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
-    );
     let device = lfsn::cli::open_device().expect("a Vulkan device");
     let mut scenes = Vec::new();
     for name in ["mni-head", "mni-gi"] {
-        let scene = Scene::open(name).expect("scene");
+        let scene = Scene::open(name, &common::data_dir()).expect("scene");
         let volume = Arc::new(scene.load_volume().expect("volume"));
         let mut rc = Raycaster::vulkan(&device, &volume).unwrap();
         let mut rig = scene.rig_for(volume.extent_mm());

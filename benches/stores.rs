@@ -2,7 +2,7 @@
 //! vec4 stores against the same bytes as 18 u64vec4 stores, each to its own plane as the
 //! Winograd input transform stores V, with planes a power of two apart and 1 KB off it. Best of
 //! LFSN_BENCH_RUNS dispatches (default 5), in one run: why the Winograd kernels store 8 floats
-//! a lane as a u64vec4. `cargo bench --bench stores`.
+//! a lane as a u64vec4. `cargo bench --features bench-kernels --bench stores`.
 
 // Only its run count is used here.
 #[allow(dead_code)]
@@ -40,7 +40,6 @@ fn main() {
                 kernel,
                 bindings: 1,
                 texels: vec![],
-                push_constant_bytes: 4,
                 spec: vec![],
             },
         )

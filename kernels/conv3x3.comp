@@ -1,5 +1,10 @@
 #version 460
-// variants: f32=PREC:0 f32_up=PREC:0,UPSAMPLE:1 f16=PREC:1 f16_up=PREC:1,UPSAMPLE:1 f16a=PREC:2 f16a_up=PREC:2,UPSAMPLE:1
+// variants: f32=PREC:0
+// variants: f32_up=PREC:0,UPSAMPLE:1
+// variants: f16=PREC:1
+// variants: f16_up=PREC:1,UPSAMPLE:1
+// variants: f16a=PREC:2
+// variants: f16a_up=PREC:2,UPSAMPLE:1
 //
 // Fused 3x3 convolution (stride 1, zero padding 1) + bias + ReLU of the LFSN networks, with
 // what the paper puts around it fused in:
@@ -56,12 +61,13 @@
 // A workgroup is a tile of TILE_W x (local size / TILE_W) blocks, its invocations numbered
 // along x only: lavapipe fills a subgroup's lanes along gl_LocalInvocationID.x, so a workgroup
 // narrower than the subgroup in x would leave lanes empty.
-layout(local_size_x_id = 0, local_size_y = 1, local_size_z = 1) in;
-layout(constant_id = 8) const uint TILE_W = 8u;
-layout(constant_id = 3) const bool POOL = false;
-layout(constant_id = 4) const bool RESIDUAL = false;
-layout(constant_id = 5) const bool WRITE_OUT = true;
-layout(constant_id = 7) const bool RELU = true;
+#include "spec_ids.glsl"
+layout(local_size_x_id = SPEC_LOCAL_X, local_size_y = 1, local_size_z = 1) in;
+layout(constant_id = SPEC_CONV_TILE_W) const uint TILE_W = 8u;
+layout(constant_id = SPEC_CONV_POOL) const bool POOL = false;
+layout(constant_id = SPEC_CONV_RESIDUAL) const bool RESIDUAL = false;
+layout(constant_id = SPEC_CONV_WRITE_OUT) const bool WRITE_OUT = true;
+layout(constant_id = SPEC_CONV_RELU) const bool RELU = true;
 
 // The input and the weights are read as texels (R32F/RGBA32F, or R16F/RGBA16F with f16
 // storage, which the fetch widens exactly): on lavapipe a texel fetch is one vector gather, a

@@ -1,5 +1,6 @@
 #version 460
-// variants: build=MODE_BUILD classify=MODE_CLASSIFY
+// variants: build=MODE_BUILD
+// variants: classify=MODE_CLASSIFY
 //
 // Macro-cell grid for empty-space skipping (after Open VKL): cells of 16^3 voxels.
 // build:    per cell, the min and max voxel value over the cell plus a one-voxel border on every

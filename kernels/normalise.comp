@@ -1,5 +1,6 @@
 #version 460
-// variants: f32=PREC:0 f16=PREC:1
+// variants: f32=PREC:0
+// variants: f16=PREC:1
 //
 // The network's corner input on the device: the 4 ray-cast corner views (premultiplied RGBA,
 // views x height x width vec4) into the [16, H, W] tensor, channel 4v + c = (x - mean[c]) *

@@ -1,5 +1,6 @@
 #version 460
-// variants: adamax=OP:1 layout=OP:2
+// variants: adamax=OP:1
+// variants: layout=OP:2
 //
 // The optimiser's steps on the f32 master weights (src/train):
 //   adamax  per parameter (PyTorch's Adamax): m = b1 * m + (1 - b1) * g;

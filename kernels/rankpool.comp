@@ -1,5 +1,6 @@
 #version 460
-// variants: histogram=MODE_HISTOGRAM pool=MODE_POOL
+// variants: histogram=MODE_HISTOGRAM
+// variants: pool=MODE_POOL
 //
 // Ranked volume images (docs/paper.md) on the device.
 // histogram: one workgroup per slice along the chosen axis: its 256-bin value histogram

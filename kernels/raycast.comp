@@ -1,5 +1,6 @@
 #version 460
-// variants: skip=SKIP:1 noskip=SKIP:0
+// variants: skip=SKIP:1
+// variants: noskip=SKIP:0
 //
 // Front-to-back ray caster for the views of a light-field rig, with empty-space skipping over the
 // macro-cell grid (SKIP=1) or plain marching (SKIP=0).
@@ -43,15 +44,16 @@
 
 #include "volume.glsl"
 
-layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z = 1) in;
+#include "spec_ids.glsl"
+layout(local_size_x_id = SPEC_LOCAL_X, local_size_y_id = SPEC_LOCAL_Y, local_size_z = 1) in;
 
 const uint CELL = 8u;
-layout(constant_id = 12) const uint CLIP_PLANES = 0u; // 0..4
-layout(constant_id = 13) const bool SHADING = false;   // Blinn-Phong from central differences
-layout(constant_id = 14) const bool ISO = false;       // isosurface by bisection
-layout(constant_id = 15) const bool GI = false;        // shadows and ambient occlusion
-layout(constant_id = 16) const bool LAYERED = false;   // one output image per depth slab
-layout(constant_id = 17) const bool PIXEL_LIST = false; // rays of listed pixels, not whole views
+layout(constant_id = SPEC_RAYCAST_CLIP_PLANES) const uint CLIP_PLANES = 0u; // 0..4
+layout(constant_id = SPEC_RAYCAST_SHADING) const bool SHADING = false;   // Blinn-Phong from central differences
+layout(constant_id = SPEC_RAYCAST_ISO) const bool ISO = false;       // isosurface by bisection
+layout(constant_id = SPEC_RAYCAST_GI) const bool GI = false;        // shadows and ambient occlusion
+layout(constant_id = SPEC_RAYCAST_LAYERED) const bool LAYERED = false;   // one output image per depth slab
+layout(constant_id = SPEC_RAYCAST_PIXEL_LIST) const bool PIXEL_LIST = false; // rays of listed pixels, not whole views
 const uint NO_PREV = 0xffffffffu;
 const uint DONE = 0xffffffffu;
 const float BIG = 3.0e38;

@@ -15,9 +15,10 @@
 // the arithmetic is ours; the one operation Vulkan does not fix exactly is the division by the
 // weight sum.
 
-layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z = 1) in;
+#include "spec_ids.glsl"
+layout(local_size_x_id = SPEC_LOCAL_X, local_size_y_id = SPEC_LOCAL_Y, local_size_z = 1) in;
 // Catmull-Rom (4 x 4 texels, weights from the host) instead of bilinear resampling.
-layout(constant_id = 2) const bool CUBIC = false;
+layout(constant_id = SPEC_REPROJECT_CUBIC) const bool CUBIC = false;
 
 const int TILE = 8;
 

@@ -1,5 +1,7 @@
 #version 460
-// variants: f32=WIDE:0 u64=WIDE:1
+// Only benches/stores.rs uses it (cargo feature bench-kernels):
+// bench-variants: f32=WIDE:0
+// bench-variants: u64=WIDE:1
 //
 // The cost of a lane's stores by width (benches/stores.rs): 36 stores of 16 bytes a lane as
 // vec4 (WIDE=0), or the same bytes as 18 stores of u64vec4 (WIDE=1), each store to its own

@@ -1,5 +1,11 @@
 #version 460
-// variants: upsample=OP:1 upsample_back=OP:2 residual_add=OP:3 relu_back=OP:4 tile_sum=OP:5 add=OP:6 l1_loss=OP:7
+// variants: upsample=OP:1
+// variants: upsample_back=OP:2
+// variants: residual_add=OP:3
+// variants: relu_back=OP:4
+// variants: tile_sum=OP:5
+// variants: add=OP:6
+// variants: l1_loss=OP:7
 //
 // The element-wise steps of training (src/train): the forward steps the inference kernel fuses
 // but training needs on their own (the upsampled input a weight gradient reads; the ReLU

@@ -1,5 +1,9 @@
 #version 460
-// variants: partial=OP:1 partial_narrow=OP:1,NARROW:1 reduce=OP:2 bias=OP:3 by_channel=OP:4
+// variants: partial=OP:1
+// variants: partial_narrow=OP:1,NARROW:1
+// variants: reduce=OP:2
+// variants: bias=OP:3
+// variants: by_channel=OP:4
 //
 // Weight and bias gradients of a 3x3 convolution (stride 1, zero padding 1), f32:
 //   dW[o][ci][ky][kx] = sum over pixels p of da[o][p] * x[ci][p + (ky - 1, kx - 1)]

@@ -1,5 +1,34 @@
 #version 460
-// variants: in=STAGE:0 in_up=STAGE:0,UPSAMPLE:1 in_c1=STAGE:0,LANE_CHANNELS:1 in_up_c1=STAGE:0,UPSAMPLE:1,LANE_CHANNELS:1 gemm_t4c8=STAGE:1,COLS:4,CO:8 gemm_t4c8f=STAGE:1,COLS:4,CO:8,UFETCH:1 gemm_t2c16f=STAGE:1,COLS:2,CO:16,UFETCH:1 gemm_t4c4f=STAGE:1,COLS:4,CO:4,UFETCH:1 gemm_t4c8v=STAGE:1,COLS:4,CO:8,UFETCH:1,VEC4:1 gemm_t4c16v=STAGE:1,COLS:4,CO:16,UFETCH:1,VEC4:1 gemm_t8c8v=STAGE:1,COLS:8,CO:8,UFETCH:1,VEC4:1 gemm_t8c8s=STAGE:1,COLS:8,CO:8,SHUF:1,VEC4:1 gemm_t4c16s=STAGE:1,COLS:4,CO:16,SHUF:1,VEC4:1 gemm_t4c32s=STAGE:1,COLS:4,CO:32,SHUF:1,VEC4:1 gemm_t8c16s=STAGE:1,COLS:8,CO:16,SHUF:1,VEC4:1 gemm_t4c8s=STAGE:1,COLS:4,CO:8,SHUF:1,VEC4:1 gemm_t8c4v=STAGE:1,COLS:8,CO:4,UFETCH:1,VEC4:1 gemm_t16c4v=STAGE:1,COLS:16,CO:4,UFETCH:1,VEC4:1 gemm_t16c8v=STAGE:1,COLS:16,CO:8,UFETCH:1,VEC4:1 gemm_t4c16k=STAGE:1,COLS:4,CO:16,SHUF:1,VEC4:1,KINNER:1 gemm_t4c32k=STAGE:1,COLS:4,CO:32,SHUF:1,VEC4:1,KINNER:1 gemm_t8c16k=STAGE:1,COLS:8,CO:16,SHUF:1,VEC4:1,KINNER:1 gemm_t8c8k=STAGE:1,COLS:8,CO:8,SHUF:1,VEC4:1,KINNER:1 gemm_t4c8k=STAGE:1,COLS:4,CO:8,SHUF:1,VEC4:1,KINNER:1 gemm_t8c4k=STAGE:1,COLS:8,CO:4,SHUF:1,VEC4:1,KINNER:1 gemm_t16c4k=STAGE:1,COLS:16,CO:4,SHUF:1,VEC4:1,KINNER:1 gemm_t16c8k=STAGE:1,COLS:16,CO:8,SHUF:1,VEC4:1,KINNER:1 out_f32=STAGE:2,PREC:0 out_f16=STAGE:2,PREC:1
+// variants: in=STAGE:0
+// variants: in_up=STAGE:0,UPSAMPLE:1
+// variants: in_c1=STAGE:0,LANE_CHANNELS:1
+// variants: in_up_c1=STAGE:0,UPSAMPLE:1,LANE_CHANNELS:1
+// variants: gemm_t4c16k=STAGE:1,COLS:4,CO:16,SHUF:1,VEC4:1,KINNER:1
+// variants: out_f32=STAGE:2,PREC:0
+// variants: out_f16=STAGE:2,PREC:1
+// Blockings only benches/gemm.rs compares (cargo feature bench-kernels):
+// bench-variants: gemm_t4c8=STAGE:1,COLS:4,CO:8
+// bench-variants: gemm_t4c8f=STAGE:1,COLS:4,CO:8,UFETCH:1
+// bench-variants: gemm_t2c16f=STAGE:1,COLS:2,CO:16,UFETCH:1
+// bench-variants: gemm_t4c4f=STAGE:1,COLS:4,CO:4,UFETCH:1
+// bench-variants: gemm_t4c8v=STAGE:1,COLS:4,CO:8,UFETCH:1,VEC4:1
+// bench-variants: gemm_t4c16v=STAGE:1,COLS:4,CO:16,UFETCH:1,VEC4:1
+// bench-variants: gemm_t8c8v=STAGE:1,COLS:8,CO:8,UFETCH:1,VEC4:1
+// bench-variants: gemm_t8c8s=STAGE:1,COLS:8,CO:8,SHUF:1,VEC4:1
+// bench-variants: gemm_t4c16s=STAGE:1,COLS:4,CO:16,SHUF:1,VEC4:1
+// bench-variants: gemm_t4c32s=STAGE:1,COLS:4,CO:32,SHUF:1,VEC4:1
+// bench-variants: gemm_t8c16s=STAGE:1,COLS:8,CO:16,SHUF:1,VEC4:1
+// bench-variants: gemm_t4c8s=STAGE:1,COLS:4,CO:8,SHUF:1,VEC4:1
+// bench-variants: gemm_t8c4v=STAGE:1,COLS:8,CO:4,UFETCH:1,VEC4:1
+// bench-variants: gemm_t16c4v=STAGE:1,COLS:16,CO:4,UFETCH:1,VEC4:1
+// bench-variants: gemm_t16c8v=STAGE:1,COLS:16,CO:8,UFETCH:1,VEC4:1
+// bench-variants: gemm_t4c32k=STAGE:1,COLS:4,CO:32,SHUF:1,VEC4:1,KINNER:1
+// bench-variants: gemm_t8c16k=STAGE:1,COLS:8,CO:16,SHUF:1,VEC4:1,KINNER:1
+// bench-variants: gemm_t8c8k=STAGE:1,COLS:8,CO:8,SHUF:1,VEC4:1,KINNER:1
+// bench-variants: gemm_t4c8k=STAGE:1,COLS:4,CO:8,SHUF:1,VEC4:1,KINNER:1
+// bench-variants: gemm_t8c4k=STAGE:1,COLS:8,CO:4,SHUF:1,VEC4:1,KINNER:1
+// bench-variants: gemm_t16c4k=STAGE:1,COLS:16,CO:4,SHUF:1,VEC4:1,KINNER:1
+// bench-variants: gemm_t16c8k=STAGE:1,COLS:16,CO:8,SHUF:1,VEC4:1,KINNER:1
 //
 // Winograd F(4x4, 3x3) for the wide layers of the LFSN networks (src/net/winograd.rs chooses
 // them): the same fused conv3x3 + bias + ReLU (+ pooling, residual, upsampled input) as
@@ -54,9 +83,11 @@
 #define STORE4(v) f16vec4(clamp((v), -65504.0, 65504.0))
 #endif
 
+#include "spec_ids.glsl"
+
 #if STAGE == 1
 // The GEMM's workgroup width: 64, or 16 for small layers (src/net/winograd.rs gemm_lanes).
-layout(local_size_x_id = 8, local_size_y = 1, local_size_z = 1) in;
+layout(local_size_x_id = SPEC_WINOGRAD_GEMM_LANES, local_size_y = 1, local_size_z = 1) in;
 #elif STAGE == 0
 // 8 quads x 8 input channels, LANE_CHANNELS of them a lane.
 layout(local_size_x = 64 / LANE_CHANNELS, local_size_y = 1, local_size_z = 1) in;
@@ -285,16 +316,13 @@ void main() {
 // channel-major order keeps all COLS x CO accumulators live at every step (64 spill out of 16
 // AVX2 registers: a load and a store per multiply-add), this one keeps one accumulator's 4
 // lanes in registers for 8 steps and reads the weights and V from the stack as operands.
-// benches/gemm.rs compares the blockings; the engine runs gemm_t4c16k (per input channel one V
-// fetch and 16 shuffled weights for 64 multiply-adds: 43.7-45.8 GFLOP/s on an AVX2 lavapipe
-// with V unblocked, 49.4-52.3 blocked (v_index), against 35.1-35.2 for gemm_t4c16s, the same
-// blocking channel-major; with V unblocked 46.8-47.7 for gemm_t8c8k,
-// within noise of it over the network and with twice the column padding on small layers;
-// 27.1-29.0 for gemm_t8c8v with U fetched, 21.4-23.2 for gemm_t4c16v), in workgroups of 64
-// lanes down to 8 so that a small layer's tiles fill them; it needs subgroups of at least 8
-// lanes (lanes 8 and up fetch what nobody reads). Reading U from a uniform block does not
-// help: lavapipe 22.3 loads it with one scalar load and a broadcast only at compile-time
-// offsets, and the fully unrolled input-channel loop that needs spills (14 GFLOP/s).
+// benches/gemm.rs compares the blockings (docs/perf/2026-12-16-network-tuning.md has the
+// numbers); the engine runs gemm_t4c16k: per input channel one V fetch and 16 shuffled weights
+// for 64 multiply-adds, the fastest on lavapipe, in workgroups of 64 lanes down to 8 so that a
+// small layer's tiles fill them; it needs subgroups of at least 8 lanes (lanes 8 and up fetch
+// what nobody reads). Reading U from a uniform block does not help: lavapipe 22.3 loads it
+// with one scalar load and a broadcast only at compile-time offsets, and the fully unrolled
+// input-channel loop needs spills.
 // VEC4 (COLS a multiple of 4): a lane's columns are adjacent, so one fetch through an RGBA32F
 // view of V brings 4 and one vec4 store per output channel writes 4 of M (a store is a loop over
 // the lanes on lavapipe, a fetch one gather): with COLS = 4 1 V fetch per input channel instead
@@ -404,10 +432,10 @@ void main() {
 #endif
 
 #if STAGE == 2
-layout(constant_id = 0) const bool POOL = false;
-layout(constant_id = 1) const bool RESIDUAL = false;
-layout(constant_id = 2) const bool WRITE_OUT = true;
-layout(constant_id = 3) const bool RELU = true;
+layout(constant_id = SPEC_WINOGRAD_POOL) const bool POOL = false;
+layout(constant_id = SPEC_WINOGRAD_RESIDUAL) const bool RESIDUAL = false;
+layout(constant_id = SPEC_WINOGRAD_WRITE_OUT) const bool WRITE_OUT = true;
+layout(constant_id = SPEC_WINOGRAD_RELU) const bool RELU = true;
 
 // An invocation does 4 adjacent tiles: M fetched through an RGBA32F view (4 tiles a texel), the
 // outputs stored a row of the 4 tiles at a time, the pooled outputs a pooled row of the 4 tiles

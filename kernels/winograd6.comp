@@ -1,5 +1,10 @@
 #version 460
-// variants: in=STAGE:0 in_up=STAGE:0,UPSAMPLE:1 in_c1=STAGE:0,LANE_CHANNELS:1 in_up_c1=STAGE:0,UPSAMPLE:1,LANE_CHANNELS:1 out_f32=STAGE:2,PREC:0 out_f16=STAGE:2,PREC:1
+// variants: in=STAGE:0
+// variants: in_up=STAGE:0,UPSAMPLE:1
+// variants: in_c1=STAGE:0,LANE_CHANNELS:1
+// variants: in_up_c1=STAGE:0,UPSAMPLE:1,LANE_CHANNELS:1
+// variants: out_f32=STAGE:2,PREC:0
+// variants: out_f16=STAGE:2,PREC:1
 //
 // Winograd F(6x6, 3x3)'s transforms (src/net/winograd.rs chooses the layers): the input
 // transform V = B^T d B of 8 x 8 windows and the output transform y = A^T M A + bias with the
@@ -237,10 +242,11 @@ void main() {
 #endif
 
 #if STAGE == 2
-layout(constant_id = 0) const bool POOL = false;
-layout(constant_id = 1) const bool RESIDUAL = false;
-layout(constant_id = 2) const bool WRITE_OUT = true;
-layout(constant_id = 3) const bool RELU = true;
+#include "spec_ids.glsl"
+layout(constant_id = SPEC_WINOGRAD_POOL) const bool POOL = false;
+layout(constant_id = SPEC_WINOGRAD_RESIDUAL) const bool RESIDUAL = false;
+layout(constant_id = SPEC_WINOGRAD_WRITE_OUT) const bool WRITE_OUT = true;
+layout(constant_id = SPEC_WINOGRAD_RELU) const bool RELU = true;
 
 // M fetched through an RGBA32F view (4 tiles a texel), the outputs stored a 4-vector of pixels
 // at a time (a pair's row is 3 of them), the pooled outputs a pair of pixels at a time (a pair's

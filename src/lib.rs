@@ -3,7 +3,7 @@
 //! Stages (one module each): [`gpu`] (the Vulkan layer), [`kernels`] (compiled SPIR-V),
 //! [`volume`] (loading, phantoms, macro cells), [`render`] (rig, transfer function, ray caster and
 //! its reference), [`rank`] (ranked volume images), [`net`] (the LFSN networks), [`scene`] (scene files), [`dataset`] (light-field data sets), [`eval`] (metrics),
-//! [`engine`] (the API for embedding hosts) and [`ffi`] (its C ABI), [`lightfield`] (output files), [`cli`] (the `lfsn` command).
+//! [`engine`] (the API for embedding hosts) and [`ffi`] (its C ABI), [`lightfield`] (output files), [`settings`] (what the environment may set), [`cli`] (the `lfsn` command).
 
 pub mod bound;
 pub mod cli;
@@ -23,6 +23,7 @@ pub mod rank;
 pub mod render;
 pub mod rng;
 pub mod scene;
+pub mod settings;
 pub mod timeline;
 pub mod tradeoff;
 pub mod train;

@@ -24,7 +24,6 @@ fn pipeline_cache_on_disk() {
                     kernel: Kernel::MacrocellClassify,
                     bindings: 4,
                     texels: vec![],
-                    push_constant_bytes: lfsn::volume::MACROCELL_PUSH_BYTES,
                     spec: vec![],
                 },
             )

@@ -8,7 +8,8 @@
 // chunks; chunk k holds slices [k*CHUNK_SLICES, k*CHUNK_SLICES + CHUNK_SLICES] (one slice of
 // overlap), so the 2 z-slices a trilinear sample reads always lie in one chunk.
 
-layout(constant_id = 10) const uint VOLUME_CHUNKS = 1;
+#include "spec_ids.glsl"
+layout(constant_id = SPEC_VOLUME_CHUNKS) const uint VOLUME_CHUNKS = 1;
 
 layout(set = 0, binding = 0) uniform usamplerBuffer vol0;
 layout(set = 0, binding = 1) uniform usamplerBuffer vol1;

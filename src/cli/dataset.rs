@@ -64,6 +64,7 @@ pub fn run(a: DatasetArgs) -> Result<(), CliError> {
     let mut progress = |done: usize, _total: usize| bar.set_position(done as u64);
     let manifest = generate(
         &a.scene,
+        &super::settings().data_dir,
         a.count,
         a.size,
         a.seed,

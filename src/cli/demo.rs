@@ -144,7 +144,7 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
     if let Some(n) = &note {
         eprintln!("note: {n}");
     }
-    let scene = Scene::open("phantom-head")?;
+    let scene = Scene::open("phantom-head", &super::settings().data_dir)?;
     let volume = Arc::new(scene.load_volume()?);
     let mut rc = match &device {
         Some(d) => Raycaster::vulkan(d, &volume)?,

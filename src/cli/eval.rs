@@ -91,7 +91,7 @@ impl PlacedScene {
         device: Option<&Arc<Device>>,
         layers: Option<u32>,
     ) -> Result<Self, CliError> {
-        let scene = Scene::open(&manifest.scene)?;
+        let scene = Scene::open(&manifest.scene, &super::settings().data_dir)?;
         let volume = Arc::new(scene.load_volume()?);
         let raycaster = match device {
             Some(d) => Raycaster::vulkan(d, &volume)?,

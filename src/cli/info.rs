@@ -1,8 +1,9 @@
 use clap::Args;
 
-use super::{open_device, print_json, CliError};
+use super::{open_device, print_json, settings, CliError};
 use crate::gpu::DeviceReport;
 use crate::kernels::Kernel;
+use crate::net::Tuning;
 
 #[derive(Args, Debug)]
 pub struct InfoArgs {
@@ -18,6 +19,10 @@ pub fn run(args: InfoArgs) -> Result<(), CliError> {
     if args.json {
         let mut v = serde_json::to_value(&report).map_err(|e| CliError::Usage(e.to_string()))?;
         v["kernels"] = serde_json::json!(kernels);
+        // The settings in force, the device's quirks and the networks' tuning they give.
+        v["settings"] = serde_json::json!(settings());
+        v["quirks"] = serde_json::json!(device.caps().quirks);
+        v["tuning"] = serde_json::json!(Tuning::for_device(&device));
         print_json(&v);
         return Ok(());
     }
@@ -73,5 +78,8 @@ pub fn run(args: InfoArgs) -> Result<(), CliError> {
         }
     );
     println!("kernels           {}", kernels.join(", "));
+    println!("quirks            {:?}", device.caps().quirks);
+    println!("tuning            {:?}", Tuning::for_device(&device));
+    println!("settings          {:?}", settings());
     Ok(())
 }

@@ -12,11 +12,12 @@ mod synth;
 mod tradeoff;
 mod train;
 
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 
 use clap::{Parser, Subcommand};
 
-use crate::gpu::{Device, DevicePreference, GpuError, Instance, Validation};
+use crate::gpu::{Device, GpuError, Instance};
+use crate::settings::Settings;
 
 /// Errors the command reports (each layer's error, plus bad arguments).
 #[derive(Debug, thiserror::Error)]
@@ -109,14 +110,28 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
 /// messages reported while it is destroyed are there too).
 static VALIDATION: Mutex<Vec<Arc<Mutex<Vec<String>>>>> = Mutex::new(Vec::new());
 
-/// Opens the device `LFSN_DEVICE` names (or the best one), with validation if
-/// `LFSN_VALIDATION=1`.
+/// The settings of this process's environment, read once (each bad value is said once, on
+/// stderr, and keeps its default); the plots' font is set from them.
+pub fn settings() -> &'static Settings {
+    static SETTINGS: OnceLock<Settings> = OnceLock::new();
+    SETTINGS.get_or_init(|| {
+        let (settings, warnings) = Settings::from_env();
+        for w in warnings {
+            eprintln!("lfsn: {w}");
+        }
+        crate::plot::use_font(settings.font.clone());
+        settings
+    })
+}
+
+/// Opens the device the settings name (or the best one), with validation if they ask for it.
 pub fn open_device() -> Result<Arc<Device>, GpuError> {
-    let instance = Instance::new(Validation::from_env())?;
+    let settings = settings();
+    let instance = Instance::new(settings.validation)?;
     if let Ok(mut v) = VALIDATION.lock() {
         v.push(instance.validation_messages());
     }
-    Device::new(instance, &DevicePreference::from_env())
+    Device::new(instance, settings)
 }
 
 /// The validation messages recorded so far.

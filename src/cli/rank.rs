@@ -96,7 +96,7 @@ pub fn run(a: RankArgs) -> Result<(), CliError> {
     let t0 = Instant::now();
     let (volume, base) = match &a.scene {
         Some(spec) => {
-            let scene = Scene::open(spec)?;
+            let scene = Scene::open(spec, &super::settings().data_dir)?;
             (scene.load_volume()?, scene.rank)
         }
         None => {

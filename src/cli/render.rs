@@ -93,7 +93,7 @@ pub struct RenderArgs {
 pub fn run(a: RenderArgs) -> Result<(), CliError> {
     let (volume, tf, mut rig, mut march, scene) = match &a.scene {
         Some(spec) => {
-            let scene = Scene::open(spec)?;
+            let scene = Scene::open(spec, &super::settings().data_dir)?;
             let volume = scene.load_volume()?;
             let rig = scene.rig_for(volume.extent_mm());
             (volume, scene.tf.clone(), rig, scene.march, Some(scene.name))

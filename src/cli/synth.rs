@@ -305,7 +305,7 @@ fn render_inputs(
     weights: &Weights,
     device: Option<&Arc<Device>>,
 ) -> Result<Inputs, CliError> {
-    let scene = Scene::open(spec)?;
+    let scene = Scene::open(spec, &super::settings().data_dir)?;
     let volume = Arc::new(scene.load_volume()?);
     let rig = scene.rig_for(volume.extent_mm());
     let (w, h) = (rig.width as usize, rig.height as usize);
@@ -390,7 +390,7 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
     };
     let bound = a.bound_settings()?;
     let (device, note) = open_backend(a.backend)?;
-    let scene = Scene::open(spec)?;
+    let scene = Scene::open(spec, &super::settings().data_dir)?;
     let volume = Arc::new(scene.load_volume()?);
     let rig = scene.rig_for(volume.extent_mm());
     let mut raycaster = match &device {

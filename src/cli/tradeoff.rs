@@ -154,7 +154,7 @@ pub fn sweep_and_write(
 }
 
 pub fn run(a: TradeoffArgs) -> Result<(), CliError> {
-    let scene = Scene::open(&a.scene)?;
+    let scene = Scene::open(&a.scene, &super::settings().data_dir)?;
     let networks = named_weights(&a.weights)?;
     let device = if a.reference {
         None

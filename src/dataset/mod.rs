@@ -139,6 +139,7 @@ fn clipped_volume(volume: &Volume, plane: Option<([f32; 3], f32)>) -> Volume {
 #[allow(clippy::too_many_arguments)]
 pub fn generate(
     scene_spec: &str,
+    data_dir: &Path,
     count: usize,
     size: u32,
     seed: u64,
@@ -155,7 +156,8 @@ pub fn generate(
             "--size {size} must be a positive multiple of 16 (the networks' sizes)"
         )));
     }
-    let scene = Scene::open(scene_spec).map_err(|e| DatasetError::Invalid(e.to_string()))?;
+    let scene =
+        Scene::open(scene_spec, data_dir).map_err(|e| DatasetError::Invalid(e.to_string()))?;
     let volume = Arc::new(
         scene
             .load_volume()

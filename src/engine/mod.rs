@@ -13,7 +13,7 @@ use std::time::Instant;
 pub use memory::MemoryEstimate;
 
 use crate::bound::{bound_views, BoundReport, BoundSettings};
-use crate::gpu::{Device, DevicePreference, Instance, Validation};
+use crate::gpu::{Device, Instance};
 use crate::layered::{LayeredSettings, LayeredSynth, SourceSet};
 use crate::net::{
     finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision, Storage, Weights,
@@ -21,6 +21,7 @@ use crate::net::{
 use crate::rank::ranked_images;
 use crate::render::{inner_views, Raycaster, Rig, CORNERS, VIEWS};
 use crate::scene::Scene;
+use crate::settings::Settings;
 use crate::volume::Volume;
 
 /// Errors of the engine, each with a message naming the problem.
@@ -92,20 +93,21 @@ pub enum EngineBackend {
 #[derive(Debug, Clone)]
 pub struct EngineConfig {
     pub backend: EngineBackend,
-    /// A device index or part of its name (else the default choice).
-    pub device: Option<String>,
     /// The most device memory (bytes) the engine may use; None: no limit.
     pub memory_limit: Option<u64>,
     pub precision: Option<Precision>,
+    /// The device, validation, pipeline cache, data directory and tuning: the host's to give
+    /// (the engine never reads the environment).
+    pub settings: Settings,
 }
 
 impl Default for EngineConfig {
     fn default() -> Self {
         EngineConfig {
             backend: EngineBackend::Auto,
-            device: None,
             memory_limit: None,
             precision: None,
+            settings: Settings::default(),
         }
     }
 }
@@ -134,7 +136,7 @@ struct Loaded {
 pub struct Engine {
     config: EngineConfig,
     device: Option<Arc<Device>>,
-    /// Messages of the validation layer (when LFSN_VALIDATION=1 loaded it).
+    /// Messages of the validation layer (when the settings loaded it).
     validation: Option<Arc<Mutex<Vec<String>>>>,
     loaded: Option<Loaded>,
     weights: Option<Weights>,
@@ -158,13 +160,9 @@ impl Engine {
         }
         type Opened = (Arc<Device>, Arc<Mutex<Vec<String>>>);
         let open = || -> Result<Opened, EngineError> {
-            let instance = Instance::new(Validation::from_env())?;
-            let preference = match &config.device {
-                Some(d) => DevicePreference::Named(d.clone()),
-                None => DevicePreference::from_env(),
-            };
+            let instance = Instance::new(config.settings.validation)?;
             let messages = instance.validation_messages();
-            Ok((Device::new(instance, &preference)?, messages))
+            Ok((Device::new(instance, &config.settings)?, messages))
         };
         let opened = match config.backend {
             EngineBackend::Reference => None,
@@ -209,7 +207,8 @@ impl Engine {
 
     /// Loads a scene (file or built-in name) and its volume; the camera starts at the scene's.
     pub fn load_scene(&mut self, spec: &str) -> Result<(), EngineError> {
-        let scene = Scene::open(spec).map_err(|e| EngineError::Input(e.to_string()))?;
+        let scene = Scene::open(spec, &self.config.settings.data_dir)
+            .map_err(|e| EngineError::Input(e.to_string()))?;
         let volume = Arc::new(
             scene
                 .load_volume()
@@ -255,8 +254,12 @@ impl Engine {
 
     /// The device memory a scene (and weights) would need, without creating an engine or
     /// allocating anything on a device: the volume is read on the host to learn its size.
-    pub fn estimate(scene: &str, weights: Option<&Path>) -> Result<MemoryEstimate, EngineError> {
-        let scene = Scene::open(scene).map_err(|e| EngineError::Input(e.to_string()))?;
+    pub fn estimate(
+        scene: &str,
+        data_dir: &Path,
+        weights: Option<&Path>,
+    ) -> Result<MemoryEstimate, EngineError> {
+        let scene = Scene::open(scene, data_dir).map_err(|e| EngineError::Input(e.to_string()))?;
         let volume = scene
             .load_volume()
             .map_err(|e| EngineError::Input(e.to_string()))?;

@@ -7,4 +7,6 @@ mod ssim_gpu;
 
 pub use calibration::{calibrate, max_error, pearson, CalibrationPoint, CalibrationStats};
 pub use metrics::{bilinear_view, mse, psnr, ssim, MetricSums, ViewMetrics, SSIM_WINDOW};
+#[cfg(test)]
+pub(crate) use ssim_gpu::SsimPush;
 pub use ssim_gpu::{map_mean, ssim_map_f32, GpuSsim};

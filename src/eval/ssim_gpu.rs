@@ -11,7 +11,17 @@ use crate::gpu::{
 };
 use crate::kernels::Kernel;
 
-const PUSH_BYTES: u32 = 4 * (4 + SSIM_WINDOW as u32);
+/// The push constants of kernels/ssim.comp.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct SsimPush {
+    pub width: u32,
+    pub height: u32,
+    pub c1: f32,
+    pub c2: f32,
+    /// The normalised Gaussian window.
+    pub g: [f32; SSIM_WINDOW],
+}
 
 fn constants() -> (f32, f32, [f32; SSIM_WINDOW]) {
     (
@@ -90,7 +100,6 @@ impl GpuSsim {
                 kernel: Kernel::Ssim,
                 bindings: 3,
                 texels: vec![],
-                push_constant_bytes: PUSH_BYTES,
                 spec: vec![],
             },
         )?;
@@ -123,18 +132,17 @@ impl GpuSsim {
             BufferUsage::Storage,
         )?;
         let (c1, c2, g) = constants();
-        let mut push = Vec::with_capacity(PUSH_BYTES as usize);
-        push.extend_from_slice(&(w as u32).to_le_bytes());
-        push.extend_from_slice(&(h as u32).to_le_bytes());
-        push.extend_from_slice(&c1.to_le_bytes());
-        push.extend_from_slice(&c2.to_le_bytes());
-        for v in g {
-            push.extend_from_slice(&v.to_le_bytes());
-        }
+        let push = SsimPush {
+            width: w as u32,
+            height: h as u32,
+            c1,
+            c2,
+            g,
+        };
         self.commands.begin()?.dispatch(
             &self.pipeline,
             &[&ba, &bb, &out],
-            &push,
+            bytemuck::bytes_of(&push),
             [(ow as u32).div_ceil(8), (oh as u32).div_ceil(8), 3],
         )?;
         self.commands.submit_and_wait(&mut self.timeline)?;

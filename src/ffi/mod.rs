@@ -1,7 +1,7 @@
 //! The C ABI over [`crate::engine`]: opaque handles, status codes plus a per-thread message,
 //! and no panic crossing the boundary (each entry point catches it and returns
 //! `LFSN_STATUS_PANIC`). The header, `include/lfsn.h`, is generated from this file by cbindgen
-//! (`tests/c_host.rs` checks it is current and builds and runs the C host of `tools/c-host`).
+//! (`tests/suite/c_host.rs` checks it is current and builds and runs the C host of `tools/c-host`).
 //!
 //! Thread safety: an engine may be used from any thread, but from one thread at a time (calls
 //! on one engine must not overlap); different engines are independent. The error message is
@@ -14,6 +14,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use crate::bound::{BoundReport, BoundSettings, ErrorBound, ProbePattern, Rerendered};
 use crate::engine::{Engine, EngineBackend, EngineConfig, EngineError};
 use crate::net::Precision;
+use crate::settings::Settings;
 
 /// Result of every call.
 #[repr(C)]
@@ -127,9 +128,10 @@ pub extern "C" fn lfsn_last_error() -> *const c_char {
     LAST_ERROR.with(|e| e.borrow().as_ptr())
 }
 
-/// Creates an engine. `backend` is one of LFSN_BACKEND_*, `precision` one of LFSN_PRECISION_*;
-/// `device` is null (the default choice) or a device index or part of its name;
-/// `memory_limit` is the most device memory in bytes the engine may use, 0 for none. On
+/// Creates an engine with the default settings (the default device choice, no validation layer,
+/// no pipeline cache on disk). `backend` is one of LFSN_BACKEND_*, `precision` one of
+/// LFSN_PRECISION_*; `device` is null (the default choice) or a device index or part of its
+/// name; `memory_limit` is the most device memory in bytes the engine may use, 0 for none. On
 /// success `*out` holds the handle.
 ///
 /// # Safety
@@ -143,47 +145,88 @@ pub unsafe extern "C" fn lfsn_engine_create(
     out: *mut *mut LfsnEngine,
 ) -> LfsnStatus {
     guard(|| {
-        if out.is_null() {
-            return Err(null("out"));
+        let mut settings = Settings::default();
+        if !device.is_null() {
+            // SAFETY: non-null, NUL-terminated per the contract.
+            settings.device = Some(unsafe { text(device, "device") }?.to_string());
         }
-        let backend = match backend {
-            LFSN_BACKEND_AUTO => EngineBackend::Auto,
-            LFSN_BACKEND_VULKAN => EngineBackend::Vulkan,
-            LFSN_BACKEND_REFERENCE => EngineBackend::Reference,
-            other => {
-                return Err(EngineError::InvalidArgument(format!(
-                    "backend {other} is not one of LFSN_BACKEND_*"
-                )))
-            }
-        };
-        let precision = match precision {
-            LFSN_PRECISION_FASTEST => None,
-            LFSN_PRECISION_F32 => Some(Precision::F32),
-            LFSN_PRECISION_F16 => Some(Precision::F16),
-            LFSN_PRECISION_F16_ARITH => Some(Precision::F16Arith),
-            other => {
-                return Err(EngineError::InvalidArgument(format!(
-                    "precision {other} is not one of LFSN_PRECISION_*"
-                )))
-            }
-        };
-        let device = if device.is_null() {
-            None
+        // SAFETY: `out` is the caller's, per the contract.
+        unsafe { create(backend, precision, settings, memory_limit, out) }
+    })
+}
+
+/// Creates an engine as `lfsn_engine_create` does, with `settings`: null, or `NAME=VALUE` lines
+/// of the settings the README's table lists (`LFSN_DEVICE`, `LFSN_VALIDATION`,
+/// `LFSN_PIPELINE_CACHE`, `LFSN_DATA_DIR`, the tuning); an unknown name or a bad value is
+/// LFSN_STATUS_INVALID_ARGUMENT. The engine never reads the process's environment: a host that
+/// wants it passes it here.
+///
+/// # Safety
+/// `settings` is null or a NUL-terminated string; `out` points to writable storage.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_create_with_settings(
+    backend: u32,
+    precision: u32,
+    settings: *const c_char,
+    memory_limit: u64,
+    out: *mut *mut LfsnEngine,
+) -> LfsnStatus {
+    guard(|| {
+        let settings = if settings.is_null() {
+            Settings::default()
         } else {
             // SAFETY: non-null, NUL-terminated per the contract.
-            Some(unsafe { text(device, "device") }?.to_string())
+            let text = unsafe { text(settings, "settings") }?;
+            Settings::parse(text).map_err(EngineError::InvalidArgument)?
         };
-        let engine = Engine::new(EngineConfig {
-            backend,
-            device,
-            memory_limit: (memory_limit > 0).then_some(memory_limit),
-            precision,
-        })?;
-        let handle = Box::into_raw(Box::new(LfsnEngine { engine }));
-        // SAFETY: `out` is non-null and writable per the contract.
-        unsafe { *out = handle };
-        Ok(())
+        // SAFETY: `out` is the caller's, per the contract.
+        unsafe { create(backend, precision, settings, memory_limit, out) }
     })
+}
+
+/// # Safety
+/// `out` is null or points to writable storage.
+unsafe fn create(
+    backend: u32,
+    precision: u32,
+    settings: Settings,
+    memory_limit: u64,
+    out: *mut *mut LfsnEngine,
+) -> Result<(), EngineError> {
+    if out.is_null() {
+        return Err(null("out"));
+    }
+    let backend = match backend {
+        LFSN_BACKEND_AUTO => EngineBackend::Auto,
+        LFSN_BACKEND_VULKAN => EngineBackend::Vulkan,
+        LFSN_BACKEND_REFERENCE => EngineBackend::Reference,
+        other => {
+            return Err(EngineError::InvalidArgument(format!(
+                "backend {other} is not one of LFSN_BACKEND_*"
+            )))
+        }
+    };
+    let precision = match precision {
+        LFSN_PRECISION_FASTEST => None,
+        LFSN_PRECISION_F32 => Some(Precision::F32),
+        LFSN_PRECISION_F16 => Some(Precision::F16),
+        LFSN_PRECISION_F16_ARITH => Some(Precision::F16Arith),
+        other => {
+            return Err(EngineError::InvalidArgument(format!(
+                "precision {other} is not one of LFSN_PRECISION_*"
+            )))
+        }
+    };
+    let engine = Engine::new(EngineConfig {
+        backend,
+        memory_limit: (memory_limit > 0).then_some(memory_limit),
+        precision,
+        settings,
+    })?;
+    let handle = Box::into_raw(Box::new(LfsnEngine { engine }));
+    // SAFETY: `out` is non-null and writable per the contract.
+    unsafe { *out = handle };
+    Ok(())
 }
 
 /// Destroys an engine and everything it holds (null is allowed and does nothing).
@@ -253,7 +296,7 @@ pub unsafe extern "C" fn lfsn_estimate_memory(
             // SAFETY: non-null, NUL-terminated per the contract.
             Some(std::path::Path::new(unsafe { text(weights, "weights") }?))
         };
-        let m = Engine::estimate(scene, weights)?;
+        let m = Engine::estimate(scene, &Settings::default().data_dir, weights)?;
         // SAFETY: checked non-null above.
         unsafe { *bytes = m.total() };
         Ok(())

@@ -9,6 +9,7 @@ use super::error::{GpuError, VkContext};
 use super::instance::Instance;
 use super::pipeline_cache::PipelineCache;
 use super::Result;
+use crate::settings::{Settings, TuningOverrides};
 
 /// What the chosen device offers and what was enabled on it.
 #[derive(Debug, Clone)]
@@ -37,6 +38,32 @@ pub struct Capabilities {
     pub timeline_semaphores: bool,
     pub limits: vk::PhysicalDeviceLimits,
     pub memory: vk::PhysicalDeviceMemoryProperties,
+    pub quirks: Quirks,
+}
+
+/// What a driver does that the kernels' tuning has to know, set from the driver (CPU drivers
+/// such as lavapipe run an invocation's lanes on one core's SIMD unit).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct Quirks {
+    /// A workgroup runs on one core: small ones (8 x 4 blocks) keep both cores busy on small
+    /// layers, where a GPU wants 16 x 8.
+    pub small_workgroups: bool,
+    /// A storage store is a loop over the lanes whose cost is per lane and component, so a lane
+    /// that stores 8 floats at once (two channels) pays.
+    pub stores_loop_over_lanes: bool,
+    /// F(6x6) Winograd's larger transforms cost more than its GEMM saves.
+    pub winograd_f4_only: bool,
+}
+
+impl Quirks {
+    fn of(device_type: vk::PhysicalDeviceType) -> Self {
+        let cpu = device_type == vk::PhysicalDeviceType::CPU;
+        Quirks {
+            small_workgroups: cpu,
+            stores_loop_over_lanes: cpu,
+            winograd_f4_only: cpu,
+        }
+    }
 }
 
 impl Capabilities {
@@ -77,16 +104,6 @@ pub enum DevicePreference {
     Named(String),
 }
 
-impl DevicePreference {
-    /// `LFSN_DEVICE` (index or name), else [`DevicePreference::Best`].
-    pub fn from_env() -> Self {
-        match std::env::var("LFSN_DEVICE") {
-            Ok(v) if !v.trim().is_empty() => DevicePreference::Named(v.trim().to_string()),
-            _ => DevicePreference::Best,
-        }
-    }
-}
-
 fn type_rank(t: vk::PhysicalDeviceType) -> u32 {
     match t {
         vk::PhysicalDeviceType::DISCRETE_GPU => 0,
@@ -116,6 +133,7 @@ pub struct Device {
     allocator: Mutex<ManuallyDrop<Allocator>>,
     pub(crate) pipeline_cache: PipelineCache,
     caps: Capabilities,
+    tuning: TuningOverrides,
     // Serialises queue submission (VkQueue is externally synchronised).
     pub(crate) queue_lock: Mutex<()>,
 }
@@ -128,8 +146,10 @@ fn cstr_field(bytes: &[std::ffi::c_char]) -> String {
 }
 
 impl Device {
-    /// Chooses a device by `preference` and creates it with the features lfsn uses.
-    pub fn new(instance: Arc<Instance>, preference: &DevicePreference) -> Result<Arc<Self>> {
+    /// Chooses the device `settings` names (or the best one) and creates it with the features
+    /// lfsn uses, its pipeline cache and tuning from `settings`.
+    pub fn new(instance: Arc<Instance>, settings: &Settings) -> Result<Arc<Self>> {
+        let preference = &settings.device_preference();
         let candidates = Self::candidates(&instance)?;
         let pick = match preference {
             DevicePreference::Best => candidates
@@ -180,7 +200,12 @@ impl Device {
                 format!(" is usable ({why})")
             }));
         };
-        Self::create(instance, pick.physical, pick.queue_family.unwrap())
+        Self::create(
+            instance,
+            pick.physical,
+            pick.queue_family.unwrap(),
+            settings,
+        )
     }
 
     fn candidates(instance: &Instance) -> Result<Vec<Candidate>> {
@@ -242,6 +267,7 @@ impl Device {
         instance: Arc<Instance>,
         physical: vk::PhysicalDevice,
         queue_family: u32,
+        settings: &Settings,
     ) -> Result<Arc<Self>> {
         let raw_instance = &instance.raw;
         let mut subgroup = vk::PhysicalDeviceSubgroupProperties::default();
@@ -363,8 +389,9 @@ impl Device {
             timeline_semaphores: true,
             limits: props.limits,
             memory,
+            quirks: Quirks::of(props.device_type),
         };
-        let pipeline_cache = PipelineCache::open(&raw, &caps);
+        let pipeline_cache = PipelineCache::open(&raw, &caps, settings.pipeline_cache.as_deref());
         let pipeline_cache = match pipeline_cache {
             Ok(c) => c,
             Err(e) => {
@@ -383,8 +410,14 @@ impl Device {
             allocator: Mutex::new(ManuallyDrop::new(allocator)),
             pipeline_cache,
             caps,
+            tuning: settings.tuning,
             queue_lock: Mutex::new(()),
         }))
+    }
+
+    /// The tuning the device was opened with (the networks apply it over their defaults).
+    pub fn tuning_overrides(&self) -> &TuningOverrides {
+        &self.tuning
     }
 
     /// What the device offers and what was enabled.

@@ -9,7 +9,8 @@ use super::Result;
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
 
 /// Whether to load the Khronos validation layer.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Validation {
     /// No layer.
     Off,
@@ -18,17 +19,6 @@ pub enum Validation {
     /// As Required, plus the layer's synchronization validation (hazards between commands and
     /// submissions that no barrier or semaphore orders).
     Synchronization,
-}
-
-impl Validation {
-    /// `LFSN_VALIDATION=1` turns validation on (the test suite sets it).
-    pub fn from_env() -> Self {
-        match std::env::var("LFSN_VALIDATION").as_deref() {
-            Ok("1") | Ok("true") | Ok("on") => Validation::Required,
-            Ok("sync") => Validation::Synchronization,
-            _ => Validation::Off,
-        }
-    }
 }
 
 /// The Vulkan loader, instance and (with validation) a debug messenger that records messages.

@@ -20,7 +20,7 @@ mod timestamps;
 
 pub use buffer::{read_buffer, upload_buffer, write_buffer, Buffer, BufferUsage};
 pub use commands::Commands;
-pub use device::{Capabilities, Device, DevicePreference};
+pub use device::{Capabilities, Device, DevicePreference, Quirks};
 pub use error::GpuError;
 pub use image::Image;
 pub use info::{DeviceReport, HeapReport};

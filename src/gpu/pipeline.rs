@@ -5,7 +5,7 @@ use ash::vk;
 use super::device::Device;
 use super::error::{GpuError, VkContext};
 use super::Result;
-use crate::kernels::Kernel;
+use crate::kernels::{Descriptor, Kernel};
 
 /// A specialization constant's value.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -82,8 +82,6 @@ pub struct PipelineDesc {
     pub bindings: u32,
     /// Bindings read as uniform texel buffers, with their formats.
     pub texels: Vec<(u32, TexelFormat)>,
-    /// Bytes of push constants.
-    pub push_constant_bytes: u32,
     /// (constant_id, value)
     pub spec: Vec<(u32, SpecValue)>,
 }
@@ -101,15 +99,40 @@ pub struct ComputePipeline {
     kernel: Kernel,
 }
 
+/// The host's layout must be the shader's: a descriptor of another kind than the module declares
+/// crashes lavapipe (SIGBUS) rather than failing, and a specialization id the module does not
+/// declare is silently ignored. Both are bugs in lfsn, not in its input.
+fn check_against_shader(desc: &PipelineDesc) {
+    let name = desc.kernel.name();
+    for &(b, kind) in desc.kernel.descriptors() {
+        let host = if desc.texels.iter().any(|(t, _)| *t == b) {
+            Descriptor::UniformTexelBuffer
+        } else {
+            Descriptor::StorageBuffer
+        };
+        assert_eq!(
+            host, kind,
+            "{name}: binding {b} is a {kind:?} in the shader but a {host:?} in the layout"
+        );
+    }
+    for (id, _) in &desc.spec {
+        assert!(
+            desc.kernel.spec_ids().contains(id),
+            "{name}: specialization constant {id} is not declared by the shader (it declares {:?})",
+            desc.kernel.spec_ids()
+        );
+    }
+}
+
 impl ComputePipeline {
     pub fn new(device: &Arc<Device>, desc: &PipelineDesc) -> Result<Self> {
         let raw_dev = &device.raw;
         // A layout without a binding the shader uses crashes some drivers: refuse it here.
-        if let Some(&b) = desc
+        if let Some(&(b, _)) = desc
             .kernel
-            .bindings_used()
+            .descriptors()
             .iter()
-            .find(|&&b| b >= desc.bindings)
+            .find(|&&(b, _)| b >= desc.bindings)
         {
             return Err(GpuError::Limit(format!(
                 "{} uses binding {b} but the layout has {} bindings",
@@ -124,6 +147,7 @@ impl ComputePipeline {
                 desc.bindings
             )));
         }
+        check_against_shader(desc);
         let texels: Vec<Option<TexelFormat>> = (0..desc.bindings)
             .map(|b| desc.texels.iter().find(|(t, _)| *t == b).map(|(_, f)| *f))
             .collect();
@@ -153,16 +177,16 @@ impl ComputePipeline {
             set_layout,
             bindings: desc.bindings,
             texels,
-            push_constant_bytes: desc.push_constant_bytes,
+            push_constant_bytes: desc.kernel.push_constant_bytes(),
             kernel: desc.kernel,
         };
         let ranges = [vk::PushConstantRange::default()
             .stage_flags(vk::ShaderStageFlags::COMPUTE)
             .offset(0)
-            .size(desc.push_constant_bytes)];
+            .size(desc.kernel.push_constant_bytes())];
         let set_layouts = [set_layout];
         let mut layout_info = vk::PipelineLayoutCreateInfo::default().set_layouts(&set_layouts);
-        if desc.push_constant_bytes > 0 {
+        if desc.kernel.push_constant_bytes() > 0 {
             layout_info = layout_info.push_constant_ranges(&ranges);
         }
         // SAFETY: valid device and layout info.

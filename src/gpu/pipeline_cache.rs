@@ -1,4 +1,4 @@
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use ash::vk;
 
@@ -8,8 +8,8 @@ use super::Result;
 
 /// A `VkPipelineCache` loaded from and saved to disk.
 ///
-/// The file lives in `LFSN_PIPELINE_CACHE` (a directory; `off` disables it), else
-/// `$XDG_CACHE_HOME/lfsn` or `~/.cache/lfsn`, named by vendor, device and driver version. Its
+/// The file lives in the directory the settings name (none: no file), named by vendor, device
+/// and driver version. Its
 /// Vulkan header is checked against the device (length, version, vendor, device, cache UUID) before
 /// the driver sees it: a truncated, foreign or garbled file is a miss, never an error.
 pub(crate) struct PipelineCache {
@@ -17,22 +17,6 @@ pub(crate) struct PipelineCache {
     path: Option<PathBuf>,
     /// Whether the file's contents were accepted at start-up.
     pub(crate) loaded_from_disk: bool,
-}
-
-fn cache_dir() -> Option<PathBuf> {
-    match std::env::var("LFSN_PIPELINE_CACHE") {
-        Ok(v) if v == "off" => return None,
-        Ok(v) if !v.is_empty() => return Some(PathBuf::from(v)),
-        _ => {}
-    }
-    if let Ok(x) = std::env::var("XDG_CACHE_HOME") {
-        if !x.is_empty() {
-            return Some(PathBuf::from(x).join("lfsn"));
-        }
-    }
-    std::env::var("HOME")
-        .ok()
-        .map(|h| PathBuf::from(h).join(".cache").join("lfsn"))
 }
 
 /// Whether `data` starts with a pipeline-cache header that matches this device.
@@ -51,8 +35,12 @@ pub(crate) fn header_matches(data: &[u8], caps: &Capabilities) -> bool {
 }
 
 impl PipelineCache {
-    pub(crate) fn open(device: &ash::Device, caps: &Capabilities) -> Result<Self> {
-        let path = cache_dir().map(|d| {
+    pub(crate) fn open(
+        device: &ash::Device,
+        caps: &Capabilities,
+        dir: Option<&Path>,
+    ) -> Result<Self> {
+        let path = dir.map(|d| {
             d.join(format!(
                 "pipelines-{:04x}-{:04x}-{:08x}.bin",
                 caps.vendor_id, caps.device_id, caps.driver_version

@@ -17,6 +17,8 @@ mod taps;
 mod tiles;
 
 pub use reproject_gpu::{GpuReprojector, ReprojectTimings};
+#[cfg(test)]
+pub(crate) use reproject_gpu::{ReprojectPush, TilePush};
 pub use reproject_ref::{reproject, reproject_pixel};
 pub use sources::{rig_offset, SourceLayout, SourceSet};
 pub use synthesis::{LayeredSettings, LayeredSynth, LayeredTimings, LayeredViews};

@@ -12,7 +12,7 @@ use crate::gpu::{
     read_buffer, upload_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, GpuError,
     PipelineDesc, SpecValue, TexelFormat, Timeline, TimestampPool,
 };
-use crate::kernels::Kernel;
+use crate::kernels::{spec_id, Kernel};
 
 /// Workgroup: 8 invocations of 4 pixels across (a subgroup of lavapipe's takes a row of 32
 /// pixels) by 8 rows.
@@ -20,10 +20,10 @@ const LOCAL: [u32; 2] = [8, 8];
 /// Pixels of a row one invocation takes.
 const PIX: u32 = 4;
 
-/// The reprojection kernel's push constants.
+/// The push constants of kernels/reproject.comp.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
-struct Push {
+pub(crate) struct ReprojectPush {
     width: u32,
     height: u32,
     src_width: u32,
@@ -36,10 +36,10 @@ struct Push {
     tiles_y: u32,
 }
 
-/// The tile kernel's push constants.
+/// The push constants of kernels/layer_tiles.comp.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
-struct TilePush {
+pub(crate) struct TilePush {
     width: u32,
     height: u32,
     tiles_x: u32,
@@ -112,11 +112,10 @@ impl GpuReprojector {
                         (2, TexelFormat::R32F),
                         (3, TexelFormat::R32F),
                     ],
-                    push_constant_bytes: std::mem::size_of::<Push>() as u32,
                     spec: vec![
-                        (0, SpecValue::U32(LOCAL[0])),
-                        (1, SpecValue::U32(LOCAL[1])),
-                        (2, SpecValue::Bool(cubic)),
+                        (spec_id::LOCAL_X, SpecValue::U32(LOCAL[0])),
+                        (spec_id::LOCAL_Y, SpecValue::U32(LOCAL[1])),
+                        (spec_id::REPROJECT_CUBIC, SpecValue::Bool(cubic)),
                     ],
                 },
             )
@@ -128,7 +127,6 @@ impl GpuReprojector {
                 kernel: Kernel::LayerTiles,
                 bindings: 2,
                 texels: vec![(0, TexelFormat::Rgba32F)],
-                push_constant_bytes: std::mem::size_of::<TilePush>() as u32,
                 spec: vec![],
             },
         )?;
@@ -220,7 +218,7 @@ impl GpuReprojector {
             px * r.targets.len() as u64 * 16,
             BufferUsage::Storage,
         )?;
-        let push = Push {
+        let push = ReprojectPush {
             width: r.width,
             height: r.height,
             src_width: r.source_width,

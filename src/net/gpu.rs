@@ -1,175 +1,27 @@
-//! The network on Vulkan: one fused conv3x3 dispatch per convolution of the graph
-//! (kernels/conv3x3.comp), all recorded in one command buffer with a barrier between them and a
-//! timestamp around each, so every kernel invocation's GPU time is known.
+//! The network on Vulkan (the executor): each convolution of the graph is one fused direct dispatch
+//! (kernels/conv3x3.comp) or, on the wide layers, three Winograd dispatches (input transform,
+//! GEMM, output transform: src/net/winograd_gpu.rs), all recorded in one command buffer with a
+//! barrier between them and a timestamp around each, so every kernel invocation's GPU time is
+//! known.
 
-use std::collections::HashMap;
 use std::sync::Arc;
 
 use serde::Serialize;
 
+use super::conv_gpu::{record_conv, ConvPipelines, Variant, CHANNELS_PER_INVOCATION};
 use super::f16::F16Model;
-use super::graph::{Conv, Graph, Input};
+use super::graph::{Conv, Graph};
 use super::precision::Precision;
 use super::probe::probe_f16;
-use super::reference::upsample_scale;
+use super::tuning::Tuning;
 use super::weights::Weights;
-use super::winograd::{self, Algo, Tile};
+use super::winograd::{self, Algo};
 use super::winograd_gpu::{self, WinogradBindings, WinogradPipelines};
 use super::NetError;
 use crate::gpu::{
-    Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, TexelFormat,
-    Timeline, TimestampPool,
+    Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, Timeline, TimestampPool,
 };
 use crate::kernels::Kernel;
-
-/// Output channels one invocation of conv3x3.comp computes (it divides every layer's).
-pub const CHANNELS_PER_INVOCATION: u32 = 4;
-
-/// The default Winograd threshold: layers of 16 x 16 pixels and more (16 tiles, half of one
-/// 8-lane GEMM workgroup's columns; at 256 x 256 LFSN-Direct's two 16 x 16 layers of 256
-/// channels take 11.2 ms in Winograd against 18.8-18.9 ms direct, and LFSN-Direct 128 144-156 ms
-/// against 159-162, `lfsn profile` with `LFSN_WINOGRAD=16` against `=64`, two rounds). Below,
-/// the GEMM's columns would be mostly padding.
-pub const WINOGRAD_MIN_TILES: usize = 16;
-
-/// Tile sizes of the conv kernel (specialization constants) and where Winograd takes over,
-/// per device kind.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-pub struct Tuning {
-    /// Workgroup tile (x, y) in blocks of 2 x 4 pixels.
-    pub local: [u32; 2],
-    /// Layers of at least this many 4 x 4 tiles' worth of pixels run Winograd where it suits
-    /// them (`winograd::suits`); None: every layer direct.
-    pub winograd_min_tiles: Option<usize>,
-    /// The Winograd variants a layer may take: of those that suit it, the one with the least
-    /// GEMM work (`winograd::choose`).
-    pub winograd_tiles: &'static [Tile],
-    /// A lane of the Winograd input transform takes a pair of input channels (storing 8
-    /// floats at once) rather than one (half the live values).
-    pub winograd_channel_pairs: bool,
-}
-
-/// The value environment variable `name` picks among `choices` (its spelling, the value); an
-/// unset variable gives None, any other spelling None and a warning, said once per process
-/// (`warned`), however many networks are built.
-fn env_choice<T: Copy>(
-    name: &str,
-    choices: &[(&str, T)],
-    warned: &'static std::sync::Once,
-) -> Option<T> {
-    let value = std::env::var(name).ok()?;
-    let found = choices.iter().find(|(spelling, _)| *spelling == value);
-    if found.is_none() {
-        let names: Vec<&str> = choices.iter().map(|(spelling, _)| *spelling).collect();
-        let (last, rest) = names.split_last()?;
-        let allowed = if rest.is_empty() {
-            last.to_string()
-        } else {
-            format!("{} or {last}", rest.join(", "))
-        };
-        warned.call_once(|| eprintln!("lfsn: {name}={value:?} is not {allowed}; ignored"));
-    }
-    found.map(|(_, v)| *v)
-}
-
-/// Both Winograd variants, F(4x4) first (it wins ties).
-pub const WINOGRAD_TILES: &[Tile] = &Tile::ALL;
-
-impl Tuning {
-    /// Measured on lavapipe (CPU drivers); a real GPU gets larger workgroups (and the same
-    /// Winograd threshold, not measured there). `LFSN_CONV_LOCAL=X,Y` overrides the workgroup,
-    /// `LFSN_WINOGRAD=off|N` the threshold and `LFSN_WINOGRAD_TILE=4|6|both` the Winograd
-    /// variants (for tuning on a new device, and to compare).
-    pub fn for_device(device: &Device) -> Self {
-        let cpu = device.caps().device_type == ash::vk::PhysicalDeviceType::CPU;
-        let local = if cpu { [8, 4] } else { [16, 8] };
-        // On lavapipe F(6x6)'s GEMMs are 8% faster than F(4x4)'s at 128 x 128 and up, but its
-        // transforms are slower by more (the output transform's 8 x 8 arithmetic and 4-vector
-        // stores, and an input transform slower than F(4x4)'s for the same work per pixel):
-        // LFSN-Direct 256 f32 takes 367.5 against 396.9 ms with it (best of 6 runs alternating
-        // in one process: GEMMs 259.0 -> 239.2 ms, input transforms 30.9 -> 35.7, upsampling
-        // ones 34.9 -> 41.9, output transforms 41.9 -> 62.5; benches/net.rs rows `device` and
-        // `both` compare the same, one after the other). A real GPU keeps both, by work (not
-        // measured there).
-        let winograd_tiles: &'static [Tile] = if cpu { &[Tile::F4] } else { WINOGRAD_TILES };
-        // On lavapipe a store is a loop over the lanes whose cost is per lane and component:
-        // two channels a lane store 8 floats at once (benches/stores.rs), which took
-        // LFSN-Direct 256's input transforms from 49.5 to 29.4 ms. On a GPU the 72 (F(6x6):
-        // 128) live 4-vectors of two channels would spill out of a thread's registers: one
-        // channel there (not measured).
-        let winograd_channel_pairs = cpu;
-        let mut t = Tuning {
-            local,
-            winograd_min_tiles: Some(WINOGRAD_MIN_TILES),
-            winograd_tiles,
-            winograd_channel_pairs,
-        };
-        if let Some([x, y]) = std::env::var("LFSN_CONV_LOCAL").ok().and_then(|v| {
-            let p: Vec<u32> = v.split(',').filter_map(|t| t.trim().parse().ok()).collect();
-            (p.len() == 2 && p.iter().all(|&n| (1..=64).contains(&n))).then(|| [p[0], p[1]])
-        }) {
-            t.local = [x, y];
-        }
-        match std::env::var("LFSN_WINOGRAD").ok().as_deref() {
-            Some("off") => t.winograd_min_tiles = None,
-            Some(n) => match n.trim().parse() {
-                Ok(n) => t.winograd_min_tiles = Some(n),
-                Err(_) => {
-                    // Said once per process, however many networks are built.
-                    static WARNED: std::sync::Once = std::sync::Once::new();
-                    WARNED.call_once(|| {
-                        eprintln!(
-                            "lfsn: LFSN_WINOGRAD={n:?} is neither `off` nor a tile count; ignored"
-                        )
-                    });
-                }
-            },
-            None => {}
-        }
-        static LANE_WARNED: std::sync::Once = std::sync::Once::new();
-        let lanes = [("1", false), ("2", true)];
-        if let Some(pairs) = env_choice("LFSN_WINOGRAD_LANE_CHANNELS", &lanes, &LANE_WARNED) {
-            t.winograd_channel_pairs = pairs;
-        }
-        static TILE_WARNED: std::sync::Once = std::sync::Once::new();
-        let tiles: [(&str, &'static [Tile]); 3] = [
-            ("4", &[Tile::F4]),
-            ("6", &[Tile::F6]),
-            ("both", WINOGRAD_TILES),
-        ];
-        if let Some(tiles) = env_choice("LFSN_WINOGRAD_TILE", &tiles, &TILE_WARNED) {
-            t.winograd_tiles = tiles;
-        }
-        t
-    }
-
-    /// The same tuning with every convolution direct.
-    pub fn direct_only(self) -> Self {
-        Tuning {
-            winograd_min_tiles: None,
-            ..self
-        }
-    }
-
-    /// The workgroup tile (in blocks) for a layer of `width` x `height` output pixels: the
-    /// device's, narrowed to the layer's blocks where the layer is smaller (an invocation past
-    /// the edge still runs the whole input-channel loop: at 8 x 8 the device's workgroup would
-    /// be three quarters idle), and grown back to at least one full subgroup.
-    pub fn local_for(&self, width: usize, height: usize, subgroup: u32) -> [u32; 2] {
-        let x = (width as u32)
-            .div_ceil(4)
-            .next_power_of_two()
-            .min(self.local[0]);
-        let mut y = (height as u32)
-            .div_ceil(2)
-            .next_power_of_two()
-            .min(self.local[1]);
-        while x * y < subgroup {
-            y *= 2;
-        }
-        [x, y]
-    }
-}
 
 /// One kernel invocation of a run.
 #[derive(Debug, Clone, Serialize)]
@@ -192,37 +44,6 @@ enum Source<'a> {
     Host(Vec<(usize, u64, u64)>),
     /// The 4 corner views in a device buffer, normalised by kernels/normalise.comp.
     Views(&'a Buffer),
-}
-
-/// The specialisation of conv3x3.comp a convolution needs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub(crate) struct Variant {
-    pub upsample: bool,
-    pub pool: bool,
-    pub residual: bool,
-    pub write_out: bool,
-}
-
-impl Variant {
-    pub fn of(c: &Conv) -> Self {
-        Variant {
-            upsample: matches!(c.input, Input::Upsampled(_)),
-            pool: c.pool.is_some(),
-            residual: c.residual.is_some(),
-            write_out: c.output.is_some(),
-        }
-    }
-
-    fn kernel(self, p: Precision) -> Kernel {
-        match (p, self.upsample) {
-            (Precision::F32, false) => Kernel::Conv3x3F32,
-            (Precision::F32, true) => Kernel::Conv3x3F32Up,
-            (Precision::F16, false) => Kernel::Conv3x3F16,
-            (Precision::F16, true) => Kernel::Conv3x3F16Up,
-            (Precision::F16Arith, false) => Kernel::Conv3x3F16a,
-            (Precision::F16Arith, true) => Kernel::Conv3x3F16aUp,
-        }
-    }
 }
 
 /// A network bound to a device, a size and weights.
@@ -379,7 +200,6 @@ impl GpuNet {
                 },
                 bindings: 2,
                 texels: vec![],
-                push_constant_bytes: 36,
                 spec: vec![],
             },
         )?;
@@ -585,15 +405,15 @@ impl GpuNet {
             }
             Source::Views(views) => {
                 let pixels = (g.height * g.width) as u32;
-                let mut push = Vec::with_capacity(36);
-                for v in self.norm.0.iter().chain(&self.norm.1) {
-                    push.extend_from_slice(&v.to_le_bytes());
-                }
-                push.extend_from_slice(&pixels.to_le_bytes());
+                let push = NormalisePush {
+                    mean: self.norm.0,
+                    inv_std: self.norm.1,
+                    pixels,
+                };
                 cmds.dispatch(
                     &self.normalise,
                     &[views, &self.tensors[g.corners]],
-                    &push,
+                    bytemuck::bytes_of(&push),
                     [(4 * pixels).div_ceil(64), 1, 1],
                 )?;
             }
@@ -717,195 +537,11 @@ fn stamps_for(algos: &[Algo]) -> u32 {
         .sum()
 }
 
-/// A conv3x3 pipeline and the workgroup (in blocks) it was built for.
-pub(crate) struct ConvPipeline {
-    pipeline: ComputePipeline,
-    local: [u32; 2],
-}
-
-/// The conv3x3 pipelines a network needs at one precision, one per variant, ReLU and
-/// workgroup shape (`Tuning::local_for` of the layer), built up front.
-pub(crate) struct ConvPipelines {
-    device: Arc<Device>,
-    tuning: Tuning,
-    precision: Precision,
-    map: HashMap<(Variant, bool, [u32; 2]), ConvPipeline>,
-}
-
-impl ConvPipelines {
-    pub(crate) fn new(device: &Arc<Device>, tuning: Tuning, precision: Precision) -> Self {
-        ConvPipelines {
-            device: device.clone(),
-            tuning,
-            precision,
-            map: HashMap::new(),
-        }
-    }
-
-    fn key(&self, v: Variant, relu: bool, c: &Conv) -> (Variant, bool, [u32; 2]) {
-        let sg = self.device.caps().subgroup_size;
-        (v, relu, self.tuning.local_for(c.width, c.height, sg))
-    }
-
-    /// Builds the pipeline of `v` for layer `c` unless it exists; `relu` off gives the plain
-    /// convolution.
-    pub(crate) fn prepare(&mut self, v: Variant, relu: bool, c: &Conv) -> Result<(), NetError> {
-        let key = self.key(v, relu, c);
-        if self.map.contains_key(&key) {
-            return Ok(());
-        }
-        let local = key.2;
-        let desc = PipelineDesc {
-            kernel: v.kernel(self.precision),
-            bindings: 6,
-            texels: if self.precision == Precision::F32 {
-                vec![(0, TexelFormat::R32F), (1, TexelFormat::Rgba32F)]
-            } else {
-                vec![(0, TexelFormat::R16F), (1, TexelFormat::Rgba16F)]
-            },
-            push_constant_bytes: 40,
-            spec: vec![
-                (0, SpecValue::U32(local[0] * local[1])),
-                (8, SpecValue::U32(local[0])),
-                (3, SpecValue::Bool(v.pool)),
-                (4, SpecValue::Bool(v.residual)),
-                (5, SpecValue::Bool(v.write_out)),
-                (7, SpecValue::Bool(relu)),
-            ],
-        };
-        let pipeline = ComputePipeline::new(&self.device, &desc)?;
-        self.map.insert(key, ConvPipeline { pipeline, local });
-        Ok(())
-    }
-
-    /// The pipeline `prepare` built for `v`, `relu` and layer `c`.
-    pub(crate) fn get(&self, v: Variant, relu: bool, c: &Conv) -> Result<&ConvPipeline, NetError> {
-        self.map
-            .get(&self.key(v, relu, c))
-            .ok_or_else(|| NetError::Invalid(format!("{}: no conv pipeline was prepared", c.name)))
-    }
-}
-
-/// The push constants conv3x3.comp and winograd.comp share for layer `c` reading `src` (half
-/// size when upsampling) with `res_c` residual channels: cin, cout, the output and input sizes,
-/// res_c, `extra` (winograd.comp's padded tile count), and the upsampling's source steps.
-pub(crate) fn conv_push(
-    c: &Conv,
-    src: &super::graph::TensorDesc,
-    res_c: usize,
-    extra: usize,
-) -> Vec<u8> {
-    let mut push = Vec::with_capacity(40);
-    for x in [
-        c.cin, c.cout, c.height, c.width, src.height, src.width, res_c, extra,
-    ] {
-        push.extend_from_slice(&(x as u32).to_le_bytes());
-    }
-    let (sy, sx) = if matches!(c.input, Input::Upsampled(_)) {
-        (
-            upsample_scale(src.height, c.height),
-            upsample_scale(src.width, c.width),
-        )
-    } else {
-        (0.0, 0.0)
-    };
-    push.extend_from_slice(&sy.to_le_bytes());
-    push.extend_from_slice(&sx.to_le_bytes());
-    push
-}
-
-/// Records one conv3x3 dispatch of `c` reading `src` (the input tensor, half size when
-/// upsampling) with `res_c` residual channels; bindings: input, weights (blocked), bias,
-/// output, pooled output, residual.
-pub(crate) fn record_conv(
-    cmds: &mut Commands,
-    pipeline: &ConvPipeline,
-    c: &Conv,
-    src: &super::graph::TensorDesc,
-    res_c: usize,
-    bindings: &[&Buffer; 6],
-) -> Result<(), NetError> {
-    let push = conv_push(c, src, res_c, 0);
-    let groups = [
-        c.cout as u32 / CHANNELS_PER_INVOCATION,
-        (c.width as u32).div_ceil(4).div_ceil(pipeline.local[0]),
-        (c.height as u32).div_ceil(2).div_ceil(pipeline.local[1]),
-    ];
-    cmds.dispatch(&pipeline.pipeline, bindings, &push, groups)?;
-    Ok(())
-}
-
-/// The precision whose kernels run fastest on `device`: LFSN-Direct at 64 x 64, the best of 3
-/// timed runs per supported precision after a warm-up run (one run alone picks by the noise of
-/// a shared machine), remembered per device for the process.
-pub fn fastest_precision(device: &Arc<Device>) -> Result<Precision, NetError> {
-    static CHOSEN: std::sync::Mutex<Option<(String, Precision)>> = std::sync::Mutex::new(None);
-    let name = device.caps().name.clone();
-    let mut chosen = CHOSEN.lock().unwrap_or_else(|p| p.into_inner());
-    if let Some((n, p)) = chosen.as_ref() {
-        if *n == name {
-            return Ok(*p);
-        }
-    }
-    let graph = Graph::new(super::Model::Direct, 64, 64, 0).map_err(NetError::Invalid)?;
-    let weights = Weights::he_init(super::Model::Direct, 0, 0);
-    let corners = vec![0.5f32; graph.tensors[graph.corners].len()];
-    let mut best = (f64::INFINITY, Precision::F32);
-    for p in Precision::ALL {
-        let Ok(mut net) = GpuNet::new(device, graph.clone(), &weights, p) else {
-            continue;
-        };
-        net.run(&corners, None)?;
-        let mut ms = f64::INFINITY;
-        for _ in 0..3 {
-            ms = ms.min(net.run(&corners, None)?.1.iter().map(|t| t.ms).sum());
-        }
-        if ms < best.0 {
-            best = (ms, p);
-        }
-    }
-    *chosen = Some((name, best.1));
-    Ok(best.1)
-}
-
-/// The device's f32 multiply-add ceiling in GFLOP/s, from kernels/fma_peak.comp (64 multiply-
-/// adds of vec4 per loop iteration, 2 flops each), best of `runs` dispatches.
-pub fn fma_ceiling_gflops(device: &Arc<Device>, runs: usize) -> Result<f64, NetError> {
-    const INVOCATIONS: u32 = 64 * 512;
-    const ITERATIONS: u32 = 2048;
-    let pipeline = ComputePipeline::new(
-        device,
-        &PipelineDesc {
-            kernel: Kernel::FmaPeak,
-            bindings: 1,
-            texels: vec![],
-            push_constant_bytes: 8,
-            spec: vec![],
-        },
-    )?;
-    let sink = Buffer::new(
-        device,
-        "fma sink",
-        u64::from(INVOCATIONS) * 16,
-        BufferUsage::Storage,
-    )?;
-    let stamps = TimestampPool::new(device, 2)?;
-    let mut commands = Commands::new(device)?;
-    let mut timeline = Timeline::new(device)?;
-    let mut push = ITERATIONS.to_le_bytes().to_vec();
-    push.extend_from_slice(&0.999f32.to_le_bytes());
-    let mut best = f64::INFINITY;
-    for _ in 0..runs.max(1) + 1 {
-        commands
-            .begin()?
-            .reset_timestamps(&stamps)
-            .timestamp(&stamps, 0)
-            .dispatch(&pipeline, &[&sink], &push, [INVOCATIONS / 64, 1, 1])?
-            .timestamp(&stamps, 1);
-        commands.submit_and_wait(&mut timeline)?;
-        let t = stamps.read_ns(2)?;
-        best = best.min(t[1] - t[0]);
-    }
-    let flops = f64::from(INVOCATIONS) * f64::from(ITERATIONS) * 64.0 * 4.0 * 2.0;
-    Ok(flops / best)
+/// The push constants of kernels/normalise.comp.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct NormalisePush {
+    pub mean: [f32; 4],
+    pub inv_std: [f32; 4],
+    pub pixels: u32,
 }

@@ -1,7 +1,8 @@
-//! The LFSN networks: the graph, weights, the Vulkan executor with its fused f16/f32
-//! kernels, and the bit-exact Rust reference.
+//! The LFSN networks: the graph, weights, the device's tuning, the direct and Winograd
+//! convolutions on Vulkan, the executor, and the bit-exact Rust reference.
 
 mod activity;
+mod conv_gpu;
 mod f16;
 mod gpu;
 mod graph;
@@ -9,17 +10,19 @@ mod io;
 mod precision;
 mod probe;
 mod reference;
+mod timing_probes;
+mod tuning;
 mod weights;
 mod winograd;
 mod winograd_gpu;
 
 pub use activity::OutputActivity;
+pub use conv_gpu::ConvPush;
+pub(crate) use conv_gpu::{record_conv, ConvPipelines, Variant as ConvVariant};
 pub use f16::{F16Model, Rounding, F16_MAX};
-pub use gpu::{
-    fastest_precision, fma_ceiling_gflops, GpuNet, KernelTiming, Tuning, WINOGRAD_MIN_TILES,
-    WINOGRAD_TILES,
-};
-pub(crate) use gpu::{record_conv, ConvPipelines, Variant as ConvVariant};
+#[cfg(test)]
+pub(crate) use gpu::NormalisePush;
+pub use gpu::{GpuNet, KernelTiming};
 pub use graph::{
     Conv, Graph, Input, Model, TensorDesc, TensorId, CORNER_CHANNELS, DECODER_CHANNELS,
     ENCODER_CHANNELS, OUTPUT_CHANNELS,
@@ -27,11 +30,17 @@ pub use graph::{
 pub use io::{finish_views, inverse_std, normalise_corners, prepare_corners};
 pub use precision::Precision;
 pub use probe::probe_f16;
+#[cfg(test)]
+pub(crate) use probe::F16ProbePush;
 pub use reference::{
     conv as reference_conv, forward as reference_forward,
     forward_planned as reference_forward_planned, upsample, upsample_scale, upsample_source,
     Storage,
 };
+#[cfg(test)]
+pub(crate) use timing_probes::FmaPush;
+pub use timing_probes::{fastest_precision, fma_ceiling_gflops};
+pub use tuning::{Tuning, WINOGRAD_MIN_TILES, WINOGRAD_TILES};
 pub use weights::{expected_shapes, WeightType, Weights};
 pub use winograd::{
     choose as winograd_choose, conv as winograd_conv, extra_bytes as winograd_extra_bytes,

@@ -66,7 +66,6 @@ pub fn probe_f16(device: &Arc<Device>) -> Result<F16Model, NetError> {
             kernel: Kernel::F16probe,
             bindings: 4,
             texels: vec![],
-            push_constant_bytes: 4,
             spec: vec![],
         },
     )?;
@@ -76,7 +75,9 @@ pub fn probe_f16(device: &Arc<Device>) -> Result<F16Model, NetError> {
     cmds.begin()?.dispatch(
         &pipeline,
         &[&bits_in, &decoded, &values_in, &encoded],
-        &(values.len() as u32).to_le_bytes(),
+        bytemuck::bytes_of(&F16ProbePush {
+            n_values: values.len() as u32,
+        }),
         [groups, 1, 1],
     )?;
     cmds.submit_and_wait(&mut timeline)?;
@@ -121,4 +122,11 @@ pub fn probe_f16(device: &Arc<Device>) -> Result<F16Model, NetError> {
         "{}: f16 stores match no conversion model: use --precision f32",
         device.caps().name
     )))
+}
+
+/// The push constants of kernels/f16probe.comp.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct F16ProbePush {
+    pub n_values: u32,
 }

@@ -9,7 +9,7 @@
 //! rounded, the 1-D transforms as written in `bt6` and `at4` (`bt8`, `at6`), first down the columns and then
 //! along the rows, M summed over input channels upwards from 0), so the Vulkan path matches it
 //! bit for bit. The result is not the direct convolution's bit for bit (other arithmetic):
-//! `tests/net_winograd.rs` bounds the difference.
+//! `tests/suite/net_winograd.rs` bounds the difference.
 
 use serde::Serialize;
 
@@ -19,7 +19,7 @@ use super::precision::Precision;
 /// The two Winograd variants: F(4x4, 3x3) and F(6x6, 3x3). F(6x6) takes 64 multiplies per 36
 /// outputs and input channel where F(4x4) takes 36 per 16 (21% fewer), but 6 divides none of
 /// the layers' widths: its edge tiles are partial (the outputs past the image are computed and
-/// dropped), and its transforms multiply by up to 32, so it rounds more (tests/net_winograd.rs
+/// dropped), and its transforms multiply by up to 32, so it rounds more (tests/suite/net_winograd.rs
 /// bounds both).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 pub enum Tile {

@@ -6,20 +6,16 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use super::gpu::{conv_push, Variant};
+use super::conv_gpu::{conv_push, Variant};
 use super::graph::{Conv, TensorDesc};
 use super::precision::Precision;
 use super::winograd::{self, Tile, GEMM_COLUMNS, GEMM_OUT_CHANNELS, TRANSFORM_TILES};
 use super::NetError;
 use crate::gpu::{Buffer, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, TexelFormat};
-use crate::kernels::Kernel;
+use crate::kernels::{spec_id, Kernel};
 
 /// Invocations per workgroup of the transform stages (kernels/winograd.comp, winograd6.comp).
 const TRANSFORM_GROUP: u32 = 64;
-/// Bytes of the push constants (the struct of kernels/winograd.comp and winograd6.comp).
-const PUSH_BYTES: u32 = 40;
-/// The GEMM stage's specialization constant for its workgroup width (kernels/winograd.comp).
-const GEMM_LANES_ID: u32 = 8;
 /// The GEMM's blocking: GEMM_COLUMNS x GEMM_OUT_CHANNELS per invocation (benches/gemm.rs
 /// compares the blockings).
 const GEMM_KERNEL: Kernel = Kernel::WinogradGemmT4c16k;
@@ -98,7 +94,6 @@ impl WinogradPipelines {
                     kernel: input_kernel(tile, v.upsample, self.channel_pairs),
                     bindings: 2,
                     texels: vec![(0, tensor_format(self.precision))],
-                    push_constant_bytes: PUSH_BYTES,
                     spec: vec![],
                 },
             )?;
@@ -114,8 +109,7 @@ impl WinogradPipelines {
                     kernel: GEMM_KERNEL,
                     bindings: 3,
                     texels: vec![(0, TexelFormat::Rgba32F), (1, TexelFormat::Rgba32F)],
-                    push_constant_bytes: PUSH_BYTES,
-                    spec: vec![(GEMM_LANES_ID, SpecValue::U32(lanes as u32))],
+                    spec: vec![(spec_id::WINOGRAD_GEMM_LANES, SpecValue::U32(lanes as u32))],
                 },
             )?);
         }
@@ -132,12 +126,11 @@ impl WinogradPipelines {
                     (0, TexelFormat::Rgba32F),
                     (4, tensor_format(self.precision)),
                 ],
-                push_constant_bytes: PUSH_BYTES,
                 spec: vec![
-                    (0, SpecValue::Bool(v.pool)),
-                    (1, SpecValue::Bool(v.residual)),
-                    (2, SpecValue::Bool(v.write_out)),
-                    (3, SpecValue::Bool(true)),
+                    (spec_id::WINOGRAD_POOL, SpecValue::Bool(v.pool)),
+                    (spec_id::WINOGRAD_RESIDUAL, SpecValue::Bool(v.residual)),
+                    (spec_id::WINOGRAD_WRITE_OUT, SpecValue::Bool(v.write_out)),
+                    (spec_id::WINOGRAD_RELU, SpecValue::Bool(true)),
                 ],
             },
         )?;
@@ -188,7 +181,8 @@ impl WinogradPipelines {
             .get(&(tile, v.pool, v.residual, v.write_out))
             .ok_or_else(unprepared)?;
         let gemm = self.gemm.get(&lanes).ok_or_else(unprepared)?;
-        let push = conv_push(c, src, res_c, tp);
+        let push_constants = conv_push(c, src, res_c, tp);
+        let push = bytemuck::bytes_of(&push_constants);
         // An invocation of the output transform takes TRANSFORM_TILES tiles.
         let columns = ((tp / TRANSFORM_TILES) as u32).div_ceil(TRANSFORM_GROUP);
         cmds.timestamp(stamps, first);
@@ -196,7 +190,7 @@ impl WinogradPipelines {
         cmds.dispatch(
             input,
             &[b.input, b.v],
-            &push,
+            push,
             [
                 (tp / winograd::V_BLOCK) as u32,
                 (c.cin / winograd::CHANNEL_BLOCK) as u32,
@@ -208,7 +202,7 @@ impl WinogradPipelines {
         cmds.dispatch(
             gemm,
             &[b.v, b.weights, b.m],
-            &push,
+            push,
             [
                 (c.cout / GEMM_OUT_CHANNELS) as u32,
                 (tp / (GEMM_COLUMNS * lanes)) as u32,
@@ -220,7 +214,7 @@ impl WinogradPipelines {
         cmds.dispatch(
             output,
             &[b.m, b.bias, b.output, b.pooled, b.residual],
-            &push,
+            push,
             // x: the column groups x the 2 channels of a pair of M, y: the pairs.
             [2 * columns, c.cout as u32 / 2, 1],
         )?;

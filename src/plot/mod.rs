@@ -53,11 +53,24 @@ const FONT_PATHS: [&str; 3] = [
     "/usr/share/fonts/dejavu/DejaVuSans.ttf",
 ];
 
+/// The font file the process's settings name (`LFSN_FONT`), tried before the system's.
+static FONT_FILE: OnceLock<Option<std::path::PathBuf>> = OnceLock::new();
+
+/// Names the font file the plots use (the edge that reads the settings calls it once, before
+/// any plot; later calls change nothing).
+pub fn use_font(file: Option<std::path::PathBuf>) {
+    let _ = FONT_FILE.set(file);
+}
+
 /// Registers the font once per process.
 fn font() -> Result<(), PlotError> {
     static FONT: OnceLock<Result<(), String>> = OnceLock::new();
     FONT.get_or_init(|| {
-        let candidates: Vec<String> = std::env::var("LFSN_FONT")
+        let candidates: Vec<String> = FONT_FILE
+            .get()
+            .cloned()
+            .flatten()
+            .map(|p| p.display().to_string())
             .into_iter()
             .chain(FONT_PATHS.iter().map(|s| s.to_string()))
             .collect();

@@ -10,7 +10,7 @@ use crate::gpu::{
     read_buffer, upload_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device,
     PipelineDesc, SpecValue, Timeline, TimestampPool,
 };
-use crate::kernels::Kernel;
+use crate::kernels::{spec_id, Kernel};
 use crate::volume::{DeviceVolume, MAX_CHUNKS};
 
 /// Most slices one sub-volume may pool on the device (lavapipe's per-invocation loop limit).
@@ -47,19 +47,28 @@ fn slice_shape(dims: [usize; 3], axis: Axis) -> (usize, usize, usize, u32) {
     }
 }
 
-fn push(dv: &DeviceVolume, axis: Axis, first: usize) -> Vec<u8> {
+/// The push constants of kernels/rankpool.comp.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct RankPush {
+    /// Voxels along x, y, z; slices per chunk.
+    pub dims: [u32; 4],
+    /// The axis (0 = x, 1 = y, 2 = z), a slice's width and height, the first slice.
+    pub slice: [u32; 4],
+}
+
+fn push(dv: &DeviceVolume, axis: Axis, first: usize) -> RankPush {
     let (w, h, _, a) = slice_shape(dv.dims, axis);
-    let words = [
-        dv.dims[0] as u32,
-        dv.dims[1] as u32,
-        dv.dims[2] as u32,
-        dv.layout.chunk_slices as u32,
-        a,
-        w as u32,
-        h as u32,
-        first as u32,
-    ];
-    bytemuck::cast_slice(&words).to_vec()
+    let u = |x: usize| x as u32;
+    RankPush {
+        dims: [
+            u(dv.dims[0]),
+            u(dv.dims[1]),
+            u(dv.dims[2]),
+            u(dv.layout.chunk_slices),
+        ],
+        slice: [a, u(w), u(h), u(first)],
+    }
 }
 
 impl GpuRanker {
@@ -72,8 +81,7 @@ impl GpuRanker {
                     kernel,
                     bindings,
                     texels: crate::volume::volume_texels(),
-                    push_constant_bytes: 32,
-                    spec: vec![(10, chunks)],
+                    spec: vec![(spec_id::VOLUME_CHUNKS, chunks)],
                 },
             )
             .map_err(|e| RankError::Invalid(e.to_string()))
@@ -135,7 +143,7 @@ impl GpuRanker {
                 cmds.dispatch(
                     &self.histogram,
                     &bind,
-                    &push(dv, axis, first),
+                    bytemuck::bytes_of(&push(dv, axis, first)),
                     [count, 1, 1],
                 )?;
             }
@@ -193,7 +201,7 @@ impl GpuRanker {
             cmds.dispatch(
                 &self.pool,
                 &bind,
-                &push(dv, axis, 0),
+                bytemuck::bytes_of(&push(dv, axis, 0)),
                 [(n as u32).div_ceil(64), plan.len() as u32, 1],
             )?;
             Ok(())

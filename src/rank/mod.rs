@@ -9,6 +9,8 @@ mod pooling;
 mod slices;
 
 pub use exact::{primal_objective, solve_gram, solve_rank_svm, SolverReport, SolverSettings};
+#[cfg(test)]
+pub(crate) use gpu::RankPush;
 pub use gpu::{GpuRanker, RankTimings, SliceHistograms};
 pub use pooling::{approximate_weights, pool, resample_bilinear, scale_to_unit_range};
 pub use slices::{

@@ -10,7 +10,7 @@ use crate::gpu::{
     read_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue,
     TexelFormat, Timeline, TimestampPool,
 };
-use crate::kernels::Kernel;
+use crate::kernels::{spec_id, Kernel};
 use crate::volume::{DeviceVolume, MAX_CHUNKS};
 
 pub struct IlluminationPass {
@@ -39,8 +39,10 @@ impl IlluminationPass {
                     t.push((MAX_CHUNKS as u32, TexelFormat::Rgba32Ui));
                     t
                 },
-                push_constant_bytes: 0,
-                spec: vec![(10, SpecValue::U32(volume.layout.chunks as u32))],
+                spec: vec![(
+                    spec_id::VOLUME_CHUNKS,
+                    SpecValue::U32(volume.layout.chunks as u32),
+                )],
             },
         )?;
         let table_bytes = (super::tf::TABLE_LEN * 16) as u64;

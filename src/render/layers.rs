@@ -125,3 +125,67 @@ impl LayerPlanes {
         f64::from(self.inv_near) - (f64::from(k) + 0.5) * span / f64::from(self.count)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cube(n: usize) -> VolumeShape {
+        VolumeShape {
+            dims: [n; 3],
+            spacing: [1.0; 3],
+            chunk_slices: n,
+        }
+    }
+
+    const NOTHING: OccupiedBox = ([1, 1, 1], [0, 0, 0]);
+
+    #[test]
+    fn slabs_are_even_in_inverse_depth_and_span_the_box() {
+        let shape = cube(64);
+        let rig = Rig::framing([64.0; 3], 32);
+        let p = LayerPlanes::new(shape, &rig, NOTHING, 8, LayerTermination::Ray).unwrap();
+        assert!(p.inv_near > p.inv_far && p.inv_far > 0.0);
+        // The whole box (64 voxels of 1 mm, centred): its depths lie within the diagonal.
+        let (near, far) = (1.0 / f64::from(p.inv_near), 1.0 / f64::from(p.inv_far));
+        let half_diag = 0.5 * 64.0 * 3f64.sqrt();
+        assert!(near >= f64::from(rig.distance) - half_diag - 1e-3, "{near}");
+        assert!(far <= f64::from(rig.distance) + half_diag + 1e-3, "{far}");
+        let steps: Vec<f64> = (0..8)
+            .map(|k| p.inverse_depth(k) - p.inverse_depth(k + 1))
+            .collect();
+        for s in &steps {
+            assert!((s - steps[0]).abs() < 1e-12 && *s > 0.0, "{steps:?}");
+        }
+        let [inv_near, per_unit, n, per_slab] = p.params();
+        assert_eq!((inv_near, n), (p.inv_near, 8.0));
+        assert!((per_unit * per_slab - 1.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn an_occupied_box_narrows_the_slabs() {
+        let shape = cube(64);
+        let rig = Rig::framing([64.0; 3], 32);
+        let whole = LayerPlanes::new(shape, &rig, NOTHING, 4, LayerTermination::Ray).unwrap();
+        // One 8^3 cell in the middle of the 8 x 8 x 8 cells.
+        let part =
+            LayerPlanes::new(shape, &rig, ([3; 3], [3; 3]), 4, LayerTermination::Ray).unwrap();
+        assert!(part.inv_near < whole.inv_near && part.inv_far > whole.inv_far);
+    }
+
+    #[test]
+    fn bad_counts_and_cameras_inside_are_errors() {
+        let shape = cube(64);
+        let rig = Rig::framing([64.0; 3], 32);
+        for count in [0, MAX_LAYERS + 1] {
+            let e = LayerPlanes::new(shape, &rig, NOTHING, count, LayerTermination::Ray);
+            assert!(e.unwrap_err().to_string().contains("layer count"));
+        }
+        let mut inside = rig.clone();
+        inside.distance = 10.0;
+        let e = LayerPlanes::new(shape, &inside, NOTHING, 4, LayerTermination::Ray);
+        assert!(e.unwrap_err().to_string().contains("cuts the volume"));
+        let p = LayerPlanes::new(shape, &rig, NOTHING, 4, LayerTermination::PerLayer).unwrap();
+        assert_eq!(p.control()[0], 0);
+    }
+}

@@ -19,6 +19,8 @@ pub use march::{
     ClipPlane, GlobalIllumination, Isosurface, MarchSettings, RaycastParams, Shading, ViewParams,
     VolumeShape, ISO_BISECTIONS, ITERATION_BUDGET, MAX_CLIP_PLANES,
 };
+#[cfg(test)]
+pub(crate) use raycast_gpu::RaycastPush;
 pub use raycast_gpu::{GpuRaycaster, GpuTimings, RayPixel, VolumeMemory};
 pub use raycast_ref::{render_pixels, render_view, RefFrame};
 pub use raycaster::{Backend, Raycaster, RenderTimings};

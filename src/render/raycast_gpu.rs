@@ -19,8 +19,16 @@ use crate::gpu::{
     read_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue,
     TexelFormat, Timeline, TimestampPool,
 };
-use crate::kernels::Kernel;
+use crate::kernels::{spec_id, Kernel};
 use crate::volume::{DeviceVolume, Volume, MAX_CHUNKS};
+
+/// The push constants of kernels/raycast.comp: 1 on a ray's first dispatch (its state starts
+/// there), 0 when it continues.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct RaycastPush {
+    pub first_pass: u32,
+}
 
 /// Workgroup of the ray caster: 16 x 4 pixels (x fastest, so a subgroup is a row of pixels).
 const LOCAL: [u32; 2] = [16, 4];
@@ -181,7 +189,6 @@ impl GpuRaycaster {
                 kernel: Kernel::MacrocellClassify,
                 bindings: 4,
                 texels: vec![],
-                push_constant_bytes: crate::volume::MACROCELL_PUSH_BYTES,
                 spec: vec![],
             },
         )?;
@@ -223,15 +230,18 @@ impl GpuRaycaster {
                 Kernel::RaycastNoskip
             };
             let spec = vec![
-                (0, SpecValue::U32(LOCAL[0])),
-                (1, SpecValue::U32(LOCAL[1])),
-                (10, SpecValue::U32(self.volume.layout.chunks as u32)),
-                (12, SpecValue::U32(v.clips)),
-                (13, SpecValue::Bool(v.shading)),
-                (14, SpecValue::Bool(v.iso)),
-                (15, SpecValue::Bool(v.gi)),
-                (16, SpecValue::Bool(v.layered)),
-                (17, SpecValue::Bool(v.pixel_list)),
+                (spec_id::LOCAL_X, SpecValue::U32(LOCAL[0])),
+                (spec_id::LOCAL_Y, SpecValue::U32(LOCAL[1])),
+                (
+                    spec_id::VOLUME_CHUNKS,
+                    SpecValue::U32(self.volume.layout.chunks as u32),
+                ),
+                (spec_id::RAYCAST_CLIP_PLANES, SpecValue::U32(v.clips)),
+                (spec_id::RAYCAST_SHADING, SpecValue::Bool(v.shading)),
+                (spec_id::RAYCAST_ISO, SpecValue::Bool(v.iso)),
+                (spec_id::RAYCAST_GI, SpecValue::Bool(v.gi)),
+                (spec_id::RAYCAST_LAYERED, SpecValue::Bool(v.layered)),
+                (spec_id::RAYCAST_PIXEL_LIST, SpecValue::Bool(v.pixel_list)),
             ];
             let desc = PipelineDesc {
                 kernel,
@@ -241,7 +251,6 @@ impl GpuRaycaster {
                     t.push((MAX_CHUNKS as u32 + 1, TexelFormat::Rgba32Ui));
                     t
                 },
-                push_constant_bytes: 4,
                 spec,
             };
             self.raycast
@@ -683,7 +692,7 @@ impl GpuRaycaster {
         )?;
 
         let ncell = (dv.cells[0] * dv.cells[1] * dv.cells[2]) as u32;
-        let classify_push = crate::volume::macrocell_push(
+        let classify_push = crate::volume::MacrocellPush::new(
             dv.dims,
             dv.layout.chunk_slices,
             dv.cells,
@@ -722,7 +731,7 @@ impl GpuRaycaster {
             .dispatch(
                 &self.classify,
                 &[&dv.ranges, &self.tf, &self.empty, &self.occupied],
-                &classify_push,
+                bytemuck::bytes_of(&classify_push),
                 [ncell.div_ceil(64), 1, 1],
             )?
             .barrier()
@@ -732,11 +741,13 @@ impl GpuRaycaster {
             cmds.fill(out, 0, n_px * 16, 0).barrier();
         }
         for pass in 0..passes * u32::from(ray_count > 0) {
-            let first = u32::from(pass == 0);
+            let push = RaycastPush {
+                first_pass: u32::from(pass == 0),
+            };
             if pass > 0 {
                 cmds.barrier();
             }
-            cmds.dispatch(pipeline, &bindings, &first.to_le_bytes(), groups)?;
+            cmds.dispatch(pipeline, &bindings, bytemuck::bytes_of(&push), groups)?;
         }
         cmds.timestamp(&self.stamps, 2);
         // Without read-back the views' consumer orders itself after them (the frame loop's

@@ -189,7 +189,8 @@ struct RigOverrides {
 pub const BUILT_IN: &[&str] = &["phantom-head", "mni-head", "mni-gi"];
 
 /// The MNI head of the paper's MRI-Head case: gradient shading and a sagittal clipping plane.
-/// Its volume is `mni152_t1_1mm.nii.gz` in `LFSN_DATA_DIR` (default: ../shared/data).
+/// Its volume is `mni152_t1_1mm.nii.gz` in the data directory (`LFSN_DATA_DIR`, default
+/// ../shared/data).
 const MNI_HEAD: &str = r#"
 [volume]
 source = "mni152_t1_1mm.nii.gz"
@@ -269,15 +270,14 @@ count = 16
 "#;
 
 impl Scene {
-    /// A built-in scene by name, or a scene file.
-    pub fn open(spec: &str) -> Result<Self, SceneError> {
+    /// A built-in scene by name, or a scene file; the MNI scenes find their volume in
+    /// `data_dir`.
+    pub fn open(spec: &str, data_dir: &Path) -> Result<Self, SceneError> {
         match spec {
             "phantom-head" => Self::parse(spec, PHANTOM_HEAD, Path::new(".")),
             "mni-head" | "mni-gi" => {
-                let data =
-                    std::env::var("LFSN_DATA_DIR").unwrap_or_else(|_| "../shared/data".into());
                 let text = if spec == "mni-head" { MNI_HEAD } else { MNI_GI };
-                Self::parse(spec, text, Path::new(&data))
+                Self::parse(spec, text, data_dir)
             }
             _ => {
                 let path = Path::new(spec);

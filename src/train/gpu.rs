@@ -31,9 +31,44 @@ pub struct Sample {
     pub target: Vec<f32>,
 }
 
-const OPS_PUSH: u32 = 80;
-const WGRAD_PUSH: u32 = 32;
-const OPTIM_PUSH: u32 = 32;
+/// The push constants of kernels/train_ops.comp: words and floats by op, and the data
+/// normalisation.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct OpsPush {
+    pub u0: [u32; 4],
+    pub u1: [u32; 4],
+    pub f0: [f32; 4],
+    pub mean: [f32; 4],
+    pub std: [f32; 4],
+}
+
+/// The push constants of kernels/wgrad.comp: up to eight words, by op.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct WgradPush {
+    pub u0: [u32; 4],
+    pub u1: [u32; 4],
+}
+
+impl WgradPush {
+    fn new(words: &[u32]) -> Self {
+        let mut w = [0u32; 8];
+        w[..words.len()].copy_from_slice(words);
+        WgradPush {
+            u0: [w[0], w[1], w[2], w[3]],
+            u1: [w[4], w[5], w[6], w[7]],
+        }
+    }
+}
+
+/// The push constants of kernels/optim.comp.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct OptimPush {
+    pub u0: [u32; 4],
+    pub f0: [f32; 4],
+}
 
 /// The conv3x3 variant a forward convolution runs as in training: on its input at its own size
 /// (an upsampled input is materialised first), its full ReLU output always written (the ReLU's
@@ -60,13 +95,6 @@ fn grid(n: usize) -> [u32; 3] {
     let groups = n.div_ceil(GROUP).max(1) as u32;
     let x = groups.min(32768);
     [x, groups.div_ceil(x), 1]
-}
-
-fn push(words: &[u32], floats: &[f32], len: u32) -> Vec<u8> {
-    let mut p: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
-    p.extend(floats.iter().flat_map(|f| f.to_le_bytes()));
-    p.resize(len as usize, 0);
-    p
 }
 
 /// The f32 master weights, Adamax's moments and its step count.
@@ -128,56 +156,32 @@ struct Resources {
     unused: Buffer,
 }
 
-fn kernel_desc(kernel: Kernel) -> PipelineDesc {
-    let (bindings, push) = match kernel {
-        Kernel::TrainOpsUpsample
-        | Kernel::TrainOpsUpsampleBack
-        | Kernel::TrainOpsTileSum
-        | Kernel::TrainOpsAdd => (2, OPS_PUSH),
-        Kernel::TrainOpsResidualAdd => (3, OPS_PUSH),
-        Kernel::TrainOpsReluBack => (5, OPS_PUSH),
-        Kernel::TrainOpsL1Loss => (4, OPS_PUSH),
-        Kernel::WgradPartial | Kernel::WgradPartialNarrow | Kernel::WgradByChannel => {
-            (3, WGRAD_PUSH)
-        }
-        Kernel::WgradReduce | Kernel::WgradBias => (2, WGRAD_PUSH),
-        Kernel::OptimAdamax => (4, OPTIM_PUSH),
-        _ => (3, OPTIM_PUSH), // OptimLayout
-    };
-    let texels = match kernel {
-        Kernel::WgradPartial | Kernel::WgradPartialNarrow | Kernel::WgradByChannel => {
-            vec![(0, TexelFormat::R32F), (1, TexelFormat::R32F)]
-        }
-        Kernel::WgradReduce | Kernel::WgradBias | Kernel::OptimLayout => {
-            vec![(0, TexelFormat::R32F)]
-        }
-        _ => vec![],
-    };
+/// The training kernels with their bindings and the bindings they read as texels.
+const KERNELS: [(Kernel, u32, &[u32]); 14] = [
+    (Kernel::TrainOpsUpsample, 2, &[]),
+    (Kernel::TrainOpsUpsampleBack, 2, &[]),
+    (Kernel::TrainOpsResidualAdd, 3, &[]),
+    (Kernel::TrainOpsReluBack, 5, &[]),
+    (Kernel::TrainOpsTileSum, 2, &[]),
+    (Kernel::TrainOpsAdd, 2, &[]),
+    (Kernel::TrainOpsL1Loss, 4, &[]),
+    (Kernel::WgradPartial, 3, &[0, 1]),
+    (Kernel::WgradPartialNarrow, 3, &[0, 1]),
+    (Kernel::WgradReduce, 2, &[0]),
+    (Kernel::WgradBias, 2, &[0]),
+    (Kernel::WgradByChannel, 3, &[0, 1]),
+    (Kernel::OptimAdamax, 4, &[]),
+    (Kernel::OptimLayout, 3, &[0]),
+];
+
+fn kernel_desc((kernel, bindings, texels): (Kernel, u32, &[u32])) -> PipelineDesc {
     PipelineDesc {
         kernel,
         bindings,
-        texels,
-        push_constant_bytes: push,
+        texels: texels.iter().map(|&b| (b, TexelFormat::R32F)).collect(),
         spec: vec![],
     }
 }
-
-const KERNELS: [Kernel; 14] = [
-    Kernel::TrainOpsUpsample,
-    Kernel::TrainOpsUpsampleBack,
-    Kernel::TrainOpsResidualAdd,
-    Kernel::TrainOpsReluBack,
-    Kernel::TrainOpsTileSum,
-    Kernel::TrainOpsAdd,
-    Kernel::TrainOpsL1Loss,
-    Kernel::WgradPartial,
-    Kernel::WgradPartialNarrow,
-    Kernel::WgradReduce,
-    Kernel::WgradBias,
-    Kernel::WgradByChannel,
-    Kernel::OptimAdamax,
-    Kernel::OptimLayout,
-];
 
 impl GpuTrainer {
     /// A trainer for `graph` starting from the flat parameters `params` (ParamLayout order),
@@ -219,8 +223,8 @@ impl GpuTrainer {
             conv.prepare(LINEAR, false, &transposed_conv(c))?;
         }
         let mut kernels = HashMap::new();
-        for k in KERNELS {
-            kernels.insert(k, ComputePipeline::new(device, &kernel_desc(k))?);
+        for entry in KERNELS {
+            kernels.insert(entry.0, ComputePipeline::new(device, &kernel_desc(entry))?);
         }
         let tensors = graph
             .tensors
@@ -518,15 +522,14 @@ impl GpuTrainer {
             let a = self.adamax;
             // The layout's length is a multiple of 4 (ParamLayout::of): Adamax takes vec4s.
             let n = self.res.layout.len / 4;
-            let p = push(
-                &[n as u32, 0, 0, 0],
-                &[a.beta1, a.beta2, a.eps, a.corrected_lr(self.step)],
-                OPTIM_PUSH,
-            );
+            let p = OptimPush {
+                u0: [n as u32, 0, 0, 0],
+                f0: [a.beta1, a.beta2, a.eps, a.corrected_lr(self.step)],
+            };
             cmds.dispatch(
                 &self.res.kernels[&Kernel::OptimAdamax],
                 &[&self.res.params, &self.res.grads, &self.res.m, &self.res.u],
-                &p,
+                bytemuck::bytes_of(&p),
                 grid(n),
             )?
             .barrier();
@@ -579,20 +582,19 @@ impl Resources {
         for (k, c) in self.graph.convs.iter().enumerate() {
             let (wo, bo) = self.layout.offsets[k];
             let bw = self.bwd_w[k].as_ref();
-            let p = push(
-                &[
+            let p = OptimPush {
+                u0: [
                     c.cout as u32,
                     c.cin as u32,
                     wo as u32,
                     u32::from(bw.is_some()),
                 ],
-                &[],
-                OPTIM_PUSH,
-            );
+                f0: [0.0; 4],
+            };
             cmds.dispatch(
                 &self.kernels[&Kernel::OptimLayout],
                 &[&self.params, &self.fwd_w[k], bw.unwrap_or(&self.unused)],
-                &p,
+                bytemuck::bytes_of(&p),
                 grid(c.cout * c.cin * 9 / 4),
             )?;
             cmds.copy(
@@ -615,18 +617,18 @@ impl Resources {
         }
     }
 
-    fn ops_push(&self, u0: [usize; 4], floats: [f32; 4]) -> Vec<u8> {
-        let words: Vec<u32> = u0.iter().map(|&v| v as u32).collect();
-        let mut f = floats.to_vec();
-        f.extend_from_slice(&self.norm.0);
-        f.extend_from_slice(&self.norm.1);
-        let mut p = push(&words, &[], 32);
-        p.extend(f.iter().flat_map(|v| v.to_le_bytes()));
-        p
+    fn ops_push(&self, u0: [usize; 4], f0: [f32; 4]) -> OpsPush {
+        OpsPush {
+            u0: u0.map(|v| v as u32),
+            u1: [0; 4],
+            f0,
+            mean: self.norm.0,
+            std: self.norm.1,
+        }
     }
 
     /// Push constants of the upsampling from `d` to convolution `c`'s size and of its backward.
-    fn upsample_push(&self, d: &TensorDesc, c: &Conv) -> Vec<u8> {
+    fn upsample_push(&self, d: &TensorDesc, c: &Conv) -> OpsPush {
         let steps = [
             upsample_scale(d.height, c.height),
             upsample_scale(d.width, c.width),
@@ -646,7 +648,7 @@ impl Resources {
                 cmds.dispatch(
                     k(Kernel::TrainOpsUpsample),
                     &[self.slot(Slot::Tensor(src)), self.slot(Slot::Up(conv))],
-                    &p,
+                    bytemuck::bytes_of(&p),
                     grid(d.channels * c.height * c.width),
                 )?;
             }
@@ -694,7 +696,7 @@ impl Resources {
                         self.slot(Slot::Tensor(res)),
                         self.slot(Slot::Tensor(out)),
                     ],
-                    &p,
+                    bytemuck::bytes_of(&p),
                     grid(c.cout * px),
                 )?;
             }
@@ -709,7 +711,7 @@ impl Resources {
                         self.slot(Slot::Grad(g.output)),
                         &self.loss_partials,
                     ],
-                    &p,
+                    bytemuck::bytes_of(&p),
                     grid(n),
                 )?;
             }
@@ -729,7 +731,7 @@ impl Resources {
                         self.slot(Slot::Dv),
                         self.slot(Slot::Da),
                     ],
-                    &p,
+                    bytemuck::bytes_of(&p),
                     grid(c.cout * c.height * c.width),
                 )?;
             }
@@ -742,22 +744,18 @@ impl Resources {
                 cmds.dispatch(
                     k(Kernel::TrainOpsTileSum),
                     &[self.slot(Slot::Dv), self.slot(Slot::Grad(res))],
-                    &p,
+                    bytemuck::bytes_of(&p),
                     grid(rc * px),
                 )?;
             }
             Op::BiasGrad { conv } => {
                 let c = &g.convs[conv];
                 let bo = self.layout.offsets[conv].1;
-                let p = push(
-                    &[c.cout as u32, (c.height * c.width) as u32, bo as u32, 0],
-                    &[],
-                    WGRAD_PUSH,
-                );
+                let p = WgradPush::new(&[c.cout as u32, (c.height * c.width) as u32, bo as u32, 0]);
                 cmds.dispatch(
                     k(Kernel::WgradBias),
                     &[self.slot(Slot::Da), &self.grads],
-                    &p,
+                    bytemuck::bytes_of(&p),
                     [c.cout as u32, 1, 1],
                 )?;
             }
@@ -768,15 +766,11 @@ impl Resources {
                 let tiling = wgrad_tiling(c.height, c.width);
                 match tiling {
                     WgradTiling::ByChannel => {
-                        let p = push(
-                            &[dims[0], dims[1], dims[2], dims[3], wo as u32],
-                            &[],
-                            WGRAD_PUSH,
-                        );
+                        let p = WgradPush::new(&[dims[0], dims[1], dims[2], dims[3], wo as u32]);
                         cmds.dispatch(
                             k(Kernel::WgradByChannel),
                             &[self.slot(Slot::Da), self.slot(input), &self.grads],
-                            &p,
+                            bytemuck::bytes_of(&p),
                             grid(c.cout / WGRAD_CHANNEL_BLOCK * c.cin),
                         )?;
                     }
@@ -786,19 +780,15 @@ impl Resources {
                         ytiles,
                         rows_per_pass,
                     } => {
-                        let p = push(
-                            &[
-                                dims[0],
-                                dims[1],
-                                dims[2],
-                                dims[3],
-                                band as u32,
-                                xtiles as u32,
-                                rows_per_pass as u32,
-                            ],
-                            &[],
-                            WGRAD_PUSH,
-                        );
+                        let p = WgradPush::new(&[
+                            dims[0],
+                            dims[1],
+                            dims[2],
+                            dims[3],
+                            band as u32,
+                            xtiles as u32,
+                            rows_per_pass as u32,
+                        ]);
                         cmds.dispatch(
                             k(if rows_per_pass > 1 {
                                 Kernel::WgradPartialNarrow
@@ -806,7 +796,7 @@ impl Resources {
                                 Kernel::WgradPartial
                             }),
                             &[self.slot(Slot::Da), self.slot(input), &self.partial],
-                            &p,
+                            bytemuck::bytes_of(&p),
                             [
                                 c.cin as u32,
                                 (c.cout / WGRAD_CHANNEL_BLOCK) as u32,
@@ -816,11 +806,11 @@ impl Resources {
                         .barrier();
                         let n = c.cout * c.cin * 9;
                         let parts = tiling.parts();
-                        let p = push(&[n as u32, parts as u32, wo as u32, 0], &[], WGRAD_PUSH);
+                        let p = WgradPush::new(&[n as u32, parts as u32, wo as u32, 0]);
                         cmds.dispatch(
                             k(Kernel::WgradReduce),
                             &[&self.partial, &self.grads],
-                            &p,
+                            bytemuck::bytes_of(&p),
                             grid(n),
                         )?;
                     }
@@ -860,7 +850,7 @@ impl Resources {
                 cmds.dispatch(
                     k(Kernel::TrainOpsAdd),
                     &[self.slot(Slot::Dx), self.slot(Slot::Grad(dst))],
-                    &p,
+                    bytemuck::bytes_of(&p),
                     grid(n),
                 )?;
             }
@@ -870,7 +860,7 @@ impl Resources {
                 cmds.dispatch(
                     k(Kernel::TrainOpsUpsampleBack),
                     &[self.slot(Slot::Dx), self.slot(Slot::Grad(src))],
-                    &p,
+                    bytemuck::bytes_of(&p),
                     grid(d.len()),
                 )?;
             }

@@ -14,6 +14,8 @@ mod run;
 pub use curve::CurveRow;
 pub use data::{sample_of, TrainingData};
 pub use gpu::{GpuTrainer, Sample, StepTimes, TrainState};
+#[cfg(test)]
+pub(crate) use gpu::{OpsPush, OptimPush, WgradPush};
 pub use plan::{
     plan, relu_slot, wgrad_tiling, Op, ParamLayout, Slot, WgradTiling, WGRAD_BY_CHANNEL_PIXELS,
     WGRAD_GROUP_LANES,

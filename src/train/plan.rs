@@ -280,3 +280,37 @@ impl WgradTiling {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn small_layers_go_by_channel_and_tiles_cover_the_rest() {
+        assert_eq!(wgrad_tiling(16, 16), WgradTiling::ByChannel);
+        assert_eq!(WgradTiling::ByChannel.parts(), 0);
+        for (h, w) in [
+            (16, 17),
+            (32, 32),
+            (64, 64),
+            (144, 64),
+            (256, 256),
+            (16, 272),
+        ] {
+            let WgradTiling::Tiles {
+                band,
+                xtiles,
+                ytiles,
+                rows_per_pass,
+            } = wgrad_tiling(h, w)
+            else {
+                panic!("{h} x {w} should be tiled");
+            };
+            assert!(xtiles * 64 >= w && (xtiles - 1) * 64 < w, "{h} x {w}");
+            assert!(ytiles * band >= h && (ytiles - 1) * band < h, "{h} x {w}");
+            // A pass's rows share the 64 lanes.
+            assert!(rows_per_pass * w.min(64) <= 64 && rows_per_pass >= 1);
+            assert!(band <= 128 * rows_per_pass);
+        }
+    }
+}

@@ -8,7 +8,7 @@ use crate::gpu::{
     Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue, TexelFormat,
     Timeline, TimestampPool,
 };
-use crate::kernels::Kernel;
+use crate::kernels::{spec_id, Kernel};
 
 /// Storage bindings the kernels accept for one volume (see kernels/include/volume.glsl).
 pub const MAX_CHUNKS: usize = 8;
@@ -127,18 +127,22 @@ impl DeviceVolume {
                 kernel: Kernel::MacrocellBuild,
                 bindings: MAX_CHUNKS as u32 + 1,
                 texels: volume_texels(),
-                push_constant_bytes: MACROCELL_PUSH_BYTES,
-                spec: vec![(10, SpecValue::U32(layout.chunks as u32))],
+                spec: vec![(spec_id::VOLUME_CHUNKS, SpecValue::U32(layout.chunks as u32))],
             },
         )?;
-        let push = macrocell_push(volume.dims, layout.chunk_slices, cells, 0, 0.0, None);
+        let push = MacrocellPush::new(volume.dims, layout.chunk_slices, cells, 0, 0.0, None);
         let stamps = TimestampPool::new(device, 2)?;
         let mut bind = volume_bindings(&chunks);
         bind.push(&ranges);
         cmds.begin()?
             .reset_timestamps(&stamps)
             .timestamp(&stamps, 0)
-            .dispatch(&pipeline, &bind, &push, [(ncell as u32).div_ceil(64), 1, 1])?
+            .dispatch(
+                &pipeline,
+                &bind,
+                bytemuck::bytes_of(&push),
+                [(ncell as u32).div_ceil(64), 1, 1],
+            )?
             .timestamp(&stamps, 1);
         cmds.submit_and_wait(&mut timeline)?;
         let t = stamps.read_ns(2)?;
@@ -176,30 +180,37 @@ pub fn volume_texels() -> Vec<(u32, TexelFormat)> {
         .collect()
 }
 
-/// Bytes of kernels/macrocell.comp's push constants.
-pub const MACROCELL_PUSH_BYTES: u32 = 44;
+/// The push constants of kernels/macrocell.comp.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct MacrocellPush {
+    /// Voxels along x, y, z; slices per chunk.
+    pub dims: [u32; 4],
+    /// Cells along x, y, z; the transfer-function table's length.
+    pub cells: [u32; 4],
+    /// Table position per u16 value, (len - 1) / 65535.
+    pub tf_scale: f32,
+    /// The isovalue in u16 units, when `iso_on` is 1.
+    pub iso: f32,
+    pub iso_on: u32,
+}
 
-/// Push constants of kernels/macrocell.comp.
-pub(crate) fn macrocell_push(
-    dims: [usize; 3],
-    chunk_slices: usize,
-    cells: [usize; 3],
-    tf_len: usize,
-    tf_scale: f32,
-    iso: Option<f32>,
-) -> Vec<u8> {
-    let words: [u32; 11] = [
-        dims[0] as u32,
-        dims[1] as u32,
-        dims[2] as u32,
-        chunk_slices as u32,
-        cells[0] as u32,
-        cells[1] as u32,
-        cells[2] as u32,
-        tf_len as u32,
-        tf_scale.to_bits(),
-        iso.unwrap_or(0.0).to_bits(),
-        u32::from(iso.is_some()),
-    ];
-    bytemuck::cast_slice(&words).to_vec()
+impl MacrocellPush {
+    pub fn new(
+        dims: [usize; 3],
+        chunk_slices: usize,
+        cells: [usize; 3],
+        tf_len: usize,
+        tf_scale: f32,
+        iso: Option<f32>,
+    ) -> Self {
+        let u = |x: usize| x as u32;
+        MacrocellPush {
+            dims: [u(dims[0]), u(dims[1]), u(dims[2]), u(chunk_slices)],
+            cells: [u(cells[0]), u(cells[1]), u(cells[2]), u(tf_len)],
+            tf_scale,
+            iso: iso.unwrap_or(0.0),
+            iso_on: u32::from(iso.is_some()),
+        }
+    }
 }

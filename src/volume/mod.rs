@@ -10,9 +10,8 @@ mod phantom;
 
 use std::path::{Path, PathBuf};
 
-pub(crate) use device::macrocell_push;
 pub use device::{
-    volume_bindings, volume_texels, ChunkLayout, DeviceVolume, MACROCELL_PUSH_BYTES, MAX_CHUNKS,
+    volume_bindings, volume_texels, ChunkLayout, DeviceVolume, MacrocellPush, MAX_CHUNKS,
 };
 pub use macrocell::{cell_counts, CellGrid, CELL_SIZE};
 pub use normalise::Window;

@@ -5,7 +5,7 @@
 
 use std::sync::{Arc, Mutex};
 
-use lfsn::gpu::{Device, DevicePreference, Instance, Validation};
+use lfsn::gpu::{Device, Instance, Validation};
 use lfsn::render::{MarchSettings, Raycaster, Rig, TransferFunction};
 use lfsn::volume::Volume;
 
@@ -20,8 +20,22 @@ pub fn gpu() -> Gpu {
     let instance = Instance::new(Validation::Required)
         .expect("Vulkan instance with VK_LAYER_KHRONOS_validation");
     let messages = instance.validation_messages();
-    let device = Device::new(instance, &DevicePreference::from_env()).expect("a Vulkan device");
+    let device = Device::new(instance, &settings()).expect("a Vulkan device");
     Gpu { device, messages }
+}
+
+/// The settings of the test run: the environment's (LFSN_DEVICE picks the device), with the
+/// validation layer on.
+pub fn settings() -> lfsn::settings::Settings {
+    let (mut s, warnings) = lfsn::settings::Settings::from_env();
+    assert!(warnings.is_empty(), "{warnings:?}");
+    s.validation = Validation::Required;
+    s
+}
+
+/// The repository's data directory (the MNI volume), whatever LFSN_DATA_DIR says.
+pub fn data_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data")
 }
 
 impl Gpu {

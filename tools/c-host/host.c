@@ -45,9 +45,19 @@ int main(int argc, char **argv) {
     }
     lfsn_engine_destroy(tight);
 
+    /* The engine reads no environment: this host passes on its own LFSN_VALIDATION. */
+    const char *validation = getenv("LFSN_VALIDATION");
+    char settings[64];
+    snprintf(settings, sizeof settings, "LFSN_VALIDATION=%s\n", validation ? validation : "off");
     LfsnEngine *engine = NULL;
-    s = lfsn_engine_create(LFSN_BACKEND_AUTO, LFSN_PRECISION_F16, NULL, 0, &engine);
-    if (s != LFSN_STATUS_OK) return fail("lfsn_engine_create", s);
+    if (lfsn_engine_create_with_settings(LFSN_BACKEND_AUTO, LFSN_PRECISION_F16, "LFSN_NO_SUCH=1", 0, &engine) !=
+            LFSN_STATUS_INVALID_ARGUMENT ||
+        engine != NULL || strstr(lfsn_last_error(), "LFSN_NO_SUCH") == NULL) {
+        fprintf(stderr, "host: an unknown setting was not reported\n");
+        return 1;
+    }
+    s = lfsn_engine_create_with_settings(LFSN_BACKEND_AUTO, LFSN_PRECISION_F16, settings, 0, &engine);
+    if (s != LFSN_STATUS_OK) return fail("lfsn_engine_create_with_settings", s);
 
     /* Bad calls return errors with messages, and leave the engine usable. */
     if (lfsn_engine_load_scene(engine, "/no/such/scene.toml") != LFSN_STATUS_INPUT || strlen(lfsn_last_error()) == 0) {

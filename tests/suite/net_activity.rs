@@ -2,7 +2,7 @@
 //! it below zero everywhere is reported, one lifted above zero everywhere is not, and the others
 //! are unchanged; both branches' last convolutions are covered.
 
-mod common;
+use crate::common;
 
 use common::pseudo_random;
 use lfsn::net::{Graph, Model, OutputActivity, Weights};

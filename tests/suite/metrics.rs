@@ -1,7 +1,7 @@
 //! SSIM, PSNR and MSE on known cases, the bilinear baseline, and `lfsn eval` on a small data
 //! set.
 
-mod common;
+use crate::common;
 
 use std::process::Command;
 

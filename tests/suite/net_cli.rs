@@ -1,7 +1,7 @@
 //! The network subcommands end to end: init-weights, synth (from input tensors and from a
 //! scene), profile (per-kernel JSON and a trace), and their errors.
 
-mod common;
+use crate::common;
 
 use std::collections::HashMap;
 use std::path::PathBuf;

@@ -1,6 +1,7 @@
 //! Scene files: parsing, resolution of relative paths, the built-in scene, and errors that name
 //! the file, the key and the problem.
 
+use crate::common;
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -53,7 +54,7 @@ order = "entropy"
 count = 8
 "#,
     );
-    let s = Scene::open(&path).unwrap();
+    let s = Scene::open(&path, &common::data_dir()).unwrap();
     assert_eq!(
         s.tf.points.len(),
         2,
@@ -72,7 +73,7 @@ count = 8
         (rig.width, rig.fov_y_deg, rig.azimuth_deg, rig.convergence),
         (64, 20.0, 45.0, Some(300.0))
     );
-    assert!(Scene::open("phantom-head").is_ok());
+    assert!(Scene::open("phantom-head", &common::data_dir()).is_ok());
 }
 
 #[test]
@@ -103,7 +104,9 @@ fn bad_scenes_name_file_key_and_problem() {
     ];
     for (name, text, word) in cases {
         let path = write(name, text);
-        let e = Scene::open(&path).expect_err(name).to_string();
+        let e = Scene::open(&path, &common::data_dir())
+            .expect_err(name)
+            .to_string();
         assert!(
             e.contains(name),
             "{name}: error does not name the file: {e}"
@@ -113,7 +116,9 @@ fn bad_scenes_name_file_key_and_problem() {
             "{name}: error lacks {word:?}: {e}"
         );
     }
-    let e = Scene::open("no-such-scene").unwrap_err().to_string();
+    let e = Scene::open("no-such-scene", &common::data_dir())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("phantom-head"), "{e}");
 }
 
@@ -161,23 +166,21 @@ fn render_and_rank_take_a_scene() {
 #[test]
 fn shading_section_and_the_mni_head() {
     let path = write("shade.toml", "[volume]\nsource = \"phantom:head:16\"\n[shading]\nlight = [0.0, 0.0, 1.0]\nshininess = 8.0\n");
-    let s = Scene::open(&path).unwrap();
+    let s = Scene::open(&path, &common::data_dir()).unwrap();
     let sh = s.march.shading.expect("shading on");
     assert_eq!((sh.light, sh.shininess), (Some([0.0, 0.0, 1.0]), 8.0));
     let bad = write(
         "shade-bad.toml",
         "[volume]\nsource = \"phantom:head:16\"\n[shading]\nshininess = 0.0\n",
     );
-    let e = Scene::open(&bad).unwrap_err().to_string();
+    let e = Scene::open(&bad, &common::data_dir())
+        .unwrap_err()
+        .to_string();
     assert!(
         e.contains("shade-bad.toml") && e.contains("shininess"),
         "{e}"
     );
-    std::env::set_var(
-        "LFSN_DATA_DIR",
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
-    );
-    let mni = Scene::open("mni-head").unwrap();
+    let mni = Scene::open("mni-head", &common::data_dir()).unwrap();
     assert!(mni.march.shading.is_some() && mni.march.clip[0].is_some());
     assert_eq!(mni.load_volume().unwrap().dims, [197, 233, 189]);
 }
@@ -185,15 +188,15 @@ fn shading_section_and_the_mni_head() {
 #[test]
 fn isosurface_and_global_illumination_sections_and_mni_gi() {
     let path = write("gi.toml", "[volume]\nsource = \"phantom:head:24\"\n[rig]\nsize = 16\n[isosurface]\nvalue = 0.45\nopacity = 0.5\n[global_illumination]\nambient_occlusion_radius = 4.0\n");
-    let s = Scene::open(&path).unwrap();
+    let s = Scene::open(&path, &common::data_dir()).unwrap();
     let iso = s.march.iso.expect("isosurface on");
     assert_eq!((iso.value, iso.opacity), (0.45, 0.5));
     assert_eq!(s.march.gi.expect("gi on").ao_radius, 4.0);
     assert!(s.march.shading.is_none(), "no [shading]: not shaded");
-    let plain = Scene::open(&write(
-        "plain.toml",
-        "[volume]\nsource = \"phantom:head\"\n",
-    ))
+    let plain = Scene::open(
+        &write("plain.toml", "[volume]\nsource = \"phantom:head\"\n"),
+        &common::data_dir(),
+    )
     .unwrap();
     assert!(plain.march.iso.is_none() && plain.march.gi.is_none() && plain.march.shading.is_none());
     let out = dir().join("gi-lf");
@@ -208,10 +211,6 @@ fn isosurface_and_global_illumination_sections_and_mni_gi() {
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
     assert!(v["timings"]["illumination_ms"].as_f64().unwrap() > 0.0);
-    std::env::set_var(
-        "LFSN_DATA_DIR",
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
-    );
-    let gi = Scene::open("mni-gi").unwrap();
+    let gi = Scene::open("mni-gi", &common::data_dir()).unwrap();
     assert!(gi.march.iso.is_some() && gi.march.gi.is_some() && gi.march.shading.is_some());
 }

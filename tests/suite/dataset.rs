@@ -3,6 +3,7 @@
 //! determinism by seed, and resumption after an interruption without rewriting finished
 //! shards.
 
+use crate::common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::Duration;
@@ -234,12 +235,8 @@ fn bad_dataset_arguments_are_errors() {
 /// it was before the check.
 #[test]
 fn every_inspection_plane_leaves_something_to_inspect() {
-    std::env::set_var(
-        "LFSN_DATA_DIR",
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
-    );
     for name in ["mni-head", "phantom-head"] {
-        let scene = lfsn::scene::Scene::open(name).unwrap();
+        let scene = lfsn::scene::Scene::open(name, &common::data_dir()).unwrap();
         let volume = scene.load_volume().unwrap();
         let content = lfsn::dataset::Content::of(&volume, &scene.tf);
         let mut whole = 0;
@@ -263,7 +260,7 @@ fn every_inspection_plane_leaves_something_to_inspect() {
     }
     // Light fields 992-999 of the MNI data sets (seed 0) before the check: plane 248 kept
     // nothing and is drawn again, plane 249 kept part of the head and stays.
-    let scene = lfsn::scene::Scene::open("mni-head").unwrap();
+    let scene = lfsn::scene::Scene::open("mni-head", &common::data_dir()).unwrap();
     let content = lfsn::dataset::Content::of(&scene.load_volume().unwrap(), &scene.tf);
     let empty = ([0.736_697_7, -0.475_323_17, -0.480_982_54], -78.718_704);
     assert_eq!(content.kept_fraction(empty.0, empty.1), 0.0);

@@ -1,13 +1,13 @@
 //! The Vulkan layer: device report, timeline semaphores, timestamps and the on-disk pipeline
 //! cache (a bad file is a miss, a good one is used).
 
-mod common;
+use crate::common;
 
 use lfsn::gpu::{
     upload_buffer, Buffer, BufferUsage, Commands, ComputePipeline, DeviceReport, PipelineDesc,
     SpecValue, Timeline, TimestampPool,
 };
-use lfsn::kernels::Kernel;
+use lfsn::kernels::{spec_id, Kernel};
 
 #[test]
 fn kernels_are_embedded() {
@@ -62,8 +62,7 @@ fn timeline_orders_submissions_and_timestamps_advance() {
             kernel: Kernel::MacrocellBuild,
             bindings: 9,
             texels: lfsn::volume::volume_texels(),
-            push_constant_bytes: lfsn::volume::MACROCELL_PUSH_BYTES,
-            spec: vec![(10, SpecValue::U32(2))],
+            spec: vec![(spec_id::VOLUME_CHUNKS, SpecValue::U32(2))],
         },
     );
     assert!(p.is_ok());
@@ -74,14 +73,16 @@ fn timeline_orders_submissions_and_timestamps_advance() {
 #[test]
 fn a_layout_missing_a_used_binding_is_refused() {
     let gpu = common::gpu();
-    assert!(Kernel::MacrocellClassify.bindings_used().contains(&3));
+    assert!(Kernel::MacrocellClassify
+        .descriptors()
+        .iter()
+        .any(|&(b, _)| b == 3));
     let e = ComputePipeline::new(
         &gpu.device,
         &PipelineDesc {
             kernel: Kernel::MacrocellClassify,
             bindings: 3,
             texels: vec![],
-            push_constant_bytes: lfsn::volume::MACROCELL_PUSH_BYTES,
             spec: vec![],
         },
     )
@@ -89,6 +90,39 @@ fn a_layout_missing_a_used_binding_is_refused() {
     .expect("refused");
     assert!(e.to_string().contains("binding 3"), "{e}");
     gpu.finish();
+}
+
+/// A layout whose descriptor kinds disagree with the shader's is a bug lfsn must name: lavapipe
+/// would crash on it (SIGBUS) rather than refuse it.
+#[test]
+#[should_panic(expected = "binding 0 is a UniformTexelBuffer in the shader but a StorageBuffer")]
+fn a_layout_of_the_wrong_descriptor_kind_is_named() {
+    let gpu = common::gpu();
+    let _ = ComputePipeline::new(
+        &gpu.device,
+        &PipelineDesc {
+            kernel: Kernel::MacrocellBuild,
+            bindings: 9,
+            texels: vec![],
+            spec: vec![(spec_id::VOLUME_CHUNKS, SpecValue::U32(1))],
+        },
+    );
+}
+
+/// A specialization constant the shader does not declare would be ignored without a word.
+#[test]
+#[should_panic(expected = "specialization constant 99 is not declared")]
+fn an_undeclared_specialization_constant_is_named() {
+    let gpu = common::gpu();
+    let _ = ComputePipeline::new(
+        &gpu.device,
+        &PipelineDesc {
+            kernel: Kernel::MacrocellBuild,
+            bindings: 9,
+            texels: lfsn::volume::volume_texels(),
+            spec: vec![(99, SpecValue::U32(1))],
+        },
+    );
 }
 
 /// Images: a 3D R16 image and a 2D RGBA8 image survive a buffer -> image -> buffer round trip.

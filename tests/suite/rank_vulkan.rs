@@ -1,7 +1,7 @@
 //! Ranked volume images on Vulkan against the reference: exact histograms, entropies within the
 //! bound of log2, and approximate rank pooling bit-identical (the summation order is fixed).
 
-mod common;
+use crate::common;
 
 use lfsn::rank::{
     histogram_entropy, ranked_images, slice_histogram, Axis, GpuRanker, Order, RviSettings,

@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use lfsn::gpu::{Device, DevicePreference, Instance, Validation};
+use lfsn::gpu::{Device, Instance, Validation};
 use lfsn::net::{prepare_corners, GpuNet, Graph, Model, Precision, Weights};
 use lfsn::render::{GpuRaycaster, MarchSettings, Rig, TransferFunction, CORNERS};
 use lfsn::timeline::{FrameLoop, Pose};
@@ -14,7 +14,7 @@ fn device(validation: Validation) -> (Arc<Device>, Arc<std::sync::Mutex<Vec<Stri
     let instance = Instance::new(validation).expect("Vulkan with the validation layer");
     let messages = instance.validation_messages();
     (
-        Device::new(instance, &DevicePreference::from_env()).unwrap(),
+        Device::new(instance, &crate::common::settings()).unwrap(),
         messages,
     )
 }

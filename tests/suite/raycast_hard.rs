@@ -1,6 +1,6 @@
 //! Hard rays: the Vulkan ray caster against the reference where ray casters usually break.
 
-mod common;
+use crate::common;
 
 use std::sync::Arc;
 

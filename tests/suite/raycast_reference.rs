@@ -2,7 +2,7 @@
 //! several rigs and transfer functions; skipping against no skipping; the macro-cell grid and its
 //! classification against the CPU.
 
-mod common;
+use crate::common;
 
 use std::sync::Arc;
 

@@ -1,10 +1,10 @@
 //! Winograd F(4x4, 3x3) and F(6x6, 3x3) against the direct convolution, both in the Rust
 //! reference: the same convolution in other arithmetic, so not bit for bit but within a stated
 //! bound per variant, on ordinary and hard inputs (their Vulkan kernels match their own
-//! reference bit for bit: tests/net_vulkan.rs and tests/net_hard.rs run every network with each
+//! reference bit for bit: tests/suite/net_vulkan.rs and tests/suite/net_hard.rs run every network with each
 //! variant on every layer that takes it). Also which layers the engine gives which variant.
 
-mod common;
+use crate::common;
 
 use common::pseudo_random;
 use lfsn::net::{

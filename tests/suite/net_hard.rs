@@ -2,7 +2,7 @@
 //! non-zero pixel at each border and corner, the smallest size (16 x 16), non-square images,
 //! the stated bound of f16 arithmetic, and the workgroup tiles of small layers.
 
-mod common;
+use crate::common;
 
 use common::{gpu, pseudo_random};
 use lfsn::net::{

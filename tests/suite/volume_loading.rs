@@ -1,7 +1,7 @@
 //! Volume loading: NIfTI-1 (u8, i16, u16, f32; .nii and .nii.gz; spacing and scaling), Inviwo
 //! .dat + raw, phantoms, and clear errors for bad files.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

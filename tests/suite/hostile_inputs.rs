@@ -3,7 +3,7 @@
 //! error, never a panic, and a header cannot make the loader allocate beyond what the file
 //! holds. Inputs that once broke a loader stay in tests/corpus/ as regression cases.
 
-mod common;
+use crate::common;
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
@@ -159,7 +159,7 @@ fn lying_nifti_headers_are_refused_before_allocating() {
         let p = entry.unwrap().path();
         let r = catch_unwind(AssertUnwindSafe(|| {
             match p.extension().and_then(|e| e.to_str()) {
-                Some("toml") => Scene::open(p.to_str().unwrap())
+                Some("toml") => Scene::open(p.to_str().unwrap(), &common::data_dir())
                     .map(|_| ())
                     .map_err(|e| e.to_string()),
                 Some("safetensors") => Weights::open(&p).map(|_| ()).map_err(|e| e.to_string()),
@@ -214,7 +214,7 @@ fn fuzzed_scenes_and_weights_never_panic() {
     let d = dir();
     let scene = b"[volume]\nsource = \"phantom:head:16\"\nwindow = [0.0, 1.0]\n[transfer_function]\npoints = [[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 1.0, 1.0, 0.5]]\n[rig]\nsize = 32\nfov_deg = 30.0\n[march]\nstep = 0.5\n[[clip]]\nnormal = [1.0, 0.0, 0.0]\noffset = 0.0\n[shading]\nshininess = 8.0\n[isosurface]\nvalue = 0.4\n[global_illumination]\nambient_occlusion_radius = 4.0\n[rank]\ncount = 4\n".to_vec();
     let scene_load = |p: &Path| {
-        Scene::open(p.to_str().unwrap())
+        Scene::open(p.to_str().unwrap(), &common::data_dir())
             .map(|_| ())
             .map_err(|e| e.to_string())
     };
@@ -256,6 +256,7 @@ fn engine_refuses_bad_cameras_buffers_and_limits() {
     .unwrap();
     let mut e = Engine::new(EngineConfig {
         backend: EngineBackend::Reference,
+        settings: common::settings(),
         ..Default::default()
     })
     .unwrap();
@@ -289,12 +290,13 @@ fn engine_refuses_bad_cameras_buffers_and_limits() {
     assert!(again != frame, "the new volume changed nothing");
 
     // The memory estimate is known before allocation, and a limit below it is refused.
-    let need = Engine::estimate(scene.to_str().unwrap(), None)
+    let need = Engine::estimate(scene.to_str().unwrap(), &common::data_dir(), None)
         .unwrap()
         .total();
     let mut small = Engine::new(EngineConfig {
         backend: EngineBackend::Reference,
         memory_limit: Some(need / 2),
+        settings: common::settings(),
         ..Default::default()
     })
     .unwrap();
@@ -307,6 +309,7 @@ fn engine_refuses_bad_cameras_buffers_and_limits() {
     let mut enough = Engine::new(EngineConfig {
         backend: EngineBackend::Reference,
         memory_limit: Some(need),
+        settings: common::settings(),
         ..Default::default()
     })
     .unwrap();
@@ -323,6 +326,7 @@ fn memory_estimate_bounds_real_device_use() {
     let d = dir();
     let gpu_check = Engine::new(EngineConfig {
         backend: EngineBackend::Vulkan,
+        settings: common::settings(),
         ..Default::default()
     });
     let Ok(_) = gpu_check else {
@@ -346,6 +350,7 @@ fn memory_estimate_bounds_real_device_use() {
         let mut e = Engine::new(EngineConfig {
             backend: EngineBackend::Vulkan,
             precision: Some(lfsn::net::Precision::F32),
+            settings: common::settings(),
             ..Default::default()
         })
         .unwrap();

@@ -1,7 +1,7 @@
 //! The accuracy/time trade-off: the Pareto front, resampling, and `lfsn tradeoff` / `lfsn demo`
 //! end to end.
 
-mod common;
+use crate::common;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};

@@ -2,7 +2,7 @@
 //! hard cases, and the rule that the illumination volume is computed only when a
 //! frame asks for it and its inputs changed.
 
-mod common;
+use crate::common;
 
 use std::sync::Arc;
 

@@ -2,7 +2,7 @@
 //! back into the source view, the reprojection kernel against its twin (bit-exact), accuracy
 //! floors against ray casting the inner views, and the hard cases.
 
-mod common;
+use crate::common;
 
 use std::sync::Arc;
 
@@ -44,7 +44,7 @@ fn head_phantom() -> Arc<Volume> {
 }
 
 fn scene_at(name: &str, size: u32) -> (Scene, Arc<Volume>, Rig) {
-    let scene = Scene::open(name).expect("scene");
+    let scene = Scene::open(name, &common::data_dir()).expect("scene");
     let volume = Arc::new(scene.load_volume().expect("volume"));
     let mut rig = scene.rig_for(volume.extent_mm());
     rig.width = size;

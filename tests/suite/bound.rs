@@ -2,7 +2,7 @@
 //! the probe pattern, the choice of tiles, and the bound end to end on synthesised views,
 //! including a small bright structure that bilinear blending misplaces.
 
-mod common;
+use crate::common;
 
 use std::sync::Arc;
 
@@ -834,7 +834,11 @@ fn engine_bounds_every_frame_and_reports_it() {
         "[volume]\nsource = \"phantom:head:48\"\n[rig]\nsize = 32\n",
     )
     .unwrap();
-    let mut e = Engine::new(EngineConfig::default()).unwrap();
+    let mut e = Engine::new(EngineConfig {
+        settings: common::settings(),
+        ..Default::default()
+    })
+    .unwrap();
     e.load_scene(scene.to_str().unwrap()).unwrap();
     let mut truth = vec![0.0f32; e.frame_len().unwrap()];
     e.render_frame(&mut truth).unwrap();

@@ -21,7 +21,7 @@ fn header_is_current() {
     let committed = std::fs::read_to_string(&path).unwrap_or_default();
     assert!(
         committed == generated,
-        "include/lfsn.h is out of date: run LFSN_BLESS=1 cargo test --test c_host header_is_current"
+        "include/lfsn.h is out of date: run LFSN_BLESS=1 cargo test --test suite c_host::header_is_current"
     );
 }
 
@@ -140,6 +140,7 @@ fn c_host_renders_and_synthesises() {
     // The same frame from the Rust API.
     let mut engine = lfsn::engine::Engine::new(lfsn::engine::EngineConfig {
         precision: Some(lfsn::net::Precision::F16),
+        settings: crate::common::settings(),
         ..Default::default()
     })
     .unwrap();

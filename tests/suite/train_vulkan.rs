@@ -2,7 +2,7 @@
 //! each tensor, so each backward kernel is covered) bit-identical; Adamax within the 2.5 ULP
 //! Vulkan allows its division; finite differences confirm the reference's gradients.
 
-mod common;
+use crate::common;
 
 use common::{gpu, pseudo_random};
 use lfsn::net::{Graph, Model, Weights};

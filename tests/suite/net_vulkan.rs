@@ -1,7 +1,7 @@
 //! The LFSN networks on Vulkan against the Rust reference: bit-identical for f32 and for f16
 //! storage with f32 accumulation, within a stated bound for f16 arithmetic.
 
-mod common;
+use crate::common;
 
 use common::{gpu, pseudo_random};
 use lfsn::net::{

@@ -319,3 +319,38 @@ fn rank_writes_ranked_volume_images() {
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("33 sub-volumes"));
 }
+
+/// The README's settings table lists every setting the one parser knows, and `lfsn info --json`
+/// prints the settings in force.
+#[test]
+fn every_setting_is_documented_and_reported() {
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    for s in lfsn::settings::SETTINGS {
+        assert!(
+            readme.contains(&format!("| `{}` |", s.name)),
+            "README.md's settings table lacks {}",
+            s.name
+        );
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_lfsn"))
+        .args(["info", "--json"])
+        .env("LFSN_VALIDATION", "1")
+        .env("LFSN_WINOGRAD", "off")
+        .env("LFSN_CONV_LOCAL", "99,1")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["settings"]["validation"], "required");
+    assert_eq!(v["tuning"]["winograd_min_tiles"], serde_json::Value::Null);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("LFSN_CONV_LOCAL=\"99,1\" is not"),
+        "a bad value is said: {stderr}"
+    );
+}

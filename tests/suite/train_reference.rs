@@ -2,7 +2,7 @@
 //! linear probe loss sum(r * op(x)), so the directional difference is exact up to rounding) and
 //! the whole network's L1-loss gradient along random directions.
 
-mod common;
+use crate::common;
 
 use common::pseudo_random;
 use lfsn::net::{reference_conv, upsample, Conv, Graph, Input, Model, Weights};
