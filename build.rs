@@ -211,38 +211,50 @@ fn reflect(words: &[u32]) -> Reflection {
         }
         i += len.max(1);
     }
-    // Bytes a value of `ty` takes as a member at `member` of `parent` (std430 / scalar offsets
-    // come from the decorations, so only the extent matters).
-    fn size(
-        ty: u32,
-        types: &HashMap<u32, Ty>,
-        constants: &HashMap<u32, u32>,
-        strides: &HashMap<u32, u32>,
-        offsets: &HashMap<(u32, u32), u32>,
-        matrix_stride: Option<u32>,
-    ) -> u32 {
-        let recurse = |t| size(t, types, constants, strides, offsets, None);
-        match types.get(&ty) {
+    /// The decorations and types a size needs.
+    struct Layout<'a> {
+        types: &'a HashMap<u32, Ty>,
+        constants: &'a HashMap<u32, u32>,
+        strides: &'a HashMap<u32, u32>,
+        offsets: &'a HashMap<(u32, u32), u32>,
+        matrix_strides: &'a HashMap<(u32, u32), u32>,
+    }
+    /// Bytes a value of `ty` spans (offsets and strides come from the decorations, so only
+    /// the extent is computed); `matrix_stride` is the member's, for a matrix.
+    fn size(l: &Layout, ty: u32, matrix_stride: Option<u32>) -> u32 {
+        match l.types.get(&ty) {
             Some(Ty::Scalar(b)) => *b,
-            Some(Ty::Vector(e, n)) => recurse(*e) * n,
-            Some(Ty::Matrix(c, n)) => matrix_stride.unwrap_or_else(|| recurse(*c)) * n,
+            Some(Ty::Vector(e, n)) => size(l, *e, None) * n,
+            Some(Ty::Matrix(c, n)) => matrix_stride.unwrap_or_else(|| size(l, *c, None)) * n,
             Some(Ty::Array(e, len)) => {
-                let n = constants.get(len).copied().unwrap_or(0);
-                strides.get(&ty).copied().unwrap_or_else(|| recurse(*e)) * n
+                let n = l.constants.get(len).copied().unwrap_or(0);
+                l.strides
+                    .get(&ty)
+                    .copied()
+                    .unwrap_or_else(|| size(l, *e, None))
+                    * n
             }
             Some(Ty::Struct(members)) => members
                 .iter()
                 .enumerate()
                 .map(|(m, &t)| {
-                    let off = offsets.get(&(ty, m as u32)).copied().unwrap_or(0);
-                    off + size(t, types, constants, strides, offsets, None)
+                    let key = (ty, m as u32);
+                    let off = l.offsets.get(&key).copied().unwrap_or(0);
+                    off + size(l, t, l.matrix_strides.get(&key).copied())
                 })
                 .max()
                 .unwrap_or(0),
             _ => 0,
         }
     }
-    let sizeof = |t| size(t, &types, &constants, &strides, &offsets, None);
+    let layout = Layout {
+        types: &types,
+        constants: &constants,
+        strides: &strides,
+        offsets: &offsets,
+        matrix_strides: &matrix_strides,
+    };
+    let sizeof = |t| size(&layout, t, None);
     let mut descriptors = Vec::new();
     let mut push_constant_bytes = 0;
     let mut blocks = Vec::new();
