@@ -69,6 +69,10 @@ typedef enum LfsnStatus {
    * A bug inside lfsn (a caught panic); the engine should be destroyed.
    */
   LFSN_STATUS_PANIC = 5,
+  /**
+   * `lfsn_verify` found the device computing something other than the reference.
+   */
+  LFSN_STATUS_MISMATCH = 6,
 } LfsnStatus;
 
 /**
@@ -138,6 +142,24 @@ typedef struct LfsnBoundView {
 #ifdef __cplusplus
 extern "C" {
 #endif // __cplusplus
+
+/**
+ * Checks the engine's device against lfsn's reference, kernel by kernel (what `lfsn verify`
+ * runs; `quick` non-zero for the short subset), and writes the report as NUL-terminated JSON
+ * to `report` (`capacity` bytes). `*written` gets the bytes the report needs, NUL included,
+ * whether or not it fit. LFSN_STATUS_MISMATCH when a check failed (the report says which),
+ * LFSN_STATUS_INVALID_ARGUMENT when the buffer is too small (nothing written) or the engine
+ * has no device.
+ *
+ * # Safety
+ * `engine` is a live handle; `report` points to `capacity` writable bytes (or is null with
+ * `capacity` 0); `written` points to writable storage.
+ */
+enum LfsnStatus lfsn_verify(struct LfsnEngine *engine,
+                            uint32_t quick,
+                            char *report,
+                            size_t capacity,
+                            size_t *written);
 
 /**
  * The message of the last failed call on this thread ("" after a success). Valid until the

@@ -27,4 +27,5 @@ pub mod settings;
 pub mod timeline;
 pub mod tradeoff;
 pub mod train;
+pub mod verify;
 pub mod volume;

@@ -1,15 +1,37 @@
 use clap::Args;
 
 use super::{open_device, print_json, settings, CliError};
+use crate::gpu::Device;
 use crate::gpu::DeviceReport;
 use crate::kernels::Kernel;
-use crate::net::Tuning;
+use crate::net::{plan, Graph, Model, Precision, Tuning};
 
 #[derive(Args, Debug)]
 pub struct InfoArgs {
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
+    /// Also print the plan of this network on the device: how each convolution runs
+    /// (direct, winograd, winograd6).
+    #[arg(long, value_parser = parse_model)]
+    model: Option<Model>,
+    /// The plan's image size (a multiple of 16).
+    #[arg(long, default_value_t = 256, requires = "model")]
+    size: usize,
+    /// The plan's precision: f32, f16 or f16-arith.
+    #[arg(long, default_value = "f32", value_parser = parse_precision, requires = "model")]
+    precision: Precision,
+    /// The plan's ranked volume images (ORVI and ERVI).
+    #[arg(long, default_value_t = 16, requires = "model")]
+    rvi_count: usize,
+}
+
+fn parse_model(s: &str) -> Result<Model, String> {
+    Model::parse(s).ok_or_else(|| format!("{s:?} is not a model: direct, orvi or ervi"))
+}
+
+fn parse_precision(s: &str) -> Result<Precision, String> {
+    Precision::parse(s).ok_or_else(|| format!("{s:?} is not a precision: f32, f16 or f16-arith"))
 }
 
 pub fn run(args: InfoArgs) -> Result<(), CliError> {
@@ -23,6 +45,9 @@ pub fn run(args: InfoArgs) -> Result<(), CliError> {
         v["settings"] = serde_json::json!(settings());
         v["quirks"] = serde_json::json!(device.caps().quirks);
         v["tuning"] = serde_json::json!(Tuning::for_device(&device));
+        if let Some(model) = args.model {
+            v["plan"] = plan_json(&device, model, args.size, args.precision, args.rvi_count)?;
+        }
         print_json(&v);
         return Ok(());
     }
@@ -81,5 +106,35 @@ pub fn run(args: InfoArgs) -> Result<(), CliError> {
     println!("quirks            {:?}", device.caps().quirks);
     println!("tuning            {:?}", Tuning::for_device(&device));
     println!("settings          {:?}", settings());
+    if let Some(model) = args.model {
+        println!(
+            "plan              {}",
+            plan_json(&device, model, args.size, args.precision, args.rvi_count)?
+        );
+    }
     Ok(())
+}
+
+/// Each convolution of `model` at `size` and how the device runs it.
+fn plan_json(
+    device: &Device,
+    model: Model,
+    size: usize,
+    precision: Precision,
+    rvi_count: usize,
+) -> Result<serde_json::Value, CliError> {
+    let k = if model == Model::Direct { 0 } else { rvi_count };
+    let graph = Graph::new(model, size, size, k).map_err(CliError::Usage)?;
+    let algos = plan(device, &graph, precision, &Tuning::for_device(device));
+    Ok(serde_json::json!({
+        "model": model,
+        "size": size,
+        "precision": precision,
+        "convolutions": graph
+            .convs
+            .iter()
+            .zip(&algos)
+            .map(|(c, a)| serde_json::json!({ "name": c.name, "algo": a }))
+            .collect::<Vec<_>>(),
+    }))
 }

@@ -11,6 +11,7 @@ mod render;
 mod synth;
 mod tradeoff;
 mod train;
+mod verify;
 
 use std::sync::{Arc, Mutex, OnceLock};
 
@@ -46,6 +47,9 @@ pub enum CliError {
     Layered(#[from] crate::layered::LayeredError),
     #[error(transparent)]
     Bound(#[from] crate::bound::BoundError),
+    /// `lfsn verify` found the device computing something else than the reference.
+    #[error("{0}")]
+    Mismatch(String),
 }
 
 #[derive(Parser, Debug)]
@@ -87,6 +91,8 @@ enum Command {
     Tradeoff(tradeoff::TradeoffArgs),
     /// Train a network on a data set (Vulkan kernels, Adamax), with checkpoints and a curve.
     Train(train::TrainArgs),
+    /// Check the device against the reference, kernel by kernel (exit status 1 on a mismatch).
+    Verify(verify::VerifyArgs),
 }
 
 /// Parses the arguments and runs the subcommand.
@@ -103,6 +109,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Train(a) => train::run(a),
         Command::Tradeoff(a) => tradeoff::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Verify(a) => verify::run(a),
     }
 }
 

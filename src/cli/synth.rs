@@ -19,8 +19,8 @@ use crate::gpu::Device;
 use crate::layered::{Interpolation, LayeredSettings, LayeredSynth, SourceSet};
 use crate::lightfield::LightField;
 use crate::net::{
-    fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision,
-    Storage, Weights,
+    fastest_precision, finish_views, plan as net_plan, prepare_corners, probe_f16,
+    reference_forward_planned, Algo, GpuNet, Graph, Precision, Storage, Tuning, Weights,
 };
 use crate::rank::{ranked_images, GpuRanker};
 use crate::render::{inner_views, LayerTermination, Raycaster, Rig, CORNERS, VIEWS};
@@ -98,6 +98,11 @@ pub struct SynthArgs {
     precision: Option<Precision>,
     #[arg(long, value_enum, default_value_t = SynthBackend::Auto)]
     backend: SynthBackend,
+    /// The reference backend's plan: the device's (its Winograd layers and f16 conversions, so
+    /// that the two backends agree bit for bit; direct where no device is found) or every
+    /// convolution direct.
+    #[arg(long, value_enum, default_value_t = ReferencePlan::Device)]
+    plan: ReferencePlan,
     /// Output directory for the light field.
     #[arg(long, default_value = "synth-out")]
     out: PathBuf,
@@ -348,6 +353,48 @@ fn render_inputs(
     })
 }
 
+/// Which plan the reference backend follows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ReferencePlan {
+    Device,
+    Direct,
+}
+
+/// The reference's storage and per-convolution algorithms for `plan`: the device's when one
+/// opens (its tuning's plan and probed f16 conversions), else every convolution direct with
+/// IEEE f16 conversions (said on stderr when the device's plan was asked for).
+fn reference_plan(
+    plan: ReferencePlan,
+    graph: &Graph,
+    precision: Precision,
+) -> Result<(Storage, Vec<Algo>), CliError> {
+    let direct = || -> Result<(Storage, Vec<Algo>), CliError> {
+        Ok((
+            Storage::for_reference(precision)?,
+            vec![Algo::Direct; graph.convs.len()],
+        ))
+    };
+    if plan == ReferencePlan::Direct {
+        return direct();
+    }
+    let device = match super::open_device() {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!(
+                "lfsn: no Vulkan device for the device's plan ({e}); every convolution direct"
+            );
+            return direct();
+        }
+    };
+    let storage = match precision {
+        Precision::F32 => Storage::F32,
+        Precision::F16 => Storage::F16(probe_f16(&device)?),
+        Precision::F16Arith => Storage::for_reference(precision)?,
+    };
+    let algos = net_plan(&device, graph, precision, &Tuning::for_device(&device));
+    Ok((storage, algos))
+}
+
 fn open_backend(backend: SynthBackend) -> Result<(Option<Arc<Device>>, Option<String>), CliError> {
     let mut note = None;
     let device = match backend {
@@ -549,8 +596,15 @@ fn run_network(a: SynthArgs) -> Result<(), CliError> {
         }
         None => {
             let precision = a.precision.unwrap_or(Precision::F32);
-            let storage = Storage::for_reference(precision)?;
-            let out = reference_forward(&graph, &weights, &net_in, inputs.rvi.as_deref(), storage)?;
+            let (storage, algos) = reference_plan(a.plan, &graph, precision)?;
+            let out = reference_forward_planned(
+                &graph,
+                &weights,
+                &net_in,
+                inputs.rvi.as_deref(),
+                storage,
+                &algos,
+            )?;
             (out, precision, None, graph.convs.len())
         }
     };

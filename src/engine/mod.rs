@@ -35,6 +35,9 @@ pub enum EngineError {
     Device(String),
     #[error("{0}")]
     Limit(String),
+    /// `verify` found the device computing something other than the reference.
+    #[error("{0}")]
+    Mismatch(String),
 }
 
 impl From<crate::gpu::GpuError> for EngineError {
@@ -198,6 +201,19 @@ impl Engine {
     /// Device memory the engine holds now (None on the reference backend).
     pub fn device_bytes_in_use(&self) -> Option<u64> {
         self.device.as_ref().map(|d| d.allocated_bytes())
+    }
+
+    /// Checks the engine's device against the reference, kernel by kernel (`lfsn verify`).
+    pub fn verify(
+        &self,
+        opts: &crate::verify::VerifyOptions,
+    ) -> Result<crate::verify::VerifyReport, EngineError> {
+        let device = self.device.as_ref().ok_or_else(|| {
+            EngineError::InvalidArgument(
+                "the engine runs on the reference: no device to verify".into(),
+            )
+        })?;
+        Ok(crate::verify::verify(device, opts))
     }
 
     /// Whether frames run on Vulkan.

@@ -31,6 +31,8 @@ pub enum LfsnStatus {
     Limit = 4,
     /// A bug inside lfsn (a caught panic); the engine should be destroyed.
     Panic = 5,
+    /// `lfsn_verify` found the device computing something other than the reference.
+    Mismatch = 6,
 }
 
 /// Backends for `lfsn_engine_create`.
@@ -66,6 +68,7 @@ fn status_of(e: &EngineError) -> LfsnStatus {
         EngineError::Input(_) => LfsnStatus::Input,
         EngineError::Device(_) => LfsnStatus::Device,
         EngineError::Limit(_) => LfsnStatus::Limit,
+        EngineError::Mismatch(_) => LfsnStatus::Mismatch,
     }
 }
 
@@ -119,6 +122,59 @@ unsafe fn engine<'a>(e: *mut LfsnEngine) -> Result<&'a mut Engine, EngineError> 
     unsafe { e.as_mut() }
         .map(|h| &mut h.engine)
         .ok_or_else(|| null("engine"))
+}
+
+/// Checks the engine's device against lfsn's reference, kernel by kernel (what `lfsn verify`
+/// runs; `quick` non-zero for the short subset), and writes the report as NUL-terminated JSON
+/// to `report` (`capacity` bytes). `*written` gets the bytes the report needs, NUL included,
+/// whether or not it fit. LFSN_STATUS_MISMATCH when a check failed (the report says which),
+/// LFSN_STATUS_INVALID_ARGUMENT when the buffer is too small (nothing written) or the engine
+/// has no device.
+///
+/// # Safety
+/// `engine` is a live handle; `report` points to `capacity` writable bytes (or is null with
+/// `capacity` 0); `written` points to writable storage.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_verify(
+    engine: *mut LfsnEngine,
+    quick: u32,
+    report: *mut c_char,
+    capacity: usize,
+    written: *mut usize,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: a live handle per the contract.
+        let e = unsafe { self::engine(engine) }?;
+        if written.is_null() {
+            return Err(null("written"));
+        }
+        let r = e.verify(&crate::verify::VerifyOptions {
+            quick: quick != 0,
+            fault: None,
+        })?;
+        let json = serde_json::to_string(&r).map_err(|e| EngineError::Device(e.to_string()))?;
+        let need = json.len() + 1;
+        // SAFETY: `written` is non-null and writable per the contract.
+        unsafe { *written = need };
+        if report.is_null() || capacity < need {
+            return Err(EngineError::InvalidArgument(format!(
+                "the report needs {need} bytes, the buffer has {capacity}"
+            )));
+        }
+        // SAFETY: `report` holds `capacity` >= `need` writable bytes per the contract.
+        unsafe {
+            std::ptr::copy_nonoverlapping(json.as_ptr(), report.cast::<u8>(), json.len());
+            *report.add(json.len()) = 0;
+        }
+        if r.passed {
+            Ok(())
+        } else {
+            Err(EngineError::Mismatch(format!(
+                "the device differs from the reference: {}",
+                r.failed.join("; ")
+            )))
+        }
+    })
 }
 
 /// The message of the last failed call on this thread ("" after a success). Valid until the

@@ -148,28 +148,7 @@ impl GpuNet {
                 BufferUsage::Storage,
             )?);
         }
-        let caps = device.caps();
-        let algos: Vec<Algo> = graph
-            .convs
-            .iter()
-            .map(|c| match tuning.winograd_min_tiles {
-                // The GEMM shares weights across 8 lanes; the transforms store u64vec4s.
-                Some(min)
-                    if caps.subgroup_size as usize >= winograd::GEMM_SHARED_CHANNELS
-                        && caps.shader_int64 =>
-                {
-                    winograd::choose(
-                        c,
-                        precision,
-                        tuning.winograd_tiles,
-                        min,
-                        limit,
-                        caps.limits.max_texel_buffer_elements.into(),
-                    )
-                }
-                _ => Algo::Direct,
-            })
-            .collect();
+        let algos = plan(device, &graph, precision, &tuning);
         let winograd_convs = graph
             .convs
             .iter()
@@ -526,6 +505,36 @@ impl GpuNet {
         let t = self.stamps.read_ns(n)?;
         Ok((t[0], t[n as usize - 1]))
     }
+}
+
+/// How each convolution of `graph` runs on `device` at `precision` with `tuning`: Winograd
+/// where the layer is wide enough and the device can (subgroups of at least
+/// `winograd::GEMM_SHARED_CHANNELS` lanes, 64-bit integers, the bindings and texel counts it
+/// needs), direct elsewhere. The reference follows the same plan to be bit-exact.
+pub fn plan(device: &Device, graph: &Graph, precision: Precision, tuning: &Tuning) -> Vec<Algo> {
+    let caps = device.caps();
+    let limit = caps.max_binding_bytes();
+    graph
+        .convs
+        .iter()
+        .map(|c| match tuning.winograd_min_tiles {
+            // The GEMM shares weights across 8 lanes; the transforms store u64vec4s.
+            Some(min)
+                if caps.subgroup_size as usize >= winograd::GEMM_SHARED_CHANNELS
+                    && caps.shader_int64 =>
+            {
+                winograd::choose(
+                    c,
+                    precision,
+                    tuning.winograd_tiles,
+                    min,
+                    limit,
+                    caps.limits.max_texel_buffer_elements.into(),
+                )
+            }
+            _ => Algo::Direct,
+        })
+        .collect()
 }
 
 /// Timestamps a synthesis with these convs writes: two around each dispatch (a direct conv is

@@ -22,7 +22,7 @@ pub(crate) use conv_gpu::{record_conv, ConvPipelines, Variant as ConvVariant};
 pub use f16::{F16Model, Rounding, F16_MAX};
 #[cfg(test)]
 pub(crate) use gpu::NormalisePush;
-pub use gpu::{GpuNet, KernelTiming};
+pub use gpu::{plan, GpuNet, KernelTiming};
 pub use graph::{
     Conv, Graph, Input, Model, TensorDesc, TensorId, CORNER_CHANNELS, DECODER_CHANNELS,
     ENCODER_CHANNELS, OUTPUT_CHANNELS,

@@ -334,7 +334,7 @@ fn every_setting_is_documented_and_reported() {
         );
     }
     let out = Command::new(env!("CARGO_BIN_EXE_lfsn"))
-        .args(["info", "--json"])
+        .args(["info", "--json", "--model", "direct", "--size", "64"])
         .env("LFSN_VALIDATION", "1")
         .env("LFSN_WINOGRAD", "off")
         .env("LFSN_CONV_LOCAL", "99,1")
@@ -348,6 +348,10 @@ fn every_setting_is_documented_and_reported() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["settings"]["validation"], "required");
     assert_eq!(v["tuning"]["winograd_min_tiles"], serde_json::Value::Null);
+    // The plan of a network: with Winograd off, its 20 convolutions all direct.
+    let convs = v["plan"]["convolutions"].as_array().unwrap();
+    assert_eq!(convs.len(), 20);
+    assert!(convs.iter().all(|c| c["algo"] == "direct"), "{convs:?}");
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
         stderr.contains("LFSN_CONV_LOCAL=\"99,1\" is not"),

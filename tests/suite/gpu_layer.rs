@@ -5,7 +5,7 @@ use crate::common;
 
 use lfsn::gpu::{
     upload_buffer, Buffer, BufferUsage, Commands, ComputePipeline, DeviceReport, PipelineDesc,
-    SpecValue, Timeline, TimestampPool,
+    SpecValue, TexelFormat, Timeline, TimestampPool,
 };
 use lfsn::kernels::{spec_id, Kernel};
 
@@ -92,37 +92,31 @@ fn a_layout_missing_a_used_binding_is_refused() {
     gpu.finish();
 }
 
+/// Builds macrocell.comp's build pipeline with the given texel bindings and spec constants.
+fn macrocell_build(texels: Vec<(u32, TexelFormat)>, spec: Vec<(u32, SpecValue)>) {
+    let gpu = common::gpu();
+    let desc = PipelineDesc {
+        kernel: Kernel::MacrocellBuild,
+        bindings: 9,
+        texels,
+        spec,
+    };
+    let _ = ComputePipeline::new(&gpu.device, &desc);
+}
+
 /// A layout whose descriptor kinds disagree with the shader's is a bug lfsn must name: lavapipe
 /// would crash on it (SIGBUS) rather than refuse it.
 #[test]
 #[should_panic(expected = "binding 0 is a UniformTexelBuffer in the shader but a StorageBuffer")]
 fn a_layout_of_the_wrong_descriptor_kind_is_named() {
-    let gpu = common::gpu();
-    let _ = ComputePipeline::new(
-        &gpu.device,
-        &PipelineDesc {
-            kernel: Kernel::MacrocellBuild,
-            bindings: 9,
-            texels: vec![],
-            spec: vec![(spec_id::VOLUME_CHUNKS, SpecValue::U32(1))],
-        },
-    );
+    macrocell_build(vec![], vec![(spec_id::VOLUME_CHUNKS, SpecValue::U32(1))]);
 }
 
 /// A specialization constant the shader does not declare would be ignored without a word.
 #[test]
 #[should_panic(expected = "specialization constant 99 is not declared")]
 fn an_undeclared_specialization_constant_is_named() {
-    let gpu = common::gpu();
-    let _ = ComputePipeline::new(
-        &gpu.device,
-        &PipelineDesc {
-            kernel: Kernel::MacrocellBuild,
-            bindings: 9,
-            texels: lfsn::volume::volume_texels(),
-            spec: vec![(99, SpecValue::U32(1))],
-        },
-    );
+    macrocell_build(lfsn::volume::volume_texels(), vec![(99, SpecValue::U32(1))]);
 }
 
 /// Images: a 3D R16 image and a 2D RGBA8 image survive a buffer -> image -> buffer round trip.

@@ -32,4 +32,5 @@ mod tradeoff;
 mod train_cli;
 mod train_reference;
 mod train_vulkan;
+mod verify;
 mod volume_loading;

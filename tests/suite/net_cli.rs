@@ -127,16 +127,31 @@ fn init_weights_synth_from_inputs_and_profile() {
             assert!(out.join(name).exists(), "{name}");
         }
     }
-    // The reference backend gives the same light field as Vulkan in f32 with every conv direct
-    // (the reference backend has no device to plan Winograd for).
+    // The reference backend follows the device's plan (its Winograd layers, its f16
+    // conversions): the same light field as Vulkan, bit for bit, in f32 and f16 storage; with
+    // `--plan direct` it is Vulkan's with every convolution direct.
     let dump_ref = dir().join("lf-ref.safetensors");
+    for precision in ["f32", "f16"] {
+        synth(precision, &["--backend", "vulkan"], &dump, &[]);
+        synth(precision, &["--backend", "reference"], &dump_ref, &[]);
+        assert_eq!(
+            std::fs::read(&dump).unwrap(),
+            std::fs::read(&dump_ref).unwrap(),
+            "{precision}: the reference on the device's plan"
+        );
+    }
     synth(
         "f32",
         &["--backend", "vulkan"],
-        &dump_ref,
+        &dump,
         &[("LFSN_WINOGRAD", "off")],
     );
-    synth("f32", &["--backend", "reference"], &dump, &[]);
+    synth(
+        "f32",
+        &["--backend", "reference", "--plan", "direct"],
+        &dump_ref,
+        &[],
+    );
     assert_eq!(
         std::fs::read(&dump).unwrap(),
         std::fs::read(&dump_ref).unwrap()

@@ -167,6 +167,25 @@ int main(int argc, char **argv) {
     if ((s = lfsn_engine_set_bound(engine, 0.0, -1.0, 0, 0, 0)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_bound (off)", s);
     if ((s = lfsn_engine_set_layers(engine, 0)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_layers (off)", s);
     free(layered);
+
+    /* The device against lfsn's reference, kernel by kernel: a small buffer is refused with the
+     * size it needs, then the report comes back as JSON. */
+    size_t need = 0;
+    char small[8];
+    if (lfsn_verify(engine, 1, small, sizeof small, &need) != LFSN_STATUS_INVALID_ARGUMENT || need <= sizeof small) {
+        fprintf(stderr, "host: a short report buffer was not refused\n");
+        return 1;
+    }
+    char *report = malloc(need);
+    if (!report) return 1;
+    if ((s = lfsn_verify(engine, 1, report, need, &need)) != LFSN_STATUS_OK) return fail("lfsn_verify", s);
+    if (strstr(report, "\"passed\":true") == NULL) {
+        fprintf(stderr, "host: the verify report does not say it passed\n");
+        return 1;
+    }
+    printf("verify: %zu bytes of report, passed\n", need);
+    free(report);
+
     uint32_t messages = 0;
     if ((s = lfsn_engine_validation_messages(engine, &messages)) != LFSN_STATUS_OK) return fail("lfsn_engine_validation_messages", s);
     printf("validation messages: %u\n", messages);

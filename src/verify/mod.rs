@@ -1,0 +1,633 @@
+//! `lfsn verify`: the kernel families the engine uses, run on a device against their Rust twins
+//! following the device's own plan and precision, on ordinary and hard inputs generated from
+//! seeds (no files). Each check states its bound: bit-identical where the order of arithmetic
+//! is lfsn's, or the freedom Vulkan gives an operation the driver owns (the ray setup's sqrt and
+//! division, `pow` in lighting, SSIM's division). The test suite runs the same checks.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::eval::{ssim_map_f32, GpuSsim};
+use crate::gpu::{upload_buffer, Device, Timeline};
+use crate::layered::{
+    layer_tile_flags, reproject, tile_margins, GpuReprojector, Interpolation, Reprojection,
+    SourceLayout,
+};
+use crate::net::{
+    normalise_corners, probe_f16, reference_forward_planned, GpuNet, Graph, Model, Precision,
+    Storage, Weights,
+};
+use crate::rank::{ranked_images, Axis, GpuRanker, Order, RviSettings};
+use crate::render::{
+    ClipPlane, GlobalIllumination, GpuRaycaster, Isosurface, LayerTermination, MarchSettings,
+    RayPixel, Raycaster, Rig, Shading, TransferFunction, CORNERS,
+};
+use crate::volume::{DeviceVolume, Volume, Window};
+
+/// How much to run, and (for the tests that prove a broken device is caught) which family's
+/// device output to perturb before it is compared.
+#[derive(Debug, Clone, Default)]
+pub struct VerifyOptions {
+    /// A subset that fits in about 30 s on a 2-core CPU driver.
+    pub quick: bool,
+    /// Adds 1 to the first value the named family's kernels return (fault injection).
+    pub fault: Option<String>,
+}
+
+/// The agreement a check demands.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum Bound {
+    /// Every value bit for bit.
+    BitExact,
+    /// The ray caster's: at most `max_u8` per RGBA8 channel, the RGBA8 images' PSNR at least
+    /// `min_psnr_db`, at least `min_identical` of the float values bit-identical.
+    Raycast {
+        max_u8: u8,
+        min_psnr_db: f64,
+        min_identical: f64,
+    },
+    /// Lit rendering (`pow`): each float within `max_abs`, at least `min_identical` identical.
+    Lit { max_abs: f64, min_identical: f64 },
+    /// Each value within `max_relative` of the twin's.
+    Relative { max_relative: f64 },
+}
+
+/// The ray caster's bound without lighting (only the ray setup's sqrt and division are free).
+pub const RAYCAST: Bound = Bound::Raycast {
+    max_u8: 2,
+    min_psnr_db: 55.0,
+    min_identical: 0.99,
+};
+
+/// The ray caster's bound with lighting.
+pub const LIT: Bound = Bound::Lit {
+    max_abs: 1e-5,
+    min_identical: 0.98,
+};
+
+/// One comparison of a kernel family on one input.
+#[derive(Debug, Clone, Serialize)]
+pub struct KernelCheck {
+    pub family: &'static str,
+    pub case: String,
+    pub bound: Bound,
+    pub values: usize,
+    /// Fraction of the values that are bit-identical.
+    pub identical: f64,
+    pub max_abs_diff: f64,
+    pub max_relative_diff: f64,
+    pub passed: bool,
+    /// Why a check could not run or failed beyond its numbers.
+    pub error: Option<String>,
+}
+
+/// What `verify` found on a device.
+#[derive(Debug, Clone, Serialize)]
+pub struct VerifyReport {
+    pub device: String,
+    pub driver: String,
+    pub quick: bool,
+    /// The device's f16 conversions as probed: denormals kept on load and store, and rounding.
+    pub f16: Option<String>,
+    pub checks: Vec<KernelCheck>,
+    pub passed: bool,
+    pub failed: Vec<String>,
+    pub ms: f64,
+}
+
+struct Comparison {
+    values: usize,
+    identical: f64,
+    max_abs: f64,
+    max_relative: f64,
+    max_u8: u8,
+    psnr_db: f64,
+}
+
+fn to_u8(v: f32) -> u8 {
+    (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
+}
+
+fn compare(device: &[f32], twin: &[f32]) -> Result<Comparison, String> {
+    if device.len() != twin.len() {
+        return Err(format!(
+            "{} values from the device, {} from the twin",
+            device.len(),
+            twin.len()
+        ));
+    }
+    let (mut same, mut max_abs, mut max_relative, mut max_u8, mut se) =
+        (0usize, 0f64, 0f64, 0u8, 0f64);
+    for (&a, &b) in device.iter().zip(twin) {
+        if !a.is_finite() && a.to_bits() != b.to_bits() {
+            return Err(format!("the device gave {a} where the twin gave {b}"));
+        }
+        same += usize::from(a.to_bits() == b.to_bits());
+        let d = f64::from((a - b).abs());
+        max_abs = max_abs.max(d);
+        max_relative = max_relative.max(d / f64::from(b.abs()).max(1e-6));
+        let q = to_u8(a).abs_diff(to_u8(b));
+        max_u8 = max_u8.max(q);
+        se += f64::from(q) * f64::from(q);
+    }
+    let n = device.len().max(1) as f64;
+    let mse = se / n;
+    Ok(Comparison {
+        values: device.len(),
+        identical: same as f64 / n,
+        max_abs,
+        max_relative,
+        max_u8,
+        psnr_db: if mse == 0.0 {
+            f64::INFINITY
+        } else {
+            10.0 * (255.0f64 * 255.0 / mse).log10()
+        },
+    })
+}
+
+fn holds(bound: Bound, c: &Comparison) -> bool {
+    match bound {
+        Bound::BitExact => c.identical == 1.0,
+        Bound::Raycast {
+            max_u8,
+            min_psnr_db,
+            min_identical,
+        } => c.max_u8 <= max_u8 && c.psnr_db >= min_psnr_db && c.identical >= min_identical,
+        Bound::Lit {
+            max_abs,
+            min_identical,
+        } => c.max_abs <= max_abs && c.identical >= min_identical,
+        Bound::Relative { max_relative } => c.max_relative <= max_relative,
+    }
+}
+
+/// Collects the checks of one run.
+struct Checks<'a> {
+    opts: &'a VerifyOptions,
+    out: Vec<KernelCheck>,
+}
+
+impl Checks<'_> {
+    /// Compares what `run` returns (device values, twin values) under `bound`; an error of
+    /// `run` is a failed check that says it.
+    fn check(
+        &mut self,
+        family: &'static str,
+        case: &str,
+        bound: Bound,
+        run: impl FnOnce() -> Result<(Vec<f32>, Vec<f32>), String>,
+    ) {
+        let result = run().and_then(|(mut device, twin)| {
+            if self.opts.fault.as_deref() == Some(family) {
+                if let Some(v) = device.first_mut() {
+                    *v += 1.0;
+                }
+            }
+            compare(&device, &twin)
+        });
+        self.out.push(match result {
+            Ok(c) => KernelCheck {
+                family,
+                case: case.to_string(),
+                bound,
+                values: c.values,
+                identical: c.identical,
+                max_abs_diff: c.max_abs,
+                max_relative_diff: c.max_relative,
+                passed: holds(bound, &c),
+                error: None,
+            },
+            Err(e) => KernelCheck {
+                family,
+                case: case.to_string(),
+                bound,
+                values: 0,
+                identical: 0.0,
+                max_abs_diff: f64::NAN,
+                max_relative_diff: f64::NAN,
+                passed: false,
+                error: Some(e),
+            },
+        });
+    }
+}
+
+fn flat(pixels: Vec<[f32; 4]>) -> Vec<f32> {
+    pixels.into_iter().flatten().collect()
+}
+
+/// Runs every check on `device`.
+pub fn verify(device: &Arc<Device>, opts: &VerifyOptions) -> VerifyReport {
+    let start = Instant::now();
+    let mut checks = Checks {
+        opts,
+        out: Vec::new(),
+    };
+    raycast(device, opts.quick, &mut checks);
+    layered(device, opts.quick, &mut checks);
+    rank(device, opts.quick, &mut checks);
+    networks(device, opts.quick, &mut checks);
+    normalise(device, &mut checks);
+    ssim(device, &mut checks);
+    let f16 = probe_f16(device).ok().map(|m| format!("{m:?}"));
+    let failed: Vec<String> = checks
+        .out
+        .iter()
+        .filter(|c| !c.passed)
+        .map(|c| format!("{}: {}", c.family, c.case))
+        .collect();
+    let caps = device.caps();
+    VerifyReport {
+        device: caps.name.clone(),
+        driver: format!("{} {}", caps.driver_name, caps.driver_info),
+        quick: opts.quick,
+        f16,
+        passed: failed.is_empty(),
+        failed,
+        checks: checks.out,
+        ms: start.elapsed().as_secs_f64() * 1e3,
+    }
+}
+
+/// The ray caster (`kernels/raycast.comp`, macro cells, illumination) against
+/// `render::raycast_ref`: every effect, whole views and pixel lists, and the hard cases: rays
+/// along an axis, rays split over many dispatches, a volume split over bindings.
+fn raycast(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
+    let (n, size) = if quick { (40, 20) } else { (80, 40) };
+    let volume = match Volume::open(&format!("phantom:head:{n}"), Window::Range) {
+        Ok(v) => Arc::new(v),
+        Err(e) => {
+            checks.check("raycast", "phantom volume", Bound::BitExact, || {
+                Err(e.to_string())
+            });
+            return;
+        }
+    };
+    let tf = TransferFunction::preset("phantom").expect("a built-in preset");
+    let rig = Rig::framing(volume.extent_mm(), size);
+    let plain = MarchSettings::default();
+    let lit = Shading::default();
+    let mut cases: Vec<(&str, Rig, MarchSettings, Bound)> = vec![
+        ("plain", rig.clone(), plain, RAYCAST),
+        (
+            "no skipping",
+            rig.clone(),
+            MarchSettings {
+                skip: false,
+                ..plain
+            },
+            RAYCAST,
+        ),
+        (
+            "clipping plane",
+            rig.clone(),
+            MarchSettings {
+                clip: [
+                    Some(ClipPlane {
+                        normal: [1.0, 0.0, 0.0],
+                        offset: 0.0,
+                    }),
+                    None,
+                    None,
+                    None,
+                ],
+                ..plain
+            },
+            RAYCAST,
+        ),
+        (
+            "shading",
+            rig.clone(),
+            MarchSettings {
+                shading: Some(lit),
+                ..plain
+            },
+            LIT,
+        ),
+        (
+            "isosurface",
+            rig.clone(),
+            MarchSettings {
+                iso: Some(Isosurface {
+                    value: 0.5,
+                    color: [1.0, 0.8, 0.6],
+                    opacity: 1.0,
+                }),
+                ..plain
+            },
+            LIT,
+        ),
+        (
+            "axis-parallel rays",
+            Rig {
+                azimuth_deg: 90.0,
+                ..rig.clone()
+            },
+            plain,
+            RAYCAST,
+        ),
+    ];
+    if !quick {
+        cases.push((
+            "global illumination",
+            rig.clone(),
+            MarchSettings {
+                gi: Some(GlobalIllumination { ao_radius: 3.0 }),
+                ..plain
+            },
+            LIT,
+        ));
+    }
+    let mut reference = Raycaster::reference(volume.clone());
+    for (case, rig, march, bound) in &cases {
+        checks.check("raycast", case, *bound, || {
+            let mut vk = Raycaster::vulkan(device, &volume).map_err(|e| e.to_string())?;
+            let (a, _) = vk
+                .render(rig, &CORNERS, march, &tf)
+                .map_err(|e| e.to_string())?;
+            let (b, _) = reference
+                .render(rig, &CORNERS, march, &tf)
+                .map_err(|e| e.to_string())?;
+            Ok((flat(a), flat(b)))
+        });
+    }
+    let twin = || {
+        Raycaster::reference(volume.clone())
+            .render(&rig, &CORNERS, &plain, &tf)
+            .map(|(b, _)| flat(b))
+            .map_err(|e| e.to_string())
+    };
+    checks.check("raycast", "rays over many dispatches", RAYCAST, || {
+        let mut rc = GpuRaycaster::new(device, &volume, None).map_err(|e| e.to_string())?;
+        rc.set_iteration_budget(7).map_err(|e| e.to_string())?;
+        let (a, _) = rc
+            .render(&rig, &CORNERS, &plain, &tf)
+            .map_err(|e| e.to_string())?;
+        Ok((flat(a), twin()?))
+    });
+    checks.check("raycast", "volume over 3 bindings", RAYCAST, || {
+        let [nx, ny, nz] = volume.dims;
+        let limit = (nx * ny * 4 * (nz / 3 + 2)) as u64;
+        let mut rc = GpuRaycaster::new(device, &volume, Some(limit)).map_err(|e| e.to_string())?;
+        let (a, _) = rc
+            .render(&rig, &CORNERS, &plain, &tf)
+            .map_err(|e| e.to_string())?;
+        Ok((flat(a), twin()?))
+    });
+    checks.check("raycast", "pixel list", RAYCAST, || {
+        let pixels: Vec<RayPixel> = (0..size)
+            .map(|i| RayPixel {
+                view: CORNERS[i as usize % 4],
+                x: (i * 7) % size,
+                y: (i * 3) % size,
+            })
+            .collect();
+        let mut vk = Raycaster::vulkan(device, &volume).map_err(|e| e.to_string())?;
+        let (a, _) = vk
+            .render_pixels(&rig, &pixels, &plain, &tf)
+            .map_err(|e| e.to_string())?;
+        let (b, _) = Raycaster::reference(volume.clone())
+            .render_pixels(&rig, &pixels, &plain, &tf)
+            .map_err(|e| e.to_string())?;
+        Ok((flat(a), flat(b)))
+    });
+}
+
+/// Layered synthesis: the ray caster's layered variant against the twin's layers, the tile
+/// flags (`kernels/layer_tiles.comp`) and the reprojection (`kernels/reproject.comp`) against
+/// `layered::reproject`, bilinear and Catmull-Rom, with and without early termination.
+fn layered(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
+    let Ok(volume) = Volume::open("phantom:head:40", Window::Range) else {
+        return;
+    };
+    let volume = Arc::new(volume);
+    let tf = TransferFunction::preset("phantom").expect("a built-in preset");
+    let rig = Rig::framing(volume.extent_mm(), if quick { 21 } else { 37 });
+    let march = MarchSettings::default();
+    let layers = 4;
+    let mut reference = Raycaster::reference(volume.clone());
+    let Ok(layout) = SourceLayout::grid(&rig, &CORNERS) else {
+        return;
+    };
+    let twin = reference.render_layers(
+        &layout.rig,
+        &layout.views,
+        &march,
+        &tf,
+        layers,
+        LayerTermination::PerLayer,
+    );
+    let (twin_layers, planes) = match twin {
+        Ok((l, planes, _)) => (l, planes),
+        Err(e) => {
+            checks.check("layered", "layers", Bound::BitExact, || Err(e.to_string()));
+            return;
+        }
+    };
+    checks.check("layered", "layered ray casting", RAYCAST, || {
+        let mut vk = Raycaster::vulkan(device, &volume).map_err(|e| e.to_string())?;
+        let (l, _, _) = vk
+            .render_layers(
+                &layout.rig,
+                &layout.views,
+                &march,
+                &tf,
+                layers,
+                LayerTermination::PerLayer,
+            )
+            .map_err(|e| e.to_string())?;
+        Ok((flat(l), flat(twin_layers.clone())))
+    });
+    let targets: Vec<usize> = (0..36).collect();
+    let images = layout.views.len() as u32 * layers;
+    let src = [layout.rig.width, layout.rig.height];
+    for interpolation in [Interpolation::Bilinear, Interpolation::CatmullRom] {
+        let case = format!("tile flags, {interpolation:?}");
+        checks.check("layered", &case, Bound::BitExact, || {
+            let buf = upload_buffer(device, "verify layers", bytemuck::cast_slice(&twin_layers))
+                .map_err(|e| e.to_string())?;
+            let mut gr = GpuReprojector::new(device).map_err(|e| e.to_string())?;
+            let flags = gr
+                .tile_flags(&buf, src, images, interpolation)
+                .map_err(|e| e.to_string())?;
+            let want = layer_tile_flags(
+                &twin_layers,
+                src[0] as usize,
+                src[1] as usize,
+                images as usize,
+                tile_margins(interpolation),
+            );
+            Ok((flags, want))
+        });
+        for ert in [0.99f32, 1.0] {
+            let case = format!("reprojection, {interpolation:?}, termination at {ert}");
+            checks.check("layered", &case, Bound::BitExact, || {
+                let r = Reprojection::from_layout(&rig, &planes, &layout, &targets, interpolation)
+                    .map_err(|e| e.to_string())?;
+                let buf =
+                    upload_buffer(device, "verify layers", bytemuck::cast_slice(&twin_layers))
+                        .map_err(|e| e.to_string())?;
+                let mut gr = GpuReprojector::new(device).map_err(|e| e.to_string())?;
+                let (got, _) = gr.run(&r, &buf, ert).map_err(|e| e.to_string())?;
+                Ok((flat(got), flat(reproject(&r, &twin_layers, ert))))
+            });
+        }
+    }
+}
+
+/// Ranked volume images (`kernels/rankpool.comp`: histograms, then pooling in the order they
+/// give) against `rank::ranked_images`, in axis and entropy order.
+fn rank(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
+    let Ok(volume) = Volume::open("phantom:torso:40", Window::Range) else {
+        return;
+    };
+    let axes: &[Axis] = if quick {
+        &[Axis::Z]
+    } else {
+        &[Axis::X, Axis::Y, Axis::Z]
+    };
+    for &axis in axes {
+        for order in [Order::Axis, Order::Entropy] {
+            let case = format!("{axis:?} axis, {order:?} order");
+            checks.check("rank", &case, Bound::BitExact, || {
+                let dv = DeviceVolume::upload(device, &volume, None).map_err(|e| e.to_string())?;
+                let ranker = GpuRanker::new(device, &dv).map_err(|e| e.to_string())?;
+                let s = RviSettings {
+                    axis,
+                    order,
+                    count: 8,
+                    size: 24,
+                    exact: None,
+                };
+                let (g, _) = ranker.ranked_images(&dv, &s).map_err(|e| e.to_string())?;
+                let r = ranked_images(&volume, &s).map_err(|e| e.to_string())?;
+                if g.orders != r.orders {
+                    return Err("the slice orders differ".into());
+                }
+                Ok((g.images.concat(), r.images.concat()))
+            });
+        }
+    }
+}
+
+/// The networks with the device's own plan (direct and Winograd layers as `GpuNet` chooses
+/// them) and each precision it supports, against `net::reference_forward_planned` with the
+/// same plan and the device's probed f16 conversions.
+fn networks(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
+    let mut cases = vec![(Model::Direct, 32)];
+    if !quick {
+        cases.push((Model::Direct, 128));
+        cases.push((Model::Orvi, 64));
+    }
+    // f16 storage needs the conversions the probe measures (16-bit storage and f16 types).
+    let caps = device.caps();
+    let mut precisions = vec![Precision::F32];
+    if caps.shader_float16 && caps.storage_buffer_16bit {
+        precisions.push(Precision::F16);
+    }
+    for (model, size) in cases {
+        for &precision in &precisions {
+            let case = format!("{model:?} {size}x{size} {precision:?}");
+            checks.check("network", &case, Bound::BitExact, || {
+                let k = if model == Model::Direct { 0 } else { 8 };
+                let graph = Graph::new(model, size, size, k).map_err(|e| e.to_string())?;
+                let weights = Weights::he_init(model, k, 7);
+                let corners = seeded(16 * size * size, 11);
+                let rvi = (k > 0).then(|| seeded(k * size * size, 13));
+                let mut net = GpuNet::new(device, graph.clone(), &weights, precision)
+                    .map_err(|e| e.to_string())?;
+                let (out, _) = net
+                    .run(&corners, rvi.as_deref())
+                    .map_err(|e| e.to_string())?;
+                let storage = match net.f16_model() {
+                    Some(m) => Storage::F16(m),
+                    None => Storage::F32,
+                };
+                let expect = reference_forward_planned(
+                    &graph,
+                    &weights,
+                    &corners,
+                    rvi.as_deref(),
+                    storage,
+                    net.algos(),
+                )
+                .map_err(|e| e.to_string())?;
+                Ok((out, expect))
+            });
+        }
+    }
+}
+
+/// The network's input from corner views on the device (`kernels/normalise.comp`, as the
+/// frame loop feeds it) against the host's `net::normalise_corners`: the syntheses from the two
+/// inputs agree bit for bit when the normalisation does.
+fn normalise(device: &Arc<Device>, checks: &mut Checks) {
+    checks.check(
+        "normalise",
+        "corner views on the device",
+        Bound::BitExact,
+        || {
+            let size = 16;
+            let px = size * size;
+            let graph = Graph::new(Model::Direct, size, size, 0).map_err(|e| e.to_string())?;
+            let mut weights = Weights::he_init(Model::Direct, 0, 5);
+            weights.norm_mean = [0.1, 0.2, 0.3, 0.4];
+            weights.norm_std = [0.5, 0.25, 0.75, 1.5];
+            let views: Vec<Vec<[f32; 4]>> = (0..4)
+                .map(|v| {
+                    seeded(4 * px, 17 + v as u64)
+                        .chunks_exact(4)
+                        .map(|c| [c[0], c[1], c[2], c[3]])
+                        .collect()
+                })
+                .collect();
+            let refs: Vec<&[[f32; 4]]> = views.iter().map(Vec::as_slice).collect();
+            let mut net =
+                GpuNet::new(device, graph, &weights, Precision::F32).map_err(|e| e.to_string())?;
+            let host_input = normalise_corners(&refs, (weights.norm_mean, weights.norm_std), px);
+            let (from_host, _) = net.run(&host_input, None).map_err(|e| e.to_string())?;
+            let on_device: Vec<[f32; 4]> = views.concat();
+            let buf = upload_buffer(device, "verify views", bytemuck::cast_slice(&on_device))
+                .map_err(|e| e.to_string())?;
+            let mut done = Timeline::new(device).map_err(|e| e.to_string())?;
+            let value = net
+                .submit_from_views(&buf, &[], &mut done)
+                .map_err(|e| e.to_string())?;
+            done.wait(value).map_err(|e| e.to_string())?;
+            let from_device = net.read_output().map_err(|e| e.to_string())?;
+            Ok((from_device, from_host))
+        },
+    );
+}
+
+/// SSIM maps (`kernels/ssim.comp`) against `eval::ssim_map_f32`, within the division's freedom.
+fn ssim(device: &Arc<Device>, checks: &mut Checks) {
+    let (w, h) = (40, 32);
+    let a: Vec<[f32; 4]> = (0..w * h)
+        .map(|i| {
+            let v = ((i * 7 + i / w * 13) % 17) as f32 / 17.0;
+            [v, 1.0 - v, 0.5, 1.0]
+        })
+        .collect();
+    let flat_grey = vec![[0.5f32; 4]; w * h];
+    for (case, x, y) in [("textures", &a, &flat_grey), ("identical images", &a, &a)] {
+        checks.check("ssim", case, Bound::Relative { max_relative: 1e-6 }, || {
+            let mut gpu = GpuSsim::new(device).map_err(|e| e.to_string())?;
+            let map = gpu
+                .map(x, y, w, h)
+                .map_err(|e| e.to_string())?
+                .ok_or("the images are smaller than the window")?;
+            Ok((map, ssim_map_f32(x, y, w, h)))
+        });
+    }
+}
+
+/// Values in [0, 1) from a seed (SplitMix64), for network inputs.
+fn seeded(n: usize, seed: u64) -> Vec<f32> {
+    let mut rng = crate::rng::SplitMix64::new(seed);
+    (0..n).map(|_| rng.uniform(0.0, 1.0)).collect()
+}
