@@ -14,7 +14,8 @@ pub struct VerifyArgs {
     #[arg(long)]
     quick: bool,
     /// Perturb the named family's device output before it is compared (to see a failure
-    /// reported): raycast, layered, rank, network or ssim.
+    /// reported): raycast, macrocells, illumination, layered, rank, network,
+    /// normalise, training or ssim.
     #[arg(long, hide = true)]
     inject_fault: Option<String>,
 }

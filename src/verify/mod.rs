@@ -21,10 +21,13 @@ use crate::net::{
 };
 use crate::rank::{ranked_images, Axis, GpuRanker, Order, RviSettings};
 use crate::render::{
-    ClipPlane, GlobalIllumination, GpuRaycaster, Isosurface, LayerTermination, MarchSettings,
-    RayPixel, Raycaster, Rig, Shading, TransferFunction, CORNERS,
+    table_scale, ClipPlane, GlobalIllumination, GpuRaycaster, Isosurface, LayerTermination,
+    MarchSettings, RayPixel, Raycaster, Rig, Shading, TransferFunction, CORNERS,
 };
-use crate::volume::{DeviceVolume, Volume, Window};
+use crate::train::{
+    plan as train_plan, reference as train_reference, Adamax, GpuTrainer, ParamLayout, Sample,
+};
+use crate::volume::{CellGrid, DeviceVolume, Volume, Window};
 
 /// How much to run, and (for the tests that prove a broken device is caught) which family's
 /// device output to perturb before it is compared.
@@ -216,6 +219,14 @@ impl Checks<'_> {
     }
 }
 
+/// 32-bit words as two exact floats each (their 16-bit halves), to be compared bit for bit.
+fn exact_words(words: &[u32]) -> Vec<f32> {
+    words
+        .iter()
+        .flat_map(|&w| [(w & 0xffff) as f32, (w >> 16) as f32])
+        .collect()
+}
+
 fn flat(pixels: Vec<[f32; 4]>) -> Vec<f32> {
     pixels.into_iter().flatten().collect()
 }
@@ -231,7 +242,9 @@ pub fn verify(device: &Arc<Device>, opts: &VerifyOptions) -> VerifyReport {
     layered(device, opts.quick, &mut checks);
     rank(device, opts.quick, &mut checks);
     networks(device, opts.quick, &mut checks);
+    f16_extremes(device, &mut checks);
     normalise(device, &mut checks);
+    training(device, opts.quick, &mut checks);
     ssim(device, &mut checks);
     let f16 = probe_f16(device).ok().map(|m| format!("{m:?}"));
     let failed: Vec<String> = checks
@@ -322,6 +335,16 @@ fn raycast(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
             LIT,
         ),
         (
+            "single-pixel views",
+            Rig {
+                width: 1,
+                height: 1,
+                ..rig.clone()
+            },
+            plain,
+            RAYCAST,
+        ),
+        (
             "axis-parallel rays",
             Rig {
                 azimuth_deg: 90.0,
@@ -378,6 +401,49 @@ fn raycast(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
             .map_err(|e| e.to_string())?;
         Ok((flat(a), twin()?))
     });
+    checks.check(
+        "macrocells",
+        "ranges and classification",
+        Bound::BitExact,
+        || {
+            let cpu = CellGrid::build(&volume);
+            let mut rc = GpuRaycaster::new(device, &volume, None).map_err(|e| e.to_string())?;
+            rc.render(&rig, &[0], &plain, &tf)
+                .map_err(|e| e.to_string())?;
+            let ranges = rc.volume().read_ranges(device).map_err(|e| e.to_string())?;
+            let empty = rc.read_empty_flags().map_err(|e| e.to_string())?;
+            let expect = cpu.classify(&tf.table(plain.step_voxels), table_scale(), None);
+            let words = |r: &[[u32; 2]], e: &[u32]| -> Vec<u32> {
+                r.iter().flatten().chain(e).copied().collect()
+            };
+            Ok((
+                exact_words(&words(&ranges, &empty)),
+                exact_words(&words(&cpu.ranges, &expect)),
+            ))
+        },
+    );
+    // Built here, not in the closure: struct-update syntax on MarchSettings inside this closure
+    // makes rustc 1.95 report broken MIR (an internal compiler error).
+    let mut with_gi = plain;
+    with_gi.gi = Some(GlobalIllumination { ao_radius: 3.0 });
+    checks.check(
+        "illumination",
+        "shadows and ambient occlusion",
+        Bound::BitExact,
+        || {
+            let march = with_gi;
+            let mut vk = Raycaster::vulkan(device, &volume).map_err(|e| e.to_string())?;
+            let mut rf = Raycaster::reference(volume.clone());
+            vk.render(&rig, &[0], &march, &tf)
+                .map_err(|e| e.to_string())?;
+            rf.render(&rig, &[0], &march, &tf)
+                .map_err(|e| e.to_string())?;
+            Ok((
+                exact_words(&vk.illumination().map_err(|e| e.to_string())?),
+                exact_words(&rf.illumination().map_err(|e| e.to_string())?),
+            ))
+        },
+    );
     checks.check("raycast", "pixel list", RAYCAST, || {
         let pixels: Vec<RayPixel> = (0..size)
             .map(|i| RayPixel {
@@ -559,6 +625,102 @@ fn networks(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
                 Ok((out, expect))
             });
         }
+    }
+}
+
+/// The networks in f16 storage on inputs at f16's edges: values that round to the largest
+/// finite f16 and beyond (saturating), denormals, and zeros, against the reference with the
+/// device's probed conversions.
+fn f16_extremes(device: &Arc<Device>, checks: &mut Checks) {
+    let caps = device.caps();
+    if !(caps.shader_float16 && caps.storage_buffer_16bit) {
+        return;
+    }
+    checks.check(
+        "network",
+        "f16 extremes and denormals",
+        Bound::BitExact,
+        || {
+            let size = 16;
+            let graph = Graph::new(Model::Direct, size, size, 0).map_err(|e| e.to_string())?;
+            let weights = Weights::he_init(Model::Direct, 0, 3);
+            let edge = [
+                65504.0f32, -65504.0, 70000.0, 6.0e-8, -3.0e-8, 1.0e-5, 0.0, -0.0,
+            ];
+            let corners: Vec<f32> = seeded(16 * size * size, 19)
+                .iter()
+                .enumerate()
+                .map(|(i, &v)| {
+                    if i % 5 == 0 {
+                        edge[i / 5 % edge.len()]
+                    } else {
+                        v
+                    }
+                })
+                .collect();
+            let mut net = GpuNet::new(device, graph.clone(), &weights, Precision::F16)
+                .map_err(|e| e.to_string())?;
+            let (out, _) = net.run(&corners, None).map_err(|e| e.to_string())?;
+            let storage = Storage::F16(net.f16_model().ok_or("no f16 model")?);
+            let expect =
+                reference_forward_planned(&graph, &weights, &corners, None, storage, net.algos())
+                    .map_err(|e| e.to_string())?;
+            Ok((out, expect))
+        },
+    );
+}
+
+/// Training (`kernels/train_ops.comp`, `wgrad.comp`, the transposed `conv3x3.comp`): every
+/// parameter's gradient of one step against `train::reference::step`, bit for bit.
+fn training(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
+    let shapes: &[(Model, usize, usize, usize)] = if quick {
+        &[(Model::Direct, 16, 16, 0)]
+    } else {
+        &[(Model::Direct, 48, 16, 0), (Model::Orvi, 32, 32, 3)]
+    };
+    for &(model, h, w, k) in shapes {
+        let case = format!("{model:?} {h}x{w} gradients");
+        checks.check("training", &case, Bound::BitExact, || {
+            let g = Graph::new(model, h, w, k).map_err(|e| e.to_string())?;
+            let layout = ParamLayout::of(&g);
+            let weights = Weights::he_init(model, k, 3);
+            let mut p = layout.flatten(&g, &weights).map_err(|e| e.to_string())?;
+            // Non-zero biases, so no ReLU is dead everywhere.
+            let noise = seeded(layout.len, 29);
+            for (c, &(_, bo)) in g.convs.iter().zip(&layout.offsets) {
+                for (b, n) in p[bo..bo + c.cout].iter_mut().zip(&noise[bo..]) {
+                    *b = 0.1 * n - 0.05;
+                }
+            }
+            let px = h * w;
+            let sample = Sample {
+                corners: seeded(16 * px, 31),
+                rvi: (k > 0).then(|| seeded(k * px, 37)),
+                target: seeded(128 * px, 41),
+            };
+            let norm = ([0.1, 0.2, 0.15, 0.3], [0.5, 0.4, 0.45, 0.6]);
+            let mut t = GpuTrainer::new(device, g.clone(), &p, norm, Adamax::default())
+                .map_err(|e| e.to_string())?;
+            let (grads, _) = t
+                .gradients(std::slice::from_ref(&sample))
+                .map_err(|e| e.to_string())?;
+            let scale = 1.0 / g.tensors[g.output].len() as f32;
+            let mut want = vec![0.0f32; layout.len];
+            train_reference::step(
+                &g,
+                &train_plan(&g),
+                &layout,
+                &p,
+                &sample.corners,
+                sample.rvi.as_deref(),
+                &sample.target,
+                norm,
+                scale,
+                &mut want,
+            )
+            .map_err(|e| e.to_string())?;
+            Ok((grads, want))
+        });
     }
 }
 

@@ -18,7 +18,17 @@ fn the_quick_checks_pass_on_this_device() {
         },
     );
     assert!(report.passed, "{:#?}", report.failed);
-    for family in ["raycast", "layered", "rank", "network", "ssim"] {
+    for family in [
+        "raycast",
+        "macrocells",
+        "illumination",
+        "layered",
+        "rank",
+        "network",
+        "normalise",
+        "training",
+        "ssim",
+    ] {
         assert!(
             report.checks.iter().any(|c| c.family == family),
             "no {family} check"
