@@ -145,21 +145,25 @@ extern "C" {
 
 /**
  * Checks the engine's device against lfsn's reference, kernel by kernel (what `lfsn verify`
- * runs; `quick` non-zero for the short subset), and writes the report as NUL-terminated JSON
- * to `report` (`capacity` bytes). `*written` gets the bytes the report needs, NUL included,
- * whether or not it fit. LFSN_STATUS_MISMATCH when a check failed (the report says which),
- * LFSN_STATUS_INVALID_ARGUMENT when the buffer is too small (nothing written) or the engine
- * has no device.
+ * runs; `quick` non-zero for the short subset). The report (JSON) is kept in the engine for
+ * `lfsn_verify_report`; `*report_bytes` gets its size, NUL included. LFSN_STATUS_MISMATCH when
+ * a check failed (the report says which), LFSN_STATUS_INVALID_ARGUMENT when the engine has no
+ * device.
  *
  * # Safety
- * `engine` is a live handle; `report` points to `capacity` writable bytes (or is null with
- * `capacity` 0); `written` points to writable storage.
+ * `engine` is a live handle; `report_bytes` points to writable storage.
  */
-enum LfsnStatus lfsn_verify(struct LfsnEngine *engine,
-                            uint32_t quick,
-                            char *report,
-                            size_t capacity,
-                            size_t *written);
+enum LfsnStatus lfsn_verify(struct LfsnEngine *engine, uint32_t quick, size_t *report_bytes);
+
+/**
+ * Copies the last `lfsn_verify` report, NUL-terminated, into `buffer` (`capacity` bytes, at
+ * least the size `lfsn_verify` gave). LFSN_STATUS_INVALID_ARGUMENT when there is no report or
+ * the buffer is too small (nothing written).
+ *
+ * # Safety
+ * `engine` is a live handle; `buffer` points to `capacity` writable bytes.
+ */
+enum LfsnStatus lfsn_verify_report(struct LfsnEngine *engine, char *buffer, size_t capacity);
 
 /**
  * The message of the last failed call on this thread ("" after a success). Valid until the

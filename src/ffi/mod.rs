@@ -51,6 +51,8 @@ pub const LFSN_PRECISION_F16_ARITH: u32 = 3;
 /// An engine (opaque to C).
 pub struct LfsnEngine {
     engine: Engine,
+    /// The last `lfsn_verify` report, as JSON.
+    verify_report: Option<String>,
 }
 
 thread_local! {
@@ -125,47 +127,33 @@ unsafe fn engine<'a>(e: *mut LfsnEngine) -> Result<&'a mut Engine, EngineError> 
 }
 
 /// Checks the engine's device against lfsn's reference, kernel by kernel (what `lfsn verify`
-/// runs; `quick` non-zero for the short subset), and writes the report as NUL-terminated JSON
-/// to `report` (`capacity` bytes). `*written` gets the bytes the report needs, NUL included,
-/// whether or not it fit. LFSN_STATUS_MISMATCH when a check failed (the report says which),
-/// LFSN_STATUS_INVALID_ARGUMENT when the buffer is too small (nothing written) or the engine
-/// has no device.
+/// runs; `quick` non-zero for the short subset). The report (JSON) is kept in the engine for
+/// `lfsn_verify_report`; `*report_bytes` gets its size, NUL included. LFSN_STATUS_MISMATCH when
+/// a check failed (the report says which), LFSN_STATUS_INVALID_ARGUMENT when the engine has no
+/// device.
 ///
 /// # Safety
-/// `engine` is a live handle; `report` points to `capacity` writable bytes (or is null with
-/// `capacity` 0); `written` points to writable storage.
+/// `engine` is a live handle; `report_bytes` points to writable storage.
 #[no_mangle]
 pub unsafe extern "C" fn lfsn_verify(
     engine: *mut LfsnEngine,
     quick: u32,
-    report: *mut c_char,
-    capacity: usize,
-    written: *mut usize,
+    report_bytes: *mut usize,
 ) -> LfsnStatus {
     guard(|| {
-        // SAFETY: a live handle per the contract.
-        let e = unsafe { self::engine(engine) }?;
-        if written.is_null() {
-            return Err(null("written"));
+        // SAFETY: per the contract the pointer is a live handle, not aliased during the call.
+        let handle = unsafe { engine.as_mut() }.ok_or_else(|| null("engine"))?;
+        if report_bytes.is_null() {
+            return Err(null("report_bytes"));
         }
-        let r = e.verify(&crate::verify::VerifyOptions {
+        let r = handle.engine.verify(&crate::verify::VerifyOptions {
             quick: quick != 0,
             fault: None,
         })?;
         let json = serde_json::to_string(&r).map_err(|e| EngineError::Device(e.to_string()))?;
-        let need = json.len() + 1;
-        // SAFETY: `written` is non-null and writable per the contract.
-        unsafe { *written = need };
-        if report.is_null() || capacity < need {
-            return Err(EngineError::InvalidArgument(format!(
-                "the report needs {need} bytes, the buffer has {capacity}"
-            )));
-        }
-        // SAFETY: `report` holds `capacity` >= `need` writable bytes per the contract.
-        unsafe {
-            std::ptr::copy_nonoverlapping(json.as_ptr(), report.cast::<u8>(), json.len());
-            *report.add(json.len()) = 0;
-        }
+        // SAFETY: `report_bytes` is non-null and writable per the contract.
+        unsafe { *report_bytes = json.len() + 1 };
+        handle.verify_report = Some(json);
         if r.passed {
             Ok(())
         } else {
@@ -174,6 +162,39 @@ pub unsafe extern "C" fn lfsn_verify(
                 r.failed.join("; ")
             )))
         }
+    })
+}
+
+/// Copies the last `lfsn_verify` report, NUL-terminated, into `buffer` (`capacity` bytes, at
+/// least the size `lfsn_verify` gave). LFSN_STATUS_INVALID_ARGUMENT when there is no report or
+/// the buffer is too small (nothing written).
+///
+/// # Safety
+/// `engine` is a live handle; `buffer` points to `capacity` writable bytes.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_verify_report(
+    engine: *mut LfsnEngine,
+    buffer: *mut c_char,
+    capacity: usize,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the contract the pointer is a live handle, not aliased during the call.
+        let handle = unsafe { engine.as_mut() }.ok_or_else(|| null("engine"))?;
+        let json = handle.verify_report.as_ref().ok_or_else(|| {
+            EngineError::InvalidArgument("no report: call lfsn_verify first".into())
+        })?;
+        let need = json.len() + 1;
+        if buffer.is_null() || capacity < need {
+            return Err(EngineError::InvalidArgument(format!(
+                "the report needs {need} bytes, the buffer has {capacity}"
+            )));
+        }
+        // SAFETY: `buffer` holds `capacity` >= `need` writable bytes per the contract.
+        unsafe {
+            std::ptr::copy_nonoverlapping(json.as_ptr(), buffer.cast::<u8>(), json.len());
+            *buffer.add(json.len()) = 0;
+        }
+        Ok(())
     })
 }
 
@@ -279,7 +300,10 @@ unsafe fn create(
         precision,
         settings,
     })?;
-    let handle = Box::into_raw(Box::new(LfsnEngine { engine }));
+    let handle = Box::into_raw(Box::new(LfsnEngine {
+        engine,
+        verify_report: None,
+    }));
     // SAFETY: `out` is non-null and writable per the contract.
     unsafe { *out = handle };
     Ok(())

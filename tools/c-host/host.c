@@ -168,19 +168,20 @@ int main(int argc, char **argv) {
     if ((s = lfsn_engine_set_layers(engine, 0)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_layers (off)", s);
     free(layered);
 
-    /* The device against lfsn's reference, kernel by kernel: a small buffer is refused with the
-     * size it needs, then the report comes back as JSON. */
+    /* The device against lfsn's reference, kernel by kernel; the report comes back as JSON,
+     * and a buffer short of its size is refused. */
     size_t need = 0;
+    if ((s = lfsn_verify(engine, 1, &need)) != LFSN_STATUS_OK) return fail("lfsn_verify", s);
     char small[8];
-    if (lfsn_verify(engine, 1, small, sizeof small, &need) != LFSN_STATUS_INVALID_ARGUMENT || need <= sizeof small) {
+    if (lfsn_verify_report(engine, small, sizeof small) != LFSN_STATUS_INVALID_ARGUMENT || need <= sizeof small) {
         fprintf(stderr, "host: a short report buffer was not refused\n");
         return 1;
     }
     char *report = malloc(need);
     if (!report) return 1;
-    if ((s = lfsn_verify(engine, 1, report, need, &need)) != LFSN_STATUS_OK) return fail("lfsn_verify", s);
-    if (strstr(report, "\"passed\":true") == NULL) {
-        fprintf(stderr, "host: the verify report does not say it passed\n");
+    if ((s = lfsn_verify_report(engine, report, need)) != LFSN_STATUS_OK) return fail("lfsn_verify_report", s);
+    if (strlen(report) + 1 != need || strstr(report, "\"passed\":true") == NULL) {
+        fprintf(stderr, "host: the verify report is not the one lfsn_verify sized, or does not pass\n");
         return 1;
     }
     printf("verify: %zu bytes of report, passed\n", need);
