@@ -60,9 +60,6 @@ pub fn run(a: VerifyArgs) -> Result<(), CliError> {
     if report.passed {
         Ok(())
     } else {
-        Err(CliError::Mismatch(format!(
-            "the device differs from the reference: {}",
-            report.failed.join("; ")
-        )))
+        Err(CliError::Mismatch(report.mismatch()))
     }
 }

@@ -157,10 +157,7 @@ pub unsafe extern "C" fn lfsn_verify(
         if r.passed {
             Ok(())
         } else {
-            Err(EngineError::Mismatch(format!(
-                "the device differs from the reference: {}",
-                r.failed.join("; ")
-            )))
+            Err(EngineError::Mismatch(r.mismatch()))
         }
     })
 }

@@ -71,6 +71,16 @@ pub const LIT: Bound = Bound::Lit {
     min_identical: 0.98,
 };
 
+impl VerifyReport {
+    /// What failed, in one line (the command's and the C ABI's error).
+    pub fn mismatch(&self) -> String {
+        format!(
+            "the device differs from the reference: {}",
+            self.failed.join("; ")
+        )
+    }
+}
+
 /// One comparison of a kernel family on one input.
 #[derive(Debug, Clone, Serialize)]
 pub struct KernelCheck {
@@ -475,18 +485,20 @@ fn layered(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
     let rig = Rig::framing(volume.extent_mm(), if quick { 21 } else { 37 });
     let march = MarchSettings::default();
     let layers = 4;
-    let mut reference = Raycaster::reference(volume.clone());
     let Ok(layout) = SourceLayout::grid(&rig, &CORNERS) else {
         return;
     };
-    let twin = reference.render_layers(
-        &layout.rig,
-        &layout.views,
-        &march,
-        &tf,
-        layers,
-        LayerTermination::PerLayer,
-    );
+    let render_layers = |rc: &mut Raycaster| {
+        rc.render_layers(
+            &layout.rig,
+            &layout.views,
+            &march,
+            &tf,
+            layers,
+            LayerTermination::PerLayer,
+        )
+    };
+    let twin = render_layers(&mut Raycaster::reference(volume.clone()));
     let (twin_layers, planes) = match twin {
         Ok((l, planes, _)) => (l, planes),
         Err(e) => {
@@ -496,16 +508,7 @@ fn layered(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
     };
     checks.check("layered", "layered ray casting", RAYCAST, || {
         let mut vk = Raycaster::vulkan(device, &volume).map_err(|e| e.to_string())?;
-        let (l, _, _) = vk
-            .render_layers(
-                &layout.rig,
-                &layout.views,
-                &march,
-                &tf,
-                layers,
-                LayerTermination::PerLayer,
-            )
-            .map_err(|e| e.to_string())?;
+        let (l, _, _) = render_layers(&mut vk).map_err(|e| e.to_string())?;
         Ok((flat(l), flat(twin_layers.clone())))
     });
     let targets: Vec<usize> = (0..36).collect();
