@@ -589,7 +589,9 @@ fn rank(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
 fn networks(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
     let mut cases = vec![(Model::Direct, 32)];
     if !quick {
+        // The full size too: Winograd on the wide layers, the largest bindings.
         cases.push((Model::Direct, 128));
+        cases.push((Model::Direct, 256));
         cases.push((Model::Orvi, 64));
     }
     // f16 storage needs the conversions the probe measures (16-bit storage and f16 types).
