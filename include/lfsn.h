@@ -12,6 +12,16 @@
 #include <stdlib.h>
 
 /**
+ * The version of this header (the library reports its own with `lfsn_version`; a unit test
+ * holds these to the crate's version).
+ */
+#define LFSN_VERSION_MAJOR 0
+
+#define LFSN_VERSION_MINOR 1
+
+#define LFSN_VERSION_PATCH 0
+
+/**
  * Backends for `lfsn_engine_create`.
  */
 #define LFSN_BACKEND_AUTO 0
@@ -81,6 +91,12 @@ typedef enum LfsnStatus {
 typedef struct LfsnEngine LfsnEngine;
 
 /**
+ * Called on the calling thread for every failed call, with its status and message (the text
+ * `lfsn_last_error` then returns, valid during the call) and the host's `user` pointer.
+ */
+typedef void (*LfsnErrorCallback)(enum LfsnStatus status, const char *message, void *user);
+
+/**
  * The last frame's bound, over its synthesised views.
  */
 typedef struct LfsnBoundFrame {
@@ -142,6 +158,21 @@ typedef struct LfsnBoundView {
 #ifdef __cplusplus
 extern "C" {
 #endif // __cplusplus
+
+/**
+ * The library's version as `major << 16 | minor << 8 | patch`; a host compares it with the
+ * header's `LFSN_VERSION_*` to catch a library of another version.
+ */
+uint32_t lfsn_version(void);
+
+/**
+ * Sets (or, with null, clears) the process's error callback beside `lfsn_last_error`.
+ *
+ * # Safety
+ * `callback` is null or a function that may be called from any thread that calls lfsn, with
+ * `user` as given, until it is replaced.
+ */
+void lfsn_set_error_callback(LfsnErrorCallback callback, void *user);
 
 /**
  * Checks the engine's device against lfsn's reference, kernel by kernel (what `lfsn verify`

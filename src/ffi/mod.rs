@@ -8,8 +8,9 @@
 //! per thread.
 
 use std::cell::RefCell;
-use std::ffi::{c_char, CStr, CString};
+use std::ffi::{c_char, c_void, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::Mutex;
 
 use crate::bound::{BoundReport, BoundSettings, ErrorBound, ProbePattern, Rerendered};
 use crate::engine::{Engine, EngineBackend, EngineConfig, EngineError};
@@ -33,6 +34,52 @@ pub enum LfsnStatus {
     Panic = 5,
     /// `lfsn_verify` found the device computing something other than the reference.
     Mismatch = 6,
+}
+
+/// The version of this header (the library reports its own with `lfsn_version`; a unit test
+/// holds these to the crate's version).
+pub const LFSN_VERSION_MAJOR: u32 = 0;
+pub const LFSN_VERSION_MINOR: u32 = 1;
+pub const LFSN_VERSION_PATCH: u32 = 0;
+
+/// The library's version as `major << 16 | minor << 8 | patch`; a host compares it with the
+/// header's `LFSN_VERSION_*` to catch a library of another version.
+#[no_mangle]
+pub extern "C" fn lfsn_version() -> u32 {
+    LFSN_VERSION_MAJOR << 16 | LFSN_VERSION_MINOR << 8 | LFSN_VERSION_PATCH
+}
+
+/// Called on the calling thread for every failed call, with its status and message (the text
+/// `lfsn_last_error` then returns, valid during the call) and the host's `user` pointer.
+pub type LfsnErrorCallback =
+    Option<unsafe extern "C" fn(status: LfsnStatus, message: *const c_char, user: *mut c_void)>;
+
+/// The callback and its user pointer (kept as an address: the host owns what it points to).
+static ERROR_CALLBACK: Mutex<(LfsnErrorCallback, usize)> = Mutex::new((None, 0));
+
+/// Sets (or, with null, clears) the process's error callback beside `lfsn_last_error`.
+///
+/// # Safety
+/// `callback` is null or a function that may be called from any thread that calls lfsn, with
+/// `user` as given, until it is replaced.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_set_error_callback(callback: LfsnErrorCallback, user: *mut c_void) {
+    if let Ok(mut c) = ERROR_CALLBACK.lock() {
+        *c = (callback, user as usize);
+    }
+}
+
+fn report_error(status: LfsnStatus, message: &str) {
+    set_error(message);
+    let (callback, user) = ERROR_CALLBACK.lock().map(|c| *c).unwrap_or((None, 0));
+    if let Some(f) = callback {
+        LAST_ERROR.with(|e| {
+            let text = e.borrow();
+            // SAFETY: the host registered `f` for this, with `user`; the message lives in this
+            // thread's store for the duration of the call.
+            unsafe { f(status, text.as_ptr(), user as *mut c_void) }
+        });
+    }
 }
 
 /// Backends for `lfsn_engine_create`.
@@ -82,8 +129,9 @@ fn guard(f: impl FnOnce() -> Result<(), EngineError>) -> LfsnStatus {
             LfsnStatus::Ok
         }
         Ok(Err(e)) => {
-            set_error(&e.to_string());
-            status_of(&e)
+            let status = status_of(&e);
+            report_error(status, &e.to_string());
+            status
         }
         Err(panic) => {
             let what = panic
@@ -91,7 +139,10 @@ fn guard(f: impl FnOnce() -> Result<(), EngineError>) -> LfsnStatus {
                 .map(|s| s.to_string())
                 .or_else(|| panic.downcast_ref::<String>().cloned())
                 .unwrap_or_default();
-            set_error(&format!("internal error (please report): {what}"));
+            report_error(
+                LfsnStatus::Panic,
+                &format!("internal error (please report): {what}"),
+            );
             LfsnStatus::Panic
         }
     }
@@ -755,4 +806,25 @@ pub unsafe extern "C" fn lfsn_engine_validation_messages(
         unsafe { *count = n };
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_header_version_is_the_crate_version() {
+        let v = |s: &str| s.parse::<u32>().unwrap();
+        assert_eq!(
+            super::LFSN_VERSION_MAJOR,
+            v(env!("CARGO_PKG_VERSION_MAJOR"))
+        );
+        assert_eq!(
+            super::LFSN_VERSION_MINOR,
+            v(env!("CARGO_PKG_VERSION_MINOR"))
+        );
+        assert_eq!(
+            super::LFSN_VERSION_PATCH,
+            v(env!("CARGO_PKG_VERSION_PATCH"))
+        );
+        assert_eq!(super::lfsn_version(), 1 << 8);
+    }
 }

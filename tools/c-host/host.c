@@ -18,6 +18,12 @@ static int fail(const char *what, LfsnStatus s) {
     return 1;
 }
 
+/* Counts the failed calls lfsn reports through the error callback. */
+static void on_error(LfsnStatus status, const char *message, void *user) {
+    int *count = user;
+    if (status != LFSN_STATUS_OK && message && message[0]) ++*count;
+}
+
 static double mean_alpha(const float *view, size_t pixels) {
     double sum = 0.0;
     for (size_t i = 0; i < pixels; ++i) sum += view[4 * i + 3];
@@ -29,6 +35,14 @@ int main(int argc, char **argv) {
         fprintf(stderr, "usage: host SCENE [WEIGHTS] [OUT.rgba]\n");
         return 2;
     }
+    /* The library is the header's version. */
+    uint32_t want = LFSN_VERSION_MAJOR << 16 | LFSN_VERSION_MINOR << 8 | LFSN_VERSION_PATCH;
+    if (lfsn_version() != want) {
+        fprintf(stderr, "host: library version %x, header %x\n", lfsn_version(), want);
+        return 1;
+    }
+    int errors_seen = 0;
+    lfsn_set_error_callback(on_error, &errors_seen);
     /* What the scene will need, before any engine exists. */
     uint64_t planned = 0;
     LfsnStatus s = lfsn_estimate_memory(argv[1], argc > 2 ? argv[2] : NULL, &planned);
@@ -68,6 +82,11 @@ int main(int argc, char **argv) {
         fprintf(stderr, "host: a null scene was not reported\n");
         return 1;
     }
+    if (errors_seen < 2) {
+        fprintf(stderr, "host: the error callback saw %d failed calls, expected at least 2\n", errors_seen);
+        return 1;
+    }
+    lfsn_set_error_callback(NULL, NULL);
     if (lfsn_engine_render(engine, NULL, 0) != LFSN_STATUS_INVALID_ARGUMENT) {
         fprintf(stderr, "host: rendering without a scene was not reported\n");
         return 1;
