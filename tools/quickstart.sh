@@ -4,11 +4,12 @@
 # runs the test suite (with the Khronos validation layer). Each first installs the Debian/Ubuntu
 # packages that are missing: the Vulkan loader, Mesa's lavapipe CPU driver, the validation layer,
 # glslc (shaderc's compiler, which build.rs runs on the kernels), gcc (the linker Rust uses, and
-# the compiler of the example C host the tests build), and the DejaVu font the plots' text uses.
+# the compiler of the example C host the tests build), pkg-config (the tests build that host
+# against the installed package), and the DejaVu font the plots' text uses.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-packages=(mesa-vulkan-drivers libvulkan1 libvulkan-dev vulkan-validationlayers glslc gcc fonts-dejavu-core)
+packages=(mesa-vulkan-drivers libvulkan1 libvulkan-dev vulkan-validationlayers glslc gcc pkg-config fonts-dejavu-core)
 missing=()
 for p in "${packages[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -1,7 +1,8 @@
 //! The C ABI: the committed header matches what cbindgen generates from src/ffi in build.rs
-//! (set LFSN_BLESS=1 to rewrite it), and the example host in tools/c-host builds against it, links
-//! the static library, renders and synthesises a light field and gets clean errors for bad
-//! calls. The frame it returns is the one the Rust engine returns.
+//! (set LFSN_BLESS=1 to rewrite it), and the example host in tools/c-host builds against the
+//! package tools/install.sh installs (libraries, header, pkg-config file), renders and
+//! synthesises a light field and gets clean errors for bad calls. The frame it returns is the
+//! one the Rust engine returns.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -35,33 +36,51 @@ fn profile_dir() -> PathBuf {
 fn c_host_renders_and_synthesises() {
     let dir = std::env::temp_dir().join(format!("lfsn-c-host-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    // `cargo test` links the tests against the rlib and need not leave a current static library
-    // in place: build it (the same build as the tests', so this is quick), so the host never
-    // links a stale one.
-    let mut cargo = Command::new(env!("CARGO"));
-    cargo
-        .args(["build", "--lib", "--manifest-path"])
-        .arg(root().join("Cargo.toml"));
-    if profile_dir().ends_with("release") {
-        cargo.arg("--release");
+    // Installed as a host installs it (tools/install.sh: the libraries, the header, a
+    // pkg-config file) into a scratch prefix, from the same build as the tests' (quick), and
+    // the host built with what pkg-config says.
+    let prefix = dir.join("prefix");
+    let mut install = Command::new("bash");
+    install
+        .arg(root().join("tools/install.sh"))
+        .arg("--prefix")
+        .arg(&prefix);
+    if !profile_dir().ends_with("release") {
+        install.arg("--dev");
     }
-    let built = cargo.output().expect("cargo");
+    let installed = install.output().expect("bash");
     assert!(
-        built.status.success(),
+        installed.status.success(),
         "{}",
-        String::from_utf8_lossy(&built.stderr)
+        String::from_utf8_lossy(&installed.stderr)
     );
-    let lib = profile_dir().join("liblfsn.a");
-    assert!(lib.exists(), "{} missing", lib.display());
+    let pc_path = prefix.join("lib/pkgconfig");
+    let flags = Command::new("pkg-config")
+        .args(["--cflags", "--libs", "--static", "lfsn"])
+        .env("PKG_CONFIG_PATH", &pc_path)
+        .output()
+        .expect("pkg-config (the Quick start installs it)");
+    assert!(
+        flags.status.success(),
+        "{}",
+        String::from_utf8_lossy(&flags.stderr)
+    );
+    let flags = String::from_utf8(flags.stdout).unwrap();
+    let version = Command::new("pkg-config")
+        .args(["--modversion", "lfsn"])
+        .env("PKG_CONFIG_PATH", &pc_path)
+        .output()
+        .unwrap();
+    assert_eq!(
+        String::from_utf8_lossy(&version.stdout).trim(),
+        env!("CARGO_PKG_VERSION")
+    );
     let host = dir.join("host");
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
     let built = Command::new(&cc)
         .args(["-std=c11", "-Wall", "-Wextra", "-Werror", "-O1"])
-        .arg("-I")
-        .arg(root().join("include"))
         .arg(root().join("tools/c-host/host.c"))
-        .arg(&lib)
-        .args(["-lm", "-ldl", "-lpthread"])
+        .args(flags.split_whitespace())
         .arg("-o")
         .arg(&host)
         .output()
@@ -84,6 +103,7 @@ fn c_host_renders_and_synthesises() {
     .unwrap();
     let raw = dir.join("frame.rgba");
     let run = Command::new(&host)
+        .env("LD_LIBRARY_PATH", prefix.join("lib"))
         .arg(&scene)
         .arg(&weights)
         .arg(&raw)
