@@ -171,10 +171,17 @@ unsafe fn text<'a>(s: *const c_char, what: &str) -> Result<&'a str, EngineError>
 /// # Safety
 /// `e` is null or a handle from `lfsn_engine_create` not yet destroyed, used by one thread.
 unsafe fn engine<'a>(e: *mut LfsnEngine) -> Result<&'a mut Engine, EngineError> {
+    // SAFETY: the contract above is `handle`'s.
+    unsafe { handle(e) }.map(|h| &mut h.engine)
+}
+
+/// The handle itself (with what the C ABI keeps beside the engine).
+///
+/// # Safety
+/// As for `engine`.
+unsafe fn handle<'a>(e: *mut LfsnEngine) -> Result<&'a mut LfsnEngine, EngineError> {
     // SAFETY: per the contract above the pointer is valid and not aliased during the call.
-    unsafe { e.as_mut() }
-        .map(|h| &mut h.engine)
-        .ok_or_else(|| null("engine"))
+    unsafe { e.as_mut() }.ok_or_else(|| null("engine"))
 }
 
 /// Checks the engine's device against lfsn's reference, kernel by kernel (what `lfsn verify`
@@ -192,8 +199,8 @@ pub unsafe extern "C" fn lfsn_verify(
     report_bytes: *mut usize,
 ) -> LfsnStatus {
     guard(|| {
-        // SAFETY: per the contract the pointer is a live handle, not aliased during the call.
-        let handle = unsafe { engine.as_mut() }.ok_or_else(|| null("engine"))?;
+        // SAFETY: a live handle per the contract.
+        let handle = unsafe { self::handle(engine) }?;
         if report_bytes.is_null() {
             return Err(null("report_bytes"));
         }
@@ -226,8 +233,8 @@ pub unsafe extern "C" fn lfsn_verify_report(
     capacity: usize,
 ) -> LfsnStatus {
     guard(|| {
-        // SAFETY: per the contract the pointer is a live handle, not aliased during the call.
-        let handle = unsafe { engine.as_mut() }.ok_or_else(|| null("engine"))?;
+        // SAFETY: a live handle per the contract.
+        let handle = unsafe { self::handle(engine) }?;
         let json = handle.verify_report.as_ref().ok_or_else(|| {
             EngineError::InvalidArgument("no report: call lfsn_verify first".into())
         })?;

@@ -178,6 +178,9 @@ fn holds(bound: Bound, c: &Comparison) -> bool {
     }
 }
 
+/// Why a check could not run: any layer's error, or a sentence (`?` converts both).
+type Failure = Box<dyn std::error::Error>;
+
 /// Collects the checks of one run.
 struct Checks<'a> {
     opts: &'a VerifyOptions,
@@ -192,7 +195,7 @@ impl Checks<'_> {
         family: &'static str,
         case: &str,
         bound: Bound,
-        run: impl FnOnce() -> Result<(Vec<f32>, Vec<f32>), String>,
+        run: impl FnOnce() -> Result<(Vec<f32>, Vec<f32>), Failure>,
     ) {
         let result = run().and_then(|(mut device, twin)| {
             if self.opts.fault.as_deref() == Some(family) {
@@ -200,7 +203,7 @@ impl Checks<'_> {
                     *v += 1.0;
                 }
             }
-            compare(&device, &twin)
+            Ok(compare(&device, &twin)?)
         });
         self.out.push(match result {
             Ok(c) => KernelCheck {
@@ -223,7 +226,7 @@ impl Checks<'_> {
                 max_abs_diff: f64::NAN,
                 max_relative_diff: f64::NAN,
                 passed: false,
-                error: Some(e),
+                error: Some(e.to_string()),
             },
         });
     }
@@ -285,7 +288,7 @@ fn raycast(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
         Ok(v) => Arc::new(v),
         Err(e) => {
             checks.check("raycast", "phantom volume", Bound::BitExact, || {
-                Err(e.to_string())
+                Err(e.into())
             });
             return;
         }
@@ -295,7 +298,6 @@ fn raycast(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
     let plain = MarchSettings::default();
     let lit = Shading::default();
     let mut cases: Vec<(&str, Rig, MarchSettings, Bound)> = vec![
-        ("plain", rig.clone(), plain, RAYCAST),
         (
             "no skipping",
             rig.clone(),
@@ -376,39 +378,36 @@ fn raycast(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
         ));
     }
     let mut reference = Raycaster::reference(volume.clone());
+    // The plain views once: the twin of the plain kernel and of its hard cases below.
+    let plain_twin = reference
+        .render(&rig, &CORNERS, &plain, &tf)
+        .map(|(b, _)| flat(b));
+    let twin = || -> Result<Vec<f32>, Failure> {
+        Ok(plain_twin.as_ref().map_err(|e| e.to_string())?.clone())
+    };
+    checks.check("raycast", "plain", RAYCAST, || {
+        let (a, _) = Raycaster::vulkan(device, &volume)?.render(&rig, &CORNERS, &plain, &tf)?;
+        Ok((flat(a), twin()?))
+    });
     for (case, rig, march, bound) in &cases {
         checks.check("raycast", case, *bound, || {
-            let mut vk = Raycaster::vulkan(device, &volume).map_err(|e| e.to_string())?;
-            let (a, _) = vk
-                .render(rig, &CORNERS, march, &tf)
-                .map_err(|e| e.to_string())?;
-            let (b, _) = reference
-                .render(rig, &CORNERS, march, &tf)
-                .map_err(|e| e.to_string())?;
+            let mut vk = Raycaster::vulkan(device, &volume)?;
+            let (a, _) = vk.render(rig, &CORNERS, march, &tf)?;
+            let (b, _) = reference.render(rig, &CORNERS, march, &tf)?;
             Ok((flat(a), flat(b)))
         });
     }
-    let twin = || {
-        Raycaster::reference(volume.clone())
-            .render(&rig, &CORNERS, &plain, &tf)
-            .map(|(b, _)| flat(b))
-            .map_err(|e| e.to_string())
-    };
     checks.check("raycast", "rays over many dispatches", RAYCAST, || {
-        let mut rc = GpuRaycaster::new(device, &volume, None).map_err(|e| e.to_string())?;
-        rc.set_iteration_budget(7).map_err(|e| e.to_string())?;
-        let (a, _) = rc
-            .render(&rig, &CORNERS, &plain, &tf)
-            .map_err(|e| e.to_string())?;
+        let mut rc = GpuRaycaster::new(device, &volume, None)?;
+        rc.set_iteration_budget(7)?;
+        let (a, _) = rc.render(&rig, &CORNERS, &plain, &tf)?;
         Ok((flat(a), twin()?))
     });
     checks.check("raycast", "volume over 3 bindings", RAYCAST, || {
         let [nx, ny, nz] = volume.dims;
         let limit = (nx * ny * 4 * (nz / 3 + 2)) as u64;
-        let mut rc = GpuRaycaster::new(device, &volume, Some(limit)).map_err(|e| e.to_string())?;
-        let (a, _) = rc
-            .render(&rig, &CORNERS, &plain, &tf)
-            .map_err(|e| e.to_string())?;
+        let mut rc = GpuRaycaster::new(device, &volume, Some(limit))?;
+        let (a, _) = rc.render(&rig, &CORNERS, &plain, &tf)?;
         Ok((flat(a), twin()?))
     });
     checks.check(
@@ -417,11 +416,10 @@ fn raycast(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
         Bound::BitExact,
         || {
             let cpu = CellGrid::build(&volume);
-            let mut rc = GpuRaycaster::new(device, &volume, None).map_err(|e| e.to_string())?;
-            rc.render(&rig, &[0], &plain, &tf)
-                .map_err(|e| e.to_string())?;
-            let ranges = rc.volume().read_ranges(device).map_err(|e| e.to_string())?;
-            let empty = rc.read_empty_flags().map_err(|e| e.to_string())?;
+            let mut rc = GpuRaycaster::new(device, &volume, None)?;
+            rc.render(&rig, &[0], &plain, &tf)?;
+            let ranges = rc.volume().read_ranges(device)?;
+            let empty = rc.read_empty_flags()?;
             let expect = cpu.classify(&tf.table(plain.step_voxels), table_scale(), None);
             let words = |r: &[[u32; 2]], e: &[u32]| -> Vec<u32> {
                 r.iter().flatten().chain(e).copied().collect()
@@ -442,15 +440,13 @@ fn raycast(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
         Bound::BitExact,
         || {
             let march = with_gi;
-            let mut vk = Raycaster::vulkan(device, &volume).map_err(|e| e.to_string())?;
+            let mut vk = Raycaster::vulkan(device, &volume)?;
             let mut rf = Raycaster::reference(volume.clone());
-            vk.render(&rig, &[0], &march, &tf)
-                .map_err(|e| e.to_string())?;
-            rf.render(&rig, &[0], &march, &tf)
-                .map_err(|e| e.to_string())?;
+            vk.render(&rig, &[0], &march, &tf)?;
+            rf.render(&rig, &[0], &march, &tf)?;
             Ok((
-                exact_words(&vk.illumination().map_err(|e| e.to_string())?),
-                exact_words(&rf.illumination().map_err(|e| e.to_string())?),
+                exact_words(&vk.illumination()?),
+                exact_words(&rf.illumination()?),
             ))
         },
     );
@@ -462,13 +458,10 @@ fn raycast(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
                 y: (i * 3) % size,
             })
             .collect();
-        let mut vk = Raycaster::vulkan(device, &volume).map_err(|e| e.to_string())?;
-        let (a, _) = vk
-            .render_pixels(&rig, &pixels, &plain, &tf)
-            .map_err(|e| e.to_string())?;
-        let (b, _) = Raycaster::reference(volume.clone())
-            .render_pixels(&rig, &pixels, &plain, &tf)
-            .map_err(|e| e.to_string())?;
+        let mut vk = Raycaster::vulkan(device, &volume)?;
+        let (a, _) = vk.render_pixels(&rig, &pixels, &plain, &tf)?;
+        let (b, _) =
+            Raycaster::reference(volume.clone()).render_pixels(&rig, &pixels, &plain, &tf)?;
         Ok((flat(a), flat(b)))
     });
 }
@@ -502,27 +495,32 @@ fn layered(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
     let (twin_layers, planes) = match twin {
         Ok((l, planes, _)) => (l, planes),
         Err(e) => {
-            checks.check("layered", "layers", Bound::BitExact, || Err(e.to_string()));
+            checks.check("layered", "layers", Bound::BitExact, || Err(e.into()));
             return;
         }
     };
     checks.check("layered", "layered ray casting", RAYCAST, || {
-        let mut vk = Raycaster::vulkan(device, &volume).map_err(|e| e.to_string())?;
-        let (l, _, _) = render_layers(&mut vk).map_err(|e| e.to_string())?;
+        let mut vk = Raycaster::vulkan(device, &volume)?;
+        let (l, _, _) = render_layers(&mut vk)?;
         Ok((flat(l), flat(twin_layers.clone())))
     });
     let targets: Vec<usize> = (0..36).collect();
     let images = layout.views.len() as u32 * layers;
     let src = [layout.rig.width, layout.rig.height];
+    // The twin's layers on the device, and one reprojector, for every check below.
+    let device_side = upload_buffer(device, "verify layers", bytemuck::cast_slice(&twin_layers))
+        .and_then(|buf| Ok((buf, GpuReprojector::new(device)?)));
+    let (buf, mut gr) = match device_side {
+        Ok(d) => d,
+        Err(e) => {
+            checks.check("layered", "reprojector", Bound::BitExact, || Err(e.into()));
+            return;
+        }
+    };
     for interpolation in [Interpolation::Bilinear, Interpolation::CatmullRom] {
         let case = format!("tile flags, {interpolation:?}");
         checks.check("layered", &case, Bound::BitExact, || {
-            let buf = upload_buffer(device, "verify layers", bytemuck::cast_slice(&twin_layers))
-                .map_err(|e| e.to_string())?;
-            let mut gr = GpuReprojector::new(device).map_err(|e| e.to_string())?;
-            let flags = gr
-                .tile_flags(&buf, src, images, interpolation)
-                .map_err(|e| e.to_string())?;
+            let flags = gr.tile_flags(&buf, src, images, interpolation)?;
             let want = layer_tile_flags(
                 &twin_layers,
                 src[0] as usize,
@@ -532,17 +530,13 @@ fn layered(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
             );
             Ok((flags, want))
         });
+        let r = Reprojection::from_layout(&rig, &planes, &layout, &targets, interpolation);
         for ert in [0.99f32, 1.0] {
             let case = format!("reprojection, {interpolation:?}, termination at {ert}");
             checks.check("layered", &case, Bound::BitExact, || {
-                let r = Reprojection::from_layout(&rig, &planes, &layout, &targets, interpolation)
-                    .map_err(|e| e.to_string())?;
-                let buf =
-                    upload_buffer(device, "verify layers", bytemuck::cast_slice(&twin_layers))
-                        .map_err(|e| e.to_string())?;
-                let mut gr = GpuReprojector::new(device).map_err(|e| e.to_string())?;
-                let (got, _) = gr.run(&r, &buf, ert).map_err(|e| e.to_string())?;
-                Ok((flat(got), flat(reproject(&r, &twin_layers, ert))))
+                let r = r.as_ref().map_err(|e| e.to_string())?;
+                let (got, _) = gr.run(r, &buf, ert)?;
+                Ok((flat(got), flat(reproject(r, &twin_layers, ert))))
             });
         }
     }
@@ -563,8 +557,8 @@ fn rank(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
         for order in [Order::Axis, Order::Entropy] {
             let case = format!("{axis:?} axis, {order:?} order");
             checks.check("rank", &case, Bound::BitExact, || {
-                let dv = DeviceVolume::upload(device, &volume, None).map_err(|e| e.to_string())?;
-                let ranker = GpuRanker::new(device, &dv).map_err(|e| e.to_string())?;
+                let dv = DeviceVolume::upload(device, &volume, None)?;
+                let ranker = GpuRanker::new(device, &dv)?;
                 let s = RviSettings {
                     axis,
                     order,
@@ -572,8 +566,8 @@ fn rank(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
                     size: 24,
                     exact: None,
                 };
-                let (g, _) = ranker.ranked_images(&dv, &s).map_err(|e| e.to_string())?;
-                let r = ranked_images(&volume, &s).map_err(|e| e.to_string())?;
+                let (g, _) = ranker.ranked_images(&dv, &s)?;
+                let r = ranked_images(&volume, &s)?;
                 if g.orders != r.orders {
                     return Err("the slice orders differ".into());
                 }
@@ -605,15 +599,12 @@ fn networks(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
             let case = format!("{model:?} {size}x{size} {precision:?}");
             checks.check("network", &case, Bound::BitExact, || {
                 let k = if model == Model::Direct { 0 } else { 8 };
-                let graph = Graph::new(model, size, size, k).map_err(|e| e.to_string())?;
+                let graph = Graph::new(model, size, size, k)?;
                 let weights = Weights::he_init(model, k, 7);
                 let corners = seeded(16 * size * size, 11);
                 let rvi = (k > 0).then(|| seeded(k * size * size, 13));
-                let mut net = GpuNet::new(device, graph.clone(), &weights, precision)
-                    .map_err(|e| e.to_string())?;
-                let (out, _) = net
-                    .run(&corners, rvi.as_deref())
-                    .map_err(|e| e.to_string())?;
+                let mut net = GpuNet::new(device, graph.clone(), &weights, precision)?;
+                let (out, _) = net.run(&corners, rvi.as_deref())?;
                 let storage = match net.f16_model() {
                     Some(m) => Storage::F16(m),
                     None => Storage::F32,
@@ -625,8 +616,7 @@ fn networks(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
                     rvi.as_deref(),
                     storage,
                     net.algos(),
-                )
-                .map_err(|e| e.to_string())?;
+                )?;
                 Ok((out, expect))
             });
         }
@@ -647,7 +637,7 @@ fn f16_extremes(device: &Arc<Device>, checks: &mut Checks) {
         Bound::BitExact,
         || {
             let size = 16;
-            let graph = Graph::new(Model::Direct, size, size, 0).map_err(|e| e.to_string())?;
+            let graph = Graph::new(Model::Direct, size, size, 0)?;
             let weights = Weights::he_init(Model::Direct, 0, 3);
             let edge = [
                 65504.0f32, -65504.0, 70000.0, 6.0e-8, -3.0e-8, 1.0e-5, 0.0, -0.0,
@@ -663,13 +653,11 @@ fn f16_extremes(device: &Arc<Device>, checks: &mut Checks) {
                     }
                 })
                 .collect();
-            let mut net = GpuNet::new(device, graph.clone(), &weights, Precision::F16)
-                .map_err(|e| e.to_string())?;
-            let (out, _) = net.run(&corners, None).map_err(|e| e.to_string())?;
+            let mut net = GpuNet::new(device, graph.clone(), &weights, Precision::F16)?;
+            let (out, _) = net.run(&corners, None)?;
             let storage = Storage::F16(net.f16_model().ok_or("no f16 model")?);
             let expect =
-                reference_forward_planned(&graph, &weights, &corners, None, storage, net.algos())
-                    .map_err(|e| e.to_string())?;
+                reference_forward_planned(&graph, &weights, &corners, None, storage, net.algos())?;
             Ok((out, expect))
         },
     );
@@ -686,10 +674,10 @@ fn training(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
     for &(model, h, w, k) in shapes {
         let case = format!("{model:?} {h}x{w} gradients");
         checks.check("training", &case, Bound::BitExact, || {
-            let g = Graph::new(model, h, w, k).map_err(|e| e.to_string())?;
+            let g = Graph::new(model, h, w, k)?;
             let layout = ParamLayout::of(&g);
             let weights = Weights::he_init(model, k, 3);
-            let mut p = layout.flatten(&g, &weights).map_err(|e| e.to_string())?;
+            let mut p = layout.flatten(&g, &weights)?;
             // Non-zero biases, so no ReLU is dead everywhere.
             let noise = seeded(layout.len, 29);
             for (c, &(_, bo)) in g.convs.iter().zip(&layout.offsets) {
@@ -704,11 +692,8 @@ fn training(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
                 target: seeded(128 * px, 41),
             };
             let norm = ([0.1, 0.2, 0.15, 0.3], [0.5, 0.4, 0.45, 0.6]);
-            let mut t = GpuTrainer::new(device, g.clone(), &p, norm, Adamax::default())
-                .map_err(|e| e.to_string())?;
-            let (grads, _) = t
-                .gradients(std::slice::from_ref(&sample))
-                .map_err(|e| e.to_string())?;
+            let mut t = GpuTrainer::new(device, g.clone(), &p, norm, Adamax::default())?;
+            let (grads, _) = t.gradients(std::slice::from_ref(&sample))?;
             let scale = 1.0 / g.tensors[g.output].len() as f32;
             let mut want = vec![0.0f32; layout.len];
             train_reference::step(
@@ -722,8 +707,7 @@ fn training(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
                 norm,
                 scale,
                 &mut want,
-            )
-            .map_err(|e| e.to_string())?;
+            )?;
             Ok((grads, want))
         });
     }
@@ -740,7 +724,7 @@ fn normalise(device: &Arc<Device>, checks: &mut Checks) {
         || {
             let size = 16;
             let px = size * size;
-            let graph = Graph::new(Model::Direct, size, size, 0).map_err(|e| e.to_string())?;
+            let graph = Graph::new(Model::Direct, size, size, 0)?;
             let mut weights = Weights::he_init(Model::Direct, 0, 5);
             weights.norm_mean = [0.1, 0.2, 0.3, 0.4];
             weights.norm_std = [0.5, 0.25, 0.75, 1.5];
@@ -753,19 +737,15 @@ fn normalise(device: &Arc<Device>, checks: &mut Checks) {
                 })
                 .collect();
             let refs: Vec<&[[f32; 4]]> = views.iter().map(Vec::as_slice).collect();
-            let mut net =
-                GpuNet::new(device, graph, &weights, Precision::F32).map_err(|e| e.to_string())?;
+            let mut net = GpuNet::new(device, graph, &weights, Precision::F32)?;
             let host_input = normalise_corners(&refs, (weights.norm_mean, weights.norm_std), px);
-            let (from_host, _) = net.run(&host_input, None).map_err(|e| e.to_string())?;
+            let (from_host, _) = net.run(&host_input, None)?;
             let on_device: Vec<[f32; 4]> = views.concat();
-            let buf = upload_buffer(device, "verify views", bytemuck::cast_slice(&on_device))
-                .map_err(|e| e.to_string())?;
-            let mut done = Timeline::new(device).map_err(|e| e.to_string())?;
-            let value = net
-                .submit_from_views(&buf, &[], &mut done)
-                .map_err(|e| e.to_string())?;
-            done.wait(value).map_err(|e| e.to_string())?;
-            let from_device = net.read_output().map_err(|e| e.to_string())?;
+            let buf = upload_buffer(device, "verify views", bytemuck::cast_slice(&on_device))?;
+            let mut done = Timeline::new(device)?;
+            let value = net.submit_from_views(&buf, &[], &mut done)?;
+            done.wait(value)?;
+            let from_device = net.read_output()?;
             Ok((from_device, from_host))
         },
     );
@@ -783,10 +763,9 @@ fn ssim(device: &Arc<Device>, checks: &mut Checks) {
     let flat_grey = vec![[0.5f32; 4]; w * h];
     for (case, x, y) in [("textures", &a, &flat_grey), ("identical images", &a, &a)] {
         checks.check("ssim", case, Bound::Relative { max_relative: 1e-6 }, || {
-            let mut gpu = GpuSsim::new(device).map_err(|e| e.to_string())?;
+            let mut gpu = GpuSsim::new(device)?;
             let map = gpu
-                .map(x, y, w, h)
-                .map_err(|e| e.to_string())?
+                .map(x, y, w, h)?
                 .ok_or("the images are smaller than the window")?;
             Ok((map, ssim_map_f32(x, y, w, h)))
         });
