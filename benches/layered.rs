@@ -195,7 +195,7 @@ fn main() {
                         let scored: Vec<(&usize, &Vec<[f32; 4]>)> = inner
                             .iter()
                             .zip(&out.views)
-                            .filter(|(v, _)| !sources.grid_views().contains(v))
+                            .filter(|(v, _)| !sources.views(&rig).contains(v))
                             .collect();
                         for &(v, img) in &scored {
                             let want = &truth[v * px..(v + 1) * px];

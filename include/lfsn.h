@@ -351,7 +351,8 @@ enum LfsnStatus lfsn_engine_set_camera(struct LfsnEngine *engine,
                                        float distance_mm);
 
 /**
- * The size of every view, and the floats a frame buffer must hold (36 x height x width x 4).
+ * The size of every view, and the floats a frame buffer must hold (views x height x width x 4;
+ * 36 views on the default 6 x 6 rig).
  *
  * # Safety
  * `engine` is a live handle; the out pointers are writable.
@@ -370,13 +371,57 @@ enum LfsnStatus lfsn_engine_frame_size(struct LfsnEngine *engine,
 enum LfsnStatus lfsn_engine_memory_estimate(struct LfsnEngine *engine, uint64_t *bytes);
 
 /**
- * Renders one frame into `views` (`floats` floats: 36 views in row-major grid order, each
- * height x width premultiplied RGBA); on failure the buffer's contents are unspecified.
+ * Renders one frame into `views` (`floats` floats: every view of the rig in row-major order,
+ * each height x width premultiplied RGBA); on failure the buffer's contents are unspecified.
  *
  * # Safety
  * `engine` is a live handle; `views` points to `floats` writable floats.
  */
 enum LfsnStatus lfsn_engine_render(struct LfsnEngine *engine, float *views, size_t floats);
+
+/**
+ * Sets rig keys over the loaded scene's: `keys` is the text of a scene file's `[rig]` section
+ * (TOML, e.g. "display = \"looking-glass-portrait\"\nsize = [210, 280]"): a display preset,
+ * views = [rows, columns], size, view_cone_deg, focal_distance, parallax_limits, aspect, quilt,
+ * fov_deg, distance, camera_spacing, azimuth_deg, elevation_deg. An empty text goes back to
+ * the scene's rig. Frames then hold every view of the rig (`lfsn_engine_frame_size`).
+ *
+ * # Safety
+ * `engine` is a live handle; `keys` is a NUL-terminated string.
+ */
+enum LfsnStatus lfsn_engine_set_rig(struct LfsnEngine *engine, const char *keys);
+
+/**
+ * The views of a frame (`lfsn_engine_render` fills them in row-major rig order).
+ *
+ * # Safety
+ * `engine` is a live handle; `rows` and `columns` are writable.
+ */
+enum LfsnStatus lfsn_engine_rig_views(struct LfsnEngine *engine, uint32_t *rows, uint32_t *columns);
+
+/**
+ * The quilt of a frame: its columns and rows of tiles, the quilt image's width and height in
+ * pixels, and the bytes an RGBA8 quilt buffer must hold (width x height x 4).
+ *
+ * # Safety
+ * `engine` is a live handle; the out pointers are writable.
+ */
+enum LfsnStatus lfsn_engine_quilt_size(struct LfsnEngine *engine,
+                                       uint32_t *columns,
+                                       uint32_t *rows,
+                                       uint32_t *width,
+                                       uint32_t *height,
+                                       size_t *bytes);
+
+/**
+ * Renders one frame straight into the caller's quilt buffer: RGBA8, the image's top row
+ * first, views composited over black, view 0 (the leftmost camera) in the bottom-left tile,
+ * left to right, then upwards. `bytes` must be `lfsn_engine_quilt_size`'s.
+ *
+ * # Safety
+ * `engine` is a live handle; `quilt` points to `bytes` writable bytes.
+ */
+enum LfsnStatus lfsn_engine_render_quilt(struct LfsnEngine *engine, uint8_t *quilt, size_t bytes);
 
 /**
  * Validation-layer messages so far (0 unless LFSN_VALIDATION=1 loaded the layer).

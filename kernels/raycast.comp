@@ -87,7 +87,7 @@ layout(std430, set = 0, binding = 10) readonly buffer Params {
     vec4 illum_scale;  // x: 1 / voxels per grid step
     vec4 layers;       // x: 1 / depth of the near plane (1/mm), y: slabs per 1/mm, z: slabs, w: 1/mm per slab
     uvec4 layer_control; // x: 1 to terminate the ray rather than the slab
-    ViewParams views[36];
+    ViewParams views[128]; // MAX_RIG_VIEWS
 } P;
 layout(std430, set = 0, binding = 11) buffer Out { vec4 out_rgba[]; };
 // Per ray: the next sample index (DONE when finished) and, for the isosurface, the value of the

@@ -8,7 +8,7 @@ use super::estimate::{ProbeError, ProbeSample, SampleSums};
 use super::probes::{edge_probes, probe_pixels, ProbePattern};
 use super::select::{select_tiles, tile_of, ErrorBound, Selection, SelectionRules, TileGrid};
 use super::BoundError;
-use crate::render::{MarchSettings, RayPixel, Raycaster, Rig, TransferFunction, VIEWS};
+use crate::render::{MarchSettings, RayPixel, Raycaster, Rig, TransferFunction};
 
 /// How synthesised views are checked, and what they must meet.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -146,11 +146,12 @@ pub fn bound_views(
     settings.validate().map_err(BoundError::Invalid)?;
     let (w, h) = (rig.width, rig.height);
     let px = (w as usize) * (h as usize);
-    let mut seen = [false; VIEWS];
+    let count = rig.view_count();
+    let mut seen = vec![false; count];
     for (v, img) in views.iter() {
-        if *v >= VIEWS || std::mem::replace(&mut seen[*v], true) {
+        if *v >= count || std::mem::replace(&mut seen[*v], true) {
             return Err(BoundError::Invalid(format!(
-                "view {v} is not a grid index 0..{VIEWS} given once"
+                "view {v} is not a view index 0..{count} of the rig given once"
             )));
         }
         if img.len() != px {
@@ -265,7 +266,7 @@ pub fn bound_views(
     if !tile_pixels.is_empty() {
         let (rays, _) = raycaster.render_pixels(rig, &tile_pixels, march, tf)?;
         let slot: Vec<Option<usize>> = {
-            let mut s = vec![None; VIEWS];
+            let mut s = vec![None; count];
             for (k, (v, _)) in views.iter().enumerate() {
                 s[*v] = Some(k);
             }

@@ -16,7 +16,7 @@ use crate::bound::{bound_views, BoundReport, BoundSettings, ErrorBound, ProbePat
 use crate::eval::{bilinear_view, MetricSums, ViewMetrics};
 use crate::fsio::atomic_write;
 use crate::layered::{LayeredSettings, LayeredSynth, SourceSet};
-use crate::lightfield::LightField;
+use crate::lightfield::{LightField, Quilt};
 use crate::net::{
     fastest_precision, finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision,
     Storage,
@@ -46,6 +46,9 @@ pub struct DemoArgs {
     /// Use the reference backends even where Vulkan works.
     #[arg(long)]
     reference: bool,
+    /// Also write each light field as a quilt (NAME_qs6x6a1.png, view 0 bottom-left).
+    #[arg(long)]
+    quilt: bool,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -265,23 +268,31 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
     std::fs::create_dir_all(&a.out)
         .map_err(|e| CliError::Usage(format!("{}: {e}", a.out.display())))?;
     let flat: Vec<[f32; 4]> = views.concat();
+    let quilt = match a.quilt {
+        true => Some(Quilt::for_rig(&rig, None).map_err(CliError::Usage)?),
+        false => None,
+    };
+    let quilt_named = |stem| quilt.as_ref().map(|q| (q, stem));
     let lf = LightField::from_views(DEMO_SIZE, DEMO_SIZE, &all, &flat);
     let meta = serde_json::json!({ "scene": scene.name, "weights": weights_path, "corners": CORNERS, "synthesised": inner_views().collect::<Vec<_>>() });
-    lf.write_dir(&a.out.join("lightfield"), &meta)?;
+    lf.write_dir(&a.out.join("lightfield"), &meta, quilt_named("lfsn"))?;
     let layers_lf = LightField::from_views(DEMO_SIZE, DEMO_SIZE, &all, &layer_views.concat());
     layers_lf.write_dir(
         &a.out.join("layers"),
         &serde_json::json!({ "scene": scene.name, "method": "layers", "settings": settings }),
+        quilt_named("layers"),
     )?;
     let bounded_lf = LightField::from_views(DEMO_SIZE, DEMO_SIZE, &all, &bounded_layers.concat());
     bounded_lf.write_dir(
         &a.out.join("layers-bounded"),
         &serde_json::json!({ "scene": scene.name, "method": "layers", "settings": settings, "bound": lay_bound }),
+        quilt_named("layers-bounded"),
     )?;
     let truth_lf = LightField::from_views(DEMO_SIZE, DEMO_SIZE, &all, &full);
     truth_lf.write_dir(
         &a.out.join("raycast"),
         &serde_json::json!({ "scene": scene.name, "ray_cast": "all 36 views" }),
+        quilt_named("raycast"),
     )?;
     for (name, src) in [
         ("mosaic.png", a.out.join("lightfield/mosaic.png")),

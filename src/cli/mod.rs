@@ -8,6 +8,7 @@ mod init_weights;
 mod profile;
 mod rank;
 mod render;
+mod rig_args;
 mod synth;
 mod tradeoff;
 mod train;

@@ -3,9 +3,10 @@ use std::sync::Arc;
 
 use clap::{Args, ValueEnum};
 
+use super::rig_args::RigArgs;
 use super::{open_device, print_json, CliError};
 use crate::lightfield::LightField;
-use crate::render::{MarchSettings, Raycaster, Rig, TransferFunction, CORNERS, VIEWS};
+use crate::render::{MarchSettings, Raycaster, Rig, TransferFunction};
 use crate::scene::Scene;
 use crate::volume::{Volume, Window};
 
@@ -40,9 +41,6 @@ pub struct RenderArgs {
     /// of lines "VALUE R G B A". Default: phantom for phantoms, mri-brain otherwise.
     #[arg(long)]
     tf: Option<String>,
-    /// Image width and height in pixels [default: 256].
-    #[arg(long)]
-    size: Option<u32>,
     /// Which views to render.
     #[arg(long, value_enum, default_value_t = ViewSet::All)]
     views: ViewSet,
@@ -58,24 +56,8 @@ pub struct RenderArgs {
     /// Seed of the per-pixel jitter of ray start positions (off when absent).
     #[arg(long)]
     jitter: Option<u32>,
-    /// Vertical field of view, degrees [default: 30].
-    #[arg(long)]
-    fov: Option<f32>,
-    /// Rig distance from the volume centre, mm (default: frames the bounding sphere).
-    #[arg(long)]
-    distance: Option<f32>,
-    /// Distance between neighbouring cameras, mm (default: 2% of the volume diagonal).
-    #[arg(long)]
-    camera_spacing: Option<f32>,
-    /// Viewing direction about the volume's z axis, degrees [default: 0].
-    #[arg(long)]
-    azimuth: Option<f32>,
-    /// Viewing direction above the x-y plane, degrees [default: 0].
-    #[arg(long)]
-    elevation: Option<f32>,
-    /// Distance of the convergence plane (sheared frustums); parallel when absent.
-    #[arg(long)]
-    convergence: Option<f32>,
+    #[command(flatten)]
+    rig: RigArgs,
     /// Where the ray casting runs.
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     backend: BackendArg,
@@ -91,12 +73,18 @@ pub struct RenderArgs {
 }
 
 pub fn run(a: RenderArgs) -> Result<(), CliError> {
-    let (volume, tf, mut rig, mut march, scene) = match &a.scene {
+    let (volume, tf, rig_spec, mut march, scene) = match &a.scene {
         Some(spec) => {
             let scene = Scene::open(spec, &super::settings().data_dir)?;
             let volume = scene.load_volume()?;
-            let rig = scene.rig_for(volume.extent_mm());
-            (volume, scene.tf.clone(), rig, scene.march, Some(scene.name))
+            let rig_spec = scene.rig.overlaid(&a.rig.spec());
+            (
+                volume,
+                scene.tf.clone(),
+                rig_spec,
+                scene.march,
+                Some(scene.name),
+            )
         }
         None => {
             let spec = a.volume.clone().unwrap_or_default();
@@ -113,23 +101,14 @@ pub fn run(a: RenderArgs) -> Result<(), CliError> {
             });
             let tf = TransferFunction::open(&tf_name).map_err(CliError::Usage)?;
             let volume = Volume::open(&spec, window)?;
-            let rig = Rig::framing(volume.extent_mm(), 256);
-            (volume, tf, rig, MarchSettings::default(), None)
+            (volume, tf, a.rig.spec(), MarchSettings::default(), None)
         }
     };
     let volume = Arc::new(volume);
-    if let Some(s) = a.size {
-        (rig.width, rig.height) = (s, s);
-    }
-    if let Some(f) = a.fov {
-        rig.set_fov_keeping_framing(f);
-    }
-    rig.distance = a.distance.unwrap_or(rig.distance);
-    rig.spacing = a.camera_spacing.unwrap_or(rig.spacing);
-    rig.azimuth_deg = a.azimuth.unwrap_or(rig.azimuth_deg);
-    rig.elevation_deg = a.elevation.unwrap_or(rig.elevation_deg);
-    rig.convergence = a.convergence.or(rig.convergence);
-    rig.validate().map_err(CliError::Usage)?;
+    let rig = rig_spec
+        .rig_for(volume.extent_mm())
+        .map_err(|e| CliError::Usage(format!("rig: {e}")))?;
+    let quilt = a.rig.quilt(&rig_spec, &rig).map_err(CliError::Usage)?;
     march.step_voxels = a.step.unwrap_or(march.step_voxels);
     march.early_termination = a.ert.unwrap_or(march.early_termination);
     march.jitter_seed = a.jitter.or(march.jitter_seed);
@@ -154,11 +133,11 @@ pub fn run(a: RenderArgs) -> Result<(), CliError> {
         eprintln!("lfsn: note: {n}");
     }
     let views: Vec<usize> = match a.views {
-        ViewSet::All => (0..VIEWS).collect(),
-        ViewSet::Corners => CORNERS.to_vec(),
+        ViewSet::All => (0..rig.view_count()).collect(),
+        ViewSet::Corners => rig.corners(),
     };
     let (pixels, timings) = raycaster.render(&rig, &views, &march, &tf)?;
-    let lf = LightField::from_views(rig.width, rig.height, &views, &pixels);
+    let lf = LightField::for_rig(&rig, &views, &pixels);
     // Reference backend: the volume stays in host memory, shared with the caller.
     let device_memory = raycaster.gpu().map(|g| g.volume_memory());
     let summary = serde_json::json!({
@@ -168,6 +147,7 @@ pub fn run(a: RenderArgs) -> Result<(), CliError> {
         "volume": { "source": volume.source, "dims": volume.dims, "spacing_mm": volume.spacing, "window": [volume.window.0, volume.window.1] },
         "transfer_function": tf,
         "rig": rig,
+        "parallax_px_per_view": parallax_px(&rig),
         "march": march,
         "views": views,
         "device_memory": device_memory,
@@ -177,13 +157,14 @@ pub fn run(a: RenderArgs) -> Result<(), CliError> {
             "illumination_ms": timings.illumination_ms,
             "raycast_ms": timings.raycast_ms,
             "ms_per_view": timings.ms_per_view,
-            "ms_per_lightfield": timings.ms_per_view * VIEWS as f64,
+            "ms_per_lightfield": timings.ms_per_view * rig.view_count() as f64,
             "wall_ms": timings.wall_ms,
             "dispatches": timings.dispatches,
         },
         "out": a.out,
     });
-    lf.write_dir(&a.out, &summary)?;
+    let stem = scene.as_deref().unwrap_or("lightfield");
+    lf.write_dir(&a.out, &summary, quilt.as_ref().map(|q| (q, stem)))?;
     if let Some(d) = &a.dump {
         lf.dump(d)?;
     }
@@ -205,4 +186,14 @@ pub fn run(a: RenderArgs) -> Result<(), CliError> {
         );
     }
     Ok(())
+}
+
+/// Pixels a point at the parallax limits moves between neighbouring views (the displays'
+/// depth budget), when the rig has limits.
+pub(crate) fn parallax_px(rig: &Rig) -> Option<serde_json::Value> {
+    let (p, f) = (rig.parallax?, rig.convergence?);
+    Some(serde_json::json!({
+        "near": rig.disparity_px(f - p.near),
+        "far": rig.disparity_px(f + p.far),
+    }))
 }

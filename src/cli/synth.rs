@@ -12,6 +12,7 @@ use std::time::Instant;
 use clap::{Args, ValueEnum};
 
 use super::profile::parse_precision;
+use super::rig_args::RigArgs;
 use super::{open_device, print_json, CliError};
 use crate::bound::{bound_views, BoundReport, BoundSettings, ErrorBound, ProbePattern, ViewReport};
 use crate::eval::bilinear_view;
@@ -23,7 +24,7 @@ use crate::net::{
     reference_forward_planned, Algo, GpuNet, Graph, Precision, Storage, Tuning, Weights,
 };
 use crate::rank::{ranked_images, GpuRanker};
-use crate::render::{inner_views, LayerTermination, Raycaster, Rig, CORNERS, VIEWS};
+use crate::render::{inner_views, LayerTermination, Raycaster, Rig, RigSpec, CORNERS};
 use crate::scene::Scene;
 use crate::volume::DeviceVolume;
 
@@ -74,9 +75,9 @@ pub struct SynthArgs {
     /// Depth layers per source view, for --method layers (1..=128).
     #[arg(long, default_value_t = 8)]
     layers: u32,
-    /// Source views for --method layers: grid indices (row-major, 0..36), comma-separated,
-    /// `corners`, or `centre` (one camera at the rig's centre, its frustum widened to hold every
-    /// view's).
+    /// Source views for --method layers: `corners` (a row's two ends), `corners-and-middle`,
+    /// view indices (row-major) comma-separated, or `centre` (one camera at the rig's centre,
+    /// its frustum widened to hold every view's).
     #[arg(long, default_value = "corners")]
     sources: SourceSet,
     /// Resample the shifted layers bilinearly (2 x 2 texels) instead of with Catmull-Rom (4 x 4),
@@ -131,9 +132,23 @@ pub struct SynthArgs {
     /// neighbourhood ray cast (0: off).
     #[arg(long, default_value_t = 4.0)]
     bound_defect: f64,
+    #[command(flatten)]
+    rig: RigArgs,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
+}
+
+/// The error of asking the networks for a rig they were not trained for.
+fn network_rig_error(rig: &Rig, spec: &RigSpec) -> CliError {
+    let display = spec
+        .display
+        .as_ref()
+        .map_or(String::new(), |d| format!(" (display {d})"));
+    CliError::Usage(format!(
+        "the LFSN networks synthesise the 6 x 6 grid they were trained for; this rig is {}{display}: use --method layers",
+        rig.layout_name()
+    ))
 }
 
 impl SynthArgs {
@@ -307,12 +322,19 @@ fn read_inputs(path: &Path, weights: &Weights) -> Result<Inputs, CliError> {
 
 fn render_inputs(
     spec: &str,
+    rig_args: &RigSpec,
     weights: &Weights,
     device: Option<&Arc<Device>>,
 ) -> Result<Inputs, CliError> {
     let scene = Scene::open(spec, &super::settings().data_dir)?;
     let volume = Arc::new(scene.load_volume()?);
-    let rig = scene.rig_for(volume.extent_mm());
+    let rig_spec = scene.rig.overlaid(rig_args);
+    let rig = rig_spec
+        .rig_for(volume.extent_mm())
+        .map_err(|e| CliError::Usage(format!("rig: {e}")))?;
+    if !rig.is_network_grid() {
+        return Err(network_rig_error(&rig, &rig_spec));
+    }
     let (w, h) = (rig.width as usize, rig.height as usize);
     let t0 = Instant::now();
     let mut raycaster = match device {
@@ -439,13 +461,23 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
     let (device, note) = open_backend(a.backend)?;
     let scene = Scene::open(spec, &super::settings().data_dir)?;
     let volume = Arc::new(scene.load_volume()?);
-    let rig = scene.rig_for(volume.extent_mm());
+    let rig_spec = scene.rig.overlaid(&a.rig.spec());
+    let rig = rig_spec
+        .rig_for(volume.extent_mm())
+        .map_err(|e| CliError::Usage(format!("rig: {e}")))?;
+    let quilt = a.rig.quilt(&rig_spec, &rig).map_err(CliError::Usage)?;
+    if a.method == Method::Bilinear && !rig.is_network_grid() {
+        return Err(CliError::Usage(format!(
+            "bilinear blending takes the 6 x 6 grid's corners; this rig is {}: use --method layers",
+            rig.layout_name()
+        )));
+    }
     let mut raycaster = match &device {
         Some(d) => Raycaster::vulkan(d, &volume)?,
         None => Raycaster::reference(volume.clone()),
     };
-    let mut lf = LightField::from_views(rig.width, rig.height, &[], &[]);
-    let targets: Vec<usize> = (0..VIEWS).collect();
+    let mut lf = LightField::for_rig(&rig, &[], &[]);
+    let targets: Vec<usize> = (0..rig.view_count()).collect();
     let (timings, method) = if a.method == Method::Layers {
         let settings = LayeredSettings {
             layers: a.layers,
@@ -488,7 +520,7 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
         let px = (rig.width * rig.height) as usize;
         let c: Vec<&[[f32; 4]]> = pixels.chunks(px).collect();
         let t1 = Instant::now();
-        for v in 0..VIEWS {
+        for v in 0..rig.view_count() {
             lf.views[v] = Some(match CORNERS.iter().position(|&k| k == v) {
                 Some(k) => c[k].to_vec(),
                 None => bilinear_view([c[0], c[1], c[2], c[3]], v),
@@ -503,9 +535,12 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
         )
     };
     let synthesised: Vec<usize> = match a.method {
-        Method::Layers => (0..VIEWS)
-            .filter(|v| !a.sources.grid_views().contains(v))
-            .collect(),
+        Method::Layers => {
+            let sources = a.sources.views(&rig);
+            (0..rig.view_count())
+                .filter(|v| !sources.contains(v))
+                .collect()
+        }
         _ => inner_views().collect(),
     };
     let report = match &bound {
@@ -526,10 +561,15 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
         "inputs": scene.name,
         "width": rig.width,
         "height": rig.height,
+        "rig": rig,
         "timings": timings,
         "bound": report,
     });
-    lf.write_dir(&a.out, &summary)?;
+    lf.write_dir(
+        &a.out,
+        &summary,
+        quilt.as_ref().map(|q| (q, scene.name.as_str())),
+    )?;
     if let Some(d) = &a.dump {
         lf.dump(d)?;
     }
@@ -566,9 +606,14 @@ fn run_network(a: SynthArgs) -> Result<(), CliError> {
             "--max-error and --probe-block ray cast probes: they need --scene, not --inputs".into(),
         ));
     }
+    if a.inputs.is_some() && a.rig.spec() != RigSpec::default() {
+        return Err(CliError::Usage(
+            "--inputs gives the views' size in its tensors; the rig options need --scene".into(),
+        ));
+    }
     let (device, note) = open_backend(a.backend)?;
     let mut inputs = match (&a.scene, &a.inputs) {
-        (Some(spec), _) => render_inputs(spec, &weights, device.as_ref())?,
+        (Some(spec), _) => render_inputs(spec, &a.rig.spec(), &weights, device.as_ref())?,
         (None, Some(path)) => read_inputs(path, &weights)?,
         (None, None) => return Err(CliError::Usage("give --scene or --inputs".into())),
     };
@@ -611,6 +656,13 @@ fn run_network(a: SynthArgs) -> Result<(), CliError> {
     let synth_ms = t_synth.elapsed().as_secs_f64() * 1e3;
     let synthesised = finish_views(&output, &weights, px);
     let mut lf = LightField::from_views(inputs.width as u32, inputs.height as u32, &[], &[]);
+    let quilt = match &inputs.scene {
+        Some((scene, rig, _)) => a
+            .rig
+            .quilt(&scene.rig.overlaid(&a.rig.spec()), rig)
+            .map_err(CliError::Usage)?,
+        None => None,
+    };
     for (k, &i) in CORNERS.iter().enumerate() {
         lf.views[i] = Some(inputs.corners[k].clone());
     }
@@ -646,7 +698,7 @@ fn run_network(a: SynthArgs) -> Result<(), CliError> {
         },
         "bound": report,
     });
-    lf.write_dir(&a.out, &summary)?;
+    lf.write_dir(&a.out, &summary, quilt.as_ref().map(|q| (q, "lfsn")))?;
     if let Some(d) = &a.dump {
         lf.dump(d)?;
     }

@@ -1,7 +1,7 @@
 //! The device memory a configuration needs, known before anything is allocated.
 
 use crate::net::{winograd_extra_bytes, Graph, Weights, WINOGRAD_MIN_TILES};
-use crate::render::{IllumGrid, Rig, VIEWS};
+use crate::render::{IllumGrid, Rig};
 use crate::volume::{cell_counts, Volume};
 
 /// Device bytes by consumer.
@@ -10,7 +10,7 @@ pub struct MemoryEstimate {
     /// The volume (x-pair packed, 4 bytes a voxel, plus one overlapping slice per chunk) and its
     /// macro-cell grid.
     pub volume: u64,
-    /// Ray-caster output, per-ray state and read-back for all 36 views, and the illumination
+    /// Ray-caster output, per-ray state and read-back for every view of the rig, and the illumination
     /// volume when the scene asks for global illumination.
     pub render: u64,
     /// Network tensors (f32, the largest precision), weights and read-back, and what Winograd
@@ -27,7 +27,7 @@ impl MemoryEstimate {
         let vol = nx * ny * nz * 4 + chunks * slice + cells * 12;
         let px = u64::from(rig.width) * u64::from(rig.height);
         let illum = IllumGrid::for_dims(volume.dims).points() as u64 * 4;
-        let render = VIEWS as u64 * px * (16 + 8 + 16) + illum + (1 << 16);
+        let render = rig.view_count() as u64 * px * (16 + 8 + 16) + illum + (1 << 16);
         let network = weights.map_or(0, |w| {
             Graph::new(
                 w.model,

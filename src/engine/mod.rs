@@ -15,11 +15,12 @@ pub use memory::MemoryEstimate;
 use crate::bound::{bound_views, BoundReport, BoundSettings};
 use crate::gpu::{Device, Instance};
 use crate::layered::{LayeredSettings, LayeredSynth, SourceSet};
+use crate::lightfield::Quilt;
 use crate::net::{
     finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision, Storage, Weights,
 };
 use crate::rank::ranked_images;
-use crate::render::{inner_views, Raycaster, Rig, CORNERS, VIEWS};
+use crate::render::{inner_views, Raycaster, Rig, RigSpec, CORNERS};
 use crate::scene::Scene;
 use crate::settings::Settings;
 use crate::volume::Volume;
@@ -131,6 +132,8 @@ struct Loaded {
     volume: Arc<Volume>,
     raycaster: Raycaster,
     rig: Rig,
+    /// The rig keys the host set over the scene's (`set_rig`).
+    rig_spec: RigSpec,
     /// Ranked volume images of the scene (they do not depend on the camera).
     rvi: Option<(usize, Vec<f32>)>,
 }
@@ -238,6 +241,7 @@ impl Engine {
         };
         self.net = None;
         self.loaded = Some(Loaded {
+            rig_spec: scene.rig.clone(),
             scene,
             volume,
             raycaster,
@@ -247,6 +251,66 @@ impl Engine {
         Ok(())
     }
 
+    /// Sets rig keys (a scene file's `[rig]` keys: a display preset, views, size, view cone,
+    /// focal distance, parallax limits, quilt layout) over the loaded scene's; the camera is
+    /// framed anew. Frames then hold every view of that rig.
+    pub fn set_rig(&mut self, keys: &RigSpec) -> Result<(), EngineError> {
+        let l = self.loaded()?;
+        let spec = l.scene.rig.overlaid(keys);
+        let rig = spec
+            .rig_for(l.volume.extent_mm())
+            .map_err(|e| EngineError::InvalidArgument(format!("rig: {e}")))?;
+        Quilt::for_rig(
+            &rig,
+            spec.quilt_layout().map_err(EngineError::InvalidArgument)?,
+        )
+        .map_err(EngineError::InvalidArgument)?;
+        self.check_memory(MemoryEstimate::new(&l.volume, &rig, self.weights.as_ref()))?;
+        let l = self.loaded.as_mut().unwrap();
+        l.rig = rig;
+        l.rig_spec = spec;
+        l.rvi = None;
+        self.net = None;
+        Ok(())
+    }
+
+    /// The rig frames are rendered for.
+    pub fn rig(&self) -> Result<&Rig, EngineError> {
+        Ok(&self.loaded()?.rig)
+    }
+
+    /// The quilt of a frame: the rig keys' layout, else the display's, else the rig's own.
+    pub fn quilt(&self) -> Result<Quilt, EngineError> {
+        let l = self.loaded()?;
+        let layout = l
+            .rig_spec
+            .quilt_layout()
+            .map_err(EngineError::InvalidArgument)?;
+        Quilt::for_rig(&l.rig, layout).map_err(EngineError::InvalidArgument)
+    }
+
+    /// Renders one frame into `out`, the quilt as RGBA8 (`quilt().bytes()` bytes, top image
+    /// row first, views composited over black, view 0 in the bottom-left tile).
+    pub fn render_quilt(&mut self, out: &mut [u8]) -> Result<FrameTimings, EngineError> {
+        let quilt = self.quilt()?;
+        if out.len() != quilt.bytes() {
+            return Err(EngineError::InvalidArgument(format!(
+                "the quilt buffer holds {} bytes; this quilt needs {}",
+                out.len(),
+                quilt.bytes()
+            )));
+        }
+        let mut frame = vec![0.0f32; self.frame_len()?];
+        let t = self.render_frame(&mut frame)?;
+        let px = quilt.tile_width as usize * quilt.tile_height as usize;
+        let pixels: &[[f32; 4]] = bytemuck::cast_slice(&frame);
+        let views: Vec<Option<&[[f32; 4]]>> = pixels.chunks(px).map(Some).collect();
+        quilt
+            .fill(&views, out)
+            .map_err(EngineError::InvalidArgument)?;
+        Ok(t)
+    }
+
     /// Replaces the loaded scene's volume (a NIfTI or .dat file, or phantom:NAME), keeping its
     /// transfer function, effects and rig; the camera is framed for the new volume.
     pub fn load_volume(&mut self, spec: &str) -> Result<(), EngineError> {
@@ -254,7 +318,10 @@ impl Engine {
         let volume = Arc::new(
             Volume::open(spec, l.scene.window).map_err(|e| EngineError::Input(e.to_string()))?,
         );
-        let rig = l.scene.rig_for(volume.extent_mm());
+        let rig = l
+            .rig_spec
+            .rig_for(volume.extent_mm())
+            .map_err(|e| EngineError::InvalidArgument(format!("rig: {e}")))?;
         self.check_memory(MemoryEstimate::new(&volume, &rig, self.weights.as_ref()))?;
         let raycaster = match &self.device {
             Some(d) => Raycaster::vulkan(d, &volume)?,
@@ -380,10 +447,11 @@ impl Engine {
         Ok((l.rig.width, l.rig.height))
     }
 
-    /// Floats one frame needs: 36 views x height x width x RGBA.
+    /// Floats one frame needs: the rig's views x height x width x RGBA.
     pub fn frame_len(&self) -> Result<usize, EngineError> {
-        let (w, h) = self.frame_size()?;
-        Ok(VIEWS * w as usize * h as usize * 4)
+        let l = self.loaded()?;
+        let (w, h) = (l.rig.width as usize, l.rig.height as usize);
+        Ok(l.rig.view_count() * w * h * 4)
     }
 
     /// Moves the rig: azimuth and elevation (degrees) and distance (mm) around the volume.
@@ -415,9 +483,10 @@ impl Engine {
         Ok(())
     }
 
-    /// Renders one frame into `out` (36 views, row-major grid order, each height x width
-    /// premultiplied RGBA f32): the 4 corners ray cast, the other 32 synthesised when weights
-    /// are loaded, else ray cast too.
+    /// Renders one frame into `out` (every view of the rig, row-major, each height x width
+    /// premultiplied RGBA f32): with layered synthesis the sources ray cast and the rest
+    /// reprojected; else on the 6 x 6 grid with weights the 4 corners ray cast and the other 32
+    /// synthesised by the network; else every view ray cast.
     pub fn render_frame(&mut self, out: &mut [f32]) -> Result<FrameTimings, EngineError> {
         self.bound_report = None;
         let start = Instant::now();
@@ -455,7 +524,7 @@ impl Engine {
         let need = self.frame_len()?;
         if out.len() != need {
             return Err(EngineError::InvalidArgument(format!(
-                "the frame buffer holds {} floats; this frame needs {need} (36 x height x width x 4)",
+                "the frame buffer holds {} floats; this frame needs {need} (views x height x width x 4)",
                 out.len()
             )));
         }
@@ -467,7 +536,7 @@ impl Engine {
         };
         if let Some((synth, settings)) = &mut self.layered {
             let l = self.loaded.as_mut().unwrap();
-            let all: Vec<usize> = (0..VIEWS).collect();
+            let all: Vec<usize> = (0..l.rig.view_count()).collect();
             let lv = synth.synthesise(
                 &mut l.raycaster,
                 &l.rig,
@@ -481,12 +550,15 @@ impl Engine {
             }
             t.render_ms = lv.timings.render_ms;
             t.synth_ms = lv.timings.reproject_ms;
-            let sources = settings.sources.grid_views();
-            return Ok((t, (0..VIEWS).filter(|v| !sources.contains(v)).collect()));
+            let sources = settings.sources.views(&l.rig);
+            return Ok((
+                t,
+                all.into_iter().filter(|v| !sources.contains(v)).collect(),
+            ));
         }
         if self.weights.is_none() {
             let l = self.loaded.as_mut().unwrap();
-            let all: Vec<usize> = (0..VIEWS).collect();
+            let all: Vec<usize> = (0..l.rig.view_count()).collect();
             let (pixels, _) = l
                 .raycaster
                 .render(&l.rig, &all, &l.scene.march, &l.scene.tf)?;
@@ -495,6 +567,12 @@ impl Engine {
             return Ok((t, Vec::new()));
         }
         let l = self.loaded.as_mut().unwrap();
+        if !l.rig.is_network_grid() {
+            return Err(EngineError::InvalidArgument(format!(
+                "the LFSN networks synthesise the 6 x 6 grid they were trained for; the rig is {}: use layered synthesis (or unload the weights)",
+                l.rig.layout_name()
+            )));
+        }
         let (corners, _) = l
             .raycaster
             .render(&l.rig, &CORNERS, &l.scene.march, &l.scene.tf)?;

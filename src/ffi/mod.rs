@@ -655,9 +655,10 @@ pub unsafe extern "C" fn lfsn_engine_bound_view(
         if out.is_null() {
             return Err(null("out"));
         }
-        if view as usize >= crate::render::VIEWS {
+        let views = e.rig()?.view_count();
+        if view as usize >= views {
             return Err(EngineError::InvalidArgument(format!(
-                "view {view} is not a grid index 0..36"
+                "view {view} is not a view index 0..{views} of the rig"
             )));
         }
         let r = bound_report(e)?;
@@ -717,7 +718,8 @@ pub unsafe extern "C" fn lfsn_engine_set_camera(
     })
 }
 
-/// The size of every view, and the floats a frame buffer must hold (36 x height x width x 4).
+/// The size of every view, and the floats a frame buffer must hold (views x height x width x 4;
+/// 36 views on the default 6 x 6 rig).
 ///
 /// # Safety
 /// `engine` is a live handle; the out pointers are writable.
@@ -770,8 +772,8 @@ pub unsafe extern "C" fn lfsn_engine_memory_estimate(
     })
 }
 
-/// Renders one frame into `views` (`floats` floats: 36 views in row-major grid order, each
-/// height x width premultiplied RGBA); on failure the buffer's contents are unspecified.
+/// Renders one frame into `views` (`floats` floats: every view of the rig in row-major order,
+/// each height x width premultiplied RGBA); on failure the buffer's contents are unspecified.
 ///
 /// # Safety
 /// `engine` is a live handle; `views` points to `floats` writable floats.
@@ -790,6 +792,114 @@ pub unsafe extern "C" fn lfsn_engine_render(
         // SAFETY: `views` holds `floats` writable floats per the contract.
         let out = unsafe { std::slice::from_raw_parts_mut(views, floats) };
         e.render_frame(out).map(|_| ())
+    })
+}
+
+/// Sets rig keys over the loaded scene's: `keys` is the text of a scene file's `[rig]` section
+/// (TOML, e.g. "display = \"looking-glass-portrait\"\nsize = [210, 280]"): a display preset,
+/// views = [rows, columns], size, view_cone_deg, focal_distance, parallax_limits, aspect, quilt,
+/// fov_deg, distance, camera_spacing, azimuth_deg, elevation_deg. An empty text goes back to
+/// the scene's rig. Frames then hold every view of the rig (`lfsn_engine_frame_size`).
+///
+/// # Safety
+/// `engine` is a live handle; `keys` is a NUL-terminated string.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_set_rig(
+    engine: *mut LfsnEngine,
+    keys: *const c_char,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine) }?;
+        // SAFETY: per the function's contract.
+        let keys = unsafe { text(keys, "keys") }?;
+        let spec = crate::render::RigSpec::parse(keys)
+            .map_err(|m| EngineError::InvalidArgument(format!("rig keys: {m}")))?;
+        e.set_rig(&spec)
+    })
+}
+
+/// The views of a frame (`lfsn_engine_render` fills them in row-major rig order).
+///
+/// # Safety
+/// `engine` is a live handle; `rows` and `columns` are writable.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_rig_views(
+    engine: *mut LfsnEngine,
+    rows: *mut u32,
+    columns: *mut u32,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine) }?;
+        if rows.is_null() || columns.is_null() {
+            return Err(null("rows or columns"));
+        }
+        let rig = e.rig()?;
+        // SAFETY: checked non-null above; writable per the contract.
+        unsafe {
+            *rows = rig.rows;
+            *columns = rig.cols;
+        }
+        Ok(())
+    })
+}
+
+/// The quilt of a frame: its columns and rows of tiles, the quilt image's width and height in
+/// pixels, and the bytes an RGBA8 quilt buffer must hold (width x height x 4).
+///
+/// # Safety
+/// `engine` is a live handle; the out pointers are writable.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_quilt_size(
+    engine: *mut LfsnEngine,
+    columns: *mut u32,
+    rows: *mut u32,
+    width: *mut u32,
+    height: *mut u32,
+    bytes: *mut usize,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine) }?;
+        if [columns, rows, width, height].iter().any(|p| p.is_null()) || bytes.is_null() {
+            return Err(null("columns, rows, width, height or bytes"));
+        }
+        let q = e.quilt()?;
+        let [w, h] = q.size();
+        // SAFETY: checked non-null above; writable per the contract.
+        unsafe {
+            *columns = q.columns;
+            *rows = q.rows;
+            *width = w;
+            *height = h;
+            *bytes = q.bytes();
+        }
+        Ok(())
+    })
+}
+
+/// Renders one frame straight into the caller's quilt buffer: RGBA8, the image's top row
+/// first, views composited over black, view 0 (the leftmost camera) in the bottom-left tile,
+/// left to right, then upwards. `bytes` must be `lfsn_engine_quilt_size`'s.
+///
+/// # Safety
+/// `engine` is a live handle; `quilt` points to `bytes` writable bytes.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_render_quilt(
+    engine: *mut LfsnEngine,
+    quilt: *mut u8,
+    bytes: usize,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine) }?;
+        if quilt.is_null() {
+            return Err(null("quilt"));
+        }
+        // SAFETY: `quilt` holds `bytes` writable bytes per the contract.
+        let out = unsafe { std::slice::from_raw_parts_mut(quilt, bytes) };
+        e.render_quilt(out).map(|_| ())
     })
 }
 

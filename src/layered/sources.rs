@@ -1,6 +1,6 @@
-//! Which views are ray cast in layers for the others to be composited from: views of the rig's
-//! grid (the 4 corners by default), or one camera at the rig's centre whose frustum is widened to
-//! hold every view's.
+//! Which views are ray cast in layers for the others to be composited from: views of the rig
+//! (its corners by default: a row's two ends), or one camera at the rig's centre whose frustum
+//! is widened to hold every view's.
 //!
 //! The centre camera keeps the rig's pixel pitch (same focal length in pixels), so a layer still
 //! moves into a target by a pure translation; it is wider by a margin of whole pixels on each
@@ -11,30 +11,31 @@
 use serde::{Serialize, Serializer};
 
 use super::taps::source_weights;
-use crate::render::{LayerPlanes, LayerTermination, Rig, VolumeShape, CORNERS, GRID, VIEWS};
+use crate::render::{LayerPlanes, LayerTermination, Rig, VolumeShape};
 
 /// Texels a resampling footprint reaches past its sample (Catmull-Rom: 2).
 const FOOTPRINT: f64 = 2.0;
 
 /// The source views of layered synthesis.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub enum SourceSet {
-    /// Views of the rig's grid, row-major indices.
+    /// The rig's corner views (a row's two ends).
+    #[default]
+    Corners,
+    /// The corners and the rig's middle view (a row's two ends and its middle).
+    CornersAndMiddle,
+    /// Views of the rig, row-major indices.
     Grid(Vec<usize>),
     /// One camera at the rig's centre with a frustum that holds every view's.
     Centre,
-}
-
-impl Default for SourceSet {
-    fn default() -> Self {
-        SourceSet::Grid(CORNERS.to_vec())
-    }
 }
 
 impl Serialize for SourceSet {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         match self {
             SourceSet::Grid(v) => v.serialize(s),
+            SourceSet::Corners => s.serialize_str("corners"),
+            SourceSet::CornersAndMiddle => s.serialize_str("corners-and-middle"),
             SourceSet::Centre => s.serialize_str("centre"),
         }
     }
@@ -43,7 +44,8 @@ impl Serialize for SourceSet {
 impl std::fmt::Display for SourceSet {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            SourceSet::Grid(v) if v.as_slice() == CORNERS => write!(f, "corners"),
+            SourceSet::Corners => write!(f, "corners"),
+            SourceSet::CornersAndMiddle => write!(f, "corners-and-middle"),
             SourceSet::Grid(v) => {
                 let s: Vec<String> = v.iter().map(usize::to_string).collect();
                 write!(f, "views {}", s.join(","))
@@ -56,14 +58,16 @@ impl std::fmt::Display for SourceSet {
 impl std::str::FromStr for SourceSet {
     type Err = String;
 
-    /// `centre` (or `center`), `corners`, or grid indices separated by commas (after an
-    /// optional `views `, as `Display` writes them).
+    /// `centre` (or `center`), `corners` (or `ends`), `corners-and-middle` (or
+    /// `ends-and-middle`), or view indices separated by commas (after an optional `views `, as
+    /// `Display` writes them).
     fn from_str(s: &str) -> Result<Self, String> {
         let s = s.trim();
         let s = s.strip_prefix("views ").unwrap_or(s);
         match s {
             "centre" | "center" => return Ok(SourceSet::Centre),
-            "corners" => return Ok(SourceSet::default()),
+            "corners" | "ends" => return Ok(SourceSet::Corners),
+            "corners-and-middle" | "ends-and-middle" => return Ok(SourceSet::CornersAndMiddle),
             _ => {}
         }
         let views = s
@@ -72,7 +76,7 @@ impl std::str::FromStr for SourceSet {
                 let v = v.trim();
                 v.parse::<usize>().map_err(|_| {
                     format!(
-                        "source view '{v}' is not a grid index 0..{VIEWS} (or use 'centre' or 'corners')"
+                        "source view '{v}' is not a view index (or use centre, corners or corners-and-middle)"
                     )
                 })
             })
@@ -84,16 +88,13 @@ impl std::str::FromStr for SourceSet {
 }
 
 impl SourceSet {
-    /// Grid sources are at least one, each a grid index, none twice.
+    /// Listed sources are at least one, none twice (their range is checked against a rig).
     pub fn validate(&self) -> Result<(), String> {
         let SourceSet::Grid(views) = self else {
             return Ok(());
         };
         if views.is_empty() {
             return Err("layered synthesis needs at least one source view".into());
-        }
-        if let Some(v) = views.iter().find(|&&v| v >= VIEWS) {
-            return Err(format!("source view {v} is not a grid index 0..{VIEWS}"));
         }
         if let Some((i, v)) = views
             .iter()
@@ -105,19 +106,31 @@ impl SourceSet {
         Ok(())
     }
 
-    /// The grid views that are sources (none for the centre camera): they are not synthesised.
-    pub fn grid_views(&self) -> &[usize] {
+    /// The views of `rig` that are sources (none for the centre camera): they are not
+    /// synthesised.
+    pub fn views(&self, rig: &Rig) -> Vec<usize> {
         match self {
-            SourceSet::Grid(v) => v,
-            SourceSet::Centre => &[],
+            SourceSet::Grid(v) => v.clone(),
+            SourceSet::Corners => rig.corners(),
+            SourceSet::CornersAndMiddle => {
+                let (r, c) = (rig.rows as usize, rig.cols as usize);
+                let mut v = rig.corners();
+                let middle = (r - 1) / 2 * c + (c - 1) / 2;
+                if !v.contains(&middle) {
+                    v.push(middle);
+                    v.sort_unstable();
+                }
+                v
+            }
+            SourceSet::Centre => Vec::new(),
         }
     }
 
     /// How these sources are ray cast for `rig` and a volume of `shape`.
     pub fn layout(&self, rig: &Rig, shape: VolumeShape) -> Result<SourceLayout, String> {
         match self {
-            SourceSet::Grid(views) => SourceLayout::grid(rig, views),
             SourceSet::Centre => centre_layout(rig, shape),
+            _ => SourceLayout::grid(rig, &self.views(rig)),
         }
     }
 }
@@ -140,10 +153,17 @@ pub struct SourceLayout {
 }
 
 impl SourceLayout {
-    /// Grid views `views` of `rig` as the sources.
+    /// Views `views` of `rig` as the sources.
     pub fn grid(rig: &Rig, views: &[usize]) -> Result<Self, String> {
         let set = SourceSet::Grid(views.to_vec());
         set.validate()?;
+        if let Some(v) = views.iter().find(|&&v| v >= rig.view_count()) {
+            return Err(format!(
+                "source view {v} is not a view index 0..{} of the {} rig",
+                rig.view_count(),
+                rig.layout_name()
+            ));
+        }
         Ok(SourceLayout {
             set,
             rig: rig.clone(),
@@ -153,11 +173,11 @@ impl SourceLayout {
         })
     }
 
-    /// The blending weights of the sources for grid view `target`.
-    pub fn weights(&self, target: usize) -> Vec<f32> {
+    /// The blending weights of the sources for view `target` of the target rig `rig`.
+    pub fn weights(&self, rig: &Rig, target: usize) -> Vec<f32> {
         match &self.set {
-            SourceSet::Grid(views) => source_weights(views, target),
             SourceSet::Centre => vec![1.0],
+            _ => source_weights(rig, &self.views, target),
         }
     }
 }
@@ -180,11 +200,14 @@ fn centre_layout(rig: &Rig, shape: VolumeShape) -> Result<SourceLayout, String> 
     let parallax = (conv - f64::from(whole.inv_near))
         .abs()
         .max((conv - f64::from(whole.inv_far)).abs());
-    let reach = (GRID - 1) as f64 / 2.0 * f64::from(rig.spacing) * parallax;
+    let reach = (0..rig.view_count()).fold([0.0f64; 2], |r, v| {
+        let o = rig_offset(rig, v);
+        [r[0].max(o[0].abs()), r[1].max(o[1].abs())]
+    });
     let [tx, ty] = rig.tan_half();
     let (w, h) = (f64::from(rig.width), f64::from(rig.height));
-    let mx = (reach * w / (2.0 * f64::from(tx)) + FOOTPRINT).ceil();
-    let my = (reach * h / (2.0 * f64::from(ty)) + FOOTPRINT).ceil();
+    let mx = (reach[0] * parallax * w / (2.0 * f64::from(tx)) + FOOTPRINT).ceil();
+    let my = (reach[1] * parallax * h / (2.0 * f64::from(ty)) + FOOTPRINT).ceil();
     let (cw, ch) = (w + 2.0 * mx, h + 2.0 * my);
     if cw > 8192.0 || ch > 8192.0 {
         return Err(format!(
@@ -192,11 +215,18 @@ fn centre_layout(rig: &Rig, shape: VolumeShape) -> Result<SourceLayout, String> 
         ));
     }
     let tan_y = f64::from(ty) * ch / h;
+    // One camera: the pixel pitch is kept on both axes, whatever the targets' aspect.
     let wide = Rig {
         width: cw as u32,
         height: ch as u32,
         fov_y_deg: (2.0 * tan_y.atan()).to_degrees() as f32,
         spacing: 0.0,
+        rows: 1,
+        cols: 1,
+        view_cone_deg: None,
+        aspect: rig
+            .aspect
+            .map(|a| (f64::from(a) * (cw / w) / (ch / h)) as f32),
         ..rig.clone()
     };
     wide.validate()?;

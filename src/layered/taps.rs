@@ -11,7 +11,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use super::sources::{rig_offset, SourceLayout};
-use crate::render::{LayerPlanes, Rig, GRID, VIEWS};
+use crate::render::{LayerPlanes, Rig};
 
 /// Weight every source keeps besides its own, so that a target pixel that the main sources do
 /// not cover at the frame edge still takes what another source sees there.
@@ -81,18 +81,64 @@ fn split(shift: f64) -> (i32, f32) {
     }
 }
 
-/// The blending weights of `sources` for `target`: only the source itself when the target is a
-/// source; bilinear in grid position when the sources are the four corners of a rectangle of the
-/// grid that holds the target; otherwise inverse squared grid distance. Every source but an exact
-/// match also keeps `FALLBACK_WEIGHT`.
-pub fn source_weights(sources: &[usize], target: usize) -> Vec<f32> {
+/// The blending weights of `sources` for `target`, views of `rig`: only the source itself when
+/// the target is a source; along a line of the grid that holds every source and the target,
+/// linear between the nearest source on each side (or the nearest alone); bilinear in grid
+/// position when the sources are the four corners of a rectangle of the grid that holds the
+/// target; otherwise inverse squared grid distance. Every source but an exact match also keeps
+/// `FALLBACK_WEIGHT`.
+pub fn source_weights(rig: &Rig, sources: &[usize], target: usize) -> Vec<f32> {
     if let Some(i) = sources.iter().position(|&s| s == target) {
         return (0..sources.len()).map(|j| f32::from(j == i)).collect();
     }
-    let pos = |v: usize| [(v / GRID) as f64, (v % GRID) as f64];
+    let pos = |v: usize| {
+        let (r, c) = rig.position(v);
+        [r as f64, c as f64]
+    };
     let [r, c] = pos(target);
     let rows: Vec<f64> = sources.iter().map(|&s| pos(s)[0]).collect();
     let cols: Vec<f64> = sources.iter().map(|&s| pos(s)[1]).collect();
+    let raw = match line_weights(&rows, &cols, [r, c]) {
+        Some(w) => w,
+        None => grid_weights(sources, &rows, &cols, [r, c]),
+    };
+    let total: f64 = raw.iter().sum();
+    raw.iter()
+        .map(|w| (w / total) as f32 + FALLBACK_WEIGHT)
+        .collect()
+}
+
+/// Linear weights along one row or column that holds the sources and the target; None when
+/// they do not share one.
+fn line_weights(rows: &[f64], cols: &[f64], [r, c]: [f64; 2]) -> Option<Vec<f64>> {
+    let (along, at) = if rows.iter().all(|&x| x == r) {
+        (cols, c)
+    } else if cols.iter().all(|&x| x == c) {
+        (rows, r)
+    } else {
+        return None;
+    };
+    let nearest = |side: f64| {
+        (0..along.len())
+            .filter(|&i| (along[i] - at) * side > 0.0)
+            .min_by(|&i, &j| (along[i] - at).abs().total_cmp(&(along[j] - at).abs()))
+    };
+    let mut w = vec![0.0; along.len()];
+    match (nearest(-1.0), nearest(1.0)) {
+        (Some(lo), Some(hi)) => {
+            let t = (at - along[lo]) / (along[hi] - along[lo]);
+            w[lo] = 1.0 - t;
+            w[hi] = t;
+        }
+        (Some(i), None) | (None, Some(i)) => w[i] = 1.0,
+        (None, None) => return None,
+    }
+    Some(w)
+}
+
+/// Bilinear weights when the sources are the four corners of a rectangle that holds the
+/// target; otherwise inverse squared grid distance.
+fn grid_weights(sources: &[usize], rows: &[f64], cols: &[f64], [r, c]: [f64; 2]) -> Vec<f64> {
     let (r0, r1) = (
         rows.iter().cloned().fold(f64::INFINITY, f64::min),
         rows.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
@@ -108,7 +154,7 @@ pub fn source_weights(sources: &[usize], target: usize) -> Vec<f32> {
         && (0..4).all(|i| (0..i).all(|j| sources[i] != sources[j]))
         && (r0..=r1).contains(&r)
         && (c0..=c1).contains(&c);
-    let raw: Vec<f64> = (0..sources.len())
+    (0..sources.len())
         .map(|i| {
             if corners {
                 let a = (c - c0) / (c1 - c0);
@@ -120,15 +166,11 @@ pub fn source_weights(sources: &[usize], target: usize) -> Vec<f32> {
                 1.0 / ((rows[i] - r).powi(2) + (cols[i] - c).powi(2))
             }
         })
-        .collect();
-    let total: f64 = raw.iter().sum();
-    raw.iter()
-        .map(|w| (w / total) as f32 + FALLBACK_WEIGHT)
         .collect()
 }
 
 impl Reprojection {
-    /// The taps of grid views `sources`' layers (slabs `planes`) into `targets`, all views of
+    /// The taps of views `sources`' layers (slabs `planes`) into `targets`, all views of
     /// `rig`.
     pub fn new(
         rig: &Rig,
@@ -149,8 +191,12 @@ impl Reprojection {
         targets: &[usize],
         interpolation: Interpolation,
     ) -> Result<Self, String> {
-        if let Some(v) = targets.iter().find(|&&v| v >= VIEWS) {
-            return Err(format!("view {v} is not a grid index 0..{VIEWS}"));
+        if let Some(v) = targets.iter().find(|&&v| v >= rig.view_count()) {
+            return Err(format!(
+                "view {v} is not a view index 0..{} of the {} rig",
+                rig.view_count(),
+                rig.layout_name()
+            ));
         }
         let [tx, ty] = rig.tan_half();
         let (w, h) = (f64::from(rig.width), f64::from(rig.height));
@@ -161,7 +207,7 @@ impl Reprojection {
         let [mx, my] = layout.margin;
         for &t in targets {
             let ot = rig_offset(rig, t);
-            weights.extend(layout.weights(t));
+            weights.extend(layout.weights(rig, t));
             for os in &layout.offsets_mm {
                 for k in 0..planes.count {
                     let parallax = conv - planes.inverse_depth(k);

@@ -4,7 +4,7 @@
 use bytemuck::{Pod, Zeroable};
 use serde::Serialize;
 
-use super::rig::{Rig, VIEWS};
+use super::rig::{Rig, MAX_RIG_VIEWS};
 use super::tf::{table_scale, TABLE_LEN};
 use crate::volume::CELL_SIZE;
 
@@ -120,6 +120,24 @@ impl MarchSettings {
             .or((self.iso.is_some() || self.gi.is_some()).then(Shading::default))
     }
 
+    /// These settings with the rig's parallax limits added to the clipping planes.
+    pub fn limited_by(&self, rig: &Rig) -> Result<Self, String> {
+        let extra = rig.parallax_planes();
+        let mut out = *self;
+        let used = out.clip.iter().flatten().count();
+        if used + extra.len() > MAX_CLIP_PLANES {
+            return Err(format!(
+                "the rig's parallax limits need {} clipping planes beside the scene's {used}; at most {MAX_CLIP_PLANES} in all",
+                extra.len()
+            ));
+        }
+        let mut free = out.clip.iter_mut().filter(|c| c.is_none());
+        for p in extra {
+            *free.next().expect("counted above") = Some(p);
+        }
+        Ok(out)
+    }
+
     pub fn validate(&self) -> Result<(), String> {
         if let Some(iso) = self.iso {
             let ok = (0.0..=1.0).contains(&iso.value)
@@ -228,7 +246,7 @@ pub struct RaycastParams {
     pub layers: [f32; 4],
     /// Layered rendering: x = 1 to terminate the ray (not the slab) at the threshold.
     pub layers_control: [u32; 4],
-    pub views: [ViewParams; VIEWS],
+    pub views: [ViewParams; MAX_RIG_VIEWS],
 }
 
 /// The clipping planes in voxel coordinates, compacted: world p = (v - c) * s, so
@@ -257,6 +275,12 @@ pub fn light_direction(march: &MarchSettings, forward: glam::Vec3) -> [f32; 4] {
     [l.x, l.y, l.z, 0.0]
 }
 
+/// `march` with `rig`'s parallax limits among its clipping planes: every public render entry
+/// calls this once on the settings it is given.
+pub fn limited(rig: &Rig, march: &MarchSettings) -> Result<MarchSettings, super::RenderError> {
+    march.limited_by(rig).map_err(super::RenderError::Invalid)
+}
+
 /// What the parameter block needs to know of the volume.
 #[derive(Debug, Clone, Copy)]
 pub struct VolumeShape {
@@ -278,7 +302,7 @@ impl RaycastParams {
         march.clip.iter().flatten().count() as u32
     }
 
-    /// Parameters for rendering `views` (grid indices, at most 36) of `rig`.
+    /// Parameters for rendering `views` (view indices, at most `MAX_RIG_VIEWS`) of `rig`.
     pub fn new(shape: VolumeShape, rig: &Rig, views: &[usize], march: &MarchSettings) -> Self {
         let cells = shape.dims.map(|d| d.div_ceil(CELL_SIZE));
         let min_spacing = shape.spacing.iter().cloned().fold(f32::INFINITY, f32::min);
@@ -287,7 +311,7 @@ impl RaycastParams {
         let illum = shape.illum_grid();
         let [tx, ty] = rig.tan_half();
         let v4 = |v: glam::Vec3| [v.x, v.y, v.z, 0.0];
-        let mut view_params = [ViewParams::zeroed(); VIEWS];
+        let mut view_params = [ViewParams::zeroed(); MAX_RIG_VIEWS];
         for (slot, &index) in views.iter().enumerate() {
             let cam = rig.camera(index);
             view_params[slot] = ViewParams {

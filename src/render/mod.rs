@@ -1,6 +1,7 @@
 //! Rendering: the camera rig, transfer functions, and the empty-space-skipping ray caster with
 //! its Vulkan driver and its Rust reference twin.
 
+mod displays;
 mod illumination;
 mod illumination_gpu;
 mod layers;
@@ -9,10 +10,12 @@ mod raycast_gpu;
 mod raycast_ref;
 mod raycaster;
 mod rig;
+mod rig_spec;
 mod sampling;
 mod staging;
 mod tf;
 
+pub use displays::{display, Display, DISPLAYS};
 pub use illumination::{IllumGrid, IllumParams};
 pub use layers::{LayerPlanes, LayerTermination, OccupiedBox, MAX_LAYERS};
 pub use march::{
@@ -24,7 +27,10 @@ pub(crate) use raycast_gpu::RaycastPush;
 pub use raycast_gpu::{GpuRaycaster, GpuTimings, RayPixel, VolumeMemory};
 pub use raycast_ref::{render_pixels, render_view, RefFrame};
 pub use raycaster::{Backend, Raycaster, RenderTimings};
-pub use rig::{inner_views, Basis, Camera, Rig, CORNERS, GRID, VIEWS};
+pub use rig::{
+    inner_views, Basis, Camera, ParallaxLimits, Rig, CORNERS, GRID, MAX_RIG_VIEWS, VIEWS,
+};
+pub use rig_spec::{RigSpec, Size};
 pub use tf::{table_scale, ControlPoint, TransferFunction, PRESETS, TABLE_LEN};
 
 /// Errors of rendering.

@@ -108,14 +108,14 @@ pub struct RayPixel {
 pub(crate) fn check_pixels(rig: &Rig, pixels: &[RayPixel]) -> Result<(), RenderError> {
     match pixels
         .iter()
-        .find(|p| p.view >= super::rig::VIEWS || p.x >= rig.width || p.y >= rig.height)
+        .find(|p| p.view >= rig.view_count() || p.x >= rig.width || p.y >= rig.height)
     {
         Some(p) => Err(RenderError::Invalid(format!(
             "pixel ({}, {}) of view {} lies outside the {} views of {}x{}",
             p.x,
             p.y,
             p.view,
-            super::rig::VIEWS,
+            rig.view_count(),
             rig.width,
             rig.height
         ))),
@@ -309,7 +309,8 @@ impl GpuRaycaster {
     /// device's storage-binding limit.
     fn batch_views(&self, rig: &Rig, layers: u32) -> usize {
         let per_view = u64::from(rig.width) * u64::from(rig.height) * 16 * u64::from(layers);
-        ((self.device.caps().max_binding_bytes() / per_view) as usize).clamp(1, super::rig::VIEWS)
+        ((self.device.caps().max_binding_bytes() / per_view) as usize)
+            .clamp(1, super::rig::MAX_RIG_VIEWS)
     }
 
     fn ensure_layer_state(&mut self, rays: u64) -> Result<(), RenderError> {
@@ -358,6 +359,7 @@ impl GpuRaycaster {
         march: &MarchSettings,
         tf: &TransferFunction,
     ) -> Result<(Vec<[f32; 4]>, GpuTimings), RenderError> {
+        let march = &super::march::limited(rig, march)?;
         let (packed, timings) = self.prepare(rig, march, tf)?;
         self.render_batches(rig, views, march, &packed, None, timings)
     }
@@ -417,6 +419,7 @@ impl GpuRaycaster {
         count: u32,
         termination: LayerTermination,
     ) -> Result<(Vec<[f32; 4]>, LayerPlanes, GpuTimings), RenderError> {
+        let march = &super::march::limited(rig, march)?;
         let (packed, planes, timings) = self.prepare_layers(rig, march, tf, count, termination)?;
         let (pixels, timings) =
             self.render_batches(rig, views, march, &packed, Some(planes), timings)?;
@@ -434,6 +437,7 @@ impl GpuRaycaster {
         count: u32,
         termination: LayerTermination,
     ) -> Result<(LayerPlanes, GpuTimings), RenderError> {
+        let march = &super::march::limited(rig, march)?;
         let (packed, planes, mut timings) =
             self.prepare_layers(rig, march, tf, count, termination)?;
         if views.len() > self.batch_views(rig, count) {
@@ -534,6 +538,7 @@ impl GpuRaycaster {
         tf: &TransferFunction,
         signal: &mut Timeline,
     ) -> Result<u64, RenderError> {
+        let march = &super::march::limited(rig, march)?;
         rig.validate().map_err(RenderError::Invalid)?;
         march.validate().map_err(RenderError::Invalid)?;
         if views.len() > self.batch_views(rig, 1) {
@@ -593,6 +598,7 @@ impl GpuRaycaster {
         march: &MarchSettings,
         tf: &TransferFunction,
     ) -> Result<(Vec<[f32; 4]>, GpuTimings), RenderError> {
+        let march = &super::march::limited(rig, march)?;
         check_pixels(rig, pixels)?;
         let (packed, mut timings) = self.prepare(rig, march, tf)?;
         let mut out = super::pixel_buffer(pixels.len())?;
@@ -661,7 +667,7 @@ impl GpuRaycaster {
         }
         let variant = Variant::of(march, &rays);
         self.ensure_pipeline(variant)?;
-        let all_views: Vec<usize> = (0..super::rig::VIEWS).collect();
+        let all_views: Vec<usize> = (0..rig.view_count()).collect();
         let (views, layers) = match rays {
             Rays::Views(views, layers) => (views, layers),
             Rays::List(_) => (&all_views[..], None),

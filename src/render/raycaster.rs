@@ -19,17 +19,6 @@ use super::RenderError;
 use crate::gpu::Device;
 use crate::volume::{CellGrid, Volume};
 
-/// Every grid view in order: a pixel list's views, so that a pixel's slot is its view.
-const ALL_VIEWS: [usize; super::rig::VIEWS] = {
-    let mut v = [0; super::rig::VIEWS];
-    let mut i = 0;
-    while i < v.len() {
-        v[i] = i;
-        i += 1;
-    }
-    v
-};
-
 /// Pixels, the slabs of a layered render, and the timings.
 type AnyRender = (Vec<[f32; 4]>, Option<LayerPlanes>, RenderTimings);
 
@@ -229,13 +218,17 @@ impl Raycaster {
         march: &MarchSettings,
         tf: &TransferFunction,
     ) -> Result<AnyRender, RenderError> {
+        rig.validate().map_err(RenderError::Invalid)?;
+        let all_views: Vec<usize> = (0..rig.view_count()).collect();
         let (views, layers, listed): (&[usize], _, _) = match job {
             Job::Views(views, layers) => (views, layers, None),
-            Job::Pixels(p) => (&ALL_VIEWS, None, Some(p)),
+            Job::Pixels(p) => (&all_views, None, Some(p)),
         };
-        if views.is_empty() || views.iter().any(|&v| v >= super::rig::VIEWS) {
+        if views.is_empty() || views.iter().any(|&v| v >= rig.view_count()) {
             return Err(RenderError::Invalid(format!(
-                "views {views:?} must be grid indices 0..36"
+                "views {views:?} must be view indices 0..{} of the {} rig",
+                rig.view_count(),
+                rig.layout_name()
             )));
         }
         if let Some(p) = listed {
@@ -276,7 +269,7 @@ impl Raycaster {
                 build_ms,
                 illumination,
             } => {
-                rig.validate().map_err(RenderError::Invalid)?;
+                let march = &super::march::limited(rig, march)?;
                 march.validate().map_err(RenderError::Invalid)?;
                 let table = tf.table(march.step_voxels);
                 let mut params = RaycastParams::new(shape, rig, views, march);

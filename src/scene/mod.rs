@@ -10,13 +10,19 @@
 //! preset = "mri-brain"
 //!
 //! [rig]                          # all optional
-//! size = 256
+//! display = "looking-glass-portrait"  # a preset: row of views, cone, tile size, quilt
+//! views = [6, 6]                 # camera rows, columns; [1, 48] for a row
+//! size = 256                     # or [width, height]
 //! fov_deg = 30.0
 //! distance = 600.0               # mm; default frames the bounding sphere
 //! camera_spacing = 7.0           # mm; default 2% of the diagonal
+//! view_cone_deg = 40.0           # instead of a spacing: cameras at equal angles
+//! focal_distance = 600.0         # mm (alias convergence); default the volume centre's
+//! parallax_limits = [30.0, 30.0] # mm kept in front of / behind the focal plane
+//! aspect = 0.75                  # a view's field, width / height; default its pixels'
+//! quilt = [8, 6]                 # quilt columns, rows
 //! azimuth_deg = 0.0
 //! elevation_deg = 0.0
-//! convergence = 600.0
 //!
 //! [march]                        # all optional
 //! step = 0.5
@@ -58,8 +64,8 @@ use serde::Deserialize;
 
 use crate::rank::{Axis, Order, RviSettings};
 use crate::render::{
-    ClipPlane, ControlPoint, GlobalIllumination, Isosurface, MarchSettings, Rig, Shading,
-    TransferFunction, MAX_CLIP_PLANES,
+    ClipPlane, ControlPoint, GlobalIllumination, Isosurface, MarchSettings, Rig, RigSpec, Shading,
+    Size, TransferFunction, MAX_CLIP_PLANES,
 };
 use crate::volume::{Volume, VolumeError, Window};
 
@@ -77,7 +83,7 @@ pub enum SceneError {
 struct SceneFile {
     volume: VolumeSection,
     transfer_function: Option<TfSection>,
-    rig: Option<RigSection>,
+    rig: Option<RigSpec>,
     march: Option<MarchSection>,
     clip: Option<Vec<ClipSection>>,
     shading: Option<ShadingSection>,
@@ -127,18 +133,6 @@ struct TfSection {
 
 #[derive(Deserialize, Default)]
 #[serde(deny_unknown_fields)]
-struct RigSection {
-    size: Option<u32>,
-    fov_deg: Option<f32>,
-    distance: Option<f32>,
-    camera_spacing: Option<f32>,
-    azimuth_deg: Option<f32>,
-    elevation_deg: Option<f32>,
-    convergence: Option<f32>,
-}
-
-#[derive(Deserialize, Default)]
-#[serde(deny_unknown_fields)]
 struct MarchSection {
     step: Option<f32>,
     early_termination: Option<f32>,
@@ -169,20 +163,9 @@ pub struct Scene {
     pub volume: String,
     pub window: Window,
     pub tf: TransferFunction,
-    rig: RigOverrides,
+    pub rig: RigSpec,
     pub march: MarchSettings,
     pub rank: RviSettings,
-}
-
-#[derive(Debug, Clone, Copy, Default)]
-struct RigOverrides {
-    size: Option<u32>,
-    fov_deg: Option<f32>,
-    distance: Option<f32>,
-    camera_spacing: Option<f32>,
-    azimuth_deg: Option<f32>,
-    elevation_deg: Option<f32>,
-    convergence: Option<f32>,
 }
 
 /// Built-in scene names.
@@ -356,17 +339,9 @@ impl Scene {
                 }
             },
         };
-        let r = f.rig.unwrap_or_default();
-        let rig = RigOverrides {
-            size: r.size,
-            fov_deg: r.fov_deg,
-            distance: r.distance,
-            camera_spacing: r.camera_spacing,
-            azimuth_deg: r.azimuth_deg,
-            elevation_deg: r.elevation_deg,
-            convergence: r.convergence,
-        };
-        if let Some(s) = rig.size {
+        let rig = f.rig.unwrap_or_default();
+        let [rank_size, _] = rig.pixels().map_err(|e| bad(format!("rig: {e}")))?;
+        if let Some(Size::Square(s) | Size::Sized([s, _])) = rig.size {
             if s == 0 || s > 8192 {
                 return Err(bad(format!("rig.size: {s} must be 1..8192")));
             }
@@ -421,7 +396,7 @@ impl Scene {
         })?;
         let k = f.rank.unwrap_or_default();
         let mut rank = RviSettings {
-            size: rig.size.unwrap_or(256) as usize,
+            size: rank_size as usize,
             ..Default::default()
         };
         if let Some(a) = k.axis {
@@ -452,8 +427,8 @@ impl Scene {
         };
         // Check the rig values once against a unit volume, so bad ones are reported here.
         scene
+            .rig
             .rig_for([1.0; 3])
-            .validate()
             .map_err(|e| bad(format!("rig: {e}")))?;
         Ok(scene)
     }
@@ -466,19 +441,12 @@ impl Scene {
         })
     }
 
-    /// The rig for a volume of this physical extent: the framing rig with the scene's values.
+    /// The rig for a volume of this physical extent: the framing rig with the scene's values
+    /// (checked when the scene was opened).
     pub fn rig_for(&self, extent: [f32; 3]) -> Rig {
-        let o = &self.rig;
-        let mut rig = Rig::framing(extent, o.size.unwrap_or(256));
-        if let Some(f) = o.fov_deg {
-            rig.set_fov_keeping_framing(f);
-        }
-        rig.distance = o.distance.unwrap_or(rig.distance);
-        rig.spacing = o.camera_spacing.unwrap_or(rig.spacing);
-        rig.azimuth_deg = o.azimuth_deg.unwrap_or(0.0);
-        rig.elevation_deg = o.elevation_deg.unwrap_or(0.0);
-        rig.convergence = o.convergence;
-        rig
+        self.rig
+            .rig_for(extent)
+            .expect("the scene's rig was checked when it was opened")
     }
 }
 

@@ -457,6 +457,7 @@ pub fn run(
             Method::Full => ("ray cast 36".to_string(), None),
             Method::Bilinear => ("bilinear".to_string(), None),
             Method::Network(name, _, p) => (name.to_string(), Some(*p)),
+            Method::Layers(l, SourceSet::Corners) => (format!("layers {l}"), None),
             Method::Layers(l, SourceSet::Grid(v)) if v.as_slice() == CORNERS => {
                 (format!("layers {l}"), None)
             }

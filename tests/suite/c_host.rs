@@ -118,6 +118,10 @@ fn c_host_renders_and_synthesises() {
     );
     assert!(stdout.contains("frame 32x32, 147456 floats"), "{stdout}");
     assert!(stdout.contains("validation messages: 0"), "{stdout}");
+    assert!(
+        stdout.contains("quilt: 8x6 tiles, 48x48 px, 0 channels differ from the frame"),
+        "{stdout}"
+    );
     let corner_diff: f64 = stdout
         .lines()
         .find_map(|l| l.strip_prefix("layered: corner differs by "))

@@ -206,6 +206,62 @@ int main(int argc, char **argv) {
     printf("verify: %zu bytes of report, passed\n", need);
     free(report);
 
+    /* A Looking Glass-style display: its row of views, laid out in its quilt, rendered straight
+     * into the host's buffer. A bad rig key is refused; the networks refuse the row. */
+    if (lfsn_engine_set_rig(engine, "views = [0, 4]") != LFSN_STATUS_INVALID_ARGUMENT) {
+        fprintf(stderr, "host: a rig of no views was not refused\n");
+        return 1;
+    }
+    if ((s = lfsn_engine_set_rig(engine, "display = \"looking-glass-portrait\"\nsize = [6, 8]")) != LFSN_STATUS_OK)
+        return fail("lfsn_engine_set_rig", s);
+    uint32_t rig_rows = 0, rig_cols = 0, q_cols = 0, q_rows = 0, q_w = 0, q_h = 0;
+    size_t q_bytes = 0;
+    if ((s = lfsn_engine_rig_views(engine, &rig_rows, &rig_cols)) != LFSN_STATUS_OK) return fail("lfsn_engine_rig_views", s);
+    if ((s = lfsn_engine_quilt_size(engine, &q_cols, &q_rows, &q_w, &q_h, &q_bytes)) != LFSN_STATUS_OK)
+        return fail("lfsn_engine_quilt_size", s);
+    if (rig_rows != 1 || rig_cols != 48 || q_cols != 8 || q_rows != 6 || q_w != 48 || q_h != 48 || q_bytes != 48 * 48 * 4) {
+        fprintf(stderr, "host: rig %ux%u, quilt %ux%u of %ux%u px (%zu bytes)\n", rig_rows, rig_cols, q_cols, q_rows, q_w, q_h, q_bytes);
+        return 1;
+    }
+    unsigned char *quilt = malloc(q_bytes);
+    size_t row_floats = 0;
+    uint32_t tile_w = 0, tile_h = 0;
+    if ((s = lfsn_engine_frame_size(engine, &tile_w, &tile_h, &row_floats)) != LFSN_STATUS_OK) return fail("lfsn_engine_frame_size (row)", s);
+    float *row = malloc(row_floats * sizeof(float));
+    if (!quilt || !row) return 1;
+    if (argc > 2 && lfsn_engine_render_quilt(engine, quilt, q_bytes) != LFSN_STATUS_INVALID_ARGUMENT) {
+        fprintf(stderr, "host: the network rendered a 1 x 48 row\n");
+        return 1;
+    }
+    if ((s = lfsn_engine_set_layers(engine, 4)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_layers (row)", s);
+    if (lfsn_engine_render_quilt(engine, quilt, q_bytes - 1) != LFSN_STATUS_INVALID_ARGUMENT) {
+        fprintf(stderr, "host: a short quilt buffer was not refused\n");
+        return 1;
+    }
+    if ((s = lfsn_engine_render_quilt(engine, quilt, q_bytes)) != LFSN_STATUS_OK) return fail("lfsn_engine_render_quilt", s);
+    if ((s = lfsn_engine_render(engine, row, row_floats)) != LFSN_STATUS_OK) return fail("lfsn_engine_render (row)", s);
+    /* View v sits in tile (v % 8, v / 8) counted from the bottom left: each of its pixels is the
+     * frame's, composited over black and rounded to 8 bits. */
+    unsigned mismatched = 0;
+    for (uint32_t v = 0; v < 48; ++v)
+        for (uint32_t y = 0; y < tile_h; ++y)
+            for (uint32_t x = 0; x < tile_w; ++x) {
+                const float *p = row + (((size_t)v * tile_h + y) * tile_w + x) * 4;
+                size_t qy = (size_t)(5 - v / 8) * tile_h + y, qx = (size_t)(v % 8) * tile_w + x;
+                const unsigned char *q = quilt + (qy * q_w + qx) * 4;
+                for (int c = 0; c < 3; ++c) {
+                    float f = p[c] < 0.0f ? 0.0f : (p[c] > 1.0f ? 1.0f : p[c]);
+                    if (q[c] != (unsigned char)(f * 255.0f + 0.5f)) ++mismatched;
+                }
+                if (q[3] != 255) ++mismatched;
+            }
+    printf("quilt: %ux%u tiles, %ux%u px, %u channels differ from the frame\n", q_cols, q_rows, q_w, q_h, mismatched);
+    if (mismatched != 0) return 1;
+    if ((s = lfsn_engine_set_layers(engine, 0)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_layers (off)", s);
+    if ((s = lfsn_engine_set_rig(engine, "")) != LFSN_STATUS_OK) return fail("lfsn_engine_set_rig (scene's)", s);
+    free(quilt);
+    free(row);
+
     uint32_t messages = 0;
     if ((s = lfsn_engine_validation_messages(engine, &messages)) != LFSN_STATUS_OK) return fail("lfsn_engine_validation_messages", s);
     printf("validation messages: %u\n", messages);

@@ -1,0 +1,155 @@
+//! Light fields for displays: a scene on a display's rig, synthesised by layers against ray
+//! casting every view (what VTK's Looking Glass support does: one render per tile), in one run
+//! on one device. For each rig, the wall time of ray casting all views and of each layered
+//! setting (sources ray cast in layers, reprojection, read-back), the speed-up, and the mean
+//! and worst PSNR of the synthesised views against their ray-cast truth.
+//! `cargo bench --bench displays` (LFSN_BENCH_SCENE, default mni-head; LFSN_BENCH_RIGS, rig
+//! keys separated by ';', default the Looking Glass Portrait's 1 x 48 row and an 8 x 6 grid at
+//! its tile size; LFSN_BENCH_SOURCES, source sets as `synth --sources` takes them separated by
+//! ';', default "corners;corners-and-middle;0,8,16,24,32,40,47;centre"; LFSN_BENCH_LAYERS,
+//! default "8"; LFSN_BENCH_TERMINATIONS, default "ray,per-layer"; LFSN_BENCH_RUNS timed runs
+//! per row after a warm-up, default 1, the median reported).
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use lfsn::eval::psnr;
+use lfsn::layered::{Interpolation, LayeredSettings, LayeredSynth, SourceSet};
+use lfsn::render::{LayerTermination, Raycaster, RigSpec};
+use lfsn::scene::Scene;
+
+#[path = "common.rs"]
+#[allow(dead_code)]
+mod common;
+
+use common::env_list as list;
+
+const DEFAULT_RIGS: &str = "display = \"looking-glass-portrait\";\
+    display = \"looking-glass-portrait\"\nviews = [6, 8]\nquilt = [8, 6]";
+
+fn main() {
+    let runs = common::runs(1);
+    let scene_name = std::env::var("LFSN_BENCH_SCENE").unwrap_or_else(|_| "mni-head".into());
+    let rigs: Vec<String> = std::env::var("LFSN_BENCH_RIGS")
+        .unwrap_or_else(|_| DEFAULT_RIGS.into())
+        .split(';')
+        .map(str::to_string)
+        .collect();
+    let sources: Vec<String> = std::env::var("LFSN_BENCH_SOURCES")
+        .unwrap_or_else(|_| "corners;corners-and-middle;0,8,16,24,32,40,47;centre".into())
+        .split(';')
+        .map(str::to_string)
+        .collect();
+    let layer_counts: Vec<u32> = list("LFSN_BENCH_LAYERS", "8");
+    let terminations: Vec<LayerTermination> =
+        list::<String>("LFSN_BENCH_TERMINATIONS", "ray,per-layer")
+            .iter()
+            .map(|t| match t.as_str() {
+                "ray" => LayerTermination::Ray,
+                _ => LayerTermination::PerLayer,
+            })
+            .collect();
+    let device = lfsn::cli::open_device().expect("a Vulkan device");
+    let scene = Scene::open(&scene_name, &common::data_dir()).expect("scene");
+    let volume = Arc::new(scene.load_volume().expect("volume"));
+    println!(
+        "{} on {} ({}), {runs} timed run(s) a row after a warm-up",
+        scene.name,
+        device.caps().name,
+        device.caps().driver_name
+    );
+    for keys in &rigs {
+        let spec = scene.rig.overlaid(&RigSpec::parse(keys).expect("rig keys"));
+        let rig = spec.rig_for(volume.extent_mm()).expect("rig");
+        let n = rig.view_count();
+        let all: Vec<usize> = (0..n).collect();
+        let px = (rig.width * rig.height) as usize;
+        let mut rc = Raycaster::vulkan(&device, &volume).expect("ray caster");
+        // Every view ray cast: the truth and the time to beat (a warm-up first).
+        rc.render(&rig, &[0], &scene.march, &scene.tf)
+            .expect("warm-up");
+        let mut full_ms = Vec::new();
+        let mut truth = Vec::new();
+        for _ in 0..runs {
+            let t = Instant::now();
+            truth = rc
+                .render(&rig, &all, &scene.march, &scene.tf)
+                .expect("render")
+                .0;
+            full_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        let full = common::median(full_ms);
+        println!(
+            "\nrig {} ({}), views {}x{}, view cone {:?} deg, focal distance {:?} mm: ray casting all {n} views {:.0} ms ({:.1} ms a view)",
+            rig.layout_name(),
+            keys.replace('\n', ", "),
+            rig.width,
+            rig.height,
+            rig.view_cone_deg,
+            rig.convergence,
+            full,
+            full / n as f64
+        );
+        println!("| sources | layers | termination | ms | speed-up | PSNR dB mean / worst |");
+        println!("|---|---|---|---|---|---|");
+        let mut synth = LayeredSynth::new(Some(&device)).expect("reprojector");
+        for set in &sources {
+            let Ok(set) = set.parse::<SourceSet>() else {
+                eprintln!("skipping source set {set:?}");
+                continue;
+            };
+            let srcs = set.views(&rig);
+            if srcs.iter().any(|&v| v >= n) {
+                continue;
+            }
+            for &layers in &layer_counts {
+                for &termination in &terminations {
+                    let settings = LayeredSettings {
+                        layers,
+                        sources: set.clone(),
+                        termination,
+                        interpolation: Interpolation::CatmullRom,
+                    };
+                    let mut times = Vec::new();
+                    let mut out = None;
+                    for run in 0..=runs {
+                        let t = Instant::now();
+                        let o = synth.synthesise(
+                            &mut rc,
+                            &rig,
+                            &scene.march,
+                            &scene.tf,
+                            &settings,
+                            &all,
+                        );
+                        let o = match o {
+                            Ok(o) => o,
+                            Err(e) => {
+                                eprintln!("{set}: {e}");
+                                break;
+                            }
+                        };
+                        if run > 0 {
+                            times.push(t.elapsed().as_secs_f64() * 1e3);
+                        }
+                        out = Some(o);
+                    }
+                    let Some(out) = out.filter(|_| !times.is_empty()) else {
+                        continue;
+                    };
+                    let scores: Vec<f64> = (0..n)
+                        .filter(|v| !srcs.contains(v))
+                        .map(|v| psnr(&out.views[v], &truth[v * px..(v + 1) * px]).min(100.0))
+                        .collect();
+                    let mean = scores.iter().sum::<f64>() / scores.len() as f64;
+                    let worst = scores.iter().cloned().fold(f64::INFINITY, f64::min);
+                    let ms = common::median(times);
+                    println!(
+                        "| {set} | {layers} | {termination:?} | {ms:.0} | {:.2}x | {mean:.2} / {worst:.2} |",
+                        full / ms
+                    );
+                }
+            }
+        }
+    }
+}

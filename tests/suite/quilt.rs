@@ -1,0 +1,239 @@
+//! Quilts: tile order and naming against a hand-made 2 x 3 example, the layouts of grids and
+//! rows, their errors, and the quilts `render`, `synth` and the engine write.
+
+use crate::common;
+
+use common::{json_of, lfsn_output, scratch_dir};
+use lfsn::lightfield::{LightField, Quilt};
+use lfsn::render::Rig;
+
+/// Six views of 2 x 1 pixels: view v has red 10 + 40 v, and green 0 at x = 0 and 200 at x = 1.
+fn six_views() -> (Rig, Vec<[f32; 4]>) {
+    let rig = Rig {
+        width: 2,
+        height: 1,
+        rows: 1,
+        cols: 6,
+        ..Rig::framing([100.0; 3], 2)
+    };
+    let pixels = (0..6)
+        .flat_map(|v| [0.0, 200.0].map(|g| [(10.0 + 40.0 * v as f32) / 255.0, g / 255.0, 0.0, 1.0]))
+        .collect();
+    (rig, pixels)
+}
+
+/// The 2 x 3 quilt of `six_views`, written out by hand: view 0 bottom left, left to right,
+/// then upwards; the image's top row first.
+const HAND_MADE: [u8; 48] = [
+    170, 0, 0, 255, 170, 200, 0, 255, 210, 0, 0, 255, 210, 200, 0, 255, // views 4, 5
+    90, 0, 0, 255, 90, 200, 0, 255, 130, 0, 0, 255, 130, 200, 0, 255, // views 2, 3
+    10, 0, 0, 255, 10, 200, 0, 255, 50, 0, 0, 255, 50, 200, 0, 255, // views 0, 1
+];
+
+#[test]
+fn a_quilt_matches_the_hand_made_two_by_three() {
+    let (rig, pixels) = six_views();
+    let q = Quilt::for_rig(&rig, Some([2, 3])).unwrap();
+    assert_eq!(q.file_name("head"), "head_qs2x3a2.png");
+    assert_eq!(q.size(), [4, 3]);
+    assert_eq!(q.view_order, vec![0, 1, 2, 3, 4, 5]);
+    let views: Vec<Option<&[[f32; 4]]>> = pixels.chunks(2).map(Some).collect();
+    let mut out = vec![0u8; q.bytes()];
+    q.fill(&views, &mut out).unwrap();
+    assert_eq!(out, HAND_MADE);
+
+    // Written with the light field: the PNG holds the same bytes, lightfield.json the layout.
+    let dir = scratch_dir("quilt", "hand-made");
+    let all: Vec<usize> = (0..6).collect();
+    let lf = LightField::for_rig(&rig, &all, &pixels);
+    lf.write_dir(&dir, &serde_json::json!({}), Some((&q, "head")))
+        .unwrap();
+    let png = image::open(dir.join("head_qs2x3a2.png"))
+        .unwrap()
+        .to_rgba8();
+    assert_eq!(png.as_raw().as_slice(), HAND_MADE);
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("lightfield.json")).unwrap()).unwrap();
+    assert_eq!(meta["quilt"]["file"], "head_qs2x3a2.png");
+    assert_eq!(meta["quilt"]["columns"], 2);
+    assert_eq!(meta["quilt"]["rows"], 3);
+    assert_eq!(
+        meta["quilt"]["view_order"],
+        serde_json::json!([0, 1, 2, 3, 4, 5])
+    );
+    assert_eq!(meta["layout"]["columns"], 6);
+    assert_eq!(meta["layout"]["views"][5]["file"], "view_00_05.png");
+}
+
+#[test]
+fn quilt_layouts_of_grids_and_rows_and_their_errors() {
+    let base = Rig::framing([100.0; 3], 8);
+    // A grid keeps its cameras' layout: the bottom camera row is the bottom row of tiles.
+    let grid = Rig {
+        rows: 2,
+        cols: 3,
+        ..base.clone()
+    };
+    let q = Quilt::for_rig(&grid, None).unwrap();
+    assert_eq!((q.columns, q.rows), (3, 2));
+    assert_eq!(q.view_order, vec![3, 4, 5, 0, 1, 2]);
+    // A row of 48 portrait tiles: the Looking Glass Portrait's 8 x 6.
+    let row = Rig {
+        rows: 1,
+        cols: 48,
+        width: 420,
+        height: 560,
+        ..base.clone()
+    };
+    let q = Quilt::for_rig(&row, None).unwrap();
+    assert_eq!(
+        (q.columns, q.rows, q.file_name("x")),
+        (8, 6, "x_qs8x6a0.75.png".into())
+    );
+    let e = Quilt::for_rig(&grid, Some([4, 2])).unwrap_err();
+    assert!(
+        e.contains("4 x 2") && e.contains("6 views") && e.contains("2 x 3"),
+        "{e}"
+    );
+    let mut out = vec![0u8; 10];
+    let e = Quilt::for_rig(&grid, None)
+        .unwrap()
+        .fill(&[], &mut out)
+        .unwrap_err();
+    assert!(e.contains("10 bytes"), "{e}");
+}
+
+/// Decodes a PNG as RGBA8.
+fn rgba(path: &std::path::Path) -> image::RgbaImage {
+    image::open(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .to_rgba8()
+}
+
+#[test]
+fn render_and_synth_write_quilts_by_the_convention() {
+    let dir = scratch_dir("quilt", "render");
+    let out = dir.join("row");
+    let o = lfsn_output(&[
+        "render",
+        "--volume",
+        "phantom:head:48",
+        "--rig",
+        "1x6",
+        "--size",
+        "8x4",
+        "--view-cone",
+        "10",
+        "--azimuth",
+        "-30",
+        "--quilt",
+        "--quilt-layout",
+        "2x3",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    let j = json_of(&o);
+    assert_eq!(j["rig"]["cols"], 6);
+    assert_eq!(j["rig"]["azimuth_deg"], -30.0);
+    let quilt = rgba(&out.join("lightfield_qs2x3a2.png"));
+    assert_eq!(quilt.dimensions(), (16, 12));
+    // Each tile is its view composited over black (the view PNGs hold straight alpha).
+    for v in 0..6u32 {
+        let view = rgba(&out.join(format!("view_00_{v:02}.png")));
+        let (tx, ty) = ((v % 2) * 8, (2 - v / 2) * 4);
+        for (x, y, p) in view.enumerate_pixels() {
+            let q = quilt.get_pixel(tx + x, ty + y);
+            for c in 0..3 {
+                let over_black = f32::from(p[c]) * f32::from(p[3]) / 255.0;
+                assert!(
+                    (f32::from(q[c]) - over_black).abs() <= 1.5,
+                    "view {v} pixel ({x}, {y}) channel {c}: quilt {} against {over_black}",
+                    q[c]
+                );
+            }
+            assert_eq!(q[3], 255);
+        }
+    }
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("lightfield.json")).unwrap()).unwrap();
+    assert_eq!(meta["quilt"]["file"], "lightfield_qs2x3a2.png");
+
+    // A display preset names its own layout; synth's layered views fill it.
+    let out = dir.join("portrait");
+    let o = lfsn_output(&[
+        "synth",
+        "--method",
+        "layers",
+        "--scene",
+        "phantom-head",
+        "--display",
+        "looking-glass-portrait",
+        "--size",
+        "9x12",
+        "--layers",
+        "4",
+        "--quilt",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    let j = json_of(&o);
+    assert_eq!(j["rig"]["cols"], 48);
+    assert_eq!(
+        rgba(&out.join("phantom-head_qs8x6a0.75.png")).dimensions(),
+        (72, 72)
+    );
+    assert!(out.join("view_00_47.png").is_file());
+}
+
+#[test]
+fn networks_and_blending_refuse_other_rigs_by_name() {
+    let dir = scratch_dir("quilt", "refuse");
+    let weights = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/models/phantom-head-direct.safetensors"
+    );
+    for (args, needle) in [
+        (
+            vec!["--method", "lfsn", "--weights", weights, "--rig", "1x48"],
+            "this rig is 1 x 48",
+        ),
+        (
+            vec![
+                "--method",
+                "lfsn",
+                "--weights",
+                weights,
+                "--display",
+                "looking-glass-go",
+            ],
+            "(display looking-glass-go)",
+        ),
+        (
+            vec!["--method", "bilinear", "--rig", "3x3"],
+            "this rig is 3 x 3",
+        ),
+        (vec!["--method", "layers", "--rig", "0x4"], "1..128 views"),
+        (
+            vec!["--method", "layers", "--quilt-layout", "5x5", "--quilt"],
+            "5 x 5",
+        ),
+    ] {
+        let mut all = vec![
+            "synth",
+            "--scene",
+            "phantom-head",
+            "--out",
+            dir.to_str().unwrap(),
+        ];
+        all.extend(args);
+        let o = lfsn_output(&all);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains(needle),
+            "{all:?}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
