@@ -83,6 +83,11 @@ typedef enum LfsnStatus {
    * `lfsn_verify` found the device computing something other than the reference.
    */
   LFSN_STATUS_MISMATCH = 6,
+  /**
+   * The device lacks what the call needs; the message names the other path (frames without
+   * exported memory: `lfsn_engine_render_quilt`).
+   */
+  LFSN_STATUS_UNSUPPORTED = 7,
 } LfsnStatus;
 
 /**
@@ -154,6 +159,37 @@ typedef struct LfsnBoundView {
   double after_psnr_db;
   double after_max_error;
 } LfsnBoundView;
+
+/**
+ * A frame's quilt in exported device memory (`lfsn_engine_export_quilt`).
+ */
+typedef struct LfsnQuiltExport {
+  /**
+   * An opaque POSIX file descriptor of the memory (VK_KHR_external_memory_fd,
+   * VK_EXTERNAL_MEMORY_HANDLE_TYPE_OPAQUE_FD_BIT); the host owns it: importing it (Vulkan's
+   * VkImportMemoryFdInfoKHR, OpenGL's glImportMemoryFdEXT) hands it over, else close it.
+   */
+  int32_t fd;
+  /**
+   * The allocation's size and memory type, as the import needs them.
+   */
+  uint64_t allocation_size;
+  uint32_t memory_type_index;
+  /**
+   * The device and driver the memory lives on (an importer must match them).
+   */
+  uint8_t device_uuid[16];
+  uint8_t driver_uuid[16];
+  /**
+   * The quilt image: width x height RGBA8 pixels, `row_bytes` apart, top row first, at
+   * offset 0.
+   */
+  uint32_t width;
+  uint32_t height;
+  uint32_t row_bytes;
+  uint32_t columns;
+  uint32_t rows;
+} LfsnQuiltExport;
 
 #ifdef __cplusplus
 extern "C" {
@@ -422,6 +458,27 @@ enum LfsnStatus lfsn_engine_quilt_size(struct LfsnEngine *engine,
  * `engine` is a live handle; `quilt` points to `bytes` writable bytes.
  */
 enum LfsnStatus lfsn_engine_render_quilt(struct LfsnEngine *engine, uint8_t *quilt, size_t bytes);
+
+/**
+ * Exports the memory frames are rendered into by `lfsn_engine_render_quilt_exported`, so that
+ * a compositor or GL host reads each frame in place. LFSN_STATUS_UNSUPPORTED where the device
+ * cannot export memory (or on the reference backend): use `lfsn_engine_render_quilt`, which
+ * copies the frame into the host's buffer. Each call gives a new descriptor of the same memory;
+ * a rig with another quilt size needs a new export.
+ *
+ * # Safety
+ * `engine` is a live handle; `out` is writable.
+ */
+enum LfsnStatus lfsn_engine_export_quilt(struct LfsnEngine *engine, struct LfsnQuiltExport *out);
+
+/**
+ * Renders one frame into the exported quilt memory, laid out as `lfsn_engine_render_quilt`
+ * lays out the host's buffer; the frame is complete when the call returns.
+ *
+ * # Safety
+ * `engine` is a live handle.
+ */
+enum LfsnStatus lfsn_engine_render_quilt_exported(struct LfsnEngine *engine);
 
 /**
  * Validation-layer messages so far (0 unless LFSN_VALIDATION=1 loaded the layer).

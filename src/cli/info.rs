@@ -78,6 +78,14 @@ pub fn run(args: InfoArgs) -> Result<(), CliError> {
         }
     );
     println!("timeline sem.     {}", r.timeline_semaphores);
+    println!(
+        "frame export      {}",
+        match (r.external_memory_fd, r.external_semaphore_fd) {
+            (true, true) => "memory and semaphores (VK_KHR_external_memory_fd, _semaphore_fd)",
+            (true, false) => "memory (VK_KHR_external_memory_fd); no semaphore export",
+            (false, _) => "none: frames are copied into the host's buffer",
+        }
+    );
     for (i, h) in r.heaps.iter().enumerate() {
         println!(
             "heap {i}            {:.1} GiB{}",

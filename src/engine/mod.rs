@@ -13,7 +13,7 @@ use std::time::Instant;
 pub use memory::MemoryEstimate;
 
 use crate::bound::{bound_views, BoundReport, BoundSettings};
-use crate::gpu::{Device, Instance};
+use crate::gpu::{Device, ExportInfo, ExportedMemory, Instance};
 use crate::layered::{LayeredSettings, LayeredSynth, SourceSet};
 use crate::lightfield::Quilt;
 use crate::net::{
@@ -39,11 +39,18 @@ pub enum EngineError {
     /// `verify` found the device computing something other than the reference.
     #[error("{0}")]
     Mismatch(String),
+    /// The device lacks a feature the call needs; another path does the job (named in the
+    /// message).
+    #[error("{0}")]
+    Unsupported(String),
 }
 
 impl From<crate::gpu::GpuError> for EngineError {
     fn from(e: crate::gpu::GpuError) -> Self {
-        EngineError::Device(e.to_string())
+        match e {
+            crate::gpu::GpuError::Unsupported(m) => EngineError::Unsupported(m),
+            other => EngineError::Device(other.to_string()),
+        }
     }
 }
 
@@ -155,6 +162,17 @@ pub struct Engine {
     bound: Option<BoundSettings>,
     /// What the bound did in the last frame.
     bound_report: Option<BoundReport>,
+    /// The quilt's exported memory, once a host asked for it (`export_quilt`).
+    exported: Option<ExportedMemory>,
+}
+
+/// A frame's quilt in memory a host can import: a new file descriptor of it (the host owns
+/// it), what the import needs, and the quilt's layout (RGBA8, top image row first).
+#[derive(Debug, Clone)]
+pub struct QuiltExport {
+    pub fd: i32,
+    pub info: ExportInfo,
+    pub quilt: Quilt,
 }
 
 impl Engine {
@@ -190,6 +208,7 @@ impl Engine {
             layer_sources: SourceSet::default(),
             bound: None,
             bound_report: None,
+            exported: None,
         })
     }
 
@@ -287,6 +306,61 @@ impl Engine {
             .quilt_layout()
             .map_err(EngineError::InvalidArgument)?;
         Quilt::for_rig(&l.rig, layout).map_err(EngineError::InvalidArgument)
+    }
+
+    /// Exports the quilt's memory: frames rendered with `render_quilt_exported` land there, for
+    /// a host that imported the descriptor to read in place. `Unsupported` on a device without
+    /// VK_KHR_external_memory_fd or on the reference backend: `render_quilt` copies the frame
+    /// into the host's buffer instead.
+    pub fn export_quilt(&mut self) -> Result<QuiltExport, EngineError> {
+        let quilt = self.quilt()?;
+        let device = self.device.as_ref().ok_or_else(|| {
+            EngineError::Unsupported(
+                "the engine runs on the reference backend: no device memory to export; use the copy path (render_quilt)".into(),
+            )
+        })?;
+        if self
+            .exported
+            .as_ref()
+            .is_none_or(|m| m.bytes_mut_len() != quilt.bytes())
+        {
+            self.exported = None;
+            self.exported =
+                Some(ExportedMemory::new(device, quilt.bytes()).map_err(
+                    |e| match EngineError::from(e) {
+                        EngineError::Unsupported(m) => EngineError::Unsupported(format!(
+                            "{m}: use the copy path (render_quilt)"
+                        )),
+                        other => other,
+                    },
+                )?);
+        }
+        let memory = self.exported.as_ref().unwrap();
+        Ok(QuiltExport {
+            fd: memory.export_fd()?,
+            info: memory.info(),
+            quilt,
+        })
+    }
+
+    /// Renders one frame into the exported quilt memory (`export_quilt` first; the rig must not
+    /// have changed the quilt's size since). The frame is complete when this returns.
+    pub fn render_quilt_exported(&mut self) -> Result<FrameTimings, EngineError> {
+        let bytes = self.quilt()?.bytes();
+        let mut memory = self.exported.take().ok_or_else(|| {
+            EngineError::InvalidArgument(
+                "no quilt memory is exported: call export_quilt first".into(),
+            )
+        })?;
+        if memory.bytes_mut_len() != bytes {
+            self.exported = Some(memory);
+            return Err(EngineError::InvalidArgument(
+                "the rig changed the quilt's size since it was exported: export it again".into(),
+            ));
+        }
+        let t = self.render_quilt(memory.bytes_mut());
+        self.exported = Some(memory);
+        t
     }
 
     /// Renders one frame into `out`, the quilt as RGBA8 (`quilt().bytes()` bytes, top image

@@ -34,6 +34,9 @@ pub enum LfsnStatus {
     Panic = 5,
     /// `lfsn_verify` found the device computing something other than the reference.
     Mismatch = 6,
+    /// The device lacks what the call needs; the message names the other path (frames without
+    /// exported memory: `lfsn_engine_render_quilt`).
+    Unsupported = 7,
 }
 
 /// The version of this header (the library reports its own with `lfsn_version`; a unit test
@@ -118,6 +121,7 @@ fn status_of(e: &EngineError) -> LfsnStatus {
         EngineError::Device(_) => LfsnStatus::Device,
         EngineError::Limit(_) => LfsnStatus::Limit,
         EngineError::Mismatch(_) => LfsnStatus::Mismatch,
+        EngineError::Unsupported(_) => LfsnStatus::Unsupported,
     }
 }
 
@@ -900,6 +904,84 @@ pub unsafe extern "C" fn lfsn_engine_render_quilt(
         // SAFETY: `quilt` holds `bytes` writable bytes per the contract.
         let out = unsafe { std::slice::from_raw_parts_mut(quilt, bytes) };
         e.render_quilt(out).map(|_| ())
+    })
+}
+
+/// A frame's quilt in exported device memory (`lfsn_engine_export_quilt`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LfsnQuiltExport {
+    /// An opaque POSIX file descriptor of the memory (VK_KHR_external_memory_fd,
+    /// VK_EXTERNAL_MEMORY_HANDLE_TYPE_OPAQUE_FD_BIT); the host owns it: importing it (Vulkan's
+    /// VkImportMemoryFdInfoKHR, OpenGL's glImportMemoryFdEXT) hands it over, else close it.
+    pub fd: i32,
+    /// The allocation's size and memory type, as the import needs them.
+    pub allocation_size: u64,
+    pub memory_type_index: u32,
+    /// The device and driver the memory lives on (an importer must match them).
+    pub device_uuid: [u8; 16],
+    pub driver_uuid: [u8; 16],
+    /// The quilt image: width x height RGBA8 pixels, `row_bytes` apart, top row first, at
+    /// offset 0.
+    pub width: u32,
+    pub height: u32,
+    pub row_bytes: u32,
+    pub columns: u32,
+    pub rows: u32,
+}
+
+/// Exports the memory frames are rendered into by `lfsn_engine_render_quilt_exported`, so that
+/// a compositor or GL host reads each frame in place. LFSN_STATUS_UNSUPPORTED where the device
+/// cannot export memory (or on the reference backend): use `lfsn_engine_render_quilt`, which
+/// copies the frame into the host's buffer. Each call gives a new descriptor of the same memory;
+/// a rig with another quilt size needs a new export.
+///
+/// # Safety
+/// `engine` is a live handle; `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_export_quilt(
+    engine: *mut LfsnEngine,
+    out: *mut LfsnQuiltExport,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine) }?;
+        if out.is_null() {
+            return Err(null("out"));
+        }
+        let x = e.export_quilt()?;
+        let [width, height] = x.quilt.size();
+        // SAFETY: checked non-null above; writable per the contract.
+        unsafe {
+            *out = LfsnQuiltExport {
+                fd: x.fd,
+                allocation_size: x.info.allocation_size,
+                memory_type_index: x.info.memory_type_index,
+                device_uuid: x.info.device_uuid,
+                driver_uuid: x.info.driver_uuid,
+                width,
+                height,
+                row_bytes: width * 4,
+                columns: x.quilt.columns,
+                rows: x.quilt.rows,
+            };
+        }
+        Ok(())
+    })
+}
+
+/// Renders one frame into the exported quilt memory, laid out as `lfsn_engine_render_quilt`
+/// lays out the host's buffer; the frame is complete when the call returns.
+///
+/// # Safety
+/// `engine` is a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_render_quilt_exported(engine: *mut LfsnEngine) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        unsafe { self::engine(engine) }?
+            .render_quilt_exported()
+            .map(|_| ())
     })
 }
 

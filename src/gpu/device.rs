@@ -36,6 +36,13 @@ pub struct Capabilities {
     pub storage_buffer_16bit: bool,
     pub subgroup_size_control: bool,
     pub timeline_semaphores: bool,
+    /// VK_KHR_external_memory_fd is enabled: memory can be exported as a file descriptor.
+    pub external_memory_fd: bool,
+    /// VK_KHR_external_semaphore_fd is offered (semaphores could be shared with a host).
+    pub external_semaphore_fd: bool,
+    /// The device's and driver's UUIDs, which an importer of exported memory must match.
+    pub device_uuid: [u8; 16],
+    pub driver_uuid: [u8; 16],
     pub limits: vk::PhysicalDeviceLimits,
     pub memory: vk::PhysicalDeviceMemoryProperties,
     pub quirks: Quirks,
@@ -273,10 +280,12 @@ impl Device {
         let mut subgroup = vk::PhysicalDeviceSubgroupProperties::default();
         let mut driver = vk::PhysicalDeviceDriverProperties::default();
         let mut size_control = vk::PhysicalDeviceSubgroupSizeControlProperties::default();
+        let mut ids = vk::PhysicalDeviceIDProperties::default();
         let mut props2 = vk::PhysicalDeviceProperties2::default()
             .push_next(&mut subgroup)
             .push_next(&mut driver)
-            .push_next(&mut size_control);
+            .push_next(&mut size_control)
+            .push_next(&mut ids);
         let mut have11 = vk::PhysicalDeviceVulkan11Features::default();
         let mut have12 = vk::PhysicalDeviceVulkan12Features::default();
         let mut have_sc = vk::PhysicalDeviceSubgroupSizeControlFeatures::default();
@@ -326,6 +335,10 @@ impl Device {
         let mut ext_names = vec![ash::khr::push_descriptor::NAME.as_ptr()];
         if subgroup_size_control {
             ext_names.push(ash::ext::subgroup_size_control::NAME.as_ptr());
+        }
+        let external_memory_fd = has_ext(ash::khr::external_memory_fd::NAME);
+        if external_memory_fd {
+            ext_names.push(ash::khr::external_memory_fd::NAME.as_ptr());
         }
         let priorities = [1.0f32];
         let queues = [vk::DeviceQueueCreateInfo::default()
@@ -387,6 +400,10 @@ impl Device {
             storage_buffer_16bit: have11.storage_buffer16_bit_access == vk::TRUE,
             subgroup_size_control,
             timeline_semaphores: true,
+            external_memory_fd,
+            external_semaphore_fd: has_ext(ash::khr::external_semaphore_fd::NAME),
+            device_uuid: ids.device_uuid,
+            driver_uuid: ids.driver_uuid,
             limits: props.limits,
             memory,
             quirks: Quirks::of(props.device_type),

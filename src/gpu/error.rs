@@ -20,6 +20,9 @@ pub enum GpuError {
     Memory(String),
     #[error("{0}")]
     Limit(String),
+    /// The device lacks what was asked for (the caller may take another path).
+    #[error("{0}")]
+    Unsupported(String),
 }
 
 /// Attaches the name of the Vulkan call to a raw result.

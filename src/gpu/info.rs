@@ -32,6 +32,11 @@ pub struct DeviceReport {
     /// runs the direct convolution).
     pub shader_int64: bool,
     pub timeline_semaphores: bool,
+    /// Frames can be handed to a host as exported memory (else the engine copies them into
+    /// the host's buffer).
+    pub external_memory_fd: bool,
+    /// Semaphores could be exported beside them.
+    pub external_semaphore_fd: bool,
     /// What the network kernels will compute in when f16 is missing: "f32".
     pub f16_fallback: Option<&'static str>,
     pub validation: bool,
@@ -81,6 +86,8 @@ impl DeviceReport {
             storage_buffer_16bit: c.storage_buffer_16bit,
             shader_int64: c.shader_int64,
             timeline_semaphores: c.timeline_semaphores,
+            external_memory_fd: c.external_memory_fd,
+            external_semaphore_fd: c.external_semaphore_fd,
             f16_fallback: (!c.shader_float16 || !c.storage_buffer_16bit).then_some("f32"),
             validation: device.instance().validating(),
             pipeline_cache_from_disk: device.pipeline_cache.loaded_from_disk,

@@ -58,10 +58,25 @@ impl RigSpec {
         toml::from_str(text).map_err(|e| e.message().to_string())
     }
 
-    /// `self` with every key `over` gives replaced by it.
+    /// `self` with every key `over` gives replaced by it. A display named in `over` replaces
+    /// what `self` says of the keys a preset sets (size, views, cone, spacing, aspect, quilt):
+    /// only keys given beside the display override it.
     pub fn overlaid(&self, over: &RigSpec) -> RigSpec {
+        let base = match over.display {
+            Some(_) => RigSpec {
+                size: None,
+                views: None,
+                view_cone_deg: None,
+                camera_spacing: None,
+                aspect: None,
+                quilt: None,
+                ..self.clone()
+            },
+            None => self.clone(),
+        };
+        let this = &base;
         macro_rules! pick {
-            ($($f:ident),*) => { RigSpec { $($f: over.$f.clone().or_else(|| self.$f.clone()),)* } };
+            ($($f:ident),*) => { RigSpec { $($f: over.$f.clone().or_else(|| this.$f.clone()),)* } };
         }
         pick!(
             display,
@@ -169,6 +184,11 @@ mod tests {
         let rig = spec.overlaid(&over).rig_for(EXTENT).unwrap();
         assert_eq!((rig.rows, rig.cols, rig.width, rig.height), (1, 12, 64, 64));
         assert_eq!(rig.view_cone_deg, Some(20.0));
+        // A display given over a scene's size and spacing replaces them.
+        let scene = RigSpec::parse("size = 256\ncamera_spacing = 4.0\nazimuth_deg = 30.0").unwrap();
+        let rig = scene.overlaid(&spec).rig_for(EXTENT).unwrap();
+        assert_eq!((rig.width, rig.height, rig.azimuth_deg), (420, 560, 30.0));
+        assert_eq!(rig.view_cone_deg, Some(40.0));
         // A spacing replaces the cone; both at once is an error.
         let spaced = spec
             .overlaid(&RigSpec::parse("camera_spacing = 3.0").unwrap())

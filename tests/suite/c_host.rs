@@ -4,6 +4,8 @@
 //! synthesises a light field and gets clean errors for bad calls. The frame it returns is the
 //! one the Rust engine returns.
 
+use crate::common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -122,6 +124,12 @@ fn c_host_renders_and_synthesises() {
         stdout.contains("quilt: 8x6 tiles, 48x48 px, 0 channels differ from the frame"),
         "{stdout}"
     );
+    let exports = common::gpu().device.caps().external_memory_fd;
+    let line = match exports {
+        true => "export: exported memory",
+        false => "export: unsupported, copy path",
+    };
+    assert!(stdout.contains(line), "{stdout}");
     let corner_diff: f64 = stdout
         .lines()
         .find_map(|l| l.strip_prefix("layered: corner differs by "))

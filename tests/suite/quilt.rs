@@ -237,3 +237,72 @@ fn networks_and_blending_refuse_other_rigs_by_name() {
         assert!(!err.contains("panicked"), "{err}");
     }
 }
+
+/// An engine on `backend` with the phantom scene on a small Portrait rig and layered frames.
+fn portrait_engine(backend: lfsn::engine::EngineBackend) -> lfsn::engine::Engine {
+    let mut e = lfsn::engine::Engine::new(lfsn::engine::EngineConfig {
+        backend,
+        settings: common::settings(),
+        ..Default::default()
+    })
+    .unwrap();
+    e.load_scene("phantom-head").unwrap();
+    let keys = lfsn::render::RigSpec::parse("display = \"looking-glass-portrait\"\nsize = [6, 8]");
+    e.set_rig(&keys.unwrap()).unwrap();
+    e.set_layered(Some(4)).unwrap();
+    e
+}
+
+#[test]
+fn an_exported_quilt_is_read_in_place_and_the_copy_path_is_the_fallback() {
+    use lfsn::engine::{EngineBackend, EngineError};
+    let mut e = portrait_engine(EngineBackend::Vulkan);
+    let mut copied = vec![0u8; e.quilt().unwrap().bytes()];
+    e.render_quilt(&mut copied).unwrap();
+    let supported = common::gpu().device.caps().external_memory_fd;
+    match e.export_quilt() {
+        Ok(x) => {
+            assert!(supported);
+            assert_eq!(x.quilt.size(), [48, 48]);
+            // A second device imports the descriptor, as a compositor would, and reads the
+            // frame where the engine wrote it.
+            let reader = common::gpu();
+            let imported =
+                lfsn::gpu::ImportedMemory::import(&reader.device, x.fd, x.info, x.quilt.bytes())
+                    .unwrap();
+            e.render_quilt_exported().unwrap();
+            assert_eq!(imported.bytes(), copied.as_slice());
+            // The next frame lands in the same memory.
+            e.set_camera(40.0, 10.0, 500.0).unwrap();
+            e.render_quilt_exported().unwrap();
+            let mut moved = vec![0u8; copied.len()];
+            e.render_quilt(&mut moved).unwrap();
+            assert_ne!(moved, copied);
+            assert_eq!(imported.bytes(), moved.as_slice());
+            drop(imported);
+            reader.finish();
+        }
+        Err(EngineError::Unsupported(m)) => {
+            assert!(!supported && m.contains("render_quilt"), "{m}");
+        }
+        Err(other) => panic!("{other}"),
+    }
+    assert!(
+        e.validation_messages().is_empty(),
+        "{:?}",
+        e.validation_messages()
+    );
+    // Without a device there is nothing to export: a clear status, and the copy path works.
+    let mut r = portrait_engine(EngineBackend::Reference);
+    match r.export_quilt() {
+        Err(EngineError::Unsupported(m)) => assert!(m.contains("copy path"), "{m}"),
+        other => panic!("the reference backend exported memory: {other:?}"),
+    }
+    assert!(matches!(
+        r.render_quilt_exported(),
+        Err(EngineError::InvalidArgument(_))
+    ));
+    let mut on_reference = vec![0u8; copied.len()];
+    r.render_quilt(&mut on_reference).unwrap();
+    assert!(on_reference.iter().any(|&b| b != 0 && b != 255));
+}

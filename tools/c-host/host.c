@@ -10,6 +10,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "lfsn.h"
 
@@ -257,9 +258,38 @@ int main(int argc, char **argv) {
             }
     printf("quilt: %ux%u tiles, %ux%u px, %u channels differ from the frame\n", q_cols, q_rows, q_w, q_h, mismatched);
     if (mismatched != 0) return 1;
+    /* The same frame handed over without copies where the device exports memory; elsewhere a
+     * clear status says to use the copy path above. */
+    LfsnQuiltExport ex;
+    s = lfsn_engine_export_quilt(engine, &ex);
+    if (s == LFSN_STATUS_OK) {
+        if (ex.fd < 0 || ex.width != q_w || ex.height != q_h || ex.row_bytes != q_w * 4 || ex.columns != 8 ||
+            ex.rows != 6 || ex.allocation_size < q_bytes) {
+            fprintf(stderr, "host: the export does not describe the quilt\n");
+            return 1;
+        }
+        if ((s = lfsn_engine_render_quilt_exported(engine)) != LFSN_STATUS_OK) return fail("lfsn_engine_render_quilt_exported", s);
+        close(ex.fd);
+        printf("export: exported memory\n");
+    } else if (s == LFSN_STATUS_UNSUPPORTED && strstr(lfsn_last_error(), "render_quilt")) {
+        printf("export: unsupported, copy path\n");
+    } else {
+        return fail("lfsn_engine_export_quilt", s);
+    }
     if ((s = lfsn_engine_set_layers(engine, 0)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_layers (off)", s);
     if ((s = lfsn_engine_set_rig(engine, "")) != LFSN_STATUS_OK) return fail("lfsn_engine_set_rig (scene's)", s);
     free(quilt);
+
+    /* The fallback everywhere: an engine on the reference backend has no memory to export. */
+    LfsnEngine *cpu = NULL;
+    if ((s = lfsn_engine_create(LFSN_BACKEND_REFERENCE, LFSN_PRECISION_F32, NULL, 0, &cpu)) != LFSN_STATUS_OK)
+        return fail("lfsn_engine_create (reference)", s);
+    if ((s = lfsn_engine_load_scene(cpu, argv[1])) != LFSN_STATUS_OK) return fail("lfsn_engine_load_scene (reference)", s);
+    if (lfsn_engine_export_quilt(cpu, &ex) != LFSN_STATUS_UNSUPPORTED || !strstr(lfsn_last_error(), "copy path")) {
+        fprintf(stderr, "host: the reference backend did not refuse the export: %s\n", lfsn_last_error());
+        return 1;
+    }
+    lfsn_engine_destroy(cpu);
     free(row);
 
     uint32_t messages = 0;
