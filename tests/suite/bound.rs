@@ -649,7 +649,7 @@ fn bound_rejects_bad_calls_and_passes_exact_views() {
     for (what, shape, settings) in [
         ("pixels", &[(7, 255)][..], strict),
         ("given once", &[(7, 256), (7, 256)][..], strict),
-        ("grid index", &[(36, 256)][..], strict),
+        ("view index", &[(36, 256)][..], strict),
         (
             "tile",
             &ok[..],
