@@ -56,14 +56,23 @@ pub struct RigArgs {
     quilt_layout: Option<[u32; 2]>,
 }
 
-/// `AxB` as two whole numbers.
-fn parse_pair(s: &str) -> Result<[u32; 2], String> {
-    let bad = || format!("{s:?} is not two whole numbers AxB (as 1x48)");
-    let (a, b) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+/// Two values of `s` split at the first of `separators`; `what` names them in the error.
+fn parse_two<T: std::str::FromStr>(
+    s: &str,
+    separators: &[char],
+    what: &str,
+) -> Result<[T; 2], String> {
+    let bad = || format!("{s:?} is not {what}");
+    let (a, b) = s.split_once(separators).ok_or_else(bad)?;
     Ok([
         a.trim().parse().map_err(|_| bad())?,
         b.trim().parse().map_err(|_| bad())?,
     ])
+}
+
+/// `AxB` as two whole numbers.
+fn parse_pair(s: &str) -> Result<[u32; 2], String> {
+    parse_two(s, &['x', 'X'], "two whole numbers AxB (as 1x48)")
 }
 
 fn parse_size(s: &str) -> Result<Size, String> {
@@ -77,12 +86,7 @@ fn parse_size(s: &str) -> Result<Size, String> {
 }
 
 fn parse_limits(s: &str) -> Result<[f32; 2], String> {
-    let bad = || format!("{s:?} is not two distances NEAR,FAR in mm");
-    let (a, b) = s.split_once(',').ok_or_else(bad)?;
-    Ok([
-        a.trim().parse().map_err(|_| bad())?,
-        b.trim().parse().map_err(|_| bad())?,
-    ])
+    parse_two(s, &[','], "two distances NEAR,FAR in mm")
 }
 
 impl RigArgs {
@@ -107,9 +111,6 @@ impl RigArgs {
 
     /// The quilt to write, when `--quilt` asks for one.
     pub fn quilt(&self, spec: &RigSpec, rig: &Rig) -> Result<Option<Quilt>, String> {
-        if !self.quilt {
-            return Ok(None);
-        }
-        Quilt::for_rig(rig, spec.quilt_layout()?).map(Some)
+        self.quilt.then(|| spec.quilt(rig)).transpose()
     }
 }

@@ -279,11 +279,7 @@ impl Engine {
         let rig = spec
             .rig_for(l.volume.extent_mm())
             .map_err(|e| EngineError::InvalidArgument(format!("rig: {e}")))?;
-        Quilt::for_rig(
-            &rig,
-            spec.quilt_layout().map_err(EngineError::InvalidArgument)?,
-        )
-        .map_err(EngineError::InvalidArgument)?;
+        spec.quilt(&rig).map_err(EngineError::InvalidArgument)?;
         self.check_memory(MemoryEstimate::new(&l.volume, &rig, self.weights.as_ref()))?;
         let l = self.loaded.as_mut().unwrap();
         l.rig = rig;
@@ -301,11 +297,9 @@ impl Engine {
     /// The quilt of a frame: the rig keys' layout, else the display's, else the rig's own.
     pub fn quilt(&self) -> Result<Quilt, EngineError> {
         let l = self.loaded()?;
-        let layout = l
-            .rig_spec
-            .quilt_layout()
-            .map_err(EngineError::InvalidArgument)?;
-        Quilt::for_rig(&l.rig, layout).map_err(EngineError::InvalidArgument)
+        l.rig_spec
+            .quilt(&l.rig)
+            .map_err(EngineError::InvalidArgument)
     }
 
     /// Exports the quilt's memory: frames rendered with `render_quilt_exported` land there, for
@@ -322,7 +316,7 @@ impl Engine {
         if self
             .exported
             .as_ref()
-            .is_none_or(|m| m.bytes_mut_len() != quilt.bytes())
+            .is_none_or(|m| m.frame_bytes() != quilt.bytes())
         {
             self.exported = None;
             self.exported =
@@ -352,7 +346,7 @@ impl Engine {
                 "no quilt memory is exported: call export_quilt first".into(),
             )
         })?;
-        if memory.bytes_mut_len() != bytes {
+        if memory.frame_bytes() != bytes {
             self.exported = Some(memory);
             return Err(EngineError::InvalidArgument(
                 "the rig changed the quilt's size since it was exported: export it again".into(),

@@ -139,7 +139,7 @@ impl ExportedMemory {
     }
 
     /// Bytes a frame may fill.
-    pub fn bytes_mut_len(&self) -> usize {
+    pub fn frame_bytes(&self) -> usize {
         self.size
     }
 

@@ -120,24 +120,6 @@ impl MarchSettings {
             .or((self.iso.is_some() || self.gi.is_some()).then(Shading::default))
     }
 
-    /// These settings with the rig's parallax limits added to the clipping planes.
-    pub fn limited_by(&self, rig: &Rig) -> Result<Self, String> {
-        let extra = rig.parallax_planes();
-        let mut out = *self;
-        let used = out.clip.iter().flatten().count();
-        if used + extra.len() > MAX_CLIP_PLANES {
-            return Err(format!(
-                "the rig's parallax limits need {} clipping planes beside the scene's {used}; at most {MAX_CLIP_PLANES} in all",
-                extra.len()
-            ));
-        }
-        let mut free = out.clip.iter_mut().filter(|c| c.is_none());
-        for p in extra {
-            *free.next().expect("counted above") = Some(p);
-        }
-        Ok(out)
-    }
-
     pub fn validate(&self) -> Result<(), String> {
         if let Some(iso) = self.iso {
             let ok = (0.0..=1.0).contains(&iso.value)
@@ -278,7 +260,20 @@ pub fn light_direction(march: &MarchSettings, forward: glam::Vec3) -> [f32; 4] {
 /// `march` with `rig`'s parallax limits among its clipping planes: every public render entry
 /// calls this once on the settings it is given.
 pub fn limited(rig: &Rig, march: &MarchSettings) -> Result<MarchSettings, super::RenderError> {
-    march.limited_by(rig).map_err(super::RenderError::Invalid)
+    let extra = rig.parallax_planes();
+    let mut out = *march;
+    let used = out.clip.iter().flatten().count();
+    if used + extra.len() > MAX_CLIP_PLANES {
+        return Err(super::RenderError::Invalid(format!(
+            "the rig's parallax limits need {} clipping planes beside the scene's {used}; at most {MAX_CLIP_PLANES} in all",
+            extra.len()
+        )));
+    }
+    let mut free = out.clip.iter_mut().filter(|c| c.is_none());
+    for p in extra {
+        *free.next().expect("counted above") = Some(p);
+    }
+    Ok(out)
 }
 
 /// What the parameter block needs to know of the volume.

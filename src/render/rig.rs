@@ -111,7 +111,7 @@ impl Rig {
 
     /// Views of the rig.
     pub fn view_count(&self) -> usize {
-        (self.rows * self.cols) as usize
+        self.rows as usize * self.cols as usize
     }
 
     /// Whether this is the 6 x 6 grid the LFSN networks are trained for.
@@ -301,11 +301,10 @@ impl Rig {
     /// Pixels a point at `depth` (mm from the camera plane) moves between neighbouring cameras
     /// of a row (mean spacing; 0 on the focal plane).
     pub fn disparity_px(&self, depth: f32) -> f32 {
-        let n = self.cols.max(self.rows);
-        if n < 2 {
+        let axis = if self.cols > 1 { self.cols } else { self.rows };
+        if axis < 2 {
             return 0.0;
         }
-        let axis = if self.cols > 1 { self.cols } else { self.rows };
         let span = self.axis_offset(axis as usize - 1, axis) - self.axis_offset(0, axis);
         let pitch = span / (axis - 1) as f32;
         let conv = self.convergence.map_or(0.0, |f| 1.0 / f);

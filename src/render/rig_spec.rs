@@ -150,6 +150,11 @@ impl RigSpec {
         Ok(rig)
     }
 
+    /// The quilt of `rig` (this spec's rig) in the layout asked for.
+    pub fn quilt(&self, rig: &Rig) -> Result<crate::lightfield::Quilt, String> {
+        crate::lightfield::Quilt::for_rig(rig, self.quilt_layout()?)
+    }
+
     /// The quilt layout (columns, rows) asked for: the key, else the display's; None: the
     /// rig's own.
     pub fn quilt_layout(&self) -> Result<Option<[u32; 2]>, String> {
@@ -204,6 +209,7 @@ mod tests {
         for (text, needle) in [
             ("views = [0, 4]", "1..128"),
             ("views = [12, 12]", "144 views"),
+            ("views = [70000, 70000]", "4900000000 views"),
             ("display = \"nope\"", "unknown display"),
             ("parallax_limits = [10.0, -1.0]", "parallax limits"),
             ("view_cone_deg = 400.0", "view cone"),

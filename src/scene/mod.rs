@@ -65,7 +65,7 @@ use serde::Deserialize;
 use crate::rank::{Axis, Order, RviSettings};
 use crate::render::{
     ClipPlane, ControlPoint, GlobalIllumination, Isosurface, MarchSettings, Rig, RigSpec, Shading,
-    Size, TransferFunction, MAX_CLIP_PLANES,
+    TransferFunction, MAX_CLIP_PLANES,
 };
 use crate::volume::{Volume, VolumeError, Window};
 
@@ -341,8 +341,8 @@ impl Scene {
         };
         let rig = f.rig.unwrap_or_default();
         let [rank_size, _] = rig.pixels().map_err(|e| bad(format!("rig: {e}")))?;
-        if let Some(Size::Square(s) | Size::Sized([s, _])) = rig.size {
-            if s == 0 || s > 8192 {
+        if let Some(size) = rig.size {
+            if let Some(s) = size.pixels().into_iter().find(|s| !(1..=8192).contains(s)) {
                 return Err(bad(format!("rig.size: {s} must be 1..8192")));
             }
         }
