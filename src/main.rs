@@ -1,7 +1,5 @@
-use clap::Parser;
-
 fn main() {
-    let cli = lfsn::cli::Cli::parse();
+    let cli = lfsn::cli::Cli::parse_args();
     let result = lfsn::cli::run(cli);
     let validation = lfsn::cli::validation_messages();
     for m in &validation {

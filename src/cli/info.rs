@@ -5,6 +5,7 @@ use crate::gpu::Device;
 use crate::gpu::DeviceReport;
 use crate::kernels::Kernel;
 use crate::net::{plan, Graph, Model, Precision, Tuning};
+use crate::volume::{Summary, Volume, Window};
 
 #[derive(Args, Debug)]
 pub struct InfoArgs {
@@ -24,6 +25,13 @@ pub struct InfoArgs {
     /// The plan's ranked volume images (ORVI and ERVI).
     #[arg(long, default_value_t = 16, requires = "model")]
     rvi_count: usize,
+    /// Describe this volume instead of the device: dims, spacing, orientation, value range and
+    /// histogram (a file, a DICOM directory or phantom:NAME).
+    #[arg(long, conflicts_with = "model")]
+    volume: Option<String>,
+    /// With --volume: the window LOW,HIGH (volume units) the histogram spans.
+    #[arg(long, requires = "volume")]
+    window: Option<String>,
 }
 
 fn parse_model(s: &str) -> Result<Model, String> {
@@ -35,6 +43,21 @@ fn parse_precision(s: &str) -> Result<Precision, String> {
 }
 
 pub fn run(args: InfoArgs) -> Result<(), CliError> {
+    if let Some(spec) = &args.volume {
+        let window = match &args.window {
+            Some(w) => Window::parse(w).map_err(CliError::Usage)?,
+            None => Window::Range,
+        };
+        let summary = Summary::of(&Volume::open(spec, window)?);
+        if args.json {
+            print_json(
+                &serde_json::to_value(&summary).map_err(|e| CliError::Usage(e.to_string()))?,
+            );
+        } else {
+            summary.lines().iter().for_each(|l| println!("{l}"));
+        }
+        return Ok(());
+    }
     let device = open_device()?;
     let report = DeviceReport::of(&device);
     let kernels: Vec<&str> = Kernel::ALL.iter().map(|k| k.name()).collect();

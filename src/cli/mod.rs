@@ -96,6 +96,57 @@ enum Command {
     Verify(verify::VerifyArgs),
 }
 
+impl Cli {
+    /// Parses the process's arguments, negative numbers included (see [`negative_values`]).
+    pub fn parse_args() -> Self {
+        Self::parse_from(negative_values(std::env::args_os()))
+    }
+}
+
+/// Joins an option that takes a value with a following argument that looks like a negative
+/// number or list (`-30`, `-1024,3071`, `-.5`) into `--option=VALUE`, so that every numeric
+/// option takes negative values; clap alone reads such an argument as an unknown flag.
+pub fn negative_values(
+    args: impl IntoIterator<Item = std::ffi::OsString>,
+) -> Vec<std::ffi::OsString> {
+    let root = <Cli as clap::CommandFactory>::command();
+    let args: Vec<std::ffi::OsString> = args.into_iter().collect();
+    let mut out = Vec::with_capacity(args.len());
+    let mut command = &root;
+    let mut i = 0;
+    while i < args.len() {
+        let arg = &args[i];
+        let text = arg.to_str().unwrap_or("");
+        if i > 0 && !text.starts_with('-') {
+            if let Some(sub) = command.find_subcommand(text) {
+                command = sub;
+            }
+        }
+        let next_negative = args.get(i + 1).and_then(|n| n.to_str()).is_some_and(|n| {
+            n.strip_prefix('-')
+                .and_then(|r| r.chars().next())
+                .is_some_and(|c| c.is_ascii_digit() || c == '.')
+        });
+        let takes_value = |name: &str| {
+            command.get_arguments().any(|a| {
+                let named = a.get_long() == Some(name)
+                    || a.get_all_aliases().is_some_and(|al| al.contains(&name));
+                named && a.get_action().takes_values()
+            })
+        };
+        if let Some(name) = text.strip_prefix("--") {
+            if next_negative && !name.contains('=') && takes_value(name) {
+                out.push(format!("{text}={}", args[i + 1].to_str().unwrap_or("")).into());
+                i += 2;
+                continue;
+            }
+        }
+        out.push(arg.clone());
+        i += 1;
+    }
+    out
+}
+
 /// Parses the arguments and runs the subcommand.
 pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
@@ -157,4 +208,61 @@ pub(crate) fn print_json(v: &serde_json::Value) {
         "{}",
         serde_json::to_string_pretty(v).unwrap_or_else(|_| "{}".into())
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    fn parse(args: &[&str]) -> Result<Cli, clap::Error> {
+        Cli::try_parse_from(negative_values(args.iter().map(std::ffi::OsString::from)))
+    }
+
+    /// Every option of every subcommand that takes a value takes a negative one: the parse may
+    /// fail on the value (out of range, not a path) but never reads it as an unknown flag.
+    #[test]
+    fn every_option_takes_negative_values() {
+        let root = Cli::command();
+        let mut checked = 0;
+        for sub in root.get_subcommands() {
+            for a in sub.get_arguments() {
+                let (Some(long), true) = (a.get_long(), a.get_action().takes_values()) else {
+                    continue;
+                };
+                for value in ["-30", "-1024,3071", "-.5"] {
+                    let opt = format!("--{long}");
+                    if let Err(e) = parse(&["lfsn", sub.get_name(), &opt, value]) {
+                        assert!(
+                            e.kind() != clap::error::ErrorKind::UnknownArgument,
+                            "{} {opt} {value}: {e}",
+                            sub.get_name()
+                        );
+                    }
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 100, "only {checked} options checked");
+    }
+
+    #[test]
+    fn negative_values_reach_the_options() {
+        let cli = parse(&[
+            "lfsn",
+            "render",
+            "--volume",
+            "phantom:head",
+            "--window",
+            "-1024,3071",
+            "--azimuth",
+            "-30",
+        ])
+        .unwrap();
+        let text = format!("{cli:?}");
+        assert!(text.contains("\"-1024,3071\""), "{text}");
+        assert!(text.contains("azimuth: Some(-30.0)"), "{text}");
+        // A flag followed by a negative number is still an error, not a value.
+        assert!(parse(&["lfsn", "render", "--volume", "phantom:head", "--json", "-3"]).is_err());
+    }
 }

@@ -6,7 +6,7 @@ use clap::{Args, ValueEnum};
 use super::rig_args::RigArgs;
 use super::{open_device, print_json, CliError};
 use crate::lightfield::LightField;
-use crate::render::{MarchSettings, Raycaster, Rig, TransferFunction};
+use crate::render::{MarchSettings, Raycaster, Rig, TfPoints, TfUnits};
 use crate::scene::Scene;
 use crate::volume::{Volume, Window};
 
@@ -31,16 +31,24 @@ pub struct RenderArgs {
     /// A scene: a TOML file or a built-in name (phantom-head). Flags given with it override it.
     #[arg(long, conflicts_with_all = ["volume", "window", "tf"])]
     scene: Option<String>,
-    /// Volume: a .nii, .nii.gz or .dat file, or phantom:head / phantom:torso[:SIZE].
+    /// Volume: a .nii, .nii.gz, .nrrd, .nhdr, .mhd, .mha or .dat file, a DICOM series (its
+    /// directory, or one of its .dcm files), or phantom:head / phantom:torso[:SIZE].
     #[arg(long, required_unless_present = "scene")]
     volume: Option<String>,
-    /// Raw value window LOW,HIGH mapped to [0, 1] (default: the volume's range).
+    /// Value window LOW,HIGH in the volume's units (HU for CT) mapped to [0, 1] (default: the
+    /// volume's range, or the span of a transfer function in volume units).
     #[arg(long)]
     window: Option<String>,
-    /// Transfer function: a preset (mri-sparse, mri-brain, mri-skin, ct-bone, phantom) or a file
-    /// of lines "VALUE R G B A". Default: phantom for phantoms, mri-brain otherwise.
+    /// Transfer function: a preset (mri-sparse, mri-brain, mri-skin, ct-bone, phantom; in HU or
+    /// MR units: slicer-ct-bone, slicer-ct-soft-tissue, slicer-ct-lung, slicer-mr-default), a
+    /// ParaView colour map (.json), a Slicer volume property (.vp), an Inviwo function (.itf),
+    /// or a file of lines "VALUE R G B A". Default: phantom for phantoms, mri-brain otherwise.
     #[arg(long)]
     tf: Option<String>,
+    /// Units of the transfer function's values, where the file does not fix them: normalised
+    /// (over the window) or volume (the volume's own values).
+    #[arg(long, value_parser = parse_units, conflicts_with = "scene")]
+    tf_units: Option<TfUnits>,
     /// Which views to render.
     #[arg(long, value_enum, default_value_t = ViewSet::All)]
     views: ViewSet,
@@ -72,6 +80,13 @@ pub struct RenderArgs {
     json: bool,
 }
 
+/// Obliquity (degrees) above which `render` says the volume was snapped to the RAS axes.
+const OBLIQUE_NOTE_DEG: f64 = 0.5;
+
+fn parse_units(s: &str) -> Result<TfUnits, String> {
+    TfUnits::parse(s).ok_or_else(|| format!("{s:?}: normalised or volume"))
+}
+
 pub fn run(a: RenderArgs) -> Result<(), CliError> {
     let (volume, tf, rig_spec, mut march, scene) = match &a.scene {
         Some(spec) => {
@@ -99,7 +114,12 @@ pub fn run(a: RenderArgs) -> Result<(), CliError> {
                     "mri-brain".into()
                 }
             });
-            let tf = TransferFunction::open(&tf_name).map_err(CliError::Usage)?;
+            let mut points = TfPoints::open(&tf_name, a.tf_units.unwrap_or(TfUnits::Normalised))
+                .map_err(CliError::Usage)?;
+            if let Some(u) = a.tf_units {
+                points = points.with_units(u);
+            }
+            let (tf, window) = points.resolve(window).map_err(CliError::Usage)?;
             let volume = Volume::open(&spec, window)?;
             (volume, tf, a.rig.spec(), MarchSettings::default(), None)
         }
@@ -132,6 +152,12 @@ pub fn run(a: RenderArgs) -> Result<(), CliError> {
     if let Some(n) = &note {
         eprintln!("lfsn: note: {n}");
     }
+    if volume.frame.oblique_deg > OBLIQUE_NOTE_DEG {
+        eprintln!(
+            "lfsn: note: {} is oblique by {:.1} degrees; it is shown along its nearest RAS axes, not resampled",
+            volume.source, volume.frame.oblique_deg
+        );
+    }
     let views: Vec<usize> = match a.views {
         ViewSet::All => (0..rig.view_count()).collect(),
         ViewSet::Corners => rig.corners(),
@@ -144,7 +170,7 @@ pub fn run(a: RenderArgs) -> Result<(), CliError> {
         "backend": raycaster.backend(),
         "scene": scene,
         "note": note,
-        "volume": { "source": volume.source, "dims": volume.dims, "spacing_mm": volume.spacing, "window": [volume.window.0, volume.window.1] },
+        "volume": { "source": volume.source, "dims": volume.dims, "spacing_mm": volume.spacing, "window": [volume.window.0, volume.window.1], "units": volume.units, "frame": volume.frame },
         "transfer_function": tf,
         "rig": rig,
         "parallax_px_per_view": parallax_px(&rig),

@@ -14,6 +14,7 @@ mod rig_spec;
 mod sampling;
 mod staging;
 mod tf;
+mod tf_import;
 
 pub use displays::{display, Display, DISPLAYS};
 pub use illumination::{IllumGrid, IllumParams};
@@ -32,6 +33,7 @@ pub use rig::{
 };
 pub use rig_spec::{RigSpec, Size};
 pub use tf::{table_scale, ControlPoint, TransferFunction, PRESETS, TABLE_LEN};
+pub use tf_import::{volume_presets, TfPoints, TfUnits};
 
 /// Errors of rendering.
 #[derive(Debug, thiserror::Error)]

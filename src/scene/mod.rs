@@ -64,8 +64,8 @@ use serde::Deserialize;
 
 use crate::rank::{Axis, Order, RviSettings};
 use crate::render::{
-    ClipPlane, ControlPoint, GlobalIllumination, Isosurface, MarchSettings, Rig, RigSpec, Shading,
-    TransferFunction, MAX_CLIP_PLANES,
+    volume_presets, ClipPlane, GlobalIllumination, Isosurface, MarchSettings, Rig, RigSpec,
+    Shading, TfPoints, TfUnits, TransferFunction, MAX_CLIP_PLANES,
 };
 use crate::volume::{Volume, VolumeError, Window};
 
@@ -121,6 +121,9 @@ struct ShadingSection {
 struct VolumeSection {
     source: String,
     window: Option<[f64; 2]>,
+    /// The window's units: "volume" (the file's values, HU for CT; the default) or
+    /// "normalised" (fractions of the volume's range).
+    units: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -128,7 +131,10 @@ struct VolumeSection {
 struct TfSection {
     preset: Option<String>,
     file: Option<String>,
-    points: Option<Vec<[f32; 5]>>,
+    points: Option<Vec<[f64; 5]>>,
+    /// The points' units: "normalised" (over the window) or "volume" (the file's values).
+    /// Default: normalised for points and text files, the format's own for imported files.
+    units: Option<String>,
 }
 
 #[derive(Deserialize, Default)]
@@ -292,53 +298,87 @@ impl Scene {
         if !volume.starts_with("phantom:") && !Path::new(&volume).exists() {
             return Err(bad(format!("volume.source: {volume} does not exist")));
         }
-        let window = match f.volume.window {
-            None => Window::Range,
-            Some([lo, hi]) if lo.is_finite() && hi.is_finite() && lo < hi => {
+        let window_units = match f.volume.units.as_deref() {
+            None => TfUnits::Volume,
+            Some(u) => TfUnits::parse(u).ok_or_else(|| {
+                bad(format!(
+                    "volume.units: {u:?} must be \"volume\" or \"normalised\""
+                ))
+            })?,
+        };
+        let window = match (f.volume.window, window_units) {
+            (None, _) => Window::Range,
+            (Some([lo, hi]), TfUnits::Volume) if lo.is_finite() && hi.is_finite() && lo < hi => {
                 Window::Explicit(lo, hi)
             }
-            Some(w) => {
+            (Some([lo, hi]), TfUnits::Normalised) if (0.0..=1.0).contains(&lo) && (0.0..=1.0).contains(&hi) && lo < hi => {
+                Window::Fraction(lo, hi)
+            }
+            (Some(w), _) => {
                 return Err(bad(format!(
-                    "volume.window: {w:?} must be two finite numbers, low < high"
+                    "volume.window: {w:?} must be two finite numbers, low < high (within [0, 1] in normalised units)"
                 )))
             }
         };
-        let tf = match f.transfer_function {
-            None => TransferFunction::preset(if volume.starts_with("phantom:") {
-                "phantom"
-            } else {
-                "mri-brain"
-            })
-            .unwrap(),
-            Some(t) => match (t.preset, t.file, t.points) {
-                (Some(p), None, None) => TransferFunction::preset(&p).ok_or_else(|| {
-                    bad(format!(
-                        "transfer_function.preset: unknown preset {p:?} (known: {})",
-                        crate::render::PRESETS.join(", ")
-                    ))
-                })?,
-                (None, Some(file), None) => {
-                    TransferFunction::open(&resolve(base, &file).display().to_string())
-                        .map_err(|e| bad(format!("transfer_function.file: {e}")))?
-                }
-                (None, None, Some(points)) => TransferFunction::new(
-                    name,
-                    points
-                        .iter()
-                        .map(|p| ControlPoint {
-                            value: p[0],
-                            rgba: [p[1], p[2], p[3], p[4]],
-                        })
-                        .collect(),
-                )
-                .map_err(|e| bad(format!("transfer_function.points: {e}")))?,
-                _ => {
-                    return Err(bad(
-                        "transfer_function: give exactly one of preset, file, points".into(),
-                    ))
-                }
-            },
+        let default_tf = if volume.starts_with("phantom:") {
+            "phantom"
+        } else {
+            "mri-brain"
         };
+        let (points, units) = match f.transfer_function {
+            None => (TfPoints::open(default_tf, TfUnits::Normalised), None),
+            Some(t) => {
+                let units = match t.units.as_deref() {
+                    None => None,
+                    Some(u) => Some(TfUnits::parse(u).ok_or_else(|| {
+                        bad(format!(
+                            "transfer_function.units: {u:?} must be \"normalised\" or \"volume\""
+                        ))
+                    })?),
+                };
+                let text_units = units.unwrap_or(TfUnits::Normalised);
+                let points = match (t.preset, t.file, t.points) {
+                    (Some(p), None, None) => {
+                        if TransferFunction::preset(&p).is_none()
+                            && !volume_presets().contains(&p.as_str())
+                        {
+                            return Err(bad(format!(
+                                "transfer_function.preset: unknown preset {p:?} (known: {}, {})",
+                                crate::render::PRESETS.join(", "),
+                                volume_presets().join(", ")
+                            )));
+                        }
+                        TfPoints::open(&p, text_units)
+                    }
+                    (None, Some(file), None) => {
+                        TfPoints::open(&resolve(base, &file).display().to_string(), text_units)
+                            .map_err(|e| format!("transfer_function.file: {e}"))
+                    }
+                    (None, None, Some(points)) => {
+                        let p: Vec<(f64, [f64; 4])> = points
+                            .iter()
+                            .map(|p| (p[0], [p[1], p[2], p[3], p[4]]))
+                            .collect();
+                        TfPoints::new(name, text_units, &p)
+                            .map_err(|e| format!("transfer_function.points: {e}"))
+                    }
+                    _ => {
+                        return Err(bad(
+                            "transfer_function: give exactly one of preset, file, points".into(),
+                        ))
+                    }
+                };
+                (points, units)
+            }
+        };
+        let points = points.map_err(&bad)?;
+        let points = match units {
+            Some(u) => points.with_units(u),
+            None => points,
+        };
+        let (tf, window) = points
+            .resolve(window)
+            .map_err(|e| bad(format!("transfer_function: {e}")))?;
         let rig = f.rig.unwrap_or_default();
         let [rank_size, _] = rig.pixels().map_err(|e| bad(format!("rig: {e}")))?;
         if let Some(size) = rig.size {

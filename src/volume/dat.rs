@@ -142,11 +142,14 @@ pub(super) fn load(path: &Path, window: Window) -> Result<Volume, VolumeError> {
             normalise(&v, 1.0, 0.0, window, &source)?
         }
     };
-    Ok(Volume {
+    // A .dat names no orientation: the index axes are taken as R, A, S.
+    Volume::placed(
         dims,
         spacing,
         data,
-        window: range,
+        range,
         source,
-    })
+        &super::Placement::identity(),
+        None,
+    )
 }

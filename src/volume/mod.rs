@@ -1,21 +1,30 @@
-//! Volumes: loading (NIfTI-1, Inviwo-style `.dat` + raw), procedural phantoms, normalisation to
-//! u16, the macro-cell grid of value ranges, and the device copy of both.
+//! Volumes: loading (NIfTI-1, NRRD, MetaImage, DICOM series, Inviwo-style `.dat` + raw) into
+//! the RAS patient frame, procedural phantoms, normalisation to u16, the macro-cell grid of
+//! value ranges, and the device copy of both.
 
 mod dat;
 mod device;
+mod dicom;
+mod frame;
 mod macrocell;
+mod metaimage;
 mod nifti_file;
 mod normalise;
+mod nrrd;
 mod phantom;
+mod samples;
+mod summary;
 
 use std::path::{Path, PathBuf};
 
 pub use device::{
     volume_bindings, volume_texels, ChunkLayout, DeviceVolume, MacrocellPush, MAX_CHUNKS,
 };
+pub use frame::{Frame, Placement};
 pub use macrocell::{cell_counts, CellGrid, CELL_SIZE};
 pub use normalise::Window;
 pub use phantom::Phantom;
+pub use summary::Summary;
 
 /// Errors of volume loading and building.
 #[derive(Debug, thiserror::Error)]
@@ -52,6 +61,10 @@ pub struct Volume {
     pub window: (f64, f64),
     /// Where it came from (a path or a phantom name).
     pub source: String,
+    /// How the voxels sit in the patient frame: x, y, z run along R, A, S.
+    pub frame: Frame,
+    /// The unit of the raw values where the file names one (`HU` for CT).
+    pub units: Option<String>,
 }
 
 impl Volume {
@@ -76,6 +89,8 @@ impl Volume {
             data,
             window: (0.0, 65535.0),
             source: source.to_string(),
+            frame: Frame::native(),
+            units: None,
         })
     }
 
@@ -103,24 +118,74 @@ impl Volume {
             data,
             window: (0.0, 1.0),
             source: source.to_string(),
+            frame: Frame::native(),
+            units: None,
         })
     }
 
-    /// Opens a file (`.nii`, `.nii.gz`, `.dat`) or a phantom (`phantom:head`, `phantom:torso[:N]`).
+    /// A volume from normalised voxels in the file's index order, re-indexed into RAS.
+    pub(crate) fn placed(
+        dims: [usize; 3],
+        spacing: [f32; 3],
+        data: Vec<u16>,
+        window: (f64, f64),
+        source: String,
+        placement: &Placement,
+        units: Option<String>,
+    ) -> Result<Self, VolumeError> {
+        check_shape(dims, spacing).map_err(|e| VolumeError::Invalid(format!("{source}: {e}")))?;
+        if data.len() != dims[0] * dims[1] * dims[2] {
+            return Err(VolumeError::Invalid(format!(
+                "{source}: {} voxels for dimensions {dims:?}",
+                data.len()
+            )));
+        }
+        let (dims, spacing, data, frame) = frame::to_ras(dims, spacing, data, placement)
+            .map_err(|e| VolumeError::Invalid(format!("{source}: {e}")))?;
+        Ok(Volume {
+            dims,
+            spacing,
+            data,
+            window,
+            source,
+            frame,
+            units,
+        })
+    }
+
+    /// Opens a file (`.nii`, `.nii.gz`, `.nrrd`, `.nhdr`, `.mhd`, `.mha`, `.dat`), a DICOM
+    /// series (a directory, or one `.dcm` file of it for that file's series) or a phantom
+    /// (`phantom:head`, `phantom:torso[:N]`).
     pub fn open(spec: &str, window: Window) -> Result<Self, VolumeError> {
         if let Some(rest) = spec.strip_prefix("phantom:") {
             return Phantom::parse(rest)?.build();
         }
         let path = Path::new(spec);
         let lower = spec.to_ascii_lowercase();
+        if path.is_dir() {
+            return dicom::load(path, None, window);
+        }
+        if !path.exists() {
+            return Err(VolumeError::file(path, "no such file or directory"));
+        }
         if lower.ends_with(".nii") || lower.ends_with(".nii.gz") {
             nifti_file::load(path, window)
+        } else if lower.ends_with(".nrrd") || lower.ends_with(".nhdr") {
+            nrrd::load(path, window)
+        } else if lower.ends_with(".mhd") || lower.ends_with(".mha") {
+            metaimage::load(path, window)
+        } else if lower.ends_with(".dcm") {
+            let dir = path
+                .parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .unwrap_or(Path::new("."));
+            dicom::load(dir, Some(path), window)
         } else if lower.ends_with(".dat") {
             dat::load(path, window)
         } else {
             Err(VolumeError::file(
                 path,
-                "unknown volume format (expected .nii, .nii.gz or .dat, or phantom:NAME)",
+                "unknown volume format (expected .nii, .nii.gz, .nrrd, .nhdr, .mhd, .mha, .dcm, .dat, a DICOM directory, or phantom:NAME)",
             ))
         }
     }

@@ -1,12 +1,12 @@
 //! NIfTI-1 through the `nifti` crate: u8, i16, u16 and f32 voxels, scl_slope/scl_inter applied,
-//! voxel spacing from pixdim.
+//! placed by the sform (else the qform, else index axes as R, A, S with pixdim spacing).
 
 use std::path::Path;
 
 use nifti::{NiftiObject, NiftiType, ReaderOptions};
 
 use super::normalise::{normalise, Window};
-use super::{check_shape, Volume, VolumeError};
+use super::{check_shape, Placement, Volume, VolumeError};
 
 pub(super) fn load(path: &Path, window: Window) -> Result<Volume, VolumeError> {
     let err = |m: String| VolumeError::file(path, m);
@@ -35,11 +35,12 @@ pub(super) fn load(path: &Path, window: Window) -> Result<Volume, VolumeError> {
         header.dim[2] as usize,
         header.dim[3] as usize,
     ];
-    let spacing = [
+    let pixdim = [
         header.pixdim[1].abs(),
         header.pixdim[2].abs(),
         header.pixdim[3].abs(),
     ];
+    let (placement, spacing) = placement(&header, pixdim);
     check_shape(dims, spacing).map_err(|e| err(e.to_string()))?;
     let (slope, inter) = if header.scl_slope != 0.0
         && header.scl_slope.is_finite()
@@ -96,13 +97,63 @@ pub(super) fn load(path: &Path, window: Window) -> Result<Volume, VolumeError> {
             data.len()
         )));
     }
-    Ok(Volume {
-        dims,
-        spacing,
-        data,
-        window: range,
-        source,
-    })
+    Volume::placed(dims, spacing, data, range, source, &placement, None)
+}
+
+/// Where the voxel grid lies (NIfTI's world frame is RAS) and the voxel spacing it implies.
+fn placement(h: &nifti::NiftiHeader, pixdim: [f32; 3]) -> (Placement, [f32; 3]) {
+    let finite = |v: &[f32]| v.iter().all(|c| c.is_finite());
+    let rows = [h.srow_x, h.srow_y, h.srow_z];
+    if h.sform_code > 0 && rows.iter().all(|r| finite(r)) {
+        let column = |j: usize| [0, 1, 2].map(|r| f64::from(rows[r][j]));
+        let spacing = [0, 1, 2].map(|j| column(j).iter().map(|c| c * c).sum::<f64>().sqrt() as f32);
+        if spacing.iter().all(|s| *s > 0.0) {
+            return (
+                Placement {
+                    directions: [column(0), column(1), column(2)],
+                    origin: column(3),
+                    anatomical: true,
+                },
+                spacing,
+            );
+        }
+    }
+    let (b, c, d) = (
+        f64::from(h.quatern_b),
+        f64::from(h.quatern_c),
+        f64::from(h.quatern_d),
+    );
+    let offset = [h.quatern_x, h.quatern_y, h.quatern_z].map(f64::from);
+    if h.qform_code > 0 && [b, c, d].iter().chain(&offset).all(|v| v.is_finite()) {
+        let a = (1.0 - (b * b + c * c + d * d)).max(0.0).sqrt();
+        let qfac = if h.pixdim[0] < 0.0 { -1.0 } else { 1.0 };
+        let directions = [
+            [
+                a * a + b * b - c * c - d * d,
+                2.0 * (b * c + a * d),
+                2.0 * (b * d - a * c),
+            ],
+            [
+                2.0 * (b * c - a * d),
+                a * a + c * c - b * b - d * d,
+                2.0 * (c * d + a * b),
+            ],
+            [
+                qfac * 2.0 * (b * d + a * c),
+                qfac * 2.0 * (c * d - a * b),
+                qfac * (a * a + d * d - c * c - b * b),
+            ],
+        ];
+        return (
+            Placement {
+                directions,
+                origin: offset,
+                anatomical: true,
+            },
+            pixdim,
+        );
+    }
+    (Placement::identity(), pixdim)
 }
 
 /// Refuses a file whose header promises more voxel bytes than the file holds, before anything

@@ -7,8 +7,10 @@ use super::VolumeError;
 pub enum Window {
     /// The volume's own min and max.
     Range,
-    /// An explicit (low, high) in the file's units (after NIfTI scaling).
+    /// An explicit (low, high) in the file's units (after the file's scaling).
     Explicit(f64, f64),
+    /// (low, high) as fractions of the volume's own range: (0, 1) is `Range`.
+    Fraction(f64, f64),
 }
 
 impl Window {
@@ -48,7 +50,7 @@ pub(crate) fn normalise<T: Copy + Into<f64> + Sync>(
     let value = |v: T| v.into() * slope + inter;
     let (lo, hi) = match window {
         Window::Explicit(lo, hi) => (lo, hi),
-        Window::Range => {
+        Window::Range | Window::Fraction(..) => {
             let mut lo = f64::INFINITY;
             let mut hi = f64::NEG_INFINITY;
             for (i, &v) in raw.iter().enumerate() {
@@ -61,7 +63,10 @@ pub(crate) fn normalise<T: Copy + Into<f64> + Sync>(
                 lo = lo.min(x);
                 hi = hi.max(x);
             }
-            (lo, hi)
+            match window {
+                Window::Fraction(a, b) => (lo + a * (hi - lo), lo + b * (hi - lo)),
+                _ => (lo, hi),
+            }
         }
     };
     let span = hi - lo;
