@@ -444,10 +444,12 @@ impl TfPoints {
                 }
                 (lo, hi)
             }
-            (TfUnits::Volume, Window::Fraction(..)) => return Err(format!(
+            (TfUnits::Volume, Window::Fraction(..)) => {
+                return Err(format!(
                 "{}: a transfer function in volume units needs a window in volume units (or none)",
                 self.name
-            )),
+            ))
+            }
         };
         let out_window = Window::Explicit(lo, hi);
         let f = Piecewise(

@@ -246,6 +246,11 @@ fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 
 /// Loads the series in `dir`; with `only`, just the series of that file.
 pub(super) fn load(dir: &Path, only: Option<&Path>, window: Window) -> Result<Volume, VolumeError> {
+    if let Some(file) = only {
+        if !is_dicom(file) {
+            return Err(err(file, "not a DICOM file (no DICM preamble at byte 128)"));
+        }
+    }
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(|e| err(dir, format!("cannot list the DICOM directory: {e}")))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -317,6 +322,10 @@ pub(super) fn load(dir: &Path, only: Option<&Path>, window: Window) -> Result<Vo
         let at = |s: &Slice| dot(s.position, normal);
         let gaps: Vec<f64> = slices.windows(2).map(|w| at(&w[1]) - at(&w[0])).collect();
         let mean = (at(&slices[slices.len() - 1]) - at(&slices[0])) / gaps.len() as f64;
+        // The series' spacing is its median gap; a missing slice stands out against it.
+        let mut sorted = gaps.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted[sorted.len() / 2];
         for (k, g) in gaps.iter().enumerate() {
             if *g < 1e-4 {
                 return Err(err(&slices[k + 1].path, format!(
@@ -325,9 +334,9 @@ pub(super) fn load(dir: &Path, only: Option<&Path>, window: Window) -> Result<Vo
                     slices[k].position
                 )));
             }
-            if (g - mean).abs() > (SPACING_TOLERANCE * mean).max(0.01) {
+            if (g - median).abs() > (SPACING_TOLERANCE * median).max(0.01) {
                 return Err(err(&slices[k + 1].path, format!(
-                    "uneven slice spacing: {g:.4} mm from {}, {mean:.4} mm on average (a missing slice?)",
+                    "uneven slice spacing: {g:.4} mm from {}, {median:.4} mm between the other slices (a missing slice?)",
                     slices[k].path.display()
                 )));
             }

@@ -32,6 +32,10 @@ fn truth(v: &str) -> bool {
 }
 
 pub(super) fn load(path: &Path, window: Window) -> Result<Volume, VolumeError> {
+    super::samples::named_by_header(path, load_from(path, window))
+}
+
+fn load_from(path: &Path, window: Window) -> Result<Volume, VolumeError> {
     let err = |m: String| VolumeError::file(path, m);
     let len = std::fs::metadata(path)
         .map_err(|e| err(format!("cannot read: {e}")))?
@@ -134,7 +138,7 @@ pub(super) fn load(path: &Path, window: Window) -> Result<Volume, VolumeError> {
             "line {n}: ElementDataFile {file:?}: lists and patterns of slice files are not supported"
         )));
     } else {
-        (path.parent().unwrap_or(Path::new(".")).join(file), 0)
+        (super::samples::data_file(path, file)?, 0)
     };
     let header_size = match get(&["HeaderSize"]) {
         Some((h, n)) => h

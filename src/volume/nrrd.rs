@@ -71,6 +71,10 @@ fn space_signs(space: &str) -> Result<Option<[f64; 3]>, String> {
 }
 
 pub(super) fn load(path: &Path, window: Window) -> Result<Volume, VolumeError> {
+    super::samples::named_by_header(path, load_from(path, window))
+}
+
+fn load_from(path: &Path, window: Window) -> Result<Volume, VolumeError> {
     let err = |m: String| VolumeError::file(path, m);
     let file = std::fs::read(path).map_err(|e| err(format!("cannot read: {e}")))?;
     if !file.starts_with(b"NRRD000") {
@@ -182,7 +186,7 @@ pub(super) fn load(path: &Path, window: Window) -> Result<Volume, VolumeError> {
                     "line {n}: data file {name:?}: lists and patterns of data files are not supported"
                 )));
             }
-            (path.parent().unwrap_or(Path::new(".")).join(name), 0u64)
+            (super::samples::data_file(path, name)?, 0u64)
         }
         None => {
             if data_start >= file.len() {

@@ -151,3 +151,29 @@ pub fn numbers<T: std::str::FromStr, const N: usize>(s: &str) -> Option<[T; N]> 
         .collect::<Option<_>>()?;
     v.try_into().ok()
 }
+
+/// A detached data file's error, named by the header the user gave (with the data file).
+pub fn named_by_header<T>(header: &Path, r: Result<T, VolumeError>) -> Result<T, VolumeError> {
+    r.map_err(|e| match e {
+        VolumeError::File { path, message } if path != header => {
+            VolumeError::file(header, format!("data file {}: {message}", path.display()))
+        }
+        other => other,
+    })
+}
+
+/// The data file a header names, beside the header; it must be a plain file name or relative
+/// path to a file.
+pub fn data_file(header: &Path, name: &str) -> Result<std::path::PathBuf, VolumeError> {
+    if name.is_empty() {
+        return Err(VolumeError::file(header, "the data file name is empty"));
+    }
+    let p = header.parent().unwrap_or(Path::new(".")).join(name);
+    if !p.is_file() {
+        return Err(VolumeError::file(
+            header,
+            format!("data file {} does not exist or is not a file", p.display()),
+        ));
+    }
+    Ok(p)
+}

@@ -3,6 +3,8 @@
 //! and the volumes and rigs the tests share.
 #![allow(dead_code)]
 
+pub mod formats;
+
 use std::sync::{Arc, Mutex};
 
 use lfsn::gpu::{Device, Instance, Validation};

@@ -1,5 +1,6 @@
 //! Inputs that must not break the engine: lying headers, and a deterministic mutation fuzzer
-//! over the volume (NIfTI, .dat/.raw), scene and weights loaders. Every input gets Ok or an
+//! over the volume (NIfTI, .dat/.raw, NRRD, MetaImage, DICOM), transfer-function (ParaView,
+//! Slicer, Inviwo), scene and weights loaders. Every input gets Ok or an
 //! error, never a panic, and a header cannot make the loader allocate beyond what the file
 //! holds. Inputs that once broke a loader stay in tests/corpus/ as regression cases.
 
@@ -183,8 +184,54 @@ fn fuzzed_volumes_never_panic() {
     let raw: Vec<u8> = (0..6 * 5 * 4 * 2).map(|i| (i * 11) as u8).collect();
     std::fs::write(d.join("vol.raw"), &raw).unwrap();
     let dat = b"ObjectFileName: vol.raw\nResolution: 6 5 4\nSliceThickness: 1.0 1.0 2.0\nFormat: USHORT\n".to_vec();
+    // The other readers, seeded with valid files of every kind.
+    let g = common::formats::Grid::test();
+    let seeds = d.join("seeds");
+    std::fs::create_dir_all(&seeds).unwrap();
+    g.write_nrrd(&seeds.join("a.nrrd"), "raw", false);
+    g.write_nrrd(&seeds.join("b.nrrd"), "gzip", false);
+    g.write_metaimage(&seeds.join("a.mha"), false);
+    g.write_metaimage(&seeds.join("b.mha"), true);
+    g.write_dicom(&seeds.join("dicom"), "1.2.3");
+    let first_slice = std::fs::read_dir(seeds.join("dicom"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let dicom = std::fs::read(&first_slice).unwrap();
+    let fuzz_dicom = d.join("fuzz-dicom");
+    std::fs::create_dir_all(&fuzz_dicom).unwrap();
+    let others: Vec<(&str, Vec<u8>, usize)> = vec![
+        (
+            "fuzz.nrrd",
+            std::fs::read(seeds.join("a.nrrd")).unwrap(),
+            400,
+        ),
+        (
+            "fuzz-gz.nrrd",
+            std::fs::read(seeds.join("b.nrrd")).unwrap(),
+            400,
+        ),
+        ("fuzz.mha", std::fs::read(seeds.join("a.mha")).unwrap(), 400),
+        (
+            "fuzz-z.mha",
+            std::fs::read(seeds.join("b.mha")).unwrap(),
+            400,
+        ),
+        ("fuzz-dicom/slice.dcm", dicom, 900),
+    ];
     let mut rng = Rng(0x1234_5678_9abc_def1);
     for i in 0..300 {
+        for (name, seed, header) in &others {
+            let m = mutate(seed, &mut rng, *header);
+            survives(
+                &format!("{i}-{}", name.replace('/', "-")),
+                &d.join(name),
+                &m,
+                &load_volume,
+            );
+        }
         let m = mutate(&plain, &mut rng, 352);
         survives(
             &format!("nifti-{i}.nii"),
@@ -225,8 +272,22 @@ fn fuzzed_scenes_and_weights_never_panic() {
     let weights = std::fs::read(&wpath).unwrap();
     let header = u64::from_le_bytes(weights[..8].try_into().unwrap()) as usize + 8;
     let weights_load = |p: &Path| Weights::open(p).map(|_| ()).map_err(|e| e.to_string());
+    let tf_seeds: Vec<(&str, &[u8])> = vec![
+        ("fuzz.json", br#"[{"Name": "m", "RGBPoints": [-1000, 0, 0, 0, 0, 1, 0.5, 0.2, 3000, 1, 1, 1], "Points": [-1000, 0, 0.5, 0, 200, 0.4, 0.3, 1, 3000, 0.9, 0.5, 0]}]"#),
+        ("fuzz.vp", b"1\n1\n0.9\n0.1\n0.2\n10\n8 -3024 0 -16.4 0 641.3 0.71 3071 0.7\n4 0 1 255 1\n16 -3024 0 0 0 -16.4 0.73 0.25 0.3 641.3 0.9 0.8 0.55 3071 1 1 1\n"),
+        ("fuzz.itf", b"<?xml version=\"1.0\" ?>\n<InviwoWorkspace version=\"2\"><Points><Point><pos content=\"0.1\" /><rgba x=\"0\" y=\"0\" z=\"0\" w=\"0\" /></Point><Point><pos content=\"0.9\" /><rgba x=\"1\" y=\"0.5\" z=\"0.2\" w=\"0.4\" /></Point></Points></InviwoWorkspace>\n"),
+    ];
+    let tf_load = |p: &Path| {
+        lfsn::render::TfPoints::open(p.to_str().unwrap(), lfsn::render::TfUnits::Normalised)
+            .and_then(|t| t.resolve(Window::Range))
+            .map(|_| ())
+    };
     let mut rng = Rng(0x0fed_cba9_8765_4321);
     for i in 0..300 {
+        for (name, seed) in &tf_seeds {
+            let m = mutate(seed, &mut rng, seed.len());
+            survives(&format!("tf-{i}-{name}"), &d.join(name), &m, &tf_load);
+        }
         let m = mutate(&scene, &mut rng, scene.len());
         survives(
             &format!("scene-{i}.toml"),

@@ -35,4 +35,5 @@ mod train_cli;
 mod train_reference;
 mod train_vulkan;
 mod verify;
+mod volume_formats;
 mod volume_loading;

@@ -1,0 +1,385 @@
+//! One volume in every format: NIfTI, NRRD (attached, detached, gzip, ascii), MetaImage
+//! (inline, detached, compressed) and a DICOM series all load to the same voxels in the same
+//! RAS frame, render the same image, and the MNI volume converted to NRRD and MetaImage renders
+//! like the NIfTI through the command line. Errors name the file.
+
+use std::path::{Path, PathBuf};
+
+use crate::common::formats::{write_dicom_slice, DicomSlice, Grid};
+use crate::common::{json_of, lfsn_output, scratch_dir};
+use lfsn::render::{MarchSettings, Raycaster, RigSpec, TfPoints, TfUnits};
+use lfsn::volume::{Volume, Window};
+
+fn open(p: &Path) -> Volume {
+    Volume::open(p.to_str().unwrap(), Window::Range)
+        .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn open_err(p: &Path) -> String {
+    Volume::open(p.to_str().unwrap(), Window::Range)
+        .err()
+        .unwrap_or_else(|| panic!("{} loaded", p.display()))
+        .to_string()
+}
+
+/// Every copy of `g` that the readers take, by path.
+fn every_copy(g: &Grid, d: &Path) -> Vec<PathBuf> {
+    let mut paths = vec![
+        d.join("v.nii"),
+        d.join("v.nrrd"),
+        d.join("v-gz.nhdr"),
+        d.join("v-ascii.nrrd"),
+    ];
+    g.write_nifti(&paths[0]);
+    g.write_nrrd(&paths[1], "raw", false);
+    g.write_nrrd(&paths[2], "gzip", true);
+    g.write_nrrd(&paths[3], "ascii", false);
+    for (name, compressed) in [
+        ("v.mha", false),
+        ("v.mhd", false),
+        ("v-z.mha", true),
+        ("v-z.mhd", true),
+    ] {
+        let p = d.join(name);
+        g.write_metaimage(&p, compressed);
+        paths.push(p);
+    }
+    let dicom = d.join("series");
+    g.write_dicom(&dicom, "1.2.826.0.1.3680043.2.1125.7");
+    paths.push(dicom.clone());
+    paths.push(
+        dicom.join(
+            std::fs::read_dir(&dicom)
+                .unwrap()
+                .next()
+                .unwrap()
+                .unwrap()
+                .file_name(),
+        ),
+    );
+    paths
+}
+
+#[test]
+fn every_format_gives_the_same_voxels_in_ras() {
+    let g = Grid::test();
+    let d = scratch_dir("formats", "same");
+    // The reference: the grid itself, already in RAS order.
+    let raw: Vec<u8> = g.values.iter().flat_map(|v| v.to_le_bytes()).collect();
+    std::fs::write(d.join("ref.raw"), &raw).unwrap();
+    std::fs::write(
+        d.join("ref.dat"),
+        format!(
+            "RawFile: ref.raw\nResolution: {} {} {}\nFormat: INT16\nSpacing: {} {} {}\n",
+            g.dims[0], g.dims[1], g.dims[2], g.spacing[0], g.spacing[1], g.spacing[2]
+        ),
+    )
+    .unwrap();
+    let reference = open(&d.join("ref.dat"));
+    assert_eq!(reference.frame.file_axes, "none");
+    for p in every_copy(&g, &d) {
+        let v = open(&p);
+        let name = p.display();
+        assert_eq!(v.dims, g.dims, "{name}");
+        assert_eq!(v.spacing, g.spacing, "{name}");
+        assert_eq!(v.window, (-1000.0, reference.window.1), "{name}");
+        assert!(
+            v.data == reference.data,
+            "{name}: the voxels differ from the RAS reference"
+        );
+        for a in 0..3 {
+            assert!(
+                (v.frame.origin_ras_mm[a] - g.origin[a]).abs() < 1e-4,
+                "{name}: origin {:?}, {:?} expected",
+                v.frame.origin_ras_mm,
+                g.origin
+            );
+        }
+        assert_eq!(v.frame.oblique_deg, 0.0, "{name}");
+        let axes = match p.extension().and_then(|e| e.to_str()) {
+            Some("nii") => "LAS",
+            Some("nrrd" | "nhdr") => "PLS",
+            Some("mha" | "mhd") => "SRP",
+            _ => "LPS",
+        };
+        assert_eq!(v.frame.file_axes, axes, "{name}");
+        let dicom = p.is_dir() || p.extension().is_some_and(|e| e == "dcm");
+        assert_eq!(v.units.as_deref(), dicom.then_some("HU"), "{name}");
+    }
+}
+
+#[test]
+fn the_same_scene_renders_the_same_image_from_every_format() {
+    let g = Grid::test();
+    let d = scratch_dir("formats", "render");
+    let (tf, window) = TfPoints::open("slicer-ct-bone", TfUnits::Normalised)
+        .unwrap()
+        .resolve(Window::Range)
+        .unwrap();
+    let spec = RigSpec::parse("size = 24\nviews = [2, 2]").unwrap();
+    let mut first: Option<Vec<[f32; 4]>> = None;
+    for p in every_copy(&g, &d) {
+        let v = std::sync::Arc::new(Volume::open(p.to_str().unwrap(), window).unwrap());
+        let rig = spec.rig_for(v.extent_mm()).unwrap();
+        let (pixels, _) = Raycaster::reference(v)
+            .render(&rig, &[0, 1, 2, 3], &MarchSettings::default(), &tf)
+            .unwrap();
+        assert!(
+            pixels.iter().any(|px| px[3] > 0.0),
+            "{}: an empty image",
+            p.display()
+        );
+        match &first {
+            None => first = Some(pixels),
+            Some(f) => assert!(*f == pixels, "{}: another image", p.display()),
+        }
+    }
+}
+
+/// The MNI template as NRRD (gzip, other axis order) and MetaImage renders, through the whole
+/// command line, exactly the image of the NIfTI file.
+#[test]
+fn the_mni_volume_renders_alike_from_nifti_nrrd_and_metaimage() {
+    let g = Grid::mni();
+    let d = scratch_dir("formats", "mni");
+    let nrrd = d.join("mni.nhdr");
+    let mha = d.join("mni.mha");
+    g.write_nrrd(&nrrd, "gzip", true);
+    g.write_metaimage(&mha, true);
+    let nifti = crate::common::mni_path();
+    let mut images = Vec::new();
+    for (i, v) in [nifti.as_path(), &nrrd, &mha].iter().enumerate() {
+        let out = d.join(format!("out{i}"));
+        let o = lfsn_output(&[
+            "render",
+            "--volume",
+            v.to_str().unwrap(),
+            "--size",
+            "48",
+            "--views",
+            "corners",
+            "--window",
+            "0,255",
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ]);
+        let j = json_of(&o);
+        assert_eq!(
+            j["volume"]["dims"],
+            serde_json::json!([197, 233, 189]),
+            "{}",
+            v.display()
+        );
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| {
+                p.file_name()
+                    .unwrap()
+                    .to_str()
+                    .unwrap()
+                    .starts_with("view_")
+            })
+            .collect();
+        files.sort();
+        assert_eq!(files.len(), 4);
+        images.push(
+            files
+                .iter()
+                .map(|f| std::fs::read(f).unwrap())
+                .collect::<Vec<_>>(),
+        );
+    }
+    assert!(
+        images[1] == images[0],
+        "NRRD renders another image than NIfTI"
+    );
+    assert!(
+        images[2] == images[0],
+        "MetaImage renders another image than NIfTI"
+    );
+    // `info --volume` reads the same grid and frame from the NRRD copy.
+    let o = lfsn_output(&["info", "--volume", nrrd.to_str().unwrap(), "--json"]);
+    let j = json_of(&o);
+    assert_eq!(j["dims"], serde_json::json!([197, 233, 189]));
+    assert_eq!(j["frame"]["file_axes"], "PLS");
+    assert_eq!(
+        j["frame"]["origin_ras_mm"],
+        serde_json::json!([-98.0, -134.0, -72.0])
+    );
+}
+
+/// A CT series written by this test, rendered with a Slicer preset in HU from the command line;
+/// `info --volume` reports HU, the range and the histogram.
+#[test]
+fn a_dicom_ct_series_renders_in_hounsfield_units() {
+    let g = Grid::test();
+    let dir = scratch_dir("formats", "ct").join("series");
+    g.write_dicom(&dir, "1.2.3.4");
+    let out = dir.parent().unwrap().join("lf");
+    let o = lfsn_output(&[
+        "render",
+        "--volume",
+        dir.to_str().unwrap(),
+        "--tf",
+        "slicer-ct-bone",
+        "--size",
+        "16",
+        "--views",
+        "corners",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    let j = json_of(&o);
+    assert_eq!(j["volume"]["units"], "HU");
+    assert_eq!(j["volume"]["window"], serde_json::json!([-3024.0, 3071.0]));
+    let o = lfsn_output(&[
+        "info",
+        "--volume",
+        dir.to_str().unwrap(),
+        "--window",
+        "-1024,3071",
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for want in ["7 x 5 x 4 voxels", "file axes LPS", "HU", "histogram 15"] {
+        assert!(text.contains(want), "info lacks {want:?}:\n{text}");
+    }
+    let j = json_of(&lfsn_output(&[
+        "info",
+        "--volume",
+        dir.to_str().unwrap(),
+        "--json",
+    ]));
+    let lo = g.values.iter().min().copied().unwrap() as f64;
+    let hi = g.values.iter().max().copied().unwrap() as f64;
+    assert_eq!(j["range"], serde_json::json!([lo, hi]));
+    assert_eq!(
+        j["histogram"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c.as_u64().unwrap())
+            .sum::<u64>(),
+        140
+    );
+}
+
+fn slice(series: &str, k: usize, z: f64, rows: usize) -> (String, DicomSlice) {
+    (
+        format!("s{k}.dcm"),
+        DicomSlice {
+            series: series.to_string(),
+            instance: k,
+            rows,
+            columns: 3,
+            pixel_spacing: [1.0, 1.0],
+            orientation: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+            position: [0.0, 0.0, z],
+            pixels: vec![1000u16 + k as u16; rows * 3],
+        },
+    )
+}
+
+fn series(dir: &Path, slices: &[(String, DicomSlice)]) {
+    let _ = std::fs::remove_dir_all(dir);
+    std::fs::create_dir_all(dir).unwrap();
+    for (name, s) in slices {
+        write_dicom_slice(&dir.join(name), s);
+    }
+}
+
+#[test]
+fn bad_dicom_series_are_refused_naming_the_file() {
+    let d = scratch_dir("formats", "bad-dicom");
+    let dir = d.join("s");
+    // Even slices load, and a README or other non-DICOM file beside them is skipped.
+    series(
+        &dir,
+        &(0..4)
+            .map(|k| slice("1.9", k, 2.0 * k as f64, 2))
+            .collect::<Vec<_>>(),
+    );
+    std::fs::write(dir.join("README.txt"), "not an image").unwrap();
+    let v = open(&dir);
+    assert_eq!((v.dims, v.spacing), ([3, 2, 4], [1.0, 1.0, 2.0]));
+    // A missing slice: uneven spacing, naming the slice after the gap.
+    series(
+        &dir,
+        &[0, 1, 3, 4].map(|k| slice("1.9", k, 2.0 * k as f64, 2)),
+    );
+    let e = open_err(&dir);
+    assert!(
+        e.contains("uneven slice spacing") && e.contains("s3.dcm"),
+        "{e}"
+    );
+    // Two series in one directory; naming one file picks its series.
+    let mut mixed: Vec<_> = (0..3).map(|k| slice("1.9", k, 2.0 * k as f64, 2)).collect();
+    mixed.extend((3..6).map(|k| slice("1.8", k, 2.0 * (k - 3) as f64, 2)));
+    series(&dir, &mixed);
+    let e = open_err(&dir);
+    assert!(e.contains("several series") && e.contains(".dcm"), "{e}");
+    let picked = open(&dir.join("s4.dcm"));
+    assert_eq!(picked.dims, [3, 2, 3]);
+    // Another image size.
+    let mut sizes: Vec<_> = (0..3).map(|k| slice("1.9", k, 2.0 * k as f64, 2)).collect();
+    sizes.push(slice("1.9", 3, 6.0, 3));
+    series(&dir, &sizes);
+    let e = open_err(&dir);
+    assert!(e.contains("s3.dcm") && e.contains("geometry"), "{e}");
+    // The same position twice.
+    series(
+        &dir,
+        &[0, 1, 2].map(|k| slice("1.9", k, if k == 2 { 2.0 } else { 2.0 * k as f64 }, 2)),
+    );
+    let e = open_err(&dir);
+    assert!(e.contains("same position"), "{e}");
+    // A tilted stack: positions shifted sideways.
+    let mut tilted: Vec<_> = (0..3).map(|k| slice("1.9", k, 2.0 * k as f64, 2)).collect();
+    for (k, s) in tilted.iter_mut().enumerate() {
+        s.1.position[1] = 0.5 * k as f64;
+    }
+    series(&dir, &tilted);
+    let e = open_err(&dir);
+    assert!(e.contains("gantry tilt"), "{e}");
+    // An empty directory, and a file that claims DICOM but is cut short.
+    let empty = d.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    assert!(open_err(&empty).contains("no DICOM files"));
+    series(
+        &dir,
+        &(0..2)
+            .map(|k| slice("1.9", k, 2.0 * k as f64, 2))
+            .collect::<Vec<_>>(),
+    );
+    let bytes = std::fs::read(dir.join("s1.dcm")).unwrap();
+    std::fs::write(dir.join("s1.dcm"), &bytes[..bytes.len() - 4]).unwrap();
+    let e = open_err(&dir);
+    assert!(e.contains("s1.dcm"), "{e}");
+}
+
+#[test]
+fn lying_nrrd_and_metaimage_headers_are_refused_before_allocating() {
+    let d = scratch_dir("formats", "lies");
+    let cases: [(&str, &str); 8] = [
+        ("huge.nrrd", "NRRD0004\ntype: short\ndimension: 3\nsizes: 60000 60000 60000\nencoding: raw\n\n\x01\x02"),
+        ("short.nrrd", "NRRD0004\ntype: float\ndimension: 3\nsizes: 4 4 4\nencoding: raw\n\n\x01\x02\x03\x04"),
+        ("gz.nrrd", "NRRD0004\ntype: short\ndimension: 3\nsizes: 1000 1000 1000\nencoding: gzip\n\n\x1f\x7f\x08\x00"),
+        ("dims.nrrd", "NRRD0004\ntype: short\ndimension: 4\nsizes: 2 2 2 2\nencoding: raw\n\n"),
+        ("list.nhdr", "NRRD0004\ntype: short\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: LIST\n"),
+        ("huge.mha", "NDims = 3\nDimSize = 60000 60000 60000\nElementType = MET_SHORT\nElementDataFile = LOCAL\n\x01\x02"),
+        ("z.mha", "NDims = 3\nDimSize = 100 100 100\nElementType = MET_SHORT\nCompressedData = True\nElementDataFile = LOCAL\nxx"),
+        ("missing.mhd", "NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = nothing-here.raw\n"),
+    ];
+    for (name, text) in cases {
+        let p = d.join(name);
+        std::fs::write(&p, text).unwrap();
+        let e = open_err(&p);
+        assert!(
+            e.contains(name) || e.contains("nothing-here.raw"),
+            "{name}: {e}"
+        );
+    }
+}
