@@ -3,11 +3,20 @@
 //!
 //! ```toml
 //! [volume]
-//! source = "head.nii.gz"        # relative to the scene file, or phantom:NAME
+//! source = "head.nii.gz"        # .nii(.gz), .nrrd, .nhdr, .mhd, .mha, .dat, a DICOM
+//!                                # directory or .dcm file; relative to the scene file; or
+//!                                # phantom:NAME
 //! window = [0.0, 255.0]          # optional
+//! units = "volume"               # the window's: "volume" (file values, HU for CT; default)
+//!                                # or "normalised" (fractions of the volume's range)
 //!
 //! [transfer_function]            # one of preset, file, points
-//! preset = "mri-brain"
+//! preset = "mri-brain"           # or slicer-ct-bone, slicer-ct-soft-tissue, slicer-ct-lung,
+//!                                # slicer-mr-default (in volume units)
+//! # file = "bone.vp"             # ParaView .json, Slicer .vp, Inviwo .itf, or VALUE R G B A
+//! # units = "volume"             # the points' units: "normalised" (default for points and
+//!                                # text files) or "volume"; a transfer function in volume
+//!                                # units without a window makes its span the window
 //!
 //! [rig]                          # all optional
 //! display = "looking-glass-portrait"  # a preset: row of views, cone, tile size, quilt
@@ -48,6 +57,7 @@
 //! ```toml
 //! [isosurface]                   # an isosurface, bisected between samples and shaded
 //! value = 0.4                    # normalised window units, like transfer-function points
+//! units = "normalised"           # or "volume" (the file's values; needs a volume window)
 //! color = [0.9, 0.8, 0.7]        # optional
 //! opacity = 1.0                  # optional
 //!
@@ -95,7 +105,10 @@ struct SceneFile {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct IsoSection {
-    value: f32,
+    value: f64,
+    /// The value's units: "normalised" (the default) or "volume" (needs a window in volume
+    /// units, given or set by a transfer function in volume units).
+    units: Option<String>,
     color: Option<[f32; 3]>,
     opacity: Option<f32>,
 }
@@ -416,8 +429,25 @@ impl Scene {
             });
         }
         if let Some(iso) = f.isosurface {
+            let value = match iso.units.as_deref().map(TfUnits::parse) {
+                None | Some(Some(TfUnits::Normalised)) => iso.value as f32,
+                Some(Some(TfUnits::Volume)) => match window {
+                    Window::Explicit(lo, hi) => ((iso.value - lo) / (hi - lo)) as f32,
+                    _ => {
+                        return Err(bad(
+                            "isosurface.value: in volume units it needs volume.window (or a transfer function in volume units)".into(),
+                        ))
+                    }
+                },
+                Some(None) => {
+                    return Err(bad(format!(
+                        "isosurface.units: {:?} must be \"normalised\" or \"volume\"",
+                        iso.units.unwrap_or_default()
+                    )))
+                }
+            };
             march.iso = Some(Isosurface {
-                value: iso.value,
+                value,
                 color: iso.color.unwrap_or([0.9, 0.85, 0.8]),
                 opacity: iso.opacity.unwrap_or(1.0),
             });

@@ -145,14 +145,21 @@ impl Reindex {
     }
 }
 
-/// Re-indexes voxels (x fastest) of `dims` so that x, y, z run along R, A, S. Returns the new
-/// dims, spacing, voxels and frame.
+/// A voxel grid re-indexed into RAS.
+pub struct Reindexed<T> {
+    pub dims: [usize; 3],
+    pub spacing: [f32; 3],
+    pub data: Vec<T>,
+    pub frame: Frame,
+}
+
+/// Re-indexes voxels (x fastest) of `dims` so that x, y, z run along R, A, S.
 pub fn to_ras<T: Copy + Default + Send + Sync>(
     dims: [usize; 3],
     spacing: [f32; 3],
     data: Vec<T>,
     placement: &Placement,
-) -> Result<([usize; 3], [f32; 3], Vec<T>, Frame), VolumeError> {
+) -> Result<Reindexed<T>, VolumeError> {
     let p = placement.checked().map_err(VolumeError::Invalid)?;
     let r = Reindex::of(&p);
     let new_dims = [0, 1, 2].map(|a| dims[r.axis[a]]);
@@ -179,20 +186,26 @@ pub fn to_ras<T: Copy + Default + Send + Sync>(
         origin_ras_mm: origin,
         oblique_deg: r.oblique_deg(&p),
     };
+    let done = |data| Reindexed {
+        dims: new_dims,
+        spacing: new_spacing,
+        data,
+        frame,
+    };
     if r.axis == [0, 1, 2] && r.flip == [false; 3] {
-        return Ok((new_dims, new_spacing, data, frame));
+        return Ok(done(data));
     }
     let old_stride = [1, dims[0], dims[0] * dims[1]];
     // Per RAS axis: where new index 0 starts in the old array and the (signed) step.
     let (mut base, mut step) = (0isize, [0isize; 3]);
-    for a in 0..3 {
+    for (a, st) in step.iter_mut().enumerate() {
         let j = r.axis[a];
         let s = old_stride[j] as isize;
         if r.flip[a] {
             base += (dims[j] as isize - 1) * s;
-            step[a] = -s;
+            *st = -s;
         } else {
-            step[a] = s;
+            *st = s;
         }
     }
     let mut out = vec![T::default(); data.len()];
@@ -206,7 +219,7 @@ pub fn to_ras<T: Copy + Default + Send + Sync>(
             }
         }
     });
-    Ok((new_dims, new_spacing, out, frame))
+    Ok(done(out))
 }
 
 #[cfg(test)]
@@ -224,7 +237,12 @@ mod tests {
             [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
             [10.0, 20.0, 30.0],
         );
-        let (d, s, v, f) = to_ras(dims, [1.0, 2.0, 3.0], grid(dims), &p).unwrap();
+        let Reindexed {
+            dims: d,
+            spacing: s,
+            data: v,
+            frame: f,
+        } = to_ras(dims, [1.0, 2.0, 3.0], grid(dims), &p).unwrap();
         assert_eq!(d, dims);
         assert_eq!(s, [1.0, 2.0, 3.0]);
         assert_eq!(f.file_axes, "LPS");
@@ -244,7 +262,12 @@ mod tests {
             anatomical: true,
         };
         let data = grid(dims);
-        let (d, s, v, f) = to_ras(dims, [1.0, 2.0, 3.0], data.clone(), &p).unwrap();
+        let Reindexed {
+            dims: d,
+            spacing: s,
+            data: v,
+            frame: f,
+        } = to_ras(dims, [1.0, 2.0, 3.0], data.clone(), &p).unwrap();
         assert_eq!(f.file_axes, "RSP");
         assert_eq!(d, [2, 4, 3]);
         assert_eq!(s, [1.0, 3.0, 2.0]);
@@ -267,7 +290,9 @@ mod tests {
             origin: [0.0; 3],
             anatomical: true,
         };
-        let (_, _, _, f) = to_ras([2, 2, 2], [1.0; 3], grid([2, 2, 2]), &p).unwrap();
+        let f = to_ras([2, 2, 2], [1.0; 3], grid([2, 2, 2]), &p)
+            .unwrap()
+            .frame;
         assert_eq!(f.file_axes, "RAS");
         assert!((f.oblique_deg - 10.0).abs() < 1e-9, "{}", f.oblique_deg);
     }

@@ -140,15 +140,15 @@ impl Volume {
                 data.len()
             )));
         }
-        let (dims, spacing, data, frame) = frame::to_ras(dims, spacing, data, placement)
+        let r = frame::to_ras(dims, spacing, data, placement)
             .map_err(|e| VolumeError::Invalid(format!("{source}: {e}")))?;
         Ok(Volume {
-            dims,
-            spacing,
-            data,
+            dims: r.dims,
+            spacing: r.spacing,
+            data: r.data,
             window,
             source,
-            frame,
+            frame: r.frame,
             units,
         })
     }
@@ -165,7 +165,10 @@ impl Volume {
         if path.is_dir() {
             return dicom::load(path, None, window);
         }
-        if !path.exists() {
+        let known = [
+            ".nii", ".nii.gz", ".nrrd", ".nhdr", ".mhd", ".mha", ".dcm", ".dat",
+        ];
+        if known.iter().any(|e| lower.ends_with(e)) && !path.exists() {
             return Err(VolumeError::file(path, "no such file or directory"));
         }
         if lower.ends_with(".nii") || lower.ends_with(".nii.gz") {

@@ -383,3 +383,216 @@ fn lying_nrrd_and_metaimage_headers_are_refused_before_allocating() {
         );
     }
 }
+
+/// Writes the test grid as a DICOM series under `d` and returns its directory.
+fn ct_series(d: &Path) -> PathBuf {
+    let dir = d.join("series");
+    Grid::test().write_dicom(&dir, "1.2.3.5");
+    dir
+}
+
+fn scene(d: &Path, name: &str, text: &str) -> lfsn::scene::Scene {
+    let p = d.join(name);
+    std::fs::write(&p, text).unwrap();
+    lfsn::scene::Scene::open(p.to_str().unwrap(), Path::new("."))
+        .unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn scene_err(d: &Path, name: &str, text: &str) -> String {
+    let p = d.join(name);
+    std::fs::write(&p, text).unwrap();
+    lfsn::scene::Scene::open(p.to_str().unwrap(), Path::new("."))
+        .err()
+        .unwrap_or_else(|| panic!("{name} opened"))
+        .to_string()
+}
+
+/// Points in HU through a window in HU give the transfer function normalised by hand, and the
+/// same image through the command line; a normalised window is a share of the volume's range.
+#[test]
+fn transfer_functions_and_windows_in_volume_units() {
+    let d = scratch_dir("formats", "units");
+    ct_series(&d);
+    let hu = scene(
+        &d,
+        "hu.toml",
+        "[volume]\nsource = \"series\"\nwindow = [-1000.0, 2000.0]\n[transfer_function]\nunits = \"volume\"\npoints = [[-1000.0, 0.0, 0.0, 0.0, 0.0], [500.0, 1.0, 0.5, 0.25, 0.3], [3000.0, 1.0, 1.0, 1.0, 0.9]]\n[isosurface]\nvalue = 800.0\nunits = \"volume\"\n[rig]\nsize = 16\n",
+    );
+    assert_eq!(hu.window, Window::Explicit(-1000.0, 2000.0));
+    let v: Vec<(f32, [f32; 4])> = hu.tf.points.iter().map(|p| (p.value, p.rgba)).collect();
+    // 3000 HU lies beyond the window: the function is cut at 2000 HU (5/6 of the way).
+    let cut = [
+        1.0,
+        0.5 + 0.5 * (1500.0 / 2500.0),
+        0.25 + 0.75 * (1500.0 / 2500.0),
+        0.3 + 0.6 * (1500.0 / 2500.0),
+    ];
+    assert_eq!(v.len(), 3);
+    assert_eq!(v[0], (0.0, [0.0; 4]));
+    assert_eq!(v[1], (0.5, [1.0, 0.5, 0.25, 0.3]));
+    assert_eq!(v[2].0, 1.0);
+    for c in 0..4 {
+        assert!((v[2].1[c] - cut[c]).abs() < 1e-6, "{:?} {cut:?}", v[2]);
+    }
+    assert!((hu.march.iso.unwrap().value - 0.6).abs() < 1e-6);
+    // The same function normalised by hand, through the command line.
+    std::fs::write(
+        d.join("by-hand.txt"),
+        format!(
+            "0 0 0 0 0\n0.5 1 0.5 0.25 0.3\n1 {} {} {} {}\n",
+            cut[0], cut[1], cut[2], cut[3]
+        ),
+    )
+    .unwrap();
+    std::fs::write(d.join("hu-plain.toml"), "[volume]\nsource = \"series\"\nwindow = [-1000.0, 2000.0]\n[transfer_function]\nunits = \"volume\"\npoints = [[-1000.0, 0.0, 0.0, 0.0, 0.0], [500.0, 1.0, 0.5, 0.25, 0.3], [3000.0, 1.0, 1.0, 1.0, 0.9]]\n[rig]\nsize = 16\n").unwrap();
+    let render = |args: &[&str], out: &str| {
+        let out = d.join(out);
+        let mut a = args.to_vec();
+        a.extend([
+            "--views",
+            "corners",
+            "--size",
+            "16",
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ]);
+        json_of(&lfsn_output(&a));
+        std::fs::read(out.join("view_00_00.png")).unwrap()
+    };
+    let scene_path = d.join("hu-plain.toml");
+    let series = d.join("series");
+    let by_hand = d.join("by-hand.txt");
+    let a = render(&["render", "--scene", scene_path.to_str().unwrap()], "a");
+    let b = render(
+        &[
+            "render",
+            "--volume",
+            series.to_str().unwrap(),
+            "--window",
+            "-1000,2000",
+            "--tf",
+            by_hand.to_str().unwrap(),
+        ],
+        "b",
+    );
+    assert!(
+        a == b,
+        "HU points and the hand-normalised function render differently"
+    );
+    // --tf-units volume on the command line reads the same HU points.
+    std::fs::write(
+        d.join("hu.txt"),
+        "-1000 0 0 0 0\n500 1 0.5 0.25 0.3\n3000 1 1 1 0.9\n",
+    )
+    .unwrap();
+    let hu_txt = d.join("hu.txt");
+    let c = render(
+        &[
+            "render",
+            "--volume",
+            series.to_str().unwrap(),
+            "--window",
+            "-1000,2000",
+            "--tf",
+            hu_txt.to_str().unwrap(),
+            "--tf-units",
+            "volume",
+        ],
+        "c",
+    );
+    assert!(c == a);
+
+    // A normalised window: a share of the volume's range.
+    let share = scene(
+        &d,
+        "share.toml",
+        "[volume]\nsource = \"series\"\nwindow = [0.25, 0.75]\nunits = \"normalised\"\n",
+    );
+    let v = share.load_volume().unwrap();
+    let (lo, hi) = (
+        -1000.0f64,
+        Grid::test().values.iter().copied().max().unwrap() as f64,
+    );
+    assert_eq!(v.window, (lo + 0.25 * (hi - lo), lo + 0.75 * (hi - lo)));
+    // Volume units need a volume window; normalised windows lie in [0, 1].
+    let e = scene_err(&d, "e1.toml", "[volume]\nsource = \"series\"\nwindow = [0.1, 0.9]\nunits = \"normalised\"\n[transfer_function]\npreset = \"slicer-ct-bone\"\n");
+    assert!(e.contains("volume units"), "{e}");
+    let e = scene_err(
+        &d,
+        "e2.toml",
+        "[volume]\nsource = \"series\"\nwindow = [-5.0, 0.9]\nunits = \"normalised\"\n",
+    );
+    assert!(e.contains("volume.window"), "{e}");
+    let e = scene_err(
+        &d,
+        "e3.toml",
+        "[volume]\nsource = \"series\"\n[isosurface]\nvalue = 300.0\nunits = \"volume\"\n",
+    );
+    assert!(e.contains("isosurface"), "{e}");
+    let e = scene_err(&d, "e4.toml", "[volume]\nsource = \"series\"\n[transfer_function]\npreset = \"slicer-ct-bone\"\nunits = \"kelvin\"\n");
+    assert!(e.contains("transfer_function.units"), "{e}");
+}
+
+/// ParaView, Slicer and Inviwo files give the functions they describe; a Slicer preset equals
+/// the same functions read from a .vp file.
+#[test]
+fn transfer_functions_from_paraview_slicer_and_inviwo() {
+    let d = scratch_dir("formats", "tf-files");
+    ct_series(&d);
+    std::fs::write(
+        d.join("bone.vp"),
+        "1\n1\n0.9\n0.1\n0.2\n10\n8 -3024 0 -16.4458 0 641.385 0.715686 3071 0.705882\n4 0 1 255 1\n16 -3024 0 0 0 -16.4458 0.729412 0.254902 0.301961 641.385 0.905882 0.815686 0.552941 3071 1 1 1\n",
+    )
+    .unwrap();
+    let preset = scene(
+        &d,
+        "preset.toml",
+        "[volume]\nsource = \"series\"\n[transfer_function]\npreset = \"slicer-ct-bone\"\n",
+    );
+    let file = scene(
+        &d,
+        "vp.toml",
+        "[volume]\nsource = \"series\"\n[transfer_function]\nfile = \"bone.vp\"\n",
+    );
+    assert_eq!(preset.window, Window::Explicit(-3024.0, 3071.0));
+    assert_eq!(file.window, preset.window);
+    assert_eq!(file.tf.points, preset.tf.points);
+    // ParaView: colours at -1000, 0, 1000 HU, opacity Points with a midpoint.
+    std::fs::write(
+        d.join("pv.json"),
+        r#"[{"ColorSpace": "RGB", "Name": "test", "RGBPoints": [-1000, 0, 0, 1, 0, 0, 1, 0, 1000, 1, 0, 0], "Points": [-1000, 0, 0.5, 0, 1000, 0.8, 0.5, 0]}]"#,
+    )
+    .unwrap();
+    let pv = scene(&d, "pv.toml", "[volume]\nsource = \"series\"\nwindow = [-1000.0, 1000.0]\n[transfer_function]\nfile = \"pv.json\"\n");
+    assert_eq!(pv.tf.eval(0.5), [0.0, 1.0, 0.0, 0.4]);
+    assert_eq!(pv.tf.eval(1.0), [1.0, 0.0, 0.0, 0.8]);
+    // Inviwo: normalised positions.
+    std::fs::write(
+        d.join("a.itf"),
+        "<?xml version=\"1.0\" ?>\n<InviwoWorkspace version=\"2\">\n<maskMin content=\"0\" />\n<maskMax content=\"1\" />\n<Points>\n<Point><pos content=\"0.2\" /><rgba x=\"0\" y=\"0\" z=\"0\" w=\"0\" /></Point>\n<Point><pos content=\"0.6\" /><rgba x=\"1\" y=\"0.8\" z=\"0.6\" w=\"0.5\" /></Point>\n</Points>\n</InviwoWorkspace>\n",
+    )
+    .unwrap();
+    let inv = scene(
+        &d,
+        "itf.toml",
+        "[volume]\nsource = \"series\"\n[transfer_function]\nfile = \"a.itf\"\n",
+    );
+    assert_eq!(inv.window, Window::Range);
+    let got = inv.tf.eval(0.4);
+    for (g, w) in got.iter().zip([0.5, 0.4, 0.3, 0.25]) {
+        assert!((g - w).abs() < 1e-6, "{got:?}");
+    }
+    // Broken files are refused naming the file.
+    std::fs::write(
+        d.join("bad.vp"),
+        "1\n1\n0.9\n0.1\n0.2\n10\n9 -3024 0\n4 0 1 255 1\n4 0 0 0 0\n",
+    )
+    .unwrap();
+    let e = scene_err(
+        &d,
+        "bad-vp.toml",
+        "[volume]\nsource = \"series\"\n[transfer_function]\nfile = \"bad.vp\"\n",
+    );
+    assert!(e.contains("bad.vp") && e.contains("announces"), "{e}");
+}
