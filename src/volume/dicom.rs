@@ -97,6 +97,9 @@ fn text(obj: &DefaultDicomObject, tag: dicom_core::Tag) -> Option<String> {
 }
 
 fn read_slice(path: &Path) -> Result<Slice, VolumeError> {
+    let bytes = std::fs::read(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
+    super::dicom_lengths::check(&bytes).map_err(|e| err(path, e))?;
+    drop(bytes);
     let obj = OpenFileOptions::new()
         .open_file(path)
         .map_err(|e| err(path, format!("not a readable DICOM file: {e}")))?;

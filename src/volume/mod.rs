@@ -5,6 +5,7 @@
 mod dat;
 mod device;
 mod dicom;
+mod dicom_lengths;
 mod frame;
 mod macrocell;
 mod metaimage;

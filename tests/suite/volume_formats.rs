@@ -358,6 +358,16 @@ fn bad_dicom_series_are_refused_naming_the_file() {
     std::fs::write(dir.join("s1.dcm"), &bytes[..bytes.len() - 4]).unwrap();
     let e = open_err(&dir);
     assert!(e.contains("s1.dcm"), "{e}");
+    // PixelData claiming 2 GB in a small file: refused before dicom-rs reserves it.
+    let at = bytes
+        .windows(6)
+        .position(|w| w == [0xE0, 0x7F, 0x10, 0x00, b'O', b'W'])
+        .expect("the PixelData header");
+    let mut lying = bytes.clone();
+    lying[at + 8..at + 12].copy_from_slice(&0x7FFF_FFF0u32.to_le_bytes());
+    std::fs::write(dir.join("s1.dcm"), &lying).unwrap();
+    let e = open_err(&dir);
+    assert!(e.contains("s1.dcm") && e.contains("declares"), "{e}");
 }
 
 #[test]
