@@ -1,7 +1,8 @@
 //! One volume written in every format lfsn reads, each with its own axis order and patient
 //! frame, so the readers can be checked against each other: NIfTI (LAS by its sform), NRRD
 //! (PLS file axes in LPS space), MetaImage (S, R, P file axes) and a DICOM series (axial LPS,
-//! stored with a rescale intercept, files in shuffled order).
+//! stored with a rescale intercept, files in shuffled order). Self-contained: the tests and
+//! `examples/write_volumes.rs` both include it.
 
 #![allow(dead_code)]
 
@@ -38,8 +39,8 @@ impl Grid {
     }
 
     /// The u8 MNI template (its sform is RAS with 1 mm voxels), read by hand.
-    pub fn mni() -> Self {
-        let bytes = std::fs::read(super::mni_path()).expect("the MNI volume");
+    pub fn mni(path: &Path) -> Self {
+        let bytes = std::fs::read(path).expect("the MNI volume");
         let mut raw = Vec::new();
         std::io::Read::read_to_end(&mut flate2::read::GzDecoder::new(&bytes[..]), &mut raw)
             .unwrap();
@@ -93,15 +94,21 @@ impl Grid {
     pub fn write_nifti(&self, path: &Path) {
         let [nx, ny, nz] = self.dims;
         let data = self.file_order(self.dims, |[a, b, c]| [nx - 1 - a, b, c]);
-        let mut h = super::nifti_bytes(
-            [nx, ny, nz].map(|d| d as i16),
-            self.spacing,
-            4,
-            16,
-            0.0,
-            0.0,
-            &Self::bytes(&data),
-        );
+        let mut h = vec![0u8; 352];
+        h[0..4].copy_from_slice(&348i32.to_le_bytes());
+        let dim: [i16; 8] = [3, nx as i16, ny as i16, nz as i16, 1, 1, 1, 1];
+        for (i, d) in dim.iter().enumerate() {
+            h[40 + 2 * i..42 + 2 * i].copy_from_slice(&d.to_le_bytes());
+        }
+        h[70..72].copy_from_slice(&4i16.to_le_bytes()); // DT_INT16
+        h[72..74].copy_from_slice(&16i16.to_le_bytes());
+        let pixdim = [1.0f32, self.spacing[0], self.spacing[1], self.spacing[2], 1.0, 1.0, 1.0, 1.0];
+        for (i, p) in pixdim.iter().enumerate() {
+            h[76 + 4 * i..80 + 4 * i].copy_from_slice(&p.to_le_bytes());
+        }
+        h[108..112].copy_from_slice(&352.0f32.to_le_bytes());
+        h[344..348].copy_from_slice(b"n+1\0");
+        h.extend_from_slice(&Self::bytes(&data));
         let first = self.position([nx - 1, 0, 0]);
         let s = self.spacing;
         let rows = [
@@ -129,7 +136,11 @@ impl Grid {
         let s = self.spacing;
         let payload = match encoding {
             "raw" => Self::bytes(&data),
-            "gzip" => super::gz(&Self::bytes(&data)),
+            "gzip" => {
+                let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+                std::io::Write::write_all(&mut e, &Self::bytes(&data)).unwrap();
+                e.finish().unwrap()
+            }
             "ascii" => data
                 .iter()
                 .map(|v| format!("{v}\n"))

@@ -140,7 +140,7 @@ fn the_same_scene_renders_the_same_image_from_every_format() {
 /// command line, exactly the image of the NIfTI file.
 #[test]
 fn the_mni_volume_renders_alike_from_nifti_nrrd_and_metaimage() {
-    let g = Grid::mni();
+    let g = Grid::mni(&crate::common::mni_path());
     let d = scratch_dir("formats", "mni");
     let nrrd = d.join("mni.nhdr");
     let mha = d.join("mni.mha");
