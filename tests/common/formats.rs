@@ -102,7 +102,16 @@ impl Grid {
         }
         h[70..72].copy_from_slice(&4i16.to_le_bytes()); // DT_INT16
         h[72..74].copy_from_slice(&16i16.to_le_bytes());
-        let pixdim = [1.0f32, self.spacing[0], self.spacing[1], self.spacing[2], 1.0, 1.0, 1.0, 1.0];
+        let pixdim = [
+            1.0f32,
+            self.spacing[0],
+            self.spacing[1],
+            self.spacing[2],
+            1.0,
+            1.0,
+            1.0,
+            1.0,
+        ];
         for (i, p) in pixdim.iter().enumerate() {
             h[76 + 4 * i..80 + 4 * i].copy_from_slice(&p.to_le_bytes());
         }
@@ -203,12 +212,22 @@ impl Grid {
     /// One DICOM file per axial slice (LPS: columns to the left, rows to the posterior),
     /// stored as u16 with a rescale intercept of -1024, in shuffled file-name order.
     pub fn write_dicom(&self, dir: &Path, series: &str) {
+        self.write_dicom_as(dir, series, Encoding::Explicit);
+    }
+
+    /// `write_dicom` in another encoding.
+    pub fn write_dicom_as(&self, dir: &Path, series: &str, encoding: Encoding) {
         std::fs::create_dir_all(dir).unwrap();
         let [nx, ny, nz] = self.dims;
+        let offset = if encoding == Encoding::Signed {
+            0
+        } else {
+            1024
+        };
         for k in 0..nz {
             let pixels: Vec<u16> = (0..ny)
                 .flat_map(|r| (0..nx).map(move |c| (r, c)))
-                .map(|(r, c)| (self.at([nx - 1 - c, ny - 1 - r, k]) as i32 + 1024) as u16)
+                .map(|(r, c)| (self.at([nx - 1 - c, ny - 1 - r, k]) as i32 + offset) as u16)
                 .collect();
             let p = self.position([nx - 1, ny - 1, k]);
             let name = format!("IM{:04}.dcm", (k * 7919) % 10007);
@@ -223,10 +242,24 @@ impl Grid {
                     orientation: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
                     position: [-p[0], -p[1], p[2]],
                     pixels,
+                    encoding,
                 },
             );
         }
     }
+}
+
+/// How a DICOM slice is stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Encoding {
+    /// Explicit VR little endian, unsigned, rescale intercept -1024.
+    Explicit,
+    /// Implicit VR little endian (older scanners), otherwise as `Explicit`.
+    Implicit,
+    /// RLE Lossless (encapsulated pixel data), otherwise as `Explicit`.
+    Rle,
+    /// Signed pixels (PixelRepresentation 1) holding the values themselves, no intercept.
+    Signed,
 }
 
 /// What one DICOM slice file holds.
@@ -239,6 +272,32 @@ pub struct DicomSlice {
     pub orientation: [f64; 6],
     pub position: [f64; 3],
     pub pixels: Vec<u16>,
+    pub encoding: Encoding,
+}
+
+/// RLE Lossless of 16-bit pixels: a 64-byte header, then the high bytes and the low bytes as
+/// PackBits segments of literal runs (each padded to an even length).
+fn rle(pixels: &[u16]) -> Vec<u8> {
+    let segment = |bytes: Vec<u8>| {
+        let mut out = Vec::new();
+        for run in bytes.chunks(128) {
+            out.push((run.len() - 1) as u8);
+            out.extend_from_slice(run);
+        }
+        if out.len() % 2 == 1 {
+            out.push(0x80); // a no-op control byte
+        }
+        out
+    };
+    let high = segment(pixels.iter().map(|p| (p >> 8) as u8).collect());
+    let low = segment(pixels.iter().map(|p| *p as u8).collect());
+    let mut header = vec![0u8; 64];
+    header[0..4].copy_from_slice(&2u32.to_le_bytes());
+    header[4..8].copy_from_slice(&64u32.to_le_bytes());
+    header[8..12].copy_from_slice(&(64 + high.len() as u32).to_le_bytes());
+    header.extend(high);
+    header.extend(low);
+    header
 }
 
 fn ds(v: &[f64]) -> dicom_core::PrimitiveValue {
@@ -251,6 +310,24 @@ pub fn write_dicom_slice(path: &Path, s: &DicomSlice) {
     use dicom_dictionary_std::{tags, uids};
     let uid = format!("{}.{}", s.series, s.instance + 1);
     let e = |tag, vr, v: PrimitiveValue| DataElement::new(tag, vr, v);
+    let signed = s.encoding == Encoding::Signed;
+    let pixel_data = match s.encoding {
+        Encoding::Rle => DataElement::new(
+            tags::PIXEL_DATA,
+            VR::OB,
+            dicom_core::value::PixelFragmentSequence::new_fragments(vec![rle(&s.pixels)]),
+        ),
+        _ => e(
+            tags::PIXEL_DATA,
+            VR::OW,
+            PrimitiveValue::U16(s.pixels.iter().copied().collect()),
+        ),
+    };
+    let syntax = match s.encoding {
+        Encoding::Implicit => uids::IMPLICIT_VR_LITTLE_ENDIAN,
+        Encoding::Rle => uids::RLE_LOSSLESS,
+        _ => uids::EXPLICIT_VR_LITTLE_ENDIAN,
+    };
     let obj = dicom_object::InMemDicomObject::from_element_iter([
         e(tags::SOP_CLASS_UID, VR::UI, uids::CT_IMAGE_STORAGE.into()),
         e(tags::SOP_INSTANCE_UID, VR::UI, uid.as_str().into()),
@@ -282,20 +359,18 @@ pub fn write_dicom_slice(path: &Path, s: &DicomSlice) {
         e(
             tags::PIXEL_REPRESENTATION,
             VR::US,
-            PrimitiveValue::from(0u16),
+            PrimitiveValue::from(u16::from(signed)),
         ),
-        e(tags::RESCALE_INTERCEPT, VR::DS, ds(&[-1024.0])),
-        e(tags::RESCALE_SLOPE, VR::DS, ds(&[1.0])),
         e(
-            tags::PIXEL_DATA,
-            VR::OW,
-            PrimitiveValue::U16(s.pixels.iter().copied().collect()),
+            tags::RESCALE_INTERCEPT,
+            VR::DS,
+            ds(&[if signed { 0.0 } else { -1024.0 }]),
         ),
+        e(tags::RESCALE_SLOPE, VR::DS, ds(&[1.0])),
+        pixel_data,
     ]);
-    obj.with_meta(
-        dicom_object::FileMetaTableBuilder::new().transfer_syntax(uids::EXPLICIT_VR_LITTLE_ENDIAN),
-    )
-    .unwrap()
-    .write_to_file(path)
-    .unwrap();
+    obj.with_meta(dicom_object::FileMetaTableBuilder::new().transfer_syntax(syntax))
+        .unwrap()
+        .write_to_file(path)
+        .unwrap();
 }

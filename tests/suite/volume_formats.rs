@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::common::formats::{write_dicom_slice, DicomSlice, Grid};
+use crate::common::formats::{write_dicom_slice, DicomSlice, Encoding, Grid};
 use crate::common::{json_of, lfsn_output, scratch_dir};
 use lfsn::render::{MarchSettings, Raycaster, RigSpec, TfPoints, TfUnits};
 use lfsn::volume::{Volume, Window};
@@ -57,6 +57,20 @@ fn every_copy(g: &Grid, d: &Path) -> Vec<PathBuf> {
                 .file_name(),
         ),
     );
+    // Older scanners' implicit VR, RLE Lossless (encapsulated pixels), signed pixels.
+    for (name, encoding) in [
+        ("implicit", Encoding::Implicit),
+        ("rle", Encoding::Rle),
+        ("signed", Encoding::Signed),
+    ] {
+        let dir = d.join(format!("series-{name}"));
+        g.write_dicom_as(
+            &dir,
+            &format!("1.2.826.0.1.3680043.2.1125.8.{}", encoding as u8),
+            encoding,
+        );
+        paths.push(dir);
+    }
     paths
 }
 
@@ -279,6 +293,7 @@ fn slice(series: &str, k: usize, z: f64, rows: usize) -> (String, DicomSlice) {
             orientation: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
             position: [0.0, 0.0, z],
             pixels: vec![1000u16 + k as u16; rows * 3],
+            encoding: Encoding::Explicit,
         },
     )
 }
