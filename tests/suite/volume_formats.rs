@@ -489,43 +489,32 @@ fn transfer_functions_and_windows_in_volume_units() {
     let series = d.join("series");
     let by_hand = d.join("by-hand.txt");
     let a = render(&["render", "--scene", scene_path.to_str().unwrap()], "a");
-    let b = render(
-        &[
+    let render_series = |tf: &Path, extra: &[&str], out: &str| {
+        let mut args = vec![
             "render",
             "--volume",
             series.to_str().unwrap(),
             "--window",
             "-1000,2000",
             "--tf",
-            by_hand.to_str().unwrap(),
-        ],
-        "b",
-    );
+            tf.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        render(&args, out)
+    };
+    let b = render_series(&by_hand, &[], "b");
     assert!(
         a == b,
         "HU points and the hand-normalised function render differently"
     );
     // --tf-units volume on the command line reads the same HU points.
+    let hu_txt = d.join("hu.txt");
     std::fs::write(
-        d.join("hu.txt"),
+        &hu_txt,
         "-1000 0 0 0 0\n500 1 0.5 0.25 0.3\n3000 1 1 1 0.9\n",
     )
     .unwrap();
-    let hu_txt = d.join("hu.txt");
-    let c = render(
-        &[
-            "render",
-            "--volume",
-            series.to_str().unwrap(),
-            "--window",
-            "-1000,2000",
-            "--tf",
-            hu_txt.to_str().unwrap(),
-            "--tf-units",
-            "volume",
-        ],
-        "c",
-    );
+    let c = render_series(&hu_txt, &["--tf-units", "volume"], "c");
     assert!(c == a);
 
     // A normalised window: a share of the volume's range.
