@@ -16,14 +16,25 @@ float trilinear(vec3 p, uvec3 dims, uint chunk_slices) {
     uint w00_index = (z0 * dims.y + i0.y) * dims.x + i0.x;
     uint dy = (i1.y - i0.y) * dims.x;
     uint dz = (z1 - z0) * dims.x * dims.y;
-    uint w00 = volume_word(chunk, w00_index);
-    uint w10 = volume_word(chunk, w00_index + dy);
-    uint w01 = volume_word(chunk, w00_index + dz);
-    uint w11 = volume_word(chunk, w00_index + dz + dy);
-    float v000 = float(w00 & 0xffffu), v100 = float(w00 >> 16u);
-    float v010 = float(w10 & 0xffffu), v110 = float(w10 >> 16u);
-    float v001 = float(w01 & 0xffffu), v101 = float(w01 >> 16u);
-    float v011 = float(w11 & 0xffffu), v111 = float(w11 >> 16u);
+    float v000, v100, v010, v110, v001, v101, v011, v111;
+    if (VOLUME_QUADS) {
+        // One word per z-slice holds the whole 2 x 2 footprint (y + 1 clamped in the word).
+        uint q0 = volume_word(chunk, w00_index);
+        uint q1 = volume_word(chunk, w00_index + dz);
+        v000 = float(quad_value(q0, 0u)); v100 = float(quad_value(q0, 1u));
+        v010 = float(quad_value(q0, 2u)); v110 = float(quad_value(q0, 3u));
+        v001 = float(quad_value(q1, 0u)); v101 = float(quad_value(q1, 1u));
+        v011 = float(quad_value(q1, 2u)); v111 = float(quad_value(q1, 3u));
+    } else {
+        uint w00 = volume_word(chunk, w00_index);
+        uint w10 = volume_word(chunk, w00_index + dy);
+        uint w01 = volume_word(chunk, w00_index + dz);
+        uint w11 = volume_word(chunk, w00_index + dz + dy);
+        v000 = float(w00 & 0xffffu); v100 = float(w00 >> 16u);
+        v010 = float(w10 & 0xffffu); v110 = float(w10 >> 16u);
+        v001 = float(w01 & 0xffffu); v101 = float(w01 >> 16u);
+        v011 = float(w11 & 0xffffu); v111 = float(w11 >> 16u);
+    }
     precise float c00 = v000 + f.x * (v100 - v000);
     precise float c10 = v010 + f.x * (v110 - v010);
     precise float c01 = v001 + f.x * (v101 - v001);

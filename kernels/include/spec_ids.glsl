@@ -8,8 +8,9 @@
 // Workgroup size (local_size_x_id / local_size_y_id).
 #define SPEC_LOCAL_X 0
 #define SPEC_LOCAL_Y 1
-// include/volume.glsl: the volume's z chunks.
+// include/volume.glsl: the volume's z chunks, and whether its words are 8-bit quads.
 #define SPEC_VOLUME_CHUNKS 10
+#define SPEC_VOLUME_QUADS 11
 // conv3x3.comp
 #define SPEC_CONV_POOL 3
 #define SPEC_CONV_RESIDUAL 4

@@ -2,7 +2,10 @@
 //
 // Voxels are normalised u16 values (0..65535) stored as x-pairs: word (x, y, z) holds voxel x in
 // its low half and voxel min(x + 1, nx - 1) in its high half, so a trilinear sample reads 4 words
-// instead of 8. The words are read as texels (R32_UINT texel buffers): on lavapipe a texel fetch
+// instead of 8. A volume whose every value is a multiple of 257 (an 8-bit source: u8 v
+// normalises to 257 v) is stored as quads instead: word (x, y, z) holds the 8-bit values of
+// (x, y), (x + 1, y), (x, y + 1), (x + 1, y + 1) (clamped to the edges), so a trilinear sample
+// reads 2 words, and 257 b gives back the u16 value exactly. The words are read as texels (R32_UINT texel buffers): on lavapipe a texel fetch
 // is one gather, a storage-buffer load a loop over the lanes.
 // A volume larger than one storage binding (maxStorageBufferRange) is split along z into up to 8
 // chunks; chunk k holds slices [k*CHUNK_SLICES, k*CHUNK_SLICES + CHUNK_SLICES] (one slice of
@@ -10,6 +13,7 @@
 
 #include "spec_ids.glsl"
 layout(constant_id = SPEC_VOLUME_CHUNKS) const uint VOLUME_CHUNKS = 1;
+layout(constant_id = SPEC_VOLUME_QUADS) const bool VOLUME_QUADS = false;
 
 layout(set = 0, binding = 0) uniform usamplerBuffer vol0;
 layout(set = 0, binding = 1) uniform usamplerBuffer vol1;
@@ -47,7 +51,16 @@ uint volume_chunk(uint z, uint chunk_slices) {
     return min(z / chunk_slices, VOLUME_CHUNKS - 1u);
 }
 
+// The u16 values of byte `b` of quad word `w`.
+uint quad_value(uint w, uint b) {
+    return ((w >> (8u * b)) & 0xffu) * 257u;
+}
+
 // The x-pair at (x, y, z) of the chunk, with z relative to the chunk's first slice.
 uint volume_pair(uint chunk, uvec3 dims, uint x, uint y, uint z_local) {
-    return volume_word(chunk, (z_local * dims.y + y) * dims.x + x);
+    uint w = volume_word(chunk, (z_local * dims.y + y) * dims.x + x);
+    if (VOLUME_QUADS) {
+        return quad_value(w, 0u) | (quad_value(w, 1u) << 16u);
+    }
+    return w;
 }

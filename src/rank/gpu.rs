@@ -8,9 +8,9 @@ use super::slices::{histogram_entropy, subvolume_ranges, Axis};
 use super::{Order, RankError, RankedImages, RviSettings};
 use crate::gpu::{
     read_buffer, upload_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device,
-    PipelineDesc, SpecValue, Timeline, TimestampPool,
+    PipelineDesc, Timeline, TimestampPool,
 };
-use crate::kernels::{spec_id, Kernel};
+use crate::kernels::Kernel;
 use crate::volume::{DeviceVolume, MAX_CHUNKS};
 
 /// Most slices one sub-volume may pool on the device (lavapipe's per-invocation loop limit).
@@ -73,7 +73,7 @@ fn push(dv: &DeviceVolume, axis: Axis, first: usize) -> RankPush {
 
 impl GpuRanker {
     pub fn new(device: &Arc<Device>, dv: &DeviceVolume) -> Result<Self, RankError> {
-        let chunks = SpecValue::U32(dv.layout.chunks as u32);
+        let spec = crate::volume::volume_spec(dv.layout.chunks, dv.quads);
         let make = |kernel, bindings| {
             ComputePipeline::new(
                 device,
@@ -81,7 +81,7 @@ impl GpuRanker {
                     kernel,
                     bindings,
                     texels: crate::volume::volume_texels(),
-                    spec: vec![(spec_id::VOLUME_CHUNKS, chunks)],
+                    spec: spec.clone(),
                 },
             )
             .map_err(|e| RankError::Invalid(e.to_string()))

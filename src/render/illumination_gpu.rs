@@ -7,10 +7,10 @@ use super::illumination::{IllumKey, IllumParams};
 use super::staging::stage;
 use super::RenderError;
 use crate::gpu::{
-    read_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue,
-    TexelFormat, Timeline, TimestampPool,
+    read_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, TexelFormat,
+    Timeline, TimestampPool,
 };
-use crate::kernels::{spec_id, Kernel};
+use crate::kernels::Kernel;
 use crate::volume::{DeviceVolume, MAX_CHUNKS};
 
 pub struct IlluminationPass {
@@ -39,10 +39,7 @@ impl IlluminationPass {
                     t.push((MAX_CHUNKS as u32, TexelFormat::Rgba32Ui));
                     t
                 },
-                spec: vec![(
-                    spec_id::VOLUME_CHUNKS,
-                    SpecValue::U32(volume.layout.chunks as u32),
-                )],
+                spec: crate::volume::volume_spec(volume.layout.chunks, volume.quads),
             },
         )?;
         let table_bytes = (super::tf::TABLE_LEN * 16) as u64;

@@ -236,6 +236,7 @@ impl GpuRaycaster {
                     spec_id::VOLUME_CHUNKS,
                     SpecValue::U32(self.volume.layout.chunks as u32),
                 ),
+                (spec_id::VOLUME_QUADS, SpecValue::Bool(self.volume.quads)),
                 (spec_id::RAYCAST_CLIP_PLANES, SpecValue::U32(v.clips)),
                 (spec_id::RAYCAST_SHADING, SpecValue::Bool(v.shading)),
                 (spec_id::RAYCAST_ISO, SpecValue::Bool(v.iso)),

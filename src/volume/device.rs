@@ -13,8 +13,15 @@ use crate::kernels::{spec_id, Kernel};
 /// Storage bindings the kernels accept for one volume (see kernels/include/volume.glsl).
 pub const MAX_CHUNKS: usize = 8;
 
-/// Bytes per voxel on the device: each word holds the voxel and its +x neighbour.
+/// Bytes per voxel on the device: each word holds the voxel and its +x neighbour (u16 pairs),
+/// or its 2 x 2 footprint in x and y (8-bit quads).
 const VOXEL_BYTES: usize = 4;
+
+/// Whether every voxel comes from an 8-bit value (u8 v normalises to 257 v), so the device can
+/// hold quads (kernels/include/volume.glsl) and a trilinear sample reads 2 words, not 4.
+pub fn is_eight_bit(data: &[u16]) -> bool {
+    data.iter().all(|v| v % 257 == 0)
+}
 
 /// How a volume is split into storage bindings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -68,6 +75,8 @@ pub struct DeviceVolume {
     pub spacing: [f32; 3],
     pub layout: ChunkLayout,
     pub chunks: Vec<Buffer>,
+    /// The words are 8-bit quads, not u16 pairs (`is_eight_bit`).
+    pub quads: bool,
     pub cells: [usize; 3],
     /// Per cell (min, max) as two u32.
     pub ranges: Buffer,
@@ -87,6 +96,7 @@ impl DeviceVolume {
             .unwrap_or(device.caps().max_binding_bytes())
             .min(device.caps().max_binding_bytes());
         let layout = ChunkLayout::new(volume.dims, limit)?;
+        let quads = is_eight_bit(&volume.data);
         let [nx, ny, nz] = volume.dims;
         let slice = nx * ny;
         let mut timeline = Timeline::new(device)?;
@@ -103,9 +113,14 @@ impl DeviceVolume {
                 .ok_or_else(|| VolumeError::Invalid("staging memory is not host-visible".into()))?;
             let words: &mut [u32] =
                 bytemuck::cast_slice_mut(&mut map[..voxels.len() * VOXEL_BYTES]);
-            for (row_out, row) in words.chunks_exact_mut(nx).zip(voxels.chunks_exact(nx)) {
-                for x in 0..nx {
-                    row_out[x] = u32::from(row[x]) | (u32::from(row[(x + 1).min(nx - 1)]) << 16);
+            if quads {
+                pack_quads(words, voxels, nx, ny);
+            } else {
+                for (row_out, row) in words.chunks_exact_mut(nx).zip(voxels.chunks_exact(nx)) {
+                    for x in 0..nx {
+                        row_out[x] =
+                            u32::from(row[x]) | (u32::from(row[(x + 1).min(nx - 1)]) << 16);
+                    }
                 }
             }
             cmds.begin()?.copy(&staging, 0, &buffer, 0, bytes);
@@ -127,7 +142,7 @@ impl DeviceVolume {
                 kernel: Kernel::MacrocellBuild,
                 bindings: MAX_CHUNKS as u32 + 1,
                 texels: volume_texels(),
-                spec: vec![(spec_id::VOLUME_CHUNKS, SpecValue::U32(layout.chunks as u32))],
+                spec: volume_spec(layout.chunks, quads),
             },
         )?;
         let push = MacrocellPush::new(volume.dims, layout.chunk_slices, cells, 0, 0.0, None);
@@ -151,6 +166,7 @@ impl DeviceVolume {
             spacing: volume.spacing,
             layout,
             chunks,
+            quads,
             cells,
             ranges,
             build_ms: (t[1] - t[0]) / 1e6,
@@ -163,6 +179,33 @@ impl DeviceVolume {
         let n = self.cells[0] * self.cells[1] * self.cells[2];
         Ok(bytemuck::cast_slice::<u8, [u32; 2]>(&bytes[..n * 8]).to_vec())
     }
+}
+
+/// The 8-bit quads of `voxels` (whole slices of `nx` x `ny`): byte 0 the voxel, 1 its +x, 2 its
+/// +y, 3 its +x+y neighbour, clamped to the slice's edges.
+fn pack_quads(words: &mut [u32], voxels: &[u16], nx: usize, ny: usize) {
+    let b = |v: u16| u32::from(v / 257);
+    for (slice_out, slice) in words
+        .chunks_exact_mut(nx * ny)
+        .zip(voxels.chunks_exact(nx * ny))
+    {
+        for y in 0..ny {
+            let (r0, r1) = (&slice[y * nx..], &slice[(y + 1).min(ny - 1) * nx..]);
+            for x in 0..nx {
+                let x1 = (x + 1).min(nx - 1);
+                slice_out[y * nx + x] =
+                    b(r0[x]) | b(r0[x1]) << 8 | b(r1[x]) << 16 | b(r1[x1]) << 24;
+            }
+        }
+    }
+}
+
+/// The specialization constants of include/volume.glsl for a volume's layout.
+pub fn volume_spec(chunks: usize, quads: bool) -> Vec<(u32, SpecValue)> {
+    vec![
+        (spec_id::VOLUME_CHUNKS, SpecValue::U32(chunks as u32)),
+        (spec_id::VOLUME_QUADS, SpecValue::Bool(quads)),
+    ]
 }
 
 /// The 8 volume bindings of a kernel (include/volume.glsl): the chunks, the last repeated in

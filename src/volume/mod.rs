@@ -19,7 +19,8 @@ mod summary;
 use std::path::{Path, PathBuf};
 
 pub use device::{
-    volume_bindings, volume_texels, ChunkLayout, DeviceVolume, MacrocellPush, MAX_CHUNKS,
+    is_eight_bit, volume_bindings, volume_spec, volume_texels, ChunkLayout, DeviceVolume,
+    MacrocellPush, MAX_CHUNKS,
 };
 pub use frame::{Frame, Placement};
 pub use macrocell::{cell_counts, CellGrid, CELL_SIZE};

@@ -86,6 +86,15 @@ fn chunked_volume_matches_reference() {
     let v = Volume::open("phantom:torso:32", Window::Range).unwrap();
     let slice = (v.dims[0] * v.dims[1] * 4) as u64;
     check(&gpu, &v, Some(slice * 9));
+    // The same in 8-bit quads.
+    let data = v.data.iter().map(|&q| (q / 257) * 257).collect();
+    let quads = Volume::from_u16(v.dims, v.spacing, data, "8-bit").unwrap();
+    assert!(
+        DeviceVolume::upload(&gpu.device, &quads, None)
+            .unwrap()
+            .quads
+    );
+    check(&gpu, &quads, Some(slice * 9));
     gpu.finish();
 }
 

@@ -418,11 +418,97 @@ fn volume_larger_than_one_storage_binding() {
     gpu.finish();
 }
 
-/// Chunk seams on a small volume, with the binding limit lowered to force 2..8 chunks.
+/// The volume rounded to 8-bit levels (each value a multiple of 257), as an 8-bit file loads.
+fn eight_bit(v: &Volume) -> Arc<Volume> {
+    let data = v.data.iter().map(|&q| (q / 257) * 257).collect();
+    Arc::new(Volume::from_u16(v.dims, v.spacing, data, "8-bit").unwrap())
+}
+
+/// An 8-bit volume is held as quads (2 words per trilinear sample, not 4), a 16-bit one as
+/// pairs. Quads give bit for bit what pairs give: against the same volume one unit off in a
+/// transparent corner voxel (which keeps it in pairs), with every effect that samples the volume
+/// (shading's gradients, the isosurface, global illumination), skipping on and off; and the
+/// reference within the lit effects' bound.
+#[test]
+fn eight_bit_volumes_are_held_as_quads() {
+    use lfsn::render::{GlobalIllumination, Isosurface, Shading};
+    let gpu = gpu();
+    let torso = Volume::open("phantom:torso:40", Window::Range).unwrap();
+    let narrow = eight_bit(&torso);
+    let mut near = (*narrow).clone();
+    assert_eq!(near.data[0], 0, "the corner voxel is air");
+    near.data[0] = 1;
+    let near = Arc::new(near);
+    assert!(
+        GpuRaycaster::new(&gpu.device, &narrow, None)
+            .unwrap()
+            .volume()
+            .quads
+    );
+    assert!(
+        !GpuRaycaster::new(&gpu.device, &near, None)
+            .unwrap()
+            .volume()
+            .quads
+    );
+    assert!(
+        !GpuRaycaster::new(&gpu.device, &Arc::new(torso), None)
+            .unwrap()
+            .volume()
+            .quads
+    );
+    let ct = TransferFunction::preset("phantom").unwrap();
+    let rig = Rig {
+        elevation_deg: 35.0,
+        ..Rig::framing(narrow.extent_mm(), 24)
+    };
+    for skip in [true, false] {
+        let plain = MarchSettings {
+            skip,
+            ..MarchSettings::default()
+        };
+        let effects = MarchSettings {
+            shading: Some(Shading::default()),
+            iso: Some(Isosurface {
+                value: 0.5,
+                color: [0.9, 0.8, 0.7],
+                opacity: 1.0,
+            }),
+            gi: Some(GlobalIllumination::default()),
+            ..plain
+        };
+        for (what, march) in [("plain", plain), ("every effect", effects)] {
+            let (quads, reference) = both(&gpu, &narrow, &rig, &CORNERS, &march, &ct);
+            let (pairs, _) = both(&gpu, &near, &rig, &CORNERS, &march, &ct);
+            assert_eq!(diff(&quads, &pairs).identical, 1.0, "{what}, skip {skip}");
+            let d = diff(&quads, &reference);
+            assert!(
+                d.max_abs <= 1e-5 && d.identical >= 0.98,
+                "{what}, skip {skip}: {d:?}"
+            );
+            assert!(mean_alpha(&quads) > 0.05);
+        }
+    }
+    gpu.finish();
+}
+
+/// Chunk seams on a small volume, with the binding limit lowered to force 2..8 chunks, in both
+/// layouts (u16 pairs, 8-bit quads).
 #[test]
 fn chunked_volumes_match_reference() {
     let gpu = gpu();
-    let volume = Arc::new(Volume::open("phantom:torso:40", Window::Range).unwrap());
+    let torso = Volume::open("phantom:torso:40", Window::Range).unwrap();
+    for volume in [Arc::new(torso.clone()), eight_bit(&torso)] {
+        chunked_matches_reference(&gpu, &volume);
+    }
+    assert!(
+        ChunkLayout::new([512, 512, 2000], 128 << 20).is_err(),
+        "more than 8 bindings must be refused"
+    );
+    gpu.finish();
+}
+
+fn chunked_matches_reference(gpu: &common::Gpu, volume: &Arc<Volume>) {
     let [nx, ny, nz] = volume.dims;
     let slice = (nx * ny * 4) as u64;
     let ct = TransferFunction::preset("phantom").unwrap();
@@ -436,7 +522,7 @@ fn chunked_volumes_match_reference() {
         .unwrap();
     for slices in [nz / 2 + 2, nz / 4 + 1, nz / 7 + 1] {
         let limit = slice * slices as u64;
-        let mut rc = GpuRaycaster::new(&gpu.device, &volume, Some(limit)).unwrap();
+        let mut rc = GpuRaycaster::new(&gpu.device, volume, Some(limit)).unwrap();
         let chunks = rc.volume().layout.chunks;
         assert!(
             (2..=8).contains(&chunks),
@@ -449,11 +535,6 @@ fn chunked_volumes_match_reference() {
             "{chunks} chunks differ from the reference"
         );
     }
-    assert!(
-        ChunkLayout::new([512, 512, 2000], 128 << 20).is_err(),
-        "more than 8 bindings must be refused"
-    );
-    gpu.finish();
 }
 
 #[test]
