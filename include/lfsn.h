@@ -473,12 +473,26 @@ enum LfsnStatus lfsn_engine_export_quilt(struct LfsnEngine *engine, struct LfsnQ
 
 /**
  * Renders one frame into the exported quilt memory, laid out as `lfsn_engine_render_quilt`
- * lays out the host's buffer; the frame is complete when the call returns.
+ * lays out the host's buffer; the frame is complete when the call returns, and the frame
+ * semaphore (`lfsn_engine_export_frame_semaphore`), where one is exported, is signalled.
  *
  * # Safety
  * `engine` is a live handle.
  */
 enum LfsnStatus lfsn_engine_render_quilt_exported(struct LfsnEngine *engine);
+
+/**
+ * Exports a binary semaphore (VK_KHR_external_semaphore_fd, opaque descriptor) that every
+ * `lfsn_engine_render_quilt_exported` signals once, after the frame is written: import it
+ * (OpenGL's glImportSemaphoreFdEXT, Vulkan's VkImportSemaphoreFdInfoKHR) and wait on it once
+ * per frame before reading. The host owns `*fd`. LFSN_STATUS_UNSUPPORTED where the device
+ * cannot export semaphores (or on the reference backend): the render call returns when the
+ * frame is written, so read it then.
+ *
+ * # Safety
+ * `engine` is a live handle; `fd` is writable.
+ */
+enum LfsnStatus lfsn_engine_export_frame_semaphore(struct LfsnEngine *engine, int32_t *fd);
 
 /**
  * Validation-layer messages so far (0 unless LFSN_VALIDATION=1 loaded the layer).

@@ -13,7 +13,7 @@ use std::time::Instant;
 pub use memory::MemoryEstimate;
 
 use crate::bound::{bound_views, BoundReport, BoundSettings};
-use crate::gpu::{Device, ExportInfo, ExportedMemory, Instance};
+use crate::gpu::{Device, ExportInfo, ExportedMemory, ExportedSemaphore, Instance};
 use crate::layered::{LayeredSettings, LayeredSynth, SourceSet};
 use crate::lightfield::Quilt;
 use crate::net::{
@@ -164,6 +164,8 @@ pub struct Engine {
     bound_report: Option<BoundReport>,
     /// The quilt's exported memory, once a host asked for it (`export_quilt`).
     exported: Option<ExportedMemory>,
+    /// The semaphore each exported frame signals, once a host asked for it.
+    frame_semaphore: Option<ExportedSemaphore>,
 }
 
 /// A frame's quilt in memory a host can import: a new file descriptor of it (the host owns
@@ -209,6 +211,7 @@ impl Engine {
             bound: None,
             bound_report: None,
             exported: None,
+            frame_semaphore: None,
         })
     }
 
@@ -354,7 +357,40 @@ impl Engine {
         }
         let t = self.render_quilt(memory.bytes_mut());
         self.exported = Some(memory);
-        t
+        let t = t?;
+        if let Some(sem) = &self.frame_semaphore {
+            sem.signal()?;
+        }
+        Ok(t)
+    }
+
+    /// Exports a binary semaphore that every frame of `render_quilt_exported` signals once,
+    /// after the frame is written: an importer (a GL host through EXT_semaphore_fd, or another
+    /// Vulkan device) waits on it once per frame before it reads. The caller owns the returned
+    /// descriptor. `Unsupported` where the device cannot export semaphores (or on the reference
+    /// backend): `render_quilt_exported` returns when the frame is written, so read it then.
+    pub fn export_frame_semaphore(&mut self) -> Result<i32, EngineError> {
+        let device = self.device.as_ref().ok_or_else(|| {
+            EngineError::Unsupported(
+                "the engine runs on the reference backend: no semaphore to export; render_quilt_exported and render_quilt return when the frame is written".into(),
+            )
+        })?;
+        if self.frame_semaphore.is_none() {
+            self.frame_semaphore =
+                Some(
+                    ExportedSemaphore::new(device).map_err(|e| match EngineError::from(e) {
+                        EngineError::Unsupported(m) => EngineError::Unsupported(format!(
+                        "{m}: render_quilt_exported returns when the frame is written; read it then"
+                    )),
+                        other => other,
+                    })?,
+                );
+        }
+        Ok(self
+            .frame_semaphore
+            .as_ref()
+            .expect("set above")
+            .export_fd()?)
     }
 
     /// Renders one frame into `out`, the quilt as RGBA8 (`quilt().bytes()` bytes, top image

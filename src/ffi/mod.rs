@@ -971,7 +971,8 @@ pub unsafe extern "C" fn lfsn_engine_export_quilt(
 }
 
 /// Renders one frame into the exported quilt memory, laid out as `lfsn_engine_render_quilt`
-/// lays out the host's buffer; the frame is complete when the call returns.
+/// lays out the host's buffer; the frame is complete when the call returns, and the frame
+/// semaphore (`lfsn_engine_export_frame_semaphore`), where one is exported, is signalled.
 ///
 /// # Safety
 /// `engine` is a live handle.
@@ -982,6 +983,33 @@ pub unsafe extern "C" fn lfsn_engine_render_quilt_exported(engine: *mut LfsnEngi
         unsafe { self::engine(engine) }?
             .render_quilt_exported()
             .map(|_| ())
+    })
+}
+
+/// Exports a binary semaphore (VK_KHR_external_semaphore_fd, opaque descriptor) that every
+/// `lfsn_engine_render_quilt_exported` signals once, after the frame is written: import it
+/// (OpenGL's glImportSemaphoreFdEXT, Vulkan's VkImportSemaphoreFdInfoKHR) and wait on it once
+/// per frame before reading. The host owns `*fd`. LFSN_STATUS_UNSUPPORTED where the device
+/// cannot export semaphores (or on the reference backend): the render call returns when the
+/// frame is written, so read it then.
+///
+/// # Safety
+/// `engine` is a live handle; `fd` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_export_frame_semaphore(
+    engine: *mut LfsnEngine,
+    fd: *mut i32,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine) }?;
+        if fd.is_null() {
+            return Err(null("fd"));
+        }
+        let x = e.export_frame_semaphore()?;
+        // SAFETY: checked non-null above; writable per the contract.
+        unsafe { *fd = x };
+        Ok(())
     })
 }
 

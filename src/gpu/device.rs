@@ -38,7 +38,8 @@ pub struct Capabilities {
     pub timeline_semaphores: bool,
     /// VK_KHR_external_memory_fd is enabled: memory can be exported as a file descriptor.
     pub external_memory_fd: bool,
-    /// VK_KHR_external_semaphore_fd is offered (semaphores could be shared with a host).
+    /// VK_KHR_external_semaphore_fd is enabled and binary semaphores export as opaque
+    /// descriptors.
     pub external_semaphore_fd: bool,
     /// The device's and driver's UUIDs, which an importer of exported memory must match.
     pub device_uuid: [u8; 16],
@@ -340,6 +341,22 @@ impl Device {
         if external_memory_fd {
             ext_names.push(ash::khr::external_memory_fd::NAME.as_ptr());
         }
+        // Offered, and able to export binary semaphores as opaque descriptors.
+        let external_semaphore_fd = has_ext(ash::khr::external_semaphore_fd::NAME) && {
+            let info = vk::PhysicalDeviceExternalSemaphoreInfo::default()
+                .handle_type(vk::ExternalSemaphoreHandleTypeFlags::OPAQUE_FD);
+            let mut p = vk::ExternalSemaphoreProperties::default();
+            // SAFETY: `physical` comes from this instance; a plain query.
+            unsafe {
+                raw_instance
+                    .get_physical_device_external_semaphore_properties(physical, &info, &mut p)
+            };
+            p.external_semaphore_features
+                .contains(vk::ExternalSemaphoreFeatureFlags::EXPORTABLE)
+        };
+        if external_semaphore_fd {
+            ext_names.push(ash::khr::external_semaphore_fd::NAME.as_ptr());
+        }
         let priorities = [1.0f32];
         let queues = [vk::DeviceQueueCreateInfo::default()
             .queue_family_index(queue_family)
@@ -401,7 +418,7 @@ impl Device {
             subgroup_size_control,
             timeline_semaphores: true,
             external_memory_fd,
-            external_semaphore_fd: has_ext(ash::khr::external_semaphore_fd::NAME),
+            external_semaphore_fd,
             device_uuid: ids.device_uuid,
             driver_uuid: ids.driver_uuid,
             limits: props.limits,

@@ -1,6 +1,8 @@
 //! Memory shared with another API or process without copies: a host-visible buffer in its own
 //! allocation, exported as an opaque POSIX file descriptor (`VK_KHR_external_memory_fd`), and
-//! the importing side, as a compositor on the same device would map it.
+//! the importing side, as a compositor on the same device would map it; and a binary semaphore
+//! exported the same way (`VK_KHR_external_semaphore_fd`), signalled when a frame is written,
+//! which an importer waits on before it reads.
 
 use std::sync::Arc;
 
@@ -247,6 +249,170 @@ impl Drop for ImportedMemory {
         unsafe {
             self.device.raw.unmap_memory(self.memory);
             self.device.raw.free_memory(self.memory, None);
+        }
+    }
+}
+
+const SEMAPHORE_HANDLE: vk::ExternalSemaphoreHandleTypeFlags =
+    vk::ExternalSemaphoreHandleTypeFlags::OPAQUE_FD;
+
+/// A binary semaphore exportable as an opaque file descriptor; freed in `Drop`.
+pub struct ExportedSemaphore {
+    device: Arc<Device>,
+    raw: vk::Semaphore,
+}
+
+fn no_semaphore_export(device: &Device, why: &str) -> GpuError {
+    GpuError::Unsupported(format!("{} {why}", device.caps().name))
+}
+
+impl ExportedSemaphore {
+    /// A new binary semaphore, unsignalled; `Unsupported` where the device cannot export one.
+    pub fn new(device: &Arc<Device>) -> Result<Self> {
+        if !device.caps().external_semaphore_fd {
+            return Err(no_semaphore_export(
+                device,
+                "offers no VK_KHR_external_semaphore_fd (binary, opaque descriptors)",
+            ));
+        }
+        let mut export = vk::ExportSemaphoreCreateInfo::default().handle_types(SEMAPHORE_HANDLE);
+        let info = vk::SemaphoreCreateInfo::default().push_next(&mut export);
+        // SAFETY: valid device with the extension enabled; the chain lives across the call.
+        let raw = unsafe { device.raw.create_semaphore(&info, None) }.vk("vkCreateSemaphore")?;
+        Ok(ExportedSemaphore {
+            device: device.clone(),
+            raw,
+        })
+    }
+
+    /// A new file descriptor of the semaphore; the caller owns it (an importer takes it over).
+    pub fn export_fd(&self) -> Result<i32> {
+        let ext = ash::khr::external_semaphore_fd::Device::new(
+            &self.device.instance().raw,
+            &self.device.raw,
+        );
+        let info = vk::SemaphoreGetFdInfoKHR::default()
+            .semaphore(self.raw)
+            .handle_type(SEMAPHORE_HANDLE);
+        // SAFETY: the semaphore was created exportable as an opaque descriptor.
+        unsafe { ext.get_semaphore_fd(&info) }.vk("vkGetSemaphoreFdKHR")
+    }
+
+    /// Signals the semaphore from the queue once: the host's writes before this call (the
+    /// frame) are visible to whoever waits on it. One signal per frame, one wait per signal.
+    pub fn signal(&self) -> Result<()> {
+        let signal = [self.raw];
+        let submit = vk::SubmitInfo::default().signal_semaphores(&signal);
+        let _q = self
+            .device
+            .queue_lock
+            .lock()
+            .unwrap_or_else(|p| p.into_inner());
+        // SAFETY: the queue is externally synchronised by `queue_lock`; the batch holds no
+        // command buffers, only the signal of a semaphore this value owns.
+        unsafe {
+            self.device
+                .raw
+                .queue_submit(self.device.queue, &[submit], vk::Fence::null())
+        }
+        .vk("vkQueueSubmit (frame semaphore)")
+    }
+}
+
+impl Drop for ExportedSemaphore {
+    fn drop(&mut self) {
+        // SAFETY: the queue goes idle first, so no pending signal uses the semaphore; importers
+        // hold their own reference to its payload.
+        unsafe {
+            let _q = self
+                .device
+                .queue_lock
+                .lock()
+                .unwrap_or_else(|p| p.into_inner());
+            let _ = self.device.raw.queue_wait_idle(self.device.queue);
+            self.device.raw.destroy_semaphore(self.raw, None);
+        }
+    }
+}
+
+/// A semaphore imported from a descriptor `ExportedSemaphore` gave, as another Vulkan device
+/// of the host would hold it; freed in `Drop`. Importing takes the descriptor's ownership.
+pub struct ImportedSemaphore {
+    device: Arc<Device>,
+    raw: vk::Semaphore,
+}
+
+impl ImportedSemaphore {
+    pub fn import(device: &Arc<Device>, fd: i32) -> Result<Self> {
+        if !device.caps().external_semaphore_fd {
+            return Err(no_semaphore_export(
+                device,
+                "offers no VK_KHR_external_semaphore_fd (binary, opaque descriptors)",
+            ));
+        }
+        // SAFETY: valid device; a plain binary semaphore.
+        let raw = unsafe {
+            device
+                .raw
+                .create_semaphore(&vk::SemaphoreCreateInfo::default(), None)
+        }
+        .vk("vkCreateSemaphore")?;
+        let ext = ash::khr::external_semaphore_fd::Device::new(&device.instance().raw, &device.raw);
+        let info = vk::ImportSemaphoreFdInfoKHR::default()
+            .semaphore(raw)
+            .handle_type(SEMAPHORE_HANDLE)
+            .fd(fd);
+        // SAFETY: `raw` was just created and nothing uses it; on success the driver owns `fd`.
+        if let Err(e) = unsafe { ext.import_semaphore_fd(&info) }.vk("vkImportSemaphoreFdKHR") {
+            // SAFETY: nothing uses the semaphore.
+            unsafe { device.raw.destroy_semaphore(raw, None) };
+            return Err(e);
+        }
+        Ok(ImportedSemaphore {
+            device: device.clone(),
+            raw,
+        })
+    }
+
+    /// Waits, on this device's queue, for the exporter's next signal; returns once the queue has
+    /// passed the wait (a reader then reads the frame).
+    pub fn wait(&self) -> Result<()> {
+        let waits = [self.raw];
+        let stages = [vk::PipelineStageFlags::ALL_COMMANDS];
+        let submit = vk::SubmitInfo::default()
+            .wait_semaphores(&waits)
+            .wait_dst_stage_mask(&stages);
+        let _q = self
+            .device
+            .queue_lock
+            .lock()
+            .unwrap_or_else(|p| p.into_inner());
+        // SAFETY: the queue is externally synchronised by `queue_lock`; the batch only waits on
+        // a semaphore this value owns, which the exporter signals.
+        unsafe {
+            self.device
+                .raw
+                .queue_submit(self.device.queue, &[submit], vk::Fence::null())
+                .vk("vkQueueSubmit (wait on the frame)")?;
+            self.device
+                .raw
+                .queue_wait_idle(self.device.queue)
+                .vk("vkQueueWaitIdle")
+        }
+    }
+}
+
+impl Drop for ImportedSemaphore {
+    fn drop(&mut self) {
+        // SAFETY: the queue goes idle first, so no pending wait uses the semaphore.
+        unsafe {
+            let _q = self
+                .device
+                .queue_lock
+                .lock()
+                .unwrap_or_else(|p| p.into_inner());
+            let _ = self.device.raw.queue_wait_idle(self.device.queue);
+            self.device.raw.destroy_semaphore(self.raw, None);
         }
     }
 }

@@ -23,7 +23,9 @@ pub use buffer::{read_buffer, upload_buffer, write_buffer, Buffer, BufferUsage};
 pub use commands::Commands;
 pub use device::{Capabilities, Device, DevicePreference, Quirks};
 pub use error::GpuError;
-pub use external::{ExportInfo, ExportedMemory, ImportedMemory};
+pub use external::{
+    ExportInfo, ExportedMemory, ExportedSemaphore, ImportedMemory, ImportedSemaphore,
+};
 pub use image::Image;
 pub use info::{DeviceReport, HeapReport};
 pub use instance::{Instance, Validation};

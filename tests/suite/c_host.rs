@@ -130,6 +130,14 @@ fn c_host_renders_and_synthesises() {
         false => "export: unsupported, copy path",
     };
     assert!(stdout.contains(line), "{stdout}");
+    if exports {
+        let semaphores = common::gpu().device.caps().external_semaphore_fd;
+        let line = match semaphores {
+            true => "export: frame semaphore",
+            false => "export: no semaphore export, the call's return is the signal",
+        };
+        assert!(stdout.contains(line), "{stdout}");
+    }
     let corner_diff: f64 = stdout
         .lines()
         .find_map(|l| l.strip_prefix("layered: corner differs by "))

@@ -287,6 +287,31 @@ fn an_exported_quilt_is_read_in_place_and_the_copy_path_is_the_fallback() {
         }
         Err(other) => panic!("{other}"),
     }
+    // The frame semaphore: where the device exports one, a second device imports it and each
+    // exported frame releases one wait; elsewhere a clear status says the render call's return
+    // is the signal.
+    let semaphores = common::gpu().device.caps().external_semaphore_fd;
+    match e.export_frame_semaphore() {
+        Ok(fd) => {
+            assert!(semaphores && fd >= 0);
+            let reader = common::gpu();
+            let sem = lfsn::gpu::ImportedSemaphore::import(&reader.device, fd).unwrap();
+            for _ in 0..2 {
+                e.render_quilt_exported().unwrap();
+                sem.wait().unwrap();
+            }
+            drop(sem);
+            reader.finish();
+        }
+        Err(EngineError::Unsupported(m)) => {
+            assert!(!semaphores, "{m}");
+            assert!(
+                m.contains("VK_KHR_external_semaphore_fd") && m.contains("read it then"),
+                "{m}"
+            );
+        }
+        Err(other) => panic!("{other}"),
+    }
     assert!(
         e.validation_messages().is_empty(),
         "{:?}",
@@ -302,6 +327,10 @@ fn an_exported_quilt_is_read_in_place_and_the_copy_path_is_the_fallback() {
         r.render_quilt_exported(),
         Err(EngineError::InvalidArgument(_))
     ));
+    match r.export_frame_semaphore() {
+        Err(EngineError::Unsupported(m)) => assert!(m.contains("reference backend"), "{m}"),
+        other => panic!("the reference backend exported a semaphore: {other:?}"),
+    }
     let mut on_reference = vec![0u8; copied.len()];
     r.render_quilt(&mut on_reference).unwrap();
     assert!(on_reference.iter().any(|&b| b != 0 && b != 255));

@@ -271,6 +271,19 @@ int main(int argc, char **argv) {
         if ((s = lfsn_engine_render_quilt_exported(engine)) != LFSN_STATUS_OK) return fail("lfsn_engine_render_quilt_exported", s);
         close(ex.fd);
         printf("export: exported memory\n");
+        /* The frame semaphore where the device exports one; elsewhere the render call's return
+         * is the signal. */
+        int sem_fd = -1;
+        s = lfsn_engine_export_frame_semaphore(engine, &sem_fd);
+        if (s == LFSN_STATUS_OK && sem_fd >= 0) {
+            if ((s = lfsn_engine_render_quilt_exported(engine)) != LFSN_STATUS_OK) return fail("lfsn_engine_render_quilt_exported (semaphore)", s);
+            close(sem_fd);
+            printf("export: frame semaphore\n");
+        } else if (s == LFSN_STATUS_UNSUPPORTED && strstr(lfsn_last_error(), "read it then")) {
+            printf("export: no semaphore export, the call's return is the signal\n");
+        } else {
+            return fail("lfsn_engine_export_frame_semaphore", s);
+        }
     } else if (s == LFSN_STATUS_UNSUPPORTED && strstr(lfsn_last_error(), "render_quilt")) {
         printf("export: unsupported, copy path\n");
     } else {
@@ -287,6 +300,12 @@ int main(int argc, char **argv) {
     if ((s = lfsn_engine_load_scene(cpu, argv[1])) != LFSN_STATUS_OK) return fail("lfsn_engine_load_scene (reference)", s);
     if (lfsn_engine_export_quilt(cpu, &ex) != LFSN_STATUS_UNSUPPORTED || !strstr(lfsn_last_error(), "copy path")) {
         fprintf(stderr, "host: the reference backend did not refuse the export: %s\n", lfsn_last_error());
+        return 1;
+    }
+    int no_fd = -1;
+    if (lfsn_engine_export_frame_semaphore(cpu, &no_fd) != LFSN_STATUS_UNSUPPORTED || no_fd != -1 ||
+        lfsn_engine_export_frame_semaphore(cpu, NULL) != LFSN_STATUS_INVALID_ARGUMENT) {
+        fprintf(stderr, "host: the reference backend did not refuse the semaphore: %s\n", lfsn_last_error());
         return 1;
     }
     lfsn_engine_destroy(cpu);
