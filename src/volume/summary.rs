@@ -93,25 +93,42 @@ impl Summary {
                     String::new()
                 }
             ),
-            format!("values            {:.6} to {:.6}{u}", self.range[0], self.range[1]),
-            format!("window            {:.6} to {:.6}{u} (normalised 0 to 1)", self.window[0], self.window[1]),
+            format!("values            {} to {}{u}", num(self.range[0]), num(self.range[1])),
             format!(
-                "percentiles       1%: {:.3}, 50%: {:.3}, 99%: {:.3}{u}",
-                self.percentiles[0], self.percentiles[1], self.percentiles[2]
+                "window            {} to {}{u} (normalised 0 to 1)",
+                num(self.window[0]),
+                num(self.window[1])
+            ),
+            format!(
+                "percentiles       1%: {}, 50%: {}, 99%: {}{u}",
+                num(self.percentiles[0]),
+                num(self.percentiles[1]),
+                num(self.percentiles[2])
             ),
         ];
         for (i, &c) in self.histogram.iter().enumerate() {
             let from = self.window[0] + step * i as f64;
             let share = c as f64 / total as f64;
             out.push(format!(
-                "histogram {:>2}      {:>12.3} .. {:<12.3} {:>6.2}% {}",
+                "histogram {:>2}      {:>10} .. {:<10} {:>6.2}% {}",
                 i,
-                from,
-                from + step,
+                num(from),
+                num(from + step),
                 100.0 * share,
                 "#".repeat((share * 50.0).round() as usize)
             ));
         }
         out
+    }
+}
+
+/// A value to 3 decimals at most, without trailing zeros (`-1000`, `15.938`).
+fn num(v: f64) -> String {
+    let t = format!("{v:.3}");
+    let t = t.trim_end_matches('0').trim_end_matches('.');
+    if t == "-0" {
+        "0".into()
+    } else {
+        t.to_string()
     }
 }
