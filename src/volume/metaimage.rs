@@ -107,6 +107,13 @@ fn load_from(path: &Path, window: Window) -> Result<Volume, VolumeError> {
             "line {n}: ElementType {et} is not supported (MET_UCHAR .. MET_DOUBLE)"
         ))
     })?;
+    if let Some((b, n)) = get(&["BinaryData"]) {
+        if !truth(b) {
+            return Err(err(format!(
+                "line {n}: BinaryData = {b}: text voxel data is not supported (write it binary)"
+            )));
+        }
+    }
     let big =
         get(&["BinaryDataByteOrderMSB", "ElementByteOrderMSB"]).is_some_and(|(v, _)| truth(v));
     let compressed = get(&["CompressedData"]).is_some_and(|(v, _)| truth(v));

@@ -388,7 +388,7 @@ fn bad_dicom_series_are_refused_naming_the_file() {
 #[test]
 fn lying_nrrd_and_metaimage_headers_are_refused_before_allocating() {
     let d = scratch_dir("formats", "lies");
-    let cases: [(&str, &str); 8] = [
+    let cases: [(&str, &str); 9] = [
         ("huge.nrrd", "NRRD0004\ntype: short\ndimension: 3\nsizes: 60000 60000 60000\nencoding: raw\n\n\x01\x02"),
         ("short.nrrd", "NRRD0004\ntype: float\ndimension: 3\nsizes: 4 4 4\nencoding: raw\n\n\x01\x02\x03\x04"),
         ("gz.nrrd", "NRRD0004\ntype: short\ndimension: 3\nsizes: 1000 1000 1000\nencoding: gzip\n\n\x1f\x7f\x08\x00"),
@@ -397,6 +397,7 @@ fn lying_nrrd_and_metaimage_headers_are_refused_before_allocating() {
         ("huge.mha", "NDims = 3\nDimSize = 60000 60000 60000\nElementType = MET_SHORT\nElementDataFile = LOCAL\n\x01\x02"),
         ("z.mha", "NDims = 3\nDimSize = 100 100 100\nElementType = MET_SHORT\nCompressedData = True\nElementDataFile = LOCAL\nxx"),
         ("missing.mhd", "NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = nothing-here.raw\n"),
+        ("text.mha", "NDims = 3\nBinaryData = False\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n1 2 3 4 5 6 7 8"),
     ];
     for (name, text) in cases {
         let p = d.join(name);
