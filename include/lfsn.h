@@ -287,7 +287,8 @@ void lfsn_engine_destroy(struct LfsnEngine *engine);
 enum LfsnStatus lfsn_engine_load_scene(struct LfsnEngine *engine, const char *scene);
 
 /**
- * Replaces the loaded scene's volume (a .nii, .nii.gz or .dat file, or phantom:NAME).
+ * Replaces the loaded scene's volume (a .nii, .nii.gz, .nrrd, .nhdr, .mha, .mhd or .dat file, a
+ * DICOM directory or .dcm file of a series, or phantom:NAME).
  *
  * # Safety
  * `engine` is a live handle; `volume` is a NUL-terminated string.

@@ -415,8 +415,8 @@ impl Engine {
         Ok(t)
     }
 
-    /// Replaces the loaded scene's volume (a NIfTI or .dat file, or phantom:NAME), keeping its
-    /// transfer function, effects and rig; the camera is framed for the new volume.
+    /// Replaces the loaded scene's volume (any format `Volume::open` reads, or phantom:NAME),
+    /// keeping its transfer function, effects and rig; the camera is framed for the new volume.
     pub fn load_volume(&mut self, spec: &str) -> Result<(), EngineError> {
         let l = self.loaded()?;
         let volume = Arc::new(

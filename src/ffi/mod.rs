@@ -396,7 +396,8 @@ pub unsafe extern "C" fn lfsn_engine_load_scene(
     })
 }
 
-/// Replaces the loaded scene's volume (a .nii, .nii.gz or .dat file, or phantom:NAME).
+/// Replaces the loaded scene's volume (a .nii, .nii.gz, .nrrd, .nhdr, .mha, .mhd or .dat file, a
+/// DICOM directory or .dcm file of a series, or phantom:NAME).
 ///
 /// # Safety
 /// `engine` is a live handle; `volume` is a NUL-terminated string.
