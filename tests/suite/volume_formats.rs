@@ -231,6 +231,26 @@ fn a_dicom_ct_series_renders_in_hounsfield_units() {
     let g = Grid::test();
     let dir = scratch_dir("formats", "ct").join("series");
     g.write_dicom(&dir, "1.2.3.4");
+    // The engine (as a C host drives it) loads the series from a scene, in HU.
+    let scene = dir.parent().unwrap().join("ct.toml");
+    std::fs::write(
+        &scene,
+        "[volume]\nsource = \"series\"\n[transfer_function]\npreset = \"slicer-ct-bone\"\n[rig]\nsize = 8\n",
+    )
+    .unwrap();
+    let mut engine = lfsn::engine::Engine::new(lfsn::engine::EngineConfig {
+        backend: lfsn::engine::EngineBackend::Reference,
+        settings: crate::common::settings(),
+        ..Default::default()
+    })
+    .unwrap();
+    engine.load_scene(scene.to_str().unwrap()).unwrap();
+    let mut frame = vec![0.0f32; engine.frame_len().unwrap()];
+    engine.render_frame(&mut frame).unwrap();
+    assert!(
+        frame.iter().any(|v| *v > 0.0),
+        "the engine's frame is empty"
+    );
     let out = dir.parent().unwrap().join("lf");
     let o = lfsn_output(&[
         "render",
