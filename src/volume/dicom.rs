@@ -1,14 +1,17 @@
 //! A DICOM series from a directory, through the dicom-rs crates: `dicom-object` parses each
-//! file, `dicom-pixeldata` decodes its pixels (native, RLE, JPEG) and applies the rescale slope
-//! and intercept, so CT values arrive in Hounsfield units. The slices are sorted along the
+//! file, `dicom-pixeldata` decodes its pixels (native, RLE, JPEG), and each slice's rescale
+//! slope and intercept are applied, so CT values arrive in Hounsfield units. A file is one
+//! slice, or an enhanced multi-frame image whose frames are slices placed by their functional
+//! groups (per frame, then shared). The slices are sorted along the
 //! normal of ImageOrientationPatient by ImagePositionPatient; several series, other image
 //! geometries, repeated positions, uneven spacing or a tilted stack are errors naming the file.
 
 use std::path::{Path, PathBuf};
 
 use dicom_dictionary_std::tags;
-use dicom_object::{DefaultDicomObject, OpenFileOptions};
-use dicom_pixeldata::PixelDecoder;
+use dicom_object::mem::InMemElement;
+use dicom_object::{InMemDicomObject, OpenFileOptions, Tag};
+use dicom_pixeldata::{ConvertOptions, ModalityLutOption, PixelDecoder};
 
 use super::frame::Placement;
 use super::normalise::{normalise, Window};
@@ -23,6 +26,8 @@ const SPACING_TOLERANCE: f64 = 0.01;
 
 struct Slice {
     path: PathBuf,
+    /// The frame of a multi-frame file.
+    frame: Option<usize>,
     series: Option<String>,
     rows: usize,
     columns: usize,
@@ -38,6 +43,14 @@ fn err(path: &Path, m: impl Into<String>) -> VolumeError {
     VolumeError::file(path, m)
 }
 
+/// An error about one slice: its file, and its frame in a multi-frame file.
+fn slice_err(s: &Slice, m: impl Into<String>) -> VolumeError {
+    match s.frame {
+        Some(f) => err(&s.path, format!("frame {}: {}", f + 1, m.into())),
+        None => err(&s.path, m),
+    }
+}
+
 /// Whether a file carries the DICOM preamble and magic (`DICM` at byte 128).
 fn is_dicom(path: &Path) -> bool {
     let mut magic = [0u8; 132];
@@ -47,32 +60,84 @@ fn is_dicom(path: &Path) -> bool {
         && &magic[128..] == b"DICM"
 }
 
-fn floats(
-    obj: &DefaultDicomObject,
-    tag: dicom_core::Tag,
-    name: &str,
-    path: &Path,
-) -> Result<Option<Vec<f64>>, VolumeError> {
-    match obj
-        .element_opt(tag)
-        .map_err(|e| err(path, format!("{name}: {e}")))?
-    {
-        None => Ok(None),
-        Some(e) => {
-            let v = e
-                .to_multi_float64()
-                .map_err(|e| err(path, format!("{name} is not a list of numbers: {e}")))?;
-            if v.iter().any(|x| !x.is_finite()) {
-                return Err(err(path, format!("{name} {v:?} is not finite")));
-            }
-            Ok(Some(v))
+/// Where one frame's attributes are looked up: in an enhanced multi-frame file its per-frame
+/// functional groups, then the shared ones; always, last, the data set itself (single-frame
+/// files keep everything there).
+struct Attributes<'a> {
+    path: &'a Path,
+    /// The frame, in a multi-frame file (for messages).
+    frame: Option<usize>,
+    groups: Vec<&'a InMemDicomObject>,
+    top: &'a InMemDicomObject,
+}
+
+impl Attributes<'_> {
+    fn err(&self, m: impl Into<String>) -> VolumeError {
+        match self.frame {
+            Some(f) => err(self.path, format!("frame {}: {}", f + 1, m.into())),
+            None => err(self.path, m),
         }
+    }
+
+    /// `tag` from the first item of functional group `seq` (per frame, then shared), else
+    /// from the data set.
+    fn element(&self, seq: Option<Tag>, tag: Tag) -> Option<&InMemElement> {
+        if let Some(seq) = seq {
+            for g in &self.groups {
+                let item = g
+                    .element_opt(seq)
+                    .ok()
+                    .flatten()
+                    .and_then(|e| e.items())
+                    .and_then(|items| items.first());
+                if let Some(e) = item.and_then(|i| i.element_opt(tag).ok().flatten()) {
+                    return Some(e);
+                }
+            }
+        }
+        self.top.element_opt(tag).ok().flatten()
+    }
+
+    fn floats(
+        &self,
+        seq: Option<Tag>,
+        tag: Tag,
+        name: &str,
+    ) -> Result<Option<Vec<f64>>, VolumeError> {
+        match self.element(seq, tag) {
+            None => Ok(None),
+            Some(e) => {
+                let v = e
+                    .to_multi_float64()
+                    .map_err(|e| self.err(format!("{name} is not a list of numbers: {e}")))?;
+                if v.iter().any(|x| !x.is_finite()) {
+                    return Err(self.err(format!("{name} {v:?} is not finite")));
+                }
+                Ok(Some(v))
+            }
+        }
+    }
+
+    fn need(
+        &self,
+        seq: Option<Tag>,
+        tag: Tag,
+        name: &str,
+        n: usize,
+    ) -> Result<Vec<f64>, VolumeError> {
+        let v = self
+            .floats(seq, tag, name)?
+            .ok_or_else(|| self.err(format!("missing {name}: not a slice of a volume")))?;
+        if v.len() != n {
+            return Err(self.err(format!("{name} has {} values, {n} expected", v.len())));
+        }
+        Ok(v)
     }
 }
 
 fn int(
-    obj: &DefaultDicomObject,
-    tag: dicom_core::Tag,
+    obj: &InMemDicomObject,
+    tag: Tag,
     name: &str,
     path: &Path,
 ) -> Result<Option<i64>, VolumeError> {
@@ -88,7 +153,7 @@ fn int(
     }
 }
 
-fn text(obj: &DefaultDicomObject, tag: dicom_core::Tag) -> Option<String> {
+fn text(obj: &InMemDicomObject, tag: Tag) -> Option<String> {
     obj.element_opt(tag)
         .ok()
         .flatten()
@@ -96,23 +161,15 @@ fn text(obj: &DefaultDicomObject, tag: dicom_core::Tag) -> Option<String> {
         .map(|s| s.trim().trim_end_matches('\0').to_string())
 }
 
-fn read_slice(path: &Path) -> Result<Slice, VolumeError> {
+/// The slices of one file: one for a single-frame image, one per frame of an enhanced
+/// multi-frame one (each placed by its own functional groups).
+fn read_file(path: &Path) -> Result<Vec<Slice>, VolumeError> {
     let bytes = std::fs::read(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
     super::dicom_lengths::check(&bytes).map_err(|e| err(path, e))?;
     drop(bytes);
     let obj = OpenFileOptions::new()
         .open_file(path)
         .map_err(|e| err(path, format!("not a readable DICOM file: {e}")))?;
-    let need = |v: Option<Vec<f64>>, name: &str, n: usize| -> Result<Vec<f64>, VolumeError> {
-        let v = v.ok_or_else(|| err(path, format!("missing {name}: not a slice of a volume")))?;
-        if v.len() != n {
-            return Err(err(
-                path,
-                format!("{name} has {} values, {n} expected", v.len()),
-            ));
-        }
-        Ok(v)
-    };
     let rows = int(&obj, tags::ROWS, "Rows", path)?.ok_or_else(|| err(path, "missing Rows"))?;
     let columns =
         int(&obj, tags::COLUMNS, "Columns", path)?.ok_or_else(|| err(path, "missing Columns"))?;
@@ -122,13 +179,12 @@ fn read_slice(path: &Path) -> Result<Slice, VolumeError> {
             format!("{columns} x {rows} pixels is not an image size"),
         ));
     }
-    if let Some(f) = int(&obj, tags::NUMBER_OF_FRAMES, "NumberOfFrames", path)? {
-        if f != 1 {
-            return Err(err(
-                path,
-                format!("{f} frames: multi-frame (enhanced) DICOM is not supported; export the series as single-frame slices"),
-            ));
-        }
+    let frames = int(&obj, tags::NUMBER_OF_FRAMES, "NumberOfFrames", path)?.unwrap_or(1);
+    if !(1..=65535).contains(&frames) {
+        return Err(err(
+            path,
+            format!("NumberOfFrames {frames} must be 1..65535"),
+        ));
     }
     if let Some(s) = int(&obj, tags::SAMPLES_PER_PIXEL, "SamplesPerPixel", path)? {
         if s != 1 {
@@ -145,8 +201,9 @@ fn read_slice(path: &Path) -> Result<Slice, VolumeError> {
             format!("BitsAllocated {bits} is not supported (8, 16, 32)"),
         ));
     }
-    // The decoded image must be justified by the bytes really there.
-    let image_bytes = rows as u64 * columns as u64 * bits as u64 / 8;
+    // The decoded images must be justified by the bytes really there.
+    let frame_px = (rows * columns) as usize;
+    let image_bytes = frames as u64 * frame_px as u64 * bits as u64 / 8;
     let pixel = obj
         .element(tags::PIXEL_DATA)
         .map_err(|_| err(path, "no PixelData"))?;
@@ -155,7 +212,7 @@ fn read_slice(path: &Path) -> Result<Slice, VolumeError> {
             let have = p.to_bytes().len() as u64;
             if have < image_bytes {
                 return Err(err(path, format!(
-                    "PixelData holds {have} bytes, {columns} x {rows} pixels of {bits} bits need {image_bytes}"
+                    "PixelData holds {have} bytes, {frames} frame(s) of {columns} x {rows} pixels of {bits} bits need {image_bytes}"
                 )));
             }
         }
@@ -163,76 +220,110 @@ fn read_slice(path: &Path) -> Result<Slice, VolumeError> {
             let file_len = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
             if image_bytes > file_len.saturating_mul(MAX_EXPANSION) {
                 return Err(err(path, format!(
-                    "a compressed image of {columns} x {rows} pixels cannot come from {file_len} bytes"
+                    "compressed images of {frames} x {columns} x {rows} pixels cannot come from {file_len} bytes"
                 )));
             }
         }
     }
-    let orientation = need(
-        floats(
-            &obj,
-            tags::IMAGE_ORIENTATION_PATIENT,
-            "ImageOrientationPatient",
-            path,
-        )?,
-        "ImageOrientationPatient",
-        6,
-    )?;
-    let position = need(
-        floats(
-            &obj,
-            tags::IMAGE_POSITION_PATIENT,
-            "ImagePositionPatient",
-            path,
-        )?,
-        "ImagePositionPatient",
-        3,
-    )?;
-    let pixel_spacing = need(
-        floats(&obj, tags::PIXEL_SPACING, "PixelSpacing", path)?,
-        "PixelSpacing",
-        2,
-    )?;
-    if pixel_spacing.iter().any(|s| *s <= 0.0) {
-        return Err(err(
-            path,
-            format!("PixelSpacing {pixel_spacing:?} must be positive"),
-        ));
-    }
-    let thickness = floats(
-        &obj,
-        tags::SPACING_BETWEEN_SLICES,
-        "SpacingBetweenSlices",
-        path,
-    )?
-    .or(floats(&obj, tags::SLICE_THICKNESS, "SliceThickness", path)?)
-    .and_then(|v| v.first().copied())
-    .filter(|t| *t > 0.0);
-    let values: Vec<f32> = obj
+    // The stored values; the rescale of each frame is applied below, from its own groups.
+    let stored: Vec<f32> = obj
         .decode_pixel_data()
-        .and_then(|d| d.to_vec::<f32>())
+        .and_then(|d| {
+            d.to_vec_with_options::<f32>(
+                &ConvertOptions::new().with_modality_lut(ModalityLutOption::None),
+            )
+        })
         .map_err(|e| err(path, format!("cannot decode the pixels: {e}")))?;
-    if values.len() != (rows * columns) as usize {
+    if stored.len() != frames as usize * frame_px {
         return Err(err(
             path,
             format!(
-                "{} pixels decoded, {columns} x {rows} expected",
-                values.len()
+                "{} pixels decoded, {frames} frame(s) of {columns} x {rows} expected",
+                stored.len()
             ),
         ));
     }
-    Ok(Slice {
-        path: path.to_path_buf(),
-        series: text(&obj, tags::SERIES_INSTANCE_UID),
-        rows: rows as usize,
-        columns: columns as usize,
-        pixel_spacing: [pixel_spacing[0], pixel_spacing[1]],
-        orientation: orientation.try_into().expect("six values were checked"),
-        position: position.try_into().expect("three values were checked"),
-        thickness,
-        ct: text(&obj, tags::MODALITY).is_some_and(|m| m == "CT"),
-        values,
-    })
+    let items = |tag| {
+        obj.element_opt(tag)
+            .ok()
+            .flatten()
+            .and_then(|e| e.items())
+            .unwrap_or(&[])
+    };
+    let shared = items(tags::SHARED_FUNCTIONAL_GROUPS_SEQUENCE);
+    let per_frame = items(tags::PER_FRAME_FUNCTIONAL_GROUPS_SEQUENCE);
+    if frames > 1 && per_frame.len() != frames as usize {
+        return Err(err(
+            path,
+            format!(
+            "{frames} frames but {} per-frame functional groups: not an enhanced multi-frame image",
+            per_frame.len()
+        ),
+        ));
+    }
+    let series = text(&obj, tags::SERIES_INSTANCE_UID);
+    let ct = text(&obj, tags::MODALITY).is_some_and(|m| m == "CT");
+    let mut out = Vec::with_capacity(frames as usize);
+    for (f, values) in stored.chunks_exact(frame_px).enumerate() {
+        let a = Attributes {
+            path,
+            frame: (frames > 1).then_some(f),
+            groups: per_frame.get(f).into_iter().chain(shared.first()).collect(),
+            top: &obj,
+        };
+        let orientation = a.need(
+            Some(tags::PLANE_ORIENTATION_SEQUENCE),
+            tags::IMAGE_ORIENTATION_PATIENT,
+            "ImageOrientationPatient",
+            6,
+        )?;
+        let position = a.need(
+            Some(tags::PLANE_POSITION_SEQUENCE),
+            tags::IMAGE_POSITION_PATIENT,
+            "ImagePositionPatient",
+            3,
+        )?;
+        let measures = Some(tags::PIXEL_MEASURES_SEQUENCE);
+        let pixel_spacing = a.need(measures, tags::PIXEL_SPACING, "PixelSpacing", 2)?;
+        if pixel_spacing.iter().any(|s| *s <= 0.0) {
+            return Err(a.err(format!("PixelSpacing {pixel_spacing:?} must be positive")));
+        }
+        let thickness = a
+            .floats(
+                measures,
+                tags::SPACING_BETWEEN_SLICES,
+                "SpacingBetweenSlices",
+            )?
+            .or(a.floats(measures, tags::SLICE_THICKNESS, "SliceThickness")?)
+            .and_then(|v| v.first().copied())
+            .filter(|t| *t > 0.0);
+        let transform = Some(tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE);
+        let slope = a
+            .floats(transform, tags::RESCALE_SLOPE, "RescaleSlope")?
+            .and_then(|v| v.first().copied())
+            .unwrap_or(1.0);
+        let intercept = a
+            .floats(transform, tags::RESCALE_INTERCEPT, "RescaleIntercept")?
+            .and_then(|v| v.first().copied())
+            .unwrap_or(0.0);
+        out.push(Slice {
+            path: path.to_path_buf(),
+            frame: a.frame,
+            series: series.clone(),
+            rows: rows as usize,
+            columns: columns as usize,
+            pixel_spacing: [pixel_spacing[0], pixel_spacing[1]],
+            orientation: orientation.try_into().expect("six values were checked"),
+            position: position.try_into().expect("three values were checked"),
+            thickness,
+            ct,
+            values: values
+                .iter()
+                .map(|&v| (f64::from(v) * slope + intercept) as f32)
+                .collect(),
+        });
+    }
+    Ok(out)
 }
 
 fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -265,7 +356,7 @@ pub(super) fn load(dir: &Path, only: Option<&Path>, window: Window) -> Result<Vo
     }
     let mut slices = Vec::with_capacity(files.len());
     for f in &files {
-        slices.push(read_slice(f)?);
+        slices.extend(read_file(f)?);
     }
     if let Some(file) = only {
         let pick = slices
@@ -279,7 +370,7 @@ pub(super) fn load(dir: &Path, only: Option<&Path>, window: Window) -> Result<Vo
     let first = &slices[0];
     for s in &slices[1..] {
         if s.series != first.series {
-            return Err(err(&s.path, format!(
+            return Err(slice_err(s, format!(
                 "series {} differs from series {} of {}: the directory holds several series (name one of its files to pick that series)",
                 s.series.as_deref().unwrap_or("(none)"),
                 first.series.as_deref().unwrap_or("(none)"),
@@ -298,7 +389,7 @@ pub(super) fn load(dir: &Path, only: Option<&Path>, window: Window) -> Result<Vo
             .all(|(a, b)| (a - b).abs() <= 1e-4 * b.abs().max(1.0));
         if (s.rows, s.columns) != (first.rows, first.columns) || !same_orientation || !same_spacing
         {
-            return Err(err(&s.path, format!(
+            return Err(slice_err(s, format!(
                 "{} x {} pixels of {:?} mm, orientation {:?}: not the geometry of {} ({} x {}, {:?} mm, {:?})",
                 s.columns, s.rows, s.pixel_spacing, s.orientation,
                 first.path.display(), first.columns, first.rows, first.pixel_spacing, first.orientation
@@ -331,14 +422,14 @@ pub(super) fn load(dir: &Path, only: Option<&Path>, window: Window) -> Result<Vo
         let median = sorted[sorted.len() / 2];
         for (k, g) in gaps.iter().enumerate() {
             if *g < 1e-4 {
-                return Err(err(&slices[k + 1].path, format!(
+                return Err(slice_err(&slices[k + 1], format!(
                     "at the same position as {} ({:?}): the directory repeats a slice or mixes series",
                     slices[k].path.display(),
                     slices[k].position
                 )));
             }
             if (g - median).abs() > (SPACING_TOLERANCE * median).max(0.01) {
-                return Err(err(&slices[k + 1].path, format!(
+                return Err(slice_err(&slices[k + 1], format!(
                     "uneven slice spacing: {g:.4} mm from {}, {median:.4} mm between the other slices (a missing slice?)",
                     slices[k].path.display()
                 )));
@@ -350,7 +441,7 @@ pub(super) fn load(dir: &Path, only: Option<&Path>, window: Window) -> Result<Vo
             let along = dot(d, normal);
             let off = (dot(d, d) - along * along).max(0.0).sqrt();
             if off > 0.01 * along.abs().max(1.0) {
-                return Err(err(&s.path, format!(
+                return Err(slice_err(s, format!(
                     "the slice is shifted {off:.3} mm off the stack's normal (gantry tilt): resample the series first"
                 )));
             }

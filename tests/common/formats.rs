@@ -374,3 +374,127 @@ pub fn write_dicom_slice(path: &Path, s: &DicomSlice) {
         .write_to_file(path)
         .unwrap();
 }
+
+impl Grid {
+    /// One enhanced multi-frame CT file: a frame per axial slice, in reverse order, each placed
+    /// by its per-frame PlanePositionSequence; orientation, pixel measures and the rescale
+    /// (intercept -1024) in the shared functional groups.
+    pub fn write_dicom_multiframe(&self, path: &Path) {
+        use dicom_core::value::DataSetSequence;
+        use dicom_core::{DataElement, PrimitiveValue, VR};
+        use dicom_dictionary_std::{tags, uids};
+        use dicom_object::InMemDicomObject;
+        let [nx, ny, nz] = self.dims;
+        let order: Vec<usize> = (0..nz).rev().collect();
+        let mut pixels = Vec::with_capacity(nx * ny * nz);
+        for &k in &order {
+            for r in 0..ny {
+                for c in 0..nx {
+                    pixels.push((self.at([nx - 1 - c, ny - 1 - r, k]) as i32 + 1024) as u16);
+                }
+            }
+        }
+        let item = |elements: Vec<DataElement<InMemDicomObject>>| {
+            InMemDicomObject::from_element_iter(elements)
+        };
+        let seq = |tag, items: Vec<InMemDicomObject>| {
+            DataElement::new(tag, VR::SQ, DataSetSequence::from(items))
+        };
+        let e = |tag, vr, v: PrimitiveValue| DataElement::new(tag, vr, v);
+        let shared = item(vec![
+            seq(
+                tags::PIXEL_MEASURES_SEQUENCE,
+                vec![item(vec![
+                    e(
+                        tags::PIXEL_SPACING,
+                        VR::DS,
+                        ds(&[self.spacing[1] as f64, self.spacing[0] as f64]),
+                    ),
+                    e(tags::SLICE_THICKNESS, VR::DS, ds(&[self.spacing[2] as f64])),
+                ])],
+            ),
+            seq(
+                tags::PLANE_ORIENTATION_SEQUENCE,
+                vec![item(vec![e(
+                    tags::IMAGE_ORIENTATION_PATIENT,
+                    VR::DS,
+                    ds(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0]),
+                )])],
+            ),
+            seq(
+                tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE,
+                vec![item(vec![
+                    e(tags::RESCALE_INTERCEPT, VR::DS, ds(&[-1024.0])),
+                    e(tags::RESCALE_SLOPE, VR::DS, ds(&[1.0])),
+                ])],
+            ),
+        ]);
+        let per_frame: Vec<InMemDicomObject> = order
+            .iter()
+            .map(|&k| {
+                let p = self.position([nx - 1, ny - 1, k]);
+                item(vec![seq(
+                    tags::PLANE_POSITION_SEQUENCE,
+                    vec![item(vec![e(
+                        tags::IMAGE_POSITION_PATIENT,
+                        VR::DS,
+                        ds(&[-p[0], -p[1], p[2]]),
+                    )])],
+                )])
+            })
+            .collect();
+        let obj = InMemDicomObject::from_element_iter([
+            e(
+                tags::SOP_CLASS_UID,
+                VR::UI,
+                uids::ENHANCED_CT_IMAGE_STORAGE.into(),
+            ),
+            e(
+                tags::SOP_INSTANCE_UID,
+                VR::UI,
+                "1.2.826.0.1.3680043.2.1125.9.1".into(),
+            ),
+            e(tags::MODALITY, VR::CS, "CT".into()),
+            e(
+                tags::SERIES_INSTANCE_UID,
+                VR::UI,
+                "1.2.826.0.1.3680043.2.1125.9".into(),
+            ),
+            e(
+                tags::NUMBER_OF_FRAMES,
+                VR::IS,
+                format!("{nz}").as_str().into(),
+            ),
+            seq(tags::SHARED_FUNCTIONAL_GROUPS_SEQUENCE, vec![shared]),
+            seq(tags::PER_FRAME_FUNCTIONAL_GROUPS_SEQUENCE, per_frame),
+            e(tags::SAMPLES_PER_PIXEL, VR::US, PrimitiveValue::from(1u16)),
+            e(
+                tags::PHOTOMETRIC_INTERPRETATION,
+                VR::CS,
+                "MONOCHROME2".into(),
+            ),
+            e(tags::ROWS, VR::US, PrimitiveValue::from(ny as u16)),
+            e(tags::COLUMNS, VR::US, PrimitiveValue::from(nx as u16)),
+            e(tags::BITS_ALLOCATED, VR::US, PrimitiveValue::from(16u16)),
+            e(tags::BITS_STORED, VR::US, PrimitiveValue::from(16u16)),
+            e(tags::HIGH_BIT, VR::US, PrimitiveValue::from(15u16)),
+            e(
+                tags::PIXEL_REPRESENTATION,
+                VR::US,
+                PrimitiveValue::from(0u16),
+            ),
+            e(
+                tags::PIXEL_DATA,
+                VR::OW,
+                PrimitiveValue::U16(pixels.into_iter().collect()),
+            ),
+        ]);
+        obj.with_meta(
+            dicom_object::FileMetaTableBuilder::new()
+                .transfer_syntax(uids::EXPLICIT_VR_LITTLE_ENDIAN),
+        )
+        .unwrap()
+        .write_to_file(path)
+        .unwrap();
+    }
+}

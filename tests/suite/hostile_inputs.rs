@@ -200,8 +200,11 @@ fn fuzzed_volumes_never_panic() {
         .unwrap()
         .path();
     let dicom = std::fs::read(&first_slice).unwrap();
+    g.write_dicom_multiframe(&seeds.join("multi.dcm"));
+    let multiframe = std::fs::read(seeds.join("multi.dcm")).unwrap();
     let fuzz_dicom = d.join("fuzz-dicom");
     std::fs::create_dir_all(&fuzz_dicom).unwrap();
+    std::fs::create_dir_all(d.join("fuzz-multi")).unwrap();
     let others: Vec<(&str, Vec<u8>, usize)> = vec![
         (
             "fuzz.nrrd",
@@ -220,6 +223,7 @@ fn fuzzed_volumes_never_panic() {
             400,
         ),
         ("fuzz-dicom/slice.dcm", dicom, 900),
+        ("fuzz-multi/multi.dcm", multiframe, 1200),
     ];
     let mut rng = Rng(0x1234_5678_9abc_def1);
     for i in 0..300 {

@@ -71,6 +71,11 @@ fn every_copy(g: &Grid, d: &Path) -> Vec<PathBuf> {
         );
         paths.push(dir);
     }
+    // An enhanced multi-frame image: one file, a frame per slice.
+    let multi_dir = d.join("multiframe");
+    std::fs::create_dir_all(&multi_dir).unwrap();
+    g.write_dicom_multiframe(&multi_dir.join("enhanced.dcm"));
+    paths.push(multi_dir);
     paths
 }
 
@@ -379,6 +384,19 @@ fn bad_dicom_series_are_refused_naming_the_file() {
     series(&dir, &tilted);
     let e = open_err(&dir);
     assert!(e.contains("gantry tilt"), "{e}");
+    // A multi-frame image that promises a frame more than its pixels hold.
+    let multi = d.join("multi");
+    std::fs::create_dir_all(&multi).unwrap();
+    Grid::test().write_dicom_multiframe(&multi.join("m.dcm"));
+    let mut bytes = std::fs::read(multi.join("m.dcm")).unwrap();
+    let at = bytes
+        .windows(8)
+        .position(|w| w == [0x28, 0x00, 0x08, 0x00, b'I', b'S', 2, 0])
+        .expect("NumberOfFrames");
+    bytes[at + 8] = b'5';
+    std::fs::write(multi.join("m.dcm"), &bytes).unwrap();
+    let e = open_err(&multi);
+    assert!(e.contains("m.dcm") && e.contains("5 frame(s)"), "{e}");
     // An empty directory, and a file that claims DICOM but is cut short.
     let empty = d.join("empty");
     std::fs::create_dir_all(&empty).unwrap();
