@@ -303,19 +303,9 @@ impl Commands {
             .command_buffers(&cmds)
             .signal_semaphores(&signal_sems)
             .push_next(&mut timeline_info);
-        let _q = self
-            .device
-            .queue_lock
-            .lock()
-            .unwrap_or_else(|p| p.into_inner());
-        // SAFETY: the queue is externally synchronised by `queue_lock`; the command buffer is
-        // fully recorded and every object it references outlives the submission.
-        unsafe {
-            self.device
-                .raw
-                .queue_submit(self.device.queue, &[submit], vk::Fence::null())
-        }
-        .vk("vkQueueSubmit")?;
+        // SAFETY: the command buffer is fully recorded and every object it references outlives
+        // the submission.
+        unsafe { self.device.submit(&submit, "vkQueueSubmit") }?;
         self.pending = Some((signal.raw, value));
         Ok(value)
     }

@@ -154,6 +154,20 @@ fn cstr_field(bytes: &[std::ffi::c_char]) -> String {
 }
 
 impl Device {
+    /// Submits one batch under the queue's lock (VkQueue is externally synchronised).
+    ///
+    /// # Safety
+    /// Every object the batch references outlives its execution.
+    pub(crate) unsafe fn submit(&self, submit: &vk::SubmitInfo, what: &'static str) -> Result<()> {
+        let _q = self.queue_lock.lock().unwrap_or_else(|p| p.into_inner());
+        // SAFETY: the queue is locked; the caller keeps the batch's objects alive.
+        unsafe {
+            self.raw
+                .queue_submit(self.queue, std::slice::from_ref(submit), vk::Fence::null())
+        }
+        .vk(what)
+    }
+
     /// Chooses the device `settings` names (or the best one) and creates it with the features
     /// lfsn uses, its pipeline cache and tuning from `settings`.
     pub fn new(instance: Arc<Instance>, settings: &Settings) -> Result<Arc<Self>> {

@@ -256,6 +256,13 @@ impl Drop for ImportedMemory {
 const SEMAPHORE_HANDLE: vk::ExternalSemaphoreHandleTypeFlags =
     vk::ExternalSemaphoreHandleTypeFlags::OPAQUE_FD;
 
+/// Destroys `raw` once the queue is idle, so that no pending signal or wait uses it.
+fn destroy_when_idle(device: &Device, raw: vk::Semaphore) {
+    let _ = device.wait_idle();
+    // SAFETY: the queue is idle and `raw` belongs to the caller, which is being dropped.
+    unsafe { device.raw.destroy_semaphore(raw, None) };
+}
+
 /// A binary semaphore exportable as an opaque file descriptor; freed in `Drop`.
 pub struct ExportedSemaphore {
     device: Arc<Device>,
@@ -303,35 +310,19 @@ impl ExportedSemaphore {
     pub fn signal(&self) -> Result<()> {
         let signal = [self.raw];
         let submit = vk::SubmitInfo::default().signal_semaphores(&signal);
-        let _q = self
-            .device
-            .queue_lock
-            .lock()
-            .unwrap_or_else(|p| p.into_inner());
-        // SAFETY: the queue is externally synchronised by `queue_lock`; the batch holds no
-        // command buffers, only the signal of a semaphore this value owns.
+        // SAFETY: the batch holds no command buffers, only the signal of a semaphore this value
+        // owns.
         unsafe {
             self.device
-                .raw
-                .queue_submit(self.device.queue, &[submit], vk::Fence::null())
+                .submit(&submit, "vkQueueSubmit (frame semaphore)")
         }
-        .vk("vkQueueSubmit (frame semaphore)")
     }
 }
 
 impl Drop for ExportedSemaphore {
     fn drop(&mut self) {
-        // SAFETY: the queue goes idle first, so no pending signal uses the semaphore; importers
-        // hold their own reference to its payload.
-        unsafe {
-            let _q = self
-                .device
-                .queue_lock
-                .lock()
-                .unwrap_or_else(|p| p.into_inner());
-            let _ = self.device.raw.queue_wait_idle(self.device.queue);
-            self.device.raw.destroy_semaphore(self.raw, None);
-        }
+        // Importers hold their own reference to the payload.
+        destroy_when_idle(&self.device, self.raw);
     }
 }
 
@@ -382,37 +373,18 @@ impl ImportedSemaphore {
         let submit = vk::SubmitInfo::default()
             .wait_semaphores(&waits)
             .wait_dst_stage_mask(&stages);
-        let _q = self
-            .device
-            .queue_lock
-            .lock()
-            .unwrap_or_else(|p| p.into_inner());
-        // SAFETY: the queue is externally synchronised by `queue_lock`; the batch only waits on
-        // a semaphore this value owns, which the exporter signals.
+        // SAFETY: the batch only waits on a semaphore this value owns, which the exporter
+        // signals.
         unsafe {
             self.device
-                .raw
-                .queue_submit(self.device.queue, &[submit], vk::Fence::null())
-                .vk("vkQueueSubmit (wait on the frame)")?;
-            self.device
-                .raw
-                .queue_wait_idle(self.device.queue)
-                .vk("vkQueueWaitIdle")
-        }
+                .submit(&submit, "vkQueueSubmit (wait on the frame)")
+        }?;
+        self.device.wait_idle()
     }
 }
 
 impl Drop for ImportedSemaphore {
     fn drop(&mut self) {
-        // SAFETY: the queue goes idle first, so no pending wait uses the semaphore.
-        unsafe {
-            let _q = self
-                .device
-                .queue_lock
-                .lock()
-                .unwrap_or_else(|p| p.into_inner());
-            let _ = self.device.raw.queue_wait_idle(self.device.queue);
-            self.device.raw.destroy_semaphore(self.raw, None);
-        }
+        destroy_when_idle(&self.device, self.raw);
     }
 }
