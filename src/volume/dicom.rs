@@ -2,8 +2,8 @@
 //! file, `dicom-pixeldata` decodes its pixels (native, RLE, JPEG), and each slice's rescale
 //! slope and intercept are applied, so CT values arrive in Hounsfield units. A file is one
 //! slice, or an enhanced multi-frame image whose frames are slices placed by their functional
-//! groups (per frame, then shared). The slices are sorted along the
-//! normal of ImageOrientationPatient by ImagePositionPatient; several series, other image
+//! groups (per frame, then shared). The slices are sorted along the normal of
+//! ImageOrientationPatient by ImagePositionPatient; several series (listed), other image
 //! geometries, repeated positions, uneven spacing or a tilted stack are errors naming the file.
 
 use std::path::{Path, PathBuf};
@@ -326,6 +326,32 @@ fn read_file(path: &Path) -> Result<Vec<Slice>, VolumeError> {
     Ok(out)
 }
 
+/// The error for a directory of several series: each with its slice count and a file of it.
+fn several_series(slices: &[Slice]) -> String {
+    let mut series: Vec<(Option<&str>, usize, &Path)> = Vec::new();
+    for s in slices {
+        match series.iter_mut().find(|e| e.0 == s.series.as_deref()) {
+            Some(e) => e.1 += 1,
+            None => series.push((s.series.as_deref(), 1, &s.path)),
+        }
+    }
+    let list: Vec<String> = series
+        .iter()
+        .map(|(uid, n, path)| {
+            format!(
+                "{} ({n} slices, e.g. {})",
+                uid.unwrap_or("(no SeriesInstanceUID)"),
+                path.file_name().unwrap_or_default().to_string_lossy()
+            )
+        })
+        .collect();
+    format!(
+        "the directory holds {} series: {}; name one of a series' files to load that series",
+        series.len(),
+        list.join(", ")
+    )
+}
+
 fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
@@ -368,15 +394,10 @@ pub(super) fn load(dir: &Path, only: Option<&Path>, window: Window) -> Result<Vo
         slices.retain(|s| s.series == pick);
     }
     let first = &slices[0];
+    if slices.iter().any(|s| s.series != first.series) {
+        return Err(err(dir, several_series(&slices)));
+    }
     for s in &slices[1..] {
-        if s.series != first.series {
-            return Err(slice_err(s, format!(
-                "series {} differs from series {} of {}: the directory holds several series (name one of its files to pick that series)",
-                s.series.as_deref().unwrap_or("(none)"),
-                first.series.as_deref().unwrap_or("(none)"),
-                first.path.display()
-            )));
-        }
         let same_orientation = s
             .orientation
             .iter()

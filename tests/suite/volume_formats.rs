@@ -360,7 +360,10 @@ fn bad_dicom_series_are_refused_naming_the_file() {
     mixed.extend((3..6).map(|k| slice("1.8", k, 2.0 * (k - 3) as f64, 2)));
     series(&dir, &mixed);
     let e = open_err(&dir);
-    assert!(e.contains("several series") && e.contains(".dcm"), "{e}");
+    assert!(
+        e.contains("holds 2 series: 1.9 (3 slices, e.g. s0.dcm), 1.8 (3 slices, e.g. s3.dcm)"),
+        "{e}"
+    );
     let picked = open(&dir.join("s4.dcm"));
     assert_eq!(picked.dims, [3, 2, 3]);
     // Another image size.
