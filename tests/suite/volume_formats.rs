@@ -652,3 +652,101 @@ fn transfer_functions_from_paraview_slicer_and_inviwo() {
     );
     assert!(e.contains("bad.vp") && e.contains("announces"), "{e}");
 }
+
+/// JPEG Baseline (lossy, 8-bit) slices, encoded by dicom-rs's transcoder, load through the
+/// JPEG decoder close to the values they were made from.
+#[test]
+fn jpeg_compressed_slices_load() {
+    use dicom_core::{DataElement, PrimitiveValue, VR};
+    use dicom_dictionary_std::{tags, uids};
+    use dicom_pixeldata::Transcode;
+    let d = scratch_dir("formats", "jpeg");
+    let dir = d.join("series");
+    std::fs::create_dir_all(&dir).unwrap();
+    let (nx, ny, nz) = (32usize, 24usize, 3usize);
+    // Smooth values (lossy JPEG keeps them well): a ramp with a bump.
+    let value = |x: usize, y: usize, z: usize| {
+        let (fx, fy) = (x as f64 / nx as f64, y as f64 / ny as f64);
+        (40.0 + 150.0 * fx + 40.0 * fy + 10.0 * z as f64) as u8
+    };
+    let ds = |v: &[f64]| PrimitiveValue::Strs(v.iter().map(|x| format!("{x}")).collect());
+    for z in 0..nz {
+        let pixels: Vec<u8> = (0..ny)
+            .flat_map(|y| (0..nx).map(move |x| (x, y)))
+            .map(|(x, y)| value(x, y, z))
+            .collect();
+        let e = |tag, vr, v: PrimitiveValue| DataElement::new(tag, vr, v);
+        let obj = dicom_object::InMemDicomObject::from_element_iter([
+            e(tags::SOP_CLASS_UID, VR::UI, uids::CT_IMAGE_STORAGE.into()),
+            e(
+                tags::SOP_INSTANCE_UID,
+                VR::UI,
+                format!("1.2.3.7.{z}").as_str().into(),
+            ),
+            e(tags::SERIES_INSTANCE_UID, VR::UI, "1.2.3.7".into()),
+            e(tags::MODALITY, VR::CS, "OT".into()),
+            e(
+                tags::IMAGE_POSITION_PATIENT,
+                VR::DS,
+                ds(&[0.0, 0.0, 2.0 * z as f64]),
+            ),
+            e(
+                tags::IMAGE_ORIENTATION_PATIENT,
+                VR::DS,
+                ds(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0]),
+            ),
+            e(tags::PIXEL_SPACING, VR::DS, ds(&[1.0, 1.0])),
+            e(tags::SAMPLES_PER_PIXEL, VR::US, PrimitiveValue::from(1u16)),
+            e(
+                tags::PHOTOMETRIC_INTERPRETATION,
+                VR::CS,
+                "MONOCHROME2".into(),
+            ),
+            e(tags::ROWS, VR::US, PrimitiveValue::from(ny as u16)),
+            e(tags::COLUMNS, VR::US, PrimitiveValue::from(nx as u16)),
+            e(tags::BITS_ALLOCATED, VR::US, PrimitiveValue::from(8u16)),
+            e(tags::BITS_STORED, VR::US, PrimitiveValue::from(8u16)),
+            e(tags::HIGH_BIT, VR::US, PrimitiveValue::from(7u16)),
+            e(
+                tags::PIXEL_REPRESENTATION,
+                VR::US,
+                PrimitiveValue::from(0u16),
+            ),
+            e(tags::PIXEL_DATA, VR::OB, PrimitiveValue::from(pixels)),
+        ]);
+        let mut file = obj
+            .with_meta(
+                dicom_object::FileMetaTableBuilder::new()
+                    .transfer_syntax(uids::EXPLICIT_VR_LITTLE_ENDIAN),
+            )
+            .unwrap();
+        file.transcode(&dicom_transfer_syntax_registry::entries::JPEG_BASELINE.erased())
+            .unwrap();
+        file.write_to_file(dir.join(format!("j{z}.dcm"))).unwrap();
+    }
+    let bytes = std::fs::read(dir.join("j0.dcm")).unwrap();
+    assert!(
+        bytes.windows(22).any(|w| w == b"1.2.840.10008.1.2.4.50"),
+        "not written as JPEG Baseline"
+    );
+    // A window of 0..255 puts the values on the u16 scale the test can compare.
+    let v = Volume::open(dir.to_str().unwrap(), Window::Explicit(0.0, 255.0)).unwrap();
+    assert_eq!(v.dims, [nx, ny, nz]);
+    let mut worst = 0.0f64;
+    let mut total = 0.0f64;
+    for z in 0..nz {
+        for y in 0..ny {
+            for x in 0..nx {
+                // RAS: the file's columns run to the left and its rows to the posterior.
+                let got = f64::from(v.at(nx - 1 - x, ny - 1 - y, z)) / 257.0;
+                let err = (got - f64::from(value(x, y, z))).abs();
+                worst = worst.max(err);
+                total += err;
+            }
+        }
+    }
+    let mean = total / (nx * ny * nz) as f64;
+    eprintln!("JPEG Baseline: mean error {mean:.3}, largest {worst:.3} (8-bit levels)");
+    // Measured: mean 0.42, largest 1.0 level.
+    assert!(mean < 1.0 && worst <= 3.0, "mean {mean}, largest {worst}");
+}
