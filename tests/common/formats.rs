@@ -328,47 +328,31 @@ pub fn write_dicom_slice(path: &Path, s: &DicomSlice) {
         Encoding::Rle => uids::RLE_LOSSLESS,
         _ => uids::EXPLICIT_VR_LITTLE_ENDIAN,
     };
-    let obj = dicom_object::InMemDicomObject::from_element_iter([
-        e(tags::SOP_CLASS_UID, VR::UI, uids::CT_IMAGE_STORAGE.into()),
-        e(tags::SOP_INSTANCE_UID, VR::UI, uid.as_str().into()),
-        e(tags::MODALITY, VR::CS, "CT".into()),
-        e(tags::SERIES_INSTANCE_UID, VR::UI, s.series.as_str().into()),
-        e(
-            tags::INSTANCE_NUMBER,
-            VR::IS,
-            format!("{}", s.instance + 1).as_str().into(),
-        ),
-        e(tags::IMAGE_POSITION_PATIENT, VR::DS, ds(&s.position)),
-        e(tags::IMAGE_ORIENTATION_PATIENT, VR::DS, ds(&s.orientation)),
-        e(tags::SAMPLES_PER_PIXEL, VR::US, PrimitiveValue::from(1u16)),
-        e(
-            tags::PHOTOMETRIC_INTERPRETATION,
-            VR::CS,
-            "MONOCHROME2".into(),
-        ),
-        e(tags::ROWS, VR::US, PrimitiveValue::from(s.rows as u16)),
-        e(
-            tags::COLUMNS,
-            VR::US,
-            PrimitiveValue::from(s.columns as u16),
-        ),
-        e(tags::PIXEL_SPACING, VR::DS, ds(&s.pixel_spacing)),
-        e(tags::BITS_ALLOCATED, VR::US, PrimitiveValue::from(16u16)),
-        e(tags::BITS_STORED, VR::US, PrimitiveValue::from(16u16)),
-        e(tags::HIGH_BIT, VR::US, PrimitiveValue::from(15u16)),
-        e(
-            tags::PIXEL_REPRESENTATION,
-            VR::US,
-            PrimitiveValue::from(u16::from(signed)),
-        ),
-        e(
-            tags::RESCALE_INTERCEPT,
-            VR::DS,
-            ds(&[if signed { 0.0 } else { -1024.0 }]),
-        ),
-        e(tags::RESCALE_SLOPE, VR::DS, ds(&[1.0])),
-        pixel_data,
-    ]);
+    let obj = dicom_object::InMemDicomObject::from_element_iter(
+        [
+            e(tags::SOP_CLASS_UID, VR::UI, uids::CT_IMAGE_STORAGE.into()),
+            e(tags::SOP_INSTANCE_UID, VR::UI, uid.as_str().into()),
+            e(tags::MODALITY, VR::CS, "CT".into()),
+            e(tags::SERIES_INSTANCE_UID, VR::UI, s.series.as_str().into()),
+            e(
+                tags::INSTANCE_NUMBER,
+                VR::IS,
+                format!("{}", s.instance + 1).as_str().into(),
+            ),
+            e(tags::IMAGE_POSITION_PATIENT, VR::DS, ds(&s.position)),
+            e(tags::IMAGE_ORIENTATION_PATIENT, VR::DS, ds(&s.orientation)),
+            e(tags::PIXEL_SPACING, VR::DS, ds(&s.pixel_spacing)),
+            e(
+                tags::RESCALE_INTERCEPT,
+                VR::DS,
+                ds(&[if signed { 0.0 } else { -1024.0 }]),
+            ),
+            e(tags::RESCALE_SLOPE, VR::DS, ds(&[1.0])),
+            pixel_data,
+        ]
+        .into_iter()
+        .chain(pixel_module(s.rows, s.columns, 16, signed)),
+    );
     obj.with_meta(dicom_object::FileMetaTableBuilder::new().transfer_syntax(syntax))
         .unwrap()
         .write_to_file(path)
@@ -443,52 +427,40 @@ impl Grid {
                 )])
             })
             .collect();
-        let obj = InMemDicomObject::from_element_iter([
-            e(
-                tags::SOP_CLASS_UID,
-                VR::UI,
-                uids::ENHANCED_CT_IMAGE_STORAGE.into(),
-            ),
-            e(
-                tags::SOP_INSTANCE_UID,
-                VR::UI,
-                "1.2.826.0.1.3680043.2.1125.9.1".into(),
-            ),
-            e(tags::MODALITY, VR::CS, "CT".into()),
-            e(
-                tags::SERIES_INSTANCE_UID,
-                VR::UI,
-                "1.2.826.0.1.3680043.2.1125.9".into(),
-            ),
-            e(
-                tags::NUMBER_OF_FRAMES,
-                VR::IS,
-                format!("{nz}").as_str().into(),
-            ),
-            seq(tags::SHARED_FUNCTIONAL_GROUPS_SEQUENCE, vec![shared]),
-            seq(tags::PER_FRAME_FUNCTIONAL_GROUPS_SEQUENCE, per_frame),
-            e(tags::SAMPLES_PER_PIXEL, VR::US, PrimitiveValue::from(1u16)),
-            e(
-                tags::PHOTOMETRIC_INTERPRETATION,
-                VR::CS,
-                "MONOCHROME2".into(),
-            ),
-            e(tags::ROWS, VR::US, PrimitiveValue::from(ny as u16)),
-            e(tags::COLUMNS, VR::US, PrimitiveValue::from(nx as u16)),
-            e(tags::BITS_ALLOCATED, VR::US, PrimitiveValue::from(16u16)),
-            e(tags::BITS_STORED, VR::US, PrimitiveValue::from(16u16)),
-            e(tags::HIGH_BIT, VR::US, PrimitiveValue::from(15u16)),
-            e(
-                tags::PIXEL_REPRESENTATION,
-                VR::US,
-                PrimitiveValue::from(0u16),
-            ),
-            e(
-                tags::PIXEL_DATA,
-                VR::OW,
-                PrimitiveValue::U16(pixels.into_iter().collect()),
-            ),
-        ]);
+        let obj = InMemDicomObject::from_element_iter(
+            [
+                e(
+                    tags::SOP_CLASS_UID,
+                    VR::UI,
+                    uids::ENHANCED_CT_IMAGE_STORAGE.into(),
+                ),
+                e(
+                    tags::SOP_INSTANCE_UID,
+                    VR::UI,
+                    "1.2.826.0.1.3680043.2.1125.9.1".into(),
+                ),
+                e(tags::MODALITY, VR::CS, "CT".into()),
+                e(
+                    tags::SERIES_INSTANCE_UID,
+                    VR::UI,
+                    "1.2.826.0.1.3680043.2.1125.9".into(),
+                ),
+                e(
+                    tags::NUMBER_OF_FRAMES,
+                    VR::IS,
+                    format!("{nz}").as_str().into(),
+                ),
+                seq(tags::SHARED_FUNCTIONAL_GROUPS_SEQUENCE, vec![shared]),
+                seq(tags::PER_FRAME_FUNCTIONAL_GROUPS_SEQUENCE, per_frame),
+                e(
+                    tags::PIXEL_DATA,
+                    VR::OW,
+                    PrimitiveValue::U16(pixels.into_iter().collect()),
+                ),
+            ]
+            .into_iter()
+            .chain(pixel_module(ny, nx, 16, false)),
+        );
         obj.with_meta(
             dicom_object::FileMetaTableBuilder::new()
                 .transfer_syntax(uids::EXPLICIT_VR_LITTLE_ENDIAN),
@@ -497,4 +469,30 @@ impl Grid {
         .write_to_file(path)
         .unwrap();
     }
+}
+
+/// The image pixel attributes of a greyscale image of `rows` x `columns` samples of `bits`.
+pub fn pixel_module(
+    rows: usize,
+    columns: usize,
+    bits: u16,
+    signed: bool,
+) -> Vec<dicom_object::mem::InMemElement> {
+    use dicom_core::{DataElement, PrimitiveValue, VR};
+    use dicom_dictionary_std::tags;
+    let us = |tag, v: u16| DataElement::new(tag, VR::US, PrimitiveValue::from(v));
+    vec![
+        us(tags::SAMPLES_PER_PIXEL, 1),
+        DataElement::new(
+            tags::PHOTOMETRIC_INTERPRETATION,
+            VR::CS,
+            PrimitiveValue::from("MONOCHROME2"),
+        ),
+        us(tags::ROWS, rows as u16),
+        us(tags::COLUMNS, columns as u16),
+        us(tags::BITS_ALLOCATED, bits),
+        us(tags::BITS_STORED, bits),
+        us(tags::HIGH_BIT, bits - 1),
+        us(tags::PIXEL_REPRESENTATION, u16::from(signed)),
+    ]
 }

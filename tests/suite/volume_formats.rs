@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::common::formats::{write_dicom_slice, DicomSlice, Encoding, Grid};
+use crate::common::formats::{pixel_module, write_dicom_slice, DicomSlice, Encoding, Grid};
 use crate::common::{json_of, lfsn_output, scratch_dir};
 use lfsn::render::{MarchSettings, Raycaster, RigSpec, TfPoints, TfUnits};
 use lfsn::volume::{Volume, Window};
@@ -676,44 +676,32 @@ fn jpeg_compressed_slices_load() {
             .map(|(x, y)| value(x, y, z))
             .collect();
         let e = |tag, vr, v: PrimitiveValue| DataElement::new(tag, vr, v);
-        let obj = dicom_object::InMemDicomObject::from_element_iter([
-            e(tags::SOP_CLASS_UID, VR::UI, uids::CT_IMAGE_STORAGE.into()),
-            e(
-                tags::SOP_INSTANCE_UID,
-                VR::UI,
-                format!("1.2.3.7.{z}").as_str().into(),
-            ),
-            e(tags::SERIES_INSTANCE_UID, VR::UI, "1.2.3.7".into()),
-            e(tags::MODALITY, VR::CS, "OT".into()),
-            e(
-                tags::IMAGE_POSITION_PATIENT,
-                VR::DS,
-                ds(&[0.0, 0.0, 2.0 * z as f64]),
-            ),
-            e(
-                tags::IMAGE_ORIENTATION_PATIENT,
-                VR::DS,
-                ds(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0]),
-            ),
-            e(tags::PIXEL_SPACING, VR::DS, ds(&[1.0, 1.0])),
-            e(tags::SAMPLES_PER_PIXEL, VR::US, PrimitiveValue::from(1u16)),
-            e(
-                tags::PHOTOMETRIC_INTERPRETATION,
-                VR::CS,
-                "MONOCHROME2".into(),
-            ),
-            e(tags::ROWS, VR::US, PrimitiveValue::from(ny as u16)),
-            e(tags::COLUMNS, VR::US, PrimitiveValue::from(nx as u16)),
-            e(tags::BITS_ALLOCATED, VR::US, PrimitiveValue::from(8u16)),
-            e(tags::BITS_STORED, VR::US, PrimitiveValue::from(8u16)),
-            e(tags::HIGH_BIT, VR::US, PrimitiveValue::from(7u16)),
-            e(
-                tags::PIXEL_REPRESENTATION,
-                VR::US,
-                PrimitiveValue::from(0u16),
-            ),
-            e(tags::PIXEL_DATA, VR::OB, PrimitiveValue::from(pixels)),
-        ]);
+        let obj = dicom_object::InMemDicomObject::from_element_iter(
+            [
+                e(tags::SOP_CLASS_UID, VR::UI, uids::CT_IMAGE_STORAGE.into()),
+                e(
+                    tags::SOP_INSTANCE_UID,
+                    VR::UI,
+                    format!("1.2.3.7.{z}").as_str().into(),
+                ),
+                e(tags::SERIES_INSTANCE_UID, VR::UI, "1.2.3.7".into()),
+                e(tags::MODALITY, VR::CS, "OT".into()),
+                e(
+                    tags::IMAGE_POSITION_PATIENT,
+                    VR::DS,
+                    ds(&[0.0, 0.0, 2.0 * z as f64]),
+                ),
+                e(
+                    tags::IMAGE_ORIENTATION_PATIENT,
+                    VR::DS,
+                    ds(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0]),
+                ),
+                e(tags::PIXEL_SPACING, VR::DS, ds(&[1.0, 1.0])),
+                e(tags::PIXEL_DATA, VR::OB, PrimitiveValue::from(pixels)),
+            ]
+            .into_iter()
+            .chain(pixel_module(ny, nx, 8, false)),
+        );
         let mut file = obj
             .with_meta(
                 dicom_object::FileMetaTableBuilder::new()
