@@ -1,8 +1,6 @@
 //! 1D RGBA transfer functions: piecewise-linear control points over the normalised value range,
 //! presets for MRI and CT, and the opacity-corrected lookup table the ray casters use.
 
-use std::path::Path;
-
 /// Entries of the lookup table the kernels read.
 pub const TABLE_LEN: usize = 1024;
 
@@ -107,40 +105,6 @@ impl TransferFunction {
             name: name.to_string(),
             points,
         })
-    }
-
-    /// A preset name or a file of lines `VALUE R G B A` (`#` starts a comment).
-    pub fn open(spec: &str) -> Result<Self, String> {
-        if let Some(tf) = Self::preset(spec) {
-            return Ok(tf);
-        }
-        let path = Path::new(spec);
-        if !path.exists() {
-            return Err(format!(
-                "transfer function {spec:?}: neither a preset ({}) nor a file",
-                PRESETS.join(", ")
-            ));
-        }
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{spec}: {e}"))?;
-        let mut points = Vec::new();
-        for (n, line) in text.lines().enumerate() {
-            let line = line.split('#').next().unwrap_or("").trim();
-            if line.is_empty() {
-                continue;
-            }
-            let nums: Result<Vec<f32>, _> =
-                line.split_whitespace().map(str::parse::<f32>).collect();
-            match nums {
-                Ok(v) if v.len() == 5 => points.push(cp(v[0], v[1], v[2], v[3], v[4])),
-                _ => {
-                    return Err(format!(
-                        "{spec}: line {}: expected VALUE R G B A (five numbers)",
-                        n + 1
-                    ))
-                }
-            }
-        }
-        Self::new(&path.display().to_string(), points).map_err(|e| format!("{spec}: {e}"))
     }
 
     /// Straight RGBA at normalised value `v`.

@@ -109,7 +109,7 @@ fn check_order<const N: usize>(
     p: &[(f64, [f64; N])],
 ) -> Result<(), String> {
     if p.is_empty() {
-        return Err(format!("{name}: the {what} function has no points"));
+        return Err(format!("{name}: no control points ({what})"));
     }
     for (i, q) in p.iter().enumerate() {
         if !q.0.is_finite()

@@ -98,7 +98,7 @@ fn transfer_function_files() {
         "good.tf",
         "# value r g b a\n0 0 0 0 0\n0.5 1 0 0 0.2  # red\n1 1 1 1 0.6\n",
     );
-    let tf = TransferFunction::open(&good).unwrap();
+    let tf = open_tf(&good).unwrap();
     assert_eq!(tf.points.len(), 3);
     let e = tf.eval(0.75);
     for (got, want) in e.iter().zip([1.0, 0.5, 0.5, 0.4]) {
@@ -112,9 +112,16 @@ fn transfer_function_files() {
         ("empty.tf", "# nothing\n", "no control points"),
     ] {
         let p = write(name, text);
-        let e = TransferFunction::open(&p).unwrap_err();
+        let e = open_tf(&p).unwrap_err();
         assert!(e.contains(name) && e.contains(word), "{name}: {e}");
     }
-    let e = TransferFunction::open("no-such-preset").unwrap_err();
+    let e = open_tf("no-such-preset").unwrap_err();
     assert!(e.contains("neither a preset"), "{e}");
+}
+
+/// A preset or a text file in normalised units, as `--tf` reads it.
+fn open_tf(spec: &str) -> Result<TransferFunction, String> {
+    lfsn::render::TfPoints::open(spec, lfsn::render::TfUnits::Normalised)?
+        .resolve(lfsn::volume::Window::Range)
+        .map(|(tf, _)| tf)
 }
