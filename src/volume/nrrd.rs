@@ -76,24 +76,28 @@ pub(super) fn load(path: &Path, window: Window) -> Result<Volume, VolumeError> {
 
 fn load_from(path: &Path, window: Window) -> Result<Volume, VolumeError> {
     let err = |m: String| VolumeError::file(path, m);
-    let file = std::fs::read(path).map_err(|e| err(format!("cannot read: {e}")))?;
-    if !file.starts_with(b"NRRD000") {
+    let file_len = std::fs::metadata(path)
+        .map_err(|e| err(format!("cannot read: {e}")))?
+        .len();
+    // Only the header is read here; the voxels are read once, below, from where it says.
+    let head = read_exact_at(path, Some(0), file_len.min(MAX_HEADER as u64), "the header")?;
+    if !head.starts_with(b"NRRD000") {
         return Err(err("not a NRRD file (no NRRD000x magic line)".into()));
     }
     // The header ends at the first empty line (or the end of a detached header).
-    let mut end = file.len().min(MAX_HEADER);
-    let mut data_start = file.len();
-    for (i, w) in file[..end].windows(2).enumerate() {
+    let mut end = head.len();
+    let mut data_start = file_len;
+    for (i, w) in head.windows(2).enumerate() {
         if w == b"\n\n" {
-            (end, data_start) = (i + 1, i + 2);
+            (end, data_start) = (i + 1, i as u64 + 2);
             break;
         }
-        if i + 4 <= file.len() && &file[i..i + 4] == b"\r\n\r\n" {
-            (end, data_start) = (i + 2, i + 4);
+        if head.get(i..i + 4) == Some(b"\r\n\r\n".as_slice()) {
+            (end, data_start) = (i + 2, i as u64 + 4);
             break;
         }
     }
-    let text = std::str::from_utf8(&file[..end])
+    let text = std::str::from_utf8(&head[..end])
         .map_err(|_| err("the header is not text (UTF-8)".into()))?;
     let mut fields: Vec<(String, String, usize)> = Vec::new();
     for (n, line) in text.lines().enumerate().skip(1) {
@@ -189,13 +193,13 @@ fn load_from(path: &Path, window: Window) -> Result<Volume, VolumeError> {
             (super::samples::data_file(path, name)?, 0u64)
         }
         None => {
-            if data_start >= file.len() {
+            if data_start >= file_len {
                 return Err(err(
                     "no data: the header has no blank line before the data and names no data file"
                         .into(),
                 ));
             }
-            (path.to_path_buf(), data_start as u64)
+            (path.to_path_buf(), data_start)
         }
     };
     let skip_lines = match get(&["line skip", "lineskip"]) {
