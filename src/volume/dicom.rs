@@ -9,6 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use dicom_dictionary_std::tags;
+use dicom_object::file::ReadPreamble;
 use dicom_object::mem::InMemElement;
 use dicom_object::{InMemDicomObject, OpenFileOptions, Tag};
 use dicom_pixeldata::{ConvertOptions, ModalityLutOption, PixelDecoder};
@@ -166,10 +167,12 @@ fn text(obj: &InMemDicomObject, tag: Tag) -> Option<String> {
 fn read_file(path: &Path) -> Result<Vec<Slice>, VolumeError> {
     let bytes = std::fs::read(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
     super::dicom_lengths::check(&bytes).map_err(|e| err(path, e))?;
-    drop(bytes);
+    // Parsed from the bytes just checked: the file is read once.
     let obj = OpenFileOptions::new()
-        .open_file(path)
+        .read_preamble(ReadPreamble::Always)
+        .from_reader(bytes.as_slice())
         .map_err(|e| err(path, format!("not a readable DICOM file: {e}")))?;
+    drop(bytes);
     let rows = int(&obj, tags::ROWS, "Rows", path)?.ok_or_else(|| err(path, "missing Rows"))?;
     let columns =
         int(&obj, tags::COLUMNS, "Columns", path)?.ok_or_else(|| err(path, "missing Columns"))?;
