@@ -26,7 +26,7 @@ use crate::net::{
 };
 use crate::plot::{Mark, Panel, Series};
 use crate::render::{inner_views, CORNERS, GRID, VIEWS};
-use crate::render::{ClipPlane, MarchSettings, Raycaster, Rig, MAX_CLIP_PLANES};
+use crate::render::{ClipPlane, MarchSettings, Raycaster, Rig, MAX_CLIP_PLANES, MAX_LAYERS};
 use crate::scene::Scene;
 
 /// Test light fields over which the last convolutions' dead output channels are counted (on
@@ -46,10 +46,11 @@ pub struct EvalArgs {
     /// Run the network on the reference backend.
     #[arg(long)]
     reference: bool,
-    /// Also score layered synthesis in this many layers from the corners (its defaults otherwise),
-    /// ray cast from the data set's scene at each test light field's placement.
-    #[arg(long)]
-    layers: Option<u32>,
+    /// Also score layered synthesis in these numbers of layers (comma-separated) from the
+    /// corners (its defaults otherwise), ray cast from the data set's scene at each test light
+    /// field's placement. The first count is the one probed and bounded.
+    #[arg(long, value_delimiter = ',')]
+    layers: Vec<u32>,
     /// Calibrate probe rays: for each method, each synthesised view's probe estimate at these
     /// probe blocks (one probe per N x N pixels, comma-separated) beside its true error;
     /// writes calibration.csv and calibration.png.
@@ -80,16 +81,20 @@ struct PlacedScene {
     scene: Scene,
     raycaster: Raycaster,
     rig: Rig,
-    /// Layered synthesis, when asked for, and its ms over all light fields.
-    layered: Option<(LayeredSynth, LayeredSettings)>,
-    layered_ms: f64,
+    /// Layered synthesis, when asked for, with one setting per layer count.
+    layered: Option<LayeredSynth>,
+    layer_settings: Vec<LayeredSettings>,
+    /// ms over all light fields: ray casting the 4 corners as plain views (what the networks
+    /// and bilinear blending start from), and layered synthesis per layer count.
+    corners_ms: f64,
+    layered_ms: Vec<f64>,
 }
 
 impl PlacedScene {
     fn new(
         manifest: &Manifest,
         device: Option<&Arc<Device>>,
-        layers: Option<u32>,
+        layers: &[u32],
     ) -> Result<Self, CliError> {
         let scene = Scene::open(&manifest.scene, &super::settings().data_dir)?;
         let volume = Arc::new(scene.load_volume()?);
@@ -100,21 +105,29 @@ impl PlacedScene {
         let mut rig = scene.rig_for(volume.extent_mm());
         (rig.width, rig.height) = (manifest.size, manifest.size);
         let layered = match layers {
-            Some(n) => Some((
-                LayeredSynth::new(device)?,
-                LayeredSettings {
-                    layers: n,
-                    ..Default::default()
-                },
-            )),
-            None => None,
+            [] => None,
+            _ => Some(LayeredSynth::new(device)?),
         };
+        let layer_settings: Vec<LayeredSettings> = layers
+            .iter()
+            .map(|&n| LayeredSettings {
+                layers: n,
+                ..Default::default()
+            })
+            .collect();
+        if let Some(n) = layers.iter().find(|n| !(1..=MAX_LAYERS).contains(*n)) {
+            return Err(CliError::Usage(format!(
+                "--layers {n}: a layer count is 1..={MAX_LAYERS}"
+            )));
+        }
         Ok(PlacedScene {
             scene,
             raycaster,
             rig,
             layered,
-            layered_ms: 0.0,
+            layered_ms: vec![0.0; layer_settings.len()],
+            layer_settings,
+            corners_ms: 0.0,
         })
     }
 
@@ -132,10 +145,11 @@ impl PlacedScene {
         (rig, march)
     }
 
-    /// The 32 inner views of the light field at `p`, by layered synthesis, and their ms.
-    fn layered_inner(&mut self, p: &Placement) -> Result<(Views, f64), CliError> {
+    /// The 32 inner views of the light field at `p`, by layered synthesis with layer count
+    /// number `k`, and their ms (ray casting the sources included).
+    fn layered_inner(&mut self, p: &Placement, k: usize) -> Result<(Views, f64), CliError> {
         let (rig, march) = self.at(p);
-        let (synth, settings) = self
+        let synth = self
             .layered
             .as_mut()
             .expect("layered synthesis was asked for");
@@ -145,11 +159,22 @@ impl PlacedScene {
             &rig,
             &march,
             &self.scene.tf,
-            settings,
+            &self.layer_settings[k],
             &inner,
         )?;
-        self.layered_ms += out.timings.total_ms;
+        self.layered_ms[k] += out.timings.total_ms;
         Ok((out.views, out.timings.total_ms))
+    }
+
+    /// Ray casts the 4 corners of the light field at `p` as plain views, for their time (the
+    /// data set already holds the images).
+    fn time_corners(&mut self, p: &Placement) -> Result<(), CliError> {
+        let (rig, march) = self.at(p);
+        let t = Instant::now();
+        self.raycaster
+            .render(&rig, &CORNERS, &march, &self.scene.tf)?;
+        self.corners_ms += t.elapsed().as_secs_f64() * 1e3;
+        Ok(())
     }
 
     /// Probes (and with `settings.bound`, bounds) the 32 inner `views` of the light field at `p`.
@@ -250,12 +275,12 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         None => None,
     };
     let probing = !a.probe_blocks.is_empty() || a.max_error.is_some();
-    let mut placed = if a.layers.is_some() || probing {
-        Some(PlacedScene::new(&manifest, device.as_ref(), a.layers)?)
+    let mut placed = if !a.layers.is_empty() || probing {
+        Some(PlacedScene::new(&manifest, device.as_ref(), &a.layers)?)
     } else {
         None
     };
-    let layered = a.layers.is_some();
+    let layered = !a.layers.is_empty();
     let defaults = BoundSettings::default();
     let bound_settings = a.max_error.map(|b| BoundSettings {
         bound: Some(b),
@@ -288,8 +313,10 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         .filter(|m| *m != "layers" || layered)
         .map(|m| (m, Bounded::default()))
         .collect();
+    // Per layer count; per view only for the first.
     let mut per_view_lay = vec![MetricSums::default(); VIEWS];
-    let mut all_lay = MetricSums::default();
+    let mut all_lay = vec![MetricSums::default(); a.layers.len()];
+    let (mut net_ms_sum, mut blend_ms_sum) = (0.0f64, 0.0f64);
     let mut per_view_net = vec![MetricSums::default(); VIEWS];
     let mut per_view_bil = vec![MetricSums::default(); VIEWS];
     let (mut all_net, mut all_bil) = (MetricSums::default(), MetricSums::default());
@@ -325,20 +352,28 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
             .map(|v| bilinear_view([corners[0], corners[1], corners[2], corners[3]], v))
             .collect();
         let blend_ms = t_blend.elapsed().as_secs_f64() * 1e3;
+        net_ms_sum += net_ms;
+        blend_ms_sum += blend_ms;
         let mut methods = vec![
             ("network", synthesised.clone(), net_ms),
             ("bilinear", blended, blend_ms),
         ];
-        if layered {
-            let l = placed.as_mut().expect("a placed scene for layers");
-            let (views, ms) = l.layered_inner(placement)?;
-            for (img, v) in views.iter().zip(inner_views()) {
-                if let Some(m) = metrics(img, view(v))? {
-                    per_view_lay[v].add(m);
-                    all_lay.add(m);
+        if let Some(l) = placed.as_mut().filter(|_| layered) {
+            l.time_corners(placement)?;
+            for (k, all) in all_lay.iter_mut().enumerate() {
+                let (views, ms) = l.layered_inner(placement, k)?;
+                for (img, v) in views.iter().zip(inner_views()) {
+                    if let Some(m) = metrics(img, view(v))? {
+                        if k == 0 {
+                            per_view_lay[v].add(m);
+                        }
+                        all.add(m);
+                    }
+                }
+                if k == 0 {
+                    methods.push(("layers", views, ms));
                 }
             }
-            methods.push(("layers", views, ms));
         }
         if let Some(l) = placed.as_mut().filter(|_| probing) {
             for (name, views, synth_ms) in &mut methods {
@@ -473,14 +508,27 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         "total_ms": start.elapsed().as_secs_f64() * 1e3,
     });
     let mut summary = summary;
-    if let Some((l, (_, settings))) = placed
-        .as_ref()
-        .and_then(|l| l.layered.as_ref().map(|s| (l, s)))
-    {
-        summary["layers"] = json_of(&all_lay);
-        summary["layers"]["settings"] = serde_json::to_value(settings).unwrap_or_default();
-        summary["layers"]["ms_per_light_field"] =
-            serde_json::json!(l.layered_ms / test_fields as f64);
+    let n_fields = test_fields as f64;
+    summary["network"]["ms_per_light_field"] = serde_json::json!(net_ms_sum / n_fields);
+    summary["bilinear"]["ms_per_light_field"] = serde_json::json!(blend_ms_sum / n_fields);
+    if let Some(l) = placed.as_ref().filter(|_| layered) {
+        // The networks and bilinear blending start from the corners the data set holds; a
+        // light field by them also costs ray casting those.
+        summary["raycast_corners_ms_per_light_field"] = serde_json::json!(l.corners_ms / n_fields);
+        let by_count: Vec<serde_json::Value> = l
+            .layer_settings
+            .iter()
+            .zip(&all_lay)
+            .zip(&l.layered_ms)
+            .map(|((settings, sums), ms)| {
+                let mut j = json_of(sums);
+                j["settings"] = serde_json::to_value(settings).unwrap_or_default();
+                j["ms_per_light_field"] = serde_json::json!(ms / n_fields);
+                j
+            })
+            .collect();
+        summary["layers"] = by_count[0].clone();
+        summary["layers_by_count"] = serde_json::Value::Array(by_count);
     }
     if !points.is_empty() {
         write_calibration(&a.out, &points)?;
@@ -527,12 +575,17 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
                 b.synth_ms, b.probes_ms, b.rerender_ms
             );
         }
-        if layered {
+        for (n, j) in a.layers.iter().zip(
+            summary["layers_by_count"]
+                .as_array()
+                .map(Vec::as_slice)
+                .unwrap_or(&[]),
+        ) {
             eprintln!(
-                "layered synthesis ({} layers): SSIM {:.4} PSNR {:.2} dB",
-                a.layers.unwrap_or(0),
-                summary["layers"]["ssim"].as_f64().unwrap_or(0.0),
-                summary["layers"]["psnr_db"].as_f64().unwrap_or(0.0),
+                "layered synthesis ({n} layers): SSIM {:.4} PSNR {:.2} dB, {:.1} ms per light field",
+                j["ssim"].as_f64().unwrap_or(0.0),
+                j["psnr_db"].as_f64().unwrap_or(0.0),
+                j["ms_per_light_field"].as_f64().unwrap_or(0.0),
             );
         }
         for (conv, ch) in &dead {

@@ -138,7 +138,7 @@ fn eval_reports_network_and_baseline() {
         "--precision",
         "f32",
         "--layers",
-        "4",
+        "4,1",
         "--out",
         out.to_str().unwrap(),
         "--json",
@@ -156,6 +156,29 @@ fn eval_reports_network_and_baseline() {
         assert!((-1.0..=1.0).contains(&s), "{k} ssim {s}");
         assert!(v[k]["mse"].as_f64().unwrap() >= 0.0);
     }
+    // Every layer count scored, the first also as "layers"; each method timed.
+    let sweep = v["layers_by_count"].as_array().unwrap();
+    assert_eq!(sweep.len(), 2, "{v}");
+    assert_eq!(sweep[0]["settings"]["layers"], 4);
+    assert_eq!(sweep[1]["settings"]["layers"], 1);
+    assert_eq!(sweep[0]["psnr_db"], v["layers"]["psnr_db"]);
+    assert_ne!(sweep[0]["psnr_db"], sweep[1]["psnr_db"], "{v}");
+    for j in sweep.iter().chain([&v["network"], &v["bilinear"]]) {
+        assert!(j["ms_per_light_field"].as_f64().unwrap() > 0.0, "{j}");
+    }
+    assert!(v["raycast_corners_ms_per_light_field"].as_f64().unwrap() > 0.0);
+    let (ok, _, err) = run(&[
+        "eval",
+        "--weights",
+        w.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--layers",
+        "4,0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("--layers 0"), "{err}");
     assert!(out.join("per_view.csv").exists() && out.join("mae.png").exists());
     // The probes' calibration and the bound, per method.
     let cal = d.join("eval-cal");
