@@ -8,7 +8,8 @@
 // view): the taps' offsets include the margin, and clamps and the frame test are the sources'.
 //
 // An invocation takes 4 neighbouring pixels of a row: they share each layer's tap, weight and tile
-// flags, and their bilinear footprints share a 5 x 2 block of texels.
+// flags, and their footprints share a block of texels: 5 x 2 bilinear, 7 x 4 Catmull-Rom, 7 x 1
+// Catmull-Rom along a row.
 //
 // Arithmetic contract with the Rust reference (src/layered/reproject_ref.rs): every float result
 // is `precise` and computed in the order written here, so the views match bit for bit wherever
@@ -19,6 +20,10 @@
 layout(local_size_x_id = SPEC_LOCAL_X, local_size_y_id = SPEC_LOCAL_Y, local_size_z = 1) in;
 // Catmull-Rom (4 x 4 texels, weights from the host) instead of bilinear resampling.
 layout(constant_id = SPEC_REPROJECT_CUBIC) const bool CUBIC = false;
+// Every tap's vertical fraction is 0 (a row of views with its sources on it): the Catmull-Rom
+// weights along y are then (0, 1, 0, 0), the vertical sum gives its second row back exactly
+// (the other rows' terms are zeros of either sign added to it), and only that row is fetched.
+layout(constant_id = SPEC_REPROJECT_ROW) const bool ROW = false;
 
 const int TILE = 8;
 
@@ -102,11 +107,16 @@ vec4 hrow(vec4 a, vec4 b, vec4 c, vec4 d, vec4 wx) {
     return v;
 }
 
-// The Catmull-Rom sample from its four rows, clamped to [0, 1] and to premultiplied colour.
-vec4 vcubic(vec4 h0, vec4 h1, vec4 h2, vec4 h3, vec4 wy) {
-    precise vec4 v = wy.x * h0 + wy.y * h1 + wy.z * h2 + wy.w * h3;
+// A resampled value clamped to [0, 1] and to premultiplied colour.
+vec4 clamp_premultiplied(vec4 v) {
     v = clamp(v, vec4(0.0), vec4(1.0));
     return vec4(min(v.rgb, vec3(v.a)), v.a);
+}
+
+// The Catmull-Rom sample from its four rows.
+vec4 vcubic(vec4 h0, vec4 h1, vec4 h2, vec4 h3, vec4 wy) {
+    precise vec4 v = wy.x * h0 + wy.y * h1 + wy.z * h2 + wy.w * h3;
+    return clamp_premultiplied(v);
 }
 
 // A sample's share, where it lies on the source's frame.
@@ -168,6 +178,20 @@ void main() {
                 take_zero(sx1, sy, xmax, ymax, wt, ws1);
                 take_zero(sx2, sy, xmax, ymax, wt, ws2);
                 take_zero(sx3, sy, xmax, ymax, wt, ws3);
+                continue;
+            }
+            if (CUBIC && ROW) {
+                vec4 wx = texelFetch(taps, tap_index + 1);
+                int base = int(image * px);
+                int k0 = clamp(x0 + -1, 0, w - 1);
+                int k6 = clamp(x0 + 5, 0, w - 1);
+                vec4 r0 = fetch(base, k0, ya), r1 = fetch(base, c0, ya), r2 = fetch(base, c1, ya);
+                vec4 r3 = fetch(base, c2, ya), r4 = fetch(base, c3, ya), r5 = fetch(base, c4, ya);
+                vec4 r6 = fetch(base, k6, ya);
+                take_value(sx0, sy, xmax, ymax, wt, clamp_premultiplied(hrow(r0, r1, r2, r3, wx)), sum0, ws0);
+                take_value(sx1, sy, xmax, ymax, wt, clamp_premultiplied(hrow(r1, r2, r3, r4, wx)), sum1, ws1);
+                take_value(sx2, sy, xmax, ymax, wt, clamp_premultiplied(hrow(r2, r3, r4, r5, wx)), sum2, ws2);
+                take_value(sx3, sy, xmax, ymax, wt, clamp_premultiplied(hrow(r3, r4, r5, r6, wx)), sum3, ws3);
                 continue;
             }
             if (CUBIC) {

@@ -26,6 +26,7 @@
 #define SPEC_RAYCAST_PIXEL_LIST 17
 // reproject.comp
 #define SPEC_REPROJECT_CUBIC 2
+#define SPEC_REPROJECT_ROW 3
 // winograd.comp and winograd6.comp: the output transform's fused steps, the GEMM's lanes.
 #define SPEC_WINOGRAD_POOL 0
 #define SPEC_WINOGRAD_RESIDUAL 1

@@ -93,6 +93,8 @@ pub struct GpuReprojector {
     device: Arc<Device>,
     bilinear: ComputePipeline,
     cubic: ComputePipeline,
+    /// Catmull-Rom where every vertical fraction is 0: one row of texels a footprint.
+    cubic_row: ComputePipeline,
     tiles: ComputePipeline,
     timeline: Timeline,
     stamps: TimestampPool,
@@ -100,7 +102,7 @@ pub struct GpuReprojector {
 
 impl GpuReprojector {
     pub fn new(device: &Arc<Device>) -> Result<Self, GpuError> {
-        let reproject = |cubic: bool| {
+        let reproject = |cubic: bool, row: bool| {
             ComputePipeline::new(
                 device,
                 &PipelineDesc {
@@ -116,11 +118,16 @@ impl GpuReprojector {
                         (spec_id::LOCAL_X, SpecValue::U32(LOCAL[0])),
                         (spec_id::LOCAL_Y, SpecValue::U32(LOCAL[1])),
                         (spec_id::REPROJECT_CUBIC, SpecValue::Bool(cubic)),
+                        (spec_id::REPROJECT_ROW, SpecValue::Bool(row)),
                     ],
                 },
             )
         };
-        let (bilinear, cubic) = (reproject(false)?, reproject(true)?);
+        let (bilinear, cubic, cubic_row) = (
+            reproject(false, false)?,
+            reproject(true, false)?,
+            reproject(true, true)?,
+        );
         let tiles = ComputePipeline::new(
             device,
             &PipelineDesc {
@@ -137,6 +144,7 @@ impl GpuReprojector {
             device: device.clone(),
             bilinear,
             cubic,
+            cubic_row,
             tiles,
         })
     }
@@ -235,6 +243,11 @@ impl GpuReprojector {
             r.height.div_ceil(LOCAL[1]),
             r.targets.len() as u32,
         ];
+        let pipeline = match (cubic, r.is_row()) {
+            (false, _) => &self.bilinear,
+            (true, false) => &self.cubic,
+            (true, true) => &self.cubic_row,
+        };
         let cmds = self.commands.begin()?;
         cmds.reset_timestamps(&self.stamps)
             .timestamp(&self.stamps, 0)
@@ -247,7 +260,7 @@ impl GpuReprojector {
             .barrier()
             .timestamp(&self.stamps, 1)
             .dispatch(
-                if cubic { &self.cubic } else { &self.bilinear },
+                pipeline,
                 &[layers, &taps, &weights, &flags, &out],
                 bytemuck::bytes_of(&push),
                 groups,

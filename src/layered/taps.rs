@@ -237,6 +237,12 @@ impl Reprojection {
         })
     }
 
+    /// Whether every tap's vertical fraction is 0, as on a row of views whose sources lie on
+    /// it: the resampling is then along rows alone.
+    pub fn is_row(&self) -> bool {
+        self.taps.iter().all(|t| t.frac[1] == 0.0)
+    }
+
     /// The tap of `source` (slot in `sources`) and `layer` in target slot `target`.
     pub fn tap(&self, target: usize, source: usize, layer: usize) -> Tap {
         self.taps[(target * self.source_count + source) * self.layers as usize + layer]

@@ -198,6 +198,7 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
             for interpolation in [Bilinear, CatmullRom] {
                 let r =
                     Reprojection::from_layout(rig, &planes, &layout, &all, interpolation).unwrap();
+                assert!(!r.is_row(), "a 6 x 6 grid has vertical parallax");
                 let flags = gr
                     .tile_flags(&buf, [src.width, src.height], images, interpolation)
                     .unwrap();

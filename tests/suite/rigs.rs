@@ -263,34 +263,44 @@ fn layered_synthesis_serves_a_row_from_its_ends_and_middle() {
         mean[0],
         mean[1]
     );
-    // The reprojection kernel and its twin agree bit for bit on the row.
-    let layout = SourceSet::CornersAndMiddle
-        .layout(&rig, rc.volume_shape())
-        .unwrap();
+    // The reprojection kernel (its row variant: no vertical fractions) and its twin (the full
+    // 2-D resampling) agree bit for bit on the row, from sources on it and from the widened
+    // centre camera, whose margin shifts every layer by whole pixels vertically.
     let mut rf = Raycaster::reference(volume.clone());
-    let (l, planes, _) = rf
-        .render_layers(
-            &rig,
-            &layout.views,
-            &march,
-            &tf,
-            6,
-            LayerTermination::PerLayer,
-        )
-        .unwrap();
-    let r =
-        Reprojection::from_layout(&rig, &planes, &layout, &all, Interpolation::CatmullRom).unwrap();
-    let buf = lfsn::gpu::upload_buffer(&gpu.device, "layers", bytemuck::cast_slice(&l)).unwrap();
     let mut gr = GpuReprojector::new(&gpu.device).unwrap();
-    let (got, _) = gr.run(&r, &buf, 0.99).unwrap();
-    assert_eq!(diff(&got, &reproject(&r, &l, 0.99)).identical, 1.0);
+    for sources in [SourceSet::CornersAndMiddle, SourceSet::Centre] {
+        let layout = sources.layout(&rig, rc.volume_shape()).unwrap();
+        let (l, planes, _) = rf
+            .render_layers(
+                &layout.rig,
+                &layout.views,
+                &march,
+                &tf,
+                6,
+                LayerTermination::PerLayer,
+            )
+            .unwrap();
+        let r = Reprojection::from_layout(&rig, &planes, &layout, &all, Interpolation::CatmullRom)
+            .unwrap();
+        assert!(r.is_row(), "{sources}: a vertical fraction on a row");
+        let buf =
+            lfsn::gpu::upload_buffer(&gpu.device, "layers", bytemuck::cast_slice(&l)).unwrap();
+        for ert in [0.99f32, 1.0] {
+            let (got, _) = gr.run(&r, &buf, ert).unwrap();
+            let d = diff(&got, &reproject(&r, &l, ert));
+            assert_eq!(d.identical, 1.0, "{sources}, termination {ert}: {d:?}");
+        }
+    }
     // Along the row, a view between two sources takes them linearly.
-    let w = layout.weights(&rig, 3);
+    let w = SourceSet::CornersAndMiddle
+        .layout(&rig, rc.volume_shape())
+        .unwrap()
+        .weights(&rig, 3);
     let eps = 1e-5;
     assert!(
         (w[0] - 0.4).abs() < eps && (w[1] - 0.6).abs() < eps,
         "{w:?}"
     );
-    drop((gr, buf, rc, truth, synth));
+    drop((gr, rc, truth, synth));
     gpu.finish();
 }
