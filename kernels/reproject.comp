@@ -43,6 +43,9 @@ layout(set = 0, binding = 2) uniform samplerBuffer weights;
 layout(set = 0, binding = 3) uniform samplerBuffer tile_flags;
 // [target][y][x]
 layout(std430, set = 0, binding = 4) writeonly buffer Out { vec4 out_rgba[]; };
+// [target][target tile y][target tile x]: the first layer and one past the last whose blocks may
+// read anything (layer_tiles.comp's ranges); the other layers add exactly zero and are skipped.
+layout(set = 0, binding = 5) uniform samplerBuffer layer_ranges;
 
 layout(push_constant) uniform Push {
     uint width;       // target views
@@ -55,6 +58,8 @@ layout(push_constant) uniform Push {
     float early_termination;
     uint tiles_x;
     uint tiles_y;
+    uint target_tiles_x;
+    uint target_tiles_y;
 } pc;
 
 const uint PIX = 4u;
@@ -144,7 +149,10 @@ void main() {
     uint t = gid.z;
     vec4 acc0 = vec4(0.0), acc1 = vec4(0.0), acc2 = vec4(0.0), acc3 = vec4(0.0);
     bool done0 = false, done1 = false, done2 = false, done3 = false;
-    for (uint k = 0u; k < pc.layer_count; ++k) {
+    int range = 2 * int((t * pc.target_tiles_y + gid.y / uint(TILE)) * pc.target_tiles_x + px0 / uint(TILE));
+    uint first = uint(texelFetch(layer_ranges, range).x);
+    uint end = uint(texelFetch(layer_ranges, range + 1).x);
+    for (uint k = first; k < end; ++k) {
         vec4 sum0 = vec4(0.0), sum1 = vec4(0.0), sum2 = vec4(0.0), sum3 = vec4(0.0);
         float ws0 = 0.0, ws1 = 0.0, ws2 = 0.0, ws3 = 0.0;
         for (uint s = 0u; s < pc.sources; ++s) {

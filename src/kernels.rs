@@ -75,7 +75,8 @@ mod tests {
             Kernel::FmaPeak => size_of::<net::FmaPush>(),
             Kernel::NormaliseF32 | Kernel::NormaliseF16 => size_of::<net::NormalisePush>(),
             Kernel::Illumination => 0,
-            Kernel::LayerTiles => size_of::<layered::TilePush>(),
+            Kernel::LayerTilesFlags => size_of::<layered::TilePush>(),
+            Kernel::LayerTilesRanges => size_of::<layered::RangesPush>(),
             Kernel::Reproject => size_of::<layered::ReprojectPush>(),
             Kernel::MacrocellBuild | Kernel::MacrocellClassify => {
                 size_of::<volume::MacrocellPush>()

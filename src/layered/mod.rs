@@ -18,12 +18,14 @@ mod tiles;
 
 pub use reproject_gpu::{GpuReprojector, ReprojectTimings};
 #[cfg(test)]
-pub(crate) use reproject_gpu::{ReprojectPush, TilePush};
+pub(crate) use reproject_gpu::{RangesPush, ReprojectPush, TilePush};
 pub use reproject_ref::{reproject, reproject_pixel};
 pub use sources::{rig_offset, SourceLayout, SourceSet};
 pub use synthesis::{LayeredSettings, LayeredSynth, LayeredTimings, LayeredViews};
 pub use taps::{catmull_rom, source_weights, Interpolation, Reprojection, Tap, FALLBACK_WEIGHT};
-pub use tiles::{layer_tile_flags, tile_counts, tile_margins, TILE};
+pub use tiles::{
+    layer_ranges, layer_ranges_len, layer_tile_flags, tile_counts, tile_margins, TILE,
+};
 
 /// Errors of layered synthesis.
 #[derive(Debug, thiserror::Error)]

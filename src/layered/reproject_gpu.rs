@@ -7,7 +7,7 @@ use std::sync::Arc;
 use bytemuck::{Pod, Zeroable};
 
 use super::taps::{catmull_rom, Interpolation, Reprojection};
-use super::tiles::{tile_counts, tile_margins, TILE};
+use super::tiles::{layer_ranges_len, tile_counts, tile_margins, TILE};
 use crate::gpu::{
     read_buffer, upload_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, GpuError,
     PipelineDesc, SpecValue, TexelFormat, Timeline, TimestampPool,
@@ -34,9 +34,27 @@ pub(crate) struct ReprojectPush {
     early_termination: f32,
     tiles_x: u32,
     tiles_y: u32,
+    target_tiles_x: u32,
+    target_tiles_y: u32,
 }
 
-/// The push constants of kernels/layer_tiles.comp.
+/// The push constants of kernels/layer_tiles.comp's layer ranges.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub(crate) struct RangesPush {
+    src_width: u32,
+    src_height: u32,
+    tiles_x: u32,
+    tiles_y: u32,
+    target_tiles_x: u32,
+    target_tiles_y: u32,
+    targets: u32,
+    sources: u32,
+    layer_count: u32,
+    tap_stride: u32,
+}
+
+/// The push constants of kernels/layer_tiles.comp's flags.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 pub(crate) struct TilePush {
@@ -82,6 +100,7 @@ fn tile_job(
 /// Device times of one reprojection, ms.
 #[derive(Debug, Clone, Copy, Default, serde::Serialize)]
 pub struct ReprojectTimings {
+    /// The tile flags and the target tiles' layer ranges.
     pub tiles_ms: f64,
     pub reproject_ms: f64,
 }
@@ -96,6 +115,7 @@ pub struct GpuReprojector {
     /// Catmull-Rom where every vertical fraction is 0: one row of texels a footprint.
     cubic_row: ComputePipeline,
     tiles: ComputePipeline,
+    ranges: ComputePipeline,
     timeline: Timeline,
     stamps: TimestampPool,
 }
@@ -107,12 +127,13 @@ impl GpuReprojector {
                 device,
                 &PipelineDesc {
                     kernel: Kernel::Reproject,
-                    bindings: 5,
+                    bindings: 6,
                     texels: vec![
                         (0, TexelFormat::Rgba32F),
                         (1, TexelFormat::Rgba32F),
                         (2, TexelFormat::R32F),
                         (3, TexelFormat::R32F),
+                        (5, TexelFormat::R32F),
                     ],
                     spec: vec![
                         (spec_id::LOCAL_X, SpecValue::U32(LOCAL[0])),
@@ -131,9 +152,18 @@ impl GpuReprojector {
         let tiles = ComputePipeline::new(
             device,
             &PipelineDesc {
-                kernel: Kernel::LayerTiles,
+                kernel: Kernel::LayerTilesFlags,
                 bindings: 2,
                 texels: vec![(0, TexelFormat::Rgba32F)],
+                spec: vec![],
+            },
+        )?;
+        let ranges = ComputePipeline::new(
+            device,
+            &PipelineDesc {
+                kernel: Kernel::LayerTilesRanges,
+                bindings: 3,
+                texels: vec![(0, TexelFormat::R32F), (1, TexelFormat::Rgba32F)],
                 spec: vec![],
             },
         )?;
@@ -146,6 +176,7 @@ impl GpuReprojector {
             cubic,
             cubic_row,
             tiles,
+            ranges,
         })
     }
 
@@ -157,7 +188,7 @@ impl GpuReprojector {
         layers: &Buffer,
         early_termination: f32,
     ) -> Result<(Vec<[f32; 4]>, ReprojectTimings), GpuError> {
-        let (out, timings) = self.dispatch(r, layers, early_termination)?;
+        let (out, _, timings) = self.dispatch(r, layers, early_termination)?;
         let bytes = read_buffer(&self.device, &out)?;
         let n = r.targets.len() * (r.width * r.height) as usize;
         Ok((
@@ -166,13 +197,25 @@ impl GpuReprojector {
         ))
     }
 
-    /// `run`'s kernels, leaving the views on the device.
+    /// The target tiles' layer ranges that `run` computes for `r` from `layers` (for tests
+    /// against `layer_ranges`).
+    pub fn layer_ranges(
+        &mut self,
+        r: &Reprojection,
+        layers: &Buffer,
+    ) -> Result<Vec<[f32; 2]>, GpuError> {
+        let (_, ranges, _) = self.dispatch(r, layers, 1.0)?;
+        let bytes = read_buffer(&self.device, &ranges)?;
+        Ok(bytemuck::cast_slice::<u8, [f32; 2]>(&bytes)[..layer_ranges_len(r)].to_vec())
+    }
+
+    /// `run`'s kernels, leaving the views and the layer ranges on the device.
     fn dispatch(
         &mut self,
         r: &Reprojection,
         layers: &Buffer,
         early_termination: f32,
-    ) -> Result<(Buffer, ReprojectTimings), GpuError> {
+    ) -> Result<(Buffer, Buffer, ReprojectTimings), GpuError> {
         let px = u64::from(r.width) * u64::from(r.height);
         let src_px = u64::from(r.source_width) * u64::from(r.source_height);
         let images = r.source_count * r.layers as usize;
@@ -220,6 +263,25 @@ impl GpuReprojector {
             flag_bytes,
             BufferUsage::Storage,
         )?;
+        let [target_tiles_x, target_tiles_y] = tile_counts(r.width as usize, r.height as usize);
+        let ranges_push = RangesPush {
+            src_width: r.source_width,
+            src_height: r.source_height,
+            tiles_x: tile_push.tiles_x,
+            tiles_y: tile_push.tiles_y,
+            target_tiles_x: target_tiles_x as u32,
+            target_tiles_y: target_tiles_y as u32,
+            targets: r.targets.len() as u32,
+            sources: r.source_count as u32,
+            layer_count: r.layers,
+            tap_stride: if cubic { 3 } else { 1 },
+        };
+        let ranges = Buffer::new(
+            &self.device,
+            "target tile layer ranges",
+            layer_ranges_len(r) as u64 * 8,
+            BufferUsage::Storage,
+        )?;
         let out = Buffer::new(
             &self.device,
             "reprojected views",
@@ -237,6 +299,8 @@ impl GpuReprojector {
             early_termination,
             tiles_x: tile_push.tiles_x,
             tiles_y: tile_push.tiles_y,
+            target_tiles_x: target_tiles_x as u32,
+            target_tiles_y: target_tiles_y as u32,
         };
         let groups = [
             r.width.div_ceil(LOCAL[0] * PIX),
@@ -258,10 +322,21 @@ impl GpuReprojector {
                 tile_groups,
             )?
             .barrier()
+            .dispatch(
+                &self.ranges,
+                &[&flags, &taps, &ranges],
+                bytemuck::bytes_of(&ranges_push),
+                [
+                    (target_tiles_x as u32).div_ceil(8),
+                    (target_tiles_y as u32).div_ceil(8),
+                    r.targets.len() as u32,
+                ],
+            )?
+            .barrier()
             .timestamp(&self.stamps, 1)
             .dispatch(
                 pipeline,
-                &[layers, &taps, &weights, &flags, &out],
+                &[layers, &taps, &weights, &flags, &out, &ranges],
                 bytemuck::bytes_of(&push),
                 groups,
             )?
@@ -270,6 +345,7 @@ impl GpuReprojector {
         let t = self.stamps.read_ns(3)?;
         Ok((
             out,
+            ranges,
             ReprojectTimings {
                 tiles_ms: (t[1] - t[0]) / 1e6,
                 reproject_ms: (t[2] - t[1]) / 1e6,

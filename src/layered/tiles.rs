@@ -1,9 +1,11 @@
 //! Tile flags of the source layers (`kernels/layer_tiles.comp` and its twin): which 8 x 8 tiles
 //! of each layer image hold anything, so that the reprojection skips the texel fetches of
 //! footprints that read only zeros. Skipping changes no result: a footprint of zeros adds exactly
-//! zero to the blend (its weight still counts).
+//! zero to the blend (its weight still counts). From the flags, per target tile, the range of
+//! layers in which any of its blocks may read anything: the reprojection's layer loop runs over
+//! that range alone, since every other layer adds exactly zero.
 
-use super::taps::Interpolation;
+use super::taps::{Interpolation, Reprojection};
 
 /// Tile side, pixels.
 pub const TILE: usize = 8;
@@ -45,4 +47,51 @@ pub fn layer_tile_flags(
         *f = f32::from(u8::from(set));
     }
     flags
+}
+
+/// Entries of `layer_ranges` for `r`: one per target and tile of a target view.
+pub fn layer_ranges_len(r: &Reprojection) -> usize {
+    let [tx, ty] = tile_counts(r.width as usize, r.height as usize);
+    r.targets.len() * tx * ty
+}
+
+/// Per target slot of `r` and `TILE` x `TILE` tile of a target view ([target][tile y][tile x]):
+/// the first layer and one past the last in which, for some source, `flags` (the sources' tile
+/// flags, `layer_tile_flags`) are set at a tile that one of the tile's 4-pixel blocks tests (the
+/// tiles of the clamped, shifted top-left texels of a block's first and fifth pixel, on each of
+/// its rows); [0, 0] where there is none. The span of those texels is bounded by its corners,
+/// since clamping is monotone: at most 2 x 2 source tiles a source and layer.
+pub fn layer_ranges(r: &Reprojection, flags: &[f32]) -> Vec<[f32; 2]> {
+    let (w, h) = (r.source_width as i32, r.source_height as i32);
+    let [stx, sty] = tile_counts(w as usize, h as usize);
+    let [ttx, tty] = tile_counts(r.width as usize, r.height as usize);
+    let n = r.layers as usize;
+    let t = TILE as i32;
+    let flag = |image: usize, x: i32, y: i32| {
+        flags[(image * sty + (y / t) as usize) * stx + (x / t) as usize] != 0.0
+    };
+    (0..layer_ranges_len(r))
+        .map(|i| {
+            let (target, tile) = (i / (ttx * tty), i % (ttx * tty));
+            let (x0, y0) = ((tile % ttx) as i32 * t, (tile / ttx) as i32 * t);
+            let set = |k: usize| {
+                (0..r.source_count).any(|s| {
+                    let tap = r.tap(target, s, k);
+                    let xa = (x0 + tap.offset[0]).clamp(0, w - 1);
+                    let xb = (x0 + t + tap.offset[0]).clamp(0, w - 1);
+                    let ya = (y0 + tap.offset[1]).clamp(0, h - 1);
+                    let yb = (y0 + t - 1 + tap.offset[1]).clamp(0, h - 1);
+                    let image = s * n + k;
+                    flag(image, xa, ya)
+                        || flag(image, xb, ya)
+                        || flag(image, xa, yb)
+                        || flag(image, xb, yb)
+                })
+            };
+            match ((0..n).find(|&k| set(k)), (0..n).rev().find(|&k| set(k))) {
+                (Some(first), Some(last)) => [first as f32, (last + 1) as f32],
+                _ => [0.0, 0.0],
+            }
+        })
+        .collect()
 }

@@ -12,8 +12,8 @@ use serde::Serialize;
 use crate::eval::{ssim_map_f32, GpuSsim};
 use crate::gpu::{upload_buffer, Device, Timeline};
 use crate::layered::{
-    layer_tile_flags, reproject, tile_margins, GpuReprojector, Interpolation, Reprojection,
-    SourceLayout,
+    layer_ranges, layer_tile_flags, reproject, tile_margins, GpuReprojector, Interpolation,
+    Reprojection, SourceLayout,
 };
 use crate::net::{
     normalise_corners, probe_f16, reference_forward_planned, GpuNet, Graph, Model, Precision,
@@ -531,6 +531,19 @@ fn layered(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
             Ok((flags, want))
         });
         let r = Reprojection::from_layout(&rig, &planes, &layout, &targets, interpolation);
+        let case = format!("layer ranges of the target tiles, {interpolation:?}");
+        checks.check("layered", &case, Bound::BitExact, || {
+            let r = r.as_ref().map_err(|e| e.to_string())?;
+            let flags = layer_tile_flags(
+                &twin_layers,
+                src[0] as usize,
+                src[1] as usize,
+                images as usize,
+                tile_margins(interpolation),
+            );
+            let got = gr.layer_ranges(r, &buf)?;
+            Ok((got.concat(), layer_ranges(r, &flags).concat()))
+        });
         for ert in [0.99f32, 1.0] {
             let case = format!("reprojection, {interpolation:?}, termination at {ert}");
             checks.check("layered", &case, Bound::BitExact, || {

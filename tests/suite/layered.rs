@@ -9,7 +9,7 @@ use std::sync::Arc;
 use common::{assert_close, diff, gpu, Gpu};
 use lfsn::eval::psnr;
 use lfsn::layered::{
-    layer_tile_flags, reproject, tile_margins, GpuReprojector,
+    layer_ranges, layer_tile_flags, reproject, tile_margins, GpuReprojector,
     Interpolation::{self, Bilinear, CatmullRom},
     LayeredSettings, LayeredSynth, Reprojection, SourceLayout, SourceSet,
 };
@@ -216,6 +216,18 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
                 assert!(
                     want_flags.contains(&0.0) && want_flags.contains(&1.0),
                     "tile flags all alike"
+                );
+                // The target tiles' layer ranges: some tiles see nothing, some not every layer.
+                let ranges = gr.layer_ranges(&r, &buf).unwrap();
+                assert_eq!(
+                    ranges,
+                    layer_ranges(&r, &want_flags),
+                    "layer ranges, {sources:?}, {layers} layers, {interpolation:?}"
+                );
+                assert!(ranges.contains(&[0.0, 0.0]), "no empty target tile");
+                assert!(
+                    ranges.iter().any(|&[a, b]| b > a && b - a < layers as f32),
+                    "no target tile with part of the layers"
                 );
                 for ert in [0.99f32, 1.0] {
                     let want = reproject(&r, &l, ert);
