@@ -88,6 +88,9 @@ struct PlacedScene {
     /// and bilinear blending start from), and layered synthesis per layer count.
     corners_ms: f64,
     layered_ms: Vec<f64>,
+    /// ms over all light fields of computing the illumination volume of global illumination:
+    /// once per placement, before any method is timed, and charged to none of them.
+    illumination_ms: f64,
 }
 
 impl PlacedScene {
@@ -128,6 +131,7 @@ impl PlacedScene {
             layered_ms: vec![0.0; layer_settings.len()],
             layer_settings,
             corners_ms: 0.0,
+            illumination_ms: 0.0,
         })
     }
 
@@ -171,9 +175,13 @@ impl PlacedScene {
     fn time_corners(&mut self, p: &Placement) -> Result<(), CliError> {
         let (rig, march) = self.at(p);
         let t = Instant::now();
-        self.raycaster
+        let (_, timings) = self
+            .raycaster
             .render(&rig, &CORNERS, &march, &self.scene.tf)?;
-        self.corners_ms += t.elapsed().as_secs_f64() * 1e3;
+        // The first render at a placement recomputes the illumination volume, which every
+        // method's sources need alike; the layered runs after it find it ready.
+        self.corners_ms += t.elapsed().as_secs_f64() * 1e3 - timings.illumination_ms;
+        self.illumination_ms += timings.illumination_ms;
         Ok(())
     }
 
@@ -515,6 +523,8 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         // The networks and bilinear blending start from the corners the data set holds; a
         // light field by them also costs ray casting those.
         summary["raycast_corners_ms_per_light_field"] = serde_json::json!(l.corners_ms / n_fields);
+        summary["illumination_ms_per_light_field"] =
+            serde_json::json!(l.illumination_ms / n_fields);
         let by_count: Vec<serde_json::Value> = l
             .layer_settings
             .iter()

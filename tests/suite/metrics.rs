@@ -167,6 +167,7 @@ fn eval_reports_network_and_baseline() {
         assert!(j["ms_per_light_field"].as_f64().unwrap() > 0.0, "{j}");
     }
     assert!(v["raycast_corners_ms_per_light_field"].as_f64().unwrap() > 0.0);
+    assert!(v["illumination_ms_per_light_field"].as_f64().unwrap() >= 0.0);
     let (ok, _, err) = run(&[
         "eval",
         "--weights",
