@@ -518,31 +518,25 @@ fn layered(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
         }
     };
     for interpolation in [Interpolation::Bilinear, Interpolation::CatmullRom] {
+        // The twin's flags, for the flags check and as the ranges twin's input.
+        let twin_flags = layer_tile_flags(
+            &twin_layers,
+            src[0] as usize,
+            src[1] as usize,
+            images as usize,
+            tile_margins(interpolation),
+        );
         let case = format!("tile flags, {interpolation:?}");
         checks.check("layered", &case, Bound::BitExact, || {
             let flags = gr.tile_flags(&buf, src, images, interpolation)?;
-            let want = layer_tile_flags(
-                &twin_layers,
-                src[0] as usize,
-                src[1] as usize,
-                images as usize,
-                tile_margins(interpolation),
-            );
-            Ok((flags, want))
+            Ok((flags, twin_flags.clone()))
         });
         let r = Reprojection::from_layout(&rig, &planes, &layout, &targets, interpolation);
         let case = format!("layer ranges of the target tiles, {interpolation:?}");
         checks.check("layered", &case, Bound::BitExact, || {
             let r = r.as_ref().map_err(|e| e.to_string())?;
-            let flags = layer_tile_flags(
-                &twin_layers,
-                src[0] as usize,
-                src[1] as usize,
-                images as usize,
-                tile_margins(interpolation),
-            );
             let got = gr.layer_ranges(r, &buf)?;
-            Ok((got.concat(), layer_ranges(r, &flags).concat()))
+            Ok((got.concat(), layer_ranges(r, &twin_flags).concat()))
         });
         for ert in [0.99f32, 1.0] {
             let case = format!("reprojection, {interpolation:?}, termination at {ert}");
