@@ -128,21 +128,31 @@ fn eval_reports_network_and_baseline() {
         w.to_str().unwrap(),
     ]);
     assert!(ok, "{err}");
+    // `eval` of `weights` on the data set, with `extra` arguments.
+    let eval = |weights: &std::path::Path, extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "--weights",
+            weights.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        run(&args)
+    };
     let out = d.join("eval");
-    let (ok, stdout, err) = run(&[
-        "eval",
-        "--weights",
-        w.to_str().unwrap(),
-        "--data",
-        data.to_str().unwrap(),
-        "--precision",
-        "f32",
-        "--layers",
-        "4,1",
-        "--out",
-        out.to_str().unwrap(),
-        "--json",
-    ]);
+    let (ok, stdout, err) = eval(
+        &w,
+        &[
+            "--precision",
+            "f32",
+            "--layers",
+            "4,1",
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ],
+    );
     assert!(ok, "{err}");
     let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     assert_eq!(v["test_light_fields"], 1);
@@ -167,38 +177,31 @@ fn eval_reports_network_and_baseline() {
         assert!(j["ms_per_light_field"].as_f64().unwrap() > 0.0, "{j}");
     }
     assert!(v["raycast_corners_ms_per_light_field"].as_f64().unwrap() > 0.0);
-    assert!(v["illumination_ms_per_light_field"].as_f64().unwrap() >= 0.0);
-    let (ok, _, err) = run(&[
-        "eval",
-        "--weights",
-        w.to_str().unwrap(),
-        "--data",
-        data.to_str().unwrap(),
-        "--layers",
-        "4,0",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    // phantom-head has no global illumination: no illumination volume to compute.
+    assert_eq!(
+        v["illumination_ms_per_light_field"].as_f64(),
+        Some(0.0),
+        "{v}"
+    );
+    let (ok, _, err) = eval(&w, &["--layers", "4,0", "--out", out.to_str().unwrap()]);
     assert!(!ok && err.contains("--layers 0"), "{err}");
     assert!(out.join("per_view.csv").exists() && out.join("mae.png").exists());
     // The probes' calibration and the bound, per method.
     let cal = d.join("eval-cal");
-    let (ok, stdout, err) = run(&[
-        "eval",
-        "--weights",
-        w.to_str().unwrap(),
-        "--data",
-        data.to_str().unwrap(),
-        "--layers",
-        "4",
-        "--probe-blocks",
-        "4,8",
-        "--max-error",
-        "30dB",
-        "--out",
-        cal.to_str().unwrap(),
-        "--json",
-    ]);
+    let (ok, stdout, err) = eval(
+        &w,
+        &[
+            "--layers",
+            "4",
+            "--probe-blocks",
+            "4,8",
+            "--max-error",
+            "30dB",
+            "--out",
+            cal.to_str().unwrap(),
+            "--json",
+        ],
+    );
     assert!(ok, "{err}");
     let c: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     let stats = c["calibration"].as_array().unwrap();
@@ -242,13 +245,7 @@ fn eval_reports_network_and_baseline() {
         wo.to_str().unwrap(),
     ]);
     assert!(ok, "{err}");
-    let (ok, _, err) = run(&[
-        "eval",
-        "--weights",
-        wo.to_str().unwrap(),
-        "--data",
-        data.to_str().unwrap(),
-    ]);
+    let (ok, _, err) = eval(&wo, &[]);
     assert!(!ok && err.contains("ranked volume images"), "{err}");
 }
 
