@@ -109,7 +109,8 @@ layout(std430, set = 0, binding = 16) readonly buffer PixelList { uvec2 pixel_li
 layout(push_constant) uniform Push { uint first_pass; } pc;
 
 // Parameters the march loop uses, copied out of the storage buffer once per invocation: on
-// lavapipe every storage load in the loop would otherwise be repeated per iteration.
+// lavapipe a storage load in the loop is a loop over the lanes on every iteration (the clipping
+// planes read in the loop took a tenth of a clipped scene's time).
 uvec3 g_dims;
 uint g_chunk_slices;
 ivec3 g_cells;
@@ -117,6 +118,13 @@ uint g_tf_last;
 float g_dt;
 float g_inv_dt;
 float g_scale;
+vec4 g_clip0, g_clip1, g_clip2, g_clip3; // separate, not an array: no dynamic indexing
+vec3 g_inv_spacing;
+vec3 g_light;
+vec4 g_phong;
+uvec3 g_illum_dims;
+float g_illum_scale;
+vec4 g_layers;
 
 #define INV_U16_MAX uintBitsToFloat(0x37800080u)
 
@@ -156,14 +164,14 @@ uint first_sample_at(float t_min, float jitter) {
 
 // The depth slab of the sample at ray parameter t (see the header).
 uint layer_of(float t, float len) {
-    precise float x = (P.layers.x - len / t) * P.layers.y;
-    float last = P.layers.z - 1.0;
+    precise float x = (g_layers.x - len / t) * g_layers.y;
+    float last = g_layers.z - 1.0;
     return x < 1.0 ? 0u : (x >= last ? uint(last) : uint(x));
 }
 
 // The ray parameter of the front face of slab k.
 float layer_start(uint k, float len) {
-    precise float wk = P.layers.x - float(k) * P.layers.w;
+    precise float wk = g_layers.x - float(k) * g_layers.w;
     precise float t = len / wk;
     return t;
 }
@@ -194,8 +202,8 @@ vec3 cell_exits(ivec3 c, vec3 o, vec3 inv_d, bvec3 moving, ivec3 stp) {
 // (transmittance towards the light, ambient occlusion) at voxel position p, trilinear in the
 // illumination grid.
 vec2 sample_illum(vec3 p) {
-    uvec3 n = P.illum.xyz;
-    precise vec3 q = clamp(p * P.illum_scale.x, vec3(0.0), vec3(n - 1u));
+    uvec3 n = g_illum_dims;
+    precise vec3 q = clamp(p * g_illum_scale, vec3(0.0), vec3(n - 1u));
     precise vec3 q0 = floor(q);
     precise vec3 f = q - q0;
     uvec3 i0 = uvec3(q0);
@@ -240,14 +248,14 @@ vec3 light_sample(vec3 rgb, vec3 p, bool use_normal, vec3 to_eye, vec3 half_vec)
         precise float gx = sample_volume(p + vec3(1.0, 0.0, 0.0)) - sample_volume(p - vec3(1.0, 0.0, 0.0));
         precise float gy = sample_volume(p + vec3(0.0, 1.0, 0.0)) - sample_volume(p - vec3(0.0, 1.0, 0.0));
         precise float gz = sample_volume(p + vec3(0.0, 0.0, 1.0)) - sample_volume(p - vec3(0.0, 0.0, 1.0));
-        g = vec3(gx, gy, gz) * P.inv_spacing.xyz;
+        g = vec3(gx, gy, gz) * g_inv_spacing;
         g2 = g.x * g.x + g.y * g.y + g.z * g.z;
     }
     if (g2 == 0.0) {
         if (!GI) {
             return rgb;
         }
-        precise vec3 c = rgb * (P.phong.x * ao + P.phong.y * shadow);
+        precise vec3 c = rgb * (g_phong.x * ao + g_phong.y * shadow);
         return min(c, vec3(1.0));
     }
     precise vec3 n = g / sqrt(g2);
@@ -255,10 +263,10 @@ vec3 light_sample(vec3 rgb, vec3 p, bool use_normal, vec3 to_eye, vec3 half_vec)
     if (facing < 0.0) {
         n = -n;
     }
-    precise float nl = max(n.x * P.light.x + n.y * P.light.y + n.z * P.light.z, 0.0);
+    precise float nl = max(n.x * g_light.x + n.y * g_light.y + n.z * g_light.z, 0.0);
     precise float nh = max(n.x * half_vec.x + n.y * half_vec.y + n.z * half_vec.z, 0.0);
-    float spec = nh > 0.0 ? pow(nh, P.phong.w) : 0.0;
-    precise vec3 c = rgb * (P.phong.x * ao + P.phong.y * nl * shadow) + P.phong.z * spec * shadow;
+    float spec = nh > 0.0 ? pow(nh, g_phong.w) : 0.0;
+    precise vec3 c = rgb * (g_phong.x * ao + g_phong.y * nl * shadow) + g_phong.z * spec * shadow;
     return min(c, vec3(1.0));
 }
 
@@ -303,6 +311,16 @@ void main() {
     g_dt = P.march.x;
     g_inv_dt = P.march.y;
     g_scale = P.march.w;
+    g_clip0 = CLIP_PLANES > 0u ? P.clip[0] : vec4(0.0);
+    g_clip1 = CLIP_PLANES > 1u ? P.clip[1] : vec4(0.0);
+    g_clip2 = CLIP_PLANES > 2u ? P.clip[2] : vec4(0.0);
+    g_clip3 = CLIP_PLANES > 3u ? P.clip[3] : vec4(0.0);
+    g_inv_spacing = P.inv_spacing.xyz;
+    g_light = P.light.xyz;
+    g_phong = P.phong;
+    g_illum_dims = P.illum.xyz;
+    g_illum_scale = P.illum_scale.x;
+    g_layers = P.layers;
 
     ViewParams view = P.views[slot];
     precise float u = ((float(px) + 0.5) * P.lens.z - 1.0) * P.lens.x + view.shift.x;
@@ -439,10 +457,10 @@ void main() {
 #endif
         vec3 p = sample_pos(o, d, t);
         // Clipped samples contribute nothing; planes a scene does not use are not compiled in.
-        if (CLIP_PLANES > 0u && clipped(P.clip[0], p)
-                || CLIP_PLANES > 1u && clipped(P.clip[1], p)
-                || CLIP_PLANES > 2u && clipped(P.clip[2], p)
-                || CLIP_PLANES > 3u && clipped(P.clip[3], p)) {
+        if (CLIP_PLANES > 0u && clipped(g_clip0, p)
+                || CLIP_PLANES > 1u && clipped(g_clip1, p)
+                || CLIP_PLANES > 2u && clipped(g_clip2, p)
+                || CLIP_PLANES > 3u && clipped(g_clip3, p)) {
             i += 1u;
             prev_bits = NO_PREV;
             continue;
