@@ -9,8 +9,8 @@ use bytemuck::{Pod, Zeroable};
 use super::taps::{catmull_rom, Interpolation, Reprojection};
 use super::tiles::{layer_ranges_len, tile_counts, tile_margins, TILE};
 use crate::gpu::{
-    read_buffer, upload_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, GpuError,
-    PipelineDesc, SpecValue, TexelFormat, Timeline, TimestampPool,
+    read_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, GpuError, PipelineDesc,
+    SpecValue, TexelFormat, Timeline, TimestampPool,
 };
 use crate::kernels::{spec_id, Kernel};
 
@@ -105,6 +105,39 @@ pub struct ReprojectTimings {
     pub reproject_ms: f64,
 }
 
+/// The buffers of one reprojection, kept for the next one and grown when it needs more:
+/// allocating tens of MB of views and read-back memory per light field cost more host time
+/// than copying them.
+#[derive(Default)]
+struct Scratch {
+    /// Host-visible: the taps and the weights, copied to the device at the start of a job.
+    staging: Option<Buffer>,
+    taps: Option<Buffer>,
+    weights: Option<Buffer>,
+    flags: Option<Buffer>,
+    ranges: Option<Buffer>,
+    out: Option<Buffer>,
+    readback: Option<Buffer>,
+}
+
+/// The buffer in `slot`, replaced by a new one when it holds fewer than `bytes`.
+fn grown<'a>(
+    slot: &'a mut Option<Buffer>,
+    device: &Arc<Device>,
+    name: &str,
+    bytes: u64,
+    usage: BufferUsage,
+) -> Result<&'a mut Buffer, GpuError> {
+    if slot.as_ref().is_none_or(|b| b.size() < bytes) {
+        *slot = None;
+        *slot = Some(Buffer::new(device, name, bytes, usage)?);
+    }
+    Ok(slot.as_mut().expect("just filled"))
+}
+
+/// One height x width RGBA image per target view.
+pub type TargetViews = Vec<Vec<[f32; 4]>>;
+
 /// The reprojection pipelines bound to a device.
 pub struct GpuReprojector {
     /// First, so it is dropped first: its Drop waits for the queue before the buffers go.
@@ -118,6 +151,7 @@ pub struct GpuReprojector {
     ranges: ComputePipeline,
     timeline: Timeline,
     stamps: TimestampPool,
+    scratch: Scratch,
 }
 
 impl GpuReprojector {
@@ -177,22 +211,30 @@ impl GpuReprojector {
             cubic_row,
             tiles,
             ranges,
+            scratch: Scratch::default(),
         })
     }
 
     /// The target views of `r` from `layers` ([source][layer][y][x] RGBA f32, on the device):
-    /// targets x height x width, and the kernels' device times.
+    /// one height x width image per target, and the kernels' device times.
     pub fn run(
         &mut self,
         r: &Reprojection,
         layers: &Buffer,
         early_termination: f32,
-    ) -> Result<(Vec<[f32; 4]>, ReprojectTimings), GpuError> {
-        let (out, _, timings) = self.dispatch(r, layers, early_termination)?;
-        let bytes = read_buffer(&self.device, &out)?;
-        let n = r.targets.len() * (r.width * r.height) as usize;
+    ) -> Result<(TargetViews, ReprojectTimings), GpuError> {
+        let timings = self.dispatch(r, layers, early_termination, true)?;
+        let px = (r.width * r.height) as usize;
+        let bytes = self
+            .scratch
+            .readback
+            .as_ref()
+            .and_then(Buffer::mapped)
+            .ok_or_else(|| GpuError::Memory("readback memory is not host-visible".into()))?;
+        let texels: &[[f32; 4]] = bytemuck::try_cast_slice(&bytes[..px * r.targets.len() * 16])
+            .map_err(|e| GpuError::Memory(format!("mapped read-back memory: {e}")))?;
         Ok((
-            bytemuck::cast_slice::<u8, [f32; 4]>(&bytes)[..n].to_vec(),
+            texels.chunks_exact(px).map(<[[f32; 4]]>::to_vec).collect(),
             timings,
         ))
     }
@@ -204,18 +246,21 @@ impl GpuReprojector {
         r: &Reprojection,
         layers: &Buffer,
     ) -> Result<Vec<[f32; 2]>, GpuError> {
-        let (_, ranges, _) = self.dispatch(r, layers, 1.0)?;
-        let bytes = read_buffer(&self.device, &ranges)?;
+        self.dispatch(r, layers, 1.0, false)?;
+        let ranges = self.scratch.ranges.as_ref().expect("dispatch made it");
+        let bytes = read_buffer(&self.device, ranges)?;
         Ok(bytemuck::cast_slice::<u8, [f32; 2]>(&bytes)[..layer_ranges_len(r)].to_vec())
     }
 
-    /// `run`'s kernels, leaving the views and the layer ranges on the device.
+    /// `run`'s kernels, leaving the views and the layer ranges in the scratch buffers, and the
+    /// views copied into its read-back buffer when `readback`.
     fn dispatch(
         &mut self,
         r: &Reprojection,
         layers: &Buffer,
         early_termination: f32,
-    ) -> Result<(Buffer, Buffer, ReprojectTimings), GpuError> {
+        readback: bool,
+    ) -> Result<ReprojectTimings, GpuError> {
         let px = u64::from(r.width) * u64::from(r.height);
         let src_px = u64::from(r.source_width) * u64::from(r.source_height);
         let images = r.source_count * r.layers as usize;
@@ -242,27 +287,13 @@ impl GpuReprojector {
                 tap_texels.push(catmull_rom(t.frac[1]));
             }
         }
-        let taps = upload_buffer(
-            &self.device,
-            "reproject taps",
-            bytemuck::cast_slice(&tap_texels),
-        )?;
-        let weights = upload_buffer(
-            &self.device,
-            "reproject weights",
-            bytemuck::cast_slice(&r.weights),
-        )?;
+        let tap_bytes: &[u8] = bytemuck::cast_slice(&tap_texels);
+        let weight_bytes: &[u8] = bytemuck::cast_slice(&r.weights);
         let (tile_push, tile_groups, flag_bytes) = tile_job(
             [r.source_width, r.source_height],
             images as u32,
             r.interpolation,
         );
-        let flags = Buffer::new(
-            &self.device,
-            "layer tile flags",
-            flag_bytes,
-            BufferUsage::Storage,
-        )?;
         let [target_tiles_x, target_tiles_y] = tile_counts(r.width as usize, r.height as usize);
         let ranges_push = RangesPush {
             src_width: r.source_width,
@@ -276,18 +307,64 @@ impl GpuReprojector {
             layer_count: r.layers,
             tap_stride: if cubic { 3 } else { 1 },
         };
-        let ranges = Buffer::new(
-            &self.device,
+        let out_bytes = px * r.targets.len() as u64 * 16;
+        let (dev, sc) = (&self.device, &mut self.scratch);
+        let staged = (tap_bytes.len() + weight_bytes.len()) as u64;
+        let staging = grown(
+            &mut sc.staging,
+            dev,
+            "reproject staging",
+            staged,
+            BufferUsage::Upload,
+        )?;
+        let map = staging
+            .mapped_mut()
+            .ok_or_else(|| GpuError::Memory("staging memory is not host-visible".into()))?;
+        map[..tap_bytes.len()].copy_from_slice(tap_bytes);
+        map[tap_bytes.len()..staged as usize].copy_from_slice(weight_bytes);
+        let storage = BufferUsage::Storage;
+        grown(
+            &mut sc.taps,
+            dev,
+            "reproject taps",
+            tap_bytes.len() as u64,
+            storage,
+        )?;
+        grown(
+            &mut sc.weights,
+            dev,
+            "reproject weights",
+            weight_bytes.len() as u64,
+            storage,
+        )?;
+        grown(&mut sc.flags, dev, "layer tile flags", flag_bytes, storage)?;
+        let range_bytes = layer_ranges_len(r) as u64 * 8;
+        grown(
+            &mut sc.ranges,
+            dev,
             "target tile layer ranges",
-            layer_ranges_len(r) as u64 * 8,
-            BufferUsage::Storage,
+            range_bytes,
+            storage,
         )?;
-        let out = Buffer::new(
-            &self.device,
-            "reprojected views",
-            px * r.targets.len() as u64 * 16,
-            BufferUsage::Storage,
-        )?;
+        grown(&mut sc.out, dev, "reprojected views", out_bytes, storage)?;
+        if readback {
+            grown(
+                &mut sc.readback,
+                dev,
+                "reprojection read-back",
+                out_bytes,
+                BufferUsage::Readback,
+            )?;
+        }
+        let [staging, taps, weights, flags, ranges, out] = [
+            &sc.staging,
+            &sc.taps,
+            &sc.weights,
+            &sc.flags,
+            &sc.ranges,
+            &sc.out,
+        ]
+        .map(|b| b.as_ref().expect("grown above"));
         let push = ReprojectPush {
             width: r.width,
             height: r.height,
@@ -314,17 +391,26 @@ impl GpuReprojector {
         };
         let cmds = self.commands.begin()?;
         cmds.reset_timestamps(&self.stamps)
+            .copy(staging, 0, taps, 0, tap_bytes.len() as u64)
+            .copy(
+                staging,
+                tap_bytes.len() as u64,
+                weights,
+                0,
+                weight_bytes.len() as u64,
+            )
+            .barrier()
             .timestamp(&self.stamps, 0)
             .dispatch(
                 &self.tiles,
-                &[layers, &flags],
+                &[layers, flags],
                 bytemuck::bytes_of(&tile_push),
                 tile_groups,
             )?
             .barrier()
             .dispatch(
                 &self.ranges,
-                &[&flags, &taps, &ranges],
+                &[flags, taps, ranges],
                 bytemuck::bytes_of(&ranges_push),
                 [
                     (target_tiles_x as u32).div_ceil(8),
@@ -336,21 +422,20 @@ impl GpuReprojector {
             .timestamp(&self.stamps, 1)
             .dispatch(
                 pipeline,
-                &[layers, &taps, &weights, &flags, &out, &ranges],
+                &[layers, taps, weights, flags, out, ranges],
                 bytemuck::bytes_of(&push),
                 groups,
             )?
             .timestamp(&self.stamps, 2);
+        if let Some(readback) = sc.readback.as_ref().filter(|_| readback) {
+            cmds.barrier().copy(out, 0, readback, 0, out_bytes);
+        }
         self.commands.submit_and_wait(&mut self.timeline)?;
         let t = self.stamps.read_ns(3)?;
-        Ok((
-            out,
-            ranges,
-            ReprojectTimings {
-                tiles_ms: (t[1] - t[0]) / 1e6,
-                reproject_ms: (t[2] - t[1]) / 1e6,
-            },
-        ))
+        Ok(ReprojectTimings {
+            tiles_ms: (t[1] - t[0]) / 1e6,
+            reproject_ms: (t[2] - t[1]) / 1e6,
+        })
     }
 
     /// The tile flags of `images` layer images of `width` x `height` on the device, for

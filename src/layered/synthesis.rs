@@ -110,7 +110,7 @@ impl LayeredSynth {
             Reprojection::from_layout(rig, planes, &layout, targets, settings.interpolation)
                 .map_err(LayeredError::Invalid)
         };
-        let (flat, planes) = match (raycaster.gpu(), &mut self.reprojector) {
+        let (views, planes) = match (raycaster.gpu(), &mut self.reprojector) {
             (Some(gpu), Some(reprojector)) => {
                 let (planes, g) =
                     gpu.render_layers_on_device(src_rig, sources, march, tf, layers, term)?;
@@ -130,14 +130,15 @@ impl LayeredSynth {
                     raycaster.render_layers(src_rig, sources, march, tf, layers, term)?;
                 t.render_ms = start.elapsed().as_secs_f64() * 1e3;
                 let r = taps(&planes)?;
-                (reproject(&r, &l, march.early_termination), planes)
+                let px = (rig.width * rig.height) as usize;
+                let flat = reproject(&r, &l, march.early_termination);
+                (flat.chunks(px).map(<[[f32; 4]]>::to_vec).collect(), planes)
             }
         };
         t.total_ms = start.elapsed().as_secs_f64() * 1e3;
         t.reproject_ms = t.total_ms - t.render_ms;
-        let px = (rig.width * rig.height) as usize;
         Ok(LayeredViews {
-            views: flat.chunks(px).map(<[[f32; 4]]>::to_vec).collect(),
+            views,
             planes,
             source_size: [src_rig.width, src_rig.height],
             timings: t,

@@ -543,7 +543,7 @@ fn layered(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
             checks.check("layered", &case, Bound::BitExact, || {
                 let r = r.as_ref().map_err(|e| e.to_string())?;
                 let (got, _) = gr.run(r, &buf, ert)?;
-                Ok((flat(got), flat(reproject(r, &twin_layers, ert))))
+                Ok((flat(got.concat()), flat(reproject(r, &twin_layers, ert))))
             });
         }
     }

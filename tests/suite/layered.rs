@@ -231,7 +231,7 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
                 );
                 for ert in [0.99f32, 1.0] {
                     let want = reproject(&r, &l, ert);
-                    let (got, _) = gr.run(&r, &buf, ert).unwrap();
+                    let got = gr.run(&r, &buf, ert).unwrap().0.concat();
                     let d = diff(&got, &want);
                     assert_eq!(
                         d.identical, 1.0,

@@ -286,7 +286,7 @@ fn layered_synthesis_serves_a_row_from_its_ends_and_middle() {
         let buf =
             lfsn::gpu::upload_buffer(&gpu.device, "layers", bytemuck::cast_slice(&l)).unwrap();
         for ert in [0.99f32, 1.0] {
-            let (got, _) = gr.run(&r, &buf, ert).unwrap();
+            let got = gr.run(&r, &buf, ert).unwrap().0.concat();
             let d = diff(&got, &reproject(&r, &l, ert));
             assert_eq!(d.identical, 1.0, "{sources}, termination {ert}: {d:?}");
         }
