@@ -27,7 +27,7 @@
 // forward component is 1), so its slab is floor((1/z_near - len / t) * layers_per_inverse_mm).
 // The slab index only grows along a ray. Early termination is per layer by default: a slab whose
 // alpha reaches the threshold stops, and the march jumps to the first sample of the next slab,
-// which another view may see past the front that hides it here. With P.layer_control.x set the
+// which another view may see past the front that hides it here. With LAYER_RAY_TERMINATION the
 // ray stops as the plain one does, once the layers composited so far reach the threshold; the
 // slabs behind stay empty.
 //
@@ -54,6 +54,10 @@ layout(constant_id = SPEC_RAYCAST_ISO) const bool ISO = false;       // isosurfa
 layout(constant_id = SPEC_RAYCAST_GI) const bool GI = false;        // shadows and ambient occlusion
 layout(constant_id = SPEC_RAYCAST_LAYERED) const bool LAYERED = false;   // one output image per depth slab
 layout(constant_id = SPEC_RAYCAST_PIXEL_LIST) const bool PIXEL_LIST = false; // rays of listed pixels, not whole views
+// Layered: the ray stops as a plain one (true) or each slab on its own. A constant, not a
+// parameter: on lavapipe the loop runs the per-slab termination's store and jump on every
+// sample, masked, whether a lane takes it or not (a fifth of a layered render's time).
+layout(constant_id = SPEC_RAYCAST_LAYER_RAY_TERMINATION) const bool LAYER_RAY_TERMINATION = false;
 const uint NO_PREV = 0xffffffffu;
 const uint DONE = 0xffffffffu;
 const float BIG = 3.0e38;
@@ -86,7 +90,7 @@ layout(std430, set = 0, binding = 10) readonly buffer Params {
     uvec4 illum;       // xyz: illumination grid dims, w: voxels per grid step
     vec4 illum_scale;  // x: 1 / voxels per grid step
     vec4 layers;       // x: 1 / depth of the near plane (1/mm), y: slabs per 1/mm, z: slabs, w: 1/mm per slab
-    uvec4 layer_control; // x: 1 to terminate the ray rather than the slab
+    uvec4 layer_control; // x: 1 to terminate the ray rather than the slab (the twin's; the kernel's is a constant)
     ViewParams views[128]; // MAX_RIG_VIEWS
 } P;
 layout(std430, set = 0, binding = 11) buffer Out { vec4 out_rgba[]; };
@@ -384,7 +388,7 @@ void main() {
     uint base = PIXEL_LIST ? pix : slot * n_layers * view_px + py * width + px;
     uint cur_k = 0u;
     float a_front = 0.0;
-    bool ray_termination = LAYERED && P.layer_control.x != 0u;
+    const bool ray_termination = LAYERED && LAYER_RAY_TERMINATION;
     vec4 acc;
     uint i;
     uint prev_bits = NO_PREV;

@@ -141,7 +141,7 @@ mod tests {
         let d = Kernel::RaycastSkip.descriptors();
         assert!(d.contains(&(0, Descriptor::UniformTexelBuffer)));
         assert!(d.contains(&(10, Descriptor::StorageBuffer)));
-        for id in [12, 13, 14, 15, 16, 17] {
+        for id in [12, 13, 14, 15, 16, 17, 18] {
             assert!(Kernel::RaycastSkip.spec_ids().contains(&id), "{id}");
         }
         assert_eq!(Kernel::Illumination.push_constant_bytes(), 0);

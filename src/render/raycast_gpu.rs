@@ -157,6 +157,8 @@ struct Variant {
     iso: bool,
     gi: bool,
     layered: bool,
+    /// Layered with the ray's termination rather than each slab's.
+    layer_ray_termination: bool,
     pixel_list: bool,
 }
 
@@ -164,6 +166,10 @@ impl Variant {
     fn of(march: &MarchSettings, rays: &Rays) -> Self {
         Variant {
             layered: matches!(rays, Rays::Views(_, Some(_))),
+            layer_ray_termination: matches!(
+                rays,
+                Rays::Views(_, Some(p)) if p.termination == LayerTermination::Ray
+            ),
             pixel_list: matches!(rays, Rays::List(_)),
             skip: march.skip,
             clips: RaycastParams::clip_count(march),
@@ -243,6 +249,10 @@ impl GpuRaycaster {
                 (spec_id::RAYCAST_GI, SpecValue::Bool(v.gi)),
                 (spec_id::RAYCAST_LAYERED, SpecValue::Bool(v.layered)),
                 (spec_id::RAYCAST_PIXEL_LIST, SpecValue::Bool(v.pixel_list)),
+                (
+                    spec_id::RAYCAST_LAYER_RAY_TERMINATION,
+                    SpecValue::Bool(v.layer_ray_termination),
+                ),
             ];
             let desc = PipelineDesc {
                 kernel,
