@@ -65,9 +65,9 @@ layout(push_constant) uniform Push {
 const uint PIX = 4u;
 
 // One pixel's share of one source's layer: a bilinear sample of the texels (a, b on the upper
-// row, c, d below), blended by weight where the sample lies on the source's frame.
+// row, c, d below), times its weight where the sample lies on the source's frame.
 void take(float sx, float sy, float xmax, float ymax, vec2 frac, float wt, vec4 a, vec4 b,
-          vec4 c, vec4 d, inout vec4 sum, inout float wsum) {
+          vec4 c, vec4 d, inout vec4 sum) {
     if (sx < -0.5 || sx > xmax || sy < -0.5 || sy > ymax) {
         return;
     }
@@ -75,13 +75,12 @@ void take(float sx, float sy, float xmax, float ymax, vec2 frac, float wt, vec4 
     precise vec4 bot = c + frac.x * (d - c);
     precise vec4 v = top + frac.y * (bot - top);
     precise vec4 sum2 = sum + wt * v;
-    precise float wsum2 = wsum + wt;
     sum = sum2;
-    wsum = wsum2;
 }
 
-// The weight alone, where the sample lies on the frame but reads only zeros.
-void take_zero(float sx, float sy, float xmax, float ymax, float wt, inout float wsum) {
+// A source's weight, where its sample lies on the frame (every such source counts, whether its
+// block reads anything or only zeros).
+void take_weight(float sx, float sy, float xmax, float ymax, float wt, inout float wsum) {
     if (sx < -0.5 || sx > xmax || sy < -0.5 || sy > ymax) {
         return;
     }
@@ -125,15 +124,40 @@ vec4 vcubic(vec4 h0, vec4 h1, vec4 h2, vec4 h3, vec4 wy) {
 }
 
 // A sample's share, where it lies on the source's frame.
-void take_value(float sx, float sy, float xmax, float ymax, float wt, vec4 v, inout vec4 sum,
-                inout float wsum) {
+void take_value(float sx, float sy, float xmax, float ymax, float wt, vec4 v, inout vec4 sum) {
     if (sx < -0.5 || sx > xmax || sy < -0.5 || sy > ymax) {
         return;
     }
     precise vec4 sum2 = sum + wt * v;
-    precise float wsum2 = wsum + wt;
     sum = sum2;
-    wsum = wsum2;
+}
+
+// Where the 4-pixel block of source s's layer k lands for target t: its tap, the texel of its
+// first pixel (before the tap's fraction) and the sample row.
+struct Block {
+    int tap_index;
+    vec2 frac;
+    int x0;
+    int y0;
+    float sy;
+};
+
+Block block_of(uint t, uint s, uint k, uint px0, uint y) {
+    Block b;
+    b.tap_index = int((t * pc.sources + s) * pc.layer_count + k) * (CUBIC ? 3 : 1);
+    vec4 tap = texelFetch(taps, b.tap_index);
+    b.frac = tap.zw;
+    b.x0 = int(px0) + int(tap.x);
+    b.y0 = int(y) + int(tap.y);
+    precise float sy = float(b.y0) + b.frac.y;
+    b.sy = sy;
+    return b;
+}
+
+// The sample column of pixel i (0..3) of a block.
+float sample_x(Block b, int i) {
+    precise float sx = float(b.x0 + i) + b.frac.x;
+    return sx;
 }
 
 void main() {
@@ -155,21 +179,43 @@ void main() {
     for (uint k = first; k < end; ++k) {
         vec4 sum0 = vec4(0.0), sum1 = vec4(0.0), sum2 = vec4(0.0), sum3 = vec4(0.0);
         float ws0 = 0.0, ws1 = 0.0, ws2 = 0.0, ws3 = 0.0;
+        // First every source's weight, in source order, and which sources' blocks read
+        // anything; then those alone. lavapipe runs a branch masked whether a lane takes it
+        // or not, so skipping a block that reads only zeros saves work only as a loop's
+        // iteration that no lane of the subgroup needs.
+        uint todo = 0u;
         for (uint s = 0u; s < pc.sources; ++s) {
-            int tap_index = int((t * pc.sources + s) * pc.layer_count + k) * (CUBIC ? 3 : 1);
-            vec4 tap = texelFetch(taps, tap_index);
-            vec2 frac = tap.zw;
-            int x0 = int(px0) + int(tap.x);
-            int y0 = int(gid.y) + int(tap.y);
-            precise float sy = float(y0) + frac.y;
-            precise float sx0 = float(x0) + frac.x;
-            precise float sx1 = float(x0 + 1) + frac.x;
-            precise float sx2 = float(x0 + 2) + frac.x;
-            precise float sx3 = float(x0 + 3) + frac.x;
-            if (sy < -0.5 || sy > ymax || sx3 < -0.5 || sx0 > xmax) {
+            Block b = block_of(t, s, k, px0, gid.y);
+            if (b.sy < -0.5 || b.sy > ymax || sample_x(b, 3) < -0.5 || sample_x(b, 0) > xmax) {
                 continue;
             }
             float wt = texelFetch(weights, int(t * pc.sources + s)).x;
+            take_weight(sample_x(b, 0), b.sy, xmax, ymax, wt, ws0);
+            take_weight(sample_x(b, 1), b.sy, xmax, ymax, wt, ws1);
+            take_weight(sample_x(b, 2), b.sy, xmax, ymax, wt, ws2);
+            take_weight(sample_x(b, 3), b.sy, xmax, ymax, wt, ws3);
+            int ya = clamp(b.y0, 0, h - 1);
+            uint image = s * pc.layer_count + k;
+            uint row = (image * pc.tiles_y + uint(ya / TILE)) * pc.tiles_x;
+            int c0 = clamp(b.x0, 0, w - 1);
+            int c4 = clamp(b.x0 + 4, 0, w - 1);
+            bool empty = texelFetch(tile_flags, int(row + uint(c0 / TILE))).x == 0.0
+                && texelFetch(tile_flags, int(row + uint(c4 / TILE))).x == 0.0;
+            if (!empty) {
+                todo |= 1u << s;
+            }
+        }
+        while (todo != 0u) {
+            uint s = uint(findLSB(todo));
+            todo &= todo - 1u;
+            Block b = block_of(t, s, k, px0, gid.y);
+            int x0 = b.x0;
+            int y0 = b.y0;
+            vec2 frac = b.frac;
+            float sy = b.sy;
+            float sx0 = sample_x(b, 0), sx1 = sample_x(b, 1), sx2 = sample_x(b, 2), sx3 = sample_x(b, 3);
+            float wt = texelFetch(weights, int(t * pc.sources + s)).x;
+            int tap_index = b.tap_index;
             int c0 = clamp(x0, 0, w - 1);
             int c1 = clamp(x0 + 1, 0, w - 1);
             int c2 = clamp(x0 + 2, 0, w - 1);
@@ -178,16 +224,6 @@ void main() {
             int ya = clamp(y0, 0, h - 1);
             int yb = clamp(y0 + 1, 0, h - 1);
             uint image = s * pc.layer_count + k;
-            uint row = (image * pc.tiles_y + uint(ya / TILE)) * pc.tiles_x;
-            bool empty = texelFetch(tile_flags, int(row + uint(c0 / TILE))).x == 0.0
-                && texelFetch(tile_flags, int(row + uint(c4 / TILE))).x == 0.0;
-            if (empty) {
-                take_zero(sx0, sy, xmax, ymax, wt, ws0);
-                take_zero(sx1, sy, xmax, ymax, wt, ws1);
-                take_zero(sx2, sy, xmax, ymax, wt, ws2);
-                take_zero(sx3, sy, xmax, ymax, wt, ws3);
-                continue;
-            }
             if (CUBIC && ROW) {
                 vec4 wx = texelFetch(taps, tap_index + 1);
                 int base = int(image * px);
@@ -196,10 +232,10 @@ void main() {
                 vec4 r0 = fetch(base, k0, ya), r1 = fetch(base, c0, ya), r2 = fetch(base, c1, ya);
                 vec4 r3 = fetch(base, c2, ya), r4 = fetch(base, c3, ya), r5 = fetch(base, c4, ya);
                 vec4 r6 = fetch(base, k6, ya);
-                take_value(sx0, sy, xmax, ymax, wt, clamp_premultiplied(hrow(r0, r1, r2, r3, wx)), sum0, ws0);
-                take_value(sx1, sy, xmax, ymax, wt, clamp_premultiplied(hrow(r1, r2, r3, r4, wx)), sum1, ws1);
-                take_value(sx2, sy, xmax, ymax, wt, clamp_premultiplied(hrow(r2, r3, r4, r5, wx)), sum2, ws2);
-                take_value(sx3, sy, xmax, ymax, wt, clamp_premultiplied(hrow(r3, r4, r5, r6, wx)), sum3, ws3);
+                take_value(sx0, sy, xmax, ymax, wt, clamp_premultiplied(hrow(r0, r1, r2, r3, wx)), sum0);
+                take_value(sx1, sy, xmax, ymax, wt, clamp_premultiplied(hrow(r1, r2, r3, r4, wx)), sum1);
+                take_value(sx2, sy, xmax, ymax, wt, clamp_premultiplied(hrow(r2, r3, r4, r5, wx)), sum2);
+                take_value(sx3, sy, xmax, ymax, wt, clamp_premultiplied(hrow(r3, r4, r5, r6, wx)), sum3);
                 continue;
             }
             if (CUBIC) {
@@ -225,10 +261,10 @@ void main() {
                 vec4 v1 = vcubic(hrow(r01, r02, r03, r04, wx), hrow(r11, r12, r13, r14, wx), hrow(r21, r22, r23, r24, wx), hrow(r31, r32, r33, r34, wx), wy);
                 vec4 v2 = vcubic(hrow(r02, r03, r04, r05, wx), hrow(r12, r13, r14, r15, wx), hrow(r22, r23, r24, r25, wx), hrow(r32, r33, r34, r35, wx), wy);
                 vec4 v3 = vcubic(hrow(r03, r04, r05, r06, wx), hrow(r13, r14, r15, r16, wx), hrow(r23, r24, r25, r26, wx), hrow(r33, r34, r35, r36, wx), wy);
-                take_value(sx0, sy, xmax, ymax, wt, v0, sum0, ws0);
-                take_value(sx1, sy, xmax, ymax, wt, v1, sum1, ws1);
-                take_value(sx2, sy, xmax, ymax, wt, v2, sum2, ws2);
-                take_value(sx3, sy, xmax, ymax, wt, v3, sum3, ws3);
+                take_value(sx0, sy, xmax, ymax, wt, v0, sum0);
+                take_value(sx1, sy, xmax, ymax, wt, v1, sum1);
+                take_value(sx2, sy, xmax, ymax, wt, v2, sum2);
+                take_value(sx3, sy, xmax, ymax, wt, v3, sum3);
                 continue;
             }
             int base = int(image * px);
@@ -236,10 +272,10 @@ void main() {
             vec4 a3 = fetch(base, c3, ya), a4 = fetch(base, c4, ya);
             vec4 b0 = fetch(base, c0, yb), b1 = fetch(base, c1, yb), b2 = fetch(base, c2, yb);
             vec4 b3 = fetch(base, c3, yb), b4 = fetch(base, c4, yb);
-            take(sx0, sy, xmax, ymax, frac, wt, a0, a1, b0, b1, sum0, ws0);
-            take(sx1, sy, xmax, ymax, frac, wt, a1, a2, b1, b2, sum1, ws1);
-            take(sx2, sy, xmax, ymax, frac, wt, a2, a3, b2, b3, sum2, ws2);
-            take(sx3, sy, xmax, ymax, frac, wt, a3, a4, b3, b4, sum3, ws3);
+            take(sx0, sy, xmax, ymax, frac, wt, a0, a1, b0, b1, sum0);
+            take(sx1, sy, xmax, ymax, frac, wt, a1, a2, b1, b2, sum1);
+            take(sx2, sy, xmax, ymax, frac, wt, a2, a3, b2, b3, sum2);
+            take(sx3, sy, xmax, ymax, frac, wt, a3, a4, b3, b4, sum3);
         }
         composite(sum0, ws0, acc0, done0);
         composite(sum1, ws1, acc1, done1);

@@ -87,14 +87,24 @@ impl std::str::FromStr for SourceSet {
     }
 }
 
+/// Most source views: the reprojection keeps one bit per source for the blocks that read
+/// anything.
+pub const MAX_SOURCES: usize = 32;
+
 impl SourceSet {
-    /// Listed sources are at least one, none twice (their range is checked against a rig).
+    /// Listed sources are at least one and at most `MAX_SOURCES`, none twice (their range is checked against a rig).
     pub fn validate(&self) -> Result<(), String> {
         let SourceSet::Grid(views) = self else {
             return Ok(());
         };
         if views.is_empty() {
             return Err("layered synthesis needs at least one source view".into());
+        }
+        if views.len() > MAX_SOURCES {
+            return Err(format!(
+                "{} source views: layered synthesis takes at most {MAX_SOURCES}",
+                views.len()
+            ));
         }
         if let Some((i, v)) = views
             .iter()
