@@ -248,3 +248,26 @@ fn centre_layout(rig: &Rig, shape: VolumeShape) -> Result<SourceLayout, String> 
         margin: [mx as i32, my as i32],
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn source_lists_out_of_bounds_are_clear_errors() {
+        let err = |views: Vec<usize>| SourceSet::Grid(views).validate().unwrap_err();
+        assert!(err(vec![]).contains("at least one"));
+        assert!(err(vec![0, 5, 0]).contains("named twice"));
+        let many: Vec<usize> = (0..=MAX_SOURCES).collect();
+        assert!(err(many).contains("at most 32"), "33 sources");
+        assert!(SourceSet::Grid((0..MAX_SOURCES).collect())
+            .validate()
+            .is_ok());
+        let listed: Result<SourceSet, _> = (0..=MAX_SOURCES)
+            .map(|v| v.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+            .parse();
+        assert!(listed.is_err(), "a list of 33 views parses");
+    }
+}
