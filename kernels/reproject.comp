@@ -208,6 +208,7 @@ void main() {
         while (todo != 0u) {
             uint s = uint(findLSB(todo));
             todo &= todo - 1u;
+            // The tap and weight fetched again: a per-source array would be dynamically indexed.
             Block b = block_of(t, s, k, px0, gid.y);
             int x0 = b.x0;
             int y0 = b.y0;

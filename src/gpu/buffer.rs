@@ -147,6 +147,22 @@ impl Drop for Buffer {
     }
 }
 
+/// The buffer in `slot`, replaced by a new one when it holds fewer than `bytes` (owners keep
+/// their buffers from one job to the next and grow them when a job needs more).
+pub(crate) fn grown<'a>(
+    slot: &'a mut Option<Buffer>,
+    device: &Arc<Device>,
+    name: &str,
+    bytes: u64,
+    usage: BufferUsage,
+) -> Result<&'a mut Buffer> {
+    if slot.as_ref().is_none_or(|b| b.size() < bytes) {
+        *slot = None;
+        *slot = Some(Buffer::new(device, name, bytes, usage)?);
+    }
+    Ok(slot.as_mut().expect("just filled"))
+}
+
 /// Copies a device buffer into host memory (one submission, waited for).
 pub fn read_buffer(device: &Arc<Device>, buffer: &Buffer) -> Result<Vec<u8>> {
     let mut readback = Buffer::new(device, "readback", buffer.size(), BufferUsage::Readback)?;

@@ -16,9 +16,11 @@ mod info;
 mod instance;
 mod pipeline;
 mod pipeline_cache;
+mod staging;
 mod timeline;
 mod timestamps;
 
+pub(crate) use buffer::grown;
 pub use buffer::{read_buffer, upload_buffer, write_buffer, Buffer, BufferUsage};
 pub use commands::Commands;
 pub use device::{Capabilities, Device, DevicePreference, Quirks};
@@ -30,6 +32,7 @@ pub use image::Image;
 pub use info::{DeviceReport, HeapReport};
 pub use instance::{Instance, Validation};
 pub use pipeline::{ComputePipeline, PipelineDesc, SpecValue, TexelFormat};
+pub(crate) use staging::stage;
 pub use timeline::Timeline;
 pub use timestamps::TimestampPool;
 

@@ -9,8 +9,8 @@ use bytemuck::{Pod, Zeroable};
 use super::taps::{catmull_rom, Interpolation, Reprojection};
 use super::tiles::{layer_ranges_len, tile_counts, tile_margins, TILE};
 use crate::gpu::{
-    read_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, GpuError, PipelineDesc,
-    SpecValue, TexelFormat, Timeline, TimestampPool,
+    grown, read_buffer, stage, Buffer, BufferUsage, Commands, ComputePipeline, Device, GpuError,
+    PipelineDesc, SpecValue, TexelFormat, Timeline, TimestampPool,
 };
 use crate::kernels::{spec_id, Kernel};
 
@@ -118,21 +118,6 @@ struct Scratch {
     ranges: Option<Buffer>,
     out: Option<Buffer>,
     readback: Option<Buffer>,
-}
-
-/// The buffer in `slot`, replaced by a new one when it holds fewer than `bytes`.
-fn grown<'a>(
-    slot: &'a mut Option<Buffer>,
-    device: &Arc<Device>,
-    name: &str,
-    bytes: u64,
-    usage: BufferUsage,
-) -> Result<&'a mut Buffer, GpuError> {
-    if slot.as_ref().is_none_or(|b| b.size() < bytes) {
-        *slot = None;
-        *slot = Some(Buffer::new(device, name, bytes, usage)?);
-    }
-    Ok(slot.as_mut().expect("just filled"))
 }
 
 /// One height x width RGBA image per target view.
@@ -309,19 +294,14 @@ impl GpuReprojector {
         };
         let out_bytes = px * r.targets.len() as u64 * 16;
         let (dev, sc) = (&self.device, &mut self.scratch);
-        let staged = (tap_bytes.len() + weight_bytes.len()) as u64;
         let staging = grown(
             &mut sc.staging,
             dev,
             "reproject staging",
-            staged,
+            (tap_bytes.len() + weight_bytes.len()) as u64,
             BufferUsage::Upload,
         )?;
-        let map = staging
-            .mapped_mut()
-            .ok_or_else(|| GpuError::Memory("staging memory is not host-visible".into()))?;
-        map[..tap_bytes.len()].copy_from_slice(tap_bytes);
-        map[tap_bytes.len()..staged as usize].copy_from_slice(weight_bytes);
+        let staged = stage(staging, tap_bytes, weight_bytes)?;
         let storage = BufferUsage::Storage;
         grown(
             &mut sc.taps,
@@ -390,15 +370,9 @@ impl GpuReprojector {
             (true, true) => &self.cubic_row,
         };
         let cmds = self.commands.begin()?;
-        cmds.reset_timestamps(&self.stamps)
-            .copy(staging, 0, taps, 0, tap_bytes.len() as u64)
-            .copy(
-                staging,
-                tap_bytes.len() as u64,
-                weights,
-                0,
-                weight_bytes.len() as u64,
-            )
+        cmds.reset_timestamps(&self.stamps);
+        staged
+            .copy_into(cmds, staging, taps, weights)
             .barrier()
             .timestamp(&self.stamps, 0)
             .dispatch(

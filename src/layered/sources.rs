@@ -92,7 +92,8 @@ impl std::str::FromStr for SourceSet {
 pub const MAX_SOURCES: usize = 32;
 
 impl SourceSet {
-    /// Listed sources are at least one and at most `MAX_SOURCES`, none twice (their range is checked against a rig).
+    /// Listed sources are at least one and at most `MAX_SOURCES`, none twice (their range is
+    /// checked against a rig).
     pub fn validate(&self) -> Result<(), String> {
         let SourceSet::Grid(views) = self else {
             return Ok(());

@@ -4,11 +4,10 @@
 use std::sync::Arc;
 
 use super::illumination::{IllumKey, IllumParams};
-use super::staging::stage;
 use super::RenderError;
 use crate::gpu::{
-    read_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, TexelFormat,
-    Timeline, TimestampPool,
+    grown, read_buffer, stage, Buffer, BufferUsage, Commands, ComputePipeline, Device,
+    PipelineDesc, TexelFormat, Timeline, TimestampPool,
 };
 use crate::kernels::Kernel;
 use crate::volume::{DeviceVolume, MAX_CHUNKS};
@@ -86,15 +85,13 @@ impl IlluminationPass {
             return Ok(0.0);
         }
         let points = key.params.grid().points() as u64;
-        if self.illum.as_ref().is_none_or(|b| b.size() < points * 4) {
-            self.illum = None;
-            self.illum = Some(Buffer::new(
-                &self.device,
-                "illumination volume",
-                points * 4,
-                BufferUsage::Storage,
-            )?);
-        }
+        grown(
+            &mut self.illum,
+            &self.device,
+            "illumination volume",
+            points * 4,
+            BufferUsage::Storage,
+        )?;
         let staged = stage(
             &mut self.staging,
             bytemuck::cast_slice(&key.table),

@@ -12,7 +12,6 @@ mod raycaster;
 mod rig;
 mod rig_spec;
 mod sampling;
-mod staging;
 mod tf;
 mod tf_import;
 

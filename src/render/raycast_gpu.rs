@@ -12,12 +12,11 @@ use super::illumination_gpu::IlluminationPass;
 use super::layers::{LayerPlanes, LayerTermination, OccupiedBox};
 use super::march::{MarchSettings, RaycastParams, VolumeShape};
 use super::rig::Rig;
-use super::staging::stage;
 use super::tf::{pack_table, table_scale, TransferFunction, TABLE_LEN};
 use super::RenderError;
 use crate::gpu::{
-    read_buffer, Buffer, BufferUsage, Commands, ComputePipeline, Device, PipelineDesc, SpecValue,
-    TexelFormat, Timeline, TimestampPool,
+    grown, read_buffer, stage, Buffer, BufferUsage, Commands, ComputePipeline, Device,
+    PipelineDesc, SpecValue, TexelFormat, Timeline, TimestampPool,
 };
 use crate::kernels::{spec_id, Kernel};
 use crate::volume::{DeviceVolume, Volume, MAX_CHUNKS};
@@ -325,19 +324,13 @@ impl GpuRaycaster {
     }
 
     fn ensure_layer_state(&mut self, rays: u64) -> Result<(), RenderError> {
-        if self
-            .layer_state
-            .as_ref()
-            .is_none_or(|b| b.size() < rays * 8)
-        {
-            self.layer_state = None;
-            self.layer_state = Some(Buffer::new(
-                &self.device,
-                "raycast layer state",
-                rays * 8,
-                BufferUsage::Storage,
-            )?);
-        }
+        grown(
+            &mut self.layer_state,
+            &self.device,
+            "raycast layer state",
+            rays * 8,
+            BufferUsage::Storage,
+        )?;
         Ok(())
     }
 
@@ -636,21 +629,15 @@ impl GpuRaycaster {
     fn write_pixel_list(&mut self, pixels: &[RayPixel]) -> Result<(), RenderError> {
         self.commands.wait_pending()?;
         let bytes = (pixels.len() as u64 * 8).max(8);
-        if self.pixel_list.as_ref().is_none_or(|b| b.size() < bytes) {
-            self.pixel_list = None;
-            self.pixel_list = Some(Buffer::new(
-                &self.device,
-                "raycast pixel list",
-                bytes,
-                BufferUsage::Upload,
-            )?);
-        }
-        let map = self
-            .pixel_list
-            .as_mut()
-            .unwrap()
-            .mapped_mut()
-            .ok_or_else(|| RenderError::Invalid("upload memory is not host-visible".into()))?;
+        let map = grown(
+            &mut self.pixel_list,
+            &self.device,
+            "raycast pixel list",
+            bytes,
+            BufferUsage::Upload,
+        )?
+        .mapped_mut()
+        .ok_or_else(|| RenderError::Invalid("upload memory is not host-visible".into()))?;
         for (dst, p) in map.chunks_exact_mut(8).zip(pixels) {
             dst[..4].copy_from_slice(&(p.view as u32).to_le_bytes());
             dst[4..].copy_from_slice(&(p.y << 16 | p.x).to_le_bytes());
