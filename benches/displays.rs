@@ -109,6 +109,7 @@ fn main() {
                         sources: set.clone(),
                         termination,
                         interpolation: Interpolation::CatmullRom,
+                        ..Default::default()
                     };
                     let mut times = Vec::new();
                     let mut out = None;

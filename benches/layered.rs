@@ -1,5 +1,6 @@
 //! Layered synthesis against ray casting, in one run on one device: for each scene and size, the
-//! whole light field (sources ray cast in layers, reprojection, read-back) against ray casting
+//! whole light field (sources ray cast in layers, reprojection, read-back into a buffer kept
+//! between light fields, as a frame loop keeps it) against ray casting
 //! all 36 views, with the accuracy of the 32 inner views (mean and worst PSNR, mean SSIM) over
 //! layer counts and source sets, and the Pareto front of time against mean PSNR.
 //! `cargo bench --bench layered` (LFSN_BENCH_RUNS timed runs per row, default 3, the median
@@ -7,13 +8,14 @@
 //! LFSN_BENCH_SCENES, default "mni-head,mni-gi"; LFSN_BENCH_EFFECTS=1 adds each effect alone;
 //! LFSN_BENCH_SOURCES, source sets as `synth --sources` takes them separated by ';', default
 //! "corners;centre;0,5,30,35,14,15,20,21"; LFSN_BENCH_TERMINATIONS, default "per-layer,ray";
-//! LFSN_BENCH_INTERPOLATIONS, default "bilinear,cubic").
+//! LFSN_BENCH_INTERPOLATIONS, default "bilinear,cubic"; LFSN_BENCH_BLENDS, "auto", "weights" or
+//! "visibility" separated by commas, default "auto").
 
 use std::sync::Arc;
 use std::time::Instant;
 
 use lfsn::eval::{psnr, ssim};
-use lfsn::layered::{Interpolation, LayeredSettings, LayeredSynth, SourceSet};
+use lfsn::layered::{BlendChoice, Interpolation, LayeredSettings, LayeredSynth, SourceSet};
 use lfsn::render::{
     inner_views, LayerTermination, MarchSettings, Raycaster, CORNERS, MAX_CLIP_PLANES, VIEWS,
 };
@@ -106,6 +108,15 @@ fn main() {
                 }
             })
             .collect();
+    let blends: Vec<BlendChoice> = list::<String>("LFSN_BENCH_BLENDS", "auto")
+        .iter()
+        .map(|b| match b.as_str() {
+            "auto" => BlendChoice::Auto,
+            "weights" => BlendChoice::Weights,
+            "visibility" => BlendChoice::Visibility,
+            _ => panic!("LFSN_BENCH_BLENDS: {b} is not auto, weights or visibility"),
+        })
+        .collect();
     let device = lfsn::cli::open_device().expect("a Vulkan device");
     let source_sets: Vec<SourceSet> = std::env::var("LFSN_BENCH_SOURCES")
         .unwrap_or_else(|_| "corners;centre;0,5,30,35,14,15,20,21".into())
@@ -143,35 +154,41 @@ fn main() {
                     for &layers in &layer_counts {
                         for &termination in &terminations {
                             for &interpolation in &interpolations {
-                                configs.push((
-                                    sources.to_string(),
-                                    sources.clone(),
-                                    layers,
-                                    termination,
-                                    interpolation,
-                                ));
+                                for &blend in &blends {
+                                    configs.push((
+                                        sources.to_string(),
+                                        sources.clone(),
+                                        layers,
+                                        termination,
+                                        interpolation,
+                                        blend,
+                                    ));
+                                }
                             }
                         }
                     }
                 }
                 {
-                    for (set_name, sources, layers, termination, interpolation) in configs {
+                    for (set_name, sources, layers, termination, interpolation, blend) in configs {
                         let settings = LayeredSettings {
                             layers,
                             sources: sources.clone(),
                             termination,
                             interpolation,
+                            blend,
                         };
                         let mut times = Vec::new();
                         let mut render = Vec::new();
                         let mut reproject = Vec::new();
                         let mut kernels = Vec::new();
                         let mut out = None;
+                        // One buffer for every run, as a frame loop keeps it.
+                        let mut views = vec![[0.0f32; 4]; inner.len() * px];
                         for run in 0..=runs {
                             let t = Instant::now();
-                            let o = match synth
-                                .synthesise(&mut rc, &rig, &march, &scene.tf, &settings, &inner)
-                            {
+                            let o = match synth.synthesise_into(
+                                &mut rc, &rig, &march, &scene.tf, &settings, &inner, &mut views,
+                            ) {
                                 Ok(o) => o,
                                 Err(e) => {
                                     eprintln!("{name} {size} {set_name} {layers}: {e}");
@@ -192,9 +209,9 @@ fn main() {
                         };
                         let (mut sum_p, mut worst, mut sum_s) = (0.0, f64::INFINITY, 0.0);
                         // Views that are sources are not synthesised: only the others are scored.
-                        let scored: Vec<(&usize, &Vec<[f32; 4]>)> = inner
+                        let scored: Vec<(&usize, &[[f32; 4]])> = inner
                             .iter()
-                            .zip(&out.views)
+                            .zip(views.chunks(px))
                             .filter(|(v, _)| !sources.views(&rig).contains(v))
                             .collect();
                         for &(v, img) in &scored {
@@ -214,7 +231,7 @@ fn main() {
                             "speedup": full_ms / ms,
                             "psnr_db_mean": sum_p / scored.len() as f64, "psnr_db_worst": worst,
                             "ssim_mean": sum_s / scored.len() as f64, "views_scored": scored.len(),
-                            "termination": termination, "interpolation": interpolation,
+                            "termination": termination, "interpolation": interpolation, "blend": out.blend,
                         });
                         eprintln!("{name} {size} ({effects}): {row}");
                         rows.push(row);

@@ -1,6 +1,7 @@
 #version 460
 // variants: flags=MODE:0
 // variants: ranges=MODE:1
+// variants: front=MODE:2
 //
 // flags: which tiles of each source layer hold anything, for the reprojection to skip the rest.
 // Flag (tile t of layer l) is 1 when any pixel of the block from `before` pixels before t's corner
@@ -8,6 +9,10 @@
 // resampling uses (0, 1): a footprint whose top-left texel lies in t reads only that block, so a 0
 // flag means it reads zeros only; Catmull-Rom uses (1, 2).
 // Twin: `layer_tile_flags` in src/layered/tiles.rs.
+//
+// front: per source pixel and layer, the alpha of the source's slabs in front of the layer,
+// composited in order (0 for the first layer).
+// Twin: `layer_front_alpha` in src/layered/tiles.rs.
 //
 // ranges: per target view and TILE x TILE tile of it, the first and one past the last layer in
 // which some source's flags are set where the tile's 4-pixel blocks look (reproject.comp's test:
@@ -75,6 +80,33 @@ void main() {
         }
     }
     ranges[(gid.z * pc.target_tiles_y + gid.y) * pc.target_tiles_x + gid.x] = vec2(first, end);
+}
+#elif MODE == 2
+
+// [source][layer][y][x], premultiplied RGBA.
+layout(set = 0, binding = 0) uniform samplerBuffer layers;
+// [source][layer][y][x]
+layout(std430, set = 0, binding = 1) writeonly buffer Front { float front[]; };
+
+layout(push_constant) uniform Push {
+    uint width;
+    uint height;
+    uint sources;
+    uint layer_count;
+} pc;
+
+void main() {
+    uvec3 gid = gl_GlobalInvocationID;
+    if (gid.x >= pc.width || gid.y >= pc.height || gid.z >= pc.sources) return;
+    uint px = pc.width * pc.height;
+    uint p = gid.y * pc.width + gid.x;
+    float u = 0.0;
+    for (uint k = 0u; k < pc.layer_count; ++k) {
+        uint i = (gid.z * pc.layer_count + k) * px + p;
+        front[i] = u;
+        precise float u2 = u + (1.0 - u) * texelFetch(layers, int(i)).a;
+        u = u2;
+    }
 }
 #else
 

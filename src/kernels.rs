@@ -77,7 +77,10 @@ mod tests {
             Kernel::Illumination => 0,
             Kernel::LayerTilesFlags => size_of::<layered::TilePush>(),
             Kernel::LayerTilesRanges => size_of::<layered::RangesPush>(),
-            Kernel::Reproject => size_of::<layered::ReprojectPush>(),
+            Kernel::LayerTilesFront => size_of::<layered::FrontPush>(),
+            Kernel::ReprojectWeights | Kernel::ReprojectVisibility => {
+                size_of::<layered::ReprojectPush>()
+            }
             Kernel::MacrocellBuild | Kernel::MacrocellClassify => {
                 size_of::<volume::MacrocellPush>()
             }

@@ -225,7 +225,7 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
     let mut layered = LayeredSynth::new(device.as_ref())?;
     layered.synthesise(&mut rc, &rig, &scene.march, &scene.tf, &settings, &inner)?;
     let out = layered.synthesise(&mut rc, &rig, &scene.march, &scene.tf, &settings, &inner)?;
-    let layers_ms = out.timings.total_ms;
+    let layers_ms = out.info.timings.total_ms;
     let mut layer_views = views.clone();
     for (img, &v) in out.views.into_iter().zip(&inner) {
         layer_views[v] = img;

@@ -166,8 +166,8 @@ impl PlacedScene {
             &self.layer_settings[k],
             &inner,
         )?;
-        self.layered_ms[k] += out.timings.total_ms;
-        Ok((out.views, out.timings.total_ms))
+        self.layered_ms[k] += out.info.timings.total_ms;
+        Ok((out.views, out.info.timings.total_ms))
     }
 
     /// Ray casts the 4 corners of the light field at `p` as plain views, for their time (the

@@ -17,7 +17,7 @@ use super::{open_device, print_json, CliError};
 use crate::bound::{bound_views, BoundReport, BoundSettings, ErrorBound, ProbePattern, ViewReport};
 use crate::eval::bilinear_view;
 use crate::gpu::Device;
-use crate::layered::{Interpolation, LayeredSettings, LayeredSynth, SourceSet};
+use crate::layered::{BlendChoice, Interpolation, LayeredSettings, LayeredSynth, SourceSet};
 use crate::lightfield::LightField;
 use crate::net::{
     fastest_precision, finish_views, plan as net_plan, prepare_corners, probe_f16,
@@ -65,6 +65,28 @@ impl From<TerminationArg> for LayerTermination {
     }
 }
 
+/// How the sources' layers are blended (see `BlendChoice`).
+#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
+pub enum BlendArg {
+    /// By visibility where the scene has an isosurface, by weight elsewhere.
+    Auto,
+    /// By the sources' weights alone.
+    Weights,
+    /// By the weights times what each source sees of the layer: no cracks where slab
+    /// boundaries cut an opaque surface.
+    Visibility,
+}
+
+impl From<BlendArg> for BlendChoice {
+    fn from(b: BlendArg) -> Self {
+        match b {
+            BlendArg::Auto => BlendChoice::Auto,
+            BlendArg::Weights => BlendChoice::Weights,
+            BlendArg::Visibility => BlendChoice::Visibility,
+        }
+    }
+}
+
 #[derive(Args, Debug)]
 pub struct SynthArgs {
     #[arg(long, value_enum, default_value_t = Method::Lfsn)]
@@ -87,6 +109,9 @@ pub struct SynthArgs {
     /// Early termination in the layered sources, for --method layers.
     #[arg(long, value_enum, default_value_t = TerminationArg::Ray)]
     termination: TerminationArg,
+    /// How the sources' layers are blended, for --method layers.
+    #[arg(long, value_enum, default_value_t = BlendArg::Auto)]
+    blend: BlendArg,
     /// A scene (TOML file or built-in name) whose 4 corners are rendered.
     #[arg(long, conflicts_with = "inputs", required_unless_present = "inputs")]
     scene: Option<String>,
@@ -488,6 +513,7 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
             } else {
                 Interpolation::CatmullRom
             },
+            blend: a.blend.into(),
         };
         let mut synth = LayeredSynth::new(device.as_ref())?;
         let out = synth.synthesise(
@@ -502,15 +528,16 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
             lf.views[i] = Some(v);
         }
         (
-            serde_json::to_value(out.timings).unwrap_or_default(),
+            serde_json::to_value(out.info.timings).unwrap_or_default(),
             serde_json::json!({
                 "name": "layers",
                 "layers": a.layers,
                 "sources": a.sources,
                 "termination": LayerTermination::from(a.termination),
                 "interpolation": settings.interpolation,
-                "planes": out.planes,
-                "source_size": out.source_size,
+                "blend": out.info.blend,
+                "planes": out.info.planes,
+                "source_size": out.info.source_size,
             }),
         )
     } else {

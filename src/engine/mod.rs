@@ -641,17 +641,16 @@ impl Engine {
         if let Some((synth, settings)) = &mut self.layered {
             let l = self.loaded.as_mut().unwrap();
             let all: Vec<usize> = (0..l.rig.view_count()).collect();
-            let lv = synth.synthesise(
+            // The views go straight into the caller's frame: no allocation a frame.
+            let lv = synth.synthesise_into(
                 &mut l.raycaster,
                 &l.rig,
                 &l.scene.march,
                 &l.scene.tf,
                 settings,
                 &all,
+                bytemuck::cast_slice_mut(&mut out[..all.len() * px * 4]),
             )?;
-            for (v, view) in lv.views.iter().enumerate() {
-                out[v * px * 4..(v + 1) * px * 4].copy_from_slice(bytemuck::cast_slice(view));
-            }
             t.render_ms = lv.timings.render_ms;
             t.synth_ms = lv.timings.reproject_ms;
             let sources = settings.sources.views(&l.rig);

@@ -16,15 +16,20 @@ mod synthesis;
 mod taps;
 mod tiles;
 
-pub use reproject_gpu::{GpuReprojector, ReprojectTimings};
 #[cfg(test)]
-pub(crate) use reproject_gpu::{RangesPush, ReprojectPush, TilePush};
-pub use reproject_ref::{reproject, reproject_pixel};
+pub(crate) use reproject_gpu::{FrontPush, RangesPush, ReprojectPush, TilePush};
+pub use reproject_gpu::{GpuReprojector, ReprojectTimings};
+pub use reproject_ref::{reproject, reproject_pixel, Visibility, MIN_SEEN};
 pub use sources::{rig_offset, SourceLayout, SourceSet};
-pub use synthesis::{LayeredSettings, LayeredSynth, LayeredTimings, LayeredViews};
-pub use taps::{catmull_rom, source_weights, Interpolation, Reprojection, Tap, FALLBACK_WEIGHT};
+pub use synthesis::{
+    BlendChoice, LayeredInfo, LayeredSettings, LayeredSynth, LayeredTimings, LayeredViews,
+};
+pub use taps::{
+    catmull_rom, source_weights, Blend, Interpolation, Reprojection, Tap, FALLBACK_WEIGHT,
+};
 pub use tiles::{
-    layer_ranges, layer_ranges_len, layer_tile_flags, tile_counts, tile_margins, TILE,
+    block_reads_nothing, layer_front_alpha, layer_ranges, layer_ranges_len, layer_tile_flags,
+    tile_counts, tile_margins, TILE,
 };
 
 /// Errors of layered synthesis.

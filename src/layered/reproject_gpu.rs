@@ -1,13 +1,14 @@
 //! The reprojection kernel (`kernels/reproject.comp`) on Vulkan: the sources' layers, read as
 //! texels, into every target view, after `kernels/layer_tiles.comp` has flagged the layers'
-//! tiles that hold anything.
+//! tiles that hold anything (and, for the blend by visibility, composited the alpha in front of
+//! every layer).
 
 use std::sync::Arc;
 
 use bytemuck::{Pod, Zeroable};
 
-use super::taps::{catmull_rom, Interpolation, Reprojection};
-use super::tiles::{layer_ranges_len, tile_counts, tile_margins, TILE};
+use super::taps::{catmull_rom, Blend, Interpolation, Reprojection};
+use super::tiles::{layer_ranges_len, tile_counts, tile_margins, BLOCK, TILE};
 use crate::gpu::{
     grown, read_buffer, stage, Buffer, BufferUsage, Commands, ComputePipeline, Device, GpuError,
     PipelineDesc, SpecValue, TexelFormat, Timeline, TimestampPool,
@@ -17,8 +18,6 @@ use crate::kernels::{spec_id, Kernel};
 /// Workgroup: 8 invocations of 4 pixels across (a subgroup of lavapipe's takes a row of 32
 /// pixels) by 8 rows.
 const LOCAL: [u32; 2] = [8, 8];
-/// Pixels of a row one invocation takes.
-const PIX: u32 = 4;
 
 /// The push constants of kernels/reproject.comp.
 #[repr(C)]
@@ -97,10 +96,33 @@ fn tile_job(
     )
 }
 
+/// The push constants of kernels/layer_tiles.comp's front pass.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub(crate) struct FrontPush {
+    width: u32,
+    height: u32,
+    sources: u32,
+    layer_count: u32,
+}
+
+/// The front pass's push constants and workgroups for `sources` x `layer_count` layer images
+/// of `width` x `height`.
+fn front_job([width, height]: [u32; 2], sources: u32, layer_count: u32) -> (FrontPush, [u32; 3]) {
+    let push = FrontPush {
+        width,
+        height,
+        sources,
+        layer_count,
+    };
+    (push, [width.div_ceil(8), height.div_ceil(8), sources])
+}
+
 /// Device times of one reprojection, ms.
 #[derive(Debug, Clone, Copy, Default, serde::Serialize)]
 pub struct ReprojectTimings {
-    /// The tile flags and the target tiles' layer ranges.
+    /// The tile flags and the target tiles' layer ranges (and the front alpha for the blend by
+    /// visibility).
     pub tiles_ms: f64,
     pub reproject_ms: f64,
 }
@@ -115,6 +137,8 @@ struct Scratch {
     taps: Option<Buffer>,
     weights: Option<Buffer>,
     flags: Option<Buffer>,
+    /// The alpha in front of every layer texel (blend by visibility).
+    front: Option<Buffer>,
     ranges: Option<Buffer>,
     out: Option<Buffer>,
     readback: Option<Buffer>,
@@ -123,37 +147,35 @@ struct Scratch {
 /// One height x width RGBA image per target view.
 pub type TargetViews = Vec<Vec<[f32; 4]>>;
 
-/// The reprojection pipelines bound to a device.
-pub struct GpuReprojector {
-    /// First, so it is dropped first: its Drop waits for the queue before the buffers go.
-    commands: Commands,
-    device: Arc<Device>,
+/// The reprojection kernel's variants for one blend.
+struct Resamplers {
     bilinear: ComputePipeline,
     cubic: ComputePipeline,
     /// Catmull-Rom where every vertical fraction is 0: one row of texels a footprint.
     cubic_row: ComputePipeline,
-    tiles: ComputePipeline,
-    ranges: ComputePipeline,
-    timeline: Timeline,
-    stamps: TimestampPool,
-    scratch: Scratch,
 }
 
-impl GpuReprojector {
-    pub fn new(device: &Arc<Device>) -> Result<Self, GpuError> {
+impl Resamplers {
+    fn new(device: &Arc<Device>, blend: Blend) -> Result<Self, GpuError> {
+        let (kernel, bindings, front) = match blend {
+            Blend::Weights => (Kernel::ReprojectWeights, 6, None),
+            Blend::Visibility => (Kernel::ReprojectVisibility, 7, Some((6, TexelFormat::R32F))),
+        };
         let reproject = |cubic: bool, row: bool| {
+            let mut texels = vec![
+                (0, TexelFormat::Rgba32F),
+                (1, TexelFormat::Rgba32F),
+                (2, TexelFormat::R32F),
+                (3, TexelFormat::R32F),
+                (5, TexelFormat::R32F),
+            ];
+            texels.extend(front);
             ComputePipeline::new(
                 device,
                 &PipelineDesc {
-                    kernel: Kernel::Reproject,
-                    bindings: 6,
-                    texels: vec![
-                        (0, TexelFormat::Rgba32F),
-                        (1, TexelFormat::Rgba32F),
-                        (2, TexelFormat::R32F),
-                        (3, TexelFormat::R32F),
-                        (5, TexelFormat::R32F),
-                    ],
+                    kernel,
+                    bindings,
+                    texels,
                     spec: vec![
                         (spec_id::LOCAL_X, SpecValue::U32(LOCAL[0])),
                         (spec_id::LOCAL_Y, SpecValue::U32(LOCAL[1])),
@@ -163,11 +185,53 @@ impl GpuReprojector {
                 },
             )
         };
-        let (bilinear, cubic, cubic_row) = (
-            reproject(false, false)?,
-            reproject(true, false)?,
-            reproject(true, true)?,
-        );
+        Ok(Resamplers {
+            bilinear: reproject(false, false)?,
+            cubic: reproject(true, false)?,
+            cubic_row: reproject(true, true)?,
+        })
+    }
+}
+
+/// What the blend by visibility adds: its resamplers and the front pass. Made on first use.
+struct VisibilityKernels {
+    resamplers: Resamplers,
+    front: ComputePipeline,
+}
+
+impl VisibilityKernels {
+    fn new(device: &Arc<Device>) -> Result<Self, GpuError> {
+        Ok(VisibilityKernels {
+            resamplers: Resamplers::new(device, Blend::Visibility)?,
+            front: ComputePipeline::new(
+                device,
+                &PipelineDesc {
+                    kernel: Kernel::LayerTilesFront,
+                    bindings: 2,
+                    texels: vec![(0, TexelFormat::Rgba32F)],
+                    spec: vec![],
+                },
+            )?,
+        })
+    }
+}
+
+/// The reprojection pipelines bound to a device.
+pub struct GpuReprojector {
+    /// First, so it is dropped first: its Drop waits for the queue before the buffers go.
+    commands: Commands,
+    device: Arc<Device>,
+    weights: Resamplers,
+    visibility: Option<VisibilityKernels>,
+    tiles: ComputePipeline,
+    ranges: ComputePipeline,
+    timeline: Timeline,
+    stamps: TimestampPool,
+    scratch: Scratch,
+}
+
+impl GpuReprojector {
+    pub fn new(device: &Arc<Device>) -> Result<Self, GpuError> {
         let tiles = ComputePipeline::new(
             device,
             &PipelineDesc {
@@ -191,9 +255,8 @@ impl GpuReprojector {
             timeline: Timeline::new(device)?,
             stamps: TimestampPool::new(device, 3)?,
             device: device.clone(),
-            bilinear,
-            cubic,
-            cubic_row,
+            weights: Resamplers::new(device, Blend::Weights)?,
+            visibility: None,
             tiles,
             ranges,
             scratch: Scratch::default(),
@@ -210,18 +273,46 @@ impl GpuReprojector {
     ) -> Result<(TargetViews, ReprojectTimings), GpuError> {
         let timings = self.dispatch(r, layers, early_termination, true)?;
         let px = (r.width * r.height) as usize;
+        let views = self.read_back(r)?;
+        Ok((
+            views.chunks_exact(px).map(<[[f32; 4]]>::to_vec).collect(),
+            timings,
+        ))
+    }
+
+    /// `run`'s views written into `out` ([target][y][x], exactly their size) instead of new
+    /// memory: a caller that keeps its buffer between light fields spares the allocation and
+    /// its page faults (tens of ms at 256 x 256 on lavapipe's host).
+    pub fn run_into(
+        &mut self,
+        r: &Reprojection,
+        layers: &Buffer,
+        early_termination: f32,
+        out: &mut [[f32; 4]],
+    ) -> Result<ReprojectTimings, GpuError> {
+        let want = (r.width * r.height) as usize * r.targets.len();
+        if out.len() != want {
+            return Err(GpuError::Limit(format!(
+                "the reprojection writes {want} pixels into a buffer of {}",
+                out.len()
+            )));
+        }
+        let timings = self.dispatch(r, layers, early_termination, true)?;
+        out.copy_from_slice(self.read_back(r)?);
+        Ok(timings)
+    }
+
+    /// The views of the last dispatch, in the read-back buffer.
+    fn read_back(&self, r: &Reprojection) -> Result<&[[f32; 4]], GpuError> {
+        let n = (r.width * r.height) as usize * r.targets.len();
         let bytes = self
             .scratch
             .readback
             .as_ref()
             .and_then(Buffer::mapped)
             .ok_or_else(|| GpuError::Memory("readback memory is not host-visible".into()))?;
-        let texels: &[[f32; 4]] = bytemuck::try_cast_slice(&bytes[..px * r.targets.len() * 16])
-            .map_err(|e| GpuError::Memory(format!("mapped read-back memory: {e}")))?;
-        Ok((
-            texels.chunks_exact(px).map(<[[f32; 4]]>::to_vec).collect(),
-            timings,
-        ))
+        bytemuck::try_cast_slice(&bytes[..n * 16])
+            .map_err(|e| GpuError::Memory(format!("mapped read-back memory: {e}")))
     }
 
     /// The target tiles' layer ranges that `run` computes for `r` from `layers` (for tests
@@ -264,6 +355,10 @@ impl GpuReprojector {
             )));
         }
         let cubic = r.interpolation == Interpolation::CatmullRom;
+        let visibility = r.blend == Blend::Visibility;
+        if visibility {
+            self.make_visibility_kernels()?;
+        }
         let mut tap_texels: Vec<[f32; 4]> = Vec::with_capacity(r.taps.len() * 3);
         for t in &r.taps {
             tap_texels.push([t.offset[0] as f32, t.offset[1] as f32, t.frac[0], t.frac[1]]);
@@ -318,6 +413,15 @@ impl GpuReprojector {
             storage,
         )?;
         grown(&mut sc.flags, dev, "layer tile flags", flag_bytes, storage)?;
+        if visibility {
+            grown(
+                &mut sc.front,
+                dev,
+                "layer front alpha",
+                layer_bytes / 4,
+                storage,
+            )?;
+        }
         let range_bytes = layer_ranges_len(r) as u64 * 8;
         grown(
             &mut sc.ranges,
@@ -360,28 +464,46 @@ impl GpuReprojector {
             target_tiles_y: target_tiles_y as u32,
         };
         let groups = [
-            r.width.div_ceil(LOCAL[0] * PIX),
+            r.width.div_ceil(LOCAL[0] * BLOCK as u32),
             r.height.div_ceil(LOCAL[1]),
             r.targets.len() as u32,
         ];
+        let vis = self.visibility.as_ref().filter(|_| visibility);
+        let resamplers = vis.map_or(&self.weights, |v| &v.resamplers);
         let pipeline = match (cubic, r.is_row()) {
-            (false, _) => &self.bilinear,
-            (true, false) => &self.cubic,
-            (true, true) => &self.cubic_row,
+            (false, _) => &resamplers.bilinear,
+            (true, false) => &resamplers.cubic,
+            (true, true) => &resamplers.cubic_row,
         };
         let cmds = self.commands.begin()?;
         cmds.reset_timestamps(&self.stamps);
         staged
             .copy_into(cmds, staging, taps, weights)
             .barrier()
-            .timestamp(&self.stamps, 0)
-            .dispatch(
-                &self.tiles,
-                &[layers, flags],
-                bytemuck::bytes_of(&tile_push),
-                tile_groups,
-            )?
-            .barrier()
+            .timestamp(&self.stamps, 0);
+        let front = sc.front.as_ref().filter(|_| visibility);
+        if let (Some(v), Some(front)) = (vis, front) {
+            let (push, groups) = front_job(
+                [r.source_width, r.source_height],
+                r.source_count as u32,
+                r.layers,
+            );
+            cmds.dispatch(
+                &v.front,
+                &[layers, front],
+                bytemuck::bytes_of(&push),
+                groups,
+            )?;
+        }
+        cmds.dispatch(
+            &self.tiles,
+            &[layers, flags],
+            bytemuck::bytes_of(&tile_push),
+            tile_groups,
+        )?;
+        let mut bindings = vec![layers, taps, weights, flags, out, ranges];
+        bindings.extend(front);
+        cmds.barrier()
             .dispatch(
                 &self.ranges,
                 &[flags, taps, ranges],
@@ -394,12 +516,7 @@ impl GpuReprojector {
             )?
             .barrier()
             .timestamp(&self.stamps, 1)
-            .dispatch(
-                pipeline,
-                &[layers, taps, weights, flags, out, ranges],
-                bytemuck::bytes_of(&push),
-                groups,
-            )?
+            .dispatch(pipeline, &bindings, bytemuck::bytes_of(&push), groups)?
             .timestamp(&self.stamps, 2);
         if let Some(readback) = sc.readback.as_ref().filter(|_| readback) {
             cmds.barrier().copy(out, 0, readback, 0, out_bytes);
@@ -410,6 +527,45 @@ impl GpuReprojector {
             tiles_ms: (t[1] - t[0]) / 1e6,
             reproject_ms: (t[2] - t[1]) / 1e6,
         })
+    }
+
+    /// Makes the blend by visibility's kernels on first use.
+    fn make_visibility_kernels(&mut self) -> Result<(), GpuError> {
+        if self.visibility.is_none() {
+            self.visibility = Some(VisibilityKernels::new(&self.device)?);
+        }
+        Ok(())
+    }
+
+    /// The alpha in front of every layer texel (the front pass) of `sources` x `layer_count`
+    /// layer images of `width` x `height` on the device (for tests against
+    /// `layer_front_alpha`).
+    pub fn front_alpha(
+        &mut self,
+        layers: &Buffer,
+        [width, height]: [u32; 2],
+        sources: u32,
+        layer_count: u32,
+    ) -> Result<Vec<f32>, GpuError> {
+        self.make_visibility_kernels()?;
+        let v = self.visibility.as_ref().expect("made above");
+        let n = (width * height * sources * layer_count) as usize;
+        let front = Buffer::new(
+            &self.device,
+            "layer front alpha",
+            n as u64 * 4,
+            BufferUsage::Storage,
+        )?;
+        let (push, groups) = front_job([width, height], sources, layer_count);
+        self.commands.begin()?.dispatch(
+            &v.front,
+            &[layers, &front],
+            bytemuck::bytes_of(&push),
+            groups,
+        )?;
+        self.commands.submit_and_wait(&mut self.timeline)?;
+        let bytes = read_buffer(&self.device, &front)?;
+        Ok(bytemuck::cast_slice::<u8, f32>(&bytes)[..n].to_vec())
     }
 
     /// The tile flags of `images` layer images of `width` x `height` on the device, for

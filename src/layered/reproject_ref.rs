@@ -2,7 +2,21 @@
 //! order (f32, no fused multiply-add), so its views match the kernel's bit for bit wherever the
 //! arithmetic is ours to fix (all of it but one division per layer).
 
-use super::taps::{catmull_rom, Interpolation, Reprojection};
+use super::taps::{catmull_rom, Blend, Interpolation, Reprojection};
+use super::tiles::{block_reads_nothing, layer_front_alpha, layer_tile_flags, tile_margins};
+
+/// What the blend by visibility reads besides the layers: their front alpha
+/// (`layer_front_alpha`) and tile flags (`layer_tile_flags`), which tell the blocks the kernel
+/// skips.
+#[derive(Clone, Copy)]
+pub struct Visibility<'a> {
+    pub front: &'a [f32],
+    pub flags: &'a [f32],
+}
+
+/// The least share of the sources' weight that has to see a layer for it to count, under the
+/// blend by visibility (the kernel's MIN_SEEN).
+pub const MIN_SEEN: f32 = 1.0 / 1024.0;
 
 /// Whether a sample at (sx, sy) lies on the source's frame: within half a pixel of its pixel
 /// centres, as the kernel's test.
@@ -10,11 +24,18 @@ fn on_frame(sx: f32, sy: f32, w: u32, h: u32) -> bool {
     !(sx < -0.5 || sx > w as f32 - 0.5 || sy < -0.5 || sy > h as f32 - 0.5)
 }
 
-/// One target pixel: the sources' layers, shifted, blended by weight, composited front to back
-/// until the alpha reaches `early_termination`.
+/// A resampled value clamped to [0, 1] and to premultiplied colour.
+fn clamp_premultiplied(v: [f32; 4]) -> [f32; 4] {
+    let v = v.map(|c| c.clamp(0.0, 1.0));
+    [v[0].min(v[3]), v[1].min(v[3]), v[2].min(v[3]), v[3]]
+}
+
+/// One target pixel: the sources' layers, shifted, blended by weight (and `visibility`),
+/// composited front to back until the alpha reaches `early_termination`.
 pub fn reproject_pixel(
     r: &Reprojection,
     layers: &[[f32; 4]],
+    visibility: Option<Visibility>,
     target: usize,
     x: u32,
     y: u32,
@@ -28,6 +49,8 @@ pub fn reproject_pixel(
     for k in 0..n {
         let mut sum = [0.0f32; 4];
         let mut wsum = 0.0f32;
+        // The sources' weighted front alpha (blend by visibility).
+        let mut hidden = 0.0f32;
         for s in 0..sources {
             let tap = r.tap(target, s, k);
             let x0 = x as i32 + tap.offset[0];
@@ -41,47 +64,78 @@ pub fn reproject_pixel(
             let cx = |v: i32| v.clamp(0, w as i32 - 1) as usize;
             let cy = |v: i32| v.clamp(0, h as i32 - 1) as usize;
             let base = (s * n + k) * px;
-            let at = |xx: usize, yy: usize| layers[base + yy * w as usize + xx];
+            // Under the blend by visibility, a block the kernel skips (it reads only zeros)
+            // counts as seen whole.
+            let front = visibility
+                .filter(|v| !block_reads_nothing(r, v.flags, target, s, k, x, y))
+                .map(|v| v.front);
+            // A texel, times the transmittance in front of it under the blend by visibility,
+            // and its front alpha.
+            let at = |xx: usize, yy: usize| {
+                let i = base + yy * w as usize + xx;
+                match front {
+                    Some(f) => {
+                        let t = 1.0 - f[i];
+                        (layers[i].map(|c| c * t), f[i])
+                    }
+                    None => (layers[i], 0.0),
+                }
+            };
             let wt = r.weights[target * sources + s];
-            let v = match r.interpolation {
+            let (v, u) = match r.interpolation {
                 Interpolation::Bilinear => {
                     let (xa, xb, ya, yb) = (cx(x0), cx(x0 + 1), cy(y0), cy(y0 + 1));
                     let (t00, t10, t01, t11) = (at(xa, ya), at(xb, ya), at(xa, yb), at(xb, yb));
-                    [0, 1, 2, 3].map(|c| {
-                        let top = t00[c] + fx * (t10[c] - t00[c]);
-                        let bot = t01[c] + fx * (t11[c] - t01[c]);
+                    let lerp = |a: f32, b: f32, c: f32, d: f32| {
+                        let top = a + fx * (b - a);
+                        let bot = c + fx * (d - c);
                         top + fy * (bot - top)
-                    })
+                    };
+                    let v = [0, 1, 2, 3].map(|c| lerp(t00.0[c], t10.0[c], t01.0[c], t11.0[c]));
+                    (v, lerp(t00.1, t10.1, t01.1, t11.1))
                 }
                 Interpolation::CatmullRom => {
                     let (wx, wy) = (catmull_rom(fx), catmull_rom(fy));
+                    let dot = |a: [f32; 4], t: [f32; 4]| {
+                        a[0] * t[0] + a[1] * t[1] + a[2] * t[2] + a[3] * t[3]
+                    };
                     let row = |yy: i32| {
                         let t = [-1, 0, 1, 2].map(|d| at(cx(x0 + d), cy(yy)));
-                        [0, 1, 2, 3].map(|c| {
-                            wx[0] * t[0][c] + wx[1] * t[1][c] + wx[2] * t[2][c] + wx[3] * t[3][c]
-                        })
+                        let v = [0, 1, 2, 3].map(|c| dot(wx, t.map(|p| p.0[c])));
+                        (v, dot(wx, t.map(|p| p.1)))
                     };
                     let rows = [-1, 0, 1, 2].map(|d| row(y0 + d));
-                    let v = [0, 1, 2, 3].map(|c| {
-                        let v = wy[0] * rows[0][c]
-                            + wy[1] * rows[1][c]
-                            + wy[2] * rows[2][c]
-                            + wy[3] * rows[3][c];
-                        v.clamp(0.0, 1.0)
-                    });
-                    // Premultiplied: no channel above the alpha.
-                    [v[0].min(v[3]), v[1].min(v[3]), v[2].min(v[3]), v[3]]
+                    let v = [0, 1, 2, 3].map(|c| dot(wy, rows.map(|r| r.0[c])));
+                    let u = dot(wy, rows.map(|r| r.1));
+                    match r.blend {
+                        // Clamped after the sources' blend instead.
+                        Blend::Visibility => (v, u),
+                        Blend::Weights => (clamp_premultiplied(v), u),
+                    }
                 }
             };
             for c in 0..4 {
                 sum[c] += wt * v[c];
             }
+            if visibility.is_some() {
+                hidden += wt * u;
+            }
             wsum += wt;
         }
         if wsum > 0.0 {
             let keep = 1.0 - acc[3];
+            let layer = if visibility.is_some() {
+                let seen = wsum - hidden;
+                // As the kernel's `!(seen > least)`: a NaN would not count either.
+                if seen.partial_cmp(&(wsum * MIN_SEEN)) != Some(std::cmp::Ordering::Greater) {
+                    continue;
+                }
+                clamp_premultiplied(sum.map(|c| c / seen))
+            } else {
+                sum.map(|c| c / wsum)
+            };
             for c in 0..4 {
-                acc[c] += keep * (sum[c] / wsum);
+                acc[c] += keep * layer[c];
             }
             if acc[3] >= early_termination {
                 break;
@@ -95,11 +149,29 @@ pub fn reproject_pixel(
 /// source_height): targets x height x width.
 pub fn reproject(r: &Reprojection, layers: &[[f32; 4]], early_termination: f32) -> Vec<[f32; 4]> {
     let (w, h) = (r.width as usize, r.height as usize);
+    let (sw, sh) = (r.source_width as usize, r.source_height as usize);
+    let read = (r.blend == Blend::Visibility).then(|| {
+        let front = layer_front_alpha(layers, sw * sh, r.layers as usize);
+        let images = layers.len() / (sw * sh);
+        let flags = layer_tile_flags(layers, sw, sh, images, tile_margins(r.interpolation));
+        (front, flags)
+    });
+    let visibility = read
+        .as_ref()
+        .map(|(front, flags)| Visibility { front, flags });
     let mut out = vec![[0.0f32; 4]; r.targets.len() * w * h];
     crate::parallel::for_each_chunk(&mut out, w, |row, px| {
         let (target, y) = (row / h, (row % h) as u32);
         for (x, p) in px.iter_mut().enumerate() {
-            *p = reproject_pixel(r, layers, target, x as u32, y, early_termination);
+            *p = reproject_pixel(
+                r,
+                layers,
+                visibility,
+                target,
+                x as u32,
+                y,
+                early_termination,
+            );
         }
     });
     out

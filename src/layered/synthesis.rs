@@ -5,19 +5,43 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::reproject_gpu::GpuReprojector;
+use super::reproject_gpu::{GpuReprojector, TargetViews};
 use super::reproject_ref::reproject;
 use super::sources::SourceSet;
-use super::taps::{Interpolation, Reprojection};
+use super::taps::{Blend, Interpolation, Reprojection};
 use super::LayeredError;
 use crate::gpu::Device;
 use crate::render::{
     LayerPlanes, LayerTermination, MarchSettings, Raycaster, Rig, TransferFunction,
 };
 
+/// Which blend of the sources' layers a light field uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BlendChoice {
+    /// By visibility where the march has an isosurface, by weight elsewhere: the blend by
+    /// visibility mends the cracks where slab boundaries cut an opaque surface and costs
+    /// reprojection time that translucent scenes do not win back (docs/layered.md).
+    #[default]
+    Auto,
+    Weights,
+    Visibility,
+}
+
+impl BlendChoice {
+    /// The blend for a march.
+    pub fn resolve(self, march: &MarchSettings) -> Blend {
+        match self {
+            BlendChoice::Auto if march.iso.is_some() => Blend::Visibility,
+            BlendChoice::Auto | BlendChoice::Weights => Blend::Weights,
+            BlendChoice::Visibility => Blend::Visibility,
+        }
+    }
+}
+
 /// How a light field is synthesised from layers. The defaults (8 layers from the 4 corners, ray
-/// termination, Catmull-Rom) are the cheapest settings within 0.5 dB of the best measured on the
-/// 6 x 6 rig (docs/layered.md).
+/// termination, Catmull-Rom, the blend for the scene) are the cheapest settings within 0.5 dB of
+/// the best measured on the 6 x 6 rig (docs/layered.md).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LayeredSettings {
     /// Depth layers per source view.
@@ -28,6 +52,8 @@ pub struct LayeredSettings {
     pub termination: LayerTermination,
     /// How the shifted layers are resampled.
     pub interpolation: Interpolation,
+    /// How the sources' resampled layers are blended.
+    pub blend: BlendChoice,
 }
 
 impl Default for LayeredSettings {
@@ -37,6 +63,7 @@ impl Default for LayeredSettings {
             sources: SourceSet::default(),
             termination: LayerTermination::Ray,
             interpolation: Interpolation::CatmullRom,
+            blend: BlendChoice::Auto,
         }
     }
 }
@@ -62,9 +89,17 @@ pub struct LayeredTimings {
 pub struct LayeredViews {
     /// [target][pixel], in the order of the targets asked for.
     pub views: Vec<Vec<[f32; 4]>>,
+    pub info: LayeredInfo,
+}
+
+/// What a layered light field was made with, and its timings.
+#[derive(Debug, Clone)]
+pub struct LayeredInfo {
     pub planes: LayerPlanes,
     /// The source frames' size (wider than the views' for the centre camera).
     pub source_size: [u32; 2],
+    /// The blend the views were made with.
+    pub blend: Blend,
     pub timings: LayeredTimings,
 }
 
@@ -93,6 +128,53 @@ impl LayeredSynth {
         settings: &LayeredSettings,
         targets: &[usize],
     ) -> Result<LayeredViews, LayeredError> {
+        let (views, info) = self.run(raycaster, rig, march, tf, settings, targets, None)?;
+        Ok(LayeredViews {
+            views: views.expect("owned views were asked for"),
+            info,
+        })
+    }
+
+    /// `synthesise`, the views written into `out` ([target][y][x], exactly their size): a
+    /// caller that keeps its buffer between light fields (a frame loop) spares allocating
+    /// them.
+    #[allow(clippy::too_many_arguments)]
+    pub fn synthesise_into(
+        &mut self,
+        raycaster: &mut Raycaster,
+        rig: &Rig,
+        march: &MarchSettings,
+        tf: &TransferFunction,
+        settings: &LayeredSettings,
+        targets: &[usize],
+        out: &mut [[f32; 4]],
+    ) -> Result<LayeredInfo, LayeredError> {
+        let want = (rig.width * rig.height) as usize * targets.len();
+        if out.len() != want {
+            return Err(LayeredError::Invalid(format!(
+                "a buffer of {} pixels for {} views of {}x{} ({want} pixels)",
+                out.len(),
+                targets.len(),
+                rig.width,
+                rig.height
+            )));
+        }
+        let (_, info) = self.run(raycaster, rig, march, tf, settings, targets, Some(out))?;
+        Ok(info)
+    }
+
+    /// The light field into `out` when given, else into new views.
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        &mut self,
+        raycaster: &mut Raycaster,
+        rig: &Rig,
+        march: &MarchSettings,
+        tf: &TransferFunction,
+        settings: &LayeredSettings,
+        targets: &[usize],
+        out: Option<&mut [[f32; 4]]>,
+    ) -> Result<(Option<TargetViews>, LayeredInfo), LayeredError> {
         if targets.is_empty() {
             return Err(LayeredError::Invalid(
                 "no target views to synthesise".into(),
@@ -106,8 +188,10 @@ impl LayeredSynth {
             .layout(rig, raycaster.volume_shape())
             .map_err(LayeredError::Invalid)?;
         let (src_rig, sources) = (&layout.rig, layout.views.as_slice());
+        let blend = settings.blend.resolve(march);
         let taps = |planes: &LayerPlanes| {
             Reprojection::from_layout(rig, planes, &layout, targets, settings.interpolation)
+                .map(|r| Reprojection { blend, ..r })
                 .map_err(LayeredError::Invalid)
         };
         let (views, planes) = match (raycaster.gpu(), &mut self.reprojector) {
@@ -120,7 +204,14 @@ impl LayeredSynth {
                 let input = gpu.output().ok_or_else(|| {
                     LayeredError::Invalid("the layered render left no output".into())
                 })?;
-                let (views, k) = reprojector.run(&r, input, march.early_termination)?;
+                let ert = march.early_termination;
+                let (views, k) = match out {
+                    Some(out) => (None, reprojector.run_into(&r, input, ert, out)?),
+                    None => {
+                        let (views, k) = reprojector.run(&r, input, ert)?;
+                        (Some(views), k)
+                    }
+                };
                 t.tiles_gpu_ms = k.tiles_ms;
                 t.reproject_gpu_ms = k.reproject_ms;
                 (views, planes)
@@ -132,16 +223,49 @@ impl LayeredSynth {
                 let r = taps(&planes)?;
                 let px = (rig.width * rig.height) as usize;
                 let flat = reproject(&r, &l, march.early_termination);
-                (flat.chunks(px).map(<[[f32; 4]]>::to_vec).collect(), planes)
+                let views = match out {
+                    Some(out) => {
+                        out.copy_from_slice(&flat);
+                        None
+                    }
+                    None => Some(flat.chunks(px).map(<[[f32; 4]]>::to_vec).collect()),
+                };
+                (views, planes)
             }
         };
         t.total_ms = start.elapsed().as_secs_f64() * 1e3;
         t.reproject_ms = t.total_ms - t.render_ms;
-        Ok(LayeredViews {
-            views,
+        let info = LayeredInfo {
             planes,
             source_size: [src_rig.width, src_rig.height],
+            blend,
             timings: t,
-        })
+        };
+        Ok((views, info))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Blend, BlendChoice};
+    use crate::render::{Isosurface, MarchSettings};
+
+    #[test]
+    fn auto_blends_by_visibility_only_where_the_scene_has_an_isosurface() {
+        let plain = MarchSettings::default();
+        let iso = MarchSettings {
+            iso: Some(Isosurface {
+                value: 0.5,
+                color: [1.0; 3],
+                opacity: 1.0,
+            }),
+            ..plain
+        };
+        assert_eq!(BlendChoice::Auto.resolve(&plain), Blend::Weights);
+        assert_eq!(BlendChoice::Auto.resolve(&iso), Blend::Visibility);
+        for march in [plain, iso] {
+            assert_eq!(BlendChoice::Weights.resolve(&march), Blend::Weights);
+            assert_eq!(BlendChoice::Visibility.resolve(&march), Blend::Visibility);
+        }
     }
 }

@@ -37,6 +37,19 @@ pub enum Interpolation {
     CatmullRom,
 }
 
+/// How the sources' resampled layers are blended into a target's layer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Blend {
+    /// By the sources' weights alone.
+    #[default]
+    Weights,
+    /// By the sources' weights times what each source sees of the layer (the transmittance in
+    /// front of it), so that a surface split between two slabs does not crack where the
+    /// resampling blurs the cut, and a source that does not see a layer does not dilute it.
+    Visibility,
+}
+
 /// The Catmull-Rom weights of the texels at -1, 0, 1, 2 for a sample at fraction `t`, rounded
 /// once to f32 (the kernel and its twin use these values).
 pub fn catmull_rom(t: f32) -> [f32; 4] {
@@ -68,6 +81,8 @@ pub struct Reprojection {
     pub taps: Vec<Tap>,
     /// [target][source]
     pub weights: Vec<f32>,
+    /// How the sources are blended (by weight alone unless set).
+    pub blend: Blend,
 }
 
 /// Splits a shift into an integer part and a fraction in [0, 1) as f32.
@@ -234,6 +249,7 @@ impl Reprojection {
             targets: targets.to_vec(),
             taps,
             weights,
+            blend: Blend::Weights,
         })
     }
 

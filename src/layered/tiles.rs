@@ -24,6 +24,24 @@ pub fn tile_margins(interpolation: Interpolation) -> [usize; 2] {
     }
 }
 
+/// Per layer image ([source][layer] of `px` pixels, `layer_count` a source) and pixel: the alpha
+/// of the source's layers in front of it, composited in order (0 for the first layer). The twin
+/// of `kernels/layer_tiles.comp`'s front pass.
+pub fn layer_front_alpha(layers: &[[f32; 4]], px: usize, layer_count: usize) -> Vec<f32> {
+    let mut front = vec![0.0f32; layers.len()];
+    for s in 0..layers.len() / (px * layer_count) {
+        for p in 0..px {
+            let mut u = 0.0f32;
+            for k in 0..layer_count {
+                let i = (s * layer_count + k) * px + p;
+                front[i] = u;
+                u += (1.0 - u) * layers[i][3];
+            }
+        }
+    }
+    front
+}
+
 /// Per layer image (`images` of `w` x `h`, back to back) and tile: 1.0 when any pixel of the
 /// block from `margins[0]` before the tile's corner to `margins[1]` after its end, clamped to the
 /// image, is non-zero; else 0.0.
@@ -47,6 +65,33 @@ pub fn layer_tile_flags(
         *f = f32::from(u8::from(set));
     }
     flags
+}
+
+/// Pixels of a row that one invocation of the reprojection takes: a block.
+pub const BLOCK: usize = 4;
+
+/// Whether the reprojection skips source `s`'s layer `k` for the block of target pixel (x, y)
+/// of target slot `target`: the tiles (`flags`, `layer_tile_flags`) of the clamped, shifted
+/// top-left texels of the block's first and fifth pixel are both empty, so its footprints read
+/// only zeros.
+pub fn block_reads_nothing(
+    r: &Reprojection,
+    flags: &[f32],
+    target: usize,
+    s: usize,
+    k: usize,
+    x: u32,
+    y: u32,
+) -> bool {
+    let (w, h) = (r.source_width as i32, r.source_height as i32);
+    let [stx, sty] = tile_counts(w as usize, h as usize);
+    let tap = r.tap(target, s, k);
+    let x0 = (x as usize / BLOCK * BLOCK) as i32 + tap.offset[0];
+    let ya = (y as i32 + tap.offset[1]).clamp(0, h - 1) as usize;
+    let row = ((s * r.layers as usize + k) * sty + ya / TILE) * stx;
+    let c0 = x0.clamp(0, w - 1) as usize;
+    let c4 = (x0 + BLOCK as i32).clamp(0, w - 1) as usize;
+    flags[row + c0 / TILE] == 0.0 && flags[row + c4 / TILE] == 0.0
 }
 
 /// Entries of `layer_ranges` for `r`: one per target and tile of a target view.

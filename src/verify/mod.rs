@@ -12,8 +12,8 @@ use serde::Serialize;
 use crate::eval::{ssim_map_f32, GpuSsim};
 use crate::gpu::{upload_buffer, Device, Timeline};
 use crate::layered::{
-    layer_ranges, layer_tile_flags, reproject, tile_margins, GpuReprojector, Interpolation,
-    Reprojection, SourceLayout,
+    layer_front_alpha, layer_ranges, layer_tile_flags, reproject, tile_margins, Blend,
+    GpuReprojector, Interpolation, Reprojection, SourceLayout,
 };
 use crate::net::{
     normalise_corners, probe_f16, reference_forward_planned, GpuNet, Graph, Model, Precision,
@@ -517,6 +517,12 @@ fn layered(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
             return;
         }
     };
+    let src_px = (src[0] * src[1]) as usize;
+    let twin_front = layer_front_alpha(&twin_layers, src_px, layers as usize);
+    checks.check("layered", "front alpha", Bound::BitExact, || {
+        let got = gr.front_alpha(&buf, src, layout.views.len() as u32, layers)?;
+        Ok((got, twin_front.clone()))
+    });
     for interpolation in [Interpolation::Bilinear, Interpolation::CatmullRom] {
         // The twin's flags, for the flags check and as the ranges twin's input.
         let twin_flags = layer_tile_flags(
@@ -538,13 +544,18 @@ fn layered(device: &Arc<Device>, quick: bool, checks: &mut Checks) {
             let got = gr.layer_ranges(r, &buf)?;
             Ok((got.concat(), layer_ranges(r, &twin_flags).concat()))
         });
-        for ert in [0.99f32, 1.0] {
-            let case = format!("reprojection, {interpolation:?}, termination at {ert}");
-            checks.check("layered", &case, Bound::BitExact, || {
-                let r = r.as_ref().map_err(|e| e.to_string())?;
-                let (got, _) = gr.run(r, &buf, ert)?;
-                Ok((flat(got.concat()), flat(reproject(r, &twin_layers, ert))))
-            });
+        for blend in [Blend::Weights, Blend::Visibility] {
+            let r = r.clone().map(|r| Reprojection { blend, ..r });
+            for ert in [0.99f32, 1.0] {
+                let case = format!(
+                    "reprojection, {interpolation:?}, blend by {blend:?}, termination at {ert}"
+                );
+                checks.check("layered", &case, Bound::BitExact, || {
+                    let r = r.as_ref().map_err(|e| e.to_string())?;
+                    let (got, _) = gr.run(r, &buf, ert)?;
+                    Ok((flat(got.concat()), flat(reproject(r, &twin_layers, ert))))
+                });
+            }
         }
     }
 }

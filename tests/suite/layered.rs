@@ -9,7 +9,8 @@ use std::sync::Arc;
 use common::{assert_close, diff, gpu, Gpu};
 use lfsn::eval::psnr;
 use lfsn::layered::{
-    layer_ranges, layer_tile_flags, reproject, tile_margins, GpuReprojector,
+    layer_front_alpha, layer_ranges, layer_tile_flags, reproject, tile_margins, Blend,
+    GpuReprojector,
     Interpolation::{self, Bilinear, CatmullRom},
     LayeredSettings, LayeredSynth, Reprojection, SourceLayout, SourceSet,
 };
@@ -195,10 +196,26 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
             let buf =
                 lfsn::gpu::upload_buffer(&gpu.device, "layers", bytemuck::cast_slice(&l)).unwrap();
             let images = (layout.views.len() as u32) * layers;
+            let src_px = (src.width * src.height) as usize;
+            let front = layer_front_alpha(&l, src_px, layers as usize);
+            let got_front = gr
+                .front_alpha(
+                    &buf,
+                    [src.width, src.height],
+                    layout.views.len() as u32,
+                    layers,
+                )
+                .unwrap();
+            assert_eq!(
+                got_front, front,
+                "front alpha, {sources:?}, {layers} layers"
+            );
+            assert!(front.iter().any(|&u| u > 0.0), "no layer behind another");
             for interpolation in [Bilinear, CatmullRom] {
                 let r =
                     Reprojection::from_layout(rig, &planes, &layout, &all, interpolation).unwrap();
                 assert!(!r.is_row(), "a 6 x 6 grid has vertical parallax");
+                let case = format!("{sources:?}, {layers} layers, {interpolation:?}");
                 let flags = gr
                     .tile_flags(&buf, [src.width, src.height], images, interpolation)
                     .unwrap();
@@ -209,10 +226,7 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
                     images as usize,
                     tile_margins(interpolation),
                 );
-                assert_eq!(
-                    flags, want_flags,
-                    "tile flags, {sources:?}, {layers} layers, {interpolation:?}"
-                );
+                assert_eq!(flags, want_flags, "tile flags, {case}");
                 assert!(
                     want_flags.contains(&0.0) && want_flags.contains(&1.0),
                     "tile flags all alike"
@@ -222,22 +236,25 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
                 assert_eq!(
                     ranges,
                     layer_ranges(&r, &want_flags),
-                    "layer ranges, {sources:?}, {layers} layers, {interpolation:?}"
+                    "layer ranges, {case}"
                 );
                 assert!(ranges.contains(&[0.0, 0.0]), "no empty target tile");
                 assert!(
                     ranges.iter().any(|&[a, b]| b > a && b - a < layers as f32),
                     "no target tile with part of the layers"
                 );
-                for ert in [0.99f32, 1.0] {
-                    let want = reproject(&r, &l, ert);
-                    let got = gr.run(&r, &buf, ert).unwrap().0.concat();
-                    let d = diff(&got, &want);
-                    assert_eq!(
-                        d.identical, 1.0,
-                        "{sources:?}, {layers} layers, {interpolation:?}, {}x{}: {d:?}",
-                        rig.width, rig.height
-                    );
+                for blend in [Blend::Weights, Blend::Visibility] {
+                    let r = Reprojection { blend, ..r.clone() };
+                    for ert in [0.99f32, 1.0] {
+                        let want = reproject(&r, &l, ert);
+                        let got = gr.run(&r, &buf, ert).unwrap().0.concat();
+                        let d = diff(&got, &want);
+                        assert_eq!(
+                            d.identical, 1.0,
+                            "{case}, {blend:?}, {}x{}: {d:?}",
+                            rig.width, rig.height
+                        );
+                    }
                 }
             }
         }
@@ -664,13 +681,59 @@ fn centre_camera_lines_up_with_the_views() {
             sources: SourceSet::Centre,
             termination: Ray,
             interpolation,
+            ..Default::default()
         };
         let got = synth
             .synthesise(&mut rf, &rig, &march, &tf, &settings, &[14])
             .unwrap();
-        assert_eq!(got.source_size, [44, 44], "a margin of the footprint alone");
+        assert_eq!(
+            got.info.source_size,
+            [44, 44],
+            "a margin of the footprint alone"
+        );
         let d = diff(&got.views[0], &plain);
         eprintln!("{interpolation:?}: {d:?}");
         assert!(d.max_abs <= 1e-4, "{interpolation:?}: {d:?}");
+    }
+}
+
+/// `synth --blend`: auto blends by visibility where the scene has an isosurface and by weight
+/// elsewhere, and the JSON says which blend made the views.
+#[test]
+fn synth_reports_the_blend_it_chose() {
+    let dir = common::scratch_dir("layered", "blend");
+    let plain = dir.join("plain.toml");
+    let iso = dir.join("iso.toml");
+    let base = "[volume]\nsource = \"phantom:head:48\"\n[rig]\nsize = 32\n";
+    std::fs::write(&plain, base).unwrap();
+    std::fs::write(
+        &iso,
+        format!("{base}[isosurface]\nvalue = 0.5\ncolor = [1.0, 0.9, 0.8]\nopacity = 1.0\n"),
+    )
+    .unwrap();
+    for (scene, blend, want) in [
+        (&plain, "auto", "weights"),
+        (&iso, "auto", "visibility"),
+        (&iso, "weights", "weights"),
+        (&plain, "visibility", "visibility"),
+    ] {
+        let out = dir.join(format!("{blend}-{want}"));
+        let o = common::lfsn_output(&[
+            "synth",
+            "--method",
+            "layers",
+            "--layers",
+            "4",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--blend",
+            blend,
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v = common::json_of(&o);
+        assert_eq!(v["method"]["blend"], want, "{scene:?} --blend {blend}: {v}");
     }
 }

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use common::{assert_close, both, diff, gpu};
 use lfsn::eval::psnr;
 use lfsn::layered::{
-    reproject, GpuReprojector, Interpolation, LayeredSettings, LayeredSynth, Reprojection,
+    reproject, Blend, GpuReprojector, Interpolation, LayeredSettings, LayeredSynth, Reprojection,
     SourceSet,
 };
 use lfsn::render::{
@@ -285,10 +285,16 @@ fn layered_synthesis_serves_a_row_from_its_ends_and_middle() {
         assert!(r.is_row(), "{sources}: a vertical fraction on a row");
         let buf =
             lfsn::gpu::upload_buffer(&gpu.device, "layers", bytemuck::cast_slice(&l)).unwrap();
-        for ert in [0.99f32, 1.0] {
-            let got = gr.run(&r, &buf, ert).unwrap().0.concat();
-            let d = diff(&got, &reproject(&r, &l, ert));
-            assert_eq!(d.identical, 1.0, "{sources}, termination {ert}: {d:?}");
+        for blend in [Blend::Weights, Blend::Visibility] {
+            let r = Reprojection { blend, ..r.clone() };
+            for ert in [0.99f32, 1.0] {
+                let got = gr.run(&r, &buf, ert).unwrap().0.concat();
+                let d = diff(&got, &reproject(&r, &l, ert));
+                assert_eq!(
+                    d.identical, 1.0,
+                    "{sources}, {blend:?}, termination {ert}: {d:?}"
+                );
+            }
         }
     }
     // Along the row, a view between two sources takes them linearly.
