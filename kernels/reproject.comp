@@ -10,9 +10,9 @@
 // The source frames may be larger than the targets' (the centre camera, widened to hold every
 // view): the taps' offsets include the margin, and clamps and the frame test are the sources'.
 //
-// An invocation takes 4 neighbouring pixels of a row: they share each layer's tap, weight and tile
-// flags, and their footprints share a block of texels: 5 x 2 bilinear, 7 x 4 Catmull-Rom, 7 x 1
-// Catmull-Rom along a row.
+// An invocation takes 4 neighbouring pixels on each of ROWS rows: they share each layer's tap and
+// weight, each row's 4 pixels share its tile flags, and their footprints share a block of texels:
+// 5 x (ROWS + 1) bilinear, 7 x (ROWS + 3) Catmull-Rom, 7 x ROWS Catmull-Rom along a row of views.
 //
 // With VISIBILITY, each texel is weighted by what its source sees of it, the transmittance in front
 // of the layer (1 - the front alpha of layer_tiles.comp's front pass): the blend sums the weighted
@@ -83,34 +83,13 @@ layout(push_constant) uniform Push {
     uint target_tiles_y;
 } pc;
 
+// An invocation's block: PIX pixels of a row on each of ROWS rows (src/layered/tiles.rs's BLOCK
+// and BLOCK_ROWS). Each pixel's arithmetic is the same whatever ROWS is; the texel rows are
+// fetched once for all the rows that read them (plain loops of constant count: [[unroll]]
+// would lose the precise arithmetic).
 const uint PIX = 4u;
-
-// One pixel's share of one source's layer: a bilinear sample of the texels (a, b on the upper
-// row, c, d below), times its weight where the sample lies on the source's frame.
-void take(float sx, float sy, float xmax, float ymax, vec2 frac, float wt, vec4 a, vec4 b,
-          vec4 c, vec4 d, inout vec4 sum) {
-    if (sx < -0.5 || sx > xmax || sy < -0.5 || sy > ymax) {
-        return;
-    }
-    precise vec4 top = a + frac.x * (b - a);
-    precise vec4 bot = c + frac.x * (d - c);
-    precise vec4 v = top + frac.y * (bot - top);
-    precise vec4 sum2 = sum + wt * v;
-    sum = sum2;
-}
-
-// The same for the front alpha of the four texels.
-void take_front(float sx, float sy, float xmax, float ymax, vec2 frac, float wt, float a, float b,
-                float c, float d, inout float hidden) {
-    if (sx < -0.5 || sx > xmax || sy < -0.5 || sy > ymax) {
-        return;
-    }
-    precise float top = a + frac.x * (b - a);
-    precise float bot = c + frac.x * (d - c);
-    precise float v = top + frac.y * (bot - top);
-    precise float hidden2 = hidden + wt * v;
-    hidden = hidden2;
-}
+layout(constant_id = SPEC_REPROJECT_BLOCK_ROWS) const int ROWS = 4;
+const int N = 4 * ROWS;
 
 // A source's weight, where its sample lies on the frame (every such source counts, whether its
 // block reads anything or only zeros).
@@ -178,11 +157,6 @@ float hrow1(float a, float b, float c, float d, vec4 wx) {
     return v;
 }
 
-float vcubic1(float h0, float h1, float h2, float h3, vec4 wy) {
-    precise float v = wy.x * h0 + wy.y * h1 + wy.z * h2 + wy.w * h3;
-    return v;
-}
-
 // A source's Catmull-Rom sample, clamped; with VISIBILITY the blend is clamped instead.
 vec4 resampled(vec4 v) {
 #if VISIBILITY
@@ -190,12 +164,6 @@ vec4 resampled(vec4 v) {
 #else
     return clamp_premultiplied(v);
 #endif
-}
-
-// The Catmull-Rom sample from its four rows.
-vec4 vcubic(vec4 h0, vec4 h1, vec4 h2, vec4 h3, vec4 wy) {
-    precise vec4 v = wy.x * h0 + wy.y * h1 + wy.z * h2 + wy.w * h3;
-    return resampled(v);
 }
 
 // A sample's share, where it lies on the source's frame.
@@ -215,14 +183,13 @@ void take_value1(float sx, float sy, float xmax, float ymax, float wt, float v, 
     sum = sum2;
 }
 
-// Where the 4-pixel block of source s's layer k lands for target t: its tap, the texel of its
-// first pixel (before the tap's fraction) and the sample row.
+// Where the 4-pixel blocks of source s's layer k land for target t: its tap, the texel of its
+// first pixel on the first row (before the tap's fraction).
 struct Block {
     int tap_index;
     vec2 frac;
     int x0;
     int y0;
-    float sy;
 };
 
 Block block_of(uint t, uint s, uint k, uint px0, uint y) {
@@ -232,8 +199,6 @@ Block block_of(uint t, uint s, uint k, uint px0, uint y) {
     b.frac = tap.zw;
     b.x0 = int(px0) + int(tap.x);
     b.y0 = int(y) + int(tap.y);
-    precise float sy = float(b.y0) + b.frac.y;
-    b.sy = sy;
     return b;
 }
 
@@ -243,10 +208,60 @@ float sample_x(Block b, int i) {
     return sx;
 }
 
+// The sample row of row j of a block.
+float sample_y(Block b, int j) {
+    precise float sy = float(b.y0 + j) + b.frac.y;
+    return sy;
+}
+
+// A Catmull-Rom sample's vertical sum, one texel row at a time in the order of
+// wy.x * h0 + wy.y * h1 + wy.z * h2 + wy.w * h3: term m of it.
+void vterm(int m, float wm, vec4 hr, inout vec4 v) {
+    if (m == 0) {
+        precise vec4 v0 = wm * hr;
+        v = v0;
+    } else {
+        precise vec4 v1 = v + wm * hr;
+        v = v1;
+    }
+}
+
+void vterm1(int m, float wm, float hr, inout float v) {
+    if (m == 0) {
+        precise float v0 = wm * hr;
+        v = v0;
+    } else {
+        precise float v1 = v + wm * hr;
+        v = v1;
+    }
+}
+
+// A bilinear sample between two rows' horizontal lerps.
+vec4 vlerp(vec4 top, vec4 bot, float fy) {
+    precise vec4 v = top + fy * (bot - top);
+    return v;
+}
+
+float vlerp1(float top, float bot, float fy) {
+    precise float v = top + fy * (bot - top);
+    return v;
+}
+
+vec4 hlerp(vec4 a, vec4 b, float fx) {
+    precise vec4 v = a + fx * (b - a);
+    return v;
+}
+
+float hlerp1(float a, float b, float fx) {
+    precise float v = a + fx * (b - a);
+    return v;
+}
+
 void main() {
     uvec3 gid = gl_GlobalInvocationID;
     uint px0 = gid.x * PIX;
-    if (px0 >= pc.width || gid.y >= pc.height || gid.z >= pc.targets) return;
+    uint py0 = gid.y * uint(ROWS);
+    if (px0 >= pc.width || py0 >= pc.height || gid.z >= pc.targets) return;
     // Clamps, the frame test and the layer images are the sources'.
     int w = int(pc.src_width);
     int h = int(pc.src_height);
@@ -254,149 +269,210 @@ void main() {
     float ymax = float(pc.src_height) - 0.5;
     uint px = pc.src_width * pc.src_height;
     uint t = gid.z;
-    vec4 acc0 = vec4(0.0), acc1 = vec4(0.0), acc2 = vec4(0.0), acc3 = vec4(0.0);
-    bool done0 = false, done1 = false, done2 = false, done3 = false;
-    int range = 2 * int((t * pc.target_tiles_y + gid.y / uint(TILE)) * pc.target_tiles_x + px0 / uint(TILE));
+    vec4 acc[N];
+    bool done[N];
+    for (int i = 0; i < N; ++i) {
+        acc[i] = vec4(0.0);
+        // Rows below the view are not stored: done from the start, for the early exit.
+        done[i] = py0 + uint(i / 4) >= pc.height;
+    }
+    // ROWS divides TILE: the block lies in one target tile.
+    int range = 2 * int((t * pc.target_tiles_y + py0 / uint(TILE)) * pc.target_tiles_x + px0 / uint(TILE));
     uint first = uint(texelFetch(layer_ranges, range).x);
     uint end = uint(texelFetch(layer_ranges, range + 1).x);
     for (uint k = first; k < end; ++k) {
-        vec4 sum0 = vec4(0.0), sum1 = vec4(0.0), sum2 = vec4(0.0), sum3 = vec4(0.0);
-        float ws0 = 0.0, ws1 = 0.0, ws2 = 0.0, ws3 = 0.0;
-        float hid0 = 0.0, hid1 = 0.0, hid2 = 0.0, hid3 = 0.0;
+        vec4 sum[N];
+        float ws[N];
+        float hid[N];
+        for (int i = 0; i < N; ++i) {
+            sum[i] = vec4(0.0);
+            ws[i] = 0.0;
+            hid[i] = 0.0;
+        }
         // First every source's weight, in source order, and which sources' blocks read
-        // anything; then those alone. lavapipe runs a branch masked whether a lane takes it
-        // or not, so skipping a block that reads only zeros saves work only as a loop's
-        // iteration that no lane of the subgroup needs.
+        // anything, row by row; then those sources alone. lavapipe runs a branch masked
+        // whether a lane takes it or not, so skipping a block that reads only zeros saves work
+        // only as a loop's iteration that no lane of the subgroup needs.
         uint todo = 0u;
+        uint live[ROWS];
+        for (int j = 0; j < ROWS; ++j) {
+            live[j] = 0u;
+        }
         for (uint s = 0u; s < pc.sources; ++s) {
-            Block b = block_of(t, s, k, px0, gid.y);
-            if (b.sy < -0.5 || b.sy > ymax || sample_x(b, 3) < -0.5 || sample_x(b, 0) > xmax) {
+            Block b = block_of(t, s, k, px0, py0);
+            if (sample_x(b, 3) < -0.5 || sample_x(b, 0) > xmax) {
                 continue;
             }
             float wt = texelFetch(weights, int(t * pc.sources + s)).x;
-            take_weight(sample_x(b, 0), b.sy, xmax, ymax, wt, ws0);
-            take_weight(sample_x(b, 1), b.sy, xmax, ymax, wt, ws1);
-            take_weight(sample_x(b, 2), b.sy, xmax, ymax, wt, ws2);
-            take_weight(sample_x(b, 3), b.sy, xmax, ymax, wt, ws3);
-            int ya = clamp(b.y0, 0, h - 1);
-            uint image = s * pc.layer_count + k;
-            uint row = (image * pc.tiles_y + uint(ya / TILE)) * pc.tiles_x;
             int c0 = clamp(b.x0, 0, w - 1);
             int c4 = clamp(b.x0 + 4, 0, w - 1);
-            bool empty = texelFetch(tile_flags, int(row + uint(c0 / TILE))).x == 0.0
-                && texelFetch(tile_flags, int(row + uint(c4 / TILE))).x == 0.0;
-            if (!empty) {
-                todo |= 1u << s;
+            uint image = s * pc.layer_count + k;
+            for (int j = 0; j < ROWS; ++j) {
+                float sy = sample_y(b, j);
+                if (sy < -0.5 || sy > ymax) {
+                    continue;
+                }
+                for (int c = 0; c < 4; ++c) {
+                    take_weight(sample_x(b, c), sy, xmax, ymax, wt, ws[4 * j + c]);
+                }
+                int ya = clamp(b.y0 + j, 0, h - 1);
+                uint row = (image * pc.tiles_y + uint(ya / TILE)) * pc.tiles_x;
+                bool empty = texelFetch(tile_flags, int(row + uint(c0 / TILE))).x == 0.0
+                    && texelFetch(tile_flags, int(row + uint(c4 / TILE))).x == 0.0;
+                if (!empty) {
+                    live[j] |= 1u << s;
+                    todo |= 1u << s;
+                }
             }
         }
         while (todo != 0u) {
             uint s = uint(findLSB(todo));
             todo &= todo - 1u;
             // The tap and weight fetched again: a per-source array would be dynamically indexed.
-            Block b = block_of(t, s, k, px0, gid.y);
+            Block b = block_of(t, s, k, px0, py0);
             int x0 = b.x0;
-            int y0 = b.y0;
-            vec2 frac = b.frac;
-            float sy = b.sy;
-            float sx0 = sample_x(b, 0), sx1 = sample_x(b, 1), sx2 = sample_x(b, 2), sx3 = sample_x(b, 3);
             float wt = texelFetch(weights, int(t * pc.sources + s)).x;
-            int tap_index = b.tap_index;
+            int base = int((s * pc.layer_count + k) * px);
             int c0 = clamp(x0, 0, w - 1);
             int c1 = clamp(x0 + 1, 0, w - 1);
             int c2 = clamp(x0 + 2, 0, w - 1);
             int c3 = clamp(x0 + 3, 0, w - 1);
             int c4 = clamp(x0 + 4, 0, w - 1);
-            int ya = clamp(y0, 0, h - 1);
-            int yb = clamp(y0 + 1, 0, h - 1);
-            uint image = s * pc.layer_count + k;
-            if (CUBIC && ROW) {
-                vec4 wx = texelFetch(taps, tap_index + 1);
-                int base = int(image * px);
-                int k0 = clamp(x0 + -1, 0, w - 1);
-                int k6 = clamp(x0 + 5, 0, w - 1);
-                float u0, u1, u2, u3, u4, u5, u6;
-                vec4 r0 = fetch(base, k0, ya, u0), r1 = fetch(base, c0, ya, u1), r2 = fetch(base, c1, ya, u2);
-                vec4 r3 = fetch(base, c2, ya, u3), r4 = fetch(base, c3, ya, u4), r5 = fetch(base, c4, ya, u5);
-                vec4 r6 = fetch(base, k6, ya, u6);
-                take_value(sx0, sy, xmax, ymax, wt, resampled(hrow(r0, r1, r2, r3, wx)), sum0);
-                take_value(sx1, sy, xmax, ymax, wt, resampled(hrow(r1, r2, r3, r4, wx)), sum1);
-                take_value(sx2, sy, xmax, ymax, wt, resampled(hrow(r2, r3, r4, r5, wx)), sum2);
-                take_value(sx3, sy, xmax, ymax, wt, resampled(hrow(r3, r4, r5, r6, wx)), sum3);
-#if VISIBILITY
-                take_value1(sx0, sy, xmax, ymax, wt, hrow1(u0, u1, u2, u3, wx), hid0);
-                take_value1(sx1, sy, xmax, ymax, wt, hrow1(u1, u2, u3, u4, wx), hid1);
-                take_value1(sx2, sy, xmax, ymax, wt, hrow1(u2, u3, u4, u5, wx), hid2);
-                take_value1(sx3, sy, xmax, ymax, wt, hrow1(u3, u4, u5, u6, wx), hid3);
-#endif
-                continue;
-            }
             if (CUBIC) {
-                vec4 wx = texelFetch(taps, tap_index + 1);
-                vec4 wy = texelFetch(taps, tap_index + 2);
-                int base = int(image * px);
-                int k0 = clamp(x0 + -1, 0, w - 1);
-                int k1 = clamp(x0 + 0, 0, w - 1);
-                int k2 = clamp(x0 + 1, 0, w - 1);
-                int k3 = clamp(x0 + 2, 0, w - 1);
-                int k4 = clamp(x0 + 3, 0, w - 1);
-                int k5 = clamp(x0 + 4, 0, w - 1);
+                vec4 wx = texelFetch(taps, b.tap_index + 1);
+                vec4 wy = texelFetch(taps, b.tap_index + 2);
+                int k0 = clamp(x0 - 1, 0, w - 1);
                 int k6 = clamp(x0 + 5, 0, w - 1);
-                int row0 = clamp(y0 + -1, 0, h - 1);
-                int row1 = clamp(y0 + 0, 0, h - 1);
-                int row2 = clamp(y0 + 1, 0, h - 1);
-                int row3 = clamp(y0 + 2, 0, h - 1);
-                float u00, u01, u02, u03, u04, u05, u06;
-                float u10, u11, u12, u13, u14, u15, u16;
-                float u20, u21, u22, u23, u24, u25, u26;
-                float u30, u31, u32, u33, u34, u35, u36;
-                vec4 r00 = fetch(base, k0, row0, u00), r01 = fetch(base, k1, row0, u01), r02 = fetch(base, k2, row0, u02), r03 = fetch(base, k3, row0, u03), r04 = fetch(base, k4, row0, u04), r05 = fetch(base, k5, row0, u05), r06 = fetch(base, k6, row0, u06);
-                vec4 r10 = fetch(base, k0, row1, u10), r11 = fetch(base, k1, row1, u11), r12 = fetch(base, k2, row1, u12), r13 = fetch(base, k3, row1, u13), r14 = fetch(base, k4, row1, u14), r15 = fetch(base, k5, row1, u15), r16 = fetch(base, k6, row1, u16);
-                vec4 r20 = fetch(base, k0, row2, u20), r21 = fetch(base, k1, row2, u21), r22 = fetch(base, k2, row2, u22), r23 = fetch(base, k3, row2, u23), r24 = fetch(base, k4, row2, u24), r25 = fetch(base, k5, row2, u25), r26 = fetch(base, k6, row2, u26);
-                vec4 r30 = fetch(base, k0, row3, u30), r31 = fetch(base, k1, row3, u31), r32 = fetch(base, k2, row3, u32), r33 = fetch(base, k3, row3, u33), r34 = fetch(base, k4, row3, u34), r35 = fetch(base, k5, row3, u35), r36 = fetch(base, k6, row3, u36);
-                vec4 v0 = vcubic(hrow(r00, r01, r02, r03, wx), hrow(r10, r11, r12, r13, wx), hrow(r20, r21, r22, r23, wx), hrow(r30, r31, r32, r33, wx), wy);
-                vec4 v1 = vcubic(hrow(r01, r02, r03, r04, wx), hrow(r11, r12, r13, r14, wx), hrow(r21, r22, r23, r24, wx), hrow(r31, r32, r33, r34, wx), wy);
-                vec4 v2 = vcubic(hrow(r02, r03, r04, r05, wx), hrow(r12, r13, r14, r15, wx), hrow(r22, r23, r24, r25, wx), hrow(r32, r33, r34, r35, wx), wy);
-                vec4 v3 = vcubic(hrow(r03, r04, r05, r06, wx), hrow(r13, r14, r15, r16, wx), hrow(r23, r24, r25, r26, wx), hrow(r33, r34, r35, r36, wx), wy);
-                take_value(sx0, sy, xmax, ymax, wt, v0, sum0);
-                take_value(sx1, sy, xmax, ymax, wt, v1, sum1);
-                take_value(sx2, sy, xmax, ymax, wt, v2, sum2);
-                take_value(sx3, sy, xmax, ymax, wt, v3, sum3);
+                // Each row's Catmull-Rom samples (before clamping), summed texel row by texel
+                // row; along a row of views only the middle texel row counts (weights 0, 1, 0, 0).
+                vec4 v[N];
 #if VISIBILITY
-                take_value1(sx0, sy, xmax, ymax, wt, vcubic1(hrow1(u00, u01, u02, u03, wx), hrow1(u10, u11, u12, u13, wx), hrow1(u20, u21, u22, u23, wx), hrow1(u30, u31, u32, u33, wx), wy), hid0);
-                take_value1(sx1, sy, xmax, ymax, wt, vcubic1(hrow1(u01, u02, u03, u04, wx), hrow1(u11, u12, u13, u14, wx), hrow1(u21, u22, u23, u24, wx), hrow1(u31, u32, u33, u34, wx), wy), hid1);
-                take_value1(sx2, sy, xmax, ymax, wt, vcubic1(hrow1(u02, u03, u04, u05, wx), hrow1(u12, u13, u14, u15, wx), hrow1(u22, u23, u24, u25, wx), hrow1(u32, u33, u34, u35, wx), wy), hid2);
-                take_value1(sx3, sy, xmax, ymax, wt, vcubic1(hrow1(u03, u04, u05, u06, wx), hrow1(u13, u14, u15, u16, wx), hrow1(u23, u24, u25, u26, wx), hrow1(u33, u34, u35, u36, wx), wy), hid3);
+                float vu[N];
 #endif
+                for (int i = 0; i < (ROW ? ROWS : ROWS + 3); ++i) {
+                    int yy = clamp(b.y0 + (ROW ? i : i - 1), 0, h - 1);
+                    float u0, u1, u2, u3, u4, u5, u6;
+                    vec4 r0 = fetch(base, k0, yy, u0), r1 = fetch(base, c0, yy, u1), r2 = fetch(base, c1, yy, u2);
+                    vec4 r3 = fetch(base, c2, yy, u3), r4 = fetch(base, c3, yy, u4), r5 = fetch(base, c4, yy, u5);
+                    vec4 r6 = fetch(base, k6, yy, u6);
+                    vec4 hr[4];
+                    hr[0] = hrow(r0, r1, r2, r3, wx);
+                    hr[1] = hrow(r1, r2, r3, r4, wx);
+                    hr[2] = hrow(r2, r3, r4, r5, wx);
+                    hr[3] = hrow(r3, r4, r5, r6, wx);
+#if VISIBILITY
+                    float hu[4];
+                    hu[0] = hrow1(u0, u1, u2, u3, wx);
+                    hu[1] = hrow1(u1, u2, u3, u4, wx);
+                    hu[2] = hrow1(u2, u3, u4, u5, wx);
+                    hu[3] = hrow1(u3, u4, u5, u6, wx);
+#endif
+                    for (int j = 0; j < ROWS; ++j) {
+                        int m = i - j;
+                        if (ROW) {
+                            if (m != 0) {
+                                continue;
+                            }
+                        } else if (m < 0 || m > 3) {
+                            continue;
+                        }
+                        for (int c = 0; c < 4; ++c) {
+                            if (ROW) {
+                                v[4 * j + c] = hr[c];
+                            } else {
+                                vterm(m, wy[m], hr[c], v[4 * j + c]);
+                            }
+#if VISIBILITY
+                            if (ROW) {
+                                vu[4 * j + c] = hu[c];
+                            } else {
+                                vterm1(m, wy[m], hu[c], vu[4 * j + c]);
+                            }
+#endif
+                        }
+                    }
+                }
+                for (int j = 0; j < ROWS; ++j) {
+                    if ((live[j] & (1u << s)) == 0u) {
+                        continue;
+                    }
+                    float sy = sample_y(b, j);
+                    for (int c = 0; c < 4; ++c) {
+                        take_value(sample_x(b, c), sy, xmax, ymax, wt, resampled(v[4 * j + c]), sum[4 * j + c]);
+#if VISIBILITY
+                        take_value1(sample_x(b, c), sy, xmax, ymax, wt, vu[4 * j + c], hid[4 * j + c]);
+#endif
+                    }
+                }
                 continue;
             }
-            int base = int(image * px);
-            float ua0, ua1, ua2, ua3, ua4, ub0, ub1, ub2, ub3, ub4;
-            vec4 a0 = fetch(base, c0, ya, ua0), a1 = fetch(base, c1, ya, ua1), a2 = fetch(base, c2, ya, ua2);
-            vec4 a3 = fetch(base, c3, ya, ua3), a4 = fetch(base, c4, ya, ua4);
-            vec4 b0 = fetch(base, c0, yb, ub0), b1 = fetch(base, c1, yb, ub1), b2 = fetch(base, c2, yb, ub2);
-            vec4 b3 = fetch(base, c3, yb, ub3), b4 = fetch(base, c4, yb, ub4);
-            take(sx0, sy, xmax, ymax, frac, wt, a0, a1, b0, b1, sum0);
-            take(sx1, sy, xmax, ymax, frac, wt, a1, a2, b1, b2, sum1);
-            take(sx2, sy, xmax, ymax, frac, wt, a2, a3, b2, b3, sum2);
-            take(sx3, sy, xmax, ymax, frac, wt, a3, a4, b3, b4, sum3);
+            // Bilinear: each texel row's horizontal lerps, the lower row of one block row and
+            // the upper of the next.
+            vec4 v[N];
 #if VISIBILITY
-            take_front(sx0, sy, xmax, ymax, frac, wt, ua0, ua1, ub0, ub1, hid0);
-            take_front(sx1, sy, xmax, ymax, frac, wt, ua1, ua2, ub1, ub2, hid1);
-            take_front(sx2, sy, xmax, ymax, frac, wt, ua2, ua3, ub2, ub3, hid2);
-            take_front(sx3, sy, xmax, ymax, frac, wt, ua3, ua4, ub3, ub4, hid3);
+            float vu[N];
 #endif
+            for (int i = 0; i <= ROWS; ++i) {
+                int yy = clamp(b.y0 + i, 0, h - 1);
+                float u0, u1, u2, u3, u4;
+                vec4 a0 = fetch(base, c0, yy, u0), a1 = fetch(base, c1, yy, u1), a2 = fetch(base, c2, yy, u2);
+                vec4 a3 = fetch(base, c3, yy, u3), a4 = fetch(base, c4, yy, u4);
+                vec4 hl[4];
+                hl[0] = hlerp(a0, a1, b.frac.x);
+                hl[1] = hlerp(a1, a2, b.frac.x);
+                hl[2] = hlerp(a2, a3, b.frac.x);
+                hl[3] = hlerp(a3, a4, b.frac.x);
+#if VISIBILITY
+                float hu[4];
+                hu[0] = hlerp1(u0, u1, b.frac.x);
+                hu[1] = hlerp1(u1, u2, b.frac.x);
+                hu[2] = hlerp1(u2, u3, b.frac.x);
+                hu[3] = hlerp1(u3, u4, b.frac.x);
+#endif
+                for (int j = 0; j < ROWS; ++j) {
+                    int m = i - j;
+                    if (m < 0 || m > 1) {
+                        continue;
+                    }
+                    for (int c = 0; c < 4; ++c) {
+                        v[4 * j + c] = m == 0 ? hl[c] : vlerp(v[4 * j + c], hl[c], b.frac.y);
+#if VISIBILITY
+                        vu[4 * j + c] = m == 0 ? hu[c] : vlerp1(vu[4 * j + c], hu[c], b.frac.y);
+#endif
+                    }
+                }
+            }
+            for (int j = 0; j < ROWS; ++j) {
+                if ((live[j] & (1u << s)) == 0u) {
+                    continue;
+                }
+                float sy = sample_y(b, j);
+                for (int c = 0; c < 4; ++c) {
+                    take_value(sample_x(b, c), sy, xmax, ymax, wt, v[4 * j + c], sum[4 * j + c]);
+#if VISIBILITY
+                    take_value1(sample_x(b, c), sy, xmax, ymax, wt, vu[4 * j + c], hid[4 * j + c]);
+#endif
+                }
+            }
         }
-        composite(sum0, ws0, hid0, acc0, done0);
-        composite(sum1, ws1, hid1, acc1, done1);
-        composite(sum2, ws2, hid2, acc2, done2);
-        composite(sum3, ws3, hid3, acc3, done3);
-        if (done0 && done1 && done2 && done3) {
+        bool all = true;
+        for (int i = 0; i < N; ++i) {
+            composite(sum[i], ws[i], hid[i], acc[i], done[i]);
+            all = all && done[i];
+        }
+        if (all) {
             break;
         }
     }
-    uint o = (t * pc.height + gid.y) * pc.width + px0;
-    out_rgba[o] = acc0;
-    if (px0 + 1u < pc.width) out_rgba[o + 1u] = acc1;
-    if (px0 + 2u < pc.width) out_rgba[o + 2u] = acc2;
-    if (px0 + 3u < pc.width) out_rgba[o + 3u] = acc3;
+    for (int j = 0; j < ROWS; ++j) {
+        uint y = py0 + uint(j);
+        if (y >= pc.height) {
+            continue;
+        }
+        uint o = (t * pc.height + y) * pc.width + px0;
+        out_rgba[o] = acc[4 * j];
+        if (px0 + 1u < pc.width) out_rgba[o + 1u] = acc[4 * j + 1];
+        if (px0 + 2u < pc.width) out_rgba[o + 2u] = acc[4 * j + 2];
+        if (px0 + 3u < pc.width) out_rgba[o + 3u] = acc[4 * j + 3];
+    }
 }

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use bytemuck::{Pod, Zeroable};
 
 use super::taps::{catmull_rom, Blend, Interpolation, Reprojection};
-use super::tiles::{layer_ranges_len, tile_counts, tile_margins, BLOCK, TILE};
+use super::tiles::{layer_ranges_len, tile_counts, tile_margins, BLOCK, BLOCK_ROWS, TILE};
 use crate::gpu::{
     grown, read_buffer, stage, Buffer, BufferUsage, Commands, ComputePipeline, Device, GpuError,
     PipelineDesc, SpecValue, TexelFormat, Timeline, TimestampPool,
@@ -16,7 +16,7 @@ use crate::gpu::{
 use crate::kernels::{spec_id, Kernel};
 
 /// Workgroup: 8 invocations of 4 pixels across (a subgroup of lavapipe's takes a row of 32
-/// pixels) by 8 rows.
+/// pixels) by 8 invocations of `BLOCK_ROWS` rows.
 const LOCAL: [u32; 2] = [8, 8];
 
 /// The push constants of kernels/reproject.comp.
@@ -181,6 +181,10 @@ impl Resamplers {
                         (spec_id::LOCAL_Y, SpecValue::U32(LOCAL[1])),
                         (spec_id::REPROJECT_CUBIC, SpecValue::Bool(cubic)),
                         (spec_id::REPROJECT_ROW, SpecValue::Bool(row)),
+                        (
+                            spec_id::REPROJECT_BLOCK_ROWS,
+                            SpecValue::U32(BLOCK_ROWS as u32),
+                        ),
                     ],
                 },
             )
@@ -465,7 +469,7 @@ impl GpuReprojector {
         };
         let groups = [
             r.width.div_ceil(LOCAL[0] * BLOCK as u32),
-            r.height.div_ceil(LOCAL[1]),
+            r.height.div_ceil(LOCAL[1] * BLOCK_ROWS as u32),
             r.targets.len() as u32,
         ];
         let vis = self.visibility.as_ref().filter(|_| visibility);

@@ -69,6 +69,11 @@ pub fn layer_tile_flags(
 
 /// Pixels of a row that one invocation of the reprojection takes: a block.
 pub const BLOCK: usize = 4;
+/// Rows of blocks that one invocation takes, sharing the texel rows their footprints have in
+/// common; each row's block is tested and skipped on its own, so the views do not depend on it.
+/// It divides `TILE`: an invocation's pixels lie in one target tile.
+pub const BLOCK_ROWS: usize = 4;
+const _: () = assert!(TILE % BLOCK_ROWS == 0);
 
 /// Whether the reprojection skips source `s`'s layer `k` for the block of target pixel (x, y)
 /// of target slot `target`: the tiles (`flags`, `layer_tile_flags`) of the clamped, shifted
