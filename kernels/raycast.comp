@@ -110,7 +110,10 @@ layout(std430, set = 0, binding = 16) readonly buffer PixelList { uvec2 pixel_li
 
 #include "sampling.glsl"
 
-layout(push_constant) uniform Push { uint first_pass; } pc;
+// first_pass: 1 on a ray's first dispatch. first_slot: this dispatch's views are slots
+// first_slot.. (the output binding holds their pixels alone: a device binds at most so many bytes
+// at a time; state and pixel lists are indexed over all the views).
+layout(push_constant) uniform Push { uint first_pass; uint first_slot; } pc;
 
 // Parameters the march loop uses, copied out of the storage buffer once per invocation: on
 // lavapipe a storage load in the loop is a loop over the lanes on every iteration (the clipping
@@ -301,10 +304,10 @@ void main() {
         py = e.y >> 16u;
     } else {
         uvec3 gid = gl_GlobalInvocationID;
-        if (gid.x >= width || gid.y >= height || gid.z >= P.image.z) return;
+        if (gid.x >= width || gid.y >= height || gid.z + pc.first_slot >= P.image.z) return;
         px = gid.x;
         py = gid.y;
-        slot = gid.z;
+        slot = gid.z + pc.first_slot;
         pix = (slot * height + py) * width + px;
     }
     if (pc.first_pass == 0u && state[pix].x == DONE) return;
@@ -385,7 +388,7 @@ void main() {
     // Layer k of this ray is stored at out_rgba[base + k * view_px]; without layers, k = 0.
     uint n_layers = LAYERED ? uint(P.layers.z) : 1u;
     uint view_px = width * height;
-    uint base = PIXEL_LIST ? pix : slot * n_layers * view_px + py * width + px;
+    uint base = PIXEL_LIST ? pix : (slot - pc.first_slot) * n_layers * view_px + py * width + px;
     uint cur_k = 0u;
     float a_front = 0.0;
     const bool ray_termination = LAYERED && LAYER_RAY_TERMINATION;

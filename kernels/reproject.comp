@@ -58,7 +58,7 @@ layout(set = 0, binding = 2) uniform samplerBuffer weights;
 // only zeros (the block spans at most the next tile, whose flag covers the rest), adds exactly
 // zero, and its fetches are skipped.
 layout(set = 0, binding = 3) uniform samplerBuffer tile_flags;
-// [target][y][x]
+// [target - first_target][y][x]
 layout(std430, set = 0, binding = 4) writeonly buffer Out { vec4 out_rgba[]; };
 // [target][target tile y][target tile x]: the first layer and one past the last whose blocks may
 // read anything (layer_tiles.comp's ranges); the other layers add exactly zero and are skipped.
@@ -81,6 +81,9 @@ layout(push_constant) uniform Push {
     uint tiles_y;
     uint target_tiles_x;
     uint target_tiles_y;
+    // This dispatch's targets are first_target.. (the output binding holds theirs alone: a
+    // device binds at most so many bytes at a time).
+    uint first_target;
 } pc;
 
 // An invocation's block: PIX pixels of a row on each of ROWS rows (src/layered/tiles.rs's BLOCK
@@ -268,7 +271,7 @@ void main() {
     float xmax = float(pc.src_width) - 0.5;
     float ymax = float(pc.src_height) - 0.5;
     uint px = pc.src_width * pc.src_height;
-    uint t = gid.z;
+    uint t = gid.z + pc.first_target;
     vec4 acc[N];
     bool done[N];
     for (int i = 0; i < N; ++i) {
@@ -469,7 +472,7 @@ void main() {
         if (y >= pc.height) {
             continue;
         }
-        uint o = (t * pc.height + y) * pc.width + px0;
+        uint o = (gid.z * pc.height + y) * pc.width + px0;
         out_rgba[o] = acc[4 * j];
         if (px0 + 1u < pc.width) out_rgba[o + 1u] = acc[4 * j + 1];
         if (px0 + 2u < pc.width) out_rgba[o + 2u] = acc[4 * j + 2];

@@ -10,6 +10,35 @@ use super::timeline::Timeline;
 use super::timestamps::TimestampPool;
 use super::Result;
 
+/// A buffer bound to a dispatch: the whole of it, or `range` bytes from `offset`.
+#[derive(Clone, Copy)]
+pub struct Bound<'a> {
+    pub buffer: &'a Buffer,
+    pub offset: u64,
+    pub range: Option<u64>,
+}
+
+impl<'a> From<&'a Buffer> for Bound<'a> {
+    fn from(buffer: &'a Buffer) -> Self {
+        Bound {
+            buffer,
+            offset: 0,
+            range: None,
+        }
+    }
+}
+
+impl<'a> Bound<'a> {
+    /// `range` bytes of `buffer` from `offset`.
+    pub fn range(buffer: &'a Buffer, offset: u64, range: u64) -> Self {
+        Bound {
+            buffer,
+            offset,
+            range: Some(range),
+        }
+    }
+}
+
 /// A command pool with one primary command buffer, recorded, submitted with a timeline-semaphore
 /// signal, and waited for. Recording methods return `&mut Self` so a pass reads as one chain.
 pub struct Commands {
@@ -107,6 +136,19 @@ impl Commands {
         push: &[u8],
         groups: [u32; 3],
     ) -> Result<&mut Self> {
+        let bound: Vec<Bound> = buffers.iter().map(|&b| Bound::from(b)).collect();
+        self.dispatch_bound(pipeline, &bound, push, groups)
+    }
+
+    /// As `dispatch`, where a storage binding may be a range of its buffer (a buffer larger
+    /// than one binding holds, bound a part at a time).
+    pub fn dispatch_bound(
+        &mut self,
+        pipeline: &ComputePipeline,
+        buffers: &[Bound],
+        push: &[u8],
+        groups: [u32; 3],
+    ) -> Result<&mut Self> {
         if buffers.len() != pipeline.bindings as usize {
             return Err(GpuError::Limit(format!(
                 "{} takes {} buffers, got {}",
@@ -130,13 +172,31 @@ impl Commands {
                 pipeline.kernel().name()
             )));
         }
+        let limits = &self.device.caps().limits;
+        let align = limits.min_storage_buffer_offset_alignment;
+        for (i, (b, texel)) in buffers.iter().zip(&pipeline.texels).enumerate() {
+            let Some(range) = b.range else { continue };
+            let fits = b
+                .offset
+                .checked_add(range)
+                .is_some_and(|e| e <= b.buffer.size());
+            if texel.is_some() || !fits || b.offset % align != 0 || range == 0 {
+                return Err(GpuError::Limit(format!(
+                    "{} binding {i}: bytes {}..+{range} of a {}-byte buffer (storage bindings \
+                     only, offsets a multiple of {align})",
+                    pipeline.kernel().name(),
+                    b.offset,
+                    b.buffer.size()
+                )));
+            }
+        }
         let infos: Vec<_> = buffers
             .iter()
             .map(|b| {
                 [vk::DescriptorBufferInfo {
-                    buffer: b.raw,
-                    offset: 0,
-                    range: vk::WHOLE_SIZE,
+                    buffer: b.buffer.raw,
+                    offset: b.offset,
+                    range: b.range.unwrap_or(vk::WHOLE_SIZE),
                 }]
             })
             .collect();
@@ -144,7 +204,7 @@ impl Commands {
             .iter()
             .zip(&pipeline.texels)
             .map(|(b, t)| match t {
-                Some(format) => b.texel_view(*format).map(|v| [v]),
+                Some(format) => b.buffer.texel_view(*format).map(|v| [v]),
                 None => Ok([vk::BufferView::null()]),
             })
             .collect::<Result<Vec<_>>>()?;

@@ -22,7 +22,7 @@ mod timestamps;
 
 pub(crate) use buffer::grown;
 pub use buffer::{read_buffer, upload_buffer, write_buffer, Buffer, BufferUsage};
-pub use commands::Commands;
+pub use commands::{Bound, Commands};
 pub use device::{Capabilities, Device, DevicePreference, Quirks};
 pub use error::GpuError;
 pub use external::{

@@ -10,8 +10,8 @@ use bytemuck::{Pod, Zeroable};
 use super::taps::{catmull_rom, Blend, Interpolation, Reprojection};
 use super::tiles::{layer_ranges_len, tile_counts, tile_margins, BLOCK, BLOCK_ROWS, TILE};
 use crate::gpu::{
-    grown, read_buffer, stage, Buffer, BufferUsage, Commands, ComputePipeline, Device, GpuError,
-    PipelineDesc, SpecValue, TexelFormat, Timeline, TimestampPool,
+    grown, read_buffer, stage, Bound, Buffer, BufferUsage, Commands, ComputePipeline, Device,
+    GpuError, PipelineDesc, SpecValue, TexelFormat, Timeline, TimestampPool,
 };
 use crate::kernels::{spec_id, Kernel};
 
@@ -35,6 +35,7 @@ pub(crate) struct ReprojectPush {
     tiles_y: u32,
     target_tiles_x: u32,
     target_tiles_y: u32,
+    first_target: u32,
 }
 
 /// The push constants of kernels/layer_tiles.comp's layer ranges.
@@ -466,12 +467,19 @@ impl GpuReprojector {
             tiles_y: tile_push.tiles_y,
             target_tiles_x: target_tiles_x as u32,
             target_tiles_y: target_tiles_y as u32,
+            first_target: 0,
         };
-        let groups = [
-            r.width.div_ceil(LOCAL[0] * BLOCK as u32),
-            r.height.div_ceil(LOCAL[1] * BLOCK_ROWS as u32),
-            r.targets.len() as u32,
-        ];
+        // The views are bound as many targets at a time as one storage binding holds.
+        let view_bytes = px * 16;
+        if view_bytes > self.device.caps().max_binding_bytes() {
+            return Err(GpuError::Limit(format!(
+                "a view of {}x{} takes {view_bytes} bytes, more than one storage binding holds ({})",
+                r.width,
+                r.height,
+                self.device.caps().max_binding_bytes()
+            )));
+        }
+        let per_dispatch = (self.device.caps().max_binding_bytes() / view_bytes) as usize;
         let vis = self.visibility.as_ref().filter(|_| visibility);
         let resamplers = vis.map_or(&self.weights, |v| &v.resamplers);
         let pipeline = match (cubic, r.is_row()) {
@@ -519,9 +527,25 @@ impl GpuReprojector {
                 ],
             )?
             .barrier()
-            .timestamp(&self.stamps, 1)
-            .dispatch(pipeline, &bindings, bytemuck::bytes_of(&push), groups)?
-            .timestamp(&self.stamps, 2);
+            .timestamp(&self.stamps, 1);
+        for first in (0..r.targets.len()).step_by(per_dispatch) {
+            let count = per_dispatch.min(r.targets.len() - first);
+            let push = ReprojectPush {
+                targets: count as u32,
+                first_target: first as u32,
+                ..push
+            };
+            let mut bound: Vec<Bound> = bindings.iter().map(|&b| Bound::from(b)).collect();
+            // Binding 4: the views.
+            bound[4] = Bound::range(out, first as u64 * view_bytes, count as u64 * view_bytes);
+            let groups = [
+                r.width.div_ceil(LOCAL[0] * BLOCK as u32),
+                r.height.div_ceil(LOCAL[1] * BLOCK_ROWS as u32),
+                count as u32,
+            ];
+            cmds.dispatch_bound(pipeline, &bound, bytemuck::bytes_of(&push), groups)?;
+        }
+        cmds.timestamp(&self.stamps, 2);
         if let Some(readback) = sc.readback.as_ref().filter(|_| readback) {
             cmds.barrier().copy(out, 0, readback, 0, out_bytes);
         }

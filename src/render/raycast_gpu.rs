@@ -15,18 +15,20 @@ use super::rig::Rig;
 use super::tf::{pack_table, table_scale, TransferFunction, TABLE_LEN};
 use super::RenderError;
 use crate::gpu::{
-    grown, read_buffer, stage, Buffer, BufferUsage, Commands, ComputePipeline, Device,
+    grown, read_buffer, stage, Bound, Buffer, BufferUsage, Commands, ComputePipeline, Device,
     PipelineDesc, SpecValue, TexelFormat, Timeline, TimestampPool,
 };
 use crate::kernels::{spec_id, Kernel};
 use crate::volume::{DeviceVolume, Volume, MAX_CHUNKS};
 
-/// The push constants of kernels/raycast.comp: 1 on a ray's first dispatch (its state starts
-/// there), 0 when it continues.
+/// The push constants of kernels/raycast.comp: `first_pass` 1 on a ray's first dispatch (its
+/// state starts there), 0 when it continues; `first_slot`, the first view slot of the dispatch,
+/// whose output binding holds those views' pixels alone.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 pub(crate) struct RaycastPush {
     pub first_pass: u32,
+    pub first_slot: u32,
 }
 
 /// Workgroup of the ray caster: 16 x 4 pixels (x fastest, so a subgroup is a row of pixels).
@@ -431,7 +433,8 @@ impl GpuRaycaster {
     }
 
     /// As `render_layers`, leaving the layers in `output()` ([view][layer][y][x]) for a kernel
-    /// that reads them there; every view must fit one storage binding.
+    /// that reads them there as one texel buffer; each view's layers must fit one storage
+    /// binding.
     pub fn render_layers_on_device(
         &mut self,
         rig: &Rig,
@@ -444,13 +447,15 @@ impl GpuRaycaster {
         let march = &super::march::limited(rig, march)?;
         let (packed, planes, mut timings) =
             self.prepare_layers(rig, march, tf, count, termination)?;
-        if views.len() > self.batch_views(rig, count) {
+        // The layers' reader takes them as one texel buffer.
+        let texels = u64::from(rig.width) * u64::from(rig.height) * u64::from(count);
+        let max_texels = u64::from(self.device.caps().limits.max_texel_buffer_elements);
+        if texels * views.len() as u64 > max_texels {
             return Err(RenderError::Invalid(format!(
-                "{} views of {count} layers of {}x{} do not fit one storage binding ({} bytes): use fewer layers or sources",
+                "{} views of {count} layers of {}x{} are more texels than the device reads in one texel buffer ({max_texels}): use fewer layers or sources",
                 views.len(),
                 rig.width,
                 rig.height,
-                self.device.caps().max_binding_bytes()
             )));
         }
         timings.dispatches =
@@ -711,6 +716,7 @@ impl GpuRaycaster {
             _ => &self.no_illumination,
         };
         let mut bindings = crate::volume::volume_bindings(&dv.chunks);
+        let out_binding = bindings.len() + 3;
         bindings.extend([
             &self.empty,
             &self.tf,
@@ -744,14 +750,41 @@ impl GpuRaycaster {
             // Slabs a ray never reaches stay transparent.
             cmds.fill(out, 0, n_px * 16, 0).barrier();
         }
+        // Views are bound as many at a time as one storage binding holds (their layers can take
+        // more than one binding in all).
+        let (slots, per_dispatch, view_bytes) = match rays {
+            Rays::Views(views, layers) => {
+                let bytes = u64::from(rig.width)
+                    * u64::from(rig.height)
+                    * 16
+                    * u64::from(layers.map_or(1, |l| l.count));
+                let fit = (self.device.caps().max_binding_bytes() / bytes).max(1) as u32;
+                (views.len() as u32, fit, bytes)
+            }
+            Rays::List(_) => (1, 1, 0),
+        };
         for pass in 0..passes * u32::from(ray_count > 0) {
-            let push = RaycastPush {
-                first_pass: u32::from(pass == 0),
-            };
             if pass > 0 {
                 cmds.barrier();
             }
-            cmds.dispatch(pipeline, &bindings, bytemuck::bytes_of(&push), groups)?;
+            for first in (0..slots).step_by(per_dispatch as usize) {
+                let push = RaycastPush {
+                    first_pass: u32::from(pass == 0),
+                    first_slot: first,
+                };
+                let mut bound: Vec<Bound> = bindings.iter().map(|&b| Bound::from(b)).collect();
+                let mut groups = groups;
+                if view_bytes > 0 {
+                    let count = per_dispatch.min(slots - first);
+                    groups[2] = count;
+                    bound[out_binding] = Bound::range(
+                        out,
+                        u64::from(first) * view_bytes,
+                        u64::from(count) * view_bytes,
+                    );
+                }
+                cmds.dispatch_bound(pipeline, &bound, bytemuck::bytes_of(&push), groups)?;
+            }
         }
         cmds.timestamp(&self.stamps, 2);
         // Without read-back the views' consumer orders itself after them (the frame loop's

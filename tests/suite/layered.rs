@@ -737,3 +737,65 @@ fn synth_reports_the_blend_it_chose() {
         assert_eq!(v["method"]["blend"], want, "{scene:?} --blend {blend}: {v}");
     }
 }
+
+/// Layers and views that take more than one storage binding in all are bound a part at a time:
+/// the corners' layers on the device match the same views ray cast in batches that each fit a
+/// binding, and the reprojection of every view of the grid matches reprojecting its two halves
+/// apart, bit for bit.
+#[test]
+fn layers_and_views_beyond_one_binding() {
+    let gpu = gpu();
+    let binding = gpu.device.caps().max_binding_bytes();
+    if binding > 256 << 20 {
+        eprintln!("skipped: this device binds {binding} bytes at a time, too many to exceed here");
+        return;
+    }
+    let volume = head_phantom();
+    let tf = TransferFunction::preset("phantom").unwrap();
+    // 36 views of RGBA f32 just over one binding; the 4 corners' layers about 1.4 bindings.
+    let side = ((binding / 16 / 36) as f64).sqrt() as u32 + 8;
+    let layers = (binding * 7 / 5 / (u64::from(side) * u64::from(side) * 16 * 4)) as u32;
+    let rig = Rig::framing(volume.extent_mm(), side);
+    let px = (side * side) as usize;
+    assert!(36 * px as u64 * 16 > binding);
+    assert!(4 * u64::from(layers) * px as u64 * 16 > binding);
+    let march = MarchSettings::default();
+    let mut vk = GpuRaycaster::new(&gpu.device, &volume, None).unwrap();
+    let (batched, planes, _) = vk
+        .render_layers(&rig, &CORNERS, &march, &tf, layers, Ray)
+        .unwrap();
+    vk.render_layers_on_device(&rig, &CORNERS, &march, &tf, layers, Ray)
+        .unwrap();
+    let on_device = vk.output().expect("layers on the device");
+    let bytes = lfsn::gpu::read_buffer(&gpu.device, on_device).unwrap();
+    let got: &[[f32; 4]] = bytemuck::cast_slice(&bytes[..batched.len() * 16]);
+    let d = diff(got, &batched);
+    assert_eq!(d.identical, 1.0, "layers on the device: {d:?}");
+    assert!(
+        batched
+            .chunks(px * layers as usize)
+            .all(|v| v.iter().any(|p| p[3] > 0.0)),
+        "a corner saw nothing"
+    );
+
+    let layout = SourceLayout::grid(&rig, &CORNERS).unwrap();
+    let mut gr = GpuReprojector::new(&gpu.device).unwrap();
+    let all: Vec<usize> = (0..36).collect();
+    let r = Reprojection::from_layout(&rig, &planes, &layout, &all, Bilinear).unwrap();
+    let whole = gr.run(&r, on_device, 1.0).unwrap().0;
+    for half in all.chunks(18) {
+        let rh = Reprojection::from_layout(&rig, &planes, &layout, half, Bilinear).unwrap();
+        let part = gr.run(&rh, on_device, 1.0).unwrap().0;
+        for (i, &t) in half.iter().enumerate() {
+            let d = diff(&whole[t], &part[i]);
+            assert_eq!(d.identical, 1.0, "target {t}: {d:?}");
+        }
+    }
+    assert!(
+        whole.iter().all(|v| v.iter().any(|p| p[3] > 0.0)),
+        "an empty view"
+    );
+    drop(gr);
+    drop(vk);
+    gpu.finish();
+}
