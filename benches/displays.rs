@@ -1,7 +1,8 @@
 //! Light fields for displays: a scene on a display's rig, synthesised by layers against ray
 //! casting every view (what VTK's Looking Glass support does: one render per tile), in one run
 //! on one device. For each rig, the wall time of ray casting all views and of each layered
-//! setting (sources ray cast in layers, reprojection, read-back), the speed-up, and the mean
+//! setting (sources ray cast in layers, reprojection, read-back into a buffer kept between
+//! runs, as a host's frame loop keeps it; the first two also apart), the speed-up, and the mean
 //! and worst PSNR of the synthesised views against their ray-cast truth.
 //! `cargo bench --bench displays` (LFSN_BENCH_SCENE, default mni-head; LFSN_BENCH_RIGS, rig
 //! keys separated by ';', default the Looking Glass Portrait's 1 x 48 row and an 8 x 6 grid at
@@ -90,8 +91,10 @@ fn main() {
             full,
             full / n as f64
         );
-        println!("| sources | layers | termination | ms | speed-up | PSNR dB mean / worst |");
-        println!("|---|---|---|---|---|---|");
+        println!(
+            "| sources | layers | termination | ms | sources ms | reprojection ms | speed-up | PSNR dB mean / worst |"
+        );
+        println!("|---|---|---|---|---|---|---|---|");
         let mut synth = LayeredSynth::new(Some(&device)).expect("reprojector");
         for set in &sources {
             let Ok(set) = set.parse::<SourceSet>() else {
@@ -112,16 +115,19 @@ fn main() {
                         ..Default::default()
                     };
                     let mut times = Vec::new();
-                    let mut out = None;
+                    let (mut render, mut reproject) = (Vec::new(), Vec::new());
+                    // One buffer for every run, as a host's frame loop keeps it.
+                    let mut views = vec![[0.0f32; 4]; n * px];
                     for run in 0..=runs {
                         let t = Instant::now();
-                        let o = synth.synthesise(
+                        let o = synth.synthesise_into(
                             &mut rc,
                             &rig,
                             &scene.march,
                             &scene.tf,
                             &settings,
                             &all,
+                            &mut views,
                         );
                         let o = match o {
                             Ok(o) => o,
@@ -132,21 +138,27 @@ fn main() {
                         };
                         if run > 0 {
                             times.push(t.elapsed().as_secs_f64() * 1e3);
+                            render.push(o.timings.render_ms);
+                            reproject.push(o.timings.reproject_ms);
                         }
-                        out = Some(o);
                     }
-                    let Some(out) = out.filter(|_| !times.is_empty()) else {
+                    if times.len() < runs {
                         continue;
-                    };
+                    }
                     let scores: Vec<f64> = (0..n)
                         .filter(|v| !srcs.contains(v))
-                        .map(|v| psnr(&out.views[v], &truth[v * px..(v + 1) * px]).min(100.0))
+                        .map(|v| {
+                            let view = &views[v * px..(v + 1) * px];
+                            psnr(view, &truth[v * px..(v + 1) * px]).min(100.0)
+                        })
                         .collect();
                     let mean = scores.iter().sum::<f64>() / scores.len() as f64;
                     let worst = scores.iter().cloned().fold(f64::INFINITY, f64::min);
                     let ms = common::median(times);
                     println!(
-                        "| {set} | {layers} | {termination:?} | {ms:.0} | {:.2}x | {mean:.2} / {worst:.2} |",
+                        "| {set} | {layers} | {termination:?} | {ms:.0} | {:.0} | {:.0} | {:.2}x | {mean:.2} / {worst:.2} |",
+                        common::median(render),
+                        common::median(reproject),
                         full / ms
                     );
                 }
