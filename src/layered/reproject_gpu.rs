@@ -346,6 +346,15 @@ impl GpuReprojector {
         let src_px = u64::from(r.source_width) * u64::from(r.source_height);
         let images = r.source_count * r.layers as usize;
         let layer_bytes = src_px * images as u64 * 16;
+        // The front pass writes every layer texel's front alpha through one storage binding.
+        let front_bytes = layer_bytes / 4;
+        let max_binding = self.device.caps().max_binding_bytes();
+        if r.blend == Blend::Visibility && front_bytes > max_binding {
+            return Err(GpuError::Limit(format!(
+                "the blend by visibility: the front alpha of {} sources x {} layers of {}x{} takes {front_bytes} bytes, more than one storage binding holds ({max_binding}): use fewer layers or sources, or the blend by weight",
+                r.source_count, r.layers, r.source_width, r.source_height
+            )));
+        }
         if layers.size() < layer_bytes {
             return Err(GpuError::Limit(format!(
                 "reprojection reads {layer_bytes} bytes of layers from a buffer of {}",

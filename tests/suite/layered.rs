@@ -799,3 +799,57 @@ fn layers_and_views_beyond_one_binding() {
     drop(vk);
     gpu.finish();
 }
+
+/// The blend by visibility writes the front alpha of every layer texel through one storage
+/// binding: where that is more than the device binds, the reprojection says so and names the
+/// way out, before it reads anything.
+#[test]
+fn front_alpha_past_one_binding_is_a_clear_error() {
+    let gpu = gpu();
+    let volume = head_phantom();
+    let rig = Rig::framing(volume.extent_mm(), 16);
+    let mut rf = Raycaster::reference(volume.clone());
+    let tf = TransferFunction::preset("phantom").unwrap();
+    let (l, planes, _) = rf
+        .render_layers(&rig, &CORNERS, &MarchSettings::default(), &tf, 2, Ray)
+        .unwrap();
+    let layout = SourceLayout::grid(&rig, &CORNERS).unwrap();
+    let all: Vec<usize> = (0..36).collect();
+    let r = Reprojection::from_layout(&rig, &planes, &layout, &all, CatmullRom).unwrap();
+    let buf = lfsn::gpu::upload_buffer(&gpu.device, "layers", bytemuck::cast_slice(&l)).unwrap();
+    let mut gr = GpuReprojector::new(&gpu.device).unwrap();
+    // Layers whose front alpha (4 bytes a texel) takes twice the binding.
+    let binding = gpu.device.caps().max_binding_bytes();
+    let side = ((binding * 2 / 4 / (4 * 2)) as f64).sqrt() as u32 + 1;
+    let huge = Reprojection {
+        source_width: side,
+        source_height: side,
+        blend: Blend::Visibility,
+        ..r.clone()
+    };
+    let e = gr.run(&huge, &buf, 1.0).unwrap_err().to_string();
+    assert!(
+        e.contains("front alpha") && e.contains("blend by weight"),
+        "{e}"
+    );
+    // By weight the same layers stop at the buffer's size, as before.
+    let by_weight = Reprojection {
+        blend: Blend::Weights,
+        ..huge
+    };
+    let e = gr.run(&by_weight, &buf, 1.0).unwrap_err().to_string();
+    assert!(e.contains("bytes of layers"), "{e}");
+    // And the real layers still reproject.
+    assert!(gr
+        .run(
+            &Reprojection {
+                blend: Blend::Visibility,
+                ..r
+            },
+            &buf,
+            1.0
+        )
+        .is_ok());
+    drop(gr);
+    gpu.finish();
+}
