@@ -101,6 +101,34 @@ impl Capabilities {
     pub fn max_binding_bytes(&self) -> u64 {
         u64::from(self.limits.max_storage_buffer_range)
     }
+
+    /// How many parts of `part_bytes` each one storage binding takes when a buffer of them is
+    /// bound a range at a time: as many as fit, rounded down so that every range starts at an
+    /// offset the device accepts; None where not even that many fit.
+    pub fn parts_per_binding(&self, part_bytes: u64) -> Option<u64> {
+        parts_per_binding(
+            self.max_binding_bytes(),
+            self.limits.min_storage_buffer_offset_alignment,
+            part_bytes,
+        )
+    }
+}
+
+/// `Capabilities::parts_per_binding` for a binding of `max_binding` bytes whose offsets must be
+/// multiples of `align`.
+fn parts_per_binding(max_binding: u64, align: u64, part_bytes: u64) -> Option<u64> {
+    let (align, part) = (align.max(1), part_bytes.max(1));
+    let step = align / gcd(part, align);
+    let fit = max_binding / part / step * step;
+    (fit > 0).then_some(fit)
+}
+
+fn gcd(a: u64, b: u64) -> u64 {
+    if b == 0 {
+        a
+    } else {
+        gcd(b, a % b)
+    }
 }
 
 /// How to pick among several devices.
@@ -505,5 +533,29 @@ impl Drop for Device {
             ManuallyDrop::drop(self.allocator.get_mut().unwrap_or_else(|p| p.into_inner()));
             self.raw.destroy_device(None);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parts_per_binding;
+
+    #[test]
+    fn parts_per_binding_keep_offsets_aligned() {
+        let mib = 1 << 20;
+        // lavapipe: 128 MiB, offsets of 16 bytes; RGBA f32 views are multiples of 16, so every
+        // part that fits is taken.
+        let part = 45 * 29 * 16;
+        assert_eq!(
+            parts_per_binding(128 * mib, 16, part),
+            Some(128 * mib / part)
+        );
+        // Offsets of 64 bytes and parts of 16 x an odd count: every fourth part starts a range.
+        let n = parts_per_binding(128 * mib, 64, part).unwrap();
+        assert_eq!(n % 4, 0);
+        assert!(n * part <= 128 * mib && (n + 4) * part > 128 * mib);
+        // A part larger than the binding, or too large for an aligned step: none.
+        assert_eq!(parts_per_binding(128 * mib, 16, 129 * mib), None);
+        assert_eq!(parts_per_binding(128 * mib, 256, 100 * mib + 16), None);
     }
 }

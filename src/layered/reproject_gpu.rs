@@ -488,7 +488,16 @@ impl GpuReprojector {
                 self.device.caps().max_binding_bytes()
             )));
         }
-        let per_dispatch = (self.device.caps().max_binding_bytes() / view_bytes) as usize;
+        let per_dispatch = self
+            .device
+            .caps()
+            .parts_per_binding(view_bytes)
+            .ok_or_else(|| {
+                GpuError::Limit(format!(
+                    "a view of {}x{} cannot be bound at an offset this device accepts",
+                    r.width, r.height
+                ))
+            })? as usize;
         let vis = self.visibility.as_ref().filter(|_| visibility);
         let resamplers = vis.map_or(&self.weights, |v| &v.resamplers);
         let pipeline = match (cubic, r.is_row()) {

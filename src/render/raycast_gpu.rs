@@ -758,8 +758,21 @@ impl GpuRaycaster {
                     * u64::from(rig.height)
                     * 16
                     * u64::from(layers.map_or(1, |l| l.count));
-                let fit = (self.device.caps().max_binding_bytes() / bytes).max(1) as u32;
-                (views.len() as u32, fit, bytes)
+                // prepare_layers holds a view's layers to one binding; the alignment of the
+                // ranges' offsets may still ask for more.
+                let fit = self.device.caps().parts_per_binding(bytes).ok_or_else(|| {
+                    RenderError::Invalid(format!(
+                        "a view of {}x{} in {} layers cannot be bound at an offset this device accepts",
+                        rig.width,
+                        rig.height,
+                        layers.map_or(1, |l| l.count)
+                    ))
+                })?;
+                (
+                    views.len() as u32,
+                    fit.min(u64::from(u32::MAX)) as u32,
+                    bytes,
+                )
             }
             Rays::List(_) => (1, 1, 0),
         };
