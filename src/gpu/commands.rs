@@ -172,18 +172,19 @@ impl Commands {
                 pipeline.kernel().name()
             )));
         }
-        let limits = &self.device.caps().limits;
-        let align = limits.min_storage_buffer_offset_alignment;
+        let caps = self.device.caps();
+        let align = caps.limits.min_storage_buffer_offset_alignment;
+        let max = caps.max_binding_bytes();
         for (i, (b, texel)) in buffers.iter().zip(&pipeline.texels).enumerate() {
             let Some(range) = b.range else { continue };
             let fits = b
                 .offset
                 .checked_add(range)
                 .is_some_and(|e| e <= b.buffer.size());
-            if texel.is_some() || !fits || b.offset % align != 0 || range == 0 {
+            if texel.is_some() || !fits || b.offset % align != 0 || range == 0 || range > max {
                 return Err(GpuError::Limit(format!(
                     "{} binding {i}: bytes {}..+{range} of a {}-byte buffer (storage bindings \
-                     only, offsets a multiple of {align})",
+                     only, offsets a multiple of {align}, at most {max} bytes)",
                     pipeline.kernel().name(),
                     b.offset,
                     b.buffer.size()

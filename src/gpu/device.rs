@@ -102,20 +102,27 @@ impl Capabilities {
         u64::from(self.limits.max_storage_buffer_range)
     }
 
-    /// How many parts of `part_bytes` each one storage binding takes when a buffer of them is
-    /// bound a range at a time: as many as fit, rounded down so that every range starts at an
-    /// offset the device accepts; None where not even that many fit.
-    pub fn parts_per_binding(&self, part_bytes: u64) -> Option<u64> {
-        parts_per_binding(
+    /// The ranges, as (first part, count), in which `parts` parts of `part_bytes` each, back to
+    /// back in one buffer, are bound a dispatch at a time: as many parts a range as one storage
+    /// binding holds, rounded down so that every range starts at an offset the device accepts.
+    /// None where not even one aligned step of parts fits a binding.
+    pub fn binding_parts(&self, part_bytes: u64, parts: u64) -> Option<Vec<(u64, u64)>> {
+        let step = parts_per_binding(
             self.max_binding_bytes(),
             self.limits.min_storage_buffer_offset_alignment,
             part_bytes,
+        )?;
+        Some(
+            (0..parts)
+                .step_by(step as usize)
+                .map(|first| (first, step.min(parts - first)))
+                .collect(),
         )
     }
 }
 
-/// `Capabilities::parts_per_binding` for a binding of `max_binding` bytes whose offsets must be
-/// multiples of `align`.
+/// How many parts of `part_bytes` one range of `Capabilities::binding_parts` takes, for a
+/// binding of `max_binding` bytes whose offsets must be multiples of `align`.
 fn parts_per_binding(max_binding: u64, align: u64, part_bytes: u64) -> Option<u64> {
     let (align, part) = (align.max(1), part_bytes.max(1));
     let step = align / gcd(part, align);

@@ -346,10 +346,11 @@ impl GpuReprojector {
         let src_px = u64::from(r.source_width) * u64::from(r.source_height);
         let images = r.source_count * r.layers as usize;
         let layer_bytes = src_px * images as u64 * 16;
+        let visibility = r.blend == Blend::Visibility;
         // The front pass writes every layer texel's front alpha through one storage binding.
         let front_bytes = layer_bytes / 4;
         let max_binding = self.device.caps().max_binding_bytes();
-        if r.blend == Blend::Visibility && front_bytes > max_binding {
+        if visibility && front_bytes > max_binding {
             return Err(GpuError::Limit(format!(
                 "the blend by visibility: the front alpha of {} sources x {} layers of {}x{} takes {front_bytes} bytes, more than one storage binding holds ({max_binding}): use fewer layers or sources, or the blend by weight",
                 r.source_count, r.layers, r.source_width, r.source_height
@@ -368,8 +369,19 @@ impl GpuReprojector {
                 r.source_count, r.layers, r.source_width, r.source_height
             )));
         }
+        // The views are bound as many targets at a time as one storage binding holds.
+        let view_bytes = px * 16;
+        let parts = self
+            .device
+            .caps()
+            .binding_parts(view_bytes, r.targets.len() as u64)
+            .ok_or_else(|| {
+                GpuError::Limit(format!(
+                    "a view of {}x{} takes {view_bytes} bytes: no storage binding of this device holds it at an offset the device accepts ({max_binding} bytes at most)",
+                    r.width, r.height
+                ))
+            })?;
         let cubic = r.interpolation == Interpolation::CatmullRom;
-        let visibility = r.blend == Blend::Visibility;
         if visibility {
             self.make_visibility_kernels()?;
         }
@@ -478,26 +490,6 @@ impl GpuReprojector {
             target_tiles_y: target_tiles_y as u32,
             first_target: 0,
         };
-        // The views are bound as many targets at a time as one storage binding holds.
-        let view_bytes = px * 16;
-        if view_bytes > self.device.caps().max_binding_bytes() {
-            return Err(GpuError::Limit(format!(
-                "a view of {}x{} takes {view_bytes} bytes, more than one storage binding holds ({})",
-                r.width,
-                r.height,
-                self.device.caps().max_binding_bytes()
-            )));
-        }
-        let per_dispatch = self
-            .device
-            .caps()
-            .parts_per_binding(view_bytes)
-            .ok_or_else(|| {
-                GpuError::Limit(format!(
-                    "a view of {}x{} cannot be bound at an offset this device accepts",
-                    r.width, r.height
-                ))
-            })? as usize;
         let vis = self.visibility.as_ref().filter(|_| visibility);
         let resamplers = vis.map_or(&self.weights, |v| &v.resamplers);
         let pipeline = match (cubic, r.is_row()) {
@@ -546,16 +538,15 @@ impl GpuReprojector {
             )?
             .barrier()
             .timestamp(&self.stamps, 1);
-        for first in (0..r.targets.len()).step_by(per_dispatch) {
-            let count = per_dispatch.min(r.targets.len() - first);
+        let mut bound: Vec<Bound> = bindings.iter().map(|&b| Bound::from(b)).collect();
+        for (first, count) in parts {
             let push = ReprojectPush {
                 targets: count as u32,
                 first_target: first as u32,
                 ..push
             };
-            let mut bound: Vec<Bound> = bindings.iter().map(|&b| Bound::from(b)).collect();
             // Binding 4: the views.
-            bound[4] = Bound::range(out, first as u64 * view_bytes, count as u64 * view_bytes);
+            bound[4] = Bound::range(out, first * view_bytes, count * view_bytes);
             let groups = [
                 r.width.div_ceil(LOCAL[0] * BLOCK as u32),
                 r.height.div_ceil(LOCAL[1] * BLOCK_ROWS as u32),

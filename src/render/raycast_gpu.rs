@@ -751,50 +751,39 @@ impl GpuRaycaster {
             cmds.fill(out, 0, n_px * 16, 0).barrier();
         }
         // Views are bound as many at a time as one storage binding holds (their layers can take
-        // more than one binding in all).
-        let (slots, per_dispatch, view_bytes) = match rays {
+        // more than one binding in all); a pixel list's output is bound whole, in one dispatch.
+        let (view_bytes, parts) = match rays {
             Rays::Views(views, layers) => {
-                let bytes = u64::from(rig.width)
-                    * u64::from(rig.height)
-                    * 16
-                    * u64::from(layers.map_or(1, |l| l.count));
-                // prepare_layers holds a view's layers to one binding; the alignment of the
-                // ranges' offsets may still ask for more.
-                let fit = self.device.caps().parts_per_binding(bytes).ok_or_else(|| {
-                    RenderError::Invalid(format!(
-                        "a view of {}x{} in {} layers cannot be bound at an offset this device accepts",
-                        rig.width,
-                        rig.height,
-                        layers.map_or(1, |l| l.count)
-                    ))
-                })?;
-                (
-                    views.len() as u32,
-                    fit.min(u64::from(u32::MAX)) as u32,
-                    bytes,
-                )
+                let count = layers.map_or(1, |l| l.count);
+                let bytes = u64::from(rig.width) * u64::from(rig.height) * 16 * u64::from(count);
+                let parts = self
+                    .device
+                    .caps()
+                    .binding_parts(bytes, views.len() as u64)
+                    .ok_or_else(|| {
+                        RenderError::Invalid(format!(
+                            "a view of {}x{} in {count} layers takes {bytes} bytes: no storage binding of this device holds it at an offset the device accepts",
+                            rig.width, rig.height
+                        ))
+                    })?;
+                (Some(bytes), parts)
             }
-            Rays::List(_) => (1, 1, 0),
+            Rays::List(_) => (None, vec![(0, 1)]),
         };
+        let mut bound: Vec<Bound> = bindings.iter().map(|&b| Bound::from(b)).collect();
         for pass in 0..passes * u32::from(ray_count > 0) {
             if pass > 0 {
                 cmds.barrier();
             }
-            for first in (0..slots).step_by(per_dispatch as usize) {
+            for &(first, count) in &parts {
                 let push = RaycastPush {
                     first_pass: u32::from(pass == 0),
-                    first_slot: first,
+                    first_slot: first as u32,
                 };
-                let mut bound: Vec<Bound> = bindings.iter().map(|&b| Bound::from(b)).collect();
                 let mut groups = groups;
-                if view_bytes > 0 {
-                    let count = per_dispatch.min(slots - first);
-                    groups[2] = count;
-                    bound[out_binding] = Bound::range(
-                        out,
-                        u64::from(first) * view_bytes,
-                        u64::from(count) * view_bytes,
-                    );
+                if let Some(bytes) = view_bytes {
+                    groups[2] = count as u32;
+                    bound[out_binding] = Bound::range(out, first * bytes, count * bytes);
                 }
                 cmds.dispatch_bound(pipeline, &bound, bytemuck::bytes_of(&push), groups)?;
             }
