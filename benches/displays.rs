@@ -2,20 +2,22 @@
 //! casting every view (what VTK's Looking Glass support does: one render per tile), in one run
 //! on one device. For each rig, the wall time of ray casting all views and of each layered
 //! setting (sources ray cast in layers, reprojection, read-back into a buffer kept between
-//! runs, as a host's frame loop keeps it; the first two also apart), the speed-up, and the mean
+//! runs, as a host's frame loop keeps it; the first two also apart, and the device time of
+//! the layered ray casting, the tile passes and the reprojection), the speed-up, and the mean
 //! and worst PSNR of the synthesised views against their ray-cast truth.
 //! `cargo bench --bench displays` (LFSN_BENCH_SCENE, default mni-head; LFSN_BENCH_RIGS, rig
 //! keys separated by ';', default the Looking Glass Portrait's 1 x 48 row and an 8 x 6 grid at
 //! its tile size; LFSN_BENCH_SOURCES, source sets as `synth --sources` takes them separated by
 //! ';', default "corners;corners-and-middle;0,8,16,24,32,40,47;centre"; LFSN_BENCH_LAYERS,
-//! default "8"; LFSN_BENCH_TERMINATIONS, default "ray,per-layer"; LFSN_BENCH_RUNS timed runs
+//! default "8"; LFSN_BENCH_TERMINATIONS, default "ray,per-layer"; LFSN_BENCH_BLENDS, "auto",
+//! "weights" or "visibility" separated by commas, default "auto"; LFSN_BENCH_RUNS timed runs
 //! per row after a warm-up, default 1, the median reported).
 
 use std::sync::Arc;
 use std::time::Instant;
 
 use lfsn::eval::psnr;
-use lfsn::layered::{Interpolation, LayeredSettings, LayeredSynth, SourceSet};
+use lfsn::layered::{BlendChoice, Interpolation, LayeredSettings, LayeredSynth, SourceSet};
 use lfsn::render::{LayerTermination, Raycaster, RigSpec};
 use lfsn::scene::Scene;
 
@@ -50,6 +52,15 @@ fn main() {
                 _ => LayerTermination::PerLayer,
             })
             .collect();
+    let blends: Vec<BlendChoice> = list::<String>("LFSN_BENCH_BLENDS", "auto")
+        .iter()
+        .map(|b| match b.as_str() {
+            "auto" => BlendChoice::Auto,
+            "weights" => BlendChoice::Weights,
+            "visibility" => BlendChoice::Visibility,
+            _ => panic!("LFSN_BENCH_BLENDS: {b} is not auto, weights or visibility"),
+        })
+        .collect();
     let device = lfsn::cli::open_device().expect("a Vulkan device");
     let scene = Scene::open(&scene_name, &common::data_dir()).expect("scene");
     let volume = Arc::new(scene.load_volume().expect("volume"));
@@ -69,19 +80,20 @@ fn main() {
         // Every view ray cast: the truth and the time to beat (a warm-up first).
         rc.render(&rig, &[0], &scene.march, &scene.tf)
             .expect("warm-up");
-        let mut full_ms = Vec::new();
+        let (mut full_ms, mut full_device) = (Vec::new(), Vec::new());
         let mut truth = Vec::new();
         for _ in 0..runs {
             let t = Instant::now();
-            truth = rc
+            let (views, timings) = rc
                 .render(&rig, &all, &scene.march, &scene.tf)
-                .expect("render")
-                .0;
+                .expect("render");
+            truth = views;
             full_ms.push(t.elapsed().as_secs_f64() * 1e3);
+            full_device.push(timings.ms_per_view);
         }
         let full = common::median(full_ms);
         println!(
-            "\nrig {} ({}), views {}x{}, view cone {:?} deg, focal distance {:?} mm: ray casting all {n} views {:.0} ms ({:.1} ms a view)",
+            "\nrig {} ({}), views {}x{}, view cone {:?} deg, focal distance {:?} mm: ray casting all {n} views {:.0} ms ({:.1} ms a view, {:.1} ms of device time)",
             rig.layout_name(),
             keys.replace('\n', ", "),
             rig.width,
@@ -89,12 +101,13 @@ fn main() {
             rig.view_cone_deg,
             rig.convergence,
             full,
-            full / n as f64
+            full / n as f64,
+            common::median(full_device)
         );
         println!(
-            "| sources | layers | termination | ms | sources ms | reprojection ms | speed-up | PSNR dB mean / worst |"
+            "| sources | layers | termination | blend | ms | sources ms | reprojection ms | device ms: ray casting / tiles / reprojection | speed-up | PSNR dB mean / worst |"
         );
-        println!("|---|---|---|---|---|---|---|---|");
+        println!("|---|---|---|---|---|---|---|---|---|---|");
         let mut synth = LayeredSynth::new(Some(&device)).expect("reprojector");
         for set in &sources {
             let Ok(set) = set.parse::<SourceSet>() else {
@@ -106,16 +119,21 @@ fn main() {
                 continue;
             }
             for &layers in &layer_counts {
-                for &termination in &terminations {
+                for (&termination, &blend) in terminations
+                    .iter()
+                    .flat_map(|t| blends.iter().map(move |b| (t, b)))
+                {
                     let settings = LayeredSettings {
                         layers,
                         sources: set.clone(),
                         termination,
                         interpolation: Interpolation::CatmullRom,
-                        ..Default::default()
+                        blend,
                     };
                     let mut times = Vec::new();
                     let (mut render, mut reproject) = (Vec::new(), Vec::new());
+                    let mut device_ms = [Vec::new(), Vec::new(), Vec::new()];
+                    let mut used = None;
                     // One buffer for every run, as a host's frame loop keeps it.
                     let mut views = vec![[0.0f32; 4]; n * px];
                     for run in 0..=runs {
@@ -136,10 +154,14 @@ fn main() {
                                 break;
                             }
                         };
+                        used = Some(o.blend);
                         if run > 0 {
                             times.push(t.elapsed().as_secs_f64() * 1e3);
                             render.push(o.timings.render_ms);
                             reproject.push(o.timings.reproject_ms);
+                            device_ms[0].push(o.timings.raycast_gpu_ms);
+                            device_ms[1].push(o.timings.tiles_gpu_ms);
+                            device_ms[2].push(o.timings.reproject_gpu_ms);
                         }
                     }
                     if times.len() < runs {
@@ -155,8 +177,10 @@ fn main() {
                     let mean = scores.iter().sum::<f64>() / scores.len() as f64;
                     let worst = scores.iter().cloned().fold(f64::INFINITY, f64::min);
                     let ms = common::median(times);
+                    let [ray, tiles, repro] = device_ms.map(common::median);
                     println!(
-                        "| {set} | {layers} | {termination:?} | {ms:.0} | {:.0} | {:.0} | {:.2}x | {mean:.2} / {worst:.2} |",
+                        "| {set} | {layers} | {termination:?} | {:?} | {ms:.0} | {:.0} | {:.0} | {ray:.0} / {tiles:.0} / {repro:.0} | {:.2}x | {mean:.2} / {worst:.2} |",
+                        used.expect("a run"),
                         common::median(render),
                         common::median(reproject),
                         full / ms

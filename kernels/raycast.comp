@@ -112,8 +112,11 @@ layout(std430, set = 0, binding = 16) readonly buffer PixelList { uvec2 pixel_li
 
 // first_pass: 1 on a ray's first dispatch. first_slot: this dispatch's views are slots
 // first_slot.. (the output binding holds their pixels alone: a device binds at most so many bytes
-// at a time; state and pixel lists are indexed over all the views).
-layout(push_constant) uniform Push { uint first_pass; uint first_slot; } pc;
+// at a time; state and pixel lists are indexed over all the views). Layered, where one view's
+// layers are more than one binding holds, a dispatch takes one view and its layers
+// first_layer..layer_end alone: a ray stops, to resume in the next range's dispatch, at the first
+// sample of a slab past the range (otherwise first_layer is 0 and layer_end the layer count).
+layout(push_constant) uniform Push { uint first_pass; uint first_slot; uint first_layer; uint layer_end; } pc;
 
 // Parameters the march loop uses, copied out of the storage buffer once per invocation: on
 // lavapipe a storage load in the loop is a loop over the lanes on every iteration (the clipping
@@ -388,7 +391,9 @@ void main() {
     // Layer k of this ray is stored at out_rgba[base + k * view_px]; without layers, k = 0.
     uint n_layers = LAYERED ? uint(P.layers.z) : 1u;
     uint view_px = width * height;
-    uint base = PIXEL_LIST ? pix : (slot - pc.first_slot) * n_layers * view_px + py * width + px;
+    // Relative to the binding, which starts at layer first_layer (wrapping before it is undone
+    // by the index of a layer in the range).
+    uint base = PIXEL_LIST ? pix : (slot - pc.first_slot) * n_layers * view_px + py * width + px - pc.first_layer * view_px;
     uint cur_k = 0u;
     float a_front = 0.0;
     const bool ray_termination = LAYERED && LAYER_RAY_TERMINATION;
@@ -403,6 +408,8 @@ void main() {
             uvec2 ls = layer_state[pix];
             cur_k = ls.x;
             a_front = uintBitsToFloat(ls.y);
+            // Stopped past this dispatch's layers: the next range's dispatches resume it.
+            if (cur_k >= pc.layer_end) return;
         }
         acc = out_rgba[base + cur_k * view_px];
         uvec2 st = state[pix];
@@ -480,6 +487,9 @@ void main() {
                 a_front = af;
                 acc = vec4(0.0);
                 cur_k = k;
+                if (k >= pc.layer_end) {
+                    break;
+                }
             }
         }
         float value = sample_volume(p);
@@ -516,6 +526,9 @@ void main() {
                 cur_k += 1u;
                 i = max(i, first_sample_at(layer_start(cur_k, len), jitter));
                 prev_bits = NO_PREV;
+                if (cur_k >= pc.layer_end) {
+                    break;
+                }
             }
         }
     }
@@ -553,12 +566,18 @@ void main() {
         cur_k += 1u;
         i = max(i, first_sample_at(layer_start(cur_k, len), jitter));
         prev_bits = NO_PREV;
+        if (cur_k >= pc.layer_end) {
+            break;
+        }
         continue;
     }
     // Sample i is marched again; with itself as the previous value it brackets no crossing.
     prev_bits = floatBitsToUint(cross_value);
     }
-    out_rgba[base + cur_k * view_px] = acc;
+    // A ray that stopped at a slab past its range holds nothing of it yet (its layer is zero).
+    if (!LAYERED || cur_k < pc.layer_end) {
+        out_rgba[base + cur_k * view_px] = acc;
+    }
     state[pix] = uvec2(done ? DONE : i, prev_bits);
     if (LAYERED) {
         layer_state[pix] = uvec2(cur_k, floatBitsToUint(a_front));

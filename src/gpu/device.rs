@@ -107,8 +107,19 @@ impl Capabilities {
     /// binding holds, rounded down so that every range starts at an offset the device accepts.
     /// None where not even one aligned step of parts fits a binding.
     pub fn binding_parts(&self, part_bytes: u64, parts: u64) -> Option<Vec<(u64, u64)>> {
+        self.binding_parts_within(self.max_binding_bytes(), part_bytes, parts)
+    }
+
+    /// As `binding_parts`, for bindings of at most `max_binding` bytes (no more than the
+    /// device's).
+    pub fn binding_parts_within(
+        &self,
+        max_binding: u64,
+        part_bytes: u64,
+        parts: u64,
+    ) -> Option<Vec<(u64, u64)>> {
         let step = parts_per_binding(
-            self.max_binding_bytes(),
+            max_binding.min(self.max_binding_bytes()),
             self.limits.min_storage_buffer_offset_alignment,
             part_bytes,
         )?;

@@ -23,12 +23,16 @@ use crate::volume::{DeviceVolume, Volume, MAX_CHUNKS};
 
 /// The push constants of kernels/raycast.comp: `first_pass` 1 on a ray's first dispatch (its
 /// state starts there), 0 when it continues; `first_slot`, the first view slot of the dispatch,
-/// whose output binding holds those views' pixels alone.
+/// whose output binding holds those views' pixels alone; layered, the layers
+/// `first_layer..layer_end` the binding holds (one view's, where its layers take more than one
+/// binding; else 0 and the layer count).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 pub(crate) struct RaycastPush {
     pub first_pass: u32,
     pub first_slot: u32,
+    pub first_layer: u32,
+    pub layer_end: u32,
 }
 
 /// Workgroup of the ray caster: 16 x 4 pixels (x fastest, so a subgroup is a row of pixels).
@@ -65,12 +69,19 @@ pub struct GpuRaycaster {
     /// Loop iterations per dispatch (tests lower it to exercise the state rays carry between
     /// dispatches).
     iteration_budget: u32,
+    /// The most bytes a storage binding takes (the device's limit, or a lower one that tests
+    /// set to exercise the splits).
+    max_binding: u64,
     tf: Buffer,
     empty: Buffer,
     occupied: Buffer,
     params: Buffer,
     staging: Buffer,
-    out: Option<(Buffer, Buffer, Buffer)>,
+    /// The rays' output, per ray its state, and the output's read-back copy (made on the first
+    /// render read back to the host).
+    out: Option<Buffer>,
+    state: Option<Buffer>,
+    readback: Option<Buffer>,
     /// Per ray, the slab a layered render is compositing (bound, unused, otherwise too).
     layer_state: Option<Buffer>,
     /// The pixels of a pixel-list render, (view, y << 16 | x) per ray, host-visible and bound
@@ -81,6 +92,31 @@ pub struct GpuRaycaster {
 }
 
 const STAMPS: u32 = 4;
+
+/// One binding of the ray caster's output: views `first_slot..first_slot + views`, their layers
+/// `first_layer..layer_end`, at `offset` in the output, `bytes` long.
+struct OutputPart {
+    first_slot: u32,
+    views: u32,
+    offset: u64,
+    bytes: u64,
+    first_layer: u32,
+    layer_end: u32,
+}
+
+impl OutputPart {
+    /// Views `first..first + views` with all `layers` of each, `view_bytes` a view.
+    fn whole(first: u64, views: u64, view_bytes: u64, layers: u32) -> Self {
+        OutputPart {
+            first_slot: first as u32,
+            views: views as u32,
+            offset: first * view_bytes,
+            bytes: views * view_bytes,
+            first_layer: 0,
+            layer_end: layers,
+        }
+    }
+}
 
 /// Most workgroups one pixel-list dispatch may have along x (the guaranteed minimum of
 /// maxComputeWorkGroupCount).
@@ -207,6 +243,9 @@ impl GpuRaycaster {
             raycast: HashMap::new(),
             illumination: None,
             iteration_budget: super::march::ITERATION_BUDGET,
+            max_binding: max_binding
+                .unwrap_or(device.caps().max_binding_bytes())
+                .min(device.caps().max_binding_bytes()),
             no_illumination: Buffer::new(device, "no illumination", 16, BufferUsage::Storage)?,
             classify,
             tf: Buffer::new(device, "tf table", table_bytes, BufferUsage::Storage)?,
@@ -220,6 +259,8 @@ impl GpuRaycaster {
                 BufferUsage::Upload,
             )?,
             out: None,
+            state: None,
+            readback: None,
             layer_state: None,
             pixel_list: None,
             commands: Commands::new(device)?,
@@ -321,8 +362,7 @@ impl GpuRaycaster {
     /// device's storage-binding limit.
     fn batch_views(&self, rig: &Rig, layers: u32) -> usize {
         let per_view = u64::from(rig.width) * u64::from(rig.height) * 16 * u64::from(layers);
-        ((self.device.caps().max_binding_bytes() / per_view) as usize)
-            .clamp(1, super::rig::MAX_RIG_VIEWS)
+        ((self.max_binding / per_view) as usize).clamp(1, super::rig::MAX_RIG_VIEWS)
     }
 
     fn ensure_layer_state(&mut self, rays: u64) -> Result<(), RenderError> {
@@ -336,23 +376,33 @@ impl GpuRaycaster {
         Ok(())
     }
 
-    fn ensure_out(&mut self, bytes: u64) -> Result<(), RenderError> {
-        if self.out.as_ref().is_none_or(|(o, _, _)| o.size() < bytes) {
-            self.out = None;
-            let out = Buffer::new(&self.device, "raycast out", bytes, BufferUsage::Storage)?;
-            let state = Buffer::new(
-                &self.device,
-                "raycast state",
-                bytes / 2,
-                BufferUsage::Storage,
-            )?;
-            let readback = Buffer::new(
-                &self.device,
+    /// The output of `bytes`, the state of `rays` and, with `readback`, the output's read-back
+    /// copy.
+    fn ensure_out(&mut self, bytes: u64, rays: u64, readback: bool) -> Result<(), RenderError> {
+        let device = &self.device;
+        grown(
+            &mut self.out,
+            device,
+            "raycast out",
+            bytes,
+            BufferUsage::Storage,
+        )?;
+        let state_bytes = (rays * 8).max(8);
+        grown(
+            &mut self.state,
+            device,
+            "raycast state",
+            state_bytes,
+            BufferUsage::Storage,
+        )?;
+        if readback {
+            grown(
+                &mut self.readback,
+                device,
                 "raycast readback",
                 bytes,
                 BufferUsage::Readback,
             )?;
-            self.out = Some((out, state, readback));
         }
         Ok(())
     }
@@ -479,13 +529,13 @@ impl GpuRaycaster {
         let (packed, timings) = self.prepare(rig, march, tf)?;
         let occupied = self.occupied_box(rig, march, &packed)?;
         let planes = LayerPlanes::new(self.shape(), rig, occupied, count, termination)?;
-        let layer_bytes = u64::from(rig.width) * u64::from(rig.height) * u64::from(count) * 16;
-        if layer_bytes > self.device.caps().max_binding_bytes() {
+        // A view's layers may take several bindings, a range of layers each; one layer has to
+        // fit one.
+        let layer_bytes = u64::from(rig.width) * u64::from(rig.height) * 16;
+        if layer_bytes > self.max_binding {
             return Err(RenderError::Invalid(format!(
-                "{count} layers of {}x{} take {layer_bytes} bytes, more than one storage binding holds ({}): use fewer layers",
-                rig.width,
-                rig.height,
-                self.device.caps().max_binding_bytes()
+                "one layer of {}x{} takes {layer_bytes} bytes, more than one storage binding holds ({}): use a smaller frame",
+                rig.width, rig.height, self.max_binding
             )));
         }
         Ok((packed, planes, timings))
@@ -568,7 +618,7 @@ impl GpuRaycaster {
 
     /// The ray-cast views of the last submission (premultiplied RGBA, views x height x width).
     pub fn output(&self) -> Option<&Buffer> {
-        self.out.as_ref().map(|(o, _, _)| o)
+        self.out.as_ref()
     }
 
     fn render_batch(
@@ -584,7 +634,7 @@ impl GpuRaycaster {
         self.commands.submit_and_wait(&mut self.timeline)?;
 
         let t = self.stamps.read_ns(STAMPS)?;
-        let (_, _, readback) = self.out.as_ref().unwrap();
+        let readback = self.readback.as_ref().expect("made by record_batch");
         let bytes = readback
             .mapped()
             .ok_or_else(|| RenderError::Invalid("readback memory is not host-visible".into()))?;
@@ -611,7 +661,7 @@ impl GpuRaycaster {
         check_pixels(rig, pixels)?;
         let (packed, mut timings) = self.prepare(rig, march, tf)?;
         let mut out = super::pixel_buffer(pixels.len())?;
-        let per_batch = ((self.device.caps().max_binding_bytes() / 16) as usize)
+        let per_batch = ((self.max_binding / 16) as usize)
             .min(MAX_LIST_GROUPS * (LOCAL[0] * LOCAL[1]) as usize);
         for batch in pixels.chunks(per_batch) {
             self.write_pixel_list(batch)?;
@@ -650,6 +700,56 @@ impl GpuRaycaster {
         Ok(())
     }
 
+    /// How a batch's output is bound, a dispatch at a time: views as many at a time as one
+    /// storage binding holds; a view whose layers take more than one binding alone, a range of
+    /// its layers at a time; a pixel list whole.
+    fn output_parts(&self, rig: &Rig, rays: &Rays) -> Result<Vec<OutputPart>, RenderError> {
+        let Rays::Views(views, layers) = rays else {
+            let bytes = rays.outputs(rig).max(1) * 16;
+            return Ok(vec![OutputPart::whole(0, 1, bytes, 1)]);
+        };
+        let count = layers.map_or(1, |l| l.count);
+        let layer_bytes = u64::from(rig.width) * u64::from(rig.height) * 16;
+        let view_bytes = layer_bytes * u64::from(count);
+        let caps = self.device.caps();
+        if view_bytes <= self.max_binding {
+            let ranges = caps
+                .binding_parts_within(self.max_binding, view_bytes, views.len() as u64)
+                .ok_or_else(|| {
+                    RenderError::Invalid(format!(
+                        "a view of {}x{} in {count} layers takes {view_bytes} bytes: no storage binding of this device holds it at an offset the device accepts",
+                        rig.width, rig.height
+                    ))
+                })?;
+            return Ok(ranges
+                .into_iter()
+                .map(|(first, n)| OutputPart::whole(first, n, view_bytes, count))
+                .collect());
+        }
+        // Every range of layers starts at a multiple of one layer's bytes.
+        let ranges = caps
+            .binding_parts_within(self.max_binding, layer_bytes, u64::from(count))
+            .filter(|_| layer_bytes % caps.limits.min_storage_buffer_offset_alignment.max(1) == 0)
+            .ok_or_else(|| {
+                RenderError::Invalid(format!(
+                    "the layers of a {}x{} view take {view_bytes} bytes, more than one storage binding holds, and one layer ({layer_bytes} bytes) does not start a binding at an offset the device accepts: use a frame of an even number of pixels",
+                    rig.width, rig.height
+                ))
+            })?;
+        Ok((0..views.len() as u64)
+            .flat_map(|v| {
+                ranges.iter().map(move |&(k0, n)| OutputPart {
+                    first_slot: v as u32,
+                    views: 1,
+                    offset: (v * u64::from(count) + k0) * layer_bytes,
+                    bytes: n * layer_bytes,
+                    first_layer: k0 as u32,
+                    layer_end: (k0 + n) as u32,
+                })
+            })
+            .collect())
+    }
+
     /// Records one batch into the command buffer (begun here, after its last submission has
     /// finished, so the staging memory is free); returns the ray-caster dispatches.
     fn record_batch(
@@ -663,13 +763,22 @@ impl GpuRaycaster {
         self.commands.wait_pending()?;
         let ray_count = rays.rays(rig);
         let n_px = rays.outputs(rig);
-        self.ensure_out(n_px * 16)?;
+        // The rays' state is bound whole.
+        if ray_count * 8 > self.max_binding {
+            return Err(RenderError::Invalid(format!(
+                "{ray_count} rays at once need {} bytes of state, more than one storage binding holds ({}): render fewer views at a time",
+                ray_count * 8,
+                self.max_binding
+            )));
+        }
+        self.ensure_out(n_px * 16, ray_count, readback)?;
         self.ensure_layer_state(ray_count)?;
         if self.pixel_list.is_none() {
             self.write_pixel_list(&[])?;
         }
         let variant = Variant::of(march, &rays);
         self.ensure_pipeline(variant)?;
+        let parts = self.output_parts(rig, &rays)?;
         let all_views: Vec<usize> = (0..rig.view_count()).collect();
         let (views, layers) = match rays {
             Rays::Views(views, layers) => (views, layers),
@@ -709,12 +818,13 @@ impl GpuRaycaster {
             table_scale(),
             march.iso.map(|_| params.iso[0]),
         );
-        let (out, state, readback_buf) = self.out.as_ref().unwrap();
+        let (out, state) = (self.out.as_ref().unwrap(), self.state.as_ref().unwrap());
         let pipeline = &self.raycast[&variant];
         let illum = match (&self.illumination, variant.gi) {
             (Some(pass), true) => pass.buffer().unwrap_or(&self.no_illumination),
             _ => &self.no_illumination,
         };
+        let layer_state = self.layer_state.as_ref().unwrap();
         let mut bindings = crate::volume::volume_bindings(&dv.chunks);
         let out_binding = bindings.len() + 3;
         bindings.extend([
@@ -725,7 +835,7 @@ impl GpuRaycaster {
             state,
             &self.occupied,
             illum,
-            self.layer_state.as_ref().unwrap(),
+            layer_state,
             self.pixel_list.as_ref().unwrap(),
         ]);
         let passes = params.passes();
@@ -750,48 +860,38 @@ impl GpuRaycaster {
             // Slabs a ray never reaches stay transparent.
             cmds.fill(out, 0, n_px * 16, 0).barrier();
         }
-        // Views are bound as many at a time as one storage binding holds (their layers can take
-        // more than one binding in all); a pixel list's output is bound whole, in one dispatch.
-        let (view_bytes, parts) = match rays {
-            Rays::Views(views, layers) => {
-                let count = layers.map_or(1, |l| l.count);
-                let bytes = u64::from(rig.width) * u64::from(rig.height) * 16 * u64::from(count);
-                let parts = self
-                    .device
-                    .caps()
-                    .binding_parts(bytes, views.len() as u64)
-                    .ok_or_else(|| {
-                        RenderError::Invalid(format!(
-                            "a view of {}x{} in {count} layers takes {bytes} bytes: no storage binding of this device holds it at an offset the device accepts",
-                            rig.width, rig.height
-                        ))
-                    })?;
-                (Some(bytes), parts)
-            }
-            Rays::List(_) => (None, vec![(0, 1)]),
-        };
         let mut bound: Vec<Bound> = bindings.iter().map(|&b| Bound::from(b)).collect();
-        for pass in 0..passes * u32::from(ray_count > 0) {
-            if pass > 0 {
-                cmds.barrier();
+        // Buffers kept from larger renders are bound no larger than this one needs.
+        bound[out_binding + 1] = Bound::range(state, 0, ray_count.max(1) * 8);
+        bound[out_binding + 4] = Bound::range(layer_state, 0, ray_count.max(1) * 8);
+        let mut dispatched = false;
+        // A range of one view's layers needs the one before it finished: its rays resume where
+        // they stopped there, so every pass of a range comes before the next range.
+        for part in &parts {
+            bound[out_binding] = Bound::range(out, part.offset, part.bytes);
+            let mut groups = groups;
+            if matches!(rays, Rays::Views(..)) {
+                groups[2] = part.views;
             }
-            for &(first, count) in &parts {
-                let push = RaycastPush {
-                    first_pass: u32::from(pass == 0),
-                    first_slot: first as u32,
-                };
-                let mut groups = groups;
-                if let Some(bytes) = view_bytes {
-                    groups[2] = count as u32;
-                    bound[out_binding] = Bound::range(out, first * bytes, count * bytes);
+            for pass in 0..passes * u32::from(ray_count > 0) {
+                if dispatched {
+                    cmds.barrier();
                 }
+                let push = RaycastPush {
+                    first_pass: u32::from(pass == 0 && part.first_layer == 0),
+                    first_slot: part.first_slot,
+                    first_layer: part.first_layer,
+                    layer_end: part.layer_end,
+                };
                 cmds.dispatch_bound(pipeline, &bound, bytemuck::bytes_of(&push), groups)?;
+                dispatched = true;
             }
         }
         cmds.timestamp(&self.stamps, 2);
         // Without read-back the views' consumer orders itself after them (the frame loop's
         // semaphore); no barrier here, so that semaphore is the only ordering.
         if readback {
+            let readback_buf = self.readback.as_ref().expect("made above");
             cmds.barrier().copy(out, 0, readback_buf, 0, n_px * 16);
         }
         cmds.timestamp(&self.stamps, 3);

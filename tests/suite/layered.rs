@@ -119,6 +119,70 @@ fn layered_render_matches_reference_across_dispatches() {
     gpu.finish();
 }
 
+/// A view whose layers take more than one storage binding is ray cast a range of layers a
+/// dispatch: each ray stops at the first slab past its range and resumes in the next. The
+/// layers match the twin as the unsplit ones do, with both termination policies, an isosurface,
+/// and the iteration budget cutting the rays inside the ranges too.
+#[test]
+fn layers_of_one_view_beyond_one_binding_match_the_reference() {
+    let gpu = gpu();
+    let volume = head_phantom();
+    let tf = TransferFunction::preset("phantom").unwrap();
+    let rig = Rig {
+        azimuth_deg: 30.0,
+        elevation_deg: 20.0,
+        ..Rig::framing(volume.extent_mm(), 48)
+    };
+    let layer_bytes = u64::from(rig.width * rig.height) * 16;
+    let iso = MarchSettings {
+        iso: Some(lfsn::render::Isosurface {
+            value: 0.45,
+            color: [0.9, 0.8, 0.7],
+            opacity: 0.8,
+        }),
+        ..Default::default()
+    };
+    let layers = 16;
+    for (what, march, termination) in [
+        ("per-layer termination", MarchSettings::default(), PerLayer),
+        ("ray termination", MarchSettings::default(), Ray),
+        ("isosurface, per-layer termination", iso, PerLayer),
+        ("isosurface, ray termination", iso, Ray),
+    ] {
+        let mut rf = Raycaster::reference(volume.clone());
+        let (b, pb, _) = rf
+            .render_layers(&rig, &CORNERS, &march, &tf, layers, termination)
+            .unwrap();
+        // 5 layers a binding: ranges of 5, 5, 5 and 1 layers a view.
+        for budget in [16384, 7] {
+            let limit = 5 * layer_bytes;
+            let mut vk = GpuRaycaster::new(&gpu.device, &volume, Some(limit)).unwrap();
+            vk.set_iteration_budget(budget).unwrap();
+            let (a, pa, t) = vk
+                .render_layers(&rig, &CORNERS, &march, &tf, layers, termination)
+                .unwrap();
+            assert_eq!(pa, pb, "{what}: the slabs differ");
+            assert!(
+                t.dispatches > 0 && u64::from(layers) * layer_bytes > limit,
+                "{what}: the layers fit one binding"
+            );
+            assert_close(&format!("{what}, budget {budget}, split"), diff(&a, &b));
+            // On the device, the same layers.
+            vk.render_layers_on_device(&rig, &CORNERS, &march, &tf, layers, termination)
+                .unwrap();
+            let bytes = lfsn::gpu::read_buffer(&gpu.device, vk.output().unwrap()).unwrap();
+            let got: &[[f32; 4]] = bytemuck::cast_slice(&bytes[..a.len() * 16]);
+            assert_eq!(diff(got, &a).identical, 1.0, "{what}: on the device");
+        }
+        let px = (rig.width * rig.height) as usize;
+        let deep = b
+            .chunks(px * layers as usize)
+            .all(|v| v[5 * px..].iter().any(|p| p[3] > 0.0));
+        assert!(deep, "{what}: a view holds nothing past its first range");
+    }
+    gpu.finish();
+}
+
 /// Compositing a view's layers gives the view back: within float rounding without early
 /// termination or with ray termination, and within 1 - threshold (what the plain ray leaves
 /// unmarched) with per-layer termination.
