@@ -46,6 +46,13 @@
 #define LFSN_PRECISION_F16_ARITH 3
 
 /**
+ * Early termination in the sources' layers (`lfsn_engine_set_layer_termination`).
+ */
+#define LFSN_LAYER_TERMINATION_RAY 0
+
+#define LFSN_LAYER_TERMINATION_PER_LAYER 1
+
+/**
  * What the bound did to a view (`LfsnBoundView::rerendered`).
  */
 #define LFSN_RERENDERED_NOTHING 0
@@ -334,6 +341,17 @@ enum LfsnStatus lfsn_engine_set_layers(struct LfsnEngine *engine, uint32_t layer
 enum LfsnStatus lfsn_engine_set_layer_sources(struct LfsnEngine *engine,
                                               const uint32_t *views,
                                               size_t count);
+
+/**
+ * Early termination in layered synthesis's source layers: `LFSN_LAYER_TERMINATION_RAY` (the
+ * default: a ray stops where the plain one does) or `LFSN_LAYER_TERMINATION_PER_LAYER` (each
+ * slab stops on its own, keeping what a front hides from the sources: the choice for the
+ * centre camera on a display's wide view cone). Kept while layered synthesis is off.
+ *
+ * # Safety
+ * `engine` is a live handle.
+ */
+enum LfsnStatus lfsn_engine_set_layer_termination(struct LfsnEngine *engine, uint32_t termination);
 
 /**
  * Probes every synthesised view of each frame with one ray per `probe_block` x `probe_block`

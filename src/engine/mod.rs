@@ -20,7 +20,7 @@ use crate::net::{
     finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision, Storage, Weights,
 };
 use crate::rank::ranked_images;
-use crate::render::{inner_views, Raycaster, Rig, RigSpec, CORNERS};
+use crate::render::{inner_views, LayerTermination, Raycaster, Rig, RigSpec, CORNERS};
 use crate::scene::Scene;
 use crate::settings::Settings;
 use crate::volume::Volume;
@@ -158,6 +158,8 @@ pub struct Engine {
     layered: Option<(LayeredSynth, LayeredSettings)>,
     /// The source views layered synthesis uses (kept while layered synthesis is off).
     layer_sources: SourceSet,
+    /// Early termination in the sources' layers (kept while layered synthesis is off).
+    layer_termination: LayerTermination,
     /// Probes and the error bound of synthesised views, when the host set them.
     bound: Option<BoundSettings>,
     /// What the bound did in the last frame.
@@ -208,6 +210,7 @@ impl Engine {
             net: None,
             layered: None,
             layer_sources: SourceSet::default(),
+            layer_termination: LayerTermination::default(),
             bound: None,
             bound_report: None,
             exported: None,
@@ -487,6 +490,7 @@ impl Engine {
                 LayeredSettings {
                     layers: n,
                     sources: self.layer_sources.clone(),
+                    termination: self.layer_termination,
                     ..Default::default()
                 },
             )),
@@ -503,6 +507,16 @@ impl Engine {
         }
         self.layer_sources = sources;
         Ok(())
+    }
+
+    /// Early termination in the sources' layers: the ray's (the default), or each slab's, which
+    /// keeps what a front hides from the sources for the views that see past it (the centre
+    /// camera on a display's wide view cone).
+    pub fn set_layer_termination(&mut self, termination: LayerTermination) {
+        if let Some((_, settings)) = &mut self.layered {
+            settings.termination = termination;
+        }
+        self.layer_termination = termination;
     }
 
     /// Probes every synthesised view of each frame (`settings.bound` None: estimates only) and

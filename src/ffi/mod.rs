@@ -507,6 +507,39 @@ pub unsafe extern "C" fn lfsn_engine_set_layer_sources(
     })
 }
 
+/// Early termination in the sources' layers (`lfsn_engine_set_layer_termination`).
+pub const LFSN_LAYER_TERMINATION_RAY: u32 = 0;
+pub const LFSN_LAYER_TERMINATION_PER_LAYER: u32 = 1;
+
+/// Early termination in layered synthesis's source layers: `LFSN_LAYER_TERMINATION_RAY` (the
+/// default: a ray stops where the plain one does) or `LFSN_LAYER_TERMINATION_PER_LAYER` (each
+/// slab stops on its own, keeping what a front hides from the sources: the choice for the
+/// centre camera on a display's wide view cone). Kept while layered synthesis is off.
+///
+/// # Safety
+/// `engine` is a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_set_layer_termination(
+    engine: *mut LfsnEngine,
+    termination: u32,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine)? };
+        let t = match termination {
+            LFSN_LAYER_TERMINATION_RAY => crate::render::LayerTermination::Ray,
+            LFSN_LAYER_TERMINATION_PER_LAYER => crate::render::LayerTermination::PerLayer,
+            other => {
+                return Err(EngineError::InvalidArgument(format!(
+                    "layer termination {other} is neither LFSN_LAYER_TERMINATION_RAY (0) nor LFSN_LAYER_TERMINATION_PER_LAYER (1)"
+                )))
+            }
+        };
+        e.set_layer_termination(t);
+        Ok(())
+    })
+}
+
 /// What the bound did to a view (`LfsnBoundView::rerendered`).
 pub const LFSN_RERENDERED_NOTHING: u32 = 0;
 pub const LFSN_RERENDERED_TILES: u32 = 1;

@@ -335,3 +335,56 @@ fn an_exported_quilt_is_read_in_place_and_the_copy_path_is_the_fallback() {
     r.render_quilt(&mut on_reference).unwrap();
     assert!(on_reference.iter().any(|&b| b != 0 && b != 255));
 }
+
+/// The engine's layered frames take the termination policy set on it: from the centre camera
+/// on a Portrait row, per-layer termination keeps the slabs a front hides from the camera, so
+/// its frame differs from ray termination's, and each equals layered synthesis with the same
+/// settings; the policy is kept while layered synthesis is off.
+#[test]
+fn layered_frames_take_the_termination_policy() {
+    use lfsn::layered::{LayeredSettings, LayeredSynth, SourceSet};
+    use lfsn::render::LayerTermination::{PerLayer, Ray};
+    let gpu = common::gpu();
+    let mut e = portrait_engine(lfsn::engine::EngineBackend::Vulkan);
+    e.set_layer_sources(SourceSet::Centre).unwrap();
+    e.set_layered(None).unwrap();
+    e.set_layer_termination(PerLayer);
+    e.set_layered(Some(4)).unwrap();
+    let mut frames = Vec::new();
+    for termination in [PerLayer, Ray] {
+        e.set_layer_termination(termination);
+        let mut frame = vec![0.0f32; e.frame_len().unwrap()];
+        e.render_frame(&mut frame).unwrap();
+        frames.push(frame);
+    }
+    assert_ne!(frames[0], frames[1], "the policy changed nothing");
+    // The same frames from layered synthesis itself.
+    let scene = lfsn::scene::Scene::open("phantom-head", &common::data_dir()).unwrap();
+    let volume = std::sync::Arc::new(scene.load_volume().unwrap());
+    let keys = lfsn::render::RigSpec::parse("display = \"looking-glass-portrait\"\nsize = [6, 8]");
+    let rig = scene
+        .rig
+        .overlaid(&keys.unwrap())
+        .rig_for(volume.extent_mm())
+        .unwrap();
+    let mut rc = lfsn::render::Raycaster::vulkan(&gpu.device, &volume).unwrap();
+    let mut synth = LayeredSynth::new(Some(&gpu.device)).unwrap();
+    let all: Vec<usize> = (0..rig.view_count()).collect();
+    for (termination, frame) in [PerLayer, Ray].into_iter().zip(&frames) {
+        let settings = LayeredSettings {
+            layers: 4,
+            sources: SourceSet::Centre,
+            termination,
+            ..Default::default()
+        };
+        let views = synth
+            .synthesise(&mut rc, &rig, &scene.march, &scene.tf, &settings, &all)
+            .unwrap()
+            .views
+            .concat();
+        let want: &[f32] = bytemuck::cast_slice(&views);
+        assert_eq!(frame.as_slice(), want, "{termination:?}");
+    }
+    drop((synth, rc, e));
+    gpu.finish();
+}

@@ -235,6 +235,13 @@ int main(int argc, char **argv) {
         return 1;
     }
     if ((s = lfsn_engine_set_layers(engine, 4)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_layers (row)", s);
+    /* A display's row: each slab terminates on its own (an unknown policy is reported). */
+    if (lfsn_engine_set_layer_termination(engine, 7) != LFSN_STATUS_INVALID_ARGUMENT) {
+        fprintf(stderr, "host: an unknown layer termination was not reported\n");
+        return 1;
+    }
+    if ((s = lfsn_engine_set_layer_termination(engine, LFSN_LAYER_TERMINATION_PER_LAYER)) != LFSN_STATUS_OK)
+        return fail("lfsn_engine_set_layer_termination", s);
     if (lfsn_engine_render_quilt(engine, quilt, q_bytes - 1) != LFSN_STATUS_INVALID_ARGUMENT) {
         fprintf(stderr, "host: a short quilt buffer was not refused\n");
         return 1;
