@@ -26,6 +26,21 @@ pub fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// LFSN_BENCH_BLENDS: "auto", "weights" or "visibility" separated by commas, default "auto".
+#[allow(dead_code)]
+pub fn blends() -> Vec<lfsn::layered::BlendChoice> {
+    use lfsn::layered::BlendChoice;
+    env_list::<String>("LFSN_BENCH_BLENDS", "auto")
+        .iter()
+        .map(|b| match b.as_str() {
+            "auto" => BlendChoice::Auto,
+            "weights" => BlendChoice::Weights,
+            "visibility" => BlendChoice::Visibility,
+            _ => panic!("LFSN_BENCH_BLENDS: {b} is not auto, weights or visibility"),
+        })
+        .collect()
+}
+
 /// Where the built-in MNI scenes find their volume (LFSN_DATA_DIR, else ../shared/data).
 #[allow(dead_code)]
 pub fn data_dir() -> std::path::PathBuf {

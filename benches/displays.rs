@@ -17,7 +17,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use lfsn::eval::psnr;
-use lfsn::layered::{BlendChoice, Interpolation, LayeredSettings, LayeredSynth, SourceSet};
+use lfsn::layered::{Interpolation, LayeredSettings, LayeredSynth, SourceSet};
 use lfsn::render::{LayerTermination, Raycaster, RigSpec};
 use lfsn::scene::Scene;
 
@@ -52,15 +52,7 @@ fn main() {
                 _ => LayerTermination::PerLayer,
             })
             .collect();
-    let blends: Vec<BlendChoice> = list::<String>("LFSN_BENCH_BLENDS", "auto")
-        .iter()
-        .map(|b| match b.as_str() {
-            "auto" => BlendChoice::Auto,
-            "weights" => BlendChoice::Weights,
-            "visibility" => BlendChoice::Visibility,
-            _ => panic!("LFSN_BENCH_BLENDS: {b} is not auto, weights or visibility"),
-        })
-        .collect();
+    let blends = common::blends();
     let device = lfsn::cli::open_device().expect("a Vulkan device");
     let scene = Scene::open(&scene_name, &common::data_dir()).expect("scene");
     let volume = Arc::new(scene.load_volume().expect("volume"));

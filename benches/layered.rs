@@ -15,7 +15,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use lfsn::eval::{psnr, ssim};
-use lfsn::layered::{BlendChoice, Interpolation, LayeredSettings, LayeredSynth, SourceSet};
+use lfsn::layered::{Interpolation, LayeredSettings, LayeredSynth, SourceSet};
 use lfsn::render::{
     inner_views, LayerTermination, MarchSettings, Raycaster, CORNERS, MAX_CLIP_PLANES, VIEWS,
 };
@@ -108,15 +108,7 @@ fn main() {
                 }
             })
             .collect();
-    let blends: Vec<BlendChoice> = list::<String>("LFSN_BENCH_BLENDS", "auto")
-        .iter()
-        .map(|b| match b.as_str() {
-            "auto" => BlendChoice::Auto,
-            "weights" => BlendChoice::Weights,
-            "visibility" => BlendChoice::Visibility,
-            _ => panic!("LFSN_BENCH_BLENDS: {b} is not auto, weights or visibility"),
-        })
-        .collect();
+    let blends = common::blends();
     let device = lfsn::cli::open_device().expect("a Vulkan device");
     let source_sets: Vec<SourceSet> = std::env::var("LFSN_BENCH_SOURCES")
         .unwrap_or_else(|_| "corners;centre;0,5,30,35,14,15,20,21".into())
