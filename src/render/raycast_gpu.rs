@@ -84,6 +84,9 @@ pub struct GpuRaycaster {
     readback: Option<Buffer>,
     /// Per ray, the slab a layered render is compositing (bound, unused, otherwise too).
     layer_state: Option<Buffer>,
+    /// The last occupied box a layered render read back, with the table and isovalue it was
+    /// classified under: the next one under the same skips that submission.
+    occupied_cache: Option<(Vec<[u32; 4]>, Option<u32>, OccupiedBox)>,
     /// The pixels of a pixel-list render, (view, y << 16 | x) per ray, host-visible and bound
     /// as it is (bound, unused, for whole views too).
     pixel_list: Option<Buffer>,
@@ -262,6 +265,7 @@ impl GpuRaycaster {
             state: None,
             readback: None,
             layer_state: None,
+            occupied_cache: None,
             pixel_list: None,
             commands: Commands::new(device)?,
             timeline: Timeline::new(device)?,
@@ -549,11 +553,21 @@ impl GpuRaycaster {
         march: &MarchSettings,
         packed: &[[u32; 4]],
     ) -> Result<OccupiedBox, RenderError> {
+        // The classification reads the volume (this ray caster's own), the table and the
+        // isovalue alone.
+        let iso = march.iso.map(|i| i.value.to_bits());
+        if let Some((table, key, found)) = &self.occupied_cache {
+            if table.as_slice() == packed && *key == iso {
+                return Ok(*found);
+            }
+        }
         self.record_batch(rig, Rays::Views(&[], None), march, packed, false)?;
         self.commands.submit_and_wait(&mut self.timeline)?;
         let bytes = read_buffer(&self.device, &self.occupied)?;
         let w: &[u32] = bytemuck::cast_slice(&bytes[..24]);
-        Ok(([w[0], w[1], w[2]], [w[3], w[4], w[5]]))
+        let found = ([w[0], w[1], w[2]], [w[3], w[4], w[5]]);
+        self.occupied_cache = Some((packed.to_vec(), iso, found));
+        Ok(found)
     }
 
     /// Recomputes the illumination volume when the light, transfer function or clipping changed.

@@ -183,6 +183,81 @@ fn layers_of_one_view_beyond_one_binding_match_the_reference() {
     gpu.finish();
 }
 
+/// The slabs follow the occupied cells of each frame's transfer function and isovalue: a ray
+/// caster that keeps the last occupied box gives, frame after frame, the slabs and layers a
+/// fresh one gives.
+#[test]
+fn slabs_follow_each_frames_transfer_function() {
+    let gpu = gpu();
+    // A bright ball and, across the volume, a dim one: a transfer function or isovalue that
+    // keeps the dim one occupies a larger box of cells.
+    let ball = |p: [f32; 3], c: [f32; 3]| (0..3).map(|a| (p[a] - c[a]).powi(2)).sum::<f32>() <= 9.0;
+    let volume = Arc::new(
+        Volume::from_fn([40, 40, 40], [1.0; 3], "two balls", |x, y, z| {
+            let p = [x as f32, y as f32, z as f32];
+            if ball(p, [8.0, 8.0, 8.0]) {
+                1.0
+            } else if ball(p, [32.0, 32.0, 32.0]) {
+                0.5
+            } else {
+                0.0
+            }
+        })
+        .unwrap(),
+    );
+    let rig = Rig::framing(volume.extent_mm(), 24);
+    let bright = common::tf_points(&[
+        (0.0, [0.0; 4]),
+        (0.6, [0.0; 4]),
+        (0.65, [1.0, 0.9, 0.6, 0.9]),
+        (1.0, [1.0, 0.9, 0.6, 0.9]),
+    ]);
+    let both = common::tf_points(&[
+        (0.0, [0.0; 4]),
+        (0.3, [0.0; 4]),
+        (0.35, [0.8, 0.8, 1.0, 0.7]),
+        (1.0, [0.8, 0.8, 1.0, 0.7]),
+    ]);
+    let iso = |value| MarchSettings {
+        iso: Some(lfsn::render::Isosurface {
+            value,
+            color: [0.9, 0.8, 0.7],
+            opacity: 1.0,
+        }),
+        ..Default::default()
+    };
+    let plain = MarchSettings::default();
+    let (iso_bright, iso_both) = (iso(0.75), iso(0.4));
+    let empty = common::tf_points(&[(0.0, [0.0; 4]), (1.0, [0.0; 4])]);
+    let mut kept = GpuRaycaster::new(&gpu.device, &volume, None).unwrap();
+    let mut seen = Vec::new();
+    for (what, tf, march) in [
+        ("bright", &bright, &plain),
+        ("both", &both, &plain),
+        ("bright again", &bright, &plain),
+        ("isosurface of the bright ball", &empty, &iso_bright),
+        ("isosurface of both", &empty, &iso_both),
+    ] {
+        let (a, pa, _) = kept
+            .render_layers(&rig, &CORNERS, march, tf, 6, Ray)
+            .unwrap();
+        let mut fresh = GpuRaycaster::new(&gpu.device, &volume, None).unwrap();
+        let (b, pb, _) = fresh
+            .render_layers(&rig, &CORNERS, march, tf, 6, Ray)
+            .unwrap();
+        assert_eq!(pa, pb, "{what}: the slabs differ");
+        assert_eq!(diff(&a, &b).identical, 1.0, "{what}: the layers differ");
+        seen.push(pa);
+    }
+    assert_ne!(
+        seen[0], seen[1],
+        "both transfer functions occupy the same cells"
+    );
+    assert_ne!(seen[3], seen[4], "both isovalues occupy the same cells");
+    drop(kept);
+    gpu.finish();
+}
+
 /// Compositing a view's layers gives the view back: within float rounding without early
 /// termination or with ray termination, and within 1 - threshold (what the plain ray leaves
 /// unmarched) with per-layer termination.
