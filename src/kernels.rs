@@ -24,7 +24,7 @@ mod tests {
     use std::mem::size_of;
 
     fn host_push_bytes(k: Kernel) -> usize {
-        use crate::{eval, layered, net, rank, render, train, volume};
+        use crate::{eval, layered, lightfield, net, rank, render, train, volume};
         match k {
             Kernel::Conv3x3F32
             | Kernel::Conv3x3F32Up
@@ -87,6 +87,7 @@ mod tests {
             Kernel::RankpoolHistogram | Kernel::RankpoolPool => size_of::<rank::RankPush>(),
             Kernel::RaycastSkip | Kernel::RaycastNoskip => size_of::<render::RaycastPush>(),
             Kernel::Ssim => size_of::<eval::SsimPush>(),
+            Kernel::Quilt => size_of::<lightfield::QuiltPush>(),
             Kernel::TrainOpsUpsample
             | Kernel::TrainOpsUpsampleBack
             | Kernel::TrainOpsResidualAdd

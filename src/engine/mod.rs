@@ -13,9 +13,9 @@ use std::time::Instant;
 pub use memory::MemoryEstimate;
 
 use crate::bound::{bound_views, BoundReport, BoundSettings};
-use crate::gpu::{Device, ExportInfo, ExportedMemory, ExportedSemaphore, Instance};
+use crate::gpu::{Buffer, Device, ExportInfo, ExportedMemory, ExportedSemaphore, Instance};
 use crate::layered::{LayeredSettings, LayeredSynth, SourceSet};
-use crate::lightfield::Quilt;
+use crate::lightfield::{Quilt, QuiltCompositor};
 use crate::net::{
     finish_views, prepare_corners, reference_forward, GpuNet, Graph, Precision, Storage, Weights,
 };
@@ -168,6 +168,8 @@ pub struct Engine {
     exported: Option<ExportedMemory>,
     /// The semaphore each exported frame signals, once a host asked for it.
     frame_semaphore: Option<ExportedSemaphore>,
+    /// Composes layered frames' quilts on the device, made on the first such frame.
+    quilt_compositor: Option<QuiltCompositor>,
 }
 
 /// A frame's quilt in memory a host can import: a new file descriptor of it (the host owns
@@ -215,6 +217,7 @@ impl Engine {
             bound_report: None,
             exported: None,
             frame_semaphore: None,
+            quilt_compositor: None,
         })
     }
 
@@ -344,7 +347,9 @@ impl Engine {
     }
 
     /// Renders one frame into the exported quilt memory (`export_quilt` first; the rig must not
-    /// have changed the quilt's size since). The frame is complete when this returns.
+    /// have changed the quilt's size since). The frame is complete when this returns. Layered
+    /// frames without the bound are composed on the device, with no read-back; others are
+    /// composed on the host as `render_quilt` does, with the same bytes.
     pub fn render_quilt_exported(&mut self) -> Result<FrameTimings, EngineError> {
         let bytes = self.quilt()?.bytes();
         let mut memory = self.exported.take().ok_or_else(|| {
@@ -358,13 +363,62 @@ impl Engine {
                 "the rig changed the quilt's size since it was exported: export it again".into(),
             ));
         }
-        let t = self.render_quilt(memory.bytes_mut());
+        // Layered frames without the bound are composed where the reprojection left them;
+        // every other frame is read back and composed on the host.
+        let on_device = self.layered.is_some()
+            && self.bound.is_none()
+            && matches!(self.loaded()?.raycaster, Raycaster::Vulkan(_));
+        let t = if on_device {
+            self.render_quilt_on_device(memory.buffer())
+        } else {
+            self.render_quilt(memory.bytes_mut())
+        };
         self.exported = Some(memory);
         let t = t?;
         if let Some(sem) = &self.frame_semaphore {
             sem.signal()?;
         }
         Ok(t)
+    }
+
+    /// A layered frame's quilt composed on the device into `out` (the exported memory), as
+    /// `render_quilt` composes it on the host.
+    fn render_quilt_on_device(&mut self, out: &Buffer) -> Result<FrameTimings, EngineError> {
+        let quilt = self.quilt()?;
+        self.bound_report = None;
+        let start = Instant::now();
+        let device = self
+            .device
+            .clone()
+            .expect("a Vulkan ray caster has a device");
+        if self.quilt_compositor.is_none() {
+            self.quilt_compositor = Some(QuiltCompositor::new(&device)?);
+        }
+        let (synth, settings) = self.layered.as_mut().expect("checked by the caller");
+        let l = self.loaded.as_mut().expect("checked by the caller");
+        let all: Vec<usize> = (0..l.rig.view_count()).collect();
+        let info = synth.synthesise_on_device(
+            &mut l.raycaster,
+            &l.rig,
+            &l.scene.march,
+            &l.scene.tf,
+            settings,
+            &all,
+        )?;
+        let views = synth
+            .views_on_device()
+            .expect("a light field on the device left its views there");
+        let t0 = Instant::now();
+        self.quilt_compositor
+            .as_mut()
+            .expect("made above")
+            .compose(&quilt, views, out)?;
+        Ok(FrameTimings {
+            render_ms: info.timings.render_ms,
+            synth_ms: info.timings.reproject_ms + t0.elapsed().as_secs_f64() * 1e3,
+            total_ms: start.elapsed().as_secs_f64() * 1e3,
+            ..Default::default()
+        })
     }
 
     /// Exports a binary semaphore that every frame of `render_quilt_exported` signals once,

@@ -83,6 +83,18 @@ impl Buffer {
         Ok(buffer)
     }
 
+    /// A buffer whose memory another owner allocated and bound (exported memory): this value
+    /// destroys the buffer, and its owner frees the memory after that.
+    pub(crate) fn bound_elsewhere(device: &Arc<Device>, raw: vk::Buffer, size: u64) -> Self {
+        Buffer {
+            device: device.clone(),
+            raw,
+            allocation: None,
+            size,
+            views: Mutex::new(Vec::new()),
+        }
+    }
+
     /// Size in bytes.
     pub fn size(&self) -> u64 {
         self.size

@@ -8,6 +8,7 @@ use std::sync::Arc;
 
 use ash::vk;
 
+use super::buffer::Buffer;
 use super::device::Device;
 use super::error::{GpuError, VkContext};
 use super::Result;
@@ -27,7 +28,8 @@ pub struct ExportInfo {
 /// A buffer and its dedicated, mapped memory, exportable as a file descriptor; freed in `Drop`.
 pub struct ExportedMemory {
     device: Arc<Device>,
-    buffer: vk::Buffer,
+    /// Bound to `memory`; taken and destroyed before the memory is freed.
+    buffer: Option<Buffer>,
     memory: vk::DeviceMemory,
     mapped: *mut u8,
     size: usize,
@@ -123,7 +125,7 @@ impl ExportedMemory {
         let caps = device.caps();
         Ok(ExportedMemory {
             device: device.clone(),
-            buffer,
+            buffer: Some(Buffer::bound_elsewhere(device, buffer, bytes)),
             memory,
             mapped,
             size,
@@ -138,6 +140,11 @@ impl ExportedMemory {
 
     pub fn info(&self) -> ExportInfo {
         self.info
+    }
+
+    /// The memory as a storage buffer, for a kernel to write a frame into.
+    pub fn buffer(&self) -> &Buffer {
+        self.buffer.as_ref().expect("taken only in Drop")
     }
 
     /// Bytes a frame may fill.
@@ -168,11 +175,12 @@ impl ExportedMemory {
 
 impl Drop for ExportedMemory {
     fn drop(&mut self) {
-        // SAFETY: no submission uses this buffer (the engine writes it from the host); importers
-        // hold their own reference to the memory.
+        // The buffer first (its Drop destroys it), then the memory it was bound to.
+        self.buffer = None;
+        // SAFETY: no submission uses the memory (every one that wrote it was waited for);
+        // importers hold their own reference to it.
         unsafe {
             self.device.raw.unmap_memory(self.memory);
-            self.device.raw.destroy_buffer(self.buffer, None);
             self.device.raw.free_memory(self.memory, None);
         }
     }

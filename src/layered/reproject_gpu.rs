@@ -285,6 +285,22 @@ impl GpuReprojector {
         ))
     }
 
+    /// `run`'s views left on the device, in `views_on_device()`, for a kernel to read (a quilt).
+    pub fn run_on_device(
+        &mut self,
+        r: &Reprojection,
+        layers: &Buffer,
+        early_termination: f32,
+    ) -> Result<ReprojectTimings, GpuError> {
+        self.dispatch(r, layers, early_termination, false)
+    }
+
+    /// The last reprojection's views ([target][y][x] RGBA f32 at the buffer's start), until the
+    /// next one.
+    pub fn views_on_device(&self) -> Option<&Buffer> {
+        self.scratch.out.as_ref()
+    }
+
     /// `run`'s views written into `out` ([target][y][x], exactly their size) instead of new
     /// memory: a caller that keeps its buffer between light fields spares the allocation and
     /// its page faults (tens of ms at 256 x 256 on lavapipe's host).

@@ -10,7 +10,7 @@ use super::reproject_ref::reproject;
 use super::sources::SourceSet;
 use super::taps::{Blend, Interpolation, Reprojection};
 use super::LayeredError;
-use crate::gpu::Device;
+use crate::gpu::{Buffer, Device};
 use crate::render::{
     LayerPlanes, LayerTermination, MarchSettings, Raycaster, Rig, TransferFunction,
 };
@@ -103,6 +103,16 @@ pub struct LayeredInfo {
     pub timings: LayeredTimings,
 }
 
+/// Where a light field's views go.
+enum Dest<'a> {
+    /// New views, returned.
+    New,
+    /// The caller's buffer.
+    Into(&'a mut [[f32; 4]]),
+    /// Left on the device, in the reprojector's output.
+    Device,
+}
+
 /// The reprojector of layered synthesis; the ray caster is the caller's.
 pub struct LayeredSynth {
     reprojector: Option<GpuReprojector>,
@@ -128,7 +138,7 @@ impl LayeredSynth {
         settings: &LayeredSettings,
         targets: &[usize],
     ) -> Result<LayeredViews, LayeredError> {
-        let (views, info) = self.run(raycaster, rig, march, tf, settings, targets, None)?;
+        let (views, info) = self.run(raycaster, rig, march, tf, settings, targets, Dest::New)?;
         Ok(LayeredViews {
             views: views.expect("owned views were asked for"),
             info,
@@ -159,11 +169,41 @@ impl LayeredSynth {
                 rig.height
             )));
         }
-        let (_, info) = self.run(raycaster, rig, march, tf, settings, targets, Some(out))?;
+        let (_, info) = self.run(
+            raycaster,
+            rig,
+            march,
+            tf,
+            settings,
+            targets,
+            Dest::Into(out),
+        )?;
         Ok(info)
     }
 
-    /// The light field into `out` when given, else into new views.
+    /// `synthesise`, the views left on the device in `views_on_device()` (a kernel reads them
+    /// there: a quilt); needs a Vulkan ray caster and a device reprojector.
+    #[allow(clippy::too_many_arguments)]
+    pub fn synthesise_on_device(
+        &mut self,
+        raycaster: &mut Raycaster,
+        rig: &Rig,
+        march: &MarchSettings,
+        tf: &TransferFunction,
+        settings: &LayeredSettings,
+        targets: &[usize],
+    ) -> Result<LayeredInfo, LayeredError> {
+        let (_, info) = self.run(raycaster, rig, march, tf, settings, targets, Dest::Device)?;
+        Ok(info)
+    }
+
+    /// The last light field's views of `synthesise_on_device` ([target][y][x] RGBA f32), until
+    /// the next light field.
+    pub fn views_on_device(&self) -> Option<&Buffer> {
+        self.reprojector.as_ref().and_then(|r| r.views_on_device())
+    }
+
+    /// The light field into `dest`.
     #[allow(clippy::too_many_arguments)]
     fn run(
         &mut self,
@@ -173,7 +213,7 @@ impl LayeredSynth {
         tf: &TransferFunction,
         settings: &LayeredSettings,
         targets: &[usize],
-        out: Option<&mut [[f32; 4]]>,
+        dest: Dest,
     ) -> Result<(Option<TargetViews>, LayeredInfo), LayeredError> {
         if targets.is_empty() {
             return Err(LayeredError::Invalid(
@@ -205,9 +245,10 @@ impl LayeredSynth {
                     LayeredError::Invalid("the layered render left no output".into())
                 })?;
                 let ert = march.early_termination;
-                let (views, k) = match out {
-                    Some(out) => (None, reprojector.run_into(&r, input, ert, out)?),
-                    None => {
+                let (views, k) = match dest {
+                    Dest::Into(out) => (None, reprojector.run_into(&r, input, ert, out)?),
+                    Dest::Device => (None, reprojector.run_on_device(&r, input, ert)?),
+                    Dest::New => {
                         let (views, k) = reprojector.run(&r, input, ert)?;
                         (Some(views), k)
                     }
@@ -223,12 +264,17 @@ impl LayeredSynth {
                 let r = taps(&planes)?;
                 let px = (rig.width * rig.height) as usize;
                 let flat = reproject(&r, &l, march.early_termination);
-                let views = match out {
-                    Some(out) => {
+                let views = match dest {
+                    Dest::Into(out) => {
                         out.copy_from_slice(&flat);
                         None
                     }
-                    None => Some(flat.chunks(px).map(<[[f32; 4]]>::to_vec).collect()),
+                    Dest::Device => {
+                        return Err(LayeredError::Invalid(
+                            "views on the device need a Vulkan ray caster and reprojector".into(),
+                        ))
+                    }
+                    Dest::New => Some(flat.chunks(px).map(<[[f32; 4]]>::to_vec).collect()),
                 };
                 (views, planes)
             }

@@ -4,8 +4,12 @@
 //! [views, H, W, 4]. Every file is written atomically.
 
 mod quilt;
+mod quilt_gpu;
 
 pub use quilt::Quilt;
+pub use quilt_gpu::QuiltCompositor;
+#[cfg(test)]
+pub(crate) use quilt_gpu::QuiltPush;
 
 use std::collections::HashMap;
 use std::io::Cursor;

@@ -253,6 +253,8 @@ fn portrait_engine(backend: lfsn::engine::EngineBackend) -> lfsn::engine::Engine
     e
 }
 
+/// The exported quilt of a layered frame is composed on the device (`kernels/quilt.comp`) and
+/// must equal the copy path's host composition, its twin, byte for byte.
 #[test]
 fn an_exported_quilt_is_read_in_place_and_the_copy_path_is_the_fallback() {
     use lfsn::engine::{EngineBackend, EngineError};
