@@ -11,7 +11,11 @@
 //! ';', default "corners;corners-and-middle;0,8,16,24,32,40,47;centre"; LFSN_BENCH_LAYERS,
 //! default "8"; LFSN_BENCH_TERMINATIONS, default "ray,per-layer"; LFSN_BENCH_BLENDS, "auto",
 //! "weights" or "visibility" separated by commas, default "auto"; LFSN_BENCH_RUNS timed runs
-//! per row after a warm-up, default 1, the median reported).
+//! per row after a warm-up, default 1, the median reported). Then, as a host sees it, an engine's
+//! frame on the first rig from the centre camera in LFSN_BENCH_ENGINE_LAYERS layers (default 64)
+//! with per-layer termination: the quilt into the host's buffer (read back and composed on the
+//! host) against the quilt into exported memory (composed on the device), where the device
+//! exports memory; 0 layers skips it.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -53,6 +57,10 @@ fn main() {
             })
             .collect();
     let blends = common::blends();
+    let engine_layers: u32 = list("LFSN_BENCH_ENGINE_LAYERS", "64")
+        .first()
+        .copied()
+        .unwrap_or(64);
     let device = lfsn::cli::open_device().expect("a Vulkan device");
     let scene = Scene::open(&scene_name, &common::data_dir()).expect("scene");
     let volume = Arc::new(scene.load_volume().expect("volume"));
@@ -181,4 +189,60 @@ fn main() {
             }
         }
     }
+    if engine_layers > 0 {
+        engine_frames(&scene_name, &rigs[0], engine_layers, runs);
+    }
+}
+
+/// A host's frame on `keys`' rig: the quilt into its buffer, and into exported memory.
+fn engine_frames(scene: &str, keys: &str, layers: u32, runs: usize) {
+    use lfsn::engine::{Engine, EngineBackend, EngineConfig, EngineError};
+    let (settings, _) = lfsn::settings::Settings::from_env();
+    let mut e = Engine::new(EngineConfig {
+        backend: EngineBackend::Vulkan,
+        settings,
+        ..Default::default()
+    })
+    .expect("engine");
+    e.load_scene(scene).expect("scene");
+    e.set_rig(&RigSpec::parse(keys).expect("rig keys"))
+        .expect("rig");
+    e.set_layer_sources(SourceSet::Centre).expect("sources");
+    e.set_layer_termination(LayerTermination::PerLayer);
+    e.set_layered(Some(layers)).expect("layers");
+    let mut quilt = vec![0u8; e.quilt().expect("quilt").bytes()];
+    let exported = match e.export_quilt() {
+        Ok(_) => true,
+        Err(EngineError::Unsupported(m)) => {
+            println!("\nengine frames: {m}");
+            false
+        }
+        Err(other) => panic!("{other}"),
+    };
+    let mut copy = Vec::new();
+    let mut device = Vec::new();
+    // A warm-up of each, then the runs in turn.
+    for run in 0..=runs {
+        let t = Instant::now();
+        e.render_quilt(&mut quilt).expect("frame");
+        if run > 0 {
+            copy.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        if exported {
+            let t = Instant::now();
+            e.render_quilt_exported().expect("exported frame");
+            if run > 0 {
+                device.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+    }
+    println!(
+        "\nengine frames ({keys:?}, centre camera, {layers} layers, per-layer termination), ms: quilt into the host's buffer {:.0}{}",
+        common::median(copy),
+        if exported {
+            format!(", into exported memory (composed on the device) {:.0}", common::median(device))
+        } else {
+            String::new()
+        }
+    );
 }

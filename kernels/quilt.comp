@@ -10,10 +10,11 @@ layout(local_size_x = 8, local_size_y = 8, local_size_z = 1) in;
 
 // [view][y][x], premultiplied RGBA.
 layout(set = 0, binding = 0) uniform samplerBuffer views;
-// The view in each tile.
-layout(std430, set = 0, binding = 1) readonly buffer Order { uint view_order[]; };
-// The quilt image, one RGBA8 pixel a word (R in the low byte).
-layout(std430, set = 0, binding = 2) writeonly buffer Quilt { uint quilt[]; };
+// The view in each tile (a texel fetch: on lavapipe a storage load is a loop over the lanes).
+layout(set = 0, binding = 1) uniform usamplerBuffer view_order;
+// The quilt image, one RGBA8 pixel a word (R in the low byte), 4 pixels a store: the quilt's
+// width is a multiple of 4 (QuiltCompositor checks), so 4 pixels of a row lie in one store.
+layout(std430, set = 0, binding = 2) writeonly buffer Quilt { uvec4 quilt[]; };
 
 layout(push_constant) uniform Push {
     uint tile_width;
@@ -27,17 +28,23 @@ uint to_u8(float c) {
     return uint(v);
 }
 
-void main() {
-    uint width = pc.columns * pc.tile_width;
-    uint qx = gl_GlobalInvocationID.x;
-    uint qy = gl_GlobalInvocationID.y;
-    if (qx >= width || qy >= pc.rows * pc.tile_height) return;
+// Quilt pixel (qx, qy) as a word.
+uint quilt_pixel(uint qx, uint qy) {
     uint column = qx / pc.tile_width;
     uint row_from_top = qy / pc.tile_height;
     uint tile = (pc.rows - 1u - row_from_top) * pc.columns + column;
     uint x = qx - column * pc.tile_width;
     uint y = qy - row_from_top * pc.tile_height;
-    uint v = view_order[tile];
+    uint v = texelFetch(view_order, int(tile)).x;
     vec4 p = texelFetch(views, int((v * pc.tile_height + y) * pc.tile_width + x));
-    quilt[qy * width + qx] = to_u8(p.r) | to_u8(p.g) << 8u | to_u8(p.b) << 16u | 255u << 24u;
+    return to_u8(p.r) | to_u8(p.g) << 8u | to_u8(p.b) << 16u | 255u << 24u;
+}
+
+void main() {
+    uint width = pc.columns * pc.tile_width;
+    uint qx = gl_GlobalInvocationID.x * 4u;
+    uint qy = gl_GlobalInvocationID.y;
+    if (qx >= width || qy >= pc.rows * pc.tile_height) return;
+    quilt[(qy * width + qx) / 4u] = uvec4(quilt_pixel(qx, qy), quilt_pixel(qx + 1u, qy),
+                                          quilt_pixel(qx + 2u, qy), quilt_pixel(qx + 3u, qy));
 }

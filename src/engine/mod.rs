@@ -363,11 +363,13 @@ impl Engine {
                 "the rig changed the quilt's size since it was exported: export it again".into(),
             ));
         }
-        // Layered frames without the bound are composed where the reprojection left them;
-        // every other frame is read back and composed on the host.
+        // Layered frames without the bound are composed where the reprojection left them (a
+        // quilt whose width is a multiple of 4, as displays' are); every other frame is read
+        // back and composed on the host.
         let on_device = self.layered.is_some()
             && self.bound.is_none()
-            && matches!(self.loaded()?.raycaster, Raycaster::Vulkan(_));
+            && matches!(self.loaded()?.raycaster, Raycaster::Vulkan(_))
+            && QuiltCompositor::takes(&self.quilt()?);
         let t = if on_device {
             self.render_quilt_on_device(memory.buffer())
         } else {

@@ -40,7 +40,7 @@ impl QuiltCompositor {
             &PipelineDesc {
                 kernel: Kernel::Quilt,
                 bindings: 3,
-                texels: vec![(0, TexelFormat::Rgba32F)],
+                texels: vec![(0, TexelFormat::Rgba32F), (1, TexelFormat::R32Ui)],
                 spec: vec![],
             },
         )?;
@@ -53,10 +53,22 @@ impl QuiltCompositor {
         })
     }
 
+    /// Whether the kernel composes `quilt`: its width must be a multiple of 4 pixels (the
+    /// kernel stores 4 pixels at a time).
+    pub fn takes(quilt: &Quilt) -> bool {
+        quilt.size()[0] % 4 == 0
+    }
+
     /// Writes `quilt` into `out` (RGBA8, top image row first, `quilt.bytes()` bytes at its
     /// start) from `views` ([view][y][x] premultiplied RGBA f32, every view of the quilt's
     /// rig, as `Quilt::fill` takes them), and waits for it.
     pub fn compose(&mut self, quilt: &Quilt, views: &Buffer, out: &Buffer) -> Result<(), GpuError> {
+        if !Self::takes(quilt) {
+            return Err(GpuError::Unsupported(format!(
+                "a quilt {} pixels wide: the device composes quilts whose width is a multiple of 4",
+                quilt.size()[0]
+            )));
+        }
         let tile = u64::from(quilt.tile_width) * u64::from(quilt.tile_height);
         let need = quilt.view_order.len() as u64 * tile * 16;
         if views.size() < need {
@@ -100,7 +112,7 @@ impl QuiltCompositor {
             &self.pipeline,
             &[views, order, out],
             bytemuck::bytes_of(&push),
-            [w.div_ceil(8), h.div_ceil(8), 1],
+            [(w / 4).div_ceil(8), h.div_ceil(8), 1],
         )?;
         self.commands.submit_and_wait(&mut self.timeline)
     }

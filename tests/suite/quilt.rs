@@ -390,3 +390,42 @@ fn layered_frames_take_the_termination_policy() {
     drop((synth, rc, e));
     gpu.finish();
 }
+
+/// A quilt whose width is not a multiple of 4 pixels is composed on the host, the kernel
+/// refuses it with a message, and the exported frame is the copy path's.
+#[test]
+fn a_quilt_of_odd_width_is_composed_on_the_host() {
+    use lfsn::engine::{EngineBackend, EngineError};
+    let gpu = common::gpu();
+    let mut e = portrait_engine(EngineBackend::Vulkan);
+    let keys = lfsn::render::RigSpec::parse(
+        "display = \"looking-glass-portrait\"\nsize = [5, 8]\nquilt = [6, 8]",
+    );
+    e.set_rig(&keys.unwrap()).unwrap();
+    let quilt = e.quilt().unwrap();
+    assert_eq!(quilt.size(), [30, 64]);
+    assert!(!lfsn::lightfield::QuiltCompositor::takes(&quilt));
+    let mut c = lfsn::lightfield::QuiltCompositor::new(&gpu.device).unwrap();
+    let buf =
+        lfsn::gpu::Buffer::new(&gpu.device, "b", 1 << 20, lfsn::gpu::BufferUsage::Storage).unwrap();
+    let err = c.compose(&quilt, &buf, &buf).unwrap_err().to_string();
+    assert!(err.contains("multiple of 4"), "{err}");
+    let mut copied = vec![0u8; quilt.bytes()];
+    e.render_quilt(&mut copied).unwrap();
+    match e.export_quilt() {
+        Ok(x) => {
+            let reader = common::gpu();
+            let imported =
+                lfsn::gpu::ImportedMemory::import(&reader.device, x.fd, x.info, x.quilt.bytes())
+                    .unwrap();
+            e.render_quilt_exported().unwrap();
+            assert_eq!(imported.bytes(), copied.as_slice());
+            drop(imported);
+            reader.finish();
+        }
+        Err(EngineError::Unsupported(_)) => {}
+        Err(other) => panic!("{other}"),
+    }
+    drop((c, buf, e));
+    gpu.finish();
+}
