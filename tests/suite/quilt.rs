@@ -238,6 +238,17 @@ fn networks_and_blending_refuse_other_rigs_by_name() {
     }
 }
 
+/// The exported quilt imported by a second device, as a compositor would (drop the memory
+/// before the device).
+fn import_on_a_second_device(
+    x: lfsn::engine::QuiltExport,
+) -> (common::Gpu, lfsn::gpu::ImportedMemory) {
+    let reader = common::gpu();
+    let imported =
+        lfsn::gpu::ImportedMemory::import(&reader.device, x.fd, x.info, x.quilt.bytes()).unwrap();
+    (reader, imported)
+}
+
 /// An engine on `backend` with the phantom scene on a small Portrait rig and layered frames.
 fn portrait_engine(backend: lfsn::engine::EngineBackend) -> lfsn::engine::Engine {
     let mut e = lfsn::engine::Engine::new(lfsn::engine::EngineConfig {
@@ -268,10 +279,7 @@ fn an_exported_quilt_is_read_in_place_and_the_copy_path_is_the_fallback() {
             assert_eq!(x.quilt.size(), [48, 48]);
             // A second device imports the descriptor, as a compositor would, and reads the
             // frame where the engine wrote it.
-            let reader = common::gpu();
-            let imported =
-                lfsn::gpu::ImportedMemory::import(&reader.device, x.fd, x.info, x.quilt.bytes())
-                    .unwrap();
+            let (reader, imported) = import_on_a_second_device(x);
             e.render_quilt_exported().unwrap();
             assert_eq!(imported.bytes(), copied.as_slice());
             // The next frame lands in the same memory.
@@ -414,10 +422,7 @@ fn a_quilt_of_odd_width_is_composed_on_the_host() {
     e.render_quilt(&mut copied).unwrap();
     match e.export_quilt() {
         Ok(x) => {
-            let reader = common::gpu();
-            let imported =
-                lfsn::gpu::ImportedMemory::import(&reader.device, x.fd, x.info, x.quilt.bytes())
-                    .unwrap();
+            let (reader, imported) = import_on_a_second_device(x);
             e.render_quilt_exported().unwrap();
             assert_eq!(imported.bytes(), copied.as_slice());
             drop(imported);
