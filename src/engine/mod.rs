@@ -351,7 +351,8 @@ impl Engine {
     /// frames without the bound are composed on the device, with no read-back; others are
     /// composed on the host as `render_quilt` does, with the same bytes.
     pub fn render_quilt_exported(&mut self) -> Result<FrameTimings, EngineError> {
-        let bytes = self.quilt()?.bytes();
+        let quilt = self.quilt()?;
+        let bytes = quilt.bytes();
         let mut memory = self.exported.take().ok_or_else(|| {
             EngineError::InvalidArgument(
                 "no quilt memory is exported: call export_quilt first".into(),
@@ -369,9 +370,9 @@ impl Engine {
         let on_device = self.layered.is_some()
             && self.bound.is_none()
             && matches!(self.loaded()?.raycaster, Raycaster::Vulkan(_))
-            && QuiltCompositor::takes(&self.quilt()?);
+            && QuiltCompositor::takes(&quilt);
         let t = if on_device {
-            self.render_quilt_on_device(memory.buffer())
+            self.render_quilt_on_device(&quilt, memory.buffer())
         } else {
             self.render_quilt(memory.bytes_mut())
         };
@@ -383,10 +384,13 @@ impl Engine {
         Ok(t)
     }
 
-    /// A layered frame's quilt composed on the device into `out` (the exported memory), as
+    /// A layered frame's `quilt` composed on the device into `out` (the exported memory), as
     /// `render_quilt` composes it on the host.
-    fn render_quilt_on_device(&mut self, out: &Buffer) -> Result<FrameTimings, EngineError> {
-        let quilt = self.quilt()?;
+    fn render_quilt_on_device(
+        &mut self,
+        quilt: &Quilt,
+        out: &Buffer,
+    ) -> Result<FrameTimings, EngineError> {
         self.bound_report = None;
         let start = Instant::now();
         let device = self
@@ -414,7 +418,7 @@ impl Engine {
         self.quilt_compositor
             .as_mut()
             .expect("made above")
-            .compose(&quilt, views, out)?;
+            .compose(quilt, views, out)?;
         Ok(FrameTimings {
             render_ms: info.timings.render_ms,
             synth_ms: info.timings.reproject_ms + t0.elapsed().as_secs_f64() * 1e3,
