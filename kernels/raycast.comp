@@ -58,6 +58,10 @@ layout(constant_id = SPEC_RAYCAST_PIXEL_LIST) const bool PIXEL_LIST = false; // 
 // parameter: on lavapipe the loop runs the per-slab termination's store and jump on every
 // sample, masked, whether a lane takes it or not (a fifth of a layered render's time).
 layout(constant_id = SPEC_RAYCAST_LAYER_RAY_TERMINATION) const bool LAYER_RAY_TERMINATION = false;
+// Layered, a dispatch holds only the layers first_layer..layer_end of one view (its layers take
+// more than one binding): the march stops at a slab past them. A constant, so that the march
+// loop of every other render carries no test for it.
+layout(constant_id = SPEC_RAYCAST_LAYER_RANGES) const bool LAYER_RANGES = false;
 const uint NO_PREV = 0xffffffffu;
 const uint DONE = 0xffffffffu;
 const float BIG = 3.0e38;
@@ -487,7 +491,7 @@ void main() {
                 a_front = af;
                 acc = vec4(0.0);
                 cur_k = k;
-                if (k >= pc.layer_end) {
+                if (LAYER_RANGES && k >= pc.layer_end) {
                     break;
                 }
             }
@@ -526,7 +530,7 @@ void main() {
                 cur_k += 1u;
                 i = max(i, first_sample_at(layer_start(cur_k, len), jitter));
                 prev_bits = NO_PREV;
-                if (cur_k >= pc.layer_end) {
+                if (LAYER_RANGES && cur_k >= pc.layer_end) {
                     break;
                 }
             }
@@ -566,7 +570,7 @@ void main() {
         cur_k += 1u;
         i = max(i, first_sample_at(layer_start(cur_k, len), jitter));
         prev_bits = NO_PREV;
-        if (cur_k >= pc.layer_end) {
+        if (LAYER_RANGES && cur_k >= pc.layer_end) {
             break;
         }
         continue;

@@ -199,12 +199,15 @@ struct Variant {
     layered: bool,
     /// Layered with the ray's termination rather than each slab's.
     layer_ray_termination: bool,
+    /// Layered, one view's layers a range at a time (they take more than one binding).
+    layer_ranges: bool,
     pixel_list: bool,
 }
 
 impl Variant {
-    fn of(march: &MarchSettings, rays: &Rays) -> Self {
+    fn of(march: &MarchSettings, rays: &Rays, parts: &[OutputPart]) -> Self {
         Variant {
+            layer_ranges: parts.iter().any(|p| p.first_layer > 0),
             layered: matches!(rays, Rays::Views(_, Some(_))),
             layer_ray_termination: matches!(
                 rays,
@@ -298,6 +301,10 @@ impl GpuRaycaster {
                 (
                     spec_id::RAYCAST_LAYER_RAY_TERMINATION,
                     SpecValue::Bool(v.layer_ray_termination),
+                ),
+                (
+                    spec_id::RAYCAST_LAYER_RANGES,
+                    SpecValue::Bool(v.layer_ranges),
                 ),
             ];
             let desc = PipelineDesc {
@@ -790,9 +797,9 @@ impl GpuRaycaster {
         if self.pixel_list.is_none() {
             self.write_pixel_list(&[])?;
         }
-        let variant = Variant::of(march, &rays);
-        self.ensure_pipeline(variant)?;
         let parts = self.output_parts(rig, &rays)?;
+        let variant = Variant::of(march, &rays, &parts);
+        self.ensure_pipeline(variant)?;
         let all_views: Vec<usize> = (0..rig.view_count()).collect();
         let (views, layers) = match rays {
             Rays::Views(views, layers) => (views, layers),
