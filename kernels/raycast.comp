@@ -62,6 +62,10 @@ layout(constant_id = SPEC_RAYCAST_LAYER_RAY_TERMINATION) const bool LAYER_RAY_TE
 // more than one binding): the march stops at a slab past them. A constant, so that the march
 // loop of every other render carries no test for it.
 layout(constant_id = SPEC_RAYCAST_LAYER_RANGES) const bool LAYER_RANGES = false;
+// Seeded (plain views): a ray's first pass resumes a front composite that another kernel left
+// in the output, at the first sample of the slab its state names (P.layers' slabs; DONE: the
+// ray is not cast), as the reprojection's refinement needs.
+layout(constant_id = SPEC_RAYCAST_SEEDED) const bool SEEDED = false;
 const uint NO_PREV = 0xffffffffu;
 const uint DONE = 0xffffffffu;
 const float BIG = 3.0e38;
@@ -404,7 +408,14 @@ void main() {
     vec4 acc;
     uint i;
     uint prev_bits = NO_PREV;
-    if (pc.first_pass != 0u) {
+    if (pc.first_pass != 0u && SEEDED) {
+        acc = out_rgba[base];
+        uint k = state[pix].x;
+        // A front already opaque is where the plain ray stopped.
+        i = k != DONE && t_exit > t_enter && acc.a < P.march.z
+            ? max(first_sample_at(t_enter, jitter), first_sample_at(layer_start(k, len), jitter))
+            : DONE;
+    } else if (pc.first_pass != 0u) {
         acc = vec4(0.0);
         i = t_exit > t_enter ? first_sample_at(t_enter, jitter) : DONE;
     } else {

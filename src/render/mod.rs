@@ -25,8 +25,8 @@ pub use march::{
 #[cfg(test)]
 pub(crate) use raycast_gpu::RaycastPush;
 pub use raycast_gpu::{GpuRaycaster, GpuTimings, RayPixel, VolumeMemory};
-pub use raycast_ref::{render_pixels, render_view, RefFrame};
-pub use raycaster::{Backend, Raycaster, RenderTimings};
+pub use raycast_ref::{render_pixels, render_view, RefFrame, SEED_NONE};
+pub use raycaster::{Backend, Raycaster, RenderTimings, Seeds};
 pub use rig::{
     inner_views, Basis, Camera, ParallaxLimits, Rig, CORNERS, GRID, MAX_RIG_VIEWS, VIEWS,
 };

@@ -11,12 +11,14 @@ use super::illumination::{illum_table, IllumKey, IllumParams};
 use super::illumination_gpu::IlluminationPass;
 use super::layers::{LayerPlanes, LayerTermination, OccupiedBox};
 use super::march::{MarchSettings, RaycastParams, VolumeShape};
+use super::raycast_ref::SEED_NONE;
+use super::raycaster::Seeds;
 use super::rig::Rig;
 use super::tf::{pack_table, table_scale, TransferFunction, TABLE_LEN};
 use super::RenderError;
 use crate::gpu::{
-    grown, read_buffer, stage, Bound, Buffer, BufferUsage, Commands, ComputePipeline, Device,
-    PipelineDesc, SpecValue, TexelFormat, Timeline, TimestampPool,
+    grown, read_buffer, stage, upload_buffer, Bound, Buffer, BufferUsage, Commands,
+    ComputePipeline, Device, PipelineDesc, SpecValue, TexelFormat, Timeline, TimestampPool,
 };
 use crate::kernels::{spec_id, Kernel};
 use crate::volume::{DeviceVolume, Volume, MAX_CHUNKS};
@@ -168,13 +170,17 @@ pub(crate) fn check_pixels(rig: &Rig, pixels: &[RayPixel]) -> Result<(), RenderE
 #[derive(Clone, Copy)]
 enum Rays<'a> {
     Views(&'a [usize], Option<LayerPlanes>),
+    /// Plain views whose rays resume a front composite at a slab of these planes (`refine_on_device`).
+    Seeded(&'a [usize], LayerPlanes),
     List(u32),
 }
 
 impl Rays<'_> {
     fn rays(&self, rig: &Rig) -> u64 {
         match self {
-            Rays::Views(v, _) => v.len() as u64 * u64::from(rig.width) * u64::from(rig.height),
+            Rays::Views(v, _) | Rays::Seeded(v, _) => {
+                v.len() as u64 * u64::from(rig.width) * u64::from(rig.height)
+            }
             Rays::List(count) => u64::from(*count),
         }
     }
@@ -202,6 +208,7 @@ struct Variant {
     /// Layered, one view's layers a range at a time (they take more than one binding).
     layer_ranges: bool,
     pixel_list: bool,
+    seeded: bool,
 }
 
 impl Variant {
@@ -214,6 +221,7 @@ impl Variant {
                 Rays::Views(_, Some(p)) if p.termination == LayerTermination::Ray
             ),
             pixel_list: matches!(rays, Rays::List(_)),
+            seeded: matches!(rays, Rays::Seeded(..)),
             skip: march.skip,
             clips: RaycastParams::clip_count(march),
             shading: march.shading.is_some(),
@@ -306,6 +314,7 @@ impl GpuRaycaster {
                     spec_id::RAYCAST_LAYER_RANGES,
                     SpecValue::Bool(v.layer_ranges),
                 ),
+                (spec_id::RAYCAST_SEEDED, SpecValue::Bool(v.seeded)),
             ];
             let desc = PipelineDesc {
                 kernel,
@@ -519,13 +528,79 @@ impl GpuRaycaster {
                 rig.height,
             )));
         }
-        timings.dispatches =
-            self.record_batch(rig, Rays::Views(views, Some(planes)), march, &packed, false)?;
+        timings.dispatches = self.record_batch(
+            rig,
+            Rays::Views(views, Some(planes)),
+            march,
+            &packed,
+            false,
+            None,
+        )?;
         self.commands.submit_and_wait(&mut self.timeline)?;
         let t = self.stamps.read_ns(STAMPS)?;
         timings.classify_ms = (t[1] - t[0]) / 1e6;
         timings.raycast_ms = (t[2] - t[1]) / 1e6;
         Ok((planes, timings))
+    }
+
+    /// Finishes the rays of `views` of `rig` that `seeds` names, in place in `out`: `out` holds a
+    /// front composite per pixel ([view][y][x] RGBA f32) and `seeds` (a `uvec2` per pixel, the
+    /// ray state's layout) a slab of `planes` in x, or `SEED_NONE` for a pixel to keep as it
+    /// is. A seeded ray resumes its composite at the first sample of that slab and marches
+    /// on as the plain ray would (the seeds are overwritten with the rays' state). The
+    /// reprojection's refinement: the slab where its composite turned opaque is ray cast.
+    #[allow(clippy::too_many_arguments)]
+    pub fn refine_on_device(
+        &mut self,
+        rig: &Rig,
+        views: &[usize],
+        march: &MarchSettings,
+        tf: &TransferFunction,
+        planes: LayerPlanes,
+        out: &Buffer,
+        seeds: &Buffer,
+    ) -> Result<GpuTimings, RenderError> {
+        let march = &super::march::limited(rig, march)?;
+        let (packed, mut timings) = self.prepare(rig, march, tf)?;
+        timings.dispatches = self.record_batch(
+            rig,
+            Rays::Seeded(views, planes),
+            march,
+            &packed,
+            false,
+            Some((out, seeds)),
+        )?;
+        self.commands.submit_and_wait(&mut self.timeline)?;
+        let t = self.stamps.read_ns(STAMPS)?;
+        timings.classify_ms = (t[1] - t[0]) / 1e6;
+        timings.raycast_ms = (t[2] - t[1]) / 1e6;
+        Ok(timings)
+    }
+
+    /// `refine_on_device` from and into host memory.
+    pub fn refine(
+        &mut self,
+        rig: &Rig,
+        views: &[usize],
+        march: &MarchSettings,
+        tf: &TransferFunction,
+        seeds: Seeds,
+    ) -> Result<(Vec<[f32; 4]>, GpuTimings), RenderError> {
+        let out = upload_buffer(
+            &self.device,
+            "refined views",
+            bytemuck::cast_slice(seeds.front),
+        )?;
+        let state: Vec<[u32; 2]> = seeds.slabs.iter().map(|&k| [k, SEED_NONE]).collect();
+        let state = upload_buffer(
+            &self.device,
+            "refinement seeds",
+            bytemuck::cast_slice(&state),
+        )?;
+        let timings = self.refine_on_device(rig, views, march, tf, seeds.planes, &out, &state)?;
+        let bytes = read_buffer(&self.device, &out)?;
+        let px = bytemuck::cast_slice(&bytes[..seeds.front.len() * 16]).to_vec();
+        Ok((px, timings))
     }
 
     /// `prepare`, then the slabs of `count` layers over the occupied cells.
@@ -568,7 +643,7 @@ impl GpuRaycaster {
                 return Ok(*found);
             }
         }
-        self.record_batch(rig, Rays::Views(&[], None), march, packed, false)?;
+        self.record_batch(rig, Rays::Views(&[], None), march, packed, false, None)?;
         self.commands.submit_and_wait(&mut self.timeline)?;
         let bytes = read_buffer(&self.device, &self.occupied)?;
         let w: &[u32] = bytemuck::cast_slice(&bytes[..24]);
@@ -633,7 +708,7 @@ impl GpuRaycaster {
             self.update_illumination(rig, march, tf)?;
         }
         let packed = pack_table(&tf.table(march.step_voxels));
-        self.record_batch(rig, Rays::Views(views, None), march, &packed, false)?;
+        self.record_batch(rig, Rays::Views(views, None), march, &packed, false, None)?;
         Ok(self.commands.submit(&[], signal)?)
     }
 
@@ -651,7 +726,7 @@ impl GpuRaycaster {
         pixels: &mut Vec<[f32; 4]>,
     ) -> Result<GpuTimings, RenderError> {
         let n_px = rays.outputs(rig);
-        let passes = self.record_batch(rig, rays, march, packed, true)?;
+        let passes = self.record_batch(rig, rays, march, packed, true, None)?;
         self.commands.submit_and_wait(&mut self.timeline)?;
 
         let t = self.stamps.read_ns(STAMPS)?;
@@ -725,9 +800,13 @@ impl GpuRaycaster {
     /// storage binding holds; a view whose layers take more than one binding alone, a range of
     /// its layers at a time; a pixel list whole.
     fn output_parts(&self, rig: &Rig, rays: &Rays) -> Result<Vec<OutputPart>, RenderError> {
-        let Rays::Views(views, layers) = rays else {
-            let bytes = rays.outputs(rig).max(1) * 16;
-            return Ok(vec![OutputPart::whole(0, 1, bytes, 1)]);
+        let (views, layers) = match rays {
+            Rays::Views(views, layers) => (views, *layers),
+            Rays::Seeded(views, _) => (views, None),
+            Rays::List(_) => {
+                let bytes = rays.outputs(rig).max(1) * 16;
+                return Ok(vec![OutputPart::whole(0, 1, bytes, 1)]);
+            }
         };
         let count = layers.map_or(1, |l| l.count);
         let layer_bytes = u64::from(rig.width) * u64::from(rig.height) * 16;
@@ -772,7 +851,8 @@ impl GpuRaycaster {
     }
 
     /// Records one batch into the command buffer (begun here, after its last submission has
-    /// finished, so the staging memory is free); returns the ray-caster dispatches.
+    /// finished, so the staging memory is free); returns the ray-caster dispatches. `external`:
+    /// the output and ray state to bind instead of the ray caster's own (a seeded render's).
     fn record_batch(
         &mut self,
         rig: &Rig,
@@ -780,6 +860,7 @@ impl GpuRaycaster {
         march: &MarchSettings,
         packed: &[[u32; 4]],
         readback: bool,
+        external: Option<(&Buffer, &Buffer)>,
     ) -> Result<u32, RenderError> {
         self.commands.wait_pending()?;
         let ray_count = rays.rays(rig);
@@ -792,7 +873,19 @@ impl GpuRaycaster {
                 self.max_binding
             )));
         }
-        self.ensure_out(n_px * 16, ray_count, readback)?;
+        match external {
+            Some((out, state)) if out.size() < n_px * 16 || state.size() < ray_count * 8 => {
+                return Err(RenderError::Invalid(format!(
+                    "a seeded render of {ray_count} rays needs {} bytes of output and {} of state; it was given {} and {}",
+                    n_px * 16,
+                    ray_count * 8,
+                    out.size(),
+                    state.size()
+                )));
+            }
+            Some(_) => {}
+            None => self.ensure_out(n_px * 16, ray_count, readback)?,
+        }
         self.ensure_layer_state(ray_count)?;
         if self.pixel_list.is_none() {
             self.write_pixel_list(&[])?;
@@ -801,18 +894,19 @@ impl GpuRaycaster {
         let variant = Variant::of(march, &rays, &parts);
         self.ensure_pipeline(variant)?;
         let all_views: Vec<usize> = (0..rig.view_count()).collect();
-        let (views, layers) = match rays {
-            Rays::Views(views, layers) => (views, layers),
-            Rays::List(_) => (&all_views[..], None),
+        let (views, layers, seed_planes) = match rays {
+            Rays::Views(views, layers) => (views, layers, None),
+            Rays::Seeded(views, planes) => (views, None, Some(planes)),
+            Rays::List(_) => (&all_views[..], None, None),
         };
         let mut params = RaycastParams::new(self.shape(), rig, views, march);
         params.control[0] = self.iteration_budget;
-        if let Some(l) = layers {
+        if let Some(l) = layers.or(seed_planes) {
             params.layers = l.params();
             params.layers_control = l.control();
         }
         let groups = match rays {
-            Rays::Views(views, _) => [
+            Rays::Views(views, _) | Rays::Seeded(views, _) => [
                 rig.width.div_ceil(LOCAL[0]),
                 rig.height.div_ceil(LOCAL[1]),
                 views.len() as u32,
@@ -839,7 +933,8 @@ impl GpuRaycaster {
             table_scale(),
             march.iso.map(|_| params.iso[0]),
         );
-        let (out, state) = (self.out.as_ref().unwrap(), self.state.as_ref().unwrap());
+        let (out, state) =
+            external.unwrap_or_else(|| (self.out.as_ref().unwrap(), self.state.as_ref().unwrap()));
         let pipeline = &self.raycast[&variant];
         let illum = match (&self.illumination, variant.gi) {
             (Some(pass), true) => pass.buffer().unwrap_or(&self.no_illumination),
@@ -891,7 +986,7 @@ impl GpuRaycaster {
         for part in &parts {
             bound[out_binding] = Bound::range(out, part.offset, part.bytes);
             let mut groups = groups;
-            if matches!(rays, Rays::Views(..)) {
+            if !matches!(rays, Rays::List(_)) {
                 groups[2] = part.views;
             }
             for pass in 0..passes * u32::from(ray_count > 0) {

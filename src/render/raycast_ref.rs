@@ -326,6 +326,41 @@ pub fn render_view_layers(
     }
 }
 
+/// Finishes the rays of slot `slot` of `params` that `seeds` names, as the kernel's seeded
+/// render: `out` (width * height RGBA) holds each pixel's front composite, and a ray whose seed
+/// is slab k (`params.layers`' slabs; `SEED_NONE`: none) resumes it at the first sample of slab k,
+/// with no previous sample to bracket an isosurface crossing.
+pub fn refine_view(
+    params: &RaycastParams,
+    frame: RefFrame,
+    slot: usize,
+    seeds: &[u32],
+    out: &mut [[f32; 4]],
+) {
+    let (w, h) = (params.image[0] as usize, params.image[1] as usize);
+    debug_assert_eq!((out.len(), seeds.len()), (w * h, w * h));
+    let occupied = frame.skip.then(|| occupied_cells(params, frame.empty));
+    crate::parallel::for_each_chunk(out, w, |y, row| {
+        for (x, px) in row.iter_mut().enumerate() {
+            let seed = seeds[y * w + x];
+            if seed != SEED_NONE {
+                render_ray(
+                    params,
+                    frame,
+                    occupied,
+                    slot,
+                    [x as u32, y as u32],
+                    Some(seed),
+                    std::slice::from_mut(px),
+                );
+            }
+        }
+    });
+}
+
+/// A seed that casts no ray (the kernel's DONE).
+pub const SEED_NONE: u32 = u32::MAX;
+
 /// The box (lo, hi) of cells that are not empty; lo > hi on an axis when every cell is empty.
 pub(crate) fn occupied_cells(p: &RaycastParams, empty: &[u32]) -> ([u32; 3], [u32; 3]) {
     let (mut lo, mut hi) = ([u32::MAX; 3], [0u32; 3]);
@@ -348,7 +383,21 @@ fn render_pixel(
     frame: RefFrame,
     occupied: Option<([u32; 3], [u32; 3])>,
     slot: usize,
+    xy: [u32; 2],
+    out: &mut [[f32; 4]],
+) {
+    render_ray(p, frame, occupied, slot, xy, None, out);
+}
+
+/// `render_pixel`, or with `seed` (plain views) resumed from the front composite in `out[0]` at
+/// the first sample of slab `seed`.
+fn render_ray(
+    p: &RaycastParams,
+    frame: RefFrame,
+    occupied: Option<([u32; 3], [u32; 3])>,
+    slot: usize,
     [x, y]: [u32; 2],
+    seed: Option<u32>,
     out: &mut [[f32; 4]],
 ) {
     let view = &p.views[slot];
@@ -432,7 +481,10 @@ fn render_pixel(
         to_eye,
         half_vec,
     };
-    let mut acc = [0.0f32; 4];
+    let mut acc = match seed {
+        Some(_) => out[0],
+        None => [0.0f32; 4],
+    };
     if t_exit <= t_enter {
         return;
     }
@@ -443,7 +495,13 @@ fn render_pixel(
         cur_k: 0,
         a_front: 0.0,
     };
+    if seed.is_some() && acc[3] >= p.march[2] {
+        return;
+    }
     let mut i = ray.first_sample_at(t_enter);
+    if let Some(k) = seed {
+        i = i.max(ray.first_sample_at(ray.layer_start(k, len)));
+    }
     // The value of the previous sample, while it can bracket an isosurface crossing.
     let mut prev: Option<f32> = None;
     let ert = p.march[2];

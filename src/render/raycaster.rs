@@ -11,7 +11,7 @@ use super::march::{MarchSettings, RaycastParams, VolumeShape};
 use super::raycast_gpu::GpuRaycaster;
 use super::raycast_gpu::{check_pixels, RayPixel};
 use super::raycast_ref::{
-    occupied_cells, render_pixels, render_view, render_view_layers, RefFrame,
+    occupied_cells, refine_view, render_pixels, render_view, render_view_layers, RefFrame,
 };
 use super::rig::Rig;
 use super::tf::{pack_table, table_scale, TransferFunction};
@@ -29,6 +29,17 @@ enum Job<'a> {
     Views(&'a [usize], Option<(u32, LayerTermination)>),
     /// The rays of single pixels.
     Pixels(&'a [RayPixel]),
+    /// Whole views resumed from front composites at slabs of the planes (`Raycaster::refine`).
+    Refine(&'a [usize], Seeds<'a>),
+}
+
+/// What a refinement resumes: per pixel of the views ([view][y][x]) a front composite and the
+/// slab of `planes` its ray resumes at (`SEED_NONE`: the pixel stays as it is).
+#[derive(Clone, Copy)]
+pub struct Seeds<'a> {
+    pub planes: LayerPlanes,
+    pub slabs: &'a [u32],
+    pub front: &'a [[f32; 4]],
 }
 
 /// Where rendering runs.
@@ -211,6 +222,32 @@ impl Raycaster {
         Ok((px, planes.expect("layered render returns its planes"), t))
     }
 
+    /// Finishes the rays that `seeds` names in `views` of `rig`: each pixel's front composite,
+    /// and where its seed names a slab, the plain ray's march from that slab's first sample on,
+    /// composited under it (views x height x width, premultiplied RGBA).
+    pub fn refine(
+        &mut self,
+        rig: &Rig,
+        views: &[usize],
+        march: &MarchSettings,
+        tf: &TransferFunction,
+        seeds: Seeds,
+    ) -> Result<(Vec<[f32; 4]>, RenderTimings), RenderError> {
+        let want = views.len() * (rig.width * rig.height) as usize;
+        if seeds.slabs.len() != want || seeds.front.len() != want {
+            return Err(RenderError::Invalid(format!(
+                "refining {} views of {}x{} takes {want} seeds and front pixels, not {} and {}",
+                views.len(),
+                rig.width,
+                rig.height,
+                seeds.slabs.len(),
+                seeds.front.len()
+            )));
+        }
+        let (px, _, t) = self.render_any(rig, Job::Refine(views, seeds), march, tf)?;
+        Ok((px, t))
+    }
+
     fn render_any(
         &mut self,
         rig: &Rig,
@@ -220,9 +257,10 @@ impl Raycaster {
     ) -> Result<AnyRender, RenderError> {
         rig.validate().map_err(RenderError::Invalid)?;
         let all_views: Vec<usize> = (0..rig.view_count()).collect();
-        let (views, layers, listed): (&[usize], _, _) = match job {
-            Job::Views(views, layers) => (views, layers, None),
-            Job::Pixels(p) => (&all_views, None, Some(p)),
+        let (views, layers, listed, seeds): (&[usize], _, _, _) = match job {
+            Job::Views(views, layers) => (views, layers, None, None),
+            Job::Pixels(p) => (&all_views, None, Some(p), None),
+            Job::Refine(views, seeds) => (views, None, None, Some(seeds)),
         };
         if views.is_empty() || views.iter().any(|&v| v >= rig.view_count()) {
             return Err(RenderError::Invalid(format!(
@@ -239,6 +277,10 @@ impl Raycaster {
         let (pixels, planes, mut t) = match self {
             Raycaster::Vulkan(gpu) => {
                 let (px, planes, g) = match (layers, listed) {
+                    _ if seeds.is_some() => {
+                        let (px, g) = gpu.refine(rig, views, march, tf, seeds.expect("matched"))?;
+                        (px, None, g)
+                    }
                     (_, Some(p)) => {
                         let (px, g) = gpu.render_pixels(rig, p, march, tf)?;
                         (px, None, g)
@@ -286,7 +328,7 @@ impl Raycaster {
                     )?),
                     None => None,
                 };
-                if let Some(p) = planes {
+                if let Some(p) = planes.or(seeds.map(|s| s.planes)) {
                     params.layers = p.params();
                     params.layers_control = p.control();
                 }
@@ -313,6 +355,15 @@ impl Raycaster {
                 let r0 = Instant::now();
                 if let Some(p) = listed {
                     render_pixels(&params, frame, p, &mut px);
+                } else if let Some(s) = seeds {
+                    px.copy_from_slice(s.front);
+                    for (slot, (out, slabs)) in px
+                        .chunks_mut(per_view)
+                        .zip(s.slabs.chunks(per_view))
+                        .enumerate()
+                    {
+                        refine_view(&params, frame, slot, slabs, out);
+                    }
                 } else {
                     for (slot, out) in px.chunks_mut(per_view).enumerate() {
                         match planes {

@@ -17,7 +17,7 @@ use lfsn::layered::{
 use lfsn::render::{
     inner_views, ClipPlane, GpuRaycaster,
     LayerTermination::{PerLayer, Ray},
-    MarchSettings, Raycaster, Rig, TransferFunction, CORNERS, MAX_CLIP_PLANES,
+    MarchSettings, Raycaster, Rig, Seeds, TransferFunction, CORNERS, MAX_CLIP_PLANES, SEED_NONE,
 };
 use lfsn::scene::Scene;
 use lfsn::volume::{Volume, Window};
@@ -990,5 +990,118 @@ fn front_alpha_past_one_binding_is_a_clear_error() {
         )
         .is_ok());
     drop(gr);
+    gpu.finish();
+}
+
+/// A refinement resumes each seeded ray at its slab's first sample and marches on as the plain
+/// ray does: seeded at the first slab from nothing it is the plain view (bit for bit on each
+/// backend); seeded at slab k from the composite of its layers in front of k it gives the plain
+/// view back within the layers' rounding; unseeded pixels keep their front; the kernel and its
+/// twin agree as the plain ray caster and its twin do.
+#[test]
+fn refinement_resumes_rays_as_the_plain_ray_would() {
+    let gpu = gpu();
+    let volume = head_phantom();
+    let tf = TransferFunction::preset("phantom").unwrap();
+    let base = Rig::framing(volume.extent_mm(), 40);
+    let rig = Rig {
+        azimuth_deg: 30.0,
+        elevation_deg: 20.0,
+        ..base
+    };
+    let iso = MarchSettings {
+        shading: Some(Default::default()),
+        iso: Some(lfsn::render::Isosurface {
+            value: 0.5,
+            color: [0.9, 0.8, 0.7],
+            opacity: 1.0,
+        }),
+        ..Default::default()
+    };
+    let no_skip = MarchSettings {
+        skip: false,
+        ..Default::default()
+    };
+    let views = [0usize, 7, 35];
+    let px = (rig.width * rig.height) as usize;
+    for (what, march) in [
+        ("unshaded", MarchSettings::default()),
+        ("isosurface, shaded", iso),
+        ("no skipping", no_skip),
+    ] {
+        let mut rf = Raycaster::reference(volume.clone());
+        let mut vk = Raycaster::vulkan(&gpu.device, &volume).unwrap();
+        let (plain_ref, _) = rf.render(&rig, &views, &march, &tf).unwrap();
+        let (plain_vk, _) = vk.render(&rig, &views, &march, &tf).unwrap();
+        let (layers, planes, _) = rf.render_layers(&rig, &views, &march, &tf, 6, Ray).unwrap();
+        let n = planes.count as usize;
+        // From the first slab and nothing in front: the plain ray.
+        let zero = vec![[0.0f32; 4]; views.len() * px];
+        let first = vec![0u32; views.len() * px];
+        let seeds = Seeds {
+            planes,
+            slabs: &first,
+            front: &zero,
+        };
+        let (a, _) = rf.refine(&rig, &views, &march, &tf, seeds).unwrap();
+        assert!(a == plain_ref, "{what}: reference, seeded at slab 0");
+        let (b, _) = vk.refine(&rig, &views, &march, &tf, seeds).unwrap();
+        assert!(b == plain_vk, "{what}: Vulkan, seeded at slab 0");
+        // From slab k (varying by pixel, some unseeded) after the composite of layers 0..k.
+        let slabs: Vec<u32> = (0..views.len() * px)
+            .map(|i| match i % 7 {
+                6 => SEED_NONE,
+                r => (r as u32 * 5 + i as u32 / 97) % n as u32,
+            })
+            .collect();
+        let front: Vec<[f32; 4]> = (0..views.len() * px)
+            .map(|i| {
+                let (v, p) = (i / px, i % px);
+                let k = match slabs[i] {
+                    SEED_NONE => n,
+                    k => k as usize,
+                };
+                let mut acc = [0.0f32; 4];
+                for l in 0..k {
+                    let s = layers[(v * n + l) * px + p];
+                    let keep = 1.0 - acc[3];
+                    for c in 0..4 {
+                        acc[c] += keep * s[c];
+                    }
+                }
+                acc
+            })
+            .collect();
+        let seeds = Seeds {
+            planes,
+            slabs: &slabs,
+            front: &front,
+        };
+        let (a, _) = rf.refine(&rig, &views, &march, &tf, seeds).unwrap();
+        let (b, _) = vk.refine(&rig, &views, &march, &tf, seeds).unwrap();
+        assert_close(&format!("{what}: kernel against twin"), diff(&b, &a));
+        for (i, s) in slabs.iter().enumerate() {
+            if *s == SEED_NONE {
+                assert_eq!(a[i], front[i], "{what}: unseeded pixel {i} changed");
+                assert_eq!(
+                    b[i], front[i],
+                    "{what}: unseeded pixel {i} changed on Vulkan"
+                );
+            }
+        }
+        let d = diff(&a, &plain_ref);
+        // An isosurface crossing right at a seeded slab's first sample has no previous sample
+        // to bracket it with (measured: 0.010); without one, the layers' rounding (3.6e-7).
+        let bound = if march.iso.is_some() { 0.02 } else { 1e-6 };
+        assert!(
+            d.max_abs <= bound,
+            "{what}: layers 0..k then the march from slab k differ from the plain ray: {d:?}"
+        );
+        let visible = plain_ref.iter().filter(|p| p[3] > 0.5).count();
+        assert!(
+            visible > px / 10,
+            "{what}: only {visible} pixels are covered"
+        );
+    }
     gpu.finish();
 }
