@@ -41,6 +41,20 @@ pub fn blends() -> Vec<lfsn::layered::BlendChoice> {
         .collect()
 }
 
+/// LFSN_BENCH_REFINE: "off" or "on" separated by commas (layered synthesis without and with
+/// the refinement of opaque rays), default "off".
+#[allow(dead_code)]
+pub fn refines() -> Vec<bool> {
+    env_list::<String>("LFSN_BENCH_REFINE", "off")
+        .iter()
+        .map(|r| match r.as_str() {
+            "off" => false,
+            "on" => true,
+            _ => panic!("LFSN_BENCH_REFINE: {r} is not off or on"),
+        })
+        .collect()
+}
+
 /// Where the built-in MNI scenes find their volume (LFSN_DATA_DIR, else ../shared/data).
 #[allow(dead_code)]
 pub fn data_dir() -> std::path::PathBuf {

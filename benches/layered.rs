@@ -109,6 +109,7 @@ fn main() {
             })
             .collect();
     let blends = common::blends();
+    let refines = common::refines();
     let device = lfsn::cli::open_device().expect("a Vulkan device");
     let source_sets: Vec<SourceSet> = std::env::var("LFSN_BENCH_SOURCES")
         .unwrap_or_else(|_| "corners;centre;0,5,30,35,14,15,20,21".into())
@@ -147,27 +148,33 @@ fn main() {
                         for &termination in &terminations {
                             for &interpolation in &interpolations {
                                 for &blend in &blends {
-                                    configs.push((
-                                        sources.to_string(),
-                                        sources.clone(),
-                                        layers,
-                                        termination,
-                                        interpolation,
-                                        blend,
-                                    ));
+                                    for &refine in &refines {
+                                        configs.push((
+                                            sources.to_string(),
+                                            sources.clone(),
+                                            layers,
+                                            termination,
+                                            interpolation,
+                                            blend,
+                                            refine,
+                                        ));
+                                    }
                                 }
                             }
                         }
                     }
                 }
                 {
-                    for (set_name, sources, layers, termination, interpolation, blend) in configs {
+                    for (set_name, sources, layers, termination, interpolation, blend, refine) in
+                        configs
+                    {
                         let settings = LayeredSettings {
                             layers,
                             sources: sources.clone(),
                             termination,
                             interpolation,
                             blend,
+                            refine,
                         };
                         let mut times = Vec::new();
                         let mut render = Vec::new();
@@ -218,12 +225,12 @@ fn main() {
                             "method": format!("layers, {set_name}"), "layers": layers, "sources": sources,
                             "source_size": out.source_size, "ms": ms, "render_ms": common::median(render), "reproject_ms": common::median(reproject),
                             "device_ms": kernels.last().map(|k| serde_json::json!({
-                                "layered_raycast": k.raycast_gpu_ms, "tiles": k.tiles_gpu_ms, "reproject": k.reproject_gpu_ms,
+                                "layered_raycast": k.raycast_gpu_ms, "tiles": k.tiles_gpu_ms, "reproject": k.reproject_gpu_ms, "refine": k.refine_gpu_ms,
                             })),
                             "speedup": full_ms / ms,
                             "psnr_db_mean": sum_p / scored.len() as f64, "psnr_db_worst": worst,
                             "ssim_mean": sum_s / scored.len() as f64, "views_scored": scored.len(),
-                            "termination": termination, "interpolation": interpolation, "blend": out.blend,
+                            "termination": termination, "interpolation": interpolation, "blend": out.blend, "refine": refine,
                         });
                         eprintln!("{name} {size} ({effects}): {row}");
                         rows.push(row);

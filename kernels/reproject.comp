@@ -39,6 +39,11 @@ layout(constant_id = SPEC_REPROJECT_CUBIC) const bool CUBIC = false;
 // weights along y are then (0, 1, 0, 0), the vertical sum gives its second row back exactly
 // (the other rows' terms are zeros of either sign added to it), and only that row is fetched.
 layout(constant_id = SPEC_REPROJECT_ROW) const bool ROW = false;
+// Refinement: a pixel whose composite would turn opaque at layer k keeps the composite of the
+// layers in front of k, and its seed names k (NO_SEED elsewhere), for the ray caster to march
+// the rest of its ray from slab k on (raycast.comp's SEEDED).
+layout(constant_id = SPEC_REPROJECT_REFINE) const bool REFINE = false;
+const uint NO_SEED = 0xffffffffu;
 
 const int TILE = 8;
 // The least share of the sources' weight that has to see a layer for it to count.
@@ -67,6 +72,9 @@ layout(set = 0, binding = 5) uniform samplerBuffer layer_ranges;
 // [source][layer][y][x]: the alpha in front of each layer texel (layer_tiles.comp's front pass).
 layout(set = 0, binding = 6) uniform samplerBuffer front;
 #endif
+// [target - first_target][y][x]: with REFINE, the slab to resume at and the ray caster's "no
+// previous sample", its ray state's layout.
+layout(std430, set = 0, binding = 7) writeonly buffer Seeds { uvec2 seeds[]; };
 
 layout(push_constant) uniform Push {
     uint width;       // target views
@@ -112,7 +120,8 @@ vec4 clamp_premultiplied(vec4 v) {
 
 // Composites a blended layer under the pixel's accumulation (once it is not yet opaque). With
 // VISIBILITY, `hidden` is the weighted front alpha: the layer is divided by what the sources see.
-void composite(vec4 sum, float wsum, float hidden, inout vec4 acc, inout bool done) {
+void composite(vec4 sum, float wsum, float hidden, uint k, inout vec4 acc, inout bool done,
+        inout uint seed) {
     if (done || !(wsum > 0.0)) {
         return;
     }
@@ -127,6 +136,11 @@ void composite(vec4 sum, float wsum, float hidden, inout vec4 acc, inout bool do
 #else
     precise vec4 acc2 = acc + keep * (sum / wsum);
 #endif
+    if (REFINE && acc2.a >= pc.early_termination) {
+        seed = k;
+        done = true;
+        return;
+    }
     acc = acc2;
     if (acc.a >= pc.early_termination) {
         done = true;
@@ -274,8 +288,10 @@ void main() {
     uint t = gid.z + pc.first_target;
     vec4 acc[N];
     bool done[N];
+    uint seed[N];
     for (int i = 0; i < N; ++i) {
         acc[i] = vec4(0.0);
+        seed[i] = NO_SEED;
         // Rows below the view are not stored: done from the start, for the early exit.
         done[i] = py0 + uint(i / 4) >= pc.height;
     }
@@ -460,7 +476,7 @@ void main() {
         }
         bool all = true;
         for (int i = 0; i < N; ++i) {
-            composite(sum[i], ws[i], hid[i], acc[i], done[i]);
+            composite(sum[i], ws[i], hid[i], k, acc[i], done[i], seed[i]);
             all = all && done[i];
         }
         if (all) {
@@ -477,5 +493,11 @@ void main() {
         if (px0 + 1u < pc.width) out_rgba[o + 1u] = acc[4 * j + 1];
         if (px0 + 2u < pc.width) out_rgba[o + 2u] = acc[4 * j + 2];
         if (px0 + 3u < pc.width) out_rgba[o + 3u] = acc[4 * j + 3];
+        if (REFINE) {
+            seeds[o] = uvec2(seed[4 * j], NO_SEED);
+            if (px0 + 1u < pc.width) seeds[o + 1u] = uvec2(seed[4 * j + 1], NO_SEED);
+            if (px0 + 2u < pc.width) seeds[o + 2u] = uvec2(seed[4 * j + 2], NO_SEED);
+            if (px0 + 3u < pc.width) seeds[o + 3u] = uvec2(seed[4 * j + 3], NO_SEED);
+        }
     }
 }

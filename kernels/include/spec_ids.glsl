@@ -31,6 +31,7 @@
 #define SPEC_REPROJECT_CUBIC 2
 #define SPEC_REPROJECT_ROW 3
 #define SPEC_REPROJECT_BLOCK_ROWS 4
+#define SPEC_REPROJECT_REFINE 5
 // winograd.comp and winograd6.comp: the output transform's fused steps, the GEMM's lanes.
 #define SPEC_WINOGRAD_POOL 0
 #define SPEC_WINOGRAD_RESIDUAL 1

@@ -112,6 +112,10 @@ pub struct SynthArgs {
     /// How the sources' layers are blended, for --method layers.
     #[arg(long, value_enum, default_value_t = BlendArg::Auto)]
     blend: BlendArg,
+    /// For --method layers: ray cast the rest of every ray whose reprojected composite turns
+    /// opaque, from the slab where it does (opaque surfaces exact, at the cost of that march).
+    #[arg(long)]
+    refine: bool,
     /// A scene (TOML file or built-in name) whose 4 corners are rendered.
     #[arg(long, conflicts_with = "inputs", required_unless_present = "inputs")]
     scene: Option<String>,
@@ -464,6 +468,12 @@ fn open_backend(backend: SynthBackend) -> Result<(Option<Arc<Device>>, Option<St
 }
 
 pub fn run(a: SynthArgs) -> Result<(), CliError> {
+    if a.refine && a.method != Method::Layers {
+        return Err(CliError::Usage(format!(
+            "--refine refines layered synthesis: it needs --method layers, not {:?}",
+            a.method
+        )));
+    }
     match a.method {
         Method::Lfsn => run_network(a),
         Method::Bilinear | Method::Layers => run_geometric(a),
@@ -514,6 +524,7 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
                 Interpolation::CatmullRom
             },
             blend: a.blend.into(),
+            refine: a.refine,
         };
         let mut synth = LayeredSynth::new(device.as_ref())?;
         let out = synth.synthesise(
@@ -536,6 +547,7 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
                 "termination": LayerTermination::from(a.termination),
                 "interpolation": settings.interpolation,
                 "blend": out.info.blend,
+                "refine": a.refine,
                 "planes": out.info.planes,
                 "source_size": out.info.source_size,
             }),

@@ -19,7 +19,7 @@ mod tiles;
 #[cfg(test)]
 pub(crate) use reproject_gpu::{FrontPush, RangesPush, ReprojectPush, TilePush};
 pub use reproject_gpu::{GpuReprojector, ReprojectTimings};
-pub use reproject_ref::{reproject, reproject_pixel, Visibility, MIN_SEEN};
+pub use reproject_ref::{reproject, reproject_pixel, reproject_seeded, Visibility, MIN_SEEN};
 pub use sources::{rig_offset, SourceLayout, SourceSet};
 pub use synthesis::{
     BlendChoice, LayeredInfo, LayeredSettings, LayeredSynth, LayeredTimings, LayeredViews,

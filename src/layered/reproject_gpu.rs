@@ -142,6 +142,8 @@ struct Scratch {
     front: Option<Buffer>,
     ranges: Option<Buffer>,
     out: Option<Buffer>,
+    /// The refinement's seeds ([target][y][x], two words each).
+    seeds: Option<Buffer>,
     readback: Option<Buffer>,
 }
 
@@ -157,11 +159,14 @@ struct Resamplers {
 }
 
 impl Resamplers {
-    fn new(device: &Arc<Device>, blend: Blend) -> Result<Self, GpuError> {
-        let (kernel, bindings, front) = match blend {
-            Blend::Weights => (Kernel::ReprojectWeights, 6, None),
-            Blend::Visibility => (Kernel::ReprojectVisibility, 7, Some((6, TexelFormat::R32F))),
+    /// With `refine`, the variants that leave opaque pixels' last layer to the ray caster.
+    fn new(device: &Arc<Device>, blend: Blend, refine: bool) -> Result<Self, GpuError> {
+        // Binding 6 (the front alpha) only the blend by visibility reads; 7 holds the seeds.
+        let (kernel, front) = match blend {
+            Blend::Weights => (Kernel::ReprojectWeights, None),
+            Blend::Visibility => (Kernel::ReprojectVisibility, Some((6, TexelFormat::R32F))),
         };
+        let bindings = 8;
         let reproject = |cubic: bool, row: bool| {
             let mut texels = vec![
                 (0, TexelFormat::Rgba32F),
@@ -186,6 +191,7 @@ impl Resamplers {
                             spec_id::REPROJECT_BLOCK_ROWS,
                             SpecValue::U32(BLOCK_ROWS as u32),
                         ),
+                        (spec_id::REPROJECT_REFINE, SpecValue::Bool(refine)),
                     ],
                 },
             )
@@ -207,7 +213,7 @@ struct VisibilityKernels {
 impl VisibilityKernels {
     fn new(device: &Arc<Device>) -> Result<Self, GpuError> {
         Ok(VisibilityKernels {
-            resamplers: Resamplers::new(device, Blend::Visibility)?,
+            resamplers: Resamplers::new(device, Blend::Visibility, false)?,
             front: ComputePipeline::new(
                 device,
                 &PipelineDesc {
@@ -228,6 +234,8 @@ pub struct GpuReprojector {
     device: Arc<Device>,
     weights: Resamplers,
     visibility: Option<VisibilityKernels>,
+    /// The refining resamplers of each blend, made on first use.
+    refining: Vec<(Blend, Resamplers)>,
     tiles: ComputePipeline,
     ranges: ComputePipeline,
     timeline: Timeline,
@@ -260,8 +268,9 @@ impl GpuReprojector {
             timeline: Timeline::new(device)?,
             stamps: TimestampPool::new(device, 3)?,
             device: device.clone(),
-            weights: Resamplers::new(device, Blend::Weights)?,
+            weights: Resamplers::new(device, Blend::Weights, false)?,
             visibility: None,
+            refining: Vec::new(),
             tiles,
             ranges,
             scratch: Scratch::default(),
@@ -276,7 +285,7 @@ impl GpuReprojector {
         layers: &Buffer,
         early_termination: f32,
     ) -> Result<(TargetViews, ReprojectTimings), GpuError> {
-        let timings = self.dispatch(r, layers, early_termination, true)?;
+        let timings = self.dispatch(r, layers, early_termination, true, false)?;
         let px = (r.width * r.height) as usize;
         let views = self.read_back(r)?;
         Ok((
@@ -292,7 +301,49 @@ impl GpuReprojector {
         layers: &Buffer,
         early_termination: f32,
     ) -> Result<ReprojectTimings, GpuError> {
-        self.dispatch(r, layers, early_termination, false)
+        self.dispatch(r, layers, early_termination, false, false)
+    }
+
+    /// As `run_on_device`, but a pixel whose composite would turn opaque at layer k keeps the
+    /// composite in front of k, and its seed in `seeds_on_device()` names k (`SEED_NONE`
+    /// elsewhere): `GpuRaycaster::refine_on_device` then ray casts the rest of its ray.
+    pub fn run_seeded_on_device(
+        &mut self,
+        r: &Reprojection,
+        layers: &Buffer,
+        early_termination: f32,
+    ) -> Result<ReprojectTimings, GpuError> {
+        self.dispatch(r, layers, early_termination, false, true)
+    }
+
+    /// The last seeded reprojection's seeds ([target][y][x], the slab and a second word each).
+    pub fn seeds_on_device(&self) -> Option<&Buffer> {
+        self.scratch.seeds.as_ref()
+    }
+
+    /// The views left on the device by the last `run_on_device` or `run_seeded_on_device` (and
+    /// whatever refined them since), read back.
+    pub fn read_back_views(&mut self, r: &Reprojection) -> Result<&[[f32; 4]], GpuError> {
+        let bytes = u64::from(r.width) * u64::from(r.height) * r.targets.len() as u64 * 16;
+        let (dev, sc) = (&self.device, &mut self.scratch);
+        grown(
+            &mut sc.readback,
+            dev,
+            "reprojection read-back",
+            bytes,
+            BufferUsage::Readback,
+        )?;
+        let (out, readback) = match (&sc.out, &sc.readback) {
+            (Some(o), Some(b)) if o.size() >= bytes => (o, b),
+            _ => {
+                return Err(GpuError::Limit(
+                    "no reprojected views on the device to read back".into(),
+                ))
+            }
+        };
+        self.commands.begin()?.copy(out, 0, readback, 0, bytes);
+        self.commands.submit_and_wait(&mut self.timeline)?;
+        self.read_back(r)
     }
 
     /// The last reprojection's views ([target][y][x] RGBA f32 at the buffer's start), until the
@@ -318,7 +369,7 @@ impl GpuReprojector {
                 out.len()
             )));
         }
-        let timings = self.dispatch(r, layers, early_termination, true)?;
+        let timings = self.dispatch(r, layers, early_termination, true, false)?;
         out.copy_from_slice(self.read_back(r)?);
         Ok(timings)
     }
@@ -343,20 +394,21 @@ impl GpuReprojector {
         r: &Reprojection,
         layers: &Buffer,
     ) -> Result<Vec<[f32; 2]>, GpuError> {
-        self.dispatch(r, layers, 1.0, false)?;
+        self.dispatch(r, layers, 1.0, false, false)?;
         let ranges = self.scratch.ranges.as_ref().expect("dispatch made it");
         let bytes = read_buffer(&self.device, ranges)?;
         Ok(bytemuck::cast_slice::<u8, [f32; 2]>(&bytes)[..layer_ranges_len(r)].to_vec())
     }
 
     /// `run`'s kernels, leaving the views and the layer ranges in the scratch buffers, and the
-    /// views copied into its read-back buffer when `readback`.
+    /// views copied into its read-back buffer when `readback`; with `refine`, the seeds too.
     fn dispatch(
         &mut self,
         r: &Reprojection,
         layers: &Buffer,
         early_termination: f32,
         readback: bool,
+        refine: bool,
     ) -> Result<ReprojectTimings, GpuError> {
         let px = u64::from(r.width) * u64::from(r.height);
         let src_px = u64::from(r.source_width) * u64::from(r.source_height);
@@ -397,9 +449,27 @@ impl GpuReprojector {
                     r.width, r.height
                 ))
             })?;
+        let align = self
+            .device
+            .caps()
+            .limits
+            .min_storage_buffer_offset_alignment
+            .max(1);
+        if refine && parts.len() > 1 && (px * 8) % align != 0 {
+            return Err(GpuError::Limit(format!(
+                "the refinement's seeds of {}x{} views do not start a binding at an offset the device accepts (a multiple of {align} bytes): use a view of a multiple of {} pixels",
+                r.width,
+                r.height,
+                align / 8
+            )));
+        }
         let cubic = r.interpolation == Interpolation::CatmullRom;
         if visibility {
             self.make_visibility_kernels()?;
+        }
+        if refine && !self.refining.iter().any(|(b, _)| *b == r.blend) {
+            let resamplers = Resamplers::new(&self.device, r.blend, true)?;
+            self.refining.push((r.blend, resamplers));
         }
         let mut tap_texels: Vec<[f32; 4]> = Vec::with_capacity(r.taps.len() * 3);
         for t in &r.taps {
@@ -473,6 +543,15 @@ impl GpuReprojector {
             storage,
         )?;
         grown(&mut sc.out, dev, "reprojected views", out_bytes, storage)?;
+        if refine {
+            grown(
+                &mut sc.seeds,
+                dev,
+                "refinement seeds",
+                out_bytes / 2,
+                storage,
+            )?;
+        }
         if readback {
             grown(
                 &mut sc.readback,
@@ -507,7 +586,10 @@ impl GpuReprojector {
             first_target: 0,
         };
         let vis = self.visibility.as_ref().filter(|_| visibility);
-        let resamplers = vis.map_or(&self.weights, |v| &v.resamplers);
+        let resamplers = match self.refining.iter().find(|(b, _)| refine && *b == r.blend) {
+            Some((_, refining)) => refining,
+            None => vis.map_or(&self.weights, |v| &v.resamplers),
+        };
         let pipeline = match (cubic, r.is_row()) {
             (false, _) => &resamplers.bilinear,
             (true, false) => &resamplers.cubic,
@@ -539,8 +621,18 @@ impl GpuReprojector {
             bytemuck::bytes_of(&tile_push),
             tile_groups,
         )?;
-        let mut bindings = vec![layers, taps, weights, flags, out, ranges];
-        bindings.extend(front);
+        // Bindings the variant does not read hold the flags (any storage buffer will do).
+        let seeds = sc.seeds.as_ref().filter(|_| refine);
+        let bindings = [
+            layers,
+            taps,
+            weights,
+            flags,
+            out,
+            ranges,
+            front.unwrap_or(flags),
+            seeds.unwrap_or(flags),
+        ];
         cmds.barrier()
             .dispatch(
                 &self.ranges,
@@ -561,8 +653,11 @@ impl GpuReprojector {
                 first_target: first as u32,
                 ..push
             };
-            // Binding 4: the views.
+            // Binding 4: the views; 7: their seeds.
             bound[4] = Bound::range(out, first * view_bytes, count * view_bytes);
+            if let Some(seeds) = seeds {
+                bound[7] = Bound::range(seeds, first * view_bytes / 2, count * view_bytes / 2);
+            }
             let groups = [
                 r.width.div_ceil(LOCAL[0] * BLOCK as u32),
                 r.height.div_ceil(LOCAL[1] * BLOCK_ROWS as u32),

@@ -4,6 +4,7 @@
 
 use super::taps::{catmull_rom, Blend, Interpolation, Reprojection};
 use super::tiles::{block_reads_nothing, layer_front_alpha, layer_tile_flags, tile_margins};
+use crate::render::SEED_NONE;
 
 /// What the blend by visibility reads besides the layers: their front alpha
 /// (`layer_front_alpha`) and tile flags (`layer_tile_flags`), which tell the blocks the kernel
@@ -31,7 +32,10 @@ fn clamp_premultiplied(v: [f32; 4]) -> [f32; 4] {
 }
 
 /// One target pixel: the sources' layers, shifted, blended by weight (and `visibility`),
-/// composited front to back until the alpha reaches `early_termination`.
+/// composited front to back until the alpha reaches `early_termination`. With `refine`, the
+/// layer that would take it there is left out and returned as the pixel's seed (`SEED_NONE`
+/// where none does), for the ray caster to march from (the kernel's REFINE).
+#[allow(clippy::too_many_arguments)]
 pub fn reproject_pixel(
     r: &Reprojection,
     layers: &[[f32; 4]],
@@ -40,7 +44,8 @@ pub fn reproject_pixel(
     x: u32,
     y: u32,
     early_termination: f32,
-) -> [f32; 4] {
+    refine: bool,
+) -> ([f32; 4], u32) {
     // Source frames: the layers' size, and the range of the clamps and the frame test.
     let (w, h, n) = (r.source_width, r.source_height, r.layers as usize);
     let px = (w * h) as usize;
@@ -134,20 +139,45 @@ pub fn reproject_pixel(
             } else {
                 sum.map(|c| c / wsum)
             };
+            let mut next = acc;
             for c in 0..4 {
-                acc[c] += keep * layer[c];
+                next[c] += keep * layer[c];
             }
+            if refine && next[3] >= early_termination {
+                return (acc, k as u32);
+            }
+            acc = next;
             if acc[3] >= early_termination {
                 break;
             }
         }
     }
-    acc
+    (acc, SEED_NONE)
 }
 
 /// Every target view of `r` from `layers` ([source][layer][y][x], each source_width x
 /// source_height): targets x height x width.
 pub fn reproject(r: &Reprojection, layers: &[[f32; 4]], early_termination: f32) -> Vec<[f32; 4]> {
+    reproject_any(r, layers, early_termination, false).0
+}
+
+/// `reproject` leaving each pixel's opaque layer to the ray caster: the views (each pixel's
+/// composite in front of its seed) and the seeds (`reproject_pixel` with `refine`), target by
+/// target.
+pub fn reproject_seeded(
+    r: &Reprojection,
+    layers: &[[f32; 4]],
+    early_termination: f32,
+) -> (Vec<[f32; 4]>, Vec<u32>) {
+    reproject_any(r, layers, early_termination, true)
+}
+
+fn reproject_any(
+    r: &Reprojection,
+    layers: &[[f32; 4]],
+    early_termination: f32,
+    refine: bool,
+) -> (Vec<[f32; 4]>, Vec<u32>) {
     let (w, h) = (r.width as usize, r.height as usize);
     let (sw, sh) = (r.source_width as usize, r.source_height as usize);
     let read = (r.blend == Blend::Visibility).then(|| {
@@ -159,7 +189,7 @@ pub fn reproject(r: &Reprojection, layers: &[[f32; 4]], early_termination: f32) 
     let visibility = read
         .as_ref()
         .map(|(front, flags)| Visibility { front, flags });
-    let mut out = vec![[0.0f32; 4]; r.targets.len() * w * h];
+    let mut out = vec![([0.0f32; 4], SEED_NONE); r.targets.len() * w * h];
     crate::parallel::for_each_chunk(&mut out, w, |row, px| {
         let (target, y) = (row / h, (row % h) as u32);
         for (x, p) in px.iter_mut().enumerate() {
@@ -171,8 +201,9 @@ pub fn reproject(r: &Reprojection, layers: &[[f32; 4]], early_termination: f32) 
                 x as u32,
                 y,
                 early_termination,
+                refine,
             );
         }
     });
-    out
+    out.into_iter().unzip()
 }

@@ -6,13 +6,13 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::reproject_gpu::{GpuReprojector, TargetViews};
-use super::reproject_ref::reproject;
+use super::reproject_ref::{reproject, reproject_seeded};
 use super::sources::SourceSet;
 use super::taps::{Blend, Interpolation, Reprojection};
 use super::LayeredError;
 use crate::gpu::{Buffer, Device};
 use crate::render::{
-    LayerPlanes, LayerTermination, MarchSettings, Raycaster, Rig, TransferFunction,
+    LayerPlanes, LayerTermination, MarchSettings, Raycaster, Rig, Seeds, TransferFunction,
 };
 
 /// Which blend of the sources' layers a light field uses.
@@ -54,6 +54,9 @@ pub struct LayeredSettings {
     pub interpolation: Interpolation,
     /// How the sources' resampled layers are blended.
     pub blend: BlendChoice,
+    /// Ray cast the rest of every ray whose reprojected composite turns opaque, from the slab
+    /// where it does: exact where the layers in front are, at the cost of that march.
+    pub refine: bool,
 }
 
 impl Default for LayeredSettings {
@@ -64,6 +67,7 @@ impl Default for LayeredSettings {
             termination: LayerTermination::Ray,
             interpolation: Interpolation::CatmullRom,
             blend: BlendChoice::Auto,
+            refine: false,
         }
     }
 }
@@ -80,6 +84,9 @@ pub struct LayeredTimings {
     /// The tile flags' and the reprojection kernel's device time (0 on the reference backend).
     pub tiles_gpu_ms: f64,
     pub reproject_gpu_ms: f64,
+    /// Ray casting the opaque pixels' last slabs (`refine`; wall time, and the device's).
+    pub refine_ms: f64,
+    pub refine_gpu_ms: f64,
     /// The whole light field, wall time.
     pub total_ms: f64,
 }
@@ -245,10 +252,35 @@ impl LayeredSynth {
                     LayeredError::Invalid("the layered render left no output".into())
                 })?;
                 let ert = march.early_termination;
-                let (views, k) = match dest {
-                    Dest::Into(out) => (None, reprojector.run_into(&r, input, ert, out)?),
-                    Dest::Device => (None, reprojector.run_on_device(&r, input, ert)?),
-                    Dest::New => {
+                let (views, k) = match (dest, settings.refine) {
+                    (dest, true) => {
+                        let k = reprojector.run_seeded_on_device(&r, input, ert)?;
+                        let r0 = Instant::now();
+                        let (out, seeds) = reprojector
+                            .views_on_device()
+                            .zip(reprojector.seeds_on_device())
+                            .expect("a seeded reprojection left views and seeds");
+                        let g =
+                            gpu.refine_on_device(rig, targets, march, tf, planes, out, seeds)?;
+                        t.refine_ms = r0.elapsed().as_secs_f64() * 1e3;
+                        t.refine_gpu_ms = g.raycast_ms;
+                        let views = match dest {
+                            Dest::Device => None,
+                            Dest::Into(out) => {
+                                out.copy_from_slice(reprojector.read_back_views(&r)?);
+                                None
+                            }
+                            Dest::New => {
+                                let px = (rig.width * rig.height) as usize;
+                                let flat = reprojector.read_back_views(&r)?;
+                                Some(flat.chunks(px).map(<[[f32; 4]]>::to_vec).collect())
+                            }
+                        };
+                        (views, k)
+                    }
+                    (Dest::Into(out), false) => (None, reprojector.run_into(&r, input, ert, out)?),
+                    (Dest::Device, false) => (None, reprojector.run_on_device(&r, input, ert)?),
+                    (Dest::New, false) => {
                         let (views, k) = reprojector.run(&r, input, ert)?;
                         (Some(views), k)
                     }
@@ -263,7 +295,21 @@ impl LayeredSynth {
                 t.render_ms = start.elapsed().as_secs_f64() * 1e3;
                 let r = taps(&planes)?;
                 let px = (rig.width * rig.height) as usize;
-                let flat = reproject(&r, &l, march.early_termination);
+                let ert = march.early_termination;
+                let flat = if settings.refine {
+                    let (front, slabs) = reproject_seeded(&r, &l, ert);
+                    let r0 = Instant::now();
+                    let seeds = Seeds {
+                        planes,
+                        slabs: &slabs,
+                        front: &front,
+                    };
+                    let (flat, _) = raycaster.refine(rig, targets, march, tf, seeds)?;
+                    t.refine_ms = r0.elapsed().as_secs_f64() * 1e3;
+                    flat
+                } else {
+                    reproject(&r, &l, ert)
+                };
                 let views = match dest {
                     Dest::Into(out) => {
                         out.copy_from_slice(&flat);
@@ -280,7 +326,7 @@ impl LayeredSynth {
             }
         };
         t.total_ms = start.elapsed().as_secs_f64() * 1e3;
-        t.reproject_ms = t.total_ms - t.render_ms;
+        t.reproject_ms = t.total_ms - t.render_ms - t.refine_ms;
         let info = LayeredInfo {
             planes,
             source_size: [src_rig.width, src_rig.height],

@@ -9,8 +9,8 @@ use std::sync::Arc;
 use common::{assert_close, diff, gpu, Gpu};
 use lfsn::eval::psnr;
 use lfsn::layered::{
-    layer_front_alpha, layer_ranges, layer_tile_flags, reproject, tile_margins, Blend,
-    GpuReprojector,
+    layer_front_alpha, layer_ranges, layer_tile_flags, reproject, reproject_seeded, tile_margins,
+    Blend, GpuReprojector,
     Interpolation::{self, Bilinear, CatmullRom},
     LayeredSettings, LayeredSynth, Reprojection, SourceLayout, SourceSet,
 };
@@ -393,6 +393,31 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
                             "{case}, {blend:?}, {}x{}: {d:?}",
                             rig.width, rig.height
                         );
+                    }
+                    // Refining: the layer that would make a pixel opaque is left out and
+                    // becomes its seed, alike in the kernel and its twin.
+                    for ert in [0.99f32, 0.5] {
+                        let (want, want_seeds) = reproject_seeded(&r, &l, ert);
+                        gr.run_seeded_on_device(&r, &buf, ert).unwrap();
+                        let got = gr.read_back_views(&r).unwrap().to_vec();
+                        let bytes =
+                            lfsn::gpu::read_buffer(&gpu.device, gr.seeds_on_device().unwrap())
+                                .unwrap();
+                        let seeds: Vec<u32> = bytemuck::cast_slice::<u8, [u32; 2]>(&bytes)
+                            [..want_seeds.len()]
+                            .iter()
+                            .map(|s| s[0])
+                            .collect();
+                        assert!(seeds == want_seeds, "seeds, {case}, {blend:?}, ert {ert}");
+                        let d = diff(&got, &want);
+                        assert_eq!(d.identical, 1.0, "seeded, {case}, {blend:?}: {d:?}");
+                        let seeded = want_seeds.iter().filter(|&&k| k != SEED_NONE).count();
+                        if ert == 0.5 {
+                            assert!(seeded > 0, "no pixel seeded, {case}, {blend:?}");
+                        }
+                        for (p, &k) in want.iter().zip(&want_seeds) {
+                            assert!(k == SEED_NONE || p[3] < ert, "a seeded front is opaque");
+                        }
                     }
                 }
             }
@@ -874,7 +899,35 @@ fn synth_reports_the_blend_it_chose() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let v = common::json_of(&o);
         assert_eq!(v["method"]["blend"], want, "{scene:?} --blend {blend}: {v}");
+        assert_eq!(v["method"]["refine"], false, "{v}");
     }
+    // --refine: reported, with the refinement's time; refused by the other methods.
+    let out = dir.join("refined");
+    let args = |method: &'static str| {
+        vec![
+            "synth".to_string(),
+            "--method".into(),
+            method.into(),
+            "--scene".into(),
+            iso.to_str().unwrap().into(),
+            "--refine".into(),
+            "--out".into(),
+            out.to_str().unwrap().into(),
+            "--json".into(),
+        ]
+    };
+    let run =
+        |a: Vec<String>| common::lfsn_output(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let o = run(args("layers"));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v = common::json_of(&o);
+    assert_eq!(v["method"]["refine"], true, "{v}");
+    let o = run(args("bilinear"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("--refine") && err.contains("--method layers"),
+        "{err}"
+    );
 }
 
 /// Layers and views that take more than one storage binding in all are bound a part at a time:
@@ -1103,5 +1156,83 @@ fn refinement_resumes_rays_as_the_plain_ray_would() {
             "{what}: only {visible} pixels are covered"
         );
     }
+    gpu.finish();
+}
+
+/// Refined layered synthesis: opaque rays are ray cast from the slab where their reprojected
+/// composite turns opaque, so an opaque isosurface comes closer to ray casting than the layers
+/// alone give it, on both backends alike.
+#[test]
+fn refined_synthesis_comes_closer_to_ray_casting() {
+    let gpu = gpu();
+    let volume = head_phantom();
+    let tf = TransferFunction::preset("phantom").unwrap();
+    let base = Rig::framing(volume.extent_mm(), 48);
+    let rig = Rig {
+        azimuth_deg: 30.0,
+        elevation_deg: 20.0,
+        ..base
+    };
+    let march = MarchSettings {
+        shading: Some(Default::default()),
+        iso: Some(lfsn::render::Isosurface {
+            value: 0.5,
+            color: [0.9, 0.8, 0.7],
+            opacity: 1.0,
+        }),
+        ..Default::default()
+    };
+    let targets: Vec<usize> = inner_views().collect();
+    let px = (rig.width * rig.height) as usize;
+    let mut truth = Raycaster::vulkan(&gpu.device, &volume).unwrap();
+    let (want, _) = truth.render(&rig, &targets, &march, &tf).unwrap();
+    let mean_psnr = |views: &[Vec<[f32; 4]>]| {
+        views
+            .iter()
+            .zip(want.chunks(px))
+            .map(|(v, w)| psnr(v, w).min(100.0))
+            .sum::<f64>()
+            / views.len() as f64
+    };
+    let mut rc = Raycaster::vulkan(&gpu.device, &volume).unwrap();
+    let mut synth = LayeredSynth::new(Some(&gpu.device)).unwrap();
+    let mut run = |refine: bool| {
+        let settings = LayeredSettings {
+            refine,
+            ..Default::default()
+        };
+        synth
+            .synthesise(&mut rc, &rig, &march, &tf, &settings, &targets)
+            .unwrap()
+    };
+    let (plain, refined) = (run(false), run(true));
+    let (p0, p1) = (mean_psnr(&plain.views), mean_psnr(&refined.views));
+    // Measured: 36.64 dB from the layers alone, 38.43 dB refined.
+    assert!(
+        p1 >= 38.0 && p1 >= p0 + 1.5,
+        "refined {p1:.2} dB against {p0:.2} dB from the layers alone"
+    );
+    assert!(
+        refined.info.timings.refine_gpu_ms > 0.0,
+        "no refinement ran"
+    );
+    // The reference backend refines alike.
+    let mut rf = Raycaster::reference(volume.clone());
+    let mut synth_ref = LayeredSynth::new(None).unwrap();
+    let settings = LayeredSettings {
+        refine: true,
+        ..Default::default()
+    };
+    let on_ref = synth_ref
+        .synthesise(&mut rf, &rig, &march, &tf, &settings, &targets)
+        .unwrap();
+    let d = diff(&refined.views.concat(), &on_ref.views.concat());
+    // The layered ray caster's rounding, carried through the reprojection (measured: 5.4e-7,
+    // 98.5% of channels identical).
+    assert!(
+        d.max_abs <= 4e-6 && d.identical >= 0.95,
+        "refined views, Vulkan against the reference: {d:?}"
+    );
+    drop(synth);
     gpu.finish();
 }
