@@ -1046,6 +1046,28 @@ fn front_alpha_past_one_binding_is_a_clear_error() {
     gpu.finish();
 }
 
+/// The rig framing `volume` at `size` pixels, seen from 30 degrees azimuth, 20 elevation.
+fn angled_rig(volume: &Volume, size: u32) -> Rig {
+    Rig {
+        azimuth_deg: 30.0,
+        elevation_deg: 20.0,
+        ..Rig::framing(volume.extent_mm(), size)
+    }
+}
+
+/// An opaque, shaded isosurface at half the value range.
+fn shaded_isosurface() -> MarchSettings {
+    MarchSettings {
+        shading: Some(Default::default()),
+        iso: Some(lfsn::render::Isosurface {
+            value: 0.5,
+            color: [0.9, 0.8, 0.7],
+            opacity: 1.0,
+        }),
+        ..Default::default()
+    }
+}
+
 /// A refinement resumes each seeded ray at its slab's first sample and marches on as the plain
 /// ray does: seeded at the first slab from nothing it is the plain view (bit for bit on each
 /// backend); seeded at slab k from the composite of its layers in front of k it gives the plain
@@ -1056,21 +1078,8 @@ fn refinement_resumes_rays_as_the_plain_ray_would() {
     let gpu = gpu();
     let volume = head_phantom();
     let tf = TransferFunction::preset("phantom").unwrap();
-    let base = Rig::framing(volume.extent_mm(), 40);
-    let rig = Rig {
-        azimuth_deg: 30.0,
-        elevation_deg: 20.0,
-        ..base
-    };
-    let iso = MarchSettings {
-        shading: Some(Default::default()),
-        iso: Some(lfsn::render::Isosurface {
-            value: 0.5,
-            color: [0.9, 0.8, 0.7],
-            opacity: 1.0,
-        }),
-        ..Default::default()
-    };
+    let rig = angled_rig(&volume, 40);
+    let iso = shaded_isosurface();
     let no_skip = MarchSettings {
         skip: false,
         ..Default::default()
@@ -1167,21 +1176,8 @@ fn refined_synthesis_comes_closer_to_ray_casting() {
     let gpu = gpu();
     let volume = head_phantom();
     let tf = TransferFunction::preset("phantom").unwrap();
-    let base = Rig::framing(volume.extent_mm(), 48);
-    let rig = Rig {
-        azimuth_deg: 30.0,
-        elevation_deg: 20.0,
-        ..base
-    };
-    let march = MarchSettings {
-        shading: Some(Default::default()),
-        iso: Some(lfsn::render::Isosurface {
-            value: 0.5,
-            color: [0.9, 0.8, 0.7],
-            opacity: 1.0,
-        }),
-        ..Default::default()
-    };
+    let rig = angled_rig(&volume, 48);
+    let march = shaded_isosurface();
     let targets: Vec<usize> = inner_views().collect();
     let px = (rig.width * rig.height) as usize;
     let mut truth = Raycaster::vulkan(&gpu.device, &volume).unwrap();
