@@ -40,8 +40,9 @@ layout(constant_id = SPEC_REPROJECT_CUBIC) const bool CUBIC = false;
 // (the other rows' terms are zeros of either sign added to it), and only that row is fetched.
 layout(constant_id = SPEC_REPROJECT_ROW) const bool ROW = false;
 // Refinement: a pixel whose composite would turn opaque at layer k keeps the composite of the
-// layers in front of k, and its seed names k (NO_SEED elsewhere), for the ray caster to march
-// the rest of its ray from slab k on (raycast.comp's SEEDED).
+// layers in front of k - 1, and its seed names k - 1 (NO_SEED elsewhere), for the ray caster to
+// march the rest of its ray from slab k - 1 on (raycast.comp's SEEDED): a surface near a slab
+// boundary may lie in the slab in front for the target while its sources' lies in k.
 layout(constant_id = SPEC_REPROJECT_REFINE) const bool REFINE = false;
 const uint NO_SEED = 0xffffffffu;
 
@@ -120,8 +121,9 @@ vec4 clamp_premultiplied(vec4 v) {
 
 // Composites a blended layer under the pixel's accumulation (once it is not yet opaque). With
 // VISIBILITY, `hidden` is the weighted front alpha: the layer is divided by what the sources see.
-void composite(vec4 sum, float wsum, float hidden, uint k, inout vec4 acc, inout bool done,
-        inout uint seed) {
+// With REFINE, `before` is the accumulation in front of layer k - 1.
+void composite(vec4 sum, float wsum, float hidden, uint k, vec4 before, inout vec4 acc,
+        inout bool done, inout uint seed) {
     if (done || !(wsum > 0.0)) {
         return;
     }
@@ -137,7 +139,8 @@ void composite(vec4 sum, float wsum, float hidden, uint k, inout vec4 acc, inout
     precise vec4 acc2 = acc + keep * (sum / wsum);
 #endif
     if (REFINE && acc2.a >= pc.early_termination) {
-        seed = k;
+        seed = k > 0u ? k - 1u : 0u;
+        acc = before;
         done = true;
         return;
     }
@@ -289,9 +292,14 @@ void main() {
     vec4 acc[N];
     bool done[N];
     uint seed[N];
+    // With REFINE: the accumulation in front of the layer being composited, and of the one before.
+    vec4 front1[N];
+    vec4 front2[N];
     for (int i = 0; i < N; ++i) {
         acc[i] = vec4(0.0);
         seed[i] = NO_SEED;
+        front1[i] = vec4(0.0);
+        front2[i] = vec4(0.0);
         // Rows below the view are not stored: done from the start, for the early exit.
         done[i] = py0 + uint(i / 4) >= pc.height;
     }
@@ -476,7 +484,11 @@ void main() {
         }
         bool all = true;
         for (int i = 0; i < N; ++i) {
-            composite(sum[i], ws[i], hid[i], k, acc[i], done[i], seed[i]);
+            if (REFINE) {
+                front2[i] = front1[i];
+                front1[i] = acc[i];
+            }
+            composite(sum[i], ws[i], hid[i], k, front2[i], acc[i], done[i], seed[i]);
             all = all && done[i];
         }
         if (all) {

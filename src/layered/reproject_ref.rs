@@ -32,9 +32,10 @@ fn clamp_premultiplied(v: [f32; 4]) -> [f32; 4] {
 }
 
 /// One target pixel: the sources' layers, shifted, blended by weight (and `visibility`),
-/// composited front to back until the alpha reaches `early_termination`. With `refine`, the
-/// layer that would take it there is left out and returned as the pixel's seed (`SEED_NONE`
-/// where none does), for the ray caster to march from (the kernel's REFINE).
+/// composited front to back until the alpha reaches `early_termination`. With `refine`, where
+/// layer k would take it there, the composite of the layers in front of k - 1 is returned with
+/// k - 1 as the pixel's seed (`SEED_NONE` where no layer does), for the ray caster to march
+/// from (the kernel's REFINE).
 #[allow(clippy::too_many_arguments)]
 pub fn reproject_pixel(
     r: &Reprojection,
@@ -51,7 +52,11 @@ pub fn reproject_pixel(
     let px = (w * h) as usize;
     let sources = r.source_count;
     let mut acc = [0.0f32; 4];
+    // The accumulation in front of layer k, and in front of layer k - 1.
+    let mut front1 = [0.0f32; 4];
     for k in 0..n {
+        let front2 = front1;
+        front1 = acc;
         let mut sum = [0.0f32; 4];
         let mut wsum = 0.0f32;
         // The sources' weighted front alpha (blend by visibility).
@@ -144,7 +149,7 @@ pub fn reproject_pixel(
                 next[c] += keep * layer[c];
             }
             if refine && next[3] >= early_termination {
-                return (acc, k as u32);
+                return (front2, k.saturating_sub(1) as u32);
             }
             acc = next;
             if acc[3] >= early_termination {
