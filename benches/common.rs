@@ -41,16 +41,18 @@ pub fn blends() -> Vec<lfsn::layered::BlendChoice> {
         .collect()
 }
 
-/// LFSN_BENCH_REFINE: "off" or "on" separated by commas (layered synthesis without and with
-/// the refinement of opaque rays), default "off".
+/// LFSN_BENCH_REFINE: "off" or refinement alphas separated by commas (layered synthesis
+/// without, and with the refinement of rays whose composite reaches each alpha), default "off".
 #[allow(dead_code)]
-pub fn refines() -> Vec<bool> {
+pub fn refines() -> Vec<Option<f32>> {
     env_list::<String>("LFSN_BENCH_REFINE", "off")
         .iter()
         .map(|r| match r.as_str() {
-            "off" => false,
-            "on" => true,
-            _ => panic!("LFSN_BENCH_REFINE: {r} is not off or on"),
+            "off" => None,
+            a => Some(
+                a.parse()
+                    .unwrap_or_else(|_| panic!("LFSN_BENCH_REFINE: {a} is not off or an alpha")),
+            ),
         })
         .collect()
 }

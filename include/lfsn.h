@@ -354,6 +354,18 @@ enum LfsnStatus lfsn_engine_set_layer_sources(struct LfsnEngine *engine,
 enum LfsnStatus lfsn_engine_set_layer_termination(struct LfsnEngine *engine, uint32_t termination);
 
 /**
+ * Refinement of layered frames: where a pixel's reprojected composite reaches `alpha` (in
+ * (0, 1]), the rest of its ray is ray cast from the slab in front of the one where it does
+ * (surfaces from the views' own rays, at the cost of that march; lower alphas refine more
+ * pixels); 0 turns it off (the default). Other values are an error. Kept while layered
+ * synthesis is off.
+ *
+ * # Safety
+ * `engine` is a live handle.
+ */
+enum LfsnStatus lfsn_engine_set_layer_refinement(struct LfsnEngine *engine, float alpha);
+
+/**
  * Probes every synthesised view of each frame with one ray per `probe_block` x `probe_block`
  * pixels (placed by `seed`) and ray casts the `tile` x `tile` tiles (or whole views) whose
  * probes break the bound: a PSNR floor `min_psnr_db` (0 for none) and/or a largest per-channel

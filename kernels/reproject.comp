@@ -39,7 +39,7 @@ layout(constant_id = SPEC_REPROJECT_CUBIC) const bool CUBIC = false;
 // weights along y are then (0, 1, 0, 0), the vertical sum gives its second row back exactly
 // (the other rows' terms are zeros of either sign added to it), and only that row is fetched.
 layout(constant_id = SPEC_REPROJECT_ROW) const bool ROW = false;
-// Refinement: a pixel whose composite would turn opaque at layer k keeps the composite of the
+// Refinement: a pixel whose composite would reach refine_alpha at layer k keeps the composite of the
 // layers in front of k - 1, and its seed names k - 1 (NO_SEED elsewhere), for the ray caster to
 // march the rest of its ray from slab k - 1 on (raycast.comp's SEEDED): a surface near a slab
 // boundary may lie in the slab in front for the target while its sources' lies in k.
@@ -93,6 +93,9 @@ layout(push_constant) uniform Push {
     // This dispatch's targets are first_target.. (the output binding holds theirs alone: a
     // device binds at most so many bytes at a time).
     uint first_target;
+    // With REFINE, the alpha at which a pixel's ray is handed to the ray caster (at most
+    // early_termination).
+    float refine_alpha;
 } pc;
 
 // An invocation's block: PIX pixels of a row on each of ROWS rows (src/layered/tiles.rs's BLOCK
@@ -138,7 +141,7 @@ void composite(vec4 sum, float wsum, float hidden, uint k, vec4 before, inout ve
 #else
     precise vec4 acc2 = acc + keep * (sum / wsum);
 #endif
-    if (REFINE && acc2.a >= pc.early_termination) {
+    if (REFINE && acc2.a >= pc.refine_alpha) {
         seed = k > 0u ? k - 1u : 0u;
         acc = before;
         done = true;

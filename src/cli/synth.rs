@@ -112,10 +112,11 @@ pub struct SynthArgs {
     /// How the sources' layers are blended, for --method layers.
     #[arg(long, value_enum, default_value_t = BlendArg::Auto)]
     blend: BlendArg,
-    /// For --method layers: ray cast the rest of every ray whose reprojected composite turns
-    /// opaque, from the slab where it does (opaque surfaces exact, at the cost of that march).
-    #[arg(long)]
-    refine: bool,
+    /// For --method layers: where a pixel's reprojected composite reaches this alpha (0..1],
+    /// ray cast the rest of its ray from the slab in front of the one where it does (surfaces
+    /// from the target's own rays, at the cost of that march; lower alphas refine more pixels).
+    #[arg(long, value_name = "ALPHA")]
+    refine: Option<f32>,
     /// A scene (TOML file or built-in name) whose 4 corners are rendered.
     #[arg(long, conflicts_with = "inputs", required_unless_present = "inputs")]
     scene: Option<String>,
@@ -468,7 +469,7 @@ fn open_backend(backend: SynthBackend) -> Result<(Option<Arc<Device>>, Option<St
 }
 
 pub fn run(a: SynthArgs) -> Result<(), CliError> {
-    if a.refine && a.method != Method::Layers {
+    if a.refine.is_some() && a.method != Method::Layers {
         return Err(CliError::Usage(format!(
             "--refine refines layered synthesis: it needs --method layers, not {:?}",
             a.method

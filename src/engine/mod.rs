@@ -160,6 +160,8 @@ pub struct Engine {
     layer_sources: SourceSet,
     /// Early termination in the sources' layers (kept while layered synthesis is off).
     layer_termination: LayerTermination,
+    /// The refinement alpha of layered synthesis (`LayeredSettings::refine`).
+    layer_refinement: Option<f32>,
     /// Probes and the error bound of synthesised views, when the host set them.
     bound: Option<BoundSettings>,
     /// What the bound did in the last frame.
@@ -213,6 +215,7 @@ impl Engine {
             layered: None,
             layer_sources: SourceSet::default(),
             layer_termination: LayerTermination::default(),
+            layer_refinement: None,
             bound: None,
             bound_report: None,
             exported: None,
@@ -551,6 +554,7 @@ impl Engine {
                     layers: n,
                     sources: self.layer_sources.clone(),
                     termination: self.layer_termination,
+                    refine: self.layer_refinement,
                     ..Default::default()
                 },
             )),
@@ -577,6 +581,23 @@ impl Engine {
             settings.termination = termination;
         }
         self.layer_termination = termination;
+    }
+
+    /// Refinement of layered frames: where a pixel's reprojected composite reaches `alpha` (in
+    /// (0, 1]; at most the early-termination threshold), the rest of its ray is ray cast from the
+    /// slab in front of the one where it does; None turns it off (the default). Kept while
+    /// layered synthesis is off.
+    pub fn set_layer_refinement(&mut self, alpha: Option<f32>) -> Result<(), EngineError> {
+        if let Some(a) = alpha.filter(|a| !(*a > 0.0 && *a <= 1.0)) {
+            return Err(EngineError::InvalidArgument(format!(
+                "refinement alpha {a} must lie in (0, 1]"
+            )));
+        }
+        if let Some((_, settings)) = &mut self.layered {
+            settings.refine = alpha;
+        }
+        self.layer_refinement = alpha;
+        Ok(())
     }
 
     /// Probes every synthesised view of each frame (`settings.bound` None: estimates only) and

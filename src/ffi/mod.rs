@@ -540,6 +540,26 @@ pub unsafe extern "C" fn lfsn_engine_set_layer_termination(
     })
 }
 
+/// Refinement of layered frames: where a pixel's reprojected composite reaches `alpha` (in
+/// (0, 1]), the rest of its ray is ray cast from the slab in front of the one where it does
+/// (surfaces from the views' own rays, at the cost of that march; lower alphas refine more
+/// pixels); 0 turns it off (the default). Other values are an error. Kept while layered
+/// synthesis is off.
+///
+/// # Safety
+/// `engine` is a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_set_layer_refinement(
+    engine: *mut LfsnEngine,
+    alpha: f32,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine)? };
+        e.set_layer_refinement((alpha != 0.0).then_some(alpha))
+    })
+}
+
 /// What the bound did to a view (`LfsnBoundView::rerendered`).
 pub const LFSN_RERENDERED_NOTHING: u32 = 0;
 pub const LFSN_RERENDERED_TILES: u32 = 1;

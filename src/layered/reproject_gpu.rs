@@ -36,6 +36,7 @@ pub(crate) struct ReprojectPush {
     target_tiles_x: u32,
     target_tiles_y: u32,
     first_target: u32,
+    refine_alpha: f32,
 }
 
 /// The push constants of kernels/layer_tiles.comp's layer ranges.
@@ -285,7 +286,7 @@ impl GpuReprojector {
         layers: &Buffer,
         early_termination: f32,
     ) -> Result<(TargetViews, ReprojectTimings), GpuError> {
-        let timings = self.dispatch(r, layers, early_termination, true, false)?;
+        let timings = self.dispatch(r, layers, early_termination, true, None)?;
         let px = (r.width * r.height) as usize;
         let views = self.read_back(r)?;
         Ok((
@@ -301,19 +302,21 @@ impl GpuReprojector {
         layers: &Buffer,
         early_termination: f32,
     ) -> Result<ReprojectTimings, GpuError> {
-        self.dispatch(r, layers, early_termination, false, false)
+        self.dispatch(r, layers, early_termination, false, None)
     }
 
-    /// As `run_on_device`, but a pixel whose composite would turn opaque at layer k keeps the
-    /// composite in front of k, and its seed in `seeds_on_device()` names k (`SEED_NONE`
-    /// elsewhere): `GpuRaycaster::refine_on_device` then ray casts the rest of its ray.
+    /// As `run_on_device`, but a pixel whose composite would reach `refine_alpha` (at most
+    /// `early_termination`) at layer k keeps the composite in front of k - 1, and its seed in
+    /// `seeds_on_device()` names k - 1 (`SEED_NONE` elsewhere): `GpuRaycaster::refine_on_device`
+    /// then ray casts the rest of its ray.
     pub fn run_seeded_on_device(
         &mut self,
         r: &Reprojection,
         layers: &Buffer,
         early_termination: f32,
+        refine_alpha: f32,
     ) -> Result<ReprojectTimings, GpuError> {
-        self.dispatch(r, layers, early_termination, false, true)
+        self.dispatch(r, layers, early_termination, false, Some(refine_alpha))
     }
 
     /// The last seeded reprojection's seeds ([target][y][x], the slab and a second word each).
@@ -369,7 +372,7 @@ impl GpuReprojector {
                 out.len()
             )));
         }
-        let timings = self.dispatch(r, layers, early_termination, true, false)?;
+        let timings = self.dispatch(r, layers, early_termination, true, None)?;
         out.copy_from_slice(self.read_back(r)?);
         Ok(timings)
     }
@@ -394,22 +397,24 @@ impl GpuReprojector {
         r: &Reprojection,
         layers: &Buffer,
     ) -> Result<Vec<[f32; 2]>, GpuError> {
-        self.dispatch(r, layers, 1.0, false, false)?;
+        self.dispatch(r, layers, 1.0, false, None)?;
         let ranges = self.scratch.ranges.as_ref().expect("dispatch made it");
         let bytes = read_buffer(&self.device, ranges)?;
         Ok(bytemuck::cast_slice::<u8, [f32; 2]>(&bytes)[..layer_ranges_len(r)].to_vec())
     }
 
     /// `run`'s kernels, leaving the views and the layer ranges in the scratch buffers, and the
-    /// views copied into its read-back buffer when `readback`; with `refine`, the seeds too.
+    /// views copied into its read-back buffer when `readback`; with `refine_alpha`, the seeds
+    /// too.
     fn dispatch(
         &mut self,
         r: &Reprojection,
         layers: &Buffer,
         early_termination: f32,
         readback: bool,
-        refine: bool,
+        refine_alpha: Option<f32>,
     ) -> Result<ReprojectTimings, GpuError> {
+        let refine = refine_alpha.is_some();
         let px = u64::from(r.width) * u64::from(r.height);
         let src_px = u64::from(r.source_width) * u64::from(r.source_height);
         let images = r.source_count * r.layers as usize;
@@ -584,6 +589,9 @@ impl GpuReprojector {
             target_tiles_x: target_tiles_x as u32,
             target_tiles_y: target_tiles_y as u32,
             first_target: 0,
+            refine_alpha: refine_alpha
+                .unwrap_or(early_termination)
+                .min(early_termination),
         };
         let vis = self.visibility.as_ref().filter(|_| visibility);
         let resamplers = match self.refining.iter().find(|(b, _)| refine && *b == r.blend) {

@@ -32,10 +32,10 @@ fn clamp_premultiplied(v: [f32; 4]) -> [f32; 4] {
 }
 
 /// One target pixel: the sources' layers, shifted, blended by weight (and `visibility`),
-/// composited front to back until the alpha reaches `early_termination`. With `refine`, where
-/// layer k would take it there, the composite of the layers in front of k - 1 is returned with
-/// k - 1 as the pixel's seed (`SEED_NONE` where no layer does), for the ray caster to march
-/// from (the kernel's REFINE).
+/// composited front to back until the alpha reaches `early_termination`. With `refine` (an
+/// alpha, at most `early_termination`), where layer k would take the alpha to it, the composite
+/// of the layers in front of k - 1 is returned with k - 1 as the pixel's seed (`SEED_NONE` where
+/// no layer does), for the ray caster to march from (the kernel's REFINE).
 #[allow(clippy::too_many_arguments)]
 pub fn reproject_pixel(
     r: &Reprojection,
@@ -45,7 +45,7 @@ pub fn reproject_pixel(
     x: u32,
     y: u32,
     early_termination: f32,
-    refine: bool,
+    refine: Option<f32>,
 ) -> ([f32; 4], u32) {
     // Source frames: the layers' size, and the range of the clamps and the frame test.
     let (w, h, n) = (r.source_width, r.source_height, r.layers as usize);
@@ -148,7 +148,7 @@ pub fn reproject_pixel(
             for c in 0..4 {
                 next[c] += keep * layer[c];
             }
-            if refine && next[3] >= early_termination {
+            if refine.is_some_and(|a| next[3] >= a.min(early_termination)) {
                 return (front2, k.saturating_sub(1) as u32);
             }
             acc = next;
@@ -163,25 +163,26 @@ pub fn reproject_pixel(
 /// Every target view of `r` from `layers` ([source][layer][y][x], each source_width x
 /// source_height): targets x height x width.
 pub fn reproject(r: &Reprojection, layers: &[[f32; 4]], early_termination: f32) -> Vec<[f32; 4]> {
-    reproject_any(r, layers, early_termination, false).0
+    reproject_any(r, layers, early_termination, None).0
 }
 
-/// `reproject` leaving each pixel's opaque layer to the ray caster: the views (each pixel's
-/// composite in front of its seed) and the seeds (`reproject_pixel` with `refine`), target by
-/// target.
+/// `reproject` leaving the rest of each ray whose composite reaches `refine_alpha` to the ray
+/// caster: the views (each pixel's composite in front of its seed) and the seeds
+/// (`reproject_pixel` with `refine`), target by target.
 pub fn reproject_seeded(
     r: &Reprojection,
     layers: &[[f32; 4]],
     early_termination: f32,
+    refine_alpha: f32,
 ) -> (Vec<[f32; 4]>, Vec<u32>) {
-    reproject_any(r, layers, early_termination, true)
+    reproject_any(r, layers, early_termination, Some(refine_alpha))
 }
 
 fn reproject_any(
     r: &Reprojection,
     layers: &[[f32; 4]],
     early_termination: f32,
-    refine: bool,
+    refine: Option<f32>,
 ) -> (Vec<[f32; 4]>, Vec<u32>) {
     let (w, h) = (r.width as usize, r.height as usize);
     let (sw, sh) = (r.source_width as usize, r.source_height as usize);

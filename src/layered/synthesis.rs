@@ -54,9 +54,11 @@ pub struct LayeredSettings {
     pub interpolation: Interpolation,
     /// How the sources' resampled layers are blended.
     pub blend: BlendChoice,
-    /// Ray cast the rest of every ray whose reprojected composite turns opaque, from the slab
-    /// where it does: exact where the layers in front are, at the cost of that march.
-    pub refine: bool,
+    /// Refinement: where a target pixel's reprojected composite reaches this alpha (at most the
+    /// early-termination threshold; in (0, 1]), the rest of its ray is ray cast from the slab in
+    /// front of the one where it does: exact where the layers in front are, at the cost of that
+    /// march. Lower alphas refine more pixels (translucent edges too). None: no refinement.
+    pub refine: Option<f32>,
 }
 
 impl Default for LayeredSettings {
@@ -67,7 +69,7 @@ impl Default for LayeredSettings {
             termination: LayerTermination::Ray,
             interpolation: Interpolation::CatmullRom,
             blend: BlendChoice::Auto,
-            refine: false,
+            refine: None,
         }
     }
 }
@@ -227,6 +229,11 @@ impl LayeredSynth {
                 "no target views to synthesise".into(),
             ));
         }
+        if let Some(a) = settings.refine.filter(|a| !(*a > 0.0 && *a <= 1.0)) {
+            return Err(LayeredError::Invalid(format!(
+                "the refinement's alpha {a} must lie in (0, 1]"
+            )));
+        }
         let start = Instant::now();
         let mut t = LayeredTimings::default();
         let (layers, term) = (settings.layers, settings.termination);
@@ -253,8 +260,8 @@ impl LayeredSynth {
                 })?;
                 let ert = march.early_termination;
                 let (views, k) = match (dest, settings.refine) {
-                    (dest, true) => {
-                        let k = reprojector.run_seeded_on_device(&r, input, ert)?;
+                    (dest, Some(alpha)) => {
+                        let k = reprojector.run_seeded_on_device(&r, input, ert, alpha)?;
                         let r0 = Instant::now();
                         let (out, seeds) = reprojector
                             .views_on_device()
@@ -278,9 +285,9 @@ impl LayeredSynth {
                         };
                         (views, k)
                     }
-                    (Dest::Into(out), false) => (None, reprojector.run_into(&r, input, ert, out)?),
-                    (Dest::Device, false) => (None, reprojector.run_on_device(&r, input, ert)?),
-                    (Dest::New, false) => {
+                    (Dest::Into(out), None) => (None, reprojector.run_into(&r, input, ert, out)?),
+                    (Dest::Device, None) => (None, reprojector.run_on_device(&r, input, ert)?),
+                    (Dest::New, None) => {
                         let (views, k) = reprojector.run(&r, input, ert)?;
                         (Some(views), k)
                     }
@@ -296,8 +303,8 @@ impl LayeredSynth {
                 let r = taps(&planes)?;
                 let px = (rig.width * rig.height) as usize;
                 let ert = march.early_termination;
-                let flat = if settings.refine {
-                    let (front, slabs) = reproject_seeded(&r, &l, ert);
+                let flat = if let Some(alpha) = settings.refine {
+                    let (front, slabs) = reproject_seeded(&r, &l, ert, alpha);
                     let r0 = Instant::now();
                     let seeds = Seeds {
                         planes,

@@ -396,9 +396,9 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
                     }
                     // Refining: the layer that would make a pixel opaque is left out and
                     // becomes its seed, alike in the kernel and its twin.
-                    for ert in [0.99f32, 0.5] {
-                        let (want, want_seeds) = reproject_seeded(&r, &l, ert);
-                        gr.run_seeded_on_device(&r, &buf, ert).unwrap();
+                    for (ert, alpha) in [(0.99f32, 0.99f32), (0.5, 0.5), (0.99, 0.3)] {
+                        let (want, want_seeds) = reproject_seeded(&r, &l, ert, alpha);
+                        gr.run_seeded_on_device(&r, &buf, ert, alpha).unwrap();
                         let got = gr.read_back_views(&r).unwrap().to_vec();
                         let bytes =
                             lfsn::gpu::read_buffer(&gpu.device, gr.seeds_on_device().unwrap())
@@ -412,11 +412,11 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
                         let d = diff(&got, &want);
                         assert_eq!(d.identical, 1.0, "seeded, {case}, {blend:?}: {d:?}");
                         let seeded = want_seeds.iter().filter(|&&k| k != SEED_NONE).count();
-                        if ert == 0.5 {
+                        if alpha < 0.99 {
                             assert!(seeded > 0, "no pixel seeded, {case}, {blend:?}");
                         }
                         for (p, &k) in want.iter().zip(&want_seeds) {
-                            assert!(k == SEED_NONE || p[3] < ert, "a seeded front is opaque");
+                            assert!(k == SEED_NONE || p[3] < alpha, "a seeded front is opaque");
                         }
                     }
                 }
@@ -899,7 +899,7 @@ fn synth_reports_the_blend_it_chose() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let v = common::json_of(&o);
         assert_eq!(v["method"]["blend"], want, "{scene:?} --blend {blend}: {v}");
-        assert_eq!(v["method"]["refine"], false, "{v}");
+        assert_eq!(v["method"]["refine"], serde_json::Value::Null, "{v}");
     }
     // --refine: reported, with the refinement's time; refused by the other methods.
     let out = dir.join("refined");
@@ -911,6 +911,7 @@ fn synth_reports_the_blend_it_chose() {
             "--scene".into(),
             iso.to_str().unwrap().into(),
             "--refine".into(),
+            "0.5".into(),
             "--out".into(),
             out.to_str().unwrap().into(),
             "--json".into(),
@@ -921,7 +922,7 @@ fn synth_reports_the_blend_it_chose() {
     let o = run(args("layers"));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v = common::json_of(&o);
-    assert_eq!(v["method"]["refine"], true, "{v}");
+    assert_eq!(v["method"]["refine"], 0.5, "{v}");
     let o = run(args("bilinear"));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
@@ -1168,9 +1169,10 @@ fn refinement_resumes_rays_as_the_plain_ray_would() {
     gpu.finish();
 }
 
-/// Refined layered synthesis: opaque rays are ray cast from the slab where their reprojected
-/// composite turns opaque, so an opaque isosurface comes closer to ray casting than the layers
-/// alone give it, on both backends alike.
+/// Refined layered synthesis: rays whose reprojected composite reaches the refinement's alpha
+/// are ray cast from the slab in front of the one where it does, so an opaque isosurface comes
+/// closer to ray casting than the layers alone give it, and closer still from a lower alpha
+/// (its edges too), on both backends alike; an alpha outside (0, 1] is refused.
 #[test]
 fn refined_synthesis_comes_closer_to_ray_casting() {
     let gpu = gpu();
@@ -1192,7 +1194,7 @@ fn refined_synthesis_comes_closer_to_ray_casting() {
     };
     let mut rc = Raycaster::vulkan(&gpu.device, &volume).unwrap();
     let mut synth = LayeredSynth::new(Some(&gpu.device)).unwrap();
-    let mut run = |refine: bool| {
+    let mut run = |refine: Option<f32>| {
         let settings = LayeredSettings {
             refine,
             ..Default::default()
@@ -1201,34 +1203,40 @@ fn refined_synthesis_comes_closer_to_ray_casting() {
             .synthesise(&mut rc, &rig, &march, &tf, &settings, &targets)
             .unwrap()
     };
-    let (plain, refined) = (run(false), run(true));
-    let (p0, p1) = (mean_psnr(&plain.views), mean_psnr(&refined.views));
-    // Measured: 36.64 dB from the layers alone, 38.43 dB refined.
+    let (plain, opaque, half) = (run(None), run(Some(0.99)), run(Some(0.5)));
+    let [p0, p1, p2] = [&plain, &opaque, &half].map(|o| mean_psnr(&o.views));
+    // Measured: 36.64 dB from the layers alone, 40.22 dB refined at the early-termination
+    // alpha, 46.81 dB refined from alpha 0.5 (the edges too).
     assert!(
-        p1 >= 38.0 && p1 >= p0 + 1.5,
-        "refined {p1:.2} dB against {p0:.2} dB from the layers alone"
+        p1 >= 39.7 && p1 >= p0 + 3.0 && p2 >= 46.3 && p2 >= p1 + 6.0,
+        "layers {p0:.2} dB, refined at 0.99 {p1:.2} dB, at 0.5 {p2:.2} dB"
     );
-    assert!(
-        refined.info.timings.refine_gpu_ms > 0.0,
-        "no refinement ran"
-    );
+    assert!(opaque.info.timings.refine_gpu_ms > 0.0, "no refinement ran");
     // The reference backend refines alike.
     let mut rf = Raycaster::reference(volume.clone());
     let mut synth_ref = LayeredSynth::new(None).unwrap();
     let settings = LayeredSettings {
-        refine: true,
+        refine: Some(0.5),
         ..Default::default()
     };
     let on_ref = synth_ref
         .synthesise(&mut rf, &rig, &march, &tf, &settings, &targets)
         .unwrap();
-    let d = diff(&refined.views.concat(), &on_ref.views.concat());
+    let d = diff(&half.views.concat(), &on_ref.views.concat());
     // The layered ray caster's rounding, carried through the reprojection (measured: 5.4e-7,
     // 98.5% of channels identical).
     assert!(
         d.max_abs <= 4e-6 && d.identical >= 0.95,
         "refined views, Vulkan against the reference: {d:?}"
     );
+    let bad = LayeredSettings {
+        refine: Some(0.0),
+        ..Default::default()
+    };
+    let err = synth_ref
+        .synthesise(&mut rf, &rig, &march, &tf, &bad, &targets)
+        .expect_err("a refinement alpha of 0");
+    assert!(err.to_string().contains("(0, 1]"), "{err}");
     drop(synth);
     gpu.finish();
 }

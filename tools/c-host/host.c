@@ -185,6 +185,8 @@ int main(int argc, char **argv) {
         return 1;
     }
     if ((s = lfsn_engine_set_bound(engine, 0.0, -1.0, 0, 0, 0)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_bound (off)", s);
+    if ((s = lfsn_engine_set_layer_refinement(engine, 0.0f)) != LFSN_STATUS_OK)
+        return fail("lfsn_engine_set_layer_refinement (off)", s);
     if ((s = lfsn_engine_set_layers(engine, 0)) != LFSN_STATUS_OK) return fail("lfsn_engine_set_layers (off)", s);
     free(layered);
 
@@ -242,6 +244,14 @@ int main(int argc, char **argv) {
     }
     if ((s = lfsn_engine_set_layer_termination(engine, LFSN_LAYER_TERMINATION_PER_LAYER)) != LFSN_STATUS_OK)
         return fail("lfsn_engine_set_layer_termination", s);
+    /* Rays whose layers reach half coverage are ray cast from the slab in front (an alpha
+     * outside (0, 1] is reported). */
+    if (lfsn_engine_set_layer_refinement(engine, 1.5f) != LFSN_STATUS_INVALID_ARGUMENT) {
+        fprintf(stderr, "host: a refinement alpha of 1.5 was not reported\n");
+        return 1;
+    }
+    if ((s = lfsn_engine_set_layer_refinement(engine, 0.5f)) != LFSN_STATUS_OK)
+        return fail("lfsn_engine_set_layer_refinement", s);
     if (lfsn_engine_render_quilt(engine, quilt, q_bytes - 1) != LFSN_STATUS_INVALID_ARGUMENT) {
         fprintf(stderr, "host: a short quilt buffer was not refused\n");
         return 1;
