@@ -316,6 +316,7 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
         precisions: vec![precision],
         layers: vec![DEMO_LAYERS],
         layer_sources: vec![SourceSet::default(), SourceSet::Centre],
+        layer_refinements: vec![],
         bounds: vec![bound],
         placements: 1,
     };

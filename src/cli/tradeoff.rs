@@ -28,7 +28,7 @@ fn list<T: std::str::FromStr>(s: &str) -> Result<Vec<T>, String> {
 }
 
 /// As `list`, where "" is no values.
-fn optional_list(s: &str) -> Result<Vec<u32>, String> {
+fn optional_list<T: std::str::FromStr>(s: &str) -> Result<Vec<T>, String> {
     if s.trim().is_empty() {
         Ok(Vec::new())
     } else {
@@ -64,18 +64,22 @@ pub struct TradeoffArgs {
     #[arg(long, value_parser = precisions)]
     precisions: Option<std::vec::Vec<Precision>>,
     /// Depth layers of layered synthesis, one point each ("" for none).
-    #[arg(long, value_parser = optional_list, default_value = "4,8")]
+    #[arg(long, value_parser = optional_list::<u32>, default_value = "4,8")]
     layers: std::vec::Vec<u32>,
     /// Source sets of layered synthesis (as `synth --sources` takes them; repeatable), one point
     /// each per layer count.
     #[arg(long = "layer-sources", default_values_t = [SourceSet::default(), SourceSet::Centre])]
     layer_sources: Vec<SourceSet>,
+    /// Refinement alphas of layered synthesis (see `synth --refine`), one point each per size
+    /// with the first layer count and source set ("" for none).
+    #[arg(long = "layer-refine", value_parser = optional_list::<f32>, default_value = "0.5")]
+    layer_refinements: std::vec::Vec<f32>,
     /// Error bounds (see `synth --max-error`; repeatable) held by bilinear blending, each
     /// network and layered synthesis at the first size, one point per bound and probe block.
     #[arg(long = "bound", value_parser = ErrorBound::parse, default_value = "40dB")]
     bounds: Vec<ErrorBound>,
     /// Probe blocks of the bound points (one probe per N x N pixels; "" for no bound points).
-    #[arg(long, value_parser = optional_list, default_value = "4,8")]
+    #[arg(long, value_parser = optional_list::<u32>, default_value = "4,8")]
     bound_probe_blocks: std::vec::Vec<u32>,
     /// Camera placements averaged over.
     #[arg(long, default_value_t = 3)]
@@ -180,6 +184,7 @@ pub fn run(a: TradeoffArgs) -> Result<(), CliError> {
         precisions,
         layers: a.layers.clone(),
         layer_sources: a.layer_sources.clone(),
+        layer_refinements: a.layer_refinements.clone(),
         bounds: bound_points(&a.bounds, &a.bound_probe_blocks),
         placements: a.placements,
     };

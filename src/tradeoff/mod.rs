@@ -56,6 +56,9 @@ pub struct Sweep {
     pub layers: Vec<u32>,
     /// Source sets of layered synthesis, one point each with every layer count.
     pub layer_sources: Vec<SourceSet>,
+    /// Refinement alphas of layered synthesis (`LayeredSettings::refine`), one point each at
+    /// every size, with the first layer count and source set.
+    pub layer_refinements: Vec<f32>,
     /// Error bounds (each with its probes) applied to bilinear blending, each network at the
     /// first precision and layered synthesis at the first layer count, at the first size.
     pub bounds: Vec<BoundSettings>,
@@ -102,7 +105,8 @@ enum Method<'a> {
     Full,
     Bilinear,
     Network(&'a str, &'a Weights, Precision),
-    Layers(u32, &'a SourceSet),
+    /// Layers, sources and the refinement's alpha.
+    Layers(u32, &'a SourceSet, Option<f32>),
 }
 
 /// Bilinear resampling of an RGBA image to `to` x `to` (align_corners), to score a smaller
@@ -167,7 +171,12 @@ fn configurations<'a>(
         }
         for sources in &sweep.layer_sources {
             for &l in &sweep.layers {
-                out.push((Method::Layers(l, sources), size, base, None));
+                out.push((Method::Layers(l, sources, None), size, base, None));
+            }
+        }
+        if let (Some(&l), Some(sources)) = (sweep.layers.first(), sweep.layer_sources.first()) {
+            for &a in &sweep.layer_refinements {
+                out.push((Method::Layers(l, sources, Some(a)), size, base, None));
             }
         }
     }
@@ -176,7 +185,7 @@ fn configurations<'a>(
         synthesis.extend(networks.iter().map(|(name, w)| Method::Network(name, w, p)));
     }
     if let (Some(&l), Some(sources)) = (sweep.layers.first(), sweep.layer_sources.first()) {
-        synthesis.push(Method::Layers(l, sources));
+        synthesis.push(Method::Layers(l, sources, None));
     }
     for b in &sweep.bounds {
         for m in &synthesis {
@@ -348,10 +357,11 @@ pub fn run(
                 }];
                 raycaster.render_pixels(&rig, &one, march, &scene.tf)?;
             }
-            if let (Method::Layers(l, sources), 0) = (method, pi) {
+            if let (Method::Layers(l, sources, refine), 0) = (method, pi) {
                 let settings = LayeredSettings {
                     layers: *l,
                     sources: (*sources).clone(),
+                    refine: *refine,
                     ..Default::default()
                 };
                 let inner: Vec<usize> = inner_views().collect();
@@ -359,10 +369,11 @@ pub fn run(
             }
             let t = Instant::now();
             let views: Vec<Vec<[f32; 4]>> = match method {
-                Method::Layers(l, sources) => {
+                Method::Layers(l, sources, refine) => {
                     let settings = LayeredSettings {
                         layers: *l,
                         sources: (*sources).clone(),
+                        refine: *refine,
                         ..Default::default()
                     };
                     let inner: Vec<usize> = inner_views().collect();
@@ -457,11 +468,15 @@ pub fn run(
             Method::Full => ("ray cast 36".to_string(), None),
             Method::Bilinear => ("bilinear".to_string(), None),
             Method::Network(name, _, p) => (name.to_string(), Some(*p)),
-            Method::Layers(l, SourceSet::Corners) => (format!("layers {l}"), None),
-            Method::Layers(l, SourceSet::Grid(v)) if v.as_slice() == CORNERS => {
-                (format!("layers {l}"), None)
+            Method::Layers(l, sources, refine) => {
+                let from = match sources {
+                    SourceSet::Corners => String::new(),
+                    SourceSet::Grid(v) if v.as_slice() == CORNERS => String::new(),
+                    other => format!(" {other}"),
+                };
+                let refined = refine.map_or(String::new(), |a| format!(" refined {a}"));
+                (format!("layers {l}{from}{refined}"), None)
             }
-            Method::Layers(l, sources) => (format!("layers {l} {sources}"), None),
         };
         let name = match bound {
             Some(b) => format!("{name} + {}", bound_label(b)),

@@ -101,9 +101,10 @@ fn tradeoff_sweeps_scores_and_plots() {
     ]));
     let pts = v["points"].as_array().unwrap();
     // Per size: ray cast, bilinear, the network, layers 4 and 8 (the default) from the corners
-    // and from the centre camera; at 32 the bound (40 dB, the default) at probe blocks 4 and 8
-    // for bilinear, the network and layers 4; then step 2 and skipping off at 32.
-    assert_eq!(pts.len(), 22, "{pts:?}");
+    // and from the centre camera, layers 4 refined at 0.5; at 32 the bound (40 dB, the default)
+    // at probe blocks 4 and 8 for bilinear, the network and layers 4; then step 2 and skipping
+    // off at 32.
+    assert_eq!(pts.len(), 24, "{pts:?}");
     let find = |method: &str, size: u64, step: f64, skip: bool| {
         pts.iter()
             .find(|p| {
@@ -132,6 +133,12 @@ fn tradeoff_sweeps_scores_and_plots() {
         psnr(centre) > psnr(find("bilinear", 32, 0.5, true)) + 3.0,
         "layered synthesis from the centre camera ({} dB) should beat bilinear blending",
         psnr(centre)
+    );
+    let refined = find("layers 4 refined 0.5", 32, 0.5, true);
+    assert!(
+        psnr(refined) > psnr(find("layers 4", 32, 0.5, true)),
+        "refined layers ({} dB) should beat the layers alone",
+        psnr(refined)
     );
     assert!(
         psnr(fine) > psnr(find("ray cast 36", 16, 0.5, true)),
