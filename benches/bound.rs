@@ -6,7 +6,8 @@
 //! `cargo bench --bench bound` (LFSN_BENCH_SCENES, default "mni-head,mni-gi";
 //! LFSN_BENCH_SIZES, default "128,256"; LFSN_BENCH_BLOCKS, probe blocks, default "8,4";
 //! LFSN_BENCH_FLOOR, dB, default 40; LFSN_BENCH_PLACEMENTS, cameras, default 3;
-//! LFSN_BENCH_METHODS, default "layers 8,bilinear"; LFSN_BENCH_DEFECTS, the defect rule's
+//! LFSN_BENCH_METHODS, "bilinear", "layers S" or "layers S refined A", default
+//! "layers 8,bilinear"; LFSN_BENCH_DEFECTS, the defect rule's
 //! multiples, default "4"; LFSN_BENCH_RUNS, timed runs of the unbounded synthesis, default 3,
 //! the median reported).
 
@@ -47,9 +48,17 @@ fn synthesise(
             .map(|&v| bilinear_view([c[0], c[1], c[2], c[3]], v))
             .collect()
     } else {
-        let settings = LayeredSettings {
-            layers: 8,
-            ..Default::default()
+        // "layers S", or "layers S refined A".
+        let words: Vec<&str> = method.split_whitespace().collect();
+        let settings = match words.as_slice() {
+            ["layers", s] | ["layers", s, "refined", _] => LayeredSettings {
+                layers: s.parse().expect("LFSN_BENCH_METHODS: a layer count"),
+                refine: words.get(3).map(|a| a.parse().expect("a refinement alpha")),
+                ..Default::default()
+            },
+            _ => panic!(
+                "LFSN_BENCH_METHODS: {method} is not bilinear, layers S or layers S refined A"
+            ),
         };
         layered
             .synthesise(rc, rig, &scene.march, &scene.tf, &settings, &inner)
