@@ -1,8 +1,9 @@
 //! Layered synthesis against ray casting, in one run on one device: for each scene and size, the
 //! whole light field (sources ray cast in layers, reprojection, read-back into a buffer kept
 //! between light fields, as a frame loop keeps it) against ray casting
-//! all 36 views, with the accuracy of the 32 inner views (mean and worst PSNR, mean SSIM) over
-//! layer counts and source sets, and the Pareto front of time against mean PSNR.
+//! all 36 views (again after each timed light field, so that a row's speed-up compares runs of
+//! the same minutes), with the accuracy of the 32 inner views (mean and worst PSNR, mean SSIM)
+//! over layer counts and source sets, and the Pareto front of time against mean PSNR.
 //! `cargo bench --bench layered` (LFSN_BENCH_RUNS timed runs per row, default 3, the median
 //! reported; LFSN_BENCH_SIZES, default "128,256"; LFSN_BENCH_LAYERS, default "4,8,16,32";
 //! LFSN_BENCH_SCENES, default "mni-head,mni-gi"; LFSN_BENCH_EFFECTS=1 adds each effect alone;
@@ -177,6 +178,10 @@ fn main() {
                             refine,
                         };
                         let mut times = Vec::new();
+                        // Ray casting all 36 views again between the light fields, so that each
+                        // row's speed-up compares runs of the same minutes (the machine's speed
+                        // drifts over a run of the bench).
+                        let mut beside = Vec::new();
                         let mut render = Vec::new();
                         let mut reproject = Vec::new();
                         let mut kernels = Vec::new();
@@ -197,6 +202,9 @@ fn main() {
                             // The first run is a warm-up: it builds the layered pipelines.
                             if run > 0 {
                                 times.push(t.elapsed().as_secs_f64() * 1e3);
+                                let t = Instant::now();
+                                rc.render(&rig, &all, &march, &scene.tf).unwrap();
+                                beside.push(t.elapsed().as_secs_f64() * 1e3);
                                 render.push(o.timings.render_ms);
                                 reproject.push(o.timings.reproject_ms);
                                 kernels.push(o.timings);
@@ -227,7 +235,8 @@ fn main() {
                             "device_ms": kernels.last().map(|k| serde_json::json!({
                                 "layered_raycast": k.raycast_gpu_ms, "tiles": k.tiles_gpu_ms, "reproject": k.reproject_gpu_ms, "refine": k.refine_gpu_ms,
                             })),
-                            "speedup": full_ms / ms,
+                            "speedup": common::median(beside.clone()) / ms,
+                            "ray_cast_36_ms": common::median(beside),
                             "psnr_db_mean": sum_p / scored.len() as f64, "psnr_db_worst": worst,
                             "ssim_mean": sum_s / scored.len() as f64, "views_scored": scored.len(),
                             "termination": termination, "interpolation": interpolation, "blend": out.blend, "refine": refine,
