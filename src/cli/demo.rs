@@ -29,6 +29,8 @@ use crate::tradeoff::Sweep;
 pub const DEMO_SIZE: u32 = 64;
 /// Depth layers of the demo's layered synthesis.
 const DEMO_LAYERS: u32 = 8;
+/// The alpha from which the demo's refined layered synthesis ray casts a pixel's ray.
+const DEMO_REFINE_ALPHA: f32 = 0.5;
 /// The error bound the demo holds the network's and the layers' views to (40 dB at their
 /// probes, one probe per 8 x 8 pixels).
 const DEMO_BOUND_DB: f64 = 40.0;
@@ -231,6 +233,22 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
         layer_views[v] = img;
     }
     let (lay_psnr, lay_ssim) = score(&layer_views, &truth, size)?;
+    // The same layers with their surfaces' rays refined (after a warm-up run of its kernels).
+    let refined_settings = LayeredSettings {
+        refine: Some(DEMO_REFINE_ALPHA),
+        ..settings.clone()
+    };
+    let run_refined = |layered: &mut LayeredSynth, rc: &mut Raycaster| {
+        layered.synthesise(rc, &rig, &scene.march, &scene.tf, &refined_settings, &inner)
+    };
+    run_refined(&mut layered, &mut rc)?;
+    let refined = run_refined(&mut layered, &mut rc)?;
+    let refined_ms = refined.info.timings.total_ms;
+    let mut refined_views = views.clone();
+    for (img, &v) in refined.views.into_iter().zip(&inner) {
+        refined_views[v] = img;
+    }
+    let (ref_psnr, ref_ssim) = score(&refined_views, &truth, size)?;
     // Both held to the demo's bound: probes, and ray casting what breaks it (the pixel-list
     // pipeline compiled before anything is timed).
     let one = [crate::render::RayPixel {
@@ -316,7 +334,7 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
         precisions: vec![precision],
         layers: vec![DEMO_LAYERS],
         layer_sources: vec![SourceSet::default(), SourceSet::Centre],
-        layer_refinements: vec![],
+        layer_refinements: vec![DEMO_REFINE_ALPHA],
         bounds: vec![bound],
         placements: 1,
     };
@@ -331,6 +349,9 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
         "bilinear_blending": { "psnr_db": bil_psnr, "ssim": bil_ssim },
         "layers": { "layers": DEMO_LAYERS, "psnr_db": lay_psnr, "ssim": lay_ssim, "ms": layers_ms,
                     "speedup_over_ray_casting": full_ms / layers_ms },
+        "layers_refined": { "layers": DEMO_LAYERS, "refine": DEMO_REFINE_ALPHA, "psnr_db": ref_psnr,
+                            "ssim": ref_ssim, "ms": refined_ms,
+                            "speedup_over_ray_casting": full_ms / refined_ms },
         "bound": {
             "settings": bound,
             "network": bound_json(&net_bound, synth_ms + corners_ms, net_b_psnr, net_b_ssim, full_ms),
@@ -374,6 +395,10 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
         println!(
             "  layered synthesis ({DEMO_LAYERS} layers from the corners): PSNR {lay_psnr:.2} dB, SSIM {lay_ssim:.4}, {layers_ms:.1} ms ({:.2}x ray casting all 36)",
             full_ms / layers_ms
+        );
+        println!(
+            "  layered synthesis refined from alpha {DEMO_REFINE_ALPHA}: PSNR {ref_psnr:.2} dB, SSIM {ref_ssim:.4}, {refined_ms:.1} ms ({:.2}x ray casting all 36)",
+            full_ms / refined_ms
         );
         for (name, r, base_ms, p, q) in [
             (

@@ -205,6 +205,10 @@ fn demo_writes_its_pictures_and_summary() {
         "{v}"
     );
     assert!(v["layers"]["ms"].as_f64().unwrap() > 0.0, "{v}");
+    // Refined, the layers come closer to ray casting, and the summary says at what cost.
+    let refined = &v["layers_refined"];
+    assert!(refined["psnr_db"].as_f64().unwrap() > layers, "{v}");
+    assert!(refined["ms"].as_f64().unwrap() > 0.0, "{v}");
     // Held to 40 dB at their probes, both come closer to ray casting, and say what it cost.
     for m in ["network", "layers"] {
         let b = &v["bound"][m];
