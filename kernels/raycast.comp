@@ -321,7 +321,8 @@ void main() {
         slot = gid.z + pc.first_slot;
         pix = (slot * height + py) * width + px;
     }
-    if (pc.first_pass == 0u && state[pix].x == DONE) return;
+    // A finished ray, or a seeded render's unseeded pixel (its seed is DONE), keeps its output.
+    if ((pc.first_pass == 0u || SEEDED) && state[pix].x == DONE) return;
     g_dims = P.dims.xyz;
     g_chunk_slices = P.dims.w;
     g_cells = ivec3(P.cells.xyz);
