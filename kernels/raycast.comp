@@ -321,8 +321,13 @@ void main() {
         slot = gid.z + pc.first_slot;
         pix = (slot * height + py) * width + px;
     }
-    // A finished ray, or a seeded render's unseeded pixel (its seed is DONE), keeps its output.
-    if ((pc.first_pass == 0u || SEEDED) && state[pix].x == DONE) return;
+    // A resumed ray's state, or a seeded render's seed; read once (a storage load is a loop over
+    // the lanes). A finished ray, or an unseeded pixel (its seed is DONE), keeps its output.
+    uvec2 st_in = uvec2(DONE, NO_PREV);
+    if (pc.first_pass == 0u || SEEDED) {
+        st_in = state[pix];
+        if (st_in.x == DONE) return;
+    }
     g_dims = P.dims.xyz;
     g_chunk_slices = P.dims.w;
     g_cells = ivec3(P.cells.xyz);
@@ -411,10 +416,9 @@ void main() {
     uint prev_bits = NO_PREV;
     if (pc.first_pass != 0u && SEEDED) {
         acc = out_rgba[base];
-        uint k = state[pix].x;
         // A front already opaque is where the plain ray stopped.
-        i = k != DONE && t_exit > t_enter && acc.a < P.march.z
-            ? max(first_sample_at(t_enter, jitter), first_sample_at(layer_start(k, len), jitter))
+        i = t_exit > t_enter && acc.a < P.march.z
+            ? max(first_sample_at(t_enter, jitter), first_sample_at(layer_start(st_in.x, len), jitter))
             : DONE;
     } else if (pc.first_pass != 0u) {
         acc = vec4(0.0);
@@ -428,9 +432,8 @@ void main() {
             if (cur_k >= pc.layer_end) return;
         }
         acc = out_rgba[base + cur_k * view_px];
-        uvec2 st = state[pix];
-        i = st.x;
-        prev_bits = st.y;
+        i = st_in.x;
+        prev_bits = st_in.y;
     }
     float iso = P.iso.x;
 

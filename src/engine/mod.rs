@@ -588,11 +588,7 @@ impl Engine {
     /// slab in front of the one where it does; None turns it off (the default). Kept while
     /// layered synthesis is off.
     pub fn set_layer_refinement(&mut self, alpha: Option<f32>) -> Result<(), EngineError> {
-        if let Some(a) = alpha.filter(|a| !(*a > 0.0 && *a <= 1.0)) {
-            return Err(EngineError::InvalidArgument(format!(
-                "refinement alpha {a} must lie in (0, 1]"
-            )));
-        }
+        crate::layered::check_refinement(alpha).map_err(EngineError::InvalidArgument)?;
         if let Some((_, settings)) = &mut self.layered {
             settings.refine = alpha;
         }

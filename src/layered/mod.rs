@@ -22,7 +22,8 @@ pub use reproject_gpu::{GpuReprojector, ReprojectTimings};
 pub use reproject_ref::{reproject, reproject_pixel, reproject_seeded, Visibility, MIN_SEEN};
 pub use sources::{rig_offset, SourceLayout, SourceSet};
 pub use synthesis::{
-    BlendChoice, LayeredInfo, LayeredSettings, LayeredSynth, LayeredTimings, LayeredViews,
+    check_refinement, BlendChoice, LayeredInfo, LayeredSettings, LayeredSynth, LayeredTimings,
+    LayeredViews,
 };
 pub use taps::{
     catmull_rom, source_weights, Blend, Interpolation, Reprojection, Tap, FALLBACK_WEIGHT,

@@ -61,6 +61,14 @@ pub struct LayeredSettings {
     pub refine: Option<f32>,
 }
 
+/// Checks a refinement alpha (`LayeredSettings::refine`): None, or in (0, 1].
+pub fn check_refinement(alpha: Option<f32>) -> Result<(), String> {
+    match alpha.filter(|a| !(*a > 0.0 && *a <= 1.0)) {
+        Some(a) => Err(format!("the refinement's alpha {a} must lie in (0, 1]")),
+        None => Ok(()),
+    }
+}
+
 impl Default for LayeredSettings {
     fn default() -> Self {
         LayeredSettings {
@@ -229,11 +237,7 @@ impl LayeredSynth {
                 "no target views to synthesise".into(),
             ));
         }
-        if let Some(a) = settings.refine.filter(|a| !(*a > 0.0 && *a <= 1.0)) {
-            return Err(LayeredError::Invalid(format!(
-                "the refinement's alpha {a} must lie in (0, 1]"
-            )));
-        }
+        check_refinement(settings.refine).map_err(LayeredError::Invalid)?;
         let start = Instant::now();
         let mut t = LayeredTimings::default();
         let (layers, term) = (settings.layers, settings.termination);

@@ -548,7 +548,8 @@ impl GpuRaycaster {
     /// ray state's layout) a slab of `planes` in x, or `SEED_NONE` for a pixel to keep as it
     /// is. A seeded ray resumes its composite at the first sample of that slab and marches
     /// on as the plain ray would (the seeds are overwritten with the rays' state). The
-    /// reprojection's refinement: the slab where its composite turned opaque is ray cast.
+    /// reprojection's refinement: the rest of each ray whose composite reached the refinement's
+    /// alpha is ray cast, from the slab in front of the one where it did.
     #[allow(clippy::too_many_arguments)]
     pub fn refine_on_device(
         &mut self,
