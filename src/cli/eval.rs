@@ -51,6 +51,11 @@ pub struct EvalArgs {
     /// field's placement. The first count is the one probed and bounded.
     #[arg(long, value_delimiter = ',')]
     layers: Vec<u32>,
+    /// Also score layered synthesis refined at these alphas (see `synth --refine`;
+    /// comma-separated), in the first number of layers: each is one more method, probed and
+    /// bounded like the others.
+    #[arg(long = "layer-refine", value_delimiter = ',')]
+    layer_refine: Vec<f32>,
     /// Calibrate probe rays: for each method, each synthesised view's probe estimate at these
     /// probe blocks (one probe per N x N pixels, comma-separated) beside its true error;
     /// writes calibration.csv and calibration.png.
@@ -81,11 +86,12 @@ struct PlacedScene {
     scene: Scene,
     raycaster: Raycaster,
     rig: Rig,
-    /// Layered synthesis, when asked for, with one setting per layer count.
+    /// Layered synthesis, when asked for, with one setting per layer count and then one per
+    /// refinement alpha.
     layered: Option<LayeredSynth>,
     layer_settings: Vec<LayeredSettings>,
     /// ms over all light fields: ray casting the 4 corners as plain views (what the networks
-    /// and bilinear blending start from), and layered synthesis per layer count.
+    /// and bilinear blending start from), and layered synthesis per setting.
     corners_ms: f64,
     layered_ms: Vec<f64>,
     /// ms over all light fields of computing the illumination volume of global illumination:
@@ -98,6 +104,7 @@ impl PlacedScene {
         manifest: &Manifest,
         device: Option<&Arc<Device>>,
         layers: &[u32],
+        refinements: &[f32],
     ) -> Result<Self, CliError> {
         let scene = Scene::open(&manifest.scene, &super::settings().data_dir)?;
         let volume = Arc::new(scene.load_volume()?);
@@ -108,16 +115,28 @@ impl PlacedScene {
         let mut rig = scene.rig_for(volume.extent_mm());
         (rig.width, rig.height) = (manifest.size, manifest.size);
         let layered = match layers {
-            [] => None,
+            [] if refinements.is_empty() => None,
             _ => Some(LayeredSynth::new(device)?),
         };
-        let layer_settings: Vec<LayeredSettings> = layers
-            .iter()
-            .map(|&n| LayeredSettings {
-                layers: n,
-                ..Default::default()
-            })
-            .collect();
+        if layers.is_empty() && !refinements.is_empty() {
+            return Err(CliError::Usage(
+                "--layer-refine refines layered synthesis: it needs --layers".into(),
+            ));
+        }
+        for &alpha in refinements {
+            crate::layered::check_refinement(Some(alpha))
+                .map_err(|e| CliError::Usage(format!("--layer-refine {alpha}: {e}")))?;
+        }
+        let counts = layers.iter().map(|&n| LayeredSettings {
+            layers: n,
+            ..Default::default()
+        });
+        let refined = refinements.iter().map(|&alpha| LayeredSettings {
+            layers: layers[0],
+            refine: Some(alpha),
+            ..Default::default()
+        });
+        let layer_settings: Vec<LayeredSettings> = counts.chain(refined).collect();
         if let Some(n) = layers.iter().find(|n| !(1..=MAX_LAYERS).contains(*n)) {
             return Err(CliError::Usage(format!(
                 "--layers {n}: a layer count is 1..={MAX_LAYERS}"
@@ -149,8 +168,8 @@ impl PlacedScene {
         (rig, march)
     }
 
-    /// The 32 inner views of the light field at `p`, by layered synthesis with layer count
-    /// number `k`, and their ms (ray casting the sources included).
+    /// The 32 inner views of the light field at `p`, by layered synthesis with setting number
+    /// `k`, and their ms (ray casting the sources included).
     fn layered_inner(&mut self, p: &Placement, k: usize) -> Result<(Views, f64), CliError> {
         let (rig, march) = self.at(p);
         let synth = self
@@ -283,8 +302,13 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         None => None,
     };
     let probing = !a.probe_blocks.is_empty() || a.max_error.is_some();
-    let mut placed = if !a.layers.is_empty() || probing {
-        Some(PlacedScene::new(&manifest, device.as_ref(), &a.layers)?)
+    let mut placed = if !a.layers.is_empty() || !a.layer_refine.is_empty() || probing {
+        Some(PlacedScene::new(
+            &manifest,
+            device.as_ref(),
+            &a.layers,
+            &a.layer_refine,
+        )?)
     } else {
         None
     };
@@ -316,14 +340,25 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
     }
     let floor_db = a.max_error.and_then(|b| b.min_psnr_db).unwrap_or(40.0);
     let mut points: Vec<CalibrationPoint> = Vec::new();
-    let mut bounded: Vec<(&'static str, Bounded)> = ["network", "bilinear", "layers"]
-        .into_iter()
-        .filter(|m| *m != "layers" || layered)
-        .map(|m| (m, Bounded::default()))
+    // The methods probed and bounded: the network, bilinear blending, layered synthesis in the
+    // first layer count, and that refined at each alpha.
+    let refined_names: Vec<String> = a
+        .layer_refine
+        .iter()
+        .map(|alpha| format!("layers refined {alpha}"))
         .collect();
-    // Per layer count; per view only for the first.
+    let mut method_names: Vec<String> = vec!["network".into(), "bilinear".into()];
+    if layered {
+        method_names.push("layers".into());
+    }
+    method_names.extend(refined_names.iter().cloned());
+    let mut bounded: Vec<(String, Bounded)> = method_names
+        .iter()
+        .map(|m| (m.clone(), Bounded::default()))
+        .collect();
+    // Per layered setting (layer counts, then refinements); per view only for the first.
     let mut per_view_lay = vec![MetricSums::default(); VIEWS];
-    let mut all_lay = vec![MetricSums::default(); a.layers.len()];
+    let mut all_lay = vec![MetricSums::default(); a.layers.len() + a.layer_refine.len()];
     let (mut net_ms_sum, mut blend_ms_sum) = (0.0f64, 0.0f64);
     let mut per_view_net = vec![MetricSums::default(); VIEWS];
     let mut per_view_bil = vec![MetricSums::default(); VIEWS];
@@ -363,8 +398,8 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         net_ms_sum += net_ms;
         blend_ms_sum += blend_ms;
         let mut methods = vec![
-            ("network", synthesised.clone(), net_ms),
-            ("bilinear", blended, blend_ms),
+            (method_names[0].as_str(), synthesised.clone(), net_ms),
+            (method_names[1].as_str(), blended, blend_ms),
         ];
         if let Some(l) = placed.as_mut().filter(|_| layered) {
             l.time_corners(placement)?;
@@ -379,7 +414,9 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
                     }
                 }
                 if k == 0 {
-                    methods.push(("layers", views, ms));
+                    methods.push((method_names[2].as_str(), views, ms));
+                } else if let Some(r) = k.checked_sub(a.layers.len()) {
+                    methods.push((refined_names[r].as_str(), views, ms));
                 }
             }
         }
@@ -525,7 +562,7 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         summary["raycast_corners_ms_per_light_field"] = serde_json::json!(l.corners_ms / n_fields);
         summary["illumination_ms_per_light_field"] =
             serde_json::json!(l.illumination_ms / n_fields);
-        let by_count: Vec<serde_json::Value> = l
+        let mut by_setting: Vec<serde_json::Value> = l
             .layer_settings
             .iter()
             .zip(&all_lay)
@@ -537,8 +574,10 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
                 j
             })
             .collect();
-        summary["layers"] = by_count[0].clone();
-        summary["layers_by_count"] = serde_json::Value::Array(by_count);
+        let refined = by_setting.split_off(a.layers.len());
+        summary["layers"] = by_setting[0].clone();
+        summary["layers_by_count"] = serde_json::Value::Array(by_setting);
+        summary["layers_refined"] = serde_json::Value::Array(refined);
     }
     if !points.is_empty() {
         write_calibration(&a.out, &points)?;
@@ -593,6 +632,20 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
         ) {
             eprintln!(
                 "layered synthesis ({n} layers): SSIM {:.4} PSNR {:.2} dB, {:.1} ms per light field",
+                j["ssim"].as_f64().unwrap_or(0.0),
+                j["psnr_db"].as_f64().unwrap_or(0.0),
+                j["ms_per_light_field"].as_f64().unwrap_or(0.0),
+            );
+        }
+        for (name, j) in refined_names.iter().zip(
+            summary["layers_refined"]
+                .as_array()
+                .map(Vec::as_slice)
+                .unwrap_or(&[]),
+        ) {
+            eprintln!(
+                "{name} ({} layers): SSIM {:.4} PSNR {:.2} dB, {:.1} ms per light field",
+                a.layers[0],
                 j["ssim"].as_f64().unwrap_or(0.0),
                 j["psnr_db"].as_f64().unwrap_or(0.0),
                 j["ms_per_light_field"].as_f64().unwrap_or(0.0),

@@ -185,6 +185,23 @@ fn eval_reports_network_and_baseline() {
     );
     let (ok, _, err) = eval(&w, &["--layers", "4,0", "--out", out.to_str().unwrap()]);
     assert!(!ok && err.contains("--layers 0"), "{err}");
+    let (ok, _, err) = eval(
+        &w,
+        &["--layer-refine", "0.5", "--out", out.to_str().unwrap()],
+    );
+    assert!(!ok && err.contains("needs --layers"), "{err}");
+    let (ok, _, err) = eval(
+        &w,
+        &[
+            "--layers",
+            "4",
+            "--layer-refine",
+            "0",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(!ok && err.contains("--layer-refine 0"), "{err}");
     assert!(out.join("per_view.csv").exists() && out.join("mae.png").exists());
     // The probes' calibration and the bound, per method.
     let cal = d.join("eval-cal");
@@ -193,6 +210,8 @@ fn eval_reports_network_and_baseline() {
         &[
             "--layers",
             "4",
+            "--layer-refine",
+            "0.5",
             "--probe-blocks",
             "4,8",
             "--max-error",
@@ -205,7 +224,7 @@ fn eval_reports_network_and_baseline() {
     assert!(ok, "{err}");
     let c: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     let stats = c["calibration"].as_array().unwrap();
-    assert_eq!(stats.len(), 6, "3 methods x 2 probe blocks: {stats:?}");
+    assert_eq!(stats.len(), 8, "4 methods x 2 probe blocks: {stats:?}");
     for st in stats {
         assert_eq!(st["views"], 32, "{st}");
         assert_eq!(st["floor_db"], 30.0);
@@ -213,17 +232,30 @@ fn eval_reports_network_and_baseline() {
         assert!((-1.0..=1.0).contains(&r), "{st}");
         assert!(st["missed"].as_u64().unwrap() <= st["failing"].as_u64().unwrap());
     }
-    for m in ["network", "bilinear", "layers"] {
+    // The refined layers are one more method, scored, probed and bounded like the others.
+    let refined = &c["layers_refined"][0];
+    assert_eq!(refined["settings"]["refine"], 0.5, "{c}");
+    assert_eq!(refined["settings"]["layers"], 4, "{c}");
+    assert!(refined["ms_per_light_field"].as_f64().unwrap() > 0.0, "{c}");
+    assert!(
+        refined["psnr_db"].as_f64().unwrap() > c["layers"]["psnr_db"].as_f64().unwrap(),
+        "{c}"
+    );
+    let unbounded_psnr = |m: &str| match m {
+        "layers refined 0.5" => refined["psnr_db"].as_f64().unwrap(),
+        _ => c[m]["psnr_db"].as_f64().unwrap(),
+    };
+    for m in ["network", "bilinear", "layers", "layers refined 0.5"] {
         let b = &c["bounded"]["methods"][m];
         assert_eq!(b["views"], 32, "{m}: {b}");
         // The bound lifts each method at least to what it was.
         assert!(
-            b["mean_psnr_db"].as_f64().unwrap() >= c[m]["psnr_db"].as_f64().unwrap() - 1e-9,
+            b["mean_psnr_db"].as_f64().unwrap() >= unbounded_psnr(m) - 1e-9,
             "{m}: {b}"
         );
     }
     let csv = std::fs::read_to_string(cal.join("calibration.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 3 * 2 * 32);
+    assert_eq!(csv.lines().count(), 1 + 4 * 2 * 32);
     assert_eq!(
         &std::fs::read(cal.join("calibration.png")).unwrap()[1..4],
         b"PNG"
