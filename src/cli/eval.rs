@@ -624,28 +624,22 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
                 b.synth_ms, b.probes_ms, b.rerender_ms
             );
         }
-        for (n, j) in a.layers.iter().zip(
-            summary["layers_by_count"]
-                .as_array()
-                .map(Vec::as_slice)
-                .unwrap_or(&[]),
-        ) {
-            eprintln!(
-                "layered synthesis ({n} layers): SSIM {:.4} PSNR {:.2} dB, {:.1} ms per light field",
-                j["ssim"].as_f64().unwrap_or(0.0),
-                j["psnr_db"].as_f64().unwrap_or(0.0),
-                j["ms_per_light_field"].as_f64().unwrap_or(0.0),
+        // Each layered setting: the layer counts, then the refinements in the first count.
+        let labels = a
+            .layers
+            .iter()
+            .map(|n| format!("layered synthesis ({n} layers)"))
+            .chain(
+                refined_names
+                    .iter()
+                    .map(|name| format!("{name} ({} layers)", a.layers[0])),
             );
-        }
-        for (name, j) in refined_names.iter().zip(
-            summary["layers_refined"]
-                .as_array()
-                .map(Vec::as_slice)
-                .unwrap_or(&[]),
-        ) {
+        let scored = ["layers_by_count", "layers_refined"]
+            .iter()
+            .flat_map(|k| summary[*k].as_array().map(Vec::as_slice).unwrap_or(&[]));
+        for (label, j) in labels.zip(scored) {
             eprintln!(
-                "{name} ({} layers): SSIM {:.4} PSNR {:.2} dB, {:.1} ms per light field",
-                a.layers[0],
+                "{label}: SSIM {:.4} PSNR {:.2} dB, {:.1} ms per light field",
                 j["ssim"].as_f64().unwrap_or(0.0),
                 j["psnr_db"].as_f64().unwrap_or(0.0),
                 j["ms_per_light_field"].as_f64().unwrap_or(0.0),
