@@ -5,7 +5,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::estimate::{ProbeError, ProbeSample, SampleSums};
-use super::probes::{edge_probes, probe_pixels, ProbePattern};
+use super::probes::{view_probes, ProbePattern, ViewProbes};
 use super::select::{select_tiles, tile_of, ErrorBound, Selection, SelectionRules, TileGrid};
 use super::BoundError;
 use crate::render::{MarchSettings, RayPixel, Raycaster, Rig, TransferFunction};
@@ -27,8 +27,9 @@ pub struct BoundSettings {
     /// Under a PSNR floor, a probe more than this many times the floor's root mean square error
     /// off has its neighbourhood ray cast, as a largest error would (0: off).
     pub defect_multiple: f64,
-    /// Also probe each block's strongest edge in the synthesised view (see `edge_probes`);
-    /// these probes judge the largest error and defects, not the mean squared error.
+    /// Sample the edges of the synthesised view as strata of their own, and probe each block's
+    /// strongest edge (see `view_probes`); the strongest edges' probes judge the largest error
+    /// and defects, not the mean squared error.
     pub edge_probes: bool,
 }
 
@@ -167,25 +168,14 @@ pub fn bound_views(
         height: h,
     };
 
-    // Per view its stratified probes, then its edge probes.
-    let probes: Vec<(Vec<RayPixel>, Vec<RayPixel>)> = views
+    // Per view its stratified probes, then its strongest edges' probes.
+    let probes: Vec<ViewProbes> = views
         .iter()
-        .map(|(v, img)| {
-            let strata = probe_pixels(w, h, *v, settings.probes);
-            let mut edges = Vec::new();
-            if settings.edge_probes {
-                // Both patterns hold one probe per block, in row order of blocks.
-                let s = settings.probes.block;
-                let cols = w.div_ceil(s);
-                edges = edge_probes(img, w, h, *v, s);
-                edges.retain(|p| strata[((p.y / s) * cols + p.x / s) as usize] != *p);
-            }
-            (strata, edges)
-        })
+        .map(|(v, img)| view_probes(img, w, h, *v, settings.probes, settings.edge_probes))
         .collect();
     let all: Vec<RayPixel> = probes
         .iter()
-        .flat_map(|(s, e)| s.iter().chain(e).copied())
+        .flat_map(|p| p.strata.iter().map(|s| s.0).chain(p.edges.iter().copied()))
         .collect();
     let t0 = Instant::now();
     let truth = if all.is_empty() {
@@ -208,19 +198,22 @@ pub fn bound_views(
     let mut reports = Vec::with_capacity(views.len());
     let mut selections = Vec::with_capacity(views.len());
     let mut at = 0;
-    for ((v, img), (list, edges)) in views.iter().zip(&probes) {
-        let truth_edges = &truth[at + list.len()..at + list.len() + edges.len()];
-        let truth = &truth[at..at + list.len()];
-        at += list.len() + edges.len();
-        let of = |l: &[RayPixel], t: &[[f32; 4]]| -> Vec<([u32; 2], ProbeSample)> {
-            l.iter()
-                .zip(t)
-                .map(|(p, &t)| ([p.x, p.y], sample(img, p, t)))
-                .collect()
-        };
-        let samples = of(list, truth);
-        let edge_samples = of(edges, truth_edges);
-        let mut before = ProbeError::of_samples(samples.iter().map(|s| s.1), settings.confidence_z);
+    for ((v, img), ViewProbes { strata, edges }) in views.iter().zip(&probes) {
+        let truth_edges = &truth[at + strata.len()..at + strata.len() + edges.len()];
+        let truth = &truth[at..at + strata.len()];
+        at += strata.len() + edges.len();
+        let samples: Vec<([u32; 2], f64, ProbeSample)> = strata
+            .iter()
+            .zip(truth)
+            .map(|((p, weight), &t)| ([p.x, p.y], *weight, sample(img, p, t)))
+            .collect();
+        let edge_samples: Vec<([u32; 2], ProbeSample)> = edges
+            .iter()
+            .zip(truth_edges)
+            .map(|(p, &t)| ([p.x, p.y], sample(img, p, t)))
+            .collect();
+        let mut before =
+            ProbeError::of_samples(samples.iter().map(|s| (s.1, s.2)), settings.confidence_z);
         before.max = edge_samples
             .iter()
             .map(|s| s.1.max)
@@ -289,14 +282,14 @@ pub fn bound_views(
 
     // The returned views at their probes, measured again.
     let mut at = 0;
-    for (((_, img), (list, edges)), (report, sel)) in views
+    for (((_, img), ViewProbes { strata, edges }), (report, sel)) in views
         .iter()
         .zip(&probes)
         .zip(reports.iter_mut().zip(selections))
     {
-        let truth_edges = &truth[at + list.len()..at + list.len() + edges.len()];
-        let truth = &truth[at..at + list.len()];
-        at += list.len() + edges.len();
+        let truth_edges = &truth[at + strata.len()..at + strata.len() + edges.len()];
+        let truth = &truth[at..at + strata.len()];
+        at += strata.len() + edges.len();
         let redone = |p: &RayPixel| match &sel {
             Selection::Nothing => false,
             Selection::View => true,
@@ -304,11 +297,11 @@ pub fn bound_views(
         };
         let mut rest = SampleSums::default();
         let mut max = 0.0f64;
-        for (p, &t) in list.iter().zip(truth) {
+        for ((p, weight), &t) in strata.iter().zip(truth) {
             let s = sample(img, p, t);
             max = max.max(s.max);
             if !redone(p) {
-                rest.add(s.squared);
+                rest.add(*weight, s.squared);
             }
         }
         for (p, &t) in edges.iter().zip(truth_edges) {
@@ -331,7 +324,7 @@ pub fn bound_views(
             &rest,
             share(report.rerendered_pixels),
             settings.confidence_z,
-            list.len(),
+            strata.len(),
             max,
         );
         report.meets_bound = settings.bound.is_none_or(|b| b.holds(&report.after));
@@ -340,8 +333,8 @@ pub fn bound_views(
         all.len().max(1) as f64,
         tile_pixels.len() + whole.len() * px,
     );
-    for (r, (list, edges)) in reports.iter_mut().zip(&probes) {
-        r.ms = probes_ms * (list.len() + edges.len()) as f64 / probe_rays
+    for (r, p) in reports.iter_mut().zip(&probes) {
+        r.ms = probes_ms * (p.strata.len() + p.edges.len()) as f64 / probe_rays
             + rerender_ms * r.rerendered_pixels as f64 / redone_rays.max(1) as f64;
     }
     let count = |r: Rerendered| reports.iter().filter(|v| v.rerendered == r).count();

@@ -41,37 +41,53 @@ pub struct ProbeError {
     pub psnr_low_db: f64,
 }
 
-/// Running sums of the probes that sample a view's pixels not ray cast.
+/// Running sums of the probes that sample a view's pixels not ray cast, each weighted by the
+/// pixels it stands for: `weight` sums the weights, `sum` the weighted squared errors (the
+/// estimated sum over those pixels), `sum_sq` their squares.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SampleSums {
     pub n: usize,
+    pub weight: f64,
     pub sum: f64,
     pub sum_sq: f64,
 }
 
 impl SampleSums {
-    pub fn add(&mut self, squared: f64) {
+    /// A probe of `squared` error standing for `weight` pixels.
+    pub fn add(&mut self, weight: f64, squared: f64) {
         self.n += 1;
-        self.sum += squared;
-        self.sum_sq += squared * squared;
+        self.weight += weight;
+        self.sum += weight * squared;
+        self.sum_sq += (weight * squared) * (weight * squared);
+    }
+
+    pub fn add_all(&mut self, other: &SampleSums) {
+        self.n += other.n;
+        self.weight += other.weight;
+        self.sum += other.sum;
+        self.sum_sq += other.sum_sq;
     }
 
     pub fn remove(&mut self, other: &SampleSums) {
         self.n -= other.n;
+        self.weight -= other.weight;
         self.sum -= other.sum;
         self.sum_sq -= other.sum_sq;
     }
 
     /// (estimate, upper confidence bound) of the view's mean squared error, when these probes
-    /// sample `share` of its pixels and the rest are exact.
+    /// sample `share` of its pixels and the rest are exact. The estimate is the weighted mean;
+    /// its standard error treats the n terms `n * weight * squared / total weight` (whose mean
+    /// it is) as independent, which with equal weights is the plain sample's.
     pub fn mse(&self, share: f64, z: f64) -> (f64, f64) {
-        if self.n == 0 {
+        if self.n == 0 || self.weight <= 0.0 {
             return (0.0, 0.0);
         }
         let n = self.n as f64;
-        let mean = self.sum / n;
+        let mean = self.sum / self.weight;
+        let scale = n / self.weight;
         let var = if self.n > 1 {
-            ((self.sum_sq - self.sum * mean) / (n - 1.0)).max(0.0)
+            ((self.sum_sq * scale * scale - n * mean * mean) / (n - 1.0)).max(0.0)
         } else {
             0.0
         };
@@ -97,12 +113,13 @@ impl ProbeError {
         }
     }
 
-    /// A view's error from all its probes, nothing ray cast.
-    pub fn of_samples(samples: impl IntoIterator<Item = ProbeSample>, z: f64) -> Self {
+    /// A view's error from all its probes (each with the pixels it stands for), nothing ray
+    /// cast.
+    pub fn of_samples(samples: impl IntoIterator<Item = (f64, ProbeSample)>, z: f64) -> Self {
         let mut sums = SampleSums::default();
         let mut max = 0.0f64;
-        for s in samples {
-            sums.add(s.squared);
+        for (weight, s) in samples {
+            sums.add(weight, s.squared);
             max = max.max(s.max);
         }
         Self::of(&sums, 1.0, z, sums.n, max)

@@ -10,7 +10,10 @@ mod select;
 
 pub use apply::{bound_views, BoundReport, BoundSettings, BoundTimings, Rerendered, ViewReport};
 pub use estimate::{psnr_of_mse, ProbeError, ProbeSample, SampleSums};
-pub use probes::{edge_probes, probe_pixels, ProbePattern, EDGE_GRADIENT, MAX_PROBE_BLOCK};
+pub use probes::{
+    edge_probes, probe_pixels, view_probes, ProbePattern, ViewProbes, EDGE_GRADIENT,
+    MAX_PROBE_BLOCK,
+};
 pub use select::{select_tiles, tile_of, ErrorBound, Selection, SelectionRules, TileGrid};
 
 /// Errors of bounding a light field.

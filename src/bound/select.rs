@@ -135,12 +135,13 @@ pub struct SelectionRules {
 /// confidence bound (`confidence_z` standard errors) of the view's mean squared error, estimated from the
 /// probes outside condemned tiles, is above the PSNR floor's, the remaining tiles go by their
 /// probes' squared error, largest first. More than `whole_view_share` of the tiles: the whole
-/// view. `samples` are (x, y, error) per probe of the pattern of `block` x `block` pixels;
-/// `edge_samples` those of the edge probes, which judge only the largest error and defects.
+/// view. `samples` are (x, y, pixels it stands for, error) per probe of the strata of
+/// `block` x `block` pixels; `edge_samples` those of the edge probes, which judge only the
+/// largest error and defects.
 pub fn select_tiles(
     grid: &TileGrid,
     rules: &SelectionRules,
-    samples: &[([u32; 2], ProbeSample)],
+    samples: &[([u32; 2], f64, ProbeSample)],
     edge_samples: &[([u32; 2], ProbeSample)],
     bound: &ErrorBound,
 ) -> Selection {
@@ -167,10 +168,11 @@ pub fn select_tiles(
         (Some(a), Some(b)) => Some(a.min(b)),
         (a, b) => a.or(b),
     };
-    for &([x, y], s) in samples {
-        per_tile[tile_of(grid, x, y)].add(s.squared);
+    for &([x, y], weight, s) in samples {
+        per_tile[tile_of(grid, x, y)].add(weight, s.squared);
     }
-    for &([x, y], s) in samples.iter().chain(edge_samples) {
+    let strata = samples.iter().map(|&(at, _, s)| (at, s));
+    for ([x, y], s) in strata.chain(edge_samples.iter().copied()) {
         if largest.is_some_and(|m| s.max > m) {
             let lo = |v: u32| (v / block).saturating_sub(1) * block;
             let hi = |v: u32, n: u32| ((v / block + 2) * block).min(n) - 1;
@@ -189,9 +191,7 @@ pub fn select_tiles(
         let mut rest = SampleSums::default();
         let mut rest_px = 0.0;
         for t in (0..tiles).filter(|&t| !chosen[t]) {
-            rest.n += per_tile[t].n;
-            rest.sum += per_tile[t].sum;
-            rest.sum_sq += per_tile[t].sum_sq;
+            rest.add_all(&per_tile[t]);
             rest_px += area(t);
         }
         let mut order: Vec<usize> = (0..tiles).filter(|&t| !chosen[t]).collect();

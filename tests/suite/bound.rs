@@ -229,7 +229,10 @@ fn sel(
         defect_multiple,
         whole_view_share,
     };
-    select_tiles(grid, &rules, samples, edges, bound)
+    // Each probe stands for its block of 8 x 8 pixels.
+    let weighted: Vec<([u32; 2], f64, ProbeSample)> =
+        samples.iter().map(|&(at, s)| (at, 64.0, s)).collect();
+    select_tiles(grid, &rules, &weighted, edges, bound)
 }
 
 fn sample(squared: f64, max: f64) -> ProbeSample {
@@ -744,7 +747,9 @@ fn synth_reports_and_meets_the_bound() {
         assert_eq!(b["settings"]["bound"]["min_psnr_db"], 40.0);
         assert_eq!(b["settings"]["probes"]["block"], 4);
         for r in views {
-            assert_eq!(r["probe_error"]["probes"], 64, "{method}: {r}");
+            // One probe per block of 4 x 4, two in a block that holds an edge and other pixels.
+            let strata = r["probe_error"]["probes"].as_u64().unwrap();
+            assert!((64..=128).contains(&strata), "{method}: {r}");
             assert_eq!(r["meets_bound"], true, "{method}: {r}");
             assert!(
                 r["after"]["psnr_db"].as_f64().unwrap() >= 40.0,
@@ -754,12 +759,15 @@ fn synth_reports_and_meets_the_bound() {
             assert!(["nothing", "tiles", "view"].contains(&r["rerendered"].as_str().unwrap()));
         }
         let t = &b["timings"];
-        // The stratified probes, and the edge probes on top.
-        let edge: u64 = views
-            .iter()
-            .map(|r| r["edge_probes"].as_u64().unwrap())
-            .sum();
-        assert!(t["probes_ms"].as_f64().unwrap() > 0.0 && t["probe_rays"] == 32 * 64 + edge);
+        // The stratified probes, and the strongest edges' probes on top.
+        let count = |k: &str| -> u64 {
+            views
+                .iter()
+                .map(|r| r[k].as_u64().or(r["probe_error"][k].as_u64()).unwrap())
+                .sum()
+        };
+        let probed = count("probes") + count("edge_probes");
+        assert!(t["probes_ms"].as_f64().unwrap() > 0.0 && t["probe_rays"] == probed);
         assert!(t["total_ms"].as_f64().unwrap() >= t["rerender_ms"].as_f64().unwrap());
         // The views' shares of the time add up to the probes' and the ray casting's.
         let shares: f64 = views.iter().map(|r| r["ms"].as_f64().unwrap()).sum();
@@ -956,5 +964,121 @@ fn edge_probes_sit_on_edges_and_judge_the_largest_error() {
     assert_eq!(
         sel(&grid, &strata, &edge, &floor, 0.0, 4.0, 1.0),
         Selection::Tiles(vec![0, 1, 2, 4, 5, 6])
+    );
+}
+
+/// Edge strata: a block that holds edge pixels and others gets a probe in each, standing for
+/// its stratum's pixels; flat blocks keep `probe_pixels`' probe. The estimate of an error that
+/// gathers on edges stays unbiased over seeds and spreads far less than the plain strata's.
+#[test]
+fn edge_strata_keep_the_estimate_unbiased_and_tighten_it() {
+    use lfsn::bound::{view_probes, ProbeError, EDGE_GRADIENT};
+    let (w, h) = (64u32, 48u32);
+    // A bright disc on black: its rim is the edge.
+    let img: Vec<[f32; 4]> = (0..w * h)
+        .map(|i| {
+            let (x, y) = ((i % w) as f32 - 30.5, (i / w) as f32 - 22.0);
+            if x * x + y * y < 17.0 * 17.0 {
+                [0.7, 0.6, 0.5, 1.0]
+            } else {
+                [0.0; 4]
+            }
+        })
+        .collect();
+    let grad = |x: u32, y: u32| {
+        let at = |x: u32, y: u32| img[(y * w + x) as usize];
+        let (l, r) = (at(x.saturating_sub(1), y), at((x + 1).min(w - 1), y));
+        let (u, d) = (at(x, y.saturating_sub(1)), at(x, (y + 1).min(h - 1)));
+        (0..3)
+            .map(|c| (r[c] - l[c]).abs().max((d[c] - u[c]).abs()))
+            .fold(0.0f32, f32::max)
+            * 255.0
+    };
+    let is_edge = |x: u32, y: u32| grad(x, y) >= EDGE_GRADIENT;
+    let pattern = ProbePattern { block: 8, seed: 3 };
+    let p = view_probes(&img, w, h, 7, pattern, true);
+    assert_eq!(
+        p,
+        view_probes(&img, w, h, 7, pattern, true),
+        "not reproducible"
+    );
+    let total: f64 = p.strata.iter().map(|s| s.1).sum();
+    assert_eq!(total, f64::from(w * h), "the weights cover the view once");
+    let plain = probe_pixels(w, h, 7, pattern);
+    let mut split_blocks = 0;
+    for (b, plain_probe) in plain.iter().enumerate() {
+        let (bx, by) = (b as u32 % (w / 8) * 8, b as u32 / (w / 8) * 8);
+        let inside = |q: &RayPixel| (bx..bx + 8).contains(&q.x) && (by..by + 8).contains(&q.y);
+        let edges = (by..by + 8)
+            .flat_map(|y| (bx..bx + 8).map(move |x| (x, y)))
+            .filter(|&(x, y)| is_edge(x, y))
+            .count() as f64;
+        let mine: Vec<&(RayPixel, f64)> = p.strata.iter().filter(|s| inside(&s.0)).collect();
+        if edges == 0.0 || edges == 64.0 {
+            assert_eq!(mine, [&(*plain_probe, 64.0)], "block {b}");
+        } else {
+            split_blocks += 1;
+            assert_eq!(mine.len(), 2, "block {b}: {mine:?}");
+            assert!(!is_edge(mine[0].0.x, mine[0].0.y) && mine[0].1 == 64.0 - edges);
+            assert!(is_edge(mine[1].0.x, mine[1].0.y) && mine[1].1 == edges);
+        }
+    }
+    assert!(split_blocks >= 8, "{split_blocks} blocks hold the rim");
+    for q in &p.edges {
+        assert!(is_edge(q.x, q.y) && q.view == 7, "{q:?}");
+        assert!(p.strata.iter().all(|s| s.0 != *q), "{q:?} probed twice");
+    }
+    // Without edge strata: the plain pattern, each probe standing for its block.
+    let off = view_probes(&img, w, h, 7, pattern, false);
+    assert!(off.edges.is_empty());
+    assert_eq!(
+        off.strata,
+        plain.iter().map(|&q| (q, 64.0)).collect::<Vec<_>>()
+    );
+    // An error of 900 to 1,500 (squared, summed over R, G, B) on the rim, 0.5 elsewhere.
+    let err = |x: u32, y: u32| {
+        if is_edge(x, y) {
+            900.0 + 600.0 * ((x * 7 + y * 13) % 11) as f64 / 10.0
+        } else {
+            0.5
+        }
+    };
+    let truth = (0..w * h).map(|i| err(i % w, i / w)).sum::<f64>() / f64::from(3 * w * h);
+    let estimate = |s: &[(RayPixel, f64)]| {
+        let samples = s.iter().map(|(q, wt)| {
+            (
+                *wt,
+                ProbeSample {
+                    squared: err(q.x, q.y),
+                    max: 0.0,
+                },
+            )
+        });
+        ProbeError::of_samples(samples, 0.0).mse
+    };
+    let stats = |edge_strata: bool| {
+        let e: Vec<f64> = (0..400)
+            .map(|seed| {
+                let pattern = ProbePattern { block: 8, seed };
+                estimate(&view_probes(&img, w, h, 7, pattern, edge_strata).strata)
+            })
+            .collect();
+        let mean = e.iter().sum::<f64>() / e.len() as f64;
+        let var = e.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / e.len() as f64;
+        (mean, var.sqrt())
+    };
+    let (mean, spread) = stats(true);
+    let (plain_mean, plain_spread) = stats(false);
+    assert!(
+        (mean - truth).abs() < 0.01 * truth,
+        "edge strata: {mean} against {truth}"
+    );
+    assert!(
+        (plain_mean - truth).abs() < 0.2 * truth,
+        "plain strata: {plain_mean} against {truth}"
+    );
+    assert!(
+        spread < 0.25 * plain_spread,
+        "spread {spread} against the plain strata's {plain_spread}"
     );
 }
