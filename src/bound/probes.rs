@@ -111,9 +111,12 @@ fn gradients(img: &[[f32; 4]], width: u32, height: u32) -> Vec<f32> {
         .collect()
 }
 
+/// A pixel's (x, y).
+type Pixel = (u32, u32);
+
 /// The edge pixels of block `b` (gradient at least `EDGE_GRADIENT`) in row order, and the one
 /// of largest gradient (the last of equals).
-fn block_edges(g: &[f32], width: u32, b: &Block) -> (Vec<(u32, u32)>, Option<(u32, u32)>) {
+fn block_edges(g: &[f32], width: u32, b: &Block) -> (Vec<Pixel>, Option<Pixel>) {
     let mut edges = Vec::new();
     let mut best = (EDGE_GRADIENT, None);
     for y in b.y0..b.y0 + b.h {
