@@ -114,23 +114,37 @@ fn gradients(img: &[[f32; 4]], width: u32, height: u32) -> Vec<f32> {
 /// A pixel's (x, y).
 type Pixel = (u32, u32);
 
-/// The edge pixels of block `b` (gradient at least `EDGE_GRADIENT`) in row order, and the one
-/// of largest gradient (the last of equals).
-fn block_edges(g: &[f32], width: u32, b: &Block) -> (Vec<Pixel>, Option<Pixel>) {
-    let mut edges = Vec::new();
-    let mut best = (EDGE_GRADIENT, None);
+/// A block's pixels split by gradient, each part in row order.
+struct BlockEdges {
+    /// Gradient at least `EDGE_GRADIENT`.
+    edges: Vec<Pixel>,
+    others: Vec<Pixel>,
+    /// The edge pixel of largest gradient (the last of equals).
+    strongest: Option<Pixel>,
+}
+
+/// Block `b`'s pixels split by the gradients `g` of a view `width` pixels wide.
+fn block_edges(g: &[f32], width: u32, b: &Block) -> BlockEdges {
+    let mut split = BlockEdges {
+        edges: Vec::new(),
+        others: Vec::new(),
+        strongest: None,
+    };
+    let mut best = EDGE_GRADIENT;
     for y in b.y0..b.y0 + b.h {
         for x in b.x0..b.x0 + b.w {
             let v = g[(y * width + x) as usize];
             if v >= EDGE_GRADIENT {
-                edges.push((x, y));
+                split.edges.push((x, y));
+            } else {
+                split.others.push((x, y));
             }
-            if v >= best.0 {
-                best = (v, Some((x, y)));
+            if v >= best {
+                (best, split.strongest) = (v, Some((x, y)));
             }
         }
     }
-    (edges, best.1)
+    split
 }
 
 /// One more probe per `block` x `block` pixels where the synthesised view `img` has an edge:
@@ -146,7 +160,7 @@ pub fn edge_probes(
 ) -> Vec<RayPixel> {
     let g = gradients(img, width, height);
     blocks(width, height, block)
-        .filter_map(|b| block_edges(&g, width, &b).1)
+        .filter_map(|b| block_edges(&g, width, &b).strongest)
         .map(|(x, y)| RayPixel { view, x, y })
         .collect()
 }
@@ -193,31 +207,22 @@ pub fn view_probes(
     for b in blocks(width, height, pattern.block) {
         let mut rng = b.rng(view, pattern.seed);
         let r = rng.next_u64();
-        let (edges, strongest) = block_edges(&g, width, &b);
+        let BlockEdges {
+            edges,
+            others,
+            strongest,
+        } = block_edges(&g, width, &b);
         let first = out.strata.len();
-        let area = b.area() as usize;
-        if edges.is_empty() || edges.len() == area {
-            out.strata.push((b.uniform(view, r), area as f64));
+        if edges.is_empty() || others.is_empty() {
+            out.strata.push((b.uniform(view, r), f64::from(b.area())));
         } else {
-            let others = area - edges.len();
-            let mut k = (r % others as u64) as usize;
-            let mut pick = None;
-            'rows: for y in b.y0..b.y0 + b.h {
-                for x in b.x0..b.x0 + b.w {
-                    if g[(y * width + x) as usize] < EDGE_GRADIENT {
-                        if k == 0 {
-                            pick = Some((x, y));
-                            break 'rows;
-                        }
-                        k -= 1;
-                    }
-                }
+            // One probe in each stratum, standing for its pixels.
+            let r2 = rng.next_u64();
+            for (stratum, r) in [(&others, r), (&edges, r2)] {
+                let (x, y) = stratum[(r % stratum.len() as u64) as usize];
+                out.strata
+                    .push((RayPixel { view, x, y }, stratum.len() as f64));
             }
-            let (x, y) = pick.expect("a block with pixels off its edges has one at each rank");
-            out.strata.push((RayPixel { view, x, y }, others as f64));
-            let (x, y) = edges[(rng.next_u64() % edges.len() as u64) as usize];
-            out.strata
-                .push((RayPixel { view, x, y }, edges.len() as f64));
         }
         if let Some((x, y)) = strongest {
             let p = RayPixel { view, x, y };

@@ -114,10 +114,6 @@ impl PlacedScene {
         };
         let mut rig = scene.rig_for(volume.extent_mm());
         (rig.width, rig.height) = (manifest.size, manifest.size);
-        let layered = match layers {
-            [] if refinements.is_empty() => None,
-            _ => Some(LayeredSynth::new(device)?),
-        };
         if layers.is_empty() && !refinements.is_empty() {
             return Err(CliError::Usage(
                 "--layer-refine refines layered synthesis: it needs --layers".into(),
@@ -127,6 +123,10 @@ impl PlacedScene {
             crate::layered::check_refinement(Some(alpha))
                 .map_err(|e| CliError::Usage(format!("--layer-refine {alpha}: {e}")))?;
         }
+        let layered = match layers {
+            [] => None,
+            _ => Some(LayeredSynth::new(device)?),
+        };
         let counts = layers.iter().map(|&n| LayeredSettings {
             layers: n,
             ..Default::default()
