@@ -454,11 +454,47 @@ void main() {
     // An isosurface crossing leaves the march loop, is bisected, shaded and composited below,
     // and the march resumes at the same sample: keeping that code out of the hot loop keeps
     // the loop small (on lavapipe, inlining it there made every sample several times slower).
+    // With skipping, the cell walk is a loop of its own beside the march loop: lavapipe runs
+    // both sides of a branch on every iteration, masked, so in one loop every sample paid for
+    // a cell step too; separate loops each run only while some lane needs them.
     uint it = 0u;
+    float t_cell = BIG;
     for (;;) {
     bool crossing = false;
+    bool leave_cell = false;
     float cross_lo = 0.0;
     float cross_value = 0.0;
+#if SKIP
+    // Walk the cells until the current one holds sample i and is not empty.
+    for (; it < budget && !done; ++it) {
+        float t = sample_t(i, jitter);
+        if (t >= t_exit) {
+            done = true;
+            break;
+        }
+        t_cell = min(min(exits.x, exits.y), exits.z);
+        if (!empty && t < t_cell) {
+            break;
+        }
+        // Leave the cell: skip its remaining samples (all of alpha 0 when it is empty).
+        if (empty) {
+            if (t_cell >= t_exit) {
+                done = true;
+                break;
+            }
+            i = max(i, first_sample_at(t_cell, jitter));
+            prev_bits = NO_PREV;
+        }
+        int axis = exits.x <= exits.y ? (exits.x <= exits.z ? 0 : 2) : (exits.y <= exits.z ? 1 : 2);
+        cell[axis] += stp[axis];
+        if (cell[axis] < 0 || cell[axis] >= g_cells[axis]) {
+            done = true;
+            break;
+        }
+        exits = cell_exits(cell, o, inv_d, moving, stp);
+        empty = is_empty(cell);
+    }
+#endif
     for (; it < budget && !done; ++it) {
         float t = sample_t(i, jitter);
         if (t >= t_exit) {
@@ -466,26 +502,9 @@ void main() {
             break;
         }
 #if SKIP
-        float t_cell = min(min(exits.x, exits.y), exits.z);
-        if (empty || t >= t_cell) {
-            // Leave the cell: skip its remaining samples (all of alpha 0 when it is empty).
-            if (empty) {
-                if (t_cell >= t_exit) {
-                    done = true;
-                    break;
-                }
-                i = max(i, first_sample_at(t_cell, jitter));
-                prev_bits = NO_PREV;
-            }
-            int axis = exits.x <= exits.y ? (exits.x <= exits.z ? 0 : 2) : (exits.y <= exits.z ? 1 : 2);
-            cell[axis] += stp[axis];
-            if (cell[axis] < 0 || cell[axis] >= g_cells[axis]) {
-                done = true;
-                break;
-            }
-            exits = cell_exits(cell, o, inv_d, moving, stp);
-            empty = is_empty(cell);
-            continue;
+        if (t >= t_cell) {
+            leave_cell = true;
+            break;
         }
 #endif
         vec3 p = sample_pos(o, d, t);
@@ -550,6 +569,9 @@ void main() {
                 }
             }
         }
+    }
+    if (leave_cell) {
+        continue;
     }
     if (!ISO || !crossing) {
         break;
