@@ -458,26 +458,37 @@ void main() {
     // both sides of a branch on every iteration, masked, so in one loop every sample paid for
     // a cell step too; separate loops each run only while some lane needs them.
     uint it = 0u;
-    float t_cell = BIG;
+    // The end of the run of cells that are not empty that sample i lies in (none yet).
+    float t_run_end = -1.0;
     for (;;) {
     bool crossing = false;
     bool leave_cell = false;
     float cross_lo = 0.0;
     float cross_value = 0.0;
 #if SKIP
-    // Walk the cells until the current one holds sample i and is not empty.
-    for (; it < budget && !done; ++it) {
+    // Walk the cells until sample i lies in a run of cells that are not empty, and on to the
+    // end of that run (the first empty cell after it, the grid's edge or the exit): the march
+    // loop then samples the whole run, and lanes meet again in the walk only at empty space.
+    // Steps along a run do not count against the budget: a ray must advance in every
+    // dispatch however small the budget, and such steps are at most the cells it crosses.
+    bool in_run = false;
+    for (; it < budget && !done; it += in_run ? 0u : 1u) {
         float t = sample_t(i, jitter);
         if (t >= t_exit) {
             done = true;
             break;
         }
-        t_cell = min(min(exits.x, exits.y), exits.z);
-        if (!empty && t < t_cell) {
+        if (t < t_run_end) {
             break;
         }
-        // Leave the cell: skip its remaining samples (all of alpha 0 when it is empty).
-        if (empty) {
+        float t_cell = min(min(exits.x, exits.y), exits.z);
+        in_run = in_run || (!empty && t < t_cell);
+        if (in_run && t_cell >= t_exit) {
+            t_run_end = t_cell;
+            break;
+        }
+        // Leave an empty cell: skip its remaining samples (all of alpha 0).
+        if (!in_run && empty) {
             if (t_cell >= t_exit) {
                 done = true;
                 break;
@@ -488,11 +499,21 @@ void main() {
         int axis = exits.x <= exits.y ? (exits.x <= exits.z ? 0 : 2) : (exits.y <= exits.z ? 1 : 2);
         cell[axis] += stp[axis];
         if (cell[axis] < 0 || cell[axis] >= g_cells[axis]) {
+            if (in_run) {
+                // The run ends at the grid's edge; the walk steps out once it is sampled.
+                cell[axis] -= stp[axis];
+                t_run_end = t_cell;
+                break;
+            }
             done = true;
             break;
         }
         exits = cell_exits(cell, o, inv_d, moving, stp);
         empty = is_empty(cell);
+        if (in_run && empty) {
+            t_run_end = t_cell;
+            break;
+        }
     }
 #endif
     for (; it < budget && !done; ++it) {
@@ -502,7 +523,7 @@ void main() {
             break;
         }
 #if SKIP
-        if (t >= t_cell) {
+        if (t >= t_run_end) {
             leave_cell = true;
             break;
         }
