@@ -460,35 +460,49 @@ void main() {
     uint it = 0u;
     // The end of the run of cells that are not empty that sample i lies in (none yet).
     float t_run_end = -1.0;
+    // The next run after the gap behind it (t_next_start < 0: none known).
+    float t_next_start = -1.0;
+    float t_next_end = -1.0;
     for (;;) {
     bool crossing = false;
     bool leave_cell = false;
     float cross_lo = 0.0;
     float cross_value = 0.0;
 #if SKIP
-    // Walk the cells until sample i lies in a run of cells that are not empty, and on to the
-    // end of that run (the first empty cell after it, the grid's edge or the exit): the march
-    // loop then samples the whole run, and lanes meet again in the walk only at empty space.
-    // Steps along a run do not count against the budget: a ray must advance in every
-    // dispatch however small the budget, and such steps are at most the cells it crosses.
-    bool in_run = false;
-    for (; it < budget && !done; it += in_run ? 0u : 1u) {
+    // Walk the cells until sample i lies in a run of cells that are not empty (phase 0), on to
+    // the end of that run (1: the first empty cell after it, the grid's edge or the exit), over
+    // the empty cells after it (2) and through the next run (3). The march loop samples the
+    // run and jumps the gap to the next on its own, so lanes meet in the walk only at every
+    // second stretch of empty space. Steps past phase 0 leave sample i where it is and do not
+    // count against the budget: a ray must advance in every dispatch however small the
+    // budget, and they are at most the cells the ray crosses.
+    uint phase = 0u;
+    for (; it < budget && !done; it += phase == 0u ? 1u : 0u) {
         float t = sample_t(i, jitter);
         if (t >= t_exit) {
             done = true;
             break;
         }
-        if (t < t_run_end) {
+        if (phase == 0u && t < t_run_end) {
             break;
         }
         float t_cell = min(min(exits.x, exits.y), exits.z);
-        in_run = in_run || (!empty && t < t_cell);
-        if (in_run && t_cell >= t_exit) {
-            t_run_end = t_cell;
+        if (phase == 0u && !empty && t < t_cell) {
+            phase = 1u;
+        }
+        if (phase != 0u && t_cell >= t_exit) {
+            // The ray leaves the box in this cell: a run ends here, a gap has no run after it.
+            if (phase == 1u) {
+                t_run_end = t_cell;
+            } else if (phase == 3u) {
+                t_next_end = t_cell;
+            } else {
+                t_next_start = -1.0;
+            }
             break;
         }
         // Leave an empty cell: skip its remaining samples (all of alpha 0).
-        if (!in_run && empty) {
+        if (phase == 0u && empty) {
             if (t_cell >= t_exit) {
                 done = true;
                 break;
@@ -499,19 +513,31 @@ void main() {
         int axis = exits.x <= exits.y ? (exits.x <= exits.z ? 0 : 2) : (exits.y <= exits.z ? 1 : 2);
         cell[axis] += stp[axis];
         if (cell[axis] < 0 || cell[axis] >= g_cells[axis]) {
-            if (in_run) {
-                // The run ends at the grid's edge; the walk steps out once it is sampled.
-                cell[axis] -= stp[axis];
-                t_run_end = t_cell;
+            if (phase == 0u) {
+                done = true;
                 break;
             }
-            done = true;
+            // The grid's edge: the walk steps out once the march is past this cell.
+            cell[axis] -= stp[axis];
+            if (phase == 1u) {
+                t_run_end = t_cell;
+            } else if (phase == 3u) {
+                t_next_end = t_cell;
+            } else {
+                t_next_start = -1.0;
+            }
             break;
         }
         exits = cell_exits(cell, o, inv_d, moving, stp);
         empty = is_empty(cell);
-        if (in_run && empty) {
+        if (phase == 1u && empty) {
             t_run_end = t_cell;
+            phase = 2u;
+        } else if (phase == 2u && !empty) {
+            t_next_start = t_cell;
+            phase = 3u;
+        } else if (phase == 3u && empty) {
+            t_next_end = t_cell;
             break;
         }
     }
@@ -524,6 +550,14 @@ void main() {
         }
 #if SKIP
         if (t >= t_run_end) {
+            if (t_next_start >= 0.0) {
+                // Over the gap to the next run (its cells were all empty).
+                i = max(i, first_sample_at(t_next_start, jitter));
+                prev_bits = NO_PREV;
+                t_run_end = t_next_end;
+                t_next_start = -1.0;
+                continue;
+            }
             leave_cell = true;
             break;
         }
