@@ -301,6 +301,19 @@ void bisect(inout float lo, inout float hi, bool prev_above, vec3 o, vec3 d, flo
     }
 }
 
+// Where the walk meets the box's exit or the grid's edge at t_cell in phase 1 to 3 (see the
+// walk in main): the run being extended ends there; a gap has no run after it.
+void end_walk(uint phase, float t_cell, inout float t_run_end, inout float t_next_start,
+              inout float t_next_end) {
+    if (phase == 1u) {
+        t_run_end = t_cell;
+    } else if (phase == 3u) {
+        t_next_end = t_cell;
+    } else {
+        t_next_start = -1.0;
+    }
+}
+
 void main() {
     uint width = P.image.x;
     uint height = P.image.y;
@@ -491,14 +504,8 @@ void main() {
             phase = 1u;
         }
         if (phase != 0u && t_cell >= t_exit) {
-            // The ray leaves the box in this cell: a run ends here, a gap has no run after it.
-            if (phase == 1u) {
-                t_run_end = t_cell;
-            } else if (phase == 3u) {
-                t_next_end = t_cell;
-            } else {
-                t_next_start = -1.0;
-            }
+            // The ray leaves the box in this cell.
+            end_walk(phase, t_cell, t_run_end, t_next_start, t_next_end);
             break;
         }
         // Leave an empty cell: skip its remaining samples (all of alpha 0).
@@ -519,13 +526,7 @@ void main() {
             }
             // The grid's edge: the walk steps out once the march is past this cell.
             cell[axis] -= stp[axis];
-            if (phase == 1u) {
-                t_run_end = t_cell;
-            } else if (phase == 3u) {
-                t_next_end = t_cell;
-            } else {
-                t_next_start = -1.0;
-            }
+            end_walk(phase, t_cell, t_run_end, t_next_start, t_next_end);
             break;
         }
         exits = cell_exits(cell, o, inv_d, moving, stp);
