@@ -4,7 +4,9 @@
 //! framing ~690 voxels, and 345 voxels).
 //!
 //! `cargo bench --bench raycast` (set LFSN_BENCH_VOLUME to use another volume, LFSN_BENCH_RUNS
-//! for the number of timed runs, default 7; the first, untimed run pays the pipeline compile).
+//! for the number of timed runs, default 7; the first, untimed run pays the pipeline compile;
+//! LFSN_BENCH_VIEW=anchors looks along the peer script's direction, azimuth 31 and elevation
+//! 18.9 degrees, instead of the rig's default, azimuth and elevation 0).
 //! Times are GPU timestamps of the ray-casting dispatches, medians (and minima) over the runs.
 
 use lfsn::render::{MarchSettings, Raycaster, Rig, TransferFunction, VIEWS};
@@ -21,7 +23,19 @@ fn main() {
     let tf = TransferFunction::preset("mri-sparse").unwrap();
     let views: Vec<usize> = (0..VIEWS).collect();
     let mut rows = Vec::new();
-    let framed = Rig::framing(volume.extent_mm(), 256);
+    let (azimuth_deg, elevation_deg) = match std::env::var("LFSN_BENCH_VIEW").as_deref() {
+        Ok("anchors") => (31.0, 18.9),
+        Ok("default") | Err(_) => (0.0, 0.0),
+        Ok(other) => {
+            eprintln!("benchmark: LFSN_BENCH_VIEW must be anchors or default, not {other:?}");
+            std::process::exit(2)
+        }
+    };
+    let framed = Rig {
+        azimuth_deg,
+        elevation_deg,
+        ..Rig::framing(volume.extent_mm(), 256)
+    };
     for (framing, distance) in [("bounding_sphere", framed.distance), ("close_345", 345.0)] {
         let rig = Rig {
             distance,
@@ -75,6 +89,8 @@ fn main() {
         "size": 256,
         "step_voxels": 0.5,
         "transfer_function": "mri-sparse",
+        "azimuth_deg": azimuth_deg,
+        "elevation_deg": elevation_deg,
         "runs": runs,
         "results": rows,
     });
