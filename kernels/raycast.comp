@@ -301,16 +301,14 @@ void bisect(inout float lo, inout float hi, bool prev_above, vec3 o, vec3 d, flo
     }
 }
 
-// Where the walk meets the box's exit or the grid's edge at t_cell in phase 1 to 3 (see the
-// walk in main): the run being extended ends there; a gap has no run after it.
-void end_walk(uint phase, float t_cell, inout float t_run_end, inout float t_next_start,
-              inout float t_next_end) {
+// Where the walk meets the box's exit or the grid's edge at t_cell (see the walk in main): the
+// run being extended (phase 1 or 3) ends there; a gap (phase 2) leaves no next run, as
+// t_next_start, still negative, says.
+void end_walk(uint phase, float t_cell, inout float t_run_end, inout float t_next_end) {
     if (phase == 1u) {
         t_run_end = t_cell;
     } else if (phase == 3u) {
         t_next_end = t_cell;
-    } else {
-        t_next_start = -1.0;
     }
 }
 
@@ -473,12 +471,13 @@ void main() {
     uint it = 0u;
     // The end of the run of cells that are not empty that sample i lies in (none yet).
     float t_run_end = -1.0;
-    // The next run after the gap behind it (t_next_start < 0: none known).
+    // The next run after the gap behind it (t_next_start < 0: none known). The march loop
+    // takes it up before it returns to the walk, so a walk from phase 0 starts with none.
     float t_next_start = -1.0;
     float t_next_end = -1.0;
     for (;;) {
     bool crossing = false;
-    bool leave_cell = false;
+    bool leave_run = false;
     float cross_lo = 0.0;
     float cross_value = 0.0;
 #if SKIP
@@ -505,7 +504,7 @@ void main() {
         }
         if (phase != 0u && t_cell >= t_exit) {
             // The ray leaves the box in this cell.
-            end_walk(phase, t_cell, t_run_end, t_next_start, t_next_end);
+            end_walk(phase, t_cell, t_run_end, t_next_end);
             break;
         }
         // Leave an empty cell: skip its remaining samples (all of alpha 0).
@@ -526,7 +525,7 @@ void main() {
             }
             // The grid's edge: the walk steps out once the march is past this cell.
             cell[axis] -= stp[axis];
-            end_walk(phase, t_cell, t_run_end, t_next_start, t_next_end);
+            end_walk(phase, t_cell, t_run_end, t_next_end);
             break;
         }
         exits = cell_exits(cell, o, inv_d, moving, stp);
@@ -559,7 +558,7 @@ void main() {
                 t_next_start = -1.0;
                 continue;
             }
-            leave_cell = true;
+            leave_run = true;
             break;
         }
 #endif
@@ -626,7 +625,7 @@ void main() {
             }
         }
     }
-    if (leave_cell) {
+    if (leave_run) {
         continue;
     }
     if (!ISO || !crossing) {
