@@ -8,7 +8,8 @@
 //! LFSN_BENCH_FLOOR, dB, default 40; LFSN_BENCH_PLACEMENTS, cameras, default 3;
 //! LFSN_BENCH_METHODS, "bilinear", "layers S" or "layers S refined A", default
 //! "layers 8,bilinear"; LFSN_BENCH_DEFECTS, the defect rule's
-//! multiples, default "4"; LFSN_BENCH_RUNS, timed runs of the unbounded synthesis, default 3,
+//! multiples, default "4"; LFSN_BENCH_REFINE_FLOOR, the refined layers' floor, "off" or an
+//! alpha, default 1/255; LFSN_BENCH_RUNS, timed runs of the unbounded synthesis, default 3,
 //! the median reported).
 
 use std::sync::Arc;
@@ -54,6 +55,7 @@ fn synthesise(
             ["layers", s] | ["layers", s, "refined", _] => LayeredSettings {
                 layers: s.parse().expect("LFSN_BENCH_METHODS: a layer count"),
                 refine: words.get(3).map(|a| a.parse().expect("a refinement alpha")),
+                refine_floor: common::refine_floor(),
                 ..Default::default()
             },
             _ => panic!(

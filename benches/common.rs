@@ -57,6 +57,20 @@ pub fn refines() -> Vec<Option<f32>> {
         .collect()
 }
 
+/// LFSN_BENCH_REFINE_FLOOR: the refinement's floor (`LayeredSettings::refine_floor`), "off" or
+/// an alpha, default 1/255.
+#[allow(dead_code)]
+pub fn refine_floor() -> Option<f32> {
+    match std::env::var("LFSN_BENCH_REFINE_FLOOR").as_deref() {
+        Err(_) => Some(lfsn::layered::DEFAULT_REFINE_FLOOR),
+        Ok("off") => None,
+        Ok(a) => Some(
+            a.parse()
+                .unwrap_or_else(|_| panic!("LFSN_BENCH_REFINE_FLOOR: {a} is not off or an alpha")),
+        ),
+    }
+}
+
 /// Where the built-in MNI scenes find their volume (LFSN_DATA_DIR, else ../shared/data).
 #[allow(dead_code)]
 pub fn data_dir() -> std::path::PathBuf {

@@ -129,7 +129,7 @@ fn main() {
                         termination,
                         interpolation: Interpolation::CatmullRom,
                         blend,
-                        refine: None,
+                        ..Default::default()
                     };
                     let mut times = Vec::new();
                     let (mut render, mut reproject) = (Vec::new(), Vec::new());

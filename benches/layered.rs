@@ -10,7 +10,9 @@
 //! LFSN_BENCH_SOURCES, source sets as `synth --sources` takes them separated by ';', default
 //! "corners;centre;0,5,30,35,14,15,20,21"; LFSN_BENCH_TERMINATIONS, default "per-layer,ray";
 //! LFSN_BENCH_INTERPOLATIONS, default "bilinear,cubic"; LFSN_BENCH_BLENDS, "auto", "weights" or
-//! "visibility" separated by commas, default "auto").
+//! "visibility" separated by commas, default "auto"; LFSN_BENCH_REFINE, "off" or refinement
+//! alphas, default "off"; LFSN_BENCH_REFINE_FLOOR, the refinement's floor, "off" or an alpha,
+//! default 1/255).
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -111,6 +113,7 @@ fn main() {
             .collect();
     let blends = common::blends();
     let refines = common::refines();
+    let refine_floor = common::refine_floor();
     let device = lfsn::cli::open_device().expect("a Vulkan device");
     let source_sets: Vec<SourceSet> = std::env::var("LFSN_BENCH_SOURCES")
         .unwrap_or_else(|_| "corners;centre;0,5,30,35,14,15,20,21".into())
@@ -176,6 +179,7 @@ fn main() {
                             interpolation,
                             blend,
                             refine,
+                            refine_floor,
                         };
                         let mut times = Vec::new();
                         // Ray casting all 36 views again between the light fields, so that each
@@ -239,7 +243,7 @@ fn main() {
                             "ray_cast_36_ms": common::median(beside),
                             "psnr_db_mean": sum_p / scored.len() as f64, "psnr_db_worst": worst,
                             "ssim_mean": sum_s / scored.len() as f64, "views_scored": scored.len(),
-                            "termination": termination, "interpolation": interpolation, "blend": out.blend, "refine": refine,
+                            "termination": termination, "interpolation": interpolation, "blend": out.blend, "refine": refine, "refine_floor": refine.and(refine_floor),
                         });
                         eprintln!("{name} {size} ({effects}): {row}");
                         rows.push(row);

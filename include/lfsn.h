@@ -366,6 +366,18 @@ enum LfsnStatus lfsn_engine_set_layer_termination(struct LfsnEngine *engine, uin
 enum LfsnStatus lfsn_engine_set_layer_refinement(struct LfsnEngine *engine, float alpha);
 
 /**
+ * The refinement's floor: a pixel whose reprojected composite ends at or above `alpha` (in
+ * (0, 1]) without reaching the refinement's alpha is ray cast from just in front of its first
+ * lit layer (silhouette fringes and faint structures, which the layers resample least well);
+ * 0 leaves those pixels to the layers. Default 1/255. Other values are an error. Kept while
+ * refinement is off.
+ *
+ * # Safety
+ * `engine` is a live handle.
+ */
+enum LfsnStatus lfsn_engine_set_layer_refinement_floor(struct LfsnEngine *engine, float alpha);
+
+/**
  * Probes every synthesised view of each frame with one ray per `probe_block` x `probe_block`
  * pixels (placed by `seed`) and ray casts the `tile` x `tile` tiles (or whole views) whose
  * probes break the bound: a PSNR floor `min_psnr_db` (0 for none) and/or a largest per-channel

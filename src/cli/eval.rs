@@ -56,6 +56,10 @@ pub struct EvalArgs {
     /// bounded like the others.
     #[arg(long = "layer-refine", value_delimiter = ',')]
     layer_refine: Vec<f32>,
+    /// The refined layers' floor (see `synth --refine-floor`): an alpha, or `off`.
+    #[arg(long = "layer-refine-floor", value_name = "ALPHA|off", value_parser = super::synth::parse_refine_floor,
+        default_value_t = super::synth::RefineFloor(Some(crate::layered::DEFAULT_REFINE_FLOOR)))]
+    layer_refine_floor: super::synth::RefineFloor,
     /// Calibrate probe rays: for each method, each synthesised view's probe estimate at these
     /// probe blocks (one probe per N x N pixels, comma-separated) beside its true error;
     /// writes calibration.csv and calibration.png.
@@ -105,6 +109,7 @@ impl PlacedScene {
         device: Option<&Arc<Device>>,
         layers: &[u32],
         refinements: &[f32],
+        refine_floor: Option<f32>,
     ) -> Result<Self, CliError> {
         let scene = Scene::open(&manifest.scene, &super::settings().data_dir)?;
         let volume = Arc::new(scene.load_volume()?);
@@ -134,6 +139,7 @@ impl PlacedScene {
         let refined = refinements.iter().map(|&alpha| LayeredSettings {
             layers: layers[0],
             refine: Some(alpha),
+            refine_floor,
             ..Default::default()
         });
         let layer_settings: Vec<LayeredSettings> = counts.chain(refined).collect();
@@ -308,6 +314,7 @@ pub fn run(a: EvalArgs) -> Result<(), CliError> {
             device.as_ref(),
             &a.layers,
             &a.layer_refine,
+            a.layer_refine_floor.0,
         )?)
     } else {
         None

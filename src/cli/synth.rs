@@ -117,6 +117,12 @@ pub struct SynthArgs {
     /// from the target's own rays, at the cost of that march; lower alphas refine more pixels).
     #[arg(long, value_name = "ALPHA")]
     refine: Option<f32>,
+    /// With --refine: a pixel whose composite ends at or above this alpha without reaching the
+    /// refinement's is ray cast from just in front of its first lit layer (the translucent
+    /// remainder: silhouette fringes, faint structures); `off` leaves it to the layers.
+    #[arg(long, value_name = "ALPHA|off", value_parser = parse_refine_floor,
+        default_value_t = RefineFloor(Some(crate::layered::DEFAULT_REFINE_FLOOR)))]
+    refine_floor: RefineFloor,
     /// A scene (TOML file or built-in name) whose 4 corners are rendered.
     #[arg(long, conflicts_with = "inputs", required_unless_present = "inputs")]
     scene: Option<String>,
@@ -468,6 +474,30 @@ fn open_backend(backend: SynthBackend) -> Result<(Option<Arc<Device>>, Option<St
     Ok((device, note))
 }
 
+/// A refinement floor from the command line: an alpha in (0, 1], or none (`off`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct RefineFloor(pub Option<f32>);
+
+impl std::fmt::Display for RefineFloor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0 {
+            Some(a) => write!(f, "{a}"),
+            None => f.write_str("off"),
+        }
+    }
+}
+
+pub(super) fn parse_refine_floor(s: &str) -> Result<RefineFloor, String> {
+    if s == "off" {
+        return Ok(RefineFloor(None));
+    }
+    let a: f32 = s
+        .parse()
+        .map_err(|_| format!("{s:?} is neither an alpha in (0, 1] nor off"))?;
+    crate::layered::check_refinement_floor(Some(a))?;
+    Ok(RefineFloor(Some(a)))
+}
+
 pub fn run(a: SynthArgs) -> Result<(), CliError> {
     if a.refine.is_some() && a.method != Method::Layers {
         return Err(CliError::Usage(format!(
@@ -526,6 +556,7 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
             },
             blend: a.blend.into(),
             refine: a.refine,
+            refine_floor: a.refine_floor.0,
         };
         let mut synth = LayeredSynth::new(device.as_ref())?;
         let out = synth.synthesise(
@@ -549,6 +580,7 @@ fn run_geometric(a: SynthArgs) -> Result<(), CliError> {
                 "interpolation": settings.interpolation,
                 "blend": out.info.blend,
                 "refine": a.refine,
+                "refine_floor": a.refine.and(a.refine_floor.0),
                 "planes": out.info.planes,
                 "source_size": out.info.source_size,
             }),

@@ -162,6 +162,8 @@ pub struct Engine {
     layer_termination: LayerTermination,
     /// The refinement alpha of layered synthesis (`LayeredSettings::refine`).
     layer_refinement: Option<f32>,
+    /// The refinement's floor (`LayeredSettings::refine_floor`).
+    layer_refinement_floor: Option<f32>,
     /// Probes and the error bound of synthesised views, when the host set them.
     bound: Option<BoundSettings>,
     /// What the bound did in the last frame.
@@ -216,6 +218,7 @@ impl Engine {
             layer_sources: SourceSet::default(),
             layer_termination: LayerTermination::default(),
             layer_refinement: None,
+            layer_refinement_floor: Some(crate::layered::DEFAULT_REFINE_FLOOR),
             bound: None,
             bound_report: None,
             exported: None,
@@ -555,6 +558,7 @@ impl Engine {
                     sources: self.layer_sources.clone(),
                     termination: self.layer_termination,
                     refine: self.layer_refinement,
+                    refine_floor: self.layer_refinement_floor,
                     ..Default::default()
                 },
             )),
@@ -593,6 +597,19 @@ impl Engine {
             settings.refine = alpha;
         }
         self.layer_refinement = alpha;
+        Ok(())
+    }
+
+    /// The refinement's floor: a pixel whose reprojected composite ends at or above `floor` (in
+    /// (0, 1]) without reaching the refinement's alpha is ray cast from just in front of its first
+    /// lit layer; None leaves those pixels to the layers. Default 1/255 (the least alpha an 8-bit
+    /// view shows). Kept while refinement is off.
+    pub fn set_layer_refinement_floor(&mut self, floor: Option<f32>) -> Result<(), EngineError> {
+        crate::layered::check_refinement_floor(floor).map_err(EngineError::InvalidArgument)?;
+        if let Some((_, settings)) = &mut self.layered {
+            settings.refine_floor = floor;
+        }
+        self.layer_refinement_floor = floor;
         Ok(())
     }
 

@@ -560,6 +560,26 @@ pub unsafe extern "C" fn lfsn_engine_set_layer_refinement(
     })
 }
 
+/// The refinement's floor: a pixel whose reprojected composite ends at or above `alpha` (in
+/// (0, 1]) without reaching the refinement's alpha is ray cast from just in front of its first
+/// lit layer (silhouette fringes and faint structures, which the layers resample least well);
+/// 0 leaves those pixels to the layers. Default 1/255. Other values are an error. Kept while
+/// refinement is off.
+///
+/// # Safety
+/// `engine` is a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn lfsn_engine_set_layer_refinement_floor(
+    engine: *mut LfsnEngine,
+    alpha: f32,
+) -> LfsnStatus {
+    guard(|| {
+        // SAFETY: per the function's contract.
+        let e = unsafe { self::engine(engine)? };
+        e.set_layer_refinement_floor((alpha != 0.0).then_some(alpha))
+    })
+}
+
 /// What the bound did to a view (`LfsnBoundView::rerendered`).
 pub const LFSN_RERENDERED_NOTHING: u32 = 0;
 pub const LFSN_RERENDERED_TILES: u32 = 1;

@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use bytemuck::{Pod, Zeroable};
 
-use super::taps::{catmull_rom, Blend, Interpolation, Reprojection};
+use super::taps::{catmull_rom, Blend, Interpolation, Refinement, Reprojection};
 use super::tiles::{layer_ranges_len, tile_counts, tile_margins, BLOCK, BLOCK_ROWS, TILE};
 use crate::gpu::{
     grown, read_buffer, stage, Bound, Buffer, BufferUsage, Commands, ComputePipeline, Device,
@@ -37,6 +37,7 @@ pub(crate) struct ReprojectPush {
     target_tiles_y: u32,
     first_target: u32,
     refine_alpha: f32,
+    floor_alpha: f32,
 }
 
 /// The push constants of kernels/layer_tiles.comp's layer ranges.
@@ -305,18 +306,19 @@ impl GpuReprojector {
         self.dispatch(r, layers, early_termination, false, None)
     }
 
-    /// As `run_on_device`, but a pixel whose composite would reach `refine_alpha` (at most
-    /// `early_termination`) at layer k keeps the composite in front of k - 1, and its seed in
-    /// `seeds_on_device()` names k - 1 (`SEED_NONE` elsewhere): `GpuRaycaster::refine_on_device`
-    /// then ray casts the rest of its ray.
+    /// As `run_on_device`, but a pixel whose composite would reach the refinement's alpha (at
+    /// most `early_termination`) at layer k keeps the composite in front of k - 1, and its seed
+    /// in `seeds_on_device()` names k - 1; one whose composite ends between the floor and that
+    /// alpha is seeded at the layer in front of its first lit one, from nothing (`SEED_NONE`
+    /// elsewhere): `GpuRaycaster::refine_on_device` then ray casts the rest of its ray.
     pub fn run_seeded_on_device(
         &mut self,
         r: &Reprojection,
         layers: &Buffer,
         early_termination: f32,
-        refine_alpha: f32,
+        refinement: Refinement,
     ) -> Result<ReprojectTimings, GpuError> {
-        self.dispatch(r, layers, early_termination, false, Some(refine_alpha))
+        self.dispatch(r, layers, early_termination, false, Some(refinement))
     }
 
     /// The last seeded reprojection's seeds ([target][y][x], the slab and a second word each).
@@ -404,7 +406,7 @@ impl GpuReprojector {
     }
 
     /// `run`'s kernels, leaving the views and the layer ranges in the scratch buffers, and the
-    /// views copied into its read-back buffer when `readback`; with `refine_alpha`, the seeds
+    /// views copied into its read-back buffer when `readback`; with `refinement`, the seeds
     /// too.
     fn dispatch(
         &mut self,
@@ -412,9 +414,9 @@ impl GpuReprojector {
         layers: &Buffer,
         early_termination: f32,
         readback: bool,
-        refine_alpha: Option<f32>,
+        refinement: Option<Refinement>,
     ) -> Result<ReprojectTimings, GpuError> {
-        let refine = refine_alpha.is_some();
+        let refine = refinement.is_some();
         let px = u64::from(r.width) * u64::from(r.height);
         let src_px = u64::from(r.source_width) * u64::from(r.source_height);
         let images = r.source_count * r.layers as usize;
@@ -589,9 +591,9 @@ impl GpuReprojector {
             target_tiles_x: target_tiles_x as u32,
             target_tiles_y: target_tiles_y as u32,
             first_target: 0,
-            refine_alpha: refine_alpha
-                .unwrap_or(early_termination)
-                .min(early_termination),
+            refine_alpha: refinement.map_or(early_termination, |f| f.alpha.min(early_termination)),
+            // Above any alpha: no floor.
+            floor_alpha: refinement.and_then(|f| f.floor).unwrap_or(2.0),
         };
         let vis = self.visibility.as_ref().filter(|_| visibility);
         let resamplers = match self.refining.iter().find(|(b, _)| refine && *b == r.blend) {

@@ -2,7 +2,7 @@
 //! order (f32, no fused multiply-add), so its views match the kernel's bit for bit wherever the
 //! arithmetic is ours to fix (all of it but one division per layer).
 
-use super::taps::{catmull_rom, Blend, Interpolation, Reprojection};
+use super::taps::{catmull_rom, Blend, Interpolation, Refinement, Reprojection};
 use super::tiles::{block_reads_nothing, layer_front_alpha, layer_tile_flags, tile_margins};
 use crate::render::SEED_NONE;
 
@@ -32,10 +32,12 @@ fn clamp_premultiplied(v: [f32; 4]) -> [f32; 4] {
 }
 
 /// One target pixel: the sources' layers, shifted, blended by weight (and `visibility`),
-/// composited front to back until the alpha reaches `early_termination`. With `refine` (an
-/// alpha, at most `early_termination`), where layer k would take the alpha to it, the composite
-/// of the layers in front of k - 1 is returned with k - 1 as the pixel's seed (`SEED_NONE` where
-/// no layer does), for the ray caster to march from (the kernel's REFINE).
+/// composited front to back until the alpha reaches `early_termination`. With `refine`, where
+/// layer k would take the alpha to its alpha (at most `early_termination`), the composite of the
+/// layers in front of k - 1 is returned with k - 1 as the pixel's seed, for the ray caster to
+/// march from (the kernel's REFINE); where the composite ends at or above its floor without
+/// that, nothing is returned with the layer in front of the first lit one as the seed
+/// (`SEED_NONE` elsewhere).
 #[allow(clippy::too_many_arguments)]
 pub fn reproject_pixel(
     r: &Reprojection,
@@ -45,7 +47,7 @@ pub fn reproject_pixel(
     x: u32,
     y: u32,
     early_termination: f32,
-    refine: Option<f32>,
+    refine: Option<Refinement>,
 ) -> ([f32; 4], u32) {
     // Source frames: the layers' size, and the range of the clamps and the frame test.
     let (w, h, n) = (r.source_width, r.source_height, r.layers as usize);
@@ -54,6 +56,8 @@ pub fn reproject_pixel(
     let mut acc = [0.0f32; 4];
     // The accumulation in front of layer k, and in front of layer k - 1.
     let mut front1 = [0.0f32; 4];
+    // The first layer that left the alpha above 0.
+    let mut lit = None;
     for k in 0..n {
         let front2 = front1;
         front1 = acc;
@@ -148,7 +152,10 @@ pub fn reproject_pixel(
             for c in 0..4 {
                 next[c] += keep * layer[c];
             }
-            if refine.is_some_and(|a| next[3] >= a.min(early_termination)) {
+            if refine.is_some() && lit.is_none() && next[3] > 0.0 {
+                lit = Some(k);
+            }
+            if refine.is_some_and(|f| next[3] >= f.alpha.min(early_termination)) {
                 return (front2, k.saturating_sub(1) as u32);
             }
             acc = next;
@@ -157,7 +164,10 @@ pub fn reproject_pixel(
             }
         }
     }
-    (acc, SEED_NONE)
+    match (refine.and_then(|f| f.floor), lit) {
+        (Some(floor), Some(k)) if acc[3] >= floor => ([0.0; 4], k.saturating_sub(1) as u32),
+        _ => (acc, SEED_NONE),
+    }
 }
 
 /// Every target view of `r` from `layers` ([source][layer][y][x], each source_width x
@@ -166,23 +176,23 @@ pub fn reproject(r: &Reprojection, layers: &[[f32; 4]], early_termination: f32) 
     reproject_any(r, layers, early_termination, None).0
 }
 
-/// `reproject` leaving the rest of each ray whose composite reaches `refine_alpha` to the ray
-/// caster: the views (each pixel's composite in front of its seed) and the seeds
-/// (`reproject_pixel` with `refine`), target by target.
+/// `reproject` leaving the rest of each ray that `refinement` names to the ray caster: the views
+/// (each pixel's composite in front of its seed) and the seeds (`reproject_pixel` with
+/// `refine`), target by target.
 pub fn reproject_seeded(
     r: &Reprojection,
     layers: &[[f32; 4]],
     early_termination: f32,
-    refine_alpha: f32,
+    refinement: Refinement,
 ) -> (Vec<[f32; 4]>, Vec<u32>) {
-    reproject_any(r, layers, early_termination, Some(refine_alpha))
+    reproject_any(r, layers, early_termination, Some(refinement))
 }
 
 fn reproject_any(
     r: &Reprojection,
     layers: &[[f32; 4]],
     early_termination: f32,
-    refine: Option<f32>,
+    refine: Option<Refinement>,
 ) -> (Vec<[f32; 4]>, Vec<u32>) {
     let (w, h) = (r.width as usize, r.height as usize);
     let (sw, sh) = (r.source_width as usize, r.source_height as usize);

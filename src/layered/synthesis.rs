@@ -8,7 +8,7 @@ use serde::Serialize;
 use super::reproject_gpu::{GpuReprojector, TargetViews};
 use super::reproject_ref::{reproject, reproject_seeded};
 use super::sources::SourceSet;
-use super::taps::{Blend, Interpolation, Reprojection};
+use super::taps::{Blend, Interpolation, Refinement, Reprojection};
 use super::LayeredError;
 use crate::gpu::{Buffer, Device};
 use crate::render::{
@@ -59,13 +59,40 @@ pub struct LayeredSettings {
     /// front of the one where it does: exact where the layers in front are, at the cost of that
     /// march. Lower alphas refine more pixels (translucent edges too). None: no refinement.
     pub refine: Option<f32>,
+    /// With `refine`: a pixel whose composite ends at or above this alpha without reaching the
+    /// refinement's is ray cast from the layer in front of its first lit one (in (0, 1]). The
+    /// layers leave most of the refined views' error there: the resampled fringe of a
+    /// silhouette, where the truth is empty, and faint structures. None: those keep their layers.
+    pub refine_floor: Option<f32>,
 }
+
+/// The default floor of the refinement (`LayeredSettings::refine_floor`): the least alpha that
+/// shows in an 8-bit view.
+pub const DEFAULT_REFINE_FLOOR: f32 = 1.0 / 255.0;
 
 /// Checks a refinement alpha (`LayeredSettings::refine`): None, or in (0, 1].
 pub fn check_refinement(alpha: Option<f32>) -> Result<(), String> {
     match alpha.filter(|a| !(*a > 0.0 && *a <= 1.0)) {
         Some(a) => Err(format!("the refinement's alpha {a} must lie in (0, 1]")),
         None => Ok(()),
+    }
+}
+
+/// Checks a refinement floor (`LayeredSettings::refine_floor`): None, or in (0, 1].
+pub fn check_refinement_floor(floor: Option<f32>) -> Result<(), String> {
+    match floor.filter(|a| !(*a > 0.0 && *a <= 1.0)) {
+        Some(a) => Err(format!("the refinement's floor {a} must lie in (0, 1]")),
+        None => Ok(()),
+    }
+}
+
+impl LayeredSettings {
+    /// What the reprojection leaves to the ray caster, with `refine`.
+    pub fn refinement(&self) -> Option<Refinement> {
+        self.refine.map(|alpha| Refinement {
+            alpha,
+            floor: self.refine_floor,
+        })
     }
 }
 
@@ -78,6 +105,7 @@ impl Default for LayeredSettings {
             interpolation: Interpolation::CatmullRom,
             blend: BlendChoice::Auto,
             refine: None,
+            refine_floor: Some(DEFAULT_REFINE_FLOOR),
         }
     }
 }
@@ -238,6 +266,7 @@ impl LayeredSynth {
             ));
         }
         check_refinement(settings.refine).map_err(LayeredError::Invalid)?;
+        check_refinement_floor(settings.refine_floor).map_err(LayeredError::Invalid)?;
         let start = Instant::now();
         let mut t = LayeredTimings::default();
         let (layers, term) = (settings.layers, settings.termination);
@@ -263,9 +292,9 @@ impl LayeredSynth {
                     LayeredError::Invalid("the layered render left no output".into())
                 })?;
                 let ert = march.early_termination;
-                let (views, k) = match (dest, settings.refine) {
-                    (dest, Some(alpha)) => {
-                        let k = reprojector.run_seeded_on_device(&r, input, ert, alpha)?;
+                let (views, k) = match (dest, settings.refinement()) {
+                    (dest, Some(refinement)) => {
+                        let k = reprojector.run_seeded_on_device(&r, input, ert, refinement)?;
                         let r0 = Instant::now();
                         let (out, seeds) = reprojector
                             .views_on_device()
@@ -307,8 +336,8 @@ impl LayeredSynth {
                 let r = taps(&planes)?;
                 let px = (rig.width * rig.height) as usize;
                 let ert = march.early_termination;
-                let flat = if let Some(alpha) = settings.refine {
-                    let (front, slabs) = reproject_seeded(&r, &l, ert, alpha);
+                let flat = if let Some(refinement) = settings.refinement() {
+                    let (front, slabs) = reproject_seeded(&r, &l, ert, refinement);
                     let r0 = Instant::now();
                     let seeds = Seeds {
                         planes,

@@ -12,7 +12,7 @@ use lfsn::layered::{
     layer_front_alpha, layer_ranges, layer_tile_flags, reproject, reproject_seeded, tile_margins,
     Blend, GpuReprojector,
     Interpolation::{self, Bilinear, CatmullRom},
-    LayeredSettings, LayeredSynth, Reprojection, SourceLayout, SourceSet,
+    LayeredSettings, LayeredSynth, Refinement, Reprojection, SourceLayout, SourceSet,
 };
 use lfsn::render::{
     inner_views, ClipPlane, GpuRaycaster,
@@ -395,10 +395,20 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
                         );
                     }
                     // Refining: the layer that would make a pixel opaque is left out and
-                    // becomes its seed, alike in the kernel and its twin.
-                    for (ert, alpha) in [(0.99f32, 0.99f32), (0.5, 0.5), (0.99, 0.3)] {
-                        let (want, want_seeds) = reproject_seeded(&r, &l, ert, alpha);
-                        gr.run_seeded_on_device(&r, &buf, ert, alpha).unwrap();
+                    // becomes its seed, alike in the kernel and its twin; with a floor, a pixel
+                    // that ends translucent above it is seeded in front of its first lit layer
+                    // from nothing.
+                    let cases = [
+                        (0.99f32, 0.99f32, None),
+                        (0.5, 0.5, None),
+                        (0.99, 0.3, None),
+                        (0.99, 0.5, Some(1.0 / 255.0)),
+                        (0.99, 0.99, Some(0.05f32)),
+                    ];
+                    for (ert, alpha, floor) in cases {
+                        let refinement = Refinement { alpha, floor };
+                        let (want, want_seeds) = reproject_seeded(&r, &l, ert, refinement);
+                        gr.run_seeded_on_device(&r, &buf, ert, refinement).unwrap();
                         let got = gr.read_back_views(&r).unwrap().to_vec();
                         let bytes =
                             lfsn::gpu::read_buffer(&gpu.device, gr.seeds_on_device().unwrap())
@@ -408,15 +418,34 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
                             .iter()
                             .map(|s| s[0])
                             .collect();
-                        assert!(seeds == want_seeds, "seeds, {case}, {blend:?}, ert {ert}");
+                        let what = format!("{case}, {blend:?}, ert {ert}, floor {floor:?}");
+                        assert!(seeds == want_seeds, "seeds, {what}");
                         let d = diff(&got, &want);
-                        assert_eq!(d.identical, 1.0, "seeded, {case}, {blend:?}: {d:?}");
+                        assert_eq!(d.identical, 1.0, "seeded, {what}: {d:?}");
                         let seeded = want_seeds.iter().filter(|&&k| k != SEED_NONE).count();
-                        if alpha < 0.99 {
-                            assert!(seeded > 0, "no pixel seeded, {case}, {blend:?}");
+                        if alpha < 0.99 || floor.is_some() {
+                            assert!(seeded > 0, "no pixel seeded, {what}");
                         }
                         for (p, &k) in want.iter().zip(&want_seeds) {
                             assert!(k == SEED_NONE || p[3] < alpha, "a seeded front is opaque");
+                            if let Some(f) = floor {
+                                assert!(k != SEED_NONE || p[3] < f, "{what}: {p:?} left unseeded");
+                            }
+                        }
+                        if let Some(f) = floor {
+                            // Seeded by the floor: nothing in front, where the plain rule would
+                            // have left the pixel its translucent composite.
+                            let (plain, plain_seeds) =
+                                reproject_seeded(&r, &l, ert, Refinement { alpha, floor: None });
+                            let by_floor = (0..want.len())
+                                .filter(|&i| {
+                                    plain_seeds[i] == SEED_NONE && want_seeds[i] != SEED_NONE
+                                })
+                                .inspect(|&i| {
+                                    assert!(plain[i][3] >= f && want[i] == [0.0; 4], "{what}");
+                                })
+                                .count();
+                            assert!(by_floor > 0, "the floor seeded nothing, {what}");
                         }
                     }
                 }
@@ -901,7 +930,8 @@ fn synth_reports_the_blend_it_chose() {
         assert_eq!(v["method"]["blend"], want, "{scene:?} --blend {blend}: {v}");
         assert_eq!(v["method"]["refine"], serde_json::Value::Null, "{v}");
     }
-    // --refine: reported, with the refinement's time; refused by the other methods.
+    // --refine: reported with its floor, with the refinement's time; refused by the other
+    // methods.
     let out = dir.join("refined");
     let args = |method: &'static str| {
         vec![
@@ -923,6 +953,23 @@ fn synth_reports_the_blend_it_chose() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v = common::json_of(&o);
     assert_eq!(v["method"]["refine"], 0.5, "{v}");
+    let floor = v["method"]["refine_floor"].as_f64().unwrap_or(-1.0);
+    assert!((floor - 1.0 / 255.0).abs() < 1e-9, "{v}");
+    // The floor: off, or an alpha in (0, 1], and nothing else.
+    let mut off = args("layers");
+    off.extend(["--refine-floor".to_string(), "off".into()]);
+    let o = run(off);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v = common::json_of(&o);
+    assert_eq!(v["method"]["refine_floor"], serde_json::Value::Null, "{v}");
+    let mut bad = args("layers");
+    bad.extend(["--refine-floor".to_string(), "1.5".into()]);
+    let o = run(bad);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("--refine-floor") && err.contains("(0, 1]"),
+        "{err}"
+    );
     let o = run(args("bilinear"));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
@@ -1172,7 +1219,9 @@ fn refinement_resumes_rays_as_the_plain_ray_would() {
 /// Refined layered synthesis: rays whose reprojected composite reaches the refinement's alpha
 /// are ray cast from the slab in front of the one where it does, so an opaque isosurface comes
 /// closer to ray casting than the layers alone give it, and closer still from a lower alpha
-/// (its edges too), on both backends alike; an alpha outside (0, 1] is refused.
+/// (its edges too); with the floor, the pixels that end translucent (the silhouette's resampled
+/// fringe) are ray cast too, and the views come within rounding of ray casting; on both
+/// backends alike; an alpha or floor outside (0, 1] is refused.
 #[test]
 fn refined_synthesis_comes_closer_to_ray_casting() {
     let gpu = gpu();
@@ -1194,41 +1243,49 @@ fn refined_synthesis_comes_closer_to_ray_casting() {
     };
     let mut rc = Raycaster::vulkan(&gpu.device, &volume).unwrap();
     let mut synth = LayeredSynth::new(Some(&gpu.device)).unwrap();
-    let mut run = |refine: Option<f32>| {
+    let mut run = |refine: Option<f32>, refine_floor: Option<f32>| {
         let settings = LayeredSettings {
             refine,
+            refine_floor,
             ..Default::default()
         };
         synth
             .synthesise(&mut rc, &rig, &march, &tf, &settings, &targets)
             .unwrap()
     };
-    let (plain, opaque, half) = (run(None), run(Some(0.99)), run(Some(0.5)));
-    let [p0, p1, p2] = [&plain, &opaque, &half].map(|o| mean_psnr(&o.views));
+    let plain = run(None, None);
+    let (opaque, half) = (run(Some(0.99), None), run(Some(0.5), None));
+    let floored = run(Some(0.99), Some(1.0 / 255.0));
+    let [p0, p1, p2, p3] = [&plain, &opaque, &half, &floored].map(|o| mean_psnr(&o.views));
     // Measured: 36.64 dB from the layers alone, 40.22 dB refined at the early-termination
-    // alpha, 46.81 dB refined from alpha 0.5 (the edges too).
+    // alpha, 46.81 dB refined from alpha 0.5 (the edges too), 88.11 dB at the early-termination
+    // alpha with the floor at 1/255.
     assert!(
-        p1 >= 39.7 && p1 >= p0 + 3.0 && p2 >= 46.3 && p2 >= p1 + 6.0,
-        "layers {p0:.2} dB, refined at 0.99 {p1:.2} dB, at 0.5 {p2:.2} dB"
+        p1 >= 39.7 && p1 >= p0 + 3.0 && p2 >= 46.3 && p2 >= p1 + 6.0 && p3 >= 80.0,
+        "layers {p0:.2} dB, refined at 0.99 {p1:.2} dB, at 0.5 {p2:.2} dB, \
+         at 0.99 with the floor {p3:.2} dB"
     );
     assert!(opaque.info.timings.refine_gpu_ms > 0.0, "no refinement ran");
     // The reference backend refines alike.
     let mut rf = Raycaster::reference(volume.clone());
     let mut synth_ref = LayeredSynth::new(None).unwrap();
-    let settings = LayeredSettings {
-        refine: Some(0.5),
-        ..Default::default()
-    };
-    let on_ref = synth_ref
-        .synthesise(&mut rf, &rig, &march, &tf, &settings, &targets)
-        .unwrap();
-    let d = diff(&half.views.concat(), &on_ref.views.concat());
-    // The layered ray caster's rounding, carried through the reprojection (measured: 5.4e-7,
-    // 98.5% of channels identical).
-    assert!(
-        d.max_abs <= 4e-6 && d.identical >= 0.95,
-        "refined views, Vulkan against the reference: {d:?}"
-    );
+    for (on_vk, refine, refine_floor) in [(&half, 0.5, None), (&floored, 0.99, Some(1.0 / 255.0))] {
+        let settings = LayeredSettings {
+            refine: Some(refine),
+            refine_floor,
+            ..Default::default()
+        };
+        let on_ref = synth_ref
+            .synthesise(&mut rf, &rig, &march, &tf, &settings, &targets)
+            .unwrap();
+        let d = diff(&on_vk.views.concat(), &on_ref.views.concat());
+        // The layered ray caster's rounding, carried through the reprojection (measured: 5.4e-7,
+        // 98.5% of channels identical).
+        assert!(
+            d.max_abs <= 4e-6 && d.identical >= 0.95,
+            "refined views (floor {refine_floor:?}), Vulkan against the reference: {d:?}"
+        );
+    }
     let bad = LayeredSettings {
         refine: Some(0.0),
         ..Default::default()
@@ -1237,6 +1294,15 @@ fn refined_synthesis_comes_closer_to_ray_casting() {
         .synthesise(&mut rf, &rig, &march, &tf, &bad, &targets)
         .expect_err("a refinement alpha of 0");
     assert!(err.to_string().contains("(0, 1]"), "{err}");
+    let bad = LayeredSettings {
+        refine: Some(0.5),
+        refine_floor: Some(f32::NAN),
+        ..Default::default()
+    };
+    let err = synth_ref
+        .synthesise(&mut rf, &rig, &march, &tf, &bad, &targets)
+        .expect_err("a refinement floor of NaN");
+    assert!(err.to_string().contains("floor"), "{err}");
     drop(synth);
     gpu.finish();
 }

@@ -348,9 +348,10 @@ fn an_exported_quilt_is_read_in_place_and_the_copy_path_is_the_fallback() {
 
 /// The engine's layered frames take the termination policy set on it: from the centre camera
 /// on a Portrait row, per-layer termination keeps the slabs a front hides from the camera, so
-/// its frame differs from ray termination's, as the refinement's frame differs from both; each
-/// equals layered synthesis with the same settings; the policy is kept while layered synthesis
-/// is off, and a refinement alpha outside (0, 1] is refused.
+/// its frame differs from ray termination's, as the refinement's frame differs from both and
+/// changes with its floor; each equals layered synthesis with the same settings; the policy is
+/// kept while layered synthesis is off, and a refinement alpha or floor outside (0, 1] is
+/// refused.
 #[test]
 fn layered_frames_take_the_termination_policy_and_refinement() {
     use lfsn::layered::{LayeredSettings, LayeredSynth, SourceSet};
@@ -362,17 +363,29 @@ fn layered_frames_take_the_termination_policy_and_refinement() {
     e.set_layer_termination(PerLayer);
     e.set_layered(Some(4)).unwrap();
     assert!(e.set_layer_refinement(Some(1.5)).is_err());
-    let configs = [(PerLayer, None), (Ray, None), (Ray, Some(0.5))];
+    assert!(e.set_layer_refinement_floor(Some(0.0)).is_err());
+    let floor = Some(lfsn::layered::DEFAULT_REFINE_FLOOR);
+    let configs = [
+        (PerLayer, None, floor),
+        (Ray, None, floor),
+        (Ray, Some(0.5), None),
+        (Ray, Some(0.5), floor),
+    ];
     let mut frames = Vec::new();
-    for (termination, refine) in configs {
+    for (termination, refine, refine_floor) in configs {
         e.set_layer_termination(termination);
         e.set_layer_refinement(refine).unwrap();
+        e.set_layer_refinement_floor(refine_floor).unwrap();
         let mut frame = vec![0.0f32; e.frame_len().unwrap()];
         e.render_frame(&mut frame).unwrap();
         frames.push(frame);
     }
     assert_ne!(frames[0], frames[1], "the policy changed nothing");
     assert_ne!(frames[1], frames[2], "the refinement changed nothing");
+    assert_ne!(
+        frames[2], frames[3],
+        "the refinement's floor changed nothing"
+    );
     // The same frames from layered synthesis itself.
     let scene = lfsn::scene::Scene::open("phantom-head", &common::data_dir()).unwrap();
     let volume = std::sync::Arc::new(scene.load_volume().unwrap());
@@ -385,12 +398,13 @@ fn layered_frames_take_the_termination_policy_and_refinement() {
     let mut rc = lfsn::render::Raycaster::vulkan(&gpu.device, &volume).unwrap();
     let mut synth = LayeredSynth::new(Some(&gpu.device)).unwrap();
     let all: Vec<usize> = (0..rig.view_count()).collect();
-    for ((termination, refine), frame) in configs.into_iter().zip(&frames) {
+    for ((termination, refine, refine_floor), frame) in configs.into_iter().zip(&frames) {
         let settings = LayeredSettings {
             layers: 4,
             sources: SourceSet::Centre,
             termination,
             refine,
+            refine_floor,
             ..Default::default()
         };
         let views = synth
@@ -402,7 +416,7 @@ fn layered_frames_take_the_termination_policy_and_refinement() {
         assert_eq!(
             frame.as_slice(),
             want,
-            "{termination:?}, refinement {refine:?}"
+            "{termination:?}, refinement {refine:?}, floor {refine_floor:?}"
         );
     }
     drop((synth, rc, e));

@@ -252,6 +252,13 @@ int main(int argc, char **argv) {
     }
     if ((s = lfsn_engine_set_layer_refinement(engine, 0.5f)) != LFSN_STATUS_OK)
         return fail("lfsn_engine_set_layer_refinement", s);
+    /* The translucent remainder from alpha 1/64 on (a floor outside (0, 1] is reported). */
+    if (lfsn_engine_set_layer_refinement_floor(engine, -0.5f) != LFSN_STATUS_INVALID_ARGUMENT) {
+        fprintf(stderr, "host: a refinement floor of -0.5 was not reported\n");
+        return 1;
+    }
+    if ((s = lfsn_engine_set_layer_refinement_floor(engine, 1.0f / 64.0f)) != LFSN_STATUS_OK)
+        return fail("lfsn_engine_set_layer_refinement_floor", s);
     if (lfsn_engine_render_quilt(engine, quilt, q_bytes - 1) != LFSN_STATUS_INVALID_ARGUMENT) {
         fprintf(stderr, "host: a short quilt buffer was not refused\n");
         return 1;
