@@ -335,6 +335,7 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
         layers: vec![DEMO_LAYERS],
         layer_sources: vec![SourceSet::default(), SourceSet::Centre],
         layer_refinements: vec![DEMO_REFINE_ALPHA],
+        layer_refine_floors: vec![Some(crate::layered::DEFAULT_REFINE_FLOOR)],
         bounds: vec![bound],
         placements: 1,
     };

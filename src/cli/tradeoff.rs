@@ -74,6 +74,12 @@ pub struct TradeoffArgs {
     /// with the first layer count and source set ("" for none).
     #[arg(long = "layer-refine", value_parser = optional_list::<f32>, default_value = "0.5")]
     layer_refinements: std::vec::Vec<f32>,
+    /// The refinement's floors (see `synth --refine-floor`: alphas or `off`, comma-separated),
+    /// one point each per refinement alpha; the first is also held to each bound.
+    #[arg(long = "layer-refine-floor", value_name = "ALPHA|off", value_delimiter = ',',
+        value_parser = super::synth::parse_refine_floor,
+        default_values_t = [super::synth::RefineFloor(Some(crate::layered::DEFAULT_REFINE_FLOOR))])]
+    layer_refine_floors: Vec<super::synth::RefineFloor>,
     /// Error bounds (see `synth --max-error`; repeatable) held by bilinear blending, each
     /// network and layered synthesis at the first size, one point per bound and probe block.
     #[arg(long = "bound", value_parser = ErrorBound::parse, default_value = "40dB")]
@@ -185,6 +191,7 @@ pub fn run(a: TradeoffArgs) -> Result<(), CliError> {
         layers: a.layers.clone(),
         layer_sources: a.layer_sources.clone(),
         layer_refinements: a.layer_refinements.clone(),
+        layer_refine_floors: a.layer_refine_floors.iter().map(|f| f.0).collect(),
         bounds: bound_points(&a.bounds, &a.bound_probe_blocks),
         placements: a.placements,
     };

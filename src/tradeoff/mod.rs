@@ -15,7 +15,7 @@ use crate::bound::{bound_views, BoundSettings};
 use crate::dataset::camera_placement;
 use crate::eval::{bilinear_view, MetricSums, ViewMetrics};
 use crate::gpu::Device;
-use crate::layered::{LayeredSettings, LayeredSynth, SourceSet};
+use crate::layered::{LayeredSettings, LayeredSynth, Refinement, SourceSet, DEFAULT_REFINE_FLOOR};
 use crate::net::{
     finish_views, prepare_corners, reference_forward, upsample_scale, upsample_source, GpuNet,
     Graph, Precision, Storage, Weights,
@@ -57,10 +57,13 @@ pub struct Sweep {
     /// Source sets of layered synthesis, one point each with every layer count.
     pub layer_sources: Vec<SourceSet>,
     /// Refinement alphas of layered synthesis (`LayeredSettings::refine`), one point each at
-    /// every size, with the first layer count and source set.
+    /// every size and refinement floor, with the first layer count and source set.
     pub layer_refinements: Vec<f32>,
+    /// The refinement's floors (`LayeredSettings::refine_floor`; None: without one).
+    pub layer_refine_floors: Vec<Option<f32>>,
     /// Error bounds (each with its probes) applied to bilinear blending, each network at the
-    /// first precision and layered synthesis at the first layer count, at the first size.
+    /// first precision, layered synthesis at the first layer count, and refined at the first
+    /// alpha and floor, at the first size.
     pub bounds: Vec<BoundSettings>,
     /// Camera placements averaged over.
     pub placements: usize,
@@ -105,8 +108,8 @@ enum Method<'a> {
     Full,
     Bilinear,
     Network(&'a str, &'a Weights, Precision),
-    /// Layers, sources and the refinement's alpha.
-    Layers(u32, &'a SourceSet, Option<f32>),
+    /// Layers, sources and the refinement.
+    Layers(u32, &'a SourceSet, Option<Refinement>),
 }
 
 /// Bilinear resampling of an RGBA image to `to` x `to` (align_corners), to score a smaller
@@ -175,8 +178,11 @@ fn configurations<'a>(
             }
         }
         if let (Some(&l), Some(sources)) = (sweep.layers.first(), sweep.layer_sources.first()) {
-            for &a in &sweep.layer_refinements {
-                out.push((Method::Layers(l, sources, Some(a)), size, base, None));
+            for &alpha in &sweep.layer_refinements {
+                for &floor in &sweep.layer_refine_floors {
+                    let refine = Some(Refinement { alpha, floor });
+                    out.push((Method::Layers(l, sources, refine), size, base, None));
+                }
             }
         }
     }
@@ -186,6 +192,13 @@ fn configurations<'a>(
     }
     if let (Some(&l), Some(sources)) = (sweep.layers.first(), sweep.layer_sources.first()) {
         synthesis.push(Method::Layers(l, sources, None));
+        if let (Some(&alpha), Some(&floor)) = (
+            sweep.layer_refinements.first(),
+            sweep.layer_refine_floors.first(),
+        ) {
+            let refine = Some(Refinement { alpha, floor });
+            synthesis.push(Method::Layers(l, sources, refine));
+        }
     }
     for b in &sweep.bounds {
         for m in &synthesis {
@@ -361,7 +374,8 @@ pub fn run(
                 let settings = LayeredSettings {
                     layers: *l,
                     sources: (*sources).clone(),
-                    refine: *refine,
+                    refine: refine.map(|r| r.alpha),
+                    refine_floor: refine.and_then(|r| r.floor),
                     ..Default::default()
                 };
                 let inner: Vec<usize> = inner_views().collect();
@@ -373,7 +387,8 @@ pub fn run(
                     let settings = LayeredSettings {
                         layers: *l,
                         sources: (*sources).clone(),
-                        refine: *refine,
+                        refine: refine.map(|r| r.alpha),
+                        refine_floor: refine.and_then(|r| r.floor),
                         ..Default::default()
                     };
                     let inner: Vec<usize> = inner_views().collect();
@@ -474,7 +489,24 @@ pub fn run(
                     SourceSet::Grid(v) if v.as_slice() == CORNERS => String::new(),
                     other => format!(" {other}"),
                 };
-                let refined = refine.map_or(String::new(), |a| format!(" refined {a}"));
+                let refined = match refine {
+                    None => String::new(),
+                    Some(Refinement { alpha, floor: None }) => {
+                        format!(" refined {alpha}, no floor")
+                    }
+                    Some(Refinement {
+                        alpha,
+                        floor: Some(f),
+                    }) if *f == DEFAULT_REFINE_FLOOR => {
+                        format!(" refined {alpha}")
+                    }
+                    Some(Refinement {
+                        alpha,
+                        floor: Some(f),
+                    }) => {
+                        format!(" refined {alpha}, floor {f}")
+                    }
+                };
                 (format!("layers {l}{from}{refined}"), None)
             }
         };

@@ -97,14 +97,16 @@ fn tradeoff_sweeps_scores_and_plots() {
         "f32",
         "--placements",
         "1",
+        "--layer-refine-floor",
+        "0.003921569,off",
         "--json",
     ]));
     let pts = v["points"].as_array().unwrap();
     // Per size: ray cast, bilinear, the network, layers 4 and 8 (the default) from the corners
-    // and from the centre camera, layers 4 refined at 0.5; at 32 the bound (40 dB, the default)
-    // at probe blocks 4 and 8 for bilinear, the network and layers 4; then step 2 and skipping
-    // off at 32.
-    assert_eq!(pts.len(), 24, "{pts:?}");
+    // and from the centre camera, layers 4 refined at 0.5 with the floor and without; at 32 the
+    // bound (40 dB, the default) at probe blocks 4 and 8 for bilinear, the network, layers 4
+    // and layers 4 refined at 0.5 with the floor; then step 2 and skipping off at 32.
+    assert_eq!(pts.len(), 28, "{pts:?}");
     let find = |method: &str, size: u64, step: f64, skip: bool| {
         pts.iter()
             .find(|p| {
@@ -135,10 +137,34 @@ fn tradeoff_sweeps_scores_and_plots() {
         psnr(centre)
     );
     let refined = find("layers 4 refined 0.5", 32, 0.5, true);
+    let no_floor = find("layers 4 refined 0.5, no floor", 32, 0.5, true);
     assert!(
-        psnr(refined) > psnr(find("layers 4", 32, 0.5, true)),
+        psnr(no_floor) > psnr(find("layers 4", 32, 0.5, true)),
         "refined layers ({} dB) should beat the layers alone",
-        psnr(refined)
+        psnr(no_floor)
+    );
+    assert!(
+        psnr(refined) > psnr(no_floor),
+        "the refinement's floor ({} dB) should beat the refinement without it ({} dB)",
+        psnr(refined),
+        psnr(no_floor)
+    );
+    let bounded = pts
+        .iter()
+        .find(|p| {
+            p["method"]
+                .as_str()
+                .unwrap_or("")
+                .starts_with("layers 4 refined 0.5 + ")
+        })
+        .unwrap_or_else(|| panic!("no bounded refined point: {pts:?}"));
+    // The truth is ray cast at a finer step than the points: held to 40 dB against the ray
+    // caster at its own step, the refined views score as ray casting them does (measured:
+    // 36.85 against 36.86 dB).
+    assert!(
+        psnr(bounded) >= psnr(fine) - 0.1,
+        "{bounded} against ray casting's {} dB",
+        psnr(fine)
     );
     assert!(
         psnr(fine) > psnr(find("ray cast 36", 16, 0.5, true)),
