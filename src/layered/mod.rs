@@ -23,11 +23,10 @@ pub use reproject_ref::{reproject, reproject_pixel, reproject_seeded, Visibility
 pub use sources::{rig_offset, SourceLayout, SourceSet};
 pub use synthesis::{
     check_refinement, check_refinement_floor, BlendChoice, LayeredInfo, LayeredSettings,
-    LayeredSynth, LayeredTimings, LayeredViews, DEFAULT_REFINE_FLOOR,
+    LayeredSynth, LayeredTimings, LayeredViews, Refinement, DEFAULT_REFINE_FLOOR,
 };
 pub use taps::{
-    catmull_rom, source_weights, Blend, Interpolation, Refinement, Reprojection, Tap,
-    FALLBACK_WEIGHT,
+    catmull_rom, source_weights, Blend, Interpolation, Reprojection, Tap, FALLBACK_WEIGHT,
 };
 pub use tiles::{
     block_reads_nothing, layer_front_alpha, layer_ranges, layer_ranges_len, layer_tile_flags,

@@ -7,7 +7,8 @@ use std::sync::Arc;
 
 use bytemuck::{Pod, Zeroable};
 
-use super::taps::{catmull_rom, Blend, Interpolation, Refinement, Reprojection};
+use super::synthesis::Refinement;
+use super::taps::{catmull_rom, Blend, Interpolation, Reprojection};
 use super::tiles::{layer_ranges_len, tile_counts, tile_margins, BLOCK, BLOCK_ROWS, TILE};
 use crate::gpu::{
     grown, read_buffer, stage, Bound, Buffer, BufferUsage, Commands, ComputePipeline, Device,

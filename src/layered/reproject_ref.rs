@@ -2,7 +2,8 @@
 //! order (f32, no fused multiply-add), so its views match the kernel's bit for bit wherever the
 //! arithmetic is ours to fix (all of it but one division per layer).
 
-use super::taps::{catmull_rom, Blend, Interpolation, Refinement, Reprojection};
+use super::synthesis::Refinement;
+use super::taps::{catmull_rom, Blend, Interpolation, Reprojection};
 use super::tiles::{block_reads_nothing, layer_front_alpha, layer_tile_flags, tile_margins};
 use crate::render::SEED_NONE;
 

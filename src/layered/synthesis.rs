@@ -8,7 +8,7 @@ use serde::Serialize;
 use super::reproject_gpu::{GpuReprojector, TargetViews};
 use super::reproject_ref::{reproject, reproject_seeded};
 use super::sources::SourceSet;
-use super::taps::{Blend, Interpolation, Refinement, Reprojection};
+use super::taps::{Blend, Interpolation, Reprojection};
 use super::LayeredError;
 use crate::gpu::{Buffer, Device};
 use crate::render::{
@@ -64,6 +64,19 @@ pub struct LayeredSettings {
     /// layers leave most of the refined views' error there: the resampled fringe of a
     /// silhouette, where the truth is empty, and faint structures. None: those keep their layers.
     pub refine_floor: Option<f32>,
+}
+
+/// Which target pixels the reprojection leaves to the ray caster, and from which layer
+/// (`kernels/reproject.comp`'s REFINE).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Refinement {
+    /// Where layer k would take a pixel's composite to this alpha (at most the early-termination
+    /// threshold), the composite in front of k - 1 is kept and the ray cast from slab k - 1 on.
+    pub alpha: f32,
+    /// A pixel whose composite ends at or above this alpha without reaching `alpha` is ray cast
+    /// from the layer in front of its first lit one, from nothing: the translucent remainder
+    /// (a surface's resampled fringe, a faint structure). None: it keeps its layers.
+    pub floor: Option<f32>,
 }
 
 /// The default floor of the refinement (`LayeredSettings::refine_floor`): the least alpha that

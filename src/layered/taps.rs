@@ -50,19 +50,6 @@ pub enum Blend {
     Visibility,
 }
 
-/// Which target pixels the reprojection leaves to the ray caster, and from which layer
-/// (`kernels/reproject.comp`'s REFINE).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Refinement {
-    /// Where layer k would take a pixel's composite to this alpha (at most the early-termination
-    /// threshold), the composite in front of k - 1 is kept and the ray cast from slab k - 1 on.
-    pub alpha: f32,
-    /// A pixel whose composite ends at or above this alpha without reaching `alpha` is ray cast
-    /// from the layer in front of its first lit one, from nothing: the translucent remainder
-    /// (a surface's resampled fringe, a faint structure). None: it keeps its layers.
-    pub floor: Option<f32>,
-}
-
 /// The Catmull-Rom weights of the texels at -1, 0, 1, 2 for a sample at fraction `t`, rounded
 /// once to f32 (the kernel and its twin use these values).
 pub fn catmull_rom(t: f32) -> [f32; 4] {
