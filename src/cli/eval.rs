@@ -58,6 +58,7 @@ pub struct EvalArgs {
     layer_refine: Vec<f32>,
     /// The refined layers' floor (see `synth --refine-floor`): an alpha, or `off`.
     #[arg(long = "layer-refine-floor", value_name = "ALPHA|off", value_parser = super::synth::parse_refine_floor,
+        requires = "layer_refine",
         default_value_t = super::synth::RefineFloor(Some(crate::layered::DEFAULT_REFINE_FLOOR)))]
     layer_refine_floor: super::synth::RefineFloor,
     /// Calibrate probe rays: for each method, each synthesised view's probe estimate at these

@@ -970,6 +970,23 @@ fn synth_reports_the_blend_it_chose() {
         !o.status.success() && err.contains("--refine-floor") && err.contains("(0, 1]"),
         "{err}"
     );
+    // A floor without a refinement is a mistake worth naming.
+    let o = run([
+        "synth",
+        "--method",
+        "layers",
+        "--scene",
+        iso.to_str().unwrap(),
+        "--refine-floor",
+        "off",
+    ]
+    .map(String::from)
+    .to_vec());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("--refine <ALPHA>"),
+        "{err}"
+    );
     let o = run(args("bilinear"));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
