@@ -537,7 +537,7 @@ fn bright_tf() -> TransferFunction {
 }
 
 /// A small bright sphere (radius 1.2 voxels) in an empty 40^3 volume: every synthesised view
-/// shows it where ray casting does.
+/// shows it where ray casting does, and refined with the floor as ray casting does.
 #[test]
 fn one_voxel_sphere_lands_at_its_ray_cast_place() {
     let gpu = gpu();
@@ -623,11 +623,26 @@ fn one_voxel_sphere_lands_at_its_ray_cast_place() {
             targets[v]
         );
     }
+    // Refined with the floor, every pixel the sphere's layers light above 1/255 is ray cast
+    // from in front of it: the sphere is the ray caster's own in every view but for the faint
+    // rim below the floor (measured: at most 0.0039, one 8-bit step, on 0.4% of the channels).
+    let settings = LayeredSettings {
+        refine: Some(0.99),
+        ..Default::default()
+    };
+    let refined = synth
+        .synthesise(&mut rc, &rig, &march, &tf, &settings, &targets)
+        .unwrap();
+    let d = diff(&refined.views.concat(), &want);
+    assert!(
+        d.max_u8 <= 1 && d.identical >= 0.99,
+        "refined with the floor: {d:?}"
+    );
     gpu.finish();
 }
 
 /// Nothing to show (an empty volume, or a clipping plane that removes everything): every view is
-/// transparent, on both backends.
+/// transparent, on both backends, refined or not.
 #[test]
 fn empty_scenes_synthesise_transparent_views() {
     let gpu = gpu();
@@ -661,20 +676,20 @@ fn empty_scenes_synthesise_transparent_views() {
                 None => Raycaster::reference(volume.clone()),
             };
             let mut synth = LayeredSynth::new(device).unwrap();
-            let out = synth
-                .synthesise(
-                    &mut rc,
-                    &rig,
-                    &march,
-                    &tf,
-                    &LayeredSettings::default(),
-                    &all,
-                )
-                .unwrap_or_else(|e| panic!("{what}: {e}"));
-            assert!(
-                out.views.iter().flatten().all(|p| *p == [0.0; 4]),
-                "{what}: a view is not transparent"
-            );
+            // The layers alone, and refined with the floor (which finds nothing to seed).
+            for refine in [None, Some(0.5)] {
+                let settings = LayeredSettings {
+                    refine,
+                    ..Default::default()
+                };
+                let out = synth
+                    .synthesise(&mut rc, &rig, &march, &tf, &settings, &all)
+                    .unwrap_or_else(|e| panic!("{what}: {e}"));
+                assert!(
+                    out.views.iter().flatten().all(|p| *p == [0.0; 4]),
+                    "{what}, refined {refine:?}: a view is not transparent"
+                );
+            }
         }
     }
     gpu.finish();
