@@ -1,5 +1,6 @@
 //! PNG charts with plotters: training curves and the accuracy/time trade-off. Panels are
-//! stacked vertically; each holds line or point series. Text needs a TrueType font: the
+//! stacked vertically; each holds line or point series, each series in a colour and point
+//! shape of its own, with the legend beside the chart. Text needs a TrueType font: the
 //! system's DejaVu Sans (the Quick start installs fonts-dejavu-core) or `LFSN_FONT`.
 
 use std::path::Path;
@@ -99,6 +100,28 @@ const COLORS: [RGBColor; 8] = [
     RGBColor(23, 190, 207),
 ];
 
+/// Point shapes: with the colours, 32 series each keep a style of their own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Shape {
+    Circle,
+    Triangle,
+    Square,
+    Cross,
+}
+
+const SHAPES: [Shape; 4] = [Shape::Circle, Shape::Triangle, Shape::Square, Shape::Cross];
+
+/// The colour and point shape of coloured series number `i` (emphasised ones are black).
+fn style(i: usize, emphasis: bool) -> (RGBColor, Shape) {
+    if emphasis {
+        return (BLACK, Shape::Circle);
+    }
+    (
+        COLORS[i % COLORS.len()],
+        SHAPES[(i / COLORS.len()) % SHAPES.len()],
+    )
+}
+
 fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
     let (lo, hi) = values
         .filter(|v| v.is_finite() && (!log || *v > 0.0))
@@ -151,7 +174,17 @@ fn draw_panel(area: &Area, p: &Panel) -> Result<(), String> {
     let all = || p.series.iter().flat_map(|s| s.points.iter());
     let (x0, x1) = range(all().map(|q| q.0), p.log_x);
     let (y0, y1) = range(all().map(|q| q.1), false);
-    let mut builder = ChartBuilder::on(area);
+    // The legend beside the chart, not over its points.
+    let (w, _) = area.dim_in_pixel();
+    let longest = p
+        .series
+        .iter()
+        .map(|s| s.label.chars().count())
+        .max()
+        .unwrap_or(0);
+    let legend_w = (longest as u32 * 7 + 44).min(w * 2 / 5);
+    let (chart_area, legend_area) = area.split_horizontally(w - legend_w);
+    let mut builder = ChartBuilder::on(&chart_area);
     builder
         .caption(&p.title, ("sans-serif", 20))
         .margin(12)
@@ -161,13 +194,55 @@ fn draw_panel(area: &Area, p: &Panel) -> Result<(), String> {
         let mut chart = builder
             .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
             .map_err(|e| e.to_string())?;
-        draw_series(&mut chart, p)
+        draw_series(&mut chart, p)?;
     } else {
         let mut chart = builder
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(|e| e.to_string())?;
-        draw_series(&mut chart, p)
+        draw_series(&mut chart, p)?;
     }
+    draw_legend(&legend_area, p)
+}
+
+/// One legend row per series: its line or point shape, then its label.
+fn draw_legend(area: &Area, p: &Panel) -> Result<(), String> {
+    let font = ("sans-serif", 13).into_font().color(&BLACK);
+    // Rows close up where many series would run past the panel.
+    let (_, h) = area.dim_in_pixel();
+    let rows = p.series.len().max(1) as i32;
+    let row = ((h as i32 - 50) / rows).clamp(12, 18);
+    for (i, s) in p.series.iter().enumerate() {
+        let (color, shape) = style(i, s.emphasis);
+        let y = 44 + row * i as i32;
+        let x = 6;
+        if s.mark == Mark::Line {
+            area.draw(&PathElement::new(
+                vec![(x, y), (x + 16, y)],
+                color.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?;
+        } else {
+            draw_marker(area, (x + 8, y), color, shape)?;
+        }
+        area.draw(&Text::new(s.label.clone(), (x + 24, y - 7), font.clone()))
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// A marker of `shape` at pixel `at` of a drawing area.
+fn draw_marker(area: &Area, at: (i32, i32), color: RGBColor, shape: Shape) -> Result<(), String> {
+    let fill = color.filled();
+    match shape {
+        Shape::Circle => area.draw(&Circle::new(at, 4, fill)),
+        Shape::Triangle => area.draw(&TriangleMarker::new(at, 5, fill)),
+        Shape::Square => area.draw(&Rectangle::new(
+            [(at.0 - 4, at.1 - 4), (at.0 + 4, at.1 + 4)],
+            fill,
+        )),
+        Shape::Cross => area.draw(&Cross::new(at, 4, color.stroke_width(2))),
+    }
+    .map_err(|e| e.to_string())
 }
 
 fn draw_series<'a, X>(
@@ -193,11 +268,7 @@ where
         .draw()
         .map_err(|e| e.to_string())?;
     for (i, s) in p.series.iter().enumerate() {
-        let color = if s.emphasis {
-            BLACK
-        } else {
-            COLORS[i % COLORS.len()]
-        };
+        let (color, shape) = style(i, s.emphasis);
         let pts: Vec<(f64, f64)> = s
             .points
             .iter()
@@ -207,26 +278,71 @@ where
         if matches!(s.mark, Mark::Line | Mark::LinePoints) {
             chart
                 .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
-                .map_err(|e| e.to_string())?
-                .label(s.label.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color));
+                .map_err(|e| e.to_string())?;
         }
         if matches!(s.mark, Mark::Points | Mark::LinePoints) {
-            let drawn = chart
-                .draw_series(pts.iter().map(|&q| Circle::new(q, 4, color.filled())))
-                .map_err(|e| e.to_string())?;
-            if s.mark == Mark::Points {
-                drawn
-                    .label(s.label.clone())
-                    .legend(move |(x, y)| Circle::new((x + 8, y), 4, color.filled()));
-            }
+            let fill = color.filled();
+            let drawn = match shape {
+                Shape::Circle => chart.draw_series(pts.iter().map(|&q| Circle::new(q, 4, fill))),
+                Shape::Triangle => {
+                    chart.draw_series(pts.iter().map(|&q| TriangleMarker::new(q, 5, fill)))
+                }
+                Shape::Square => chart.draw_series(
+                    pts.iter()
+                        .map(|&q| EmptyElement::at(q) + Rectangle::new([(-4, -4), (4, 4)], fill)),
+                ),
+                Shape::Cross => {
+                    chart.draw_series(pts.iter().map(|&q| Cross::new(q, 4, color.stroke_width(2))))
+                }
+            };
+            drawn.map_err(|e| e.to_string())?;
         }
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 13))
-        .draw()
-        .map_err(|e| e.to_string())
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The trade-off plot shows 20-30 methods: each keeps a colour and shape of its own, and
+    /// emphasised series (fronts, baselines) are black.
+    #[test]
+    fn every_series_keeps_a_style_of_its_own() {
+        let n = COLORS.len() * SHAPES.len();
+        let styles: Vec<(RGBColor, Shape)> = (0..n).map(|i| style(i, false)).collect();
+        for (i, a) in styles.iter().enumerate() {
+            assert!(a.0 != BLACK, "series {i} is black");
+            for (j, b) in styles.iter().enumerate().skip(i + 1) {
+                assert!(a != b, "series {i} and {j} look alike");
+            }
+        }
+        assert_eq!(style(3, true).0, BLACK);
+    }
+
+    /// A panel with more series than fit at full row height still draws (its legend closes
+    /// up), with long labels and a log axis.
+    #[test]
+    fn many_series_with_long_labels_draw() {
+        let series = (0..40)
+            .map(|i| Series {
+                label: format!("layers {i} refined 0.5 + bound 40dB 1/16, a long label"),
+                points: vec![(1.0 + i as f64, i as f64), (2.0 + i as f64, 0.5 * i as f64)],
+                mark: if i % 3 == 0 { Mark::Line } else { Mark::Points },
+                emphasis: i == 39,
+            })
+            .collect();
+        let panel = Panel {
+            title: "t".into(),
+            x_label: "x".into(),
+            y_label: "y".into(),
+            log_x: true,
+            series,
+        };
+        let path = std::env::temp_dir().join(format!("lfsn-plot-{}.png", std::process::id()));
+        write_png(&path, &[panel], 900, 450).unwrap();
+        let png = std::fs::read(&path).unwrap();
+        let _ = std::fs::remove_file(&path);
+        assert_eq!(&png[1..4], b"PNG");
+    }
 }
