@@ -367,8 +367,8 @@ enum LfsnStatus lfsn_engine_set_layer_refinement(struct LfsnEngine *engine, floa
 
 /**
  * The refinement's floor: a pixel whose reprojected composite ends at or above `alpha` (in
- * (0, 1]) without reaching the refinement's alpha is ray cast from just in front of its first
- * lit layer (silhouette fringes and faint structures, which the layers resample least well);
+ * (0, 1]) without reaching the refinement's alpha is ray cast whole (silhouette fringes and
+ * faint structures, which the layers resample least well);
  * 0 leaves those pixels to the layers. Default 1/255. Other values are an error. Kept while
  * refinement is off.
  *

@@ -43,8 +43,8 @@ layout(constant_id = SPEC_REPROJECT_ROW) const bool ROW = false;
 // layers in front of k - 1, and its seed names k - 1 (NO_SEED elsewhere), for the ray caster to
 // march the rest of its ray from slab k - 1 on (raycast.comp's SEEDED): a surface near a slab
 // boundary may lie in the slab in front for the target while its sources' lies in k. A pixel
-// whose composite ends between floor_alpha and refine_alpha is seeded at the layer in front of
-// its first lit one, from nothing.
+// whose composite ends between floor_alpha and refine_alpha is seeded at slab 0 from nothing:
+// its ray is the plain one.
 layout(constant_id = SPEC_REPROJECT_REFINE) const bool REFINE = false;
 const uint NO_SEED = 0xffffffffu;
 
@@ -99,7 +99,7 @@ layout(push_constant) uniform Push {
     // early_termination).
     float refine_alpha;
     // With REFINE, the floor: a pixel whose composite ends at or above it without reaching
-    // refine_alpha is ray cast from the layer in front of its first lit one (above 1: none).
+    // refine_alpha is ray cast whole (above 1: none).
     float floor_alpha;
 } pc;
 
@@ -129,10 +129,9 @@ vec4 clamp_premultiplied(vec4 v) {
 
 // Composites a blended layer under the pixel's accumulation (once it is not yet opaque). With
 // VISIBILITY, `hidden` is the weighted front alpha: the layer is divided by what the sources see.
-// With REFINE, `before` is the accumulation in front of layer k - 1, and `lit` the first layer
-// that left the accumulation's alpha above 0.
+// With REFINE, `before` is the accumulation in front of layer k - 1.
 void composite(vec4 sum, float wsum, float hidden, uint k, vec4 before, inout vec4 acc,
-        inout bool done, inout uint seed, inout uint lit) {
+        inout bool done, inout uint seed) {
     if (done || !(wsum > 0.0)) {
         return;
     }
@@ -147,9 +146,6 @@ void composite(vec4 sum, float wsum, float hidden, uint k, vec4 before, inout ve
 #else
     precise vec4 acc2 = acc + keep * (sum / wsum);
 #endif
-    if (REFINE && lit == NO_SEED && acc2.a > 0.0) {
-        lit = k;
-    }
     if (REFINE && acc2.a >= pc.refine_alpha) {
         seed = k > 0u ? k - 1u : 0u;
         acc = before;
@@ -304,14 +300,12 @@ void main() {
     vec4 acc[N];
     bool done[N];
     uint seed[N];
-    uint lit[N];
     // With REFINE: the accumulation in front of the layer being composited, and of the one before.
     vec4 front1[N];
     vec4 front2[N];
     for (int i = 0; i < N; ++i) {
         acc[i] = vec4(0.0);
         seed[i] = NO_SEED;
-        lit[i] = NO_SEED;
         front1[i] = vec4(0.0);
         front2[i] = vec4(0.0);
         // Rows below the view are not stored: done from the start, for the early exit.
@@ -502,7 +496,7 @@ void main() {
                 front2[i] = front1[i];
                 front1[i] = acc[i];
             }
-            composite(sum[i], ws[i], hid[i], k, front2[i], acc[i], done[i], seed[i], lit[i]);
+            composite(sum[i], ws[i], hid[i], k, front2[i], acc[i], done[i], seed[i]);
             all = all && done[i];
         }
         if (all) {
@@ -510,11 +504,11 @@ void main() {
         }
     }
     // The floor: a translucent remainder (a silhouette's resampled fringe, a faint structure) is
-    // ray cast whole from in front of its first lit layer, whose front holds nothing.
+    // ray cast whole, from slab 0 and nothing in front.
     if (REFINE) {
         for (int i = 0; i < N; ++i) {
             if (seed[i] == NO_SEED && acc[i].a >= pc.floor_alpha) {
-                seed[i] = lit[i] > 0u ? lit[i] - 1u : 0u;
+                seed[i] = 0u;
                 acc[i] = vec4(0.0);
             }
         }

@@ -118,8 +118,8 @@ pub struct SynthArgs {
     #[arg(long, value_name = "ALPHA")]
     refine: Option<f32>,
     /// With --refine: a pixel whose composite ends at or above this alpha without reaching the
-    /// refinement's is ray cast from just in front of its first lit layer (the translucent
-    /// remainder: silhouette fringes, faint structures); `off` leaves it to the layers.
+    /// refinement's is ray cast whole (the translucent remainder: silhouette fringes, faint
+    /// structures); `off` leaves it to the layers.
     #[arg(long, value_name = "ALPHA|off", value_parser = parse_refine_floor, requires = "refine",
         default_value_t = RefineFloor(Some(crate::layered::DEFAULT_REFINE_FLOOR)))]
     refine_floor: RefineFloor,

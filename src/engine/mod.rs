@@ -601,8 +601,8 @@ impl Engine {
     }
 
     /// The refinement's floor: a pixel whose reprojected composite ends at or above `floor` (in
-    /// (0, 1]) without reaching the refinement's alpha is ray cast from just in front of its first
-    /// lit layer; None leaves those pixels to the layers. Default 1/255 (the least alpha an 8-bit
+    /// (0, 1]) without reaching the refinement's alpha is ray cast whole (its plain ray); None
+    /// leaves those pixels to the layers. Default 1/255 (the least alpha an 8-bit
     /// view shows). Kept while refinement is off.
     pub fn set_layer_refinement_floor(&mut self, floor: Option<f32>) -> Result<(), EngineError> {
         crate::layered::check_refinement_floor(floor).map_err(EngineError::InvalidArgument)?;

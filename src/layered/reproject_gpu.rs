@@ -310,7 +310,7 @@ impl GpuReprojector {
     /// As `run_on_device`, but a pixel whose composite would reach the refinement's alpha (at
     /// most `early_termination`) at layer k keeps the composite in front of k - 1, and its seed
     /// in `seeds_on_device()` names k - 1; one whose composite ends between the floor and that
-    /// alpha is seeded at the layer in front of its first lit one, from nothing (`SEED_NONE`
+    /// alpha is seeded at slab 0, from nothing (`SEED_NONE`
     /// elsewhere): `GpuRaycaster::refine_on_device` then ray casts the rest of its ray.
     pub fn run_seeded_on_device(
         &mut self,

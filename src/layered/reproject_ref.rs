@@ -37,8 +37,7 @@ fn clamp_premultiplied(v: [f32; 4]) -> [f32; 4] {
 /// layer k would take the alpha to its alpha (at most `early_termination`), the composite of the
 /// layers in front of k - 1 is returned with k - 1 as the pixel's seed, for the ray caster to
 /// march from (the kernel's REFINE); where the composite ends at or above its floor without
-/// that, nothing is returned with the layer in front of the first lit one as the seed
-/// (`SEED_NONE` elsewhere).
+/// that, nothing is returned with slab 0 as the seed: the plain ray (`SEED_NONE` elsewhere).
 #[allow(clippy::too_many_arguments)]
 pub fn reproject_pixel(
     r: &Reprojection,
@@ -57,8 +56,6 @@ pub fn reproject_pixel(
     let mut acc = [0.0f32; 4];
     // The accumulation in front of layer k, and in front of layer k - 1.
     let mut front1 = [0.0f32; 4];
-    // The first layer that left the alpha above 0.
-    let mut lit = None;
     for k in 0..n {
         let front2 = front1;
         front1 = acc;
@@ -153,9 +150,6 @@ pub fn reproject_pixel(
             for c in 0..4 {
                 next[c] += keep * layer[c];
             }
-            if refine.is_some() && lit.is_none() && next[3] > 0.0 {
-                lit = Some(k);
-            }
             if refine.is_some_and(|f| next[3] >= f.alpha.min(early_termination)) {
                 return (front2, k.saturating_sub(1) as u32);
             }
@@ -165,8 +159,8 @@ pub fn reproject_pixel(
             }
         }
     }
-    match (refine.and_then(|f| f.floor), lit) {
-        (Some(floor), Some(k)) if acc[3] >= floor => ([0.0; 4], k.saturating_sub(1) as u32),
+    match refine.and_then(|f| f.floor) {
+        Some(floor) if acc[3] >= floor => ([0.0; 4], 0),
         _ => (acc, SEED_NONE),
     }
 }

@@ -60,7 +60,7 @@ pub struct LayeredSettings {
     /// march. Lower alphas refine more pixels (translucent edges too). None: no refinement.
     pub refine: Option<f32>,
     /// With `refine`: a pixel whose composite ends at or above this alpha without reaching the
-    /// refinement's is ray cast from the layer in front of its first lit one (in (0, 1]). The
+    /// refinement's is ray cast whole, its plain ray (in (0, 1]). The
     /// layers leave most of the refined views' error there: the resampled fringe of a
     /// silhouette, where the truth is empty, and faint structures. None: those keep their layers.
     pub refine_floor: Option<f32>,
@@ -73,9 +73,9 @@ pub struct Refinement {
     /// Where layer k would take a pixel's composite to this alpha (at most the early-termination
     /// threshold), the composite in front of k - 1 is kept and the ray cast from slab k - 1 on.
     pub alpha: f32,
-    /// A pixel whose composite ends at or above this alpha without reaching `alpha` is ray cast
-    /// from the layer in front of its first lit one, from nothing: the translucent remainder
-    /// (a surface's resampled fringe, a faint structure). None: it keeps its layers.
+    /// A pixel whose composite ends at or above this alpha without reaching `alpha` is seeded
+    /// at slab 0 from nothing, its plain ray: the translucent remainder (a surface's resampled
+    /// fringe, a faint structure). None: it keeps its layers.
     pub floor: Option<f32>,
 }
 

@@ -396,8 +396,7 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
                     }
                     // Refining: the layer that would make a pixel opaque is left out and
                     // becomes its seed, alike in the kernel and its twin; with a floor, a pixel
-                    // that ends translucent above it is seeded in front of its first lit layer
-                    // from nothing.
+                    // that ends translucent above it is seeded at slab 0 from nothing.
                     let cases = [
                         (0.99f32, 0.99f32, None),
                         (0.5, 0.5, None),
@@ -433,8 +432,9 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
                             }
                         }
                         if let Some(f) = floor {
-                            // Seeded by the floor: nothing in front, where the plain rule would
-                            // have left the pixel its translucent composite.
+                            // Seeded by the floor at slab 0 with nothing in front (its plain
+                            // ray), where the plain rule would have left the pixel its
+                            // translucent composite.
                             let (plain, plain_seeds) =
                                 reproject_seeded(&r, &l, ert, Refinement { alpha, floor: None });
                             let by_floor = (0..want.len())
@@ -442,7 +442,12 @@ fn reprojection_kernel_is_bit_exact_against_its_twin() {
                                     plain_seeds[i] == SEED_NONE && want_seeds[i] != SEED_NONE
                                 })
                                 .inspect(|&i| {
-                                    assert!(plain[i][3] >= f && want[i] == [0.0; 4], "{what}");
+                                    assert!(
+                                        plain[i][3] >= f
+                                            && want[i] == [0.0; 4]
+                                            && want_seeds[i] == 0,
+                                        "{what}"
+                                    );
                                 })
                                 .count();
                             assert!(by_floor > 0, "the floor seeded nothing, {what}");
