@@ -29,10 +29,11 @@ use crate::tradeoff::Sweep;
 pub const DEMO_SIZE: u32 = 64;
 /// Depth layers of the demo's layered synthesis.
 const DEMO_LAYERS: u32 = 8;
-/// The alpha from which the demo's refined layered synthesis ray casts a pixel's ray.
-const DEMO_REFINE_ALPHA: f32 = 0.5;
-/// The error bound the demo holds the network's and the layers' views to (40 dB at their
-/// probes, one probe per 8 x 8 pixels).
+/// The alpha from which the demo's refined layered synthesis ray casts a pixel's ray (with the
+/// default floor): the README's recommendation under a bound.
+const DEMO_REFINE_ALPHA: f32 = 0.2;
+/// The error bound the demo holds the network's, the layers' and the refined layers' views to
+/// (40 dB at their probes, one probe per 8 x 8 pixels).
 const DEMO_BOUND_DB: f64 = 40.0;
 const DEMO_PROBE_BLOCK: u32 = 8;
 /// The shipped model, relative to the repository.
@@ -249,7 +250,7 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
         refined_views[v] = img;
     }
     let (ref_psnr, ref_ssim) = score(&refined_views, &truth, size)?;
-    // Both held to the demo's bound: probes, and ray casting what breaks it (the pixel-list
+    // All held to the demo's bound: probes, and ray casting what breaks it (the pixel-list
     // pipeline compiled before anything is timed).
     let one = [crate::render::RayPixel {
         view: 0,
@@ -282,6 +283,7 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
     };
     let (_, net_bound, net_b_psnr, net_b_ssim) = bounded(&views)?;
     let (bounded_layers, lay_bound, lay_b_psnr, lay_b_ssim) = bounded(&layer_views)?;
+    let (_, ref_bound, ref_b_psnr, ref_b_ssim) = bounded(&refined_views)?;
 
     std::fs::create_dir_all(&a.out)
         .map_err(|e| CliError::Usage(format!("{}: {e}", a.out.display())))?;
@@ -357,6 +359,7 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
             "settings": bound,
             "network": bound_json(&net_bound, synth_ms + corners_ms, net_b_psnr, net_b_ssim, full_ms),
             "layers": bound_json(&lay_bound, layers_ms, lay_b_psnr, lay_b_ssim, full_ms),
+            "layers_refined": bound_json(&ref_bound, refined_ms, ref_b_psnr, ref_b_ssim, full_ms),
         },
         "speedup_over_ray_casting": speedup,
         "tradeoff_points": points.len(), "out": a.out, "total_s": started.elapsed().as_secs_f64(),
@@ -410,6 +413,13 @@ pub fn run(a: DemoArgs) -> Result<(), CliError> {
                 net_b_ssim,
             ),
             ("layers", &lay_bound, layers_ms, lay_b_psnr, lay_b_ssim),
+            (
+                "refined layers",
+                &ref_bound,
+                refined_ms,
+                ref_b_psnr,
+                ref_b_ssim,
+            ),
         ] {
             println!(
                 "  {name} held to {DEMO_BOUND_DB} dB (1 probe per {DEMO_PROBE_BLOCK}x{DEMO_PROBE_BLOCK} px): {} views and {} tiles ray cast, +{:.1} ms (probes {:.1}, ray casting {:.1}); PSNR {p:.2} dB, SSIM {q:.4}, {:.2}x ray casting all 36",
