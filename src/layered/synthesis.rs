@@ -85,16 +85,18 @@ pub const DEFAULT_REFINE_FLOOR: f32 = 1.0 / 255.0;
 
 /// Checks a refinement alpha (`LayeredSettings::refine`): None, or in (0, 1].
 pub fn check_refinement(alpha: Option<f32>) -> Result<(), String> {
-    match alpha.filter(|a| !(*a > 0.0 && *a <= 1.0)) {
-        Some(a) => Err(format!("the refinement's alpha {a} must lie in (0, 1]")),
-        None => Ok(()),
-    }
+    check_unit_alpha("alpha", alpha)
 }
 
 /// Checks a refinement floor (`LayeredSettings::refine_floor`): None, or in (0, 1].
 pub fn check_refinement_floor(floor: Option<f32>) -> Result<(), String> {
-    match floor.filter(|a| !(*a > 0.0 && *a <= 1.0)) {
-        Some(a) => Err(format!("the refinement's floor {a} must lie in (0, 1]")),
+    check_unit_alpha("floor", floor)
+}
+
+/// None, or an alpha in (0, 1] (NaN is not), named `what` in the error.
+fn check_unit_alpha(what: &str, alpha: Option<f32>) -> Result<(), String> {
+    match alpha.filter(|a| !(*a > 0.0 && *a <= 1.0)) {
+        Some(a) => Err(format!("the refinement's {what} {a} must lie in (0, 1]")),
         None => Ok(()),
     }
 }

@@ -112,6 +112,22 @@ enum Method<'a> {
     Layers(u32, &'a SourceSet, Option<Refinement>),
 }
 
+/// The layered synthesis of `Method::Layers`: the defaults but for its layers, sources and
+/// refinement.
+fn layered_settings(
+    layers: u32,
+    sources: &SourceSet,
+    refine: Option<Refinement>,
+) -> LayeredSettings {
+    LayeredSettings {
+        layers,
+        sources: sources.clone(),
+        refine: refine.map(|r| r.alpha),
+        refine_floor: refine.and_then(|r| r.floor),
+        ..Default::default()
+    }
+}
+
 /// Bilinear resampling of an RGBA image to `to` x `to` (align_corners), to score a smaller
 /// image against the ground truth.
 pub fn resample(view: &[[f32; 4]], from: usize, to: usize) -> Vec<[f32; 4]> {
@@ -371,26 +387,14 @@ pub fn run(
                 raycaster.render_pixels(&rig, &one, march, &scene.tf)?;
             }
             if let (Method::Layers(l, sources, refine), 0) = (method, pi) {
-                let settings = LayeredSettings {
-                    layers: *l,
-                    sources: (*sources).clone(),
-                    refine: refine.map(|r| r.alpha),
-                    refine_floor: refine.and_then(|r| r.floor),
-                    ..Default::default()
-                };
+                let settings = layered_settings(*l, sources, *refine);
                 let inner: Vec<usize> = inner_views().collect();
                 layered.synthesise(&mut raycaster, &rig, march, &scene.tf, &settings, &inner)?;
             }
             let t = Instant::now();
             let views: Vec<Vec<[f32; 4]>> = match method {
                 Method::Layers(l, sources, refine) => {
-                    let settings = LayeredSettings {
-                        layers: *l,
-                        sources: (*sources).clone(),
-                        refine: refine.map(|r| r.alpha),
-                        refine_floor: refine.and_then(|r| r.floor),
-                        ..Default::default()
-                    };
+                    let settings = layered_settings(*l, sources, *refine);
                     let inner: Vec<usize> = inner_views().collect();
                     let out = layered.synthesise(
                         &mut raycaster,
