@@ -217,6 +217,15 @@ vec3 cell_exits(ivec3 c, vec3 o, vec3 inv_d, bvec3 moving, ivec3 stp) {
                 axis_exit(c.z, 2, o.z, inv_d.z, moving.z, stp.z));
 }
 
+#if SKIP
+// The walk's cell at sample position p, as a ray starts or resumes there.
+void walk_from(vec3 p, vec3 o, vec3 inv_d, bvec3 moving, ivec3 stp, out ivec3 cell, out vec3 exits, out bool empty) {
+    cell = cell_of(p);
+    exits = cell_exits(cell, o, inv_d, moving, stp);
+    empty = is_empty(cell);
+}
+#endif
+
 // (transmittance towards the light, ambient occlusion) at voxel position p, trilinear in the
 // illumination grid.
 vec2 sample_illum(vec3 p) {
@@ -248,11 +257,20 @@ vec2 sample_illum(vec3 p) {
     return c;
 }
 
-// Lighting of a sample's colour: Blinn-Phong with the normal from central differences of the
-// volume (world units) when `use_normal`, times the shadow and ambient occlusion of global
-// illumination when GI. A zero gradient (flat region) has no normal: the colour stays unshaded,
-// or under GI takes only ambient occlusion and shadow.
-vec3 light_sample(vec3 rgb, vec3 p, bool use_normal, vec3 to_eye, vec3 half_vec) {
+// The volume's gradient at p by central differences, in world units.
+vec3 gradient(vec3 p) {
+    precise float gx = sample_volume(p + vec3(1.0, 0.0, 0.0)) - sample_volume(p - vec3(1.0, 0.0, 0.0));
+    precise float gy = sample_volume(p + vec3(0.0, 1.0, 0.0)) - sample_volume(p - vec3(0.0, 1.0, 0.0));
+    precise float gz = sample_volume(p + vec3(0.0, 0.0, 1.0)) - sample_volume(p - vec3(0.0, 0.0, 1.0));
+    precise vec3 g = vec3(gx, gy, gz) * g_inv_spacing;
+    return g;
+}
+
+// Lighting of a sample's colour: Blinn-Phong with the normal along the gradient g (from
+// `gradient`) when `use_normal`, times the shadow and ambient occlusion of global illumination
+// when GI. A zero gradient (flat region) has no normal: the colour stays unshaded, or under GI
+// takes only ambient occlusion and shadow.
+vec3 light_sample(vec3 rgb, vec3 p, bool use_normal, vec3 grad, vec3 to_eye, vec3 half_vec) {
     float shadow = 1.0;
     float ao = 1.0;
     if (GI) {
@@ -263,10 +281,7 @@ vec3 light_sample(vec3 rgb, vec3 p, bool use_normal, vec3 to_eye, vec3 half_vec)
     precise vec3 g = vec3(0.0);
     precise float g2 = 0.0;
     if (use_normal) {
-        precise float gx = sample_volume(p + vec3(1.0, 0.0, 0.0)) - sample_volume(p - vec3(1.0, 0.0, 0.0));
-        precise float gy = sample_volume(p + vec3(0.0, 1.0, 0.0)) - sample_volume(p - vec3(0.0, 1.0, 0.0));
-        precise float gz = sample_volume(p + vec3(0.0, 0.0, 1.0)) - sample_volume(p - vec3(0.0, 0.0, 1.0));
-        g = vec3(gx, gy, gz) * g_inv_spacing;
+        g = grad;
         g2 = g.x * g.x + g.y * g.y + g.z * g.z;
     }
     if (g2 == 0.0) {
@@ -451,15 +466,15 @@ void main() {
     float ert = P.march.z;
     uint budget = P.control.x;
     bool done = i == DONE;
+    // The first sample at or past the exit.
+    uint i_exit = done ? 0u : first_sample_at(t_exit, jitter);
     ivec3 stp = ivec3(sign(d));
 #if SKIP
     ivec3 cell = ivec3(0);
     vec3 exits = vec3(BIG);
     bool empty = false;
     if (!done) {
-        cell = cell_of(sample_pos(o, d, sample_t(i, jitter)));
-        exits = cell_exits(cell, o, inv_d, moving, stp);
-        empty = is_empty(cell);
+        walk_from(sample_pos(o, d, sample_t(i, jitter)), o, inv_d, moving, stp, cell, exits, empty);
     }
 #endif
     // An isosurface crossing leaves the march loop, is bisected, shaded and composited below,
@@ -478,6 +493,7 @@ void main() {
     for (;;) {
     bool crossing = false;
     bool leave_run = false;
+    bool restart = false;
     float cross_lo = 0.0;
     float cross_value = 0.0;
 #if SKIP
@@ -542,133 +558,182 @@ void main() {
         }
     }
 #endif
+    // Sample i's value is fetched before the loop and then one iteration ahead: each iteration
+    // fetches the next sample's before classifying and compositing its own, so that on lavapipe
+    // the next sample's gathers overlap this one's lookup and compositing. The next sample is
+    // i + 1, or the first of the next run where i + 1 lies past this one; a jump decided by
+    // compositing (a slab's termination) starts the walk again from the sample it lands on.
+#if SKIP
+    // The run's and the next run's bounds as sample indices (the first sample at or past each),
+    // so that the march loop compares integers; samples past the exit are never marched.
+    uint i_run_end = first_sample_at(min(t_run_end, t_exit), jitter);
+    uint i_next_start = t_next_start >= 0.0 ? first_sample_at(t_next_start, jitter) : DONE;
+    uint i_next_end = first_sample_at(min(t_next_end, t_exit), jitter);
+#endif
+    vec3 p_first = sample_pos(o, d, sample_t(i, jitter));
+    float value = sample_volume(p_first);
+    vec3 grad = SHADING ? gradient(p_first) : vec3(0.0);
     for (; it < budget && !done; ++it) {
         float t = sample_t(i, jitter);
-        if (t >= t_exit) {
+        if (i >= i_exit) {
             done = true;
             break;
         }
 #if SKIP
-        if (t >= t_run_end) {
-            if (t_next_start >= 0.0) {
-                // Over the gap to the next run (its cells were all empty).
-                i = max(i, first_sample_at(t_next_start, jitter));
-                prev_bits = NO_PREV;
-                t_run_end = t_next_end;
-                t_next_start = -1.0;
-                continue;
-            }
+        // Past the run with no next run known (a gap was already taken with the step onto it).
+        if (i >= i_run_end) {
             leave_run = true;
             break;
         }
 #endif
+        uint i_next = i + 1u;
+        bool gap = false;
+#if SKIP
+        if (i_next >= i_run_end && i_next_start != DONE) {
+            // Over the gap to the next run (its cells were all empty).
+            i_next = max(i_next, i_next_start);
+            gap = true;
+        }
+#endif
+        vec3 p_next = sample_pos(o, d, sample_t(i_next, jitter));
+        float value_next = sample_volume(p_next);
+        vec3 grad_next = SHADING ? gradient(p_next) : vec3(0.0);
         vec3 p = sample_pos(o, d, t);
         // Clipped samples contribute nothing; planes a scene does not use are not compiled in.
-        if (CLIP_PLANES > 0u && clipped(g_clip0, p)
+        bool clip = CLIP_PLANES > 0u && clipped(g_clip0, p)
                 || CLIP_PLANES > 1u && clipped(g_clip1, p)
                 || CLIP_PLANES > 2u && clipped(g_clip2, p)
-                || CLIP_PLANES > 3u && clipped(g_clip3, p)) {
-            i += 1u;
+                || CLIP_PLANES > 3u && clipped(g_clip3, p);
+        bool slab_done = false;
+        if (!clip) {
+            if (LAYERED) {
+                uint k = layer_of(t, len);
+                if (k > cur_k) {
+                    out_rgba[base + cur_k * view_px] = acc;
+                    precise float af = a_front + (1.0 - a_front) * acc.a;
+                    a_front = af;
+                    acc = vec4(0.0);
+                    cur_k = k;
+                    if (LAYER_RANGES && k >= pc.layer_end) {
+                        break;
+                    }
+                }
+            }
+            if (ISO) {
+                bool above = value >= iso;
+                if (prev_bits != NO_PREV && (uintBitsToFloat(prev_bits) >= iso) != above) {
+                    crossing = true;
+                    cross_lo = sample_t(i - 1u, jitter);
+                    cross_value = value;
+                    break;
+                }
+                prev_bits = floatBitsToUint(value);
+            }
+            vec4 s = classify(value);
+            if ((SHADING || GI) && s.a > 0.0) {
+                s.rgb = light_sample(s.rgb, p, SHADING, grad, to_eye, half_vec);
+            }
+            precise float w = (1.0 - acc.a) * s.a;
+            precise vec3 rgb = acc.rgb + w * s.rgb;
+            precise float alpha = acc.a + w;
+            acc = vec4(rgb, alpha);
+            if (ray_termination) {
+                precise float total = a_front + (1.0 - a_front) * acc.a;
+                if (total >= ert) {
+                    done = true;
+                }
+            } else if (acc.a >= ert) {
+                if (!LAYERED || cur_k + 1u >= n_layers) {
+                    done = true;
+                } else {
+                    out_rgba[base + cur_k * view_px] = acc;
+                    acc = vec4(0.0);
+                    cur_k += 1u;
+                    slab_done = true;
+                }
+            }
+        }
+        i = i_next;
+        value = value_next;
+        grad = grad_next;
+        if (clip || gap) {
             prev_bits = NO_PREV;
-            continue;
         }
-        if (LAYERED) {
-            uint k = layer_of(t, len);
-            if (k > cur_k) {
-                out_rgba[base + cur_k * view_px] = acc;
-                precise float af = a_front + (1.0 - a_front) * acc.a;
-                a_front = af;
-                acc = vec4(0.0);
-                cur_k = k;
-                if (LAYER_RANGES && k >= pc.layer_end) {
-                    break;
-                }
-            }
+#if SKIP
+        if (gap) {
+            t_run_end = t_next_end;
+            i_run_end = i_next_end;
+            t_next_start = -1.0;
+            i_next_start = DONE;
         }
-        float value = sample_volume(p);
-        if (ISO) {
-            bool above = value >= iso;
-            if (prev_bits != NO_PREV && (uintBitsToFloat(prev_bits) >= iso) != above) {
-                crossing = true;
-                cross_lo = sample_t(i - 1u, jitter);
-                cross_value = value;
-                break;
-            }
-            prev_bits = floatBitsToUint(value);
-        }
-        vec4 s = classify(value);
-        if ((SHADING || GI) && s.a > 0.0) {
-            s.rgb = light_sample(s.rgb, p, SHADING, to_eye, half_vec);
-        }
-        precise float w = (1.0 - acc.a) * s.a;
-        precise vec3 rgb = acc.rgb + w * s.rgb;
-        precise float alpha = acc.a + w;
-        acc = vec4(rgb, alpha);
-        i += 1u;
-        if (ray_termination) {
-            precise float total = a_front + (1.0 - a_front) * acc.a;
-            if (total >= ert) {
-                done = true;
-            }
-        } else if (acc.a >= ert) {
-            if (!LAYERED || cur_k + 1u >= n_layers) {
-                done = true;
-            } else {
-                out_rgba[base + cur_k * view_px] = acc;
-                acc = vec4(0.0);
-                cur_k += 1u;
-                i = max(i, first_sample_at(layer_start(cur_k, len), jitter));
-                prev_bits = NO_PREV;
-                if (LAYER_RANGES && cur_k >= pc.layer_end) {
-                    break;
-                }
-            }
+#endif
+        if (slab_done) {
+            // Per-layer termination: on to the first sample of the next slab.
+            i = max(i, first_sample_at(layer_start(cur_k, len), jitter));
+            prev_bits = NO_PREV;
+            restart = !(LAYER_RANGES && cur_k >= pc.layer_end);
+            break;
         }
     }
     if (leave_run) {
         continue;
     }
-    if (!ISO || !crossing) {
+    if (ISO && crossing) {
+        // The crossing between samples i - 1 and i, composited before sample i.
+        float lo = cross_lo;
+        float hi = sample_t(i, jitter);
+        bool prev_above = !(cross_value >= iso);
+        bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
+        bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
+        bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
+        bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
+        bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
+        precise float t_hit = (lo + hi) * 0.5;
+        vec3 p_hit = sample_pos(o, d, t_hit);
+        vec3 rgb = light_sample(P.iso_color.rgb, p_hit, true, gradient(p_hit), to_eye, half_vec);
+        precise float w = (1.0 - acc.a) * P.iso.y;
+        precise vec3 c = acc.rgb + w * rgb;
+        precise float alpha = acc.a + w;
+        acc = vec4(c, alpha);
+        if (ray_termination) {
+            precise float total = a_front + (1.0 - a_front) * acc.a;
+            if (total >= ert) {
+                done = true;
+                break;
+            }
+        } else if (acc.a >= ert) {
+            if (!LAYERED || cur_k + 1u >= n_layers) {
+                done = true;
+                break;
+            }
+            out_rgba[base + cur_k * view_px] = acc;
+            acc = vec4(0.0);
+            cur_k += 1u;
+            i = max(i, first_sample_at(layer_start(cur_k, len), jitter));
+            prev_bits = NO_PREV;
+            if (LAYER_RANGES && cur_k >= pc.layer_end) {
+                break;
+            }
+            restart = true;
+        }
+        if (!restart) {
+            // Sample i is marched again; with itself as the previous value it brackets no
+            // crossing.
+            prev_bits = floatBitsToUint(cross_value);
+            continue;
+        }
+    }
+    if (!restart) {
         break;
     }
-    // The crossing between samples i - 1 and i, composited before sample i.
-    float lo = cross_lo;
-    float hi = sample_t(i, jitter);
-    bool prev_above = !(cross_value >= iso);
-    bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
-    bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
-    bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
-    bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
-    bisect(lo, hi, prev_above, o, d, iso); bisect(lo, hi, prev_above, o, d, iso);
-    precise float t_hit = (lo + hi) * 0.5;
-    vec3 rgb = light_sample(P.iso_color.rgb, sample_pos(o, d, t_hit), true, to_eye, half_vec);
-    precise float w = (1.0 - acc.a) * P.iso.y;
-    precise vec3 c = acc.rgb + w * rgb;
-    precise float alpha = acc.a + w;
-    acc = vec4(c, alpha);
-    if (ray_termination) {
-        precise float total = a_front + (1.0 - a_front) * acc.a;
-        if (total >= ert) {
-            done = true;
-            break;
-        }
-    } else if (acc.a >= ert) {
-        if (!LAYERED || cur_k + 1u >= n_layers) {
-            done = true;
-            break;
-        }
-        out_rgba[base + cur_k * view_px] = acc;
-        acc = vec4(0.0);
-        cur_k += 1u;
-        i = max(i, first_sample_at(layer_start(cur_k, len), jitter));
-        prev_bits = NO_PREV;
-        if (LAYER_RANGES && cur_k >= pc.layer_end) {
-            break;
-        }
-        continue;
-    }
-    // Sample i is marched again; with itself as the previous value it brackets no crossing.
-    prev_bits = floatBitsToUint(cross_value);
+    // A slab's termination jumped within the run or past it: the walk starts again where the
+    // ray lands (a walk that had gone on past the next run would take the next run's samples
+    // for an empty cell's).
+#if SKIP
+    walk_from(sample_pos(o, d, sample_t(i, jitter)), o, inv_d, moving, stp, cell, exits, empty);
+    t_run_end = -1.0;
+    t_next_start = -1.0;
+#endif
     }
     // A ray that stopped at a slab past its range holds nothing of it yet (its layer is zero).
     if (!LAYERED || cur_k < pc.layer_end) {
