@@ -78,7 +78,7 @@ struct ViewParams {
 layout(std430, set = 0, binding = 8) readonly buffer Empty { uint cell_empty[]; };
 // Per entry: f16 (r, g, b, a) of the entry and of the next one, so a lookup is one 16-byte load.
 layout(set = 0, binding = 9) uniform usamplerBuffer tf;
-layout(std430, set = 0, binding = 10) readonly buffer Params {
+layout(std140, set = 0, binding = 10) uniform Params {
     uvec4 dims;        // xyz voxels, w = slices per chunk
     uvec4 cells;       // xyz macro cells, w = transfer-function table length
     uvec4 image;       // width, height, views in this dispatch, jitter seed

@@ -140,11 +140,12 @@ mod tests {
     #[test]
     fn reflection_sees_what_the_kernels_declare() {
         use super::Descriptor;
-        // raycast.comp: the voxels and the transfer function as texels, the rest storage
-        // buffers; its effects as specialization constants.
+        // raycast.comp: the voxels and the transfer function as texels, the parameters a
+        // uniform block, the rest storage buffers; its effects as specialization constants.
         let d = Kernel::RaycastSkip.descriptors();
         assert!(d.contains(&(0, Descriptor::UniformTexelBuffer)));
-        assert!(d.contains(&(10, Descriptor::StorageBuffer)));
+        assert!(d.contains(&(10, Descriptor::UniformBuffer)));
+        assert!(d.contains(&(11, Descriptor::StorageBuffer)));
         for id in [12, 13, 14, 15, 16, 17, 18] {
             assert!(Kernel::RaycastSkip.spec_ids().contains(&id), "{id}");
         }

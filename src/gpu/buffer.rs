@@ -35,6 +35,7 @@ impl Buffer {
     pub fn new(device: &Arc<Device>, name: &str, size: u64, usage: BufferUsage) -> Result<Self> {
         let size = size.max(4).next_multiple_of(4);
         let vk_usage = vk::BufferUsageFlags::STORAGE_BUFFER
+            | vk::BufferUsageFlags::UNIFORM_BUFFER
             | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER
             | vk::BufferUsageFlags::TRANSFER_SRC
             | vk::BufferUsageFlags::TRANSFER_DST;

@@ -5,7 +5,7 @@ use ash::vk;
 use super::buffer::Buffer;
 use super::device::Device;
 use super::error::{GpuError, VkContext};
-use super::pipeline::ComputePipeline;
+use super::pipeline::{BindingKind, ComputePipeline};
 use super::timeline::Timeline;
 use super::timestamps::TimestampPool;
 use super::Result;
@@ -175,13 +175,18 @@ impl Commands {
         let caps = self.device.caps();
         let align = caps.limits.min_storage_buffer_offset_alignment;
         let max = caps.max_binding_bytes();
-        for (i, (b, texel)) in buffers.iter().zip(&pipeline.texels).enumerate() {
+        for (i, (b, kind)) in buffers.iter().zip(&pipeline.kinds).enumerate() {
             let Some(range) = b.range else { continue };
             let fits = b
                 .offset
                 .checked_add(range)
                 .is_some_and(|e| e <= b.buffer.size());
-            if texel.is_some() || !fits || b.offset % align != 0 || range == 0 || range > max {
+            if *kind != BindingKind::Storage
+                || !fits
+                || b.offset % align != 0
+                || range == 0
+                || range > max
+            {
                 return Err(GpuError::Limit(format!(
                     "{} binding {i}: bytes {}..+{range} of a {}-byte buffer (storage bindings \
                      only, offsets a multiple of {align}, at most {max} bytes)",
@@ -203,26 +208,24 @@ impl Commands {
             .collect();
         let views = buffers
             .iter()
-            .zip(&pipeline.texels)
-            .map(|(b, t)| match t {
-                Some(format) => b.buffer.texel_view(*format).map(|v| [v]),
-                None => Ok([vk::BufferView::null()]),
+            .zip(&pipeline.kinds)
+            .map(|(b, kind)| match kind {
+                BindingKind::Texel(format) => b.buffer.texel_view(*format).map(|v| [v]),
+                _ => Ok([vk::BufferView::null()]),
             })
             .collect::<Result<Vec<_>>>()?;
         let writes: Vec<_> = infos
             .iter()
             .zip(&views)
-            .zip(&pipeline.texels)
+            .zip(&pipeline.kinds)
             .enumerate()
-            .map(|(i, ((info, view), texel))| {
-                let write = vk::WriteDescriptorSet::default().dst_binding(i as u32);
-                match texel {
-                    Some(_) => write
-                        .descriptor_type(vk::DescriptorType::UNIFORM_TEXEL_BUFFER)
-                        .texel_buffer_view(view),
-                    None => write
-                        .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
-                        .buffer_info(info),
+            .map(|(i, ((info, view), kind))| {
+                let write = vk::WriteDescriptorSet::default()
+                    .dst_binding(i as u32)
+                    .descriptor_type(kind.descriptor_type());
+                match kind {
+                    BindingKind::Texel(_) => write.texel_buffer_view(view),
+                    _ => write.buffer_info(info),
                 }
             })
             .collect();

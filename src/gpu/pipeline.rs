@@ -86,6 +86,26 @@ pub struct PipelineDesc {
     pub spec: Vec<(u32, SpecValue)>,
 }
 
+/// How a kernel reads the buffer at one binding.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum BindingKind {
+    Storage,
+    /// A uniform block: small parameters that every invocation reads (on lavapipe a uniform
+    /// load is one scalar load, a storage-buffer load a loop over the lanes).
+    Uniform,
+    Texel(TexelFormat),
+}
+
+impl BindingKind {
+    pub(crate) fn descriptor_type(self) -> vk::DescriptorType {
+        match self {
+            BindingKind::Storage => vk::DescriptorType::STORAGE_BUFFER,
+            BindingKind::Uniform => vk::DescriptorType::UNIFORM_BUFFER,
+            BindingKind::Texel(_) => vk::DescriptorType::UNIFORM_TEXEL_BUFFER,
+        }
+    }
+}
+
 /// A compute pipeline with its push-descriptor set layout and pipeline layout.
 pub struct ComputePipeline {
     device: Arc<Device>,
@@ -93,8 +113,8 @@ pub struct ComputePipeline {
     pub(crate) layout: vk::PipelineLayout,
     set_layout: vk::DescriptorSetLayout,
     pub(crate) bindings: u32,
-    /// Per binding: the texel format it is read in, or None for a storage buffer.
-    pub(crate) texels: Vec<Option<TexelFormat>>,
+    /// Per binding: how the kernel reads it.
+    pub(crate) kinds: Vec<BindingKind>,
     pub(crate) push_constant_bytes: u32,
     kernel: Kernel,
 }
@@ -107,6 +127,8 @@ fn check_against_shader(desc: &PipelineDesc) {
     for &(b, kind) in desc.kernel.descriptors() {
         let host = if desc.texels.iter().any(|(t, _)| *t == b) {
             Descriptor::UniformTexelBuffer
+        } else if kind == Descriptor::UniformBuffer {
+            Descriptor::UniformBuffer
         } else {
             Descriptor::StorageBuffer
         };
@@ -148,18 +170,27 @@ impl ComputePipeline {
             )));
         }
         check_against_shader(desc);
-        let texels: Vec<Option<TexelFormat>> = (0..desc.bindings)
-            .map(|b| desc.texels.iter().find(|(t, _)| *t == b).map(|(_, f)| *f))
+        // Uniform blocks are the shader's; texel bindings the description's; the rest storage.
+        let kinds: Vec<BindingKind> = (0..desc.bindings)
+            .map(|b| match desc.texels.iter().find(|(t, _)| *t == b) {
+                Some(&(_, format)) => BindingKind::Texel(format),
+                None if desc
+                    .kernel
+                    .descriptors()
+                    .contains(&(b, Descriptor::UniformBuffer)) =>
+                {
+                    BindingKind::Uniform
+                }
+                None => BindingKind::Storage,
+            })
             .collect();
-        let bindings: Vec<_> = (0..desc.bindings)
-            .map(|b| {
-                let ty = match texels[b as usize] {
-                    Some(_) => vk::DescriptorType::UNIFORM_TEXEL_BUFFER,
-                    None => vk::DescriptorType::STORAGE_BUFFER,
-                };
+        let bindings: Vec<_> = kinds
+            .iter()
+            .enumerate()
+            .map(|(b, kind)| {
                 vk::DescriptorSetLayoutBinding::default()
-                    .binding(b)
-                    .descriptor_type(ty)
+                    .binding(b as u32)
+                    .descriptor_type(kind.descriptor_type())
                     .descriptor_count(1)
                     .stage_flags(vk::ShaderStageFlags::COMPUTE)
             })
@@ -176,7 +207,7 @@ impl ComputePipeline {
             layout: vk::PipelineLayout::null(),
             set_layout,
             bindings: desc.bindings,
-            texels,
+            kinds,
             push_constant_bytes: desc.kernel.push_constant_bytes(),
             kernel: desc.kernel,
         };
