@@ -124,7 +124,9 @@ layout(std430, set = 0, binding = 16) readonly buffer PixelList { uvec2 pixel_li
 // layers are more than one binding holds, a dispatch takes one view and its layers
 // first_layer..layer_end alone: a ray stops, to resume in the next range's dispatch, at the first
 // sample of a slab past the range (otherwise first_layer is 0 and layer_end the layer count).
-layout(push_constant) uniform Push { uint first_pass; uint first_slot; uint first_layer; uint layer_end; } pc;
+// origin: whole views, the first pixel (x | y << 16) of the rectangle the dispatch covers (the
+// rays that can meet the occupied box; the host fills the rest of the output with zeros).
+layout(push_constant) uniform Push { uint first_pass; uint first_slot; uint first_layer; uint layer_end; uint origin; } pc;
 
 // Parameters the march loop uses, copied out of the storage buffer once per invocation: on
 // lavapipe a storage load in the loop is a loop over the lanes on every iteration (the clipping
@@ -341,9 +343,9 @@ void main() {
         py = e.y >> 16u;
     } else {
         uvec3 gid = gl_GlobalInvocationID;
-        if (gid.x >= width || gid.y >= height || gid.z + pc.first_slot >= P.image.z) return;
-        px = gid.x;
-        py = gid.y;
+        px = gid.x + (pc.origin & 0xffffu);
+        py = gid.y + (pc.origin >> 16u);
+        if (px >= width || py >= height || gid.z + pc.first_slot >= P.image.z) return;
         slot = gid.z + pc.first_slot;
         pix = (slot * height + py) * width + px;
     }

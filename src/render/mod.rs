@@ -12,6 +12,7 @@ mod raycaster;
 mod rig;
 mod rig_spec;
 mod sampling;
+mod screen_rect;
 mod tf;
 mod tf_import;
 

@@ -14,6 +14,7 @@ use super::march::{MarchSettings, RaycastParams, VolumeShape};
 use super::raycast_ref::SEED_NONE;
 use super::raycaster::Seeds;
 use super::rig::Rig;
+use super::screen_rect::{occupied_voxel_box, rays_meeting, PixelRect};
 use super::tf::{pack_table, table_scale, TransferFunction, TABLE_LEN};
 use super::RenderError;
 use crate::gpu::{
@@ -27,7 +28,8 @@ use crate::volume::{DeviceVolume, Volume, MAX_CHUNKS};
 /// state starts there), 0 when it continues; `first_slot`, the first view slot of the dispatch,
 /// whose output binding holds those views' pixels alone; layered, the layers
 /// `first_layer..layer_end` the binding holds (one view's, where its layers take more than one
-/// binding; else 0 and the layer count).
+/// binding; else 0 and the layer count); `origin`, for whole views, the first pixel (x | y << 16)
+/// of the rectangle the dispatch covers.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 pub(crate) struct RaycastPush {
@@ -35,6 +37,7 @@ pub(crate) struct RaycastPush {
     pub first_slot: u32,
     pub first_layer: u32,
     pub layer_end: u32,
+    pub origin: u32,
 }
 
 /// Workgroup of the ray caster: 16 x 4 pixels (x fastest, so a subgroup is a row of pixels).
@@ -863,6 +866,14 @@ impl GpuRaycaster {
         readback: bool,
         external: Option<(&Buffer, &Buffer)>,
     ) -> Result<u32, RenderError> {
+        // The occupied box, for the rectangle of rays that can meet it (kept between frames of
+        // one transfer function and isovalue; otherwise one classification more).
+        let occupied = match rays {
+            Rays::Views(views, _) if march.skip && !views.is_empty() => {
+                Some(self.occupied_box(rig, march, packed)?)
+            }
+            _ => None,
+        };
         self.commands.wait_pending()?;
         let ray_count = rays.rays(rig);
         let n_px = rays.outputs(rig);
@@ -906,10 +917,22 @@ impl GpuRaycaster {
             params.layers = l.params();
             params.layers_control = l.control();
         }
+        // With skipping, whole views cover only the pixels whose rays can meet the occupied
+        // box (none where no cell is occupied); a seeded render keeps every pixel's seed, so it
+        // covers the frame.
+        let rect = match (rays, occupied) {
+            (Rays::Views(views, _), Some(occupied)) => {
+                occupied_voxel_box(&occupied, self.volume.dims)
+                    .map_or(PixelRect::first_pixel(), |(lo, hi)| {
+                        rays_meeting(&params, views.len(), lo, hi)
+                    })
+            }
+            _ => PixelRect::full(rig.width, rig.height),
+        };
         let groups = match rays {
             Rays::Views(views, _) | Rays::Seeded(views, _) => [
-                rig.width.div_ceil(LOCAL[0]),
-                rig.height.div_ceil(LOCAL[1]),
+                rect.width().div_ceil(LOCAL[0]),
+                rect.height().div_ceil(LOCAL[1]),
                 views.len() as u32,
             ],
             Rays::List(count) => {
@@ -973,8 +996,8 @@ impl GpuRaycaster {
             )?
             .barrier()
             .timestamp(&self.stamps, 1);
-        if layers.is_some() {
-            // Slabs a ray never reaches stay transparent.
+        if layers.is_some() || rect != PixelRect::full(rig.width, rig.height) {
+            // Slabs a ray never reaches, and pixels outside the rectangle, stay transparent.
             cmds.fill(out, 0, n_px * 16, 0).barrier();
         }
         let mut bound: Vec<Bound> = bindings.iter().map(|&b| Bound::from(b)).collect();
@@ -999,6 +1022,7 @@ impl GpuRaycaster {
                     first_slot: part.first_slot,
                     first_layer: part.first_layer,
                     layer_end: part.layer_end,
+                    origin: rect.x0 | rect.y0 << 16,
                 };
                 cmds.dispatch_bound(pipeline, &bound, bytemuck::bytes_of(&push), groups)?;
                 dispatched = true;
