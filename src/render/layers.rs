@@ -42,6 +42,32 @@ pub struct LayerPlanes {
 /// The box (lo, hi) of cells that are not empty; lo > hi on an axis when every cell is empty.
 pub type OccupiedBox = ([u32; 3], [u32; 3]);
 
+/// The box of cells that are not empty, in voxel coordinates, as the ray caster's slab test
+/// takes it (the volume's edge half a voxel out where the box reaches it); None when no cell is
+/// occupied.
+pub fn occupied_voxel_box(
+    occupied: &OccupiedBox,
+    dims: [usize; 3],
+) -> Option<([f64; 3], [f64; 3])> {
+    let (occ_lo, occ_hi) = occupied;
+    if (0..3).any(|a| occ_lo[a] > occ_hi[a]) {
+        return None;
+    }
+    let cells = dims.map(|d| d.div_ceil(CELL_SIZE) as u32);
+    let (mut lo, mut hi) = ([0f64; 3], [0f64; 3]);
+    for a in 0..3 {
+        lo[a] = -0.5;
+        hi[a] = dims[a] as f64 - 0.5;
+        if occ_lo[a] > 0 {
+            lo[a] = f64::from(occ_lo[a]) * CELL_SIZE as f64;
+        }
+        if occ_hi[a] + 1 < cells[a] {
+            hi[a] = f64::from(occ_hi[a] + 1) * CELL_SIZE as f64;
+        }
+    }
+    Some((lo, hi))
+}
+
 impl LayerPlanes {
     /// The slabs for `count` layers over `occupied` (the whole volume when nothing is occupied).
     /// A camera plane that cuts the box is an error: slabs need every sample in front of it.
@@ -57,21 +83,9 @@ impl LayerPlanes {
                 "layer count {count} must be 1..={MAX_LAYERS}"
             )));
         }
-        let (occ_lo, occ_hi) = occupied;
-        let any = (0..3).all(|a| occ_lo[a] <= occ_hi[a]);
-        let cells = shape.dims.map(|d| d.div_ceil(CELL_SIZE) as u32);
         // The box the kernel clips rays to, in voxel coordinates.
-        let (mut lo, mut hi) = ([0f64; 3], [0f64; 3]);
-        for a in 0..3 {
-            lo[a] = -0.5;
-            hi[a] = shape.dims[a] as f64 - 0.5;
-            if any && occ_lo[a] > 0 {
-                lo[a] = f64::from(occ_lo[a]) * CELL_SIZE as f64;
-            }
-            if any && occ_hi[a] + 1 < cells[a] {
-                hi[a] = f64::from(occ_hi[a] + 1) * CELL_SIZE as f64;
-            }
-        }
+        let (lo, hi) = occupied_voxel_box(&occupied, shape.dims)
+            .unwrap_or(([-0.5; 3], shape.dims.map(|d| d as f64 - 0.5)));
         let f = rig.basis().forward;
         let forward = [f64::from(f.x), f64::from(f.y), f64::from(f.z)];
         let (mut near, mut far) = (f64::INFINITY, f64::NEG_INFINITY);

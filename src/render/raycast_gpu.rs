@@ -9,12 +9,12 @@ use serde::Serialize;
 
 use super::illumination::{illum_table, IllumKey, IllumParams};
 use super::illumination_gpu::IlluminationPass;
-use super::layers::{LayerPlanes, LayerTermination, OccupiedBox};
+use super::layers::{occupied_voxel_box, LayerPlanes, LayerTermination, OccupiedBox};
 use super::march::{MarchSettings, RaycastParams, VolumeShape};
 use super::raycast_ref::SEED_NONE;
 use super::raycaster::Seeds;
 use super::rig::Rig;
-use super::screen_rect::{occupied_voxel_box, rays_meeting, PixelRect};
+use super::screen_rect::{rays_meeting, PixelRect};
 use super::tf::{pack_table, table_scale, TransferFunction, TABLE_LEN};
 use super::RenderError;
 use crate::gpu::{

@@ -2,9 +2,7 @@
 //! covers only them (on lavapipe every invocation costs its setup and stores, even one whose
 //! ray misses the volume).
 
-use super::layers::OccupiedBox;
 use super::march::RaycastParams;
-use crate::volume::CELL_SIZE;
 
 /// A rectangle of pixels, `x0..x1` by `y0..y1`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -47,35 +45,6 @@ impl PixelRect {
 /// Pixels of margin around the projected corners: the kernel's ray directions are rounded
 /// (its sqrt and division may be inexact), the host's projection too.
 const MARGIN_PX: f64 = 2.0;
-
-/// The box of cells that are not empty, in voxel coordinates, as the ray caster's slab test
-/// takes it (the volume's edge half a voxel out where the box reaches it); None when no cell is
-/// occupied.
-pub fn occupied_voxel_box(
-    occupied: &OccupiedBox,
-    dims: [usize; 3],
-) -> Option<([f64; 3], [f64; 3])> {
-    let (lo, hi) = occupied;
-    if (0..3).any(|a| lo[a] > hi[a]) {
-        return None;
-    }
-    let cells = dims.map(|d| d.div_ceil(CELL_SIZE));
-    let lo = [0, 1, 2].map(|a| {
-        if lo[a] > 0 {
-            (lo[a] as usize * CELL_SIZE) as f64
-        } else {
-            -0.5
-        }
-    });
-    let hi = [0, 1, 2].map(|a| {
-        if (hi[a] as usize) + 1 < cells[a] {
-            ((hi[a] as usize + 1) * CELL_SIZE) as f64
-        } else {
-            dims[a] as f64 - 0.5
-        }
-    });
-    Some((lo, hi))
-}
 
 /// The smallest rectangle holding every pixel of the first `views` views in `params` whose ray
 /// can meet the voxel box `(lo, hi)`, with a margin; the whole frame when a corner of the box
@@ -131,6 +100,7 @@ pub fn rays_meeting(params: &RaycastParams, views: usize, lo: [f64; 3], hi: [f64
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::render::layers::{occupied_voxel_box, OccupiedBox};
     use crate::render::{MarchSettings, Rig, VolumeShape};
 
     /// Whether the ray of pixel (x, y) of view slot `s` meets the voxel box (slab test, f64).
