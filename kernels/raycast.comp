@@ -126,7 +126,11 @@ layout(std430, set = 0, binding = 16) readonly buffer PixelList { uvec2 pixel_li
 // sample of a slab past the range (otherwise first_layer is 0 and layer_end the layer count).
 // origin: whole views, the first pixel (x | y << 16) of the rectangle the dispatch covers (the
 // rays that can meet the occupied box; the host fills the rest of the output with zeros).
-layout(push_constant) uniform Push { uint first_pass; uint first_slot; uint first_layer; uint layer_end; uint origin; } pc;
+// slot_end: the slot past this dispatch's views. view_group: whole views, the number of views
+// whose tile is cast before the next tile (workgroup x = tile x * view_group + view in group,
+// z = group of views): a CPU driver runs workgroups in order, and neighbouring views of one
+// tile march through the same voxels while they are in its caches.
+layout(push_constant) uniform Push { uint first_pass; uint first_slot; uint first_layer; uint layer_end; uint origin; uint slot_end; uint view_group; } pc;
 
 // Parameters the march loop uses, copied out of the storage buffer once per invocation: on
 // lavapipe a storage load in the loop is a loop over the lanes on every iteration (the clipping
@@ -342,11 +346,12 @@ void main() {
         px = e.y & 0xffffu;
         py = e.y >> 16u;
     } else {
-        uvec3 gid = gl_GlobalInvocationID;
-        px = gid.x + (pc.origin & 0xffffu);
-        py = gid.y + (pc.origin >> 16u);
-        if (px >= width || py >= height || gid.z + pc.first_slot >= P.image.z) return;
-        slot = gid.z + pc.first_slot;
+        uvec2 tile = uvec2(gl_WorkGroupID.x / pc.view_group, gl_WorkGroupID.y);
+        uvec2 local = tile * gl_WorkGroupSize.xy + gl_LocalInvocationID.xy;
+        px = local.x + (pc.origin & 0xffffu);
+        py = local.y + (pc.origin >> 16u);
+        slot = pc.first_slot + gl_WorkGroupID.z * pc.view_group + gl_WorkGroupID.x % pc.view_group;
+        if (px >= width || py >= height || slot >= pc.slot_end) return;
         pix = (slot * height + py) * width + px;
     }
     // A resumed ray's state, or a seeded render's seed; read once (a storage load is a loop over

@@ -29,7 +29,8 @@ use crate::volume::{DeviceVolume, Volume, MAX_CHUNKS};
 /// whose output binding holds those views' pixels alone; layered, the layers
 /// `first_layer..layer_end` the binding holds (one view's, where its layers take more than one
 /// binding; else 0 and the layer count); `origin`, for whole views, the first pixel (x | y << 16)
-/// of the rectangle the dispatch covers.
+/// of the rectangle the dispatch covers; `slot_end`, the slot past the dispatch's views;
+/// `view_group`, for whole views, how many views cast a tile before the next tile is cast.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 pub(crate) struct RaycastPush {
@@ -38,10 +39,18 @@ pub(crate) struct RaycastPush {
     pub first_layer: u32,
     pub layer_end: u32,
     pub origin: u32,
+    pub slot_end: u32,
+    pub view_group: u32,
 }
 
 /// Workgroup of the ray caster: 16 x 4 pixels (x fastest, so a subgroup is a row of pixels).
 const LOCAL: [u32; 2] = [16, 4];
+
+/// Views whose tile is cast in turn before the next tile: neighbouring views march through
+/// nearly the same voxels, which a CPU driver (running workgroups in order) then finds in its
+/// caches. Measured on lavapipe with 36 views, 2 threads: 1 (a view at a time) and 36 (all
+/// views of a tile) were the slowest of 1-36, 6 among the fastest.
+const VIEW_GROUP: u32 = 6;
 
 /// Device timings of one render, ms.
 #[derive(Debug, Clone, Copy, Default, serde::Serialize)]
@@ -929,17 +938,13 @@ impl GpuRaycaster {
             }
             _ => PixelRect::full(rig.width, rig.height),
         };
-        let groups = match rays {
-            Rays::Views(views, _) | Rays::Seeded(views, _) => [
-                rect.width().div_ceil(LOCAL[0]),
-                rect.height().div_ceil(LOCAL[1]),
-                views.len() as u32,
-            ],
-            Rays::List(count) => {
-                params.image[2] = count;
-                [count.div_ceil(LOCAL[0] * LOCAL[1]), 1, 1]
-            }
-        };
+        let tiles = [
+            rect.width().div_ceil(LOCAL[0]),
+            rect.height().div_ceil(LOCAL[1]),
+        ];
+        if let Rays::List(count) = rays {
+            params.image[2] = count;
+        }
         let dv = &self.volume;
 
         let staged = stage(
@@ -1009,10 +1014,15 @@ impl GpuRaycaster {
         // they stopped there, so every pass of a range comes before the next range.
         for part in &parts {
             bound[out_binding] = Bound::range(out, part.offset, part.bytes);
-            let mut groups = groups;
-            if !matches!(rays, Rays::List(_)) {
-                groups[2] = part.views;
-            }
+            let view_group = VIEW_GROUP.min(part.views);
+            let groups = match rays {
+                Rays::Views(..) | Rays::Seeded(..) => [
+                    tiles[0] * view_group,
+                    tiles[1],
+                    part.views.div_ceil(view_group),
+                ],
+                Rays::List(count) => [count.div_ceil(LOCAL[0] * LOCAL[1]), 1, 1],
+            };
             for pass in 0..passes * u32::from(ray_count > 0) {
                 if dispatched {
                     cmds.barrier();
@@ -1023,6 +1033,8 @@ impl GpuRaycaster {
                     first_layer: part.first_layer,
                     layer_end: part.layer_end,
                     origin: rect.x0 | rect.y0 << 16,
+                    slot_end: part.first_slot + part.views,
+                    view_group,
                 };
                 cmds.dispatch_bound(pipeline, &bound, bytemuck::bytes_of(&push), groups)?;
                 dispatched = true;

@@ -418,6 +418,45 @@ fn volume_larger_than_one_storage_binding() {
     gpu.finish();
 }
 
+/// Views split over output bindings that hold 8 views each (36 views: 8, 8, 8, 8 and 4), so a
+/// dispatch's last group of views, cast tile by tile in turn, is cut short by its last slot: the
+/// same images as one binding for all, with and without skipping.
+#[test]
+fn views_split_over_bindings() {
+    let gpu = gpu();
+    let volume = head(24);
+    let phantom = TransferFunction::preset("phantom").unwrap();
+    let rig = Rig {
+        azimuth_deg: 20.0,
+        elevation_deg: 10.0,
+        ..Rig::framing(volume.extent_mm(), 24)
+    };
+    let view_bytes = u64::from(rig.width * rig.height) * 16;
+    let views = all_views();
+    for skip in [true, false] {
+        let march = MarchSettings {
+            skip,
+            ..Default::default()
+        };
+        let (whole, reference) = both(&gpu, &volume, &rig, &views, &march, &phantom);
+        assert_close(&format!("skip {skip}"), diff(&whole, &reference));
+        let mut split = GpuRaycaster::new(&gpu.device, &volume, Some(8 * view_bytes)).unwrap();
+        let (a, t) = split.render(&rig, &views, &march, &phantom).unwrap();
+        assert!(
+            t.dispatches >= 5,
+            "skip {skip}: {} dispatches",
+            t.dispatches
+        );
+        assert_eq!(
+            diff(&a, &whole).identical,
+            1.0,
+            "skip {skip}: views split over bindings differ from one binding"
+        );
+        assert!(mean_alpha(&a) > 0.05, "skip {skip}: nothing rendered");
+    }
+    gpu.finish();
+}
+
 /// The volume rounded to 8-bit levels (each value a multiple of 257), as an 8-bit file loads.
 fn eight_bit(v: &Volume) -> Arc<Volume> {
     let data = v.data.iter().map(|&q| (q / 257) * 257).collect();
