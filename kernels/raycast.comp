@@ -81,7 +81,7 @@ layout(set = 0, binding = 9) uniform usamplerBuffer tf;
 layout(std140, set = 0, binding = 10) uniform Params {
     uvec4 dims;        // xyz voxels, w = slices per chunk
     uvec4 cells;       // xyz macro cells, w = transfer-function table length
-    uvec4 image;       // width, height, views in this dispatch, jitter seed
+    uvec4 image;       // width, height, views of the batch (pixel lists: entries), jitter seed
     uvec4 control;     // x: iteration budget per dispatch, y: jitter on, z: clipping planes, w: shading on
     vec4 inv_spacing;  // voxels per mm
     vec4 center;       // voxel coordinates of the world origin
