@@ -572,39 +572,35 @@ void main() {
     // compositing (a slab's termination) starts the walk again from the sample it lands on.
 #if SKIP
     // The run's and the next run's bounds as sample indices (the first sample at or past each),
-    // so that the march loop compares integers: it marches [i, i_run_end), steps from the run's
-    // last sample to i_jump (the next run's first, or i_run_end where none is known) and stops
-    // at i_stop (the end of the last run known, never past the exit). One bound and one jump
-    // is all the loop carries beyond the plain march's: on lavapipe every variable the loop
-    // updates costs a masked blend and often a spill on every sample.
-    bool has_next = t_next_start >= 0.0;
+    // so that the march loop compares integers; samples past the exit are never marched.
     uint i_run_end = first_sample_at(min(t_run_end, t_exit), jitter);
-    uint i_jump = has_next ? max(i_run_end, first_sample_at(t_next_start, jitter)) : i_run_end;
-    uint i_stop = has_next ? first_sample_at(min(t_next_end, t_exit), jitter) : i_run_end;
-#else
-    uint i_stop = i_exit;
+    uint i_next_start = t_next_start >= 0.0 ? first_sample_at(t_next_start, jitter) : DONE;
+    uint i_next_end = first_sample_at(min(t_next_end, t_exit), jitter);
 #endif
     vec3 p_first = sample_pos(o, d, sample_t(i, jitter));
     float value = sample_volume(p_first);
     vec3 grad = SHADING ? gradient(p_first) : vec3(0.0);
     for (; it < budget && !done; ++it) {
         float t = sample_t(i, jitter);
-        if (i >= i_stop) {
-            // Skipping: past the runs the walk found, the walk takes over (and finds the exit).
-#if SKIP
-            leave_run = true;
-#else
+        if (i >= i_exit) {
             done = true;
-#endif
             break;
         }
+#if SKIP
+        // Past the run with no next run known (a gap was already taken with the step onto it).
+        if (i >= i_run_end) {
+            leave_run = true;
+            break;
+        }
+#endif
         uint i_next = i + 1u;
         bool gap = false;
 #if SKIP
-        // Over the gap to the next run (its cells were all empty); i < i_run_end on entry, so
-        // the step from the run's last sample is the only one that meets i_run_end.
-        gap = i_next == i_run_end && has_next;
-        i_next = i_next == i_run_end ? i_jump : i_next;
+        if (i_next >= i_run_end && i_next_start != DONE) {
+            // Over the gap to the next run (its cells were all empty).
+            i_next = max(i_next, i_next_start);
+            gap = true;
+        }
 #endif
         vec3 p_next = sample_pos(o, d, sample_t(i_next, jitter));
         float value_next = sample_volume(p_next);
@@ -667,10 +663,17 @@ void main() {
         i = i_next;
         value = value_next;
         grad = grad_next;
-        // Only an isosurface reads the previous sample (prev_bits stays NO_PREV otherwise).
-        if (ISO && (clip || gap)) {
+        if (clip || gap) {
             prev_bits = NO_PREV;
         }
+#if SKIP
+        if (gap) {
+            t_run_end = t_next_end;
+            i_run_end = i_next_end;
+            t_next_start = -1.0;
+            i_next_start = DONE;
+        }
+#endif
         if (slab_done) {
             // Per-layer termination: on to the first sample of the next slab.
             i = max(i, first_sample_at(layer_start(cur_k, len), jitter));
@@ -679,14 +682,6 @@ void main() {
             break;
         }
     }
-#if SKIP
-    // Past the jump the next run is the current one (and none after it is known): the walk,
-    // resumed from phase 0 after a crossing or past i_stop, starts from these.
-    if (has_next && i >= i_jump) {
-        t_run_end = t_next_end;
-        t_next_start = -1.0;
-    }
-#endif
     if (leave_run) {
         continue;
     }
