@@ -122,15 +122,13 @@ pub struct ComputePipeline {
 /// The host's layout must be the shader's: a descriptor of another kind than the module declares
 /// crashes lavapipe (SIGBUS) rather than failing, and a specialization id the module does not
 /// declare is silently ignored. Both are bugs in lfsn, not in its input.
-fn check_against_shader(desc: &PipelineDesc) {
+fn check_against_shader(desc: &PipelineDesc, kinds: &[BindingKind]) {
     let name = desc.kernel.name();
     for &(b, kind) in desc.kernel.descriptors() {
-        let host = if desc.texels.iter().any(|(t, _)| *t == b) {
-            Descriptor::UniformTexelBuffer
-        } else if kind == Descriptor::UniformBuffer {
-            Descriptor::UniformBuffer
-        } else {
-            Descriptor::StorageBuffer
+        let host = match kinds[b as usize] {
+            BindingKind::Storage => Descriptor::StorageBuffer,
+            BindingKind::Uniform => Descriptor::UniformBuffer,
+            BindingKind::Texel(_) => Descriptor::UniformTexelBuffer,
         };
         assert_eq!(
             host, kind,
@@ -169,7 +167,6 @@ impl ComputePipeline {
                 desc.bindings
             )));
         }
-        check_against_shader(desc);
         // Uniform blocks are the shader's; texel bindings the description's; the rest storage.
         let kinds: Vec<BindingKind> = (0..desc.bindings)
             .map(|b| match desc.texels.iter().find(|(t, _)| *t == b) {
@@ -184,6 +181,7 @@ impl ComputePipeline {
                 None => BindingKind::Storage,
             })
             .collect();
+        check_against_shader(desc, &kinds);
         let bindings: Vec<_> = kinds
             .iter()
             .enumerate()
