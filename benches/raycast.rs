@@ -7,7 +7,10 @@
 //! for the number of timed runs, default 7; the first, untimed run pays the pipeline compile;
 //! LFSN_BENCH_VIEW=anchors looks along the peer script's direction, azimuth 31 and elevation
 //! 18.9 degrees, instead of the rig's default, azimuth and elevation 0).
+//! LFSN_BENCH_FRAMING=bounding_sphere or close_345 runs that framing alone.
 //! Times are GPU timestamps of the ray-casting dispatches, medians (and minima) over the runs.
+//! Skip and no-skip alternate within each run; `skip_speedup_paired` is the median over the runs
+//! of each run's own ratio, which a machine whose speed drifts between runs disturbs least.
 
 use lfsn::render::{MarchSettings, Raycaster, Rig, TransferFunction, VIEWS};
 
@@ -17,6 +20,15 @@ use common::median;
 
 fn main() {
     let runs = common::runs(7);
+    let only = std::env::var("LFSN_BENCH_FRAMING").ok();
+    if let Some(f) = only.as_deref() {
+        if f != "bounding_sphere" && f != "close_345" {
+            eprintln!(
+                "benchmark: LFSN_BENCH_FRAMING must be bounding_sphere or close_345, not {f:?}"
+            );
+            std::process::exit(2)
+        }
+    }
     let volume = common::volume();
     let device = lfsn::cli::open_device().expect("a Vulkan device");
     let mut raycaster = Raycaster::vulkan(&device, &volume).expect("upload");
@@ -37,6 +49,9 @@ fn main() {
         ..Rig::framing(volume.extent_mm(), 256)
     };
     for (framing, distance) in [("bounding_sphere", framed.distance), ("close_345", 345.0)] {
+        if only.as_deref().is_some_and(|f| f != framing) {
+            continue;
+        }
         let rig = Rig {
             distance,
             ..framed.clone()
@@ -69,6 +84,7 @@ fn main() {
         }
         let min = |v: &[f64]| v.iter().cloned().fold(f64::INFINITY, f64::min);
         let (min_on, min_off) = (min(&t_on), min(&t_off));
+        let paired = median(t_off.iter().zip(&t_on).map(|(off, on)| off / on).collect());
         let per_view = [median(t_on), median(t_off)];
         rows.push(serde_json::json!({
             "framing": framing,
@@ -78,6 +94,7 @@ fn main() {
             "ms_per_view_noskip_min": min_off,
             "ms_per_view_noskip": per_view[1],
             "skip_speedup": per_view[1] / per_view[0],
+            "skip_speedup_paired": paired,
             "ms_per_lightfield_skip": per_view[0] * VIEWS as f64,
             "ms_per_lightfield_noskip": per_view[1] * VIEWS as f64,
         }));
