@@ -18,11 +18,15 @@ use lfsn::render::{MarchSettings, Raycaster, Rig, TransferFunction, VIEWS};
 mod common;
 use common::median;
 
+/// The peer's two framings, by the names the JSON and LFSN_BENCH_FRAMING use: the bounding
+/// sphere's distance and 345 mm.
+const FRAMINGS: [&str; 2] = ["bounding_sphere", "close_345"];
+
 fn main() {
     let runs = common::runs(7);
     let only = std::env::var("LFSN_BENCH_FRAMING").ok();
     if let Some(f) = only.as_deref() {
-        if f != "bounding_sphere" && f != "close_345" {
+        if !FRAMINGS.contains(&f) {
             eprintln!(
                 "benchmark: LFSN_BENCH_FRAMING must be bounding_sphere or close_345, not {f:?}"
             );
@@ -48,7 +52,7 @@ fn main() {
         elevation_deg,
         ..Rig::framing(volume.extent_mm(), 256)
     };
-    for (framing, distance) in [("bounding_sphere", framed.distance), ("close_345", 345.0)] {
+    for (framing, distance) in FRAMINGS.into_iter().zip([framed.distance, 345.0]) {
         if only.as_deref().is_some_and(|f| f != framing) {
             continue;
         }

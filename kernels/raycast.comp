@@ -504,7 +504,9 @@ void main() {
     if (!ISO && !LAYERED) {
 #include "raycast_round.glsl"
     }
-    for (;;) {
+    // Only rays with samples and budget left enter the loop (a round fetches its first sample,
+    // and its gradient when shading, before it marches): most are done after the first round.
+    while (!done && it < budget) {
 #include "raycast_round.glsl"
     if (leave_run) {
         continue;
