@@ -9,7 +9,9 @@ use super::tf::{table_scale, TABLE_LEN};
 use crate::volume::CELL_SIZE;
 
 /// Iterations one kernel invocation runs before it saves its state and the host dispatches again.
-/// The loop has no nested loops, so this stays far below lavapipe's 65,534-iteration limit.
+/// Samples and walk steps into a run count against it; the other walk steps are at most the
+/// cells a ray crosses and the rounds at most its cells and samples, so all its loops together
+/// stay below lavapipe's 65,534 iterations (one limit that nested loops share).
 pub const ITERATION_BUDGET: u32 = 16384;
 
 /// Clipping planes a scene may use.
