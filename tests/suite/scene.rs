@@ -214,3 +214,48 @@ fn isosurface_and_global_illumination_sections_and_mni_gi() {
     let gi = Scene::open("mni-gi", &common::data_dir()).unwrap();
     assert!(gi.march.iso.is_some() && gi.march.gi.is_some() && gi.march.shading.is_some());
 }
+
+#[test]
+fn the_benches_scenes_parse_and_name_the_mni_volume() {
+    let scenes = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/scenes");
+    let mut count = 0;
+    for entry in std::fs::read_dir(&scenes).unwrap() {
+        let path = entry.unwrap().path();
+        let s = Scene::open(&path.display().to_string(), &common::data_dir())
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert!(
+            s.volume.ends_with("shared/data/mni152_t1_1mm.nii.gz"),
+            "{}: {}",
+            path.display(),
+            s.volume
+        );
+        count += 1;
+    }
+    assert!(count >= 2, "benches/scenes holds the benches' scenes");
+    // The peer benchmark's shaded job, as its script sets it up.
+    let peer = Scene::open(
+        &scenes.join("anchors-shaded.toml").display().to_string(),
+        &common::data_dir(),
+    )
+    .unwrap();
+    let shading = peer.march.shading.expect("shaded");
+    assert_eq!(
+        (
+            shading.light,
+            shading.ambient,
+            shading.diffuse,
+            shading.specular,
+            shading.shininess
+        ),
+        (None, 0.2, 0.7, 0.2, 10.0)
+    );
+    assert_eq!(
+        (
+            peer.rig.azimuth_deg,
+            peer.rig.elevation_deg,
+            peer.march.step_voxels
+        ),
+        (Some(31.0), Some(18.9), 0.5)
+    );
+    assert_eq!(peer.tf.name, "mri-sparse");
+}
