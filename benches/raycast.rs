@@ -27,9 +27,8 @@ fn main() {
     let only = std::env::var("LFSN_BENCH_FRAMING").ok();
     if let Some(f) = only.as_deref() {
         if !FRAMINGS.contains(&f) {
-            eprintln!(
-                "benchmark: LFSN_BENCH_FRAMING must be bounding_sphere or close_345, not {f:?}"
-            );
+            let names = FRAMINGS.join(" or ");
+            eprintln!("benchmark: LFSN_BENCH_FRAMING must be {names}, not {f:?}");
             std::process::exit(2)
         }
     }

@@ -44,7 +44,7 @@ step() {
 }
 
 cargo build --profile dev --quiet
-cargo bench --profile dev --bench raycast --no-run --quiet 2>/dev/null
+cargo bench --profile dev --bench raycast --no-run --quiet
 
 for k in $(seq "$rounds"); do
     echo "round $k of $rounds" >&2
